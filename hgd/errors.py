@@ -1,0 +1,17 @@
+"""Errors hgd raises on bad input. Each message names the field, array or file at fault."""
+
+
+class HgdError(ValueError):
+    """Base class: bad input that hgd refuses before doing any work."""
+
+
+class ConfigError(HgdError):
+    """An invalid setting, e.g. a non-positive lane width or an unknown preset."""
+
+
+class DataError(HgdError):
+    """An empty, mismatched, non-finite or corrupt dataset."""
+
+
+class CheckpointError(HgdError):
+    """A corrupt, incompatible or mismatched novice checkpoint."""
