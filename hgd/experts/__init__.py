@@ -1,0 +1,10 @@
+"""The expert side: pi_H, the simulated human around it, and its gate."""
+
+from hgd.experts.gate import GateConfig, HumanGate, PermittedSet
+from hgd.experts.human import HUMAN_PRESETS, HumanConfig, SimulatedHuman, human_preset
+from hgd.experts.scripted import ExpertConfig, ScriptedExpert
+
+__all__ = [
+    "ExpertConfig", "GateConfig", "HUMAN_PRESETS", "HumanConfig", "HumanGate", "PermittedSet",
+    "ScriptedExpert", "SimulatedHuman", "human_preset",
+]

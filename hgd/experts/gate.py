@@ -1,0 +1,109 @@
+"""The human gate g(x) = 1[x not in P] with hysteresis.
+
+P, the expert's permitted set, is judged on the full state:
+- road edge: the body stays `edge_margin` clear of the edge now and over the next
+  `edge_horizon` seconds of straight-line travel;
+- heading: |theta| <= max_heading;
+- obstacles: for the next obstacles not yet passed, if the straight-line path reaches
+  the obstacle within `ttc` seconds, it must pass it laterally with `lateral_margin`.
+Once the expert has taken control it keeps it until a stricter return condition holds
+(the same tests with the `return_*` values, and the car near a lane centre and
+aligned with the road) for at least `min_hold` seconds of control in total; then it
+hands back.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from hgd.errors import ConfigError
+from hgd.world.config import WorldConfig
+from hgd.world.layout import Layout
+
+
+@dataclass(frozen=True)
+class GateConfig:
+    edge_margin: float = 0.2  # m between the body and the road edge
+    edge_horizon: float = 1.0  # s
+    max_heading: float = 0.35  # rad (20 deg)
+    ttc: float = 2.5  # s
+    lateral_margin: float = 0.2  # m
+    # hand-back: stricter
+    return_ttc: float = 4.0  # s
+    return_edge_margin: float = 0.5  # m
+    return_heading: float = 0.1  # rad
+    return_lane_offset: float = 0.4  # m from a lane centre
+    min_hold: float = 1.0  # s
+
+    def __post_init__(self) -> None:
+        for name, value in vars(self).items():
+            if not math.isfinite(value) or value < 0:
+                raise ConfigError(f"gate.{name} must be non-negative, got {value!r}")
+        if self.return_ttc < self.ttc:
+            raise ConfigError(f"gate.return_ttc ({self.return_ttc}) must be >= gate.ttc ({self.ttc}): hand-back is stricter")
+        if self.return_heading > self.max_heading:
+            raise ConfigError("gate.return_heading must be <= gate.max_heading: hand-back is stricter")
+
+
+class PermittedSet:
+    """Membership tests of the expert's permitted set P (full state)."""
+
+    def __init__(self, world: WorldConfig, config: GateConfig) -> None:
+        self.world = world
+        self.config = config
+
+    def is_safe(
+        self, state: tuple[float, float, float, float], layout: Layout, *, strict: bool = False
+    ) -> bool:
+        w, c = self.world, self.config
+        x, y, theta, speed = state
+        max_heading = c.return_heading if strict else c.max_heading
+        if abs(theta) > max_heading:
+            return False
+        edge = w.half_width - w.ego_width / 2 - (c.return_edge_margin if strict else c.edge_margin)
+        drift = speed * math.sin(theta) * c.edge_horizon
+        if abs(y) > edge or abs(y + drift) > edge:
+            return False
+        if strict and min(abs(y - w.lane_center(0)), abs(y - w.lane_center(1))) > c.return_lane_offset:
+            return False
+        horizon = (c.return_ttc if strict else c.ttc) * max(speed, 0.1)
+        beside = (w.ego_width + w.obstacle_width) / 2 + c.lateral_margin
+        front = x + w.ego_length / 2
+        slope = math.tan(theta)
+        i = layout.first_uncleared(x - w.ego_length / 2)
+        n = len(layout)
+        while i < n:
+            gap = layout.xs[i] - w.obstacle_length / 2 - front
+            if gap > horizon:
+                break
+            if abs(y + max(gap, 0.0) * slope - layout.ys[i]) < beside:
+                return False
+            i += 1
+        return True
+
+
+class HumanGate:
+    """Stateful gate: update() every step returns (expert in control, taking control now)."""
+
+    def __init__(self, world: WorldConfig, config: GateConfig | None = None) -> None:
+        self.config = config or GateConfig()
+        self.permitted = PermittedSet(world, self.config)
+        self.dt = world.dt
+        self.reset()
+
+    def reset(self) -> None:
+        self.in_control = False
+        self.held = 0.0
+
+    def update(self, state: tuple[float, float, float, float], layout: Layout) -> tuple[bool, bool]:
+        if not self.in_control:
+            if self.permitted.is_safe(state, layout):
+                return False, False
+            self.in_control, self.held = True, 0.0
+            return True, True
+        self.held += self.dt
+        if self.held >= self.config.min_hold and self.permitted.is_safe(state, layout, strict=True):
+            self.in_control = False
+            return False, False
+        return True, False

@@ -1,0 +1,97 @@
+"""A simulated human driver: pi_H seen through a person's reaction, hands and temper.
+
+Assumptions (each a parameter; the `ideal` preset turns them all off):
+- reaction delay: the person acts on what pi_H would have done `reaction_delay` s ago;
+- steering noise: Gaussian noise (std `steering_noise` rad) on the intended angle;
+- a steering wheel that moves toward the intended angle with a first-order response
+  (time constant `wheel_time_constant` s), not instantly;
+- the authority effect: a person who sees only part of their commands executed
+  (shared control, as under DAgger's coin flips) over-corrects. Authority a is an
+  exponential moving average (time constant `authority_window` s) of "my last command
+  was executed"; the intended correction is scaled by 1 + overcorrection * (1 - a).
+  Under continuous control a = 1 and there is no extra gain; under 50/50 switching
+  a ~ 0.5 and corrections grow by half the overcorrection (the paper's argument from
+  pilot-induced oscillation).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from hgd.errors import ConfigError
+from hgd.experts.scripted import ScriptedExpert
+from hgd.world.layout import Layout
+
+
+@dataclass(frozen=True)
+class HumanConfig:
+    reaction_delay: float = 0.2  # s
+    steering_noise: float = 0.01  # rad, std
+    wheel_time_constant: float = 0.15  # s
+    overcorrection: float = 1.0  # extra gain at zero authority
+    authority_window: float = 1.0  # s
+
+    def __post_init__(self) -> None:
+        for name in ("reaction_delay", "steering_noise", "wheel_time_constant", "overcorrection"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value < 0:
+                raise ConfigError(f"expert.human.{name} must be non-negative, got {value!r}")
+        if not math.isfinite(self.authority_window) or self.authority_window <= 0:
+            raise ConfigError(f"expert.human.authority_window must be positive, got {self.authority_window!r}")
+
+
+HUMAN_PRESETS: dict[str, HumanConfig] = {
+    "ideal": HumanConfig(reaction_delay=0.0, steering_noise=0.0, wheel_time_constant=0.0, overcorrection=0.0),
+    "human": HumanConfig(),
+}
+
+
+def human_preset(name: str) -> HumanConfig:
+    try:
+        return HUMAN_PRESETS[name]
+    except KeyError:
+        raise ConfigError(f"unknown expert preset {name!r} (known: {', '.join(HUMAN_PRESETS)})") from None
+
+
+class SimulatedHuman:
+    """Stateful: call reset() per rollout, act() every step, feedback() when the person is labelling.
+
+    act() may be called whether or not the person is in control: the person watches
+    and forms an intent continuously; the gate decides whether it is executed.
+    """
+
+    def __init__(self, expert: ScriptedExpert, config: HumanConfig, dt: float) -> None:
+        self.expert = expert
+        self.config = config
+        self.dt = dt
+        self.delay_steps = round(config.reaction_delay / dt)
+        self._wheel_gain = 1.0 if config.wheel_time_constant == 0 else 1.0 - math.exp(-dt / config.wheel_time_constant)
+        self._authority_gain = 1.0 - math.exp(-dt / config.authority_window)
+        self.reset()
+
+    def reset(self, seed: int | None = None) -> None:
+        self.rng = np.random.default_rng(seed)
+        self._intents: deque[tuple[float, float]] = deque(maxlen=self.delay_steps + 1)
+        self._wheel: float | None = None
+        self.authority = 1.0
+
+    def act(self, state: tuple[float, float, float, float], layout: Layout) -> tuple[float, float]:
+        c = self.config
+        self._intents.append(self.expert.act(state, layout))
+        steering, speed = self._intents[0]  # the oldest intent: reaction_delay seconds ago
+        steering *= 1.0 + c.overcorrection * (1.0 - self.authority)
+        if c.steering_noise > 0:
+            steering += c.steering_noise * float(self.rng.standard_normal())
+        if self._wheel is None:
+            self._wheel = steering
+        self._wheel += self._wheel_gain * (steering - self._wheel)
+        limit = self.expert.world.max_steering
+        return min(max(self._wheel, -limit), limit), speed
+
+    def feedback(self, executed: bool) -> None:
+        """Tell the person whether their last command was the one executed."""
+        self.authority += self._authority_gain * (float(executed) - self.authority)

@@ -1,0 +1,74 @@
+"""pi_H: a full-state scripted driver that weaves between the obstacles."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from hgd.errors import ConfigError
+from hgd.world.config import WorldConfig
+from hgd.world.layout import Layout
+
+
+@dataclass(frozen=True)
+class ExpertConfig:
+    nominal_speed: float = 4.5  # m/s; the paper's states sit around 4-5 m/s
+    lookahead_time: float = 1.5  # s; pure-pursuit lookahead = max(lookahead_min, time * speed)
+    lookahead_min: float = 6.0  # m
+    plan_distance: float = 45.0  # m; an obstacle farther ahead than this does not yet move us
+    clear_margin: float = 1.0  # m; an obstacle counts as passed once our rear is this far past it
+    max_steering: float = 0.4  # rad
+    brake_gain: float = 0.8  # 1/s; speed command = gain * (gap - standoff) when stuck behind
+    standoff: float = 1.5  # m
+    lateral_margin: float = 0.3  # m of clearance wanted beside an obstacle
+
+    def __post_init__(self) -> None:
+        for name in ("nominal_speed", "lookahead_time", "lookahead_min", "plan_distance", "max_steering", "brake_gain"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value <= 0:
+                raise ConfigError(f"expert.{name} must be positive, got {value!r}")
+        for name in ("clear_margin", "standoff", "lateral_margin"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value < 0:
+                raise ConfigError(f"expert.{name} must be non-negative, got {value!r}")
+
+
+class ScriptedExpert:
+    """Picks the lane that passes the next obstacle, reaches it by pure pursuit, tracks a speed.
+
+    The target lane is the one not occupied by the first obstacle we have not yet
+    passed (if it is within plan_distance); otherwise we keep the lane we are in.
+    Steering is pure pursuit of the target lane's centre line. The speed command is
+    nominal unless our body is still in the obstacle's lane and close to it, then we
+    brake in proportion to the gap.
+    """
+
+    def __init__(self, world: WorldConfig, config: ExpertConfig | None = None) -> None:
+        self.world = world
+        self.config = config or ExpertConfig()
+        if self.config.nominal_speed > world.max_speed:
+            raise ConfigError(f"expert.nominal_speed {self.config.nominal_speed} exceeds world.max_speed {world.max_speed}")
+
+    def target_lane(self, x: float, y: float, layout: Layout) -> tuple[int, int]:
+        """(target lane, index of the obstacle that decided it or len(layout))."""
+        w, c = self.world, self.config
+        i = layout.first_uncleared(x - w.ego_length / 2 - c.clear_margin)
+        if i < len(layout) and layout.xs[i] - x < c.plan_distance:
+            return 1 - layout.obstacles[i].lane, i
+        return (0 if y >= 0.0 else 1), i
+
+    def act(self, state: tuple[float, float, float, float], layout: Layout) -> tuple[float, float]:
+        w, c = self.world, self.config
+        x, y, theta, speed = state
+        lane, i = self.target_lane(x, y, layout)
+        lookahead = max(c.lookahead_min, c.lookahead_time * speed)
+        alpha = math.atan2(w.lane_center(lane) - y, lookahead) - theta
+        steering = math.atan(2.0 * w.wheelbase * math.sin(alpha) / lookahead)
+        steering = min(max(steering, -c.max_steering), c.max_steering)
+        command = c.nominal_speed
+        if i < len(layout):
+            beside = (w.ego_width + w.obstacle_width) / 2 + c.lateral_margin
+            if abs(y - layout.ys[i]) < beside:
+                gap = layout.xs[i] - w.obstacle_length / 2 - (x + w.ego_length / 2)
+                command = min(command, max(0.0, c.brake_gain * (gap - c.standoff)))
+        return steering, command
