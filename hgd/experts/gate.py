@@ -4,8 +4,8 @@ P, the expert's permitted set, is judged on the full state:
 - road edge: the body stays `edge_margin` clear of the edge now and over the next
   `edge_horizon` seconds of straight-line travel;
 - heading: |theta| <= max_heading;
-- obstacles: for the next obstacles not yet passed, if the straight-line path reaches
-  the obstacle within `ttc` seconds, it must pass it laterally with `lateral_margin`.
+- obstacles: along the straight-line path of the next `ttc` seconds, the body must
+  pass every obstacle beside it with `lateral_margin` to spare.
 Once the expert has taken control it keeps it until a stricter return condition holds
 (the same tests with the `return_*` values, and the car near a lane centre and
 aligned with the road) for at least `min_hold` seconds of control in total; then it
@@ -67,17 +67,24 @@ class PermittedSet:
             return False
         if strict and min(abs(y - w.lane_center(0)), abs(y - w.lane_center(1))) > c.return_lane_offset:
             return False
+        # Straight-line prediction: over the stretch where an obstacle is beside us
+        # (from reaching its rear until our rear clears its front), does our swept
+        # lateral interval come within lateral_margin of it, within the ttc horizon?
         horizon = (c.return_ttc if strict else c.ttc) * max(speed, 0.1)
-        beside = (w.ego_width + w.obstacle_width) / 2 + c.lateral_margin
-        front = x + w.ego_length / 2
         slope = math.tan(theta)
+        half_extent = (w.ego_width * math.cos(theta) + w.ego_length * abs(math.sin(theta))) / 2
+        beside = half_extent + w.obstacle_width / 2 + c.lateral_margin
+        front = x + w.ego_length / 2
         i = layout.first_uncleared(x - w.ego_length / 2)
         n = len(layout)
         while i < n:
             gap = layout.xs[i] - w.obstacle_length / 2 - front
             if gap > horizon:
                 break
-            if abs(y + max(gap, 0.0) * slope - layout.ys[i]) < beside:
+            near, far = max(gap, 0.0), min(gap + w.obstacle_length + w.ego_length, horizon)
+            y_near, y_far = y + near * slope, y + far * slope
+            y_o = layout.ys[i]
+            if max(y_near, y_far) > y_o - beside and min(y_near, y_far) < y_o + beside:
                 return False
             i += 1
         return True
