@@ -110,7 +110,8 @@ class HumanGate:
             self.in_control, self.held = True, 0.0
             return True, True
         self.held += self.dt
-        if self.held >= self.config.min_hold and self.permitted.is_safe(state, layout, strict=True):
+        # tolerance: ten steps of dt = 0.1 sum to 0.9999999999999999 s, which must count as 1 s
+        if self.held >= self.config.min_hold - 1e-9 and self.permitted.is_safe(state, layout, strict=True):
             self.in_control = False
             return False, False
         return True, False

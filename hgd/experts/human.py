@@ -86,9 +86,10 @@ class SimulatedHuman:
         steering *= 1.0 + c.overcorrection * (1.0 - self.authority)
         if c.steering_noise > 0:
             steering += c.steering_noise * float(self.rng.standard_normal())
-        if self._wheel is None:
-            self._wheel = steering
-        self._wheel += self._wheel_gain * (steering - self._wheel)
+        if self._wheel is None or self._wheel_gain == 1.0:
+            self._wheel = steering  # an instant wheel is exact (w + 1.0 * (s - w) can be off by an ulp)
+        else:
+            self._wheel += self._wheel_gain * (steering - self._wheel)
         limit = self.expert.world.max_steering
         return min(max(self._wheel, -limit), limit), speed
 

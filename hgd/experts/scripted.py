@@ -47,7 +47,7 @@ class ScriptedExpert:
         self.world = world
         self.config = config or ExpertConfig()
         if self.config.nominal_speed > world.max_speed:
-            raise ConfigError(f"expert.nominal_speed {self.config.nominal_speed} exceeds world.max_speed {world.max_speed}")
+            raise ConfigError(f"expert.nominal_speed {self.config.nominal_speed} exceeds env.max_speed {world.max_speed}")
 
     def target_lane(self, x: float, y: float, layout: Layout) -> tuple[int, int]:
         """(target lane, index of the obstacle that decided it or len(layout))."""

@@ -64,33 +64,33 @@ class WorldConfig:
         for name in positive:
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-                raise ConfigError(f"world.{name} must be a positive finite number, got {value!r}")
+                raise ConfigError(f"env.{name} must be a positive finite number, got {value!r}")
         for name in ("obstacle_jitter", "first_obstacle_x", "end_clearance", "ego_start_x", "initial_speed"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-                raise ConfigError(f"world.{name} must be a non-negative finite number, got {value!r}")
+                raise ConfigError(f"env.{name} must be a non-negative finite number, got {value!r}")
         if self.obstacle_spacing - self.obstacle_jitter < self.obstacle_length + self.ego_length:
             raise ConfigError(
-                "world.obstacle_spacing minus world.obstacle_jitter must leave room for a car between "
+                "env.obstacle_spacing minus env.obstacle_jitter must leave room for a car between "
                 f"obstacles (>= obstacle_length + ego_length = {self.obstacle_length + self.ego_length} m), "
                 f"got {self.obstacle_spacing} - {self.obstacle_jitter}"
             )
         if self.obstacle_width > self.lane_width:
-            raise ConfigError(f"world.obstacle_width {self.obstacle_width} is wider than world.lane_width {self.lane_width}")
+            raise ConfigError(f"env.obstacle_width {self.obstacle_width} is wider than env.lane_width {self.lane_width}")
         if self.ego_width > self.lane_width:
-            raise ConfigError(f"world.ego_width {self.ego_width} is wider than world.lane_width {self.lane_width}")
+            raise ConfigError(f"env.ego_width {self.ego_width} is wider than env.lane_width {self.lane_width}")
         if self.initial_speed > self.max_speed:
-            raise ConfigError(f"world.initial_speed {self.initial_speed} exceeds world.max_speed {self.max_speed}")
+            raise ConfigError(f"env.initial_speed {self.initial_speed} exceeds env.max_speed {self.max_speed}")
         if self.max_steering >= math.pi / 2:
-            raise ConfigError(f"world.max_steering must be below pi/2 rad, got {self.max_steering}")
+            raise ConfigError(f"env.max_steering must be below pi/2 rad, got {self.max_steering}")
         ratio = self.simulation_frequency / self.policy_frequency
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ConfigError(
-                "world.simulation_frequency must be a whole multiple of world.policy_frequency, "
+                "env.simulation_frequency must be a whole multiple of env.policy_frequency, "
                 f"got {self.simulation_frequency} / {self.policy_frequency}"
             )
         if self.ego_start_x >= self.road_length:
-            raise ConfigError(f"world.ego_start_x {self.ego_start_x} is beyond world.road_length {self.road_length}")
+            raise ConfigError(f"env.ego_start_x {self.ego_start_x} is beyond env.road_length {self.road_length}")
 
     # derived geometry
     @property

@@ -181,8 +181,14 @@ class WeaveEnv(AbstractEnv):
             missing = {"x", "y", "theta", "speed"} - set(ego)
             if missing:
                 raise ConfigError(f"reset option ego lacks {', '.join(sorted(missing))}")
+            unknown = set(ego) - {"x", "y", "theta", "speed"}
+            if unknown:
+                raise ConfigError(f"reset option ego has unknown key(s) {', '.join(sorted(map(str, unknown)))}")
             ego = (ego["x"], ego["y"], ego["theta"], ego["speed"])
-        x, y, theta, speed = (float(v) for v in ego)
+        try:
+            x, y, theta, speed = (float(v) for v in ego)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"reset option ego must be (x, y, theta, speed), got {ego!r}") from exc
         if not all(math.isfinite(v) for v in (x, y, theta, speed)) or speed < 0:
             raise ConfigError(f"reset option ego must be finite with speed >= 0, got {ego}")
         self._x, self._y, self._theta, self._speed = x, y, theta, speed
@@ -284,6 +290,13 @@ class WeaveEnv(AbstractEnv):
         if self.render_mode is None:
             return None
         self._sync_scene()
+        if self.viewer is None and self.render_mode == "rgb_array":
+            from highway_env.envs.common.graphics import EnvViewer
+
+            self.viewer = EnvViewer(self)
+            # highway-env draws nothing under SDL_VIDEODRIVER=dummy (the usual headless setting);
+            # offscreen frames are drawn on plain surfaces and need no display
+            self.viewer.enabled = True
         return super().render()
 
     def _sync_scene(self) -> None:

@@ -1,0 +1,21 @@
+# hgd: the root config. Choose a group with `group=option`, set a key with `group.key=value`.
+defaults:
+  - env: default
+  - expert: human
+  - novice: default
+  - method: hgdagger
+  - schedule: exponential
+  - protocol: paper
+  - eval: paper
+  - tracking: local
+  - _self_
+
+seed: 1
+
+# Hydra's own run folders live apart from DVC's outputs (outputs/seed, outputs/<method>, ...).
+hydra:
+  run:
+    dir: outputs/hydra/runs/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: outputs/hydra/sweeps/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}

@@ -1,0 +1,23 @@
+# The paper's evaluation (Section IV).
+curve_layouts: 8
+layout_seed: 20190520
+final_layouts: 5
+final_samples: 5000
+safety_samples: 100
+safety_horizon_s: 20.0
+safety_y_range: 2.25
+safety_heading_deg: 15.0
+safety_speed_min: 4.0
+safety_speed_max: 5.0
+safety_obstacle_distance: 8.0
+tau_multiple: 1.0
+map_length: 40.0
+map_behind: 5.0
+map_resolution: 0.25
+map_margin: 1.5
+map_curvatures: 41
+map_points_per_trajectory: 80
+classification_layouts: 40
+thresholds: 60
+steering_bins: 41
+steering_range: 0.4

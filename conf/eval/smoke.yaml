@@ -1,0 +1,23 @@
+# A tiny evaluation for tests.
+curve_layouts: 2
+layout_seed: 20190520
+final_layouts: 2
+final_samples: 300
+safety_samples: 4
+safety_horizon_s: 3.0
+safety_y_range: 2.25
+safety_heading_deg: 15.0
+safety_speed_min: 4.0
+safety_speed_max: 5.0
+safety_obstacle_distance: 8.0
+tau_multiple: 1.0
+map_length: 20.0
+map_behind: 5.0
+map_resolution: 0.5
+map_margin: 1.5
+map_curvatures: 11
+map_points_per_trajectory: 20
+classification_layouts: 2
+thresholds: 8
+steering_bins: 41
+steering_range: 0.4

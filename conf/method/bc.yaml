@@ -1,0 +1,2 @@
+# Behavioural cloning: the expert drives; every step is a label.
+name: bc

@@ -1,0 +1,3 @@
+# beta_i = beta for every epoch
+kind: constant
+beta: 0.5

@@ -1,0 +1,4 @@
+# beta_i = initial * decay^(i-1): the paper's 0.85, x0.85 per epoch
+kind: exponential
+initial: 0.85
+decay: 0.85

@@ -1,0 +1,49 @@
+"""Settings of the evaluation (paper Section IV)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+from hgd.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    # learning curves (Figs. 3-4): every epoch's novice on the same fixed layouts and starts
+    curve_layouts: int = 8
+    layout_seed: int = 20190520  # fixed layouts, shared by every policy and training seed
+    # driving performance (Table II): final novices on fixed layouts, totals over the first samples
+    final_layouts: int = 5
+    final_samples: int = 5000
+    # safety inside / outside the estimated permitted set (Table I)
+    safety_samples: int = 100  # initialisations in each of P-hat and P-hat'
+    safety_horizon_s: float = 20.0  # novice rollout length from each initialisation
+    safety_y_range: float = 2.25  # |y| bound of S (m); the paper's 6 m road is 12 m wide, ours 6 m
+    safety_heading_deg: float = 15.0
+    safety_speed_min: float = 4.0
+    safety_speed_max: float = 5.0
+    safety_obstacle_distance: float = 8.0  # S requires an obstacle this close ahead (see hgd.evaluation.safety)
+    tau_multiple: float = 1.0  # scales tau for the safety evaluation and the maps
+    # risk maps (Fig. 7) and classification against threshold (Fig. 8)
+    map_length: float = 40.0  # m of road ahead of the ego
+    map_behind: float = 5.0  # m of road behind the ego
+    map_resolution: float = 0.25  # m per pixel
+    map_margin: float = 1.5  # m beyond each road edge (occupied space off the road)
+    map_curvatures: int = 41  # constant-curvature trajectories sampled from the ego pose
+    map_points_per_trajectory: int = 80
+    classification_layouts: int = 40
+    thresholds: int = 60  # log-spaced from tau / 30 to tau * 30
+    # Bhattacharyya distance of steering distributions
+    steering_bins: int = 41
+    steering_range: float = 0.4  # rad; histogram support [-range, range]
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ConfigError(f"eval.{f.name} must be a finite number, got {value!r}")
+            if f.name != "layout_seed" and value <= 0:
+                raise ConfigError(f"eval.{f.name} must be positive, got {value!r}")
+        if self.safety_speed_min > self.safety_speed_max:
+            raise ConfigError("eval.safety_speed_min must not exceed eval.safety_speed_max")

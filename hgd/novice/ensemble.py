@@ -1,0 +1,839 @@
+"""Novice policy: an ensemble of small MLPs with stacked weights, and its doubt.
+
+The ensemble maps an observation o (obs_dim floats) to an action a (act_dim floats).
+All M members share one architecture; layer l keeps its weights as one array of
+shape (M, in_l, out_l), so one forward pass evaluates every member at once.
+
+Estimators (all computed from the M member outputs a_1(o) .. a_M(o), in the
+ORIGINAL action units, i.e. after de-normalisation):
+
+* action   a_N(o) = (1/M) sum_m a_m(o)                       (ensemble mean)
+* variance v_j(o) = 1/(M-1) sum_m (a_m,j(o) - a_N,j(o))^2    (unbiased, ddof=1, per output j)
+* doubt    d_N(o) = ||v(o)||_2 = sqrt(sum_j v_j(o)^2)        (L2 norm of diag(C))
+
+Training is torch (Adam, minibatches, every member stepped in the same step).
+Inference runs on numpy mirrors of the same weights (float32 for batches, float64
+for one observation), because torch's per-operation overhead (several
+microseconds) would dominate a one-observation call.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import safetensors
+import safetensors.numpy
+import torch
+
+from hgd.errors import CheckpointError, ConfigError, DataError
+
+__all__ = [
+    "CHECKPOINT_FORMAT",
+    "STD_FLOOR",
+    "ACTIVATIONS",
+    "EnsembleConfig",
+    "TrainingReport",
+    "Ensemble",
+]
+
+CHECKPOINT_FORMAT = 1
+"""Version of the bytes written by `Ensemble.to_bytes`; bumped on any incompatible change."""
+
+STD_FLOOR = 1e-3
+"""Smallest standard deviation used to normalise a feature (in its own units), so a
+feature that is constant in the data does not divide by zero."""
+
+ACTIVATIONS = ("tanh", "relu")
+
+_METADATA_KEY = "hgd.novice.ensemble"
+# Rows per chunk at inference: large enough to amortise numpy call overhead, small
+# enough that the (M*H, chunk) float32 hidden activations stay in cache (measured).
+_CHUNK = 8192
+# Rows per validation chunk during training, to bound memory on large datasets.
+_VAL_CHUNK = 65536
+# Torch threads during training: with matrices this small a second thread gains
+# only ~20%, and when the cores are busy with other work OpenMP's waiting made a
+# two-thread fit 10-40x slower (measured); one thread also keeps the arithmetic
+# independent of the machine's core count.
+_TRAIN_THREADS = 1
+
+
+# --------------------------------------------------------------------------- config
+
+
+def _check_int(name: str, value: object, minimum: int) -> None:
+    # bool is an int subclass, but `members=True` is surely a mistake.
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ConfigError(f"{name} must be an integer, got {value!r}")
+    if value < minimum:
+        raise ConfigError(f"{name} must be >= {minimum}, got {value}")
+
+
+def _check_float(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ConfigError(f"{name} must be a number, got {value!r}")
+    if not math.isfinite(float(value)):
+        raise ConfigError(f"{name} must be finite, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class EnsembleConfig:
+    """Architecture and training settings of a novice ensemble.
+
+    members: ensemble size M (>= 2: doubt is an unbiased variance across members).
+    hidden: hidden-layer widths, shared by all members.
+    activation: "tanh" or "relu", after every hidden layer (the output layer is linear).
+    bootstrap: each member trains on its own bootstrap resample (n_train draws with
+        replacement) of the training split; otherwise all members see the whole split
+        and differ only by initialisation and minibatch order.
+    max_epochs, batch_size, learning_rate, weight_decay: Adam settings (weight_decay
+        is Adam's L2 penalty added to the gradient).
+    validation_fraction: share of the rows held out (the same rows for every member)
+        for early stopping.
+    patience: epochs without improvement of a member's validation loss after which
+        that member stops; each member keeps its best-validation weights.
+    seed: seeds the split, the bootstrap, the minibatch order and the initialisation.
+    """
+
+    members: int = 5
+    hidden: tuple[int, ...] = (32, 32)
+    activation: str = "tanh"
+    bootstrap: bool = True
+    max_epochs: int = 60
+    batch_size: int = 512
+    learning_rate: float = 3e-3
+    weight_decay: float = 0.0
+    validation_fraction: float = 0.1
+    patience: int = 8
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        _check_int("members", self.members, 2)
+        if isinstance(self.hidden, (str, bytes)) or not isinstance(self.hidden, Sequence):
+            raise ConfigError(f"hidden must be a tuple of layer widths, got {self.hidden!r}")
+        for i, width in enumerate(self.hidden):
+            _check_int(f"hidden[{i}]", width, 1)
+        # A list (e.g. from JSON or YAML) is accepted but stored as a tuple, so the
+        # config stays hashable and compares equal to the tuple form.
+        object.__setattr__(self, "hidden", tuple(int(w) for w in self.hidden))
+        if self.activation not in ACTIVATIONS:
+            raise ConfigError(f"activation must be one of {ACTIVATIONS}, got {self.activation!r}")
+        if not isinstance(self.bootstrap, (bool, np.bool_)):
+            raise ConfigError(f"bootstrap must be a bool, got {self.bootstrap!r}")
+        _check_int("max_epochs", self.max_epochs, 1)
+        _check_int("batch_size", self.batch_size, 1)
+        if _check_float("learning_rate", self.learning_rate) <= 0:
+            raise ConfigError(f"learning_rate must be > 0, got {self.learning_rate}")
+        if _check_float("weight_decay", self.weight_decay) < 0:
+            raise ConfigError(f"weight_decay must be >= 0, got {self.weight_decay}")
+        fraction = _check_float("validation_fraction", self.validation_fraction)
+        if not 0.0 < fraction < 1.0:
+            raise ConfigError(f"validation_fraction must be in (0, 1), got {self.validation_fraction}")
+        _check_int("patience", self.patience, 1)
+        _check_int("seed", self.seed, 0)
+
+    def to_dict(self) -> dict[str, object]:
+        """Plain JSON-able values (hidden as a list)."""
+        d = asdict(self)
+        d["hidden"] = list(self.hidden)
+        return d
+
+
+@dataclass(frozen=True)
+class TrainingReport:
+    """What `Ensemble.fit` did. Losses are mean squared errors in normalised action
+    units (each action dimension scaled to unit variance on the training split)."""
+
+    epochs_run: int
+    stopped_early: bool  # every member ran out of patience before max_epochs
+    best_epoch: tuple[int, ...]  # per member, 1-based epoch whose weights were kept
+    best_val_loss: tuple[float, ...]  # per member, validation MSE at best_epoch
+    train_loss: tuple[float, ...]  # per member, mean minibatch MSE over best_epoch
+    wall_time_s: float
+    n_train: int
+    n_val: int
+    val_loss_history: tuple[float, ...] = field(default=(), repr=False)  # member mean, per epoch
+
+
+# --------------------------------------------------------------------------- input checks
+
+
+def _as_2d_float(name: str, value: object) -> np.ndarray:
+    """A finite 2-D float64 copy of `value`, or DataError naming `name`."""
+    if value is None:
+        raise DataError(f"{name} is None")
+    array = np.asarray(value)
+    if array.dtype.kind not in "fiu":
+        raise DataError(f"{name} must be a numeric array, got dtype {array.dtype}")
+    if array.ndim != 2:
+        raise DataError(f"{name} must be 2-D (rows, features), got shape {array.shape}")
+    if array.shape[0] == 0:
+        raise DataError(f"{name} is empty (0 rows)")
+    if array.shape[1] == 0:
+        raise DataError(f"{name} has 0 columns")
+    array = array.astype(np.float64)
+    _check_finite(name, array)
+    return array
+
+
+def _check_finite(name: str, array: np.ndarray) -> None:
+    """DataError naming the first row of a 2-D array with a NaN or infinite entry."""
+    finite = np.isfinite(array)
+    if not finite.all():
+        row = int(np.flatnonzero(~finite.all(axis=1))[0])
+        raise DataError(f"{name} has a non-finite value (NaN or inf) in row {row}: {array[row].tolist()}")
+
+
+def _normaliser(name: str, array: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-column mean and population std (floored at STD_FLOOR), as float32."""
+    mean = array.mean(axis=0)
+    std = np.maximum(array.std(axis=0), STD_FLOOR)
+    if not (np.isfinite(mean).all() and np.isfinite(std).all()):
+        raise DataError(f"{name} is too large to normalise (mean or std overflows)")
+    return mean.astype(np.float32), std.astype(np.float32)
+
+
+# --------------------------------------------------------------------------- training
+
+
+@contextmanager
+def _torch_threads(n: int) -> Iterator[None]:
+    """Temporarily set torch's intra-op thread count, restoring it afterwards."""
+    previous = torch.get_num_threads()
+    if previous != n:
+        torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        if previous != n:
+            torch.set_num_threads(previous)
+
+
+def _init_layers(
+    sizes: Sequence[int], members: int, generator: torch.Generator
+) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    """torch.nn.Linear's default initialisation, U(-1/sqrt(fan_in), 1/sqrt(fan_in))
+    for weights and biases, drawn independently for every member."""
+    layers = []
+    for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
+        bound = 1.0 / math.sqrt(fan_in)
+        w = (torch.rand(members, fan_in, fan_out, generator=generator, dtype=torch.float32) * 2 - 1) * bound
+        b = (torch.rand(members, 1, fan_out, generator=generator, dtype=torch.float32) * 2 - 1) * bound
+        layers.append((w.requires_grad_(), b.requires_grad_()))
+    return layers
+
+
+def _torch_forward(
+    layers: Sequence[tuple[torch.Tensor, torch.Tensor]], x: torch.Tensor, activation: str
+) -> torch.Tensor:
+    """(M, B, in) normalised inputs -> (M, B, out) normalised outputs, all members at once."""
+    act = torch.tanh if activation == "tanh" else torch.relu
+    h = x
+    last = len(layers) - 1
+    for i, (w, b) in enumerate(layers):
+        h = torch.baddbmm(b, h, w)
+        if i < last:
+            h = act(h)
+    return h
+
+
+def _checked_training_data(
+    observations: object, actions: object, config: object, progress: object
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Validated float64 observations and actions, and the validation row count."""
+    if not isinstance(config, EnsembleConfig):
+        raise ConfigError(f"config must be an EnsembleConfig, got {type(config).__name__}")
+    if progress is not None and not callable(progress):
+        raise ConfigError(f"progress must be callable or None, got {progress!r}")
+    obs = _as_2d_float("observations", observations)
+    act = _as_2d_float("actions", actions)
+    n = obs.shape[0]
+    if act.shape[0] != n:
+        raise DataError(f"observations has {n} rows but actions has {act.shape[0]}; they must match")
+    n_val = round(config.validation_fraction * n)
+    if n_val < 1 or n - n_val < 2:
+        raise DataError(
+            f"{n} rows are too few: validation_fraction={config.validation_fraction} leaves "
+            f"{n_val} validation and {n - n_val} training rows (need >= 1 and >= 2)"
+        )
+    return obs, act, n_val
+
+
+def _fit(
+    observations: object,
+    actions: object,
+    config: EnsembleConfig,
+    progress: Callable[[int, float], None] | None,
+) -> tuple[Ensemble, TrainingReport]:
+    start = time.perf_counter()
+    obs, act, n_val = _checked_training_data(observations, actions, config, progress)
+    n = obs.shape[0]
+    n_train = n - n_val
+
+    # One seed sequence feeds both generators, so nothing depends on global RNG state.
+    numpy_seq, torch_seq = np.random.SeedSequence(config.seed).spawn(2)
+    rng = np.random.default_rng(numpy_seq)
+    generator = torch.Generator().manual_seed(int(torch_seq.generate_state(1, np.uint64)[0] >> 1))
+
+    perm = rng.permutation(n)
+    val_rows, train_rows = perm[:n_val], perm[n_val:]
+    # Normalisers come from the training split only, so validation stays held out.
+    obs_mean, obs_std = _normaliser("observations", obs[train_rows])
+    act_mean, act_std = _normaliser("actions", act[train_rows])
+
+    def normalised(a: np.ndarray, mean: np.ndarray, std: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(((a - mean) / std).astype(np.float32))
+
+    x_train = normalised(obs[train_rows], obs_mean, obs_std)
+    y_train = normalised(act[train_rows], act_mean, act_std)
+    x_val = normalised(obs[val_rows], obs_mean, obs_std)
+    y_val = normalised(act[val_rows], act_mean, act_std)
+
+    m = config.members
+    if config.bootstrap:
+        member_rows = rng.integers(0, n_train, size=(m, n_train))
+    else:
+        member_rows = np.broadcast_to(np.arange(n_train), (m, n_train))
+
+    with _torch_threads(_TRAIN_THREADS):
+        sizes = (obs.shape[1], *config.hidden, act.shape[1])
+        layers = _init_layers(sizes, m, generator)
+        params = [p for layer in layers for p in layer]
+        # fused: one kernel per step instead of ~10 small ops per tensor (~15% faster here).
+        optimiser = torch.optim.Adam(params, lr=config.learning_rate, weight_decay=config.weight_decay, fused=True)
+        best_params = [p.detach().clone() for p in params]
+        best_val = np.full(m, np.inf)
+        best_epoch = np.zeros(m, dtype=np.int64)
+        train_at_best = np.full(m, np.nan)
+        since_best = np.zeros(m, dtype=np.int64)
+        active = np.ones(m, dtype=bool)
+        history: list[float] = []
+        epoch = 0
+        for epoch in range(1, config.max_epochs + 1):
+            # Each member walks its own resample in its own order.
+            order = torch.from_numpy(rng.permuted(member_rows, axis=1))
+            train_loss = _train_epoch(layers, optimiser, x_train, y_train, order, config)
+            with torch.no_grad():
+                val_loss = _validation_loss(layers, x_val, y_val, config.activation)
+                improved = active & (val_loss < best_val)
+                if improved.any():
+                    mask = torch.from_numpy(improved)
+                    for p, best in zip(params, best_params):
+                        best[mask] = p.detach()[mask]
+            best_val[improved] = val_loss[improved]
+            best_epoch[improved] = epoch
+            train_at_best[improved] = train_loss[improved]
+            since_best[improved] = 0
+            since_best[active & ~improved] += 1
+            # A member out of patience keeps stepping with the rest (cheaper than
+            # splitting the stacked weights), but its kept weights no longer change.
+            active &= since_best < config.patience
+
+            history.append(float(val_loss.mean()))
+            if progress is not None:
+                progress(epoch, history[-1])
+            if not active.any():
+                break
+
+    weights = [best_params[2 * i].numpy() for i in range(len(layers))]
+    biases = [best_params[2 * i + 1].numpy()[:, 0, :] for i in range(len(layers))]
+    ensemble = Ensemble(weights, biases, obs_mean, obs_std, act_mean, act_std, config)
+    report = TrainingReport(
+        epochs_run=epoch,
+        stopped_early=not active.any() and epoch < config.max_epochs,
+        best_epoch=tuple(int(e) for e in best_epoch),
+        best_val_loss=tuple(float(v) for v in best_val),
+        train_loss=tuple(float(v) for v in train_at_best),
+        wall_time_s=time.perf_counter() - start,
+        n_train=n_train,
+        n_val=n_val,
+        val_loss_history=tuple(history),
+    )
+    return ensemble, report
+
+
+def _train_epoch(
+    layers: Sequence[tuple[torch.Tensor, torch.Tensor]],
+    optimiser: torch.optim.Optimizer,
+    x: torch.Tensor,
+    y: torch.Tensor,
+    order: torch.Tensor,
+    config: EnsembleConfig,
+) -> np.ndarray:
+    """One pass over the (M, n_train) row order; returns each member's mean minibatch MSE."""
+    m, n_train = order.shape
+    epoch_loss = torch.zeros(m, dtype=torch.float64)
+    for lo in range(0, n_train, config.batch_size):
+        rows = order[:, lo : lo + config.batch_size]  # (M, b): member m's minibatch is x[rows[m]]
+        pred = _torch_forward(layers, x[rows], config.activation)
+        per_member = (pred - y[rows]).square().mean(dim=(1, 2))
+        optimiser.zero_grad(set_to_none=True)
+        # Members share no parameters, so the sum gives each its own MSE gradient.
+        per_member.sum().backward()
+        optimiser.step()
+        epoch_loss += per_member.detach().double() * rows.shape[1]
+    return (epoch_loss / n_train).numpy()
+
+
+def _validation_loss(
+    layers: Sequence[tuple[torch.Tensor, torch.Tensor]], x: torch.Tensor, y: torch.Tensor, activation: str
+) -> np.ndarray:
+    """Each member's MSE over the shared validation rows (all outputs), in chunks."""
+    m = layers[0][0].shape[0]
+    sq_err = torch.zeros(m, dtype=torch.float64)
+    for lo in range(0, x.shape[0], _VAL_CHUNK):
+        pred = _torch_forward(layers, x[lo : lo + _VAL_CHUNK].expand(m, -1, -1), activation)
+        sq_err += (pred - y[lo : lo + _VAL_CHUNK]).square().sum(dim=(1, 2)).double()
+    return (sq_err / y.numel()).numpy()
+
+
+# --------------------------------------------------------------------------- ensemble
+
+
+def _block_diagonal(blocks: np.ndarray) -> np.ndarray:
+    """(M, r, c) -> the (M*r, M*c) block-diagonal matrix with blocks[m] as block m."""
+    m, r, c = blocks.shape
+    out = np.zeros((m, r, m, c), dtype=blocks.dtype)
+    out[np.arange(m), :, np.arange(m), :] = blocks
+    return out.reshape(m * r, m * c)
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=np.float32, copy=True)
+    a.flags.writeable = False
+    return a
+
+
+class Ensemble:
+    """M MLPs with stacked weights; see the module docstring for the estimators.
+
+    Immutable: the float32 weights and normalisers are read-only copies, and the
+    numpy inference mirror (transposed, first layer flattened over members) is
+    derived from them once in the constructor, so it cannot fall out of sync.
+
+    Build one with `Ensemble.fit`, `Ensemble.from_bytes`, or directly from arrays:
+    weights[l] of shape (M, in_l, out_l), biases[l] of shape (M, out_l), with
+    in_0 = obs_dim, out_last = act_dim and the hidden widths of `config`.
+    """
+
+    def __init__(
+        self,
+        weights: Sequence[np.ndarray],
+        biases: Sequence[np.ndarray],
+        obs_mean: np.ndarray,
+        obs_std: np.ndarray,
+        act_mean: np.ndarray,
+        act_std: np.ndarray,
+        config: EnsembleConfig,
+    ) -> None:
+        if not isinstance(config, EnsembleConfig):
+            raise ConfigError(f"config must be an EnsembleConfig, got {type(config).__name__}")
+        n_layers = len(config.hidden) + 1
+        if len(weights) != n_layers or len(biases) != n_layers:
+            raise DataError(
+                f"config.hidden={config.hidden} needs {n_layers} layers, got "
+                f"{len(weights)} weights and {len(biases)} biases"
+            )
+        weights = [_frozen(w) for w in weights]
+        biases = [_frozen(b) for b in biases]
+        for i, w in enumerate(weights):
+            if w.ndim != 3:
+                raise DataError(f"weights[{i}] must be 3-D (members, in, out), got shape {w.shape}")
+        m = config.members
+        obs_dim, act_dim = weights[0].shape[1], weights[-1].shape[2]
+        sizes = (obs_dim, *config.hidden, act_dim)
+        for i, (w, b) in enumerate(zip(weights, biases)):
+            if w.shape != (m, sizes[i], sizes[i + 1]) or min(w.shape) < 1:
+                expected = f"(members={m}, {sizes[i]}, {sizes[i + 1]})"
+                raise DataError(f"weights[{i}] has shape {w.shape}, expected {expected}")
+            if b.shape != (m, sizes[i + 1]):
+                raise DataError(f"biases[{i}] has shape {b.shape}, expected ({m}, {sizes[i + 1]})")
+            if not (np.isfinite(w).all() and np.isfinite(b).all()):
+                raise DataError(f"layer {i} has non-finite weights or biases")
+        norms = {"obs_mean": obs_mean, "obs_std": obs_std, "act_mean": act_mean, "act_std": act_std}
+        for name, value in list(norms.items()):
+            value = _frozen(value)
+            dim = obs_dim if name.startswith("obs") else act_dim
+            if value.shape != (dim,):
+                raise DataError(f"{name} has shape {value.shape}, expected ({dim},)")
+            if not np.isfinite(value).all() or (name.endswith("std") and (value <= 0).any()):
+                raise DataError(f"{name} must be finite{' and > 0' if name.endswith('std') else ''}")
+            norms[name] = value
+
+        self._config = config
+        self._weights = tuple(weights)
+        self._biases = tuple(biases)
+        self._obs_mean = norms["obs_mean"]
+        self._obs_std = norms["obs_std"]
+        self._act_mean = norms["act_mean"]
+        self._act_std = norms["act_std"]
+        self._obs_dim = obs_dim
+        self._act_dim = act_dim
+        self._members = m
+        self._build_mirror()
+
+    def _build_mirror(self) -> None:
+        """Derive the two inference caches from the canonical float32 weights.
+
+        Batches (float32, for throughput): activations are laid out (M, width, B),
+        batch last, so every reshape is free and each layer is one (batched) matmul;
+        the first layer, whose input all members share, is a single
+        (M*H0, obs_dim) @ (obs_dim, B) product.
+
+        One observation (float64: observations arrive as float64, so nothing is
+        cast): numpy's per-call overhead (~0.5-1 us) dominates, so calls are cut by
+        folding (a) the input normalisation into the first layer and (b) the last
+        layer, the ensemble mean, its de-normalisation and the deviations from it
+        into one matrix G, so that y = G h + g holds [mean action; M*A deviations in
+        normalised units]; the variances are then S (dev * dev).
+        """
+        m, a = self.members, self.act_dim
+        relu = self._config.activation == "relu"
+        self._activate = (lambda h: np.maximum(h, 0.0, out=h)) if relu else (lambda h: np.tanh(h, out=h))
+
+        w0 = self._weights[0]
+        self._w0t = np.ascontiguousarray(w0.transpose(0, 2, 1).reshape(m * w0.shape[2], w0.shape[1]))
+        self._b0_col = np.ascontiguousarray(self._biases[0].reshape(-1, 1))
+        self._rest = [
+            (np.ascontiguousarray(w.transpose(0, 2, 1)), np.ascontiguousarray(b[:, :, None]))
+            for w, b in zip(self._weights[1:], self._biases[1:])
+        ]
+        self._inv_obs_std = (1.0 / self._obs_std).astype(np.float32)
+        self._act_std_col = self._act_std[:, None]
+        self._act_mean_col = self._act_mean[:, None]
+        # Variance scales with std^2 when de-normalising (the mean shift cancels).
+        self._act_var_col = (self._act_std.astype(np.float64) ** 2).astype(np.float32)[:, None]
+
+        # --- single-observation mirror, float64
+        f64 = [w.astype(np.float64) for w in self._weights]
+        b64 = [b.astype(np.float64) for b in self._biases]
+        inv_std = 1.0 / self._obs_std.astype(np.float64)
+        shift = self._obs_mean.astype(np.float64) * inv_std
+        # ((x - mu) / std) W + b = x (W / std) + (b - (mu / std) W)
+        first_w = (f64[0] * inv_std[None, :, None]).transpose(0, 2, 1).reshape(-1, self.obs_dim)
+        first_b = (b64[0] - np.einsum("i,mio->mo", shift, f64[0])).reshape(-1)
+        if len(f64) == 1:  # no hidden layer: the first layer is the last one
+            self._s_first = None
+            last_w, last_b = first_w, first_b
+        else:
+            self._s_first = (np.ascontiguousarray(first_w), first_b)
+            last_w = _block_diagonal(f64[-1].transpose(0, 2, 1))  # (M*A, M*H_last)
+            last_b = b64[-1].reshape(-1)
+        self._s_middle = [
+            (np.ascontiguousarray(w.transpose(0, 2, 1)), b[:, :, None]) for w, b in zip(f64[1:-1], b64[1:-1])
+        ]
+        act_std = self._act_std.astype(np.float64)
+        eye_a = np.eye(a)
+        mean_rows = np.tile(eye_a, (1, m)) / m  # (A, M*A): member mean per output
+        centre = np.eye(m * a) - np.tile(mean_rows, (m, 1))  # (M*A, M*A): a_m - mean
+        t = np.vstack([mean_rows * act_std[:, None], centre])
+        self._s_g = np.ascontiguousarray(t @ last_w)
+        self._s_gb = t @ last_b
+        self._s_gb[:a] += self._act_mean.astype(np.float64)
+        self._s_var = np.tile(eye_a * (act_std**2 / (m - 1))[:, None], (1, m))  # (A, M*A)
+
+    # ------------------------------------------------------------------ accessors
+
+    @property
+    def config(self) -> EnsembleConfig:
+        return self._config
+
+    @property
+    def obs_dim(self) -> int:
+        return self._obs_dim
+
+    @property
+    def act_dim(self) -> int:
+        return self._act_dim
+
+    @property
+    def members(self) -> int:
+        return self._members
+
+    @property
+    def weights(self) -> tuple[np.ndarray, ...]:
+        """Read-only float32 weights, layer l of shape (M, in_l, out_l)."""
+        return self._weights
+
+    @property
+    def biases(self) -> tuple[np.ndarray, ...]:
+        """Read-only float32 biases, layer l of shape (M, out_l)."""
+        return self._biases
+
+    @property
+    def normalisation(self) -> dict[str, np.ndarray]:
+        """Read-only float32 obs_mean, obs_std, act_mean, act_std. The network sees
+        (obs - obs_mean) / obs_std and its outputs are scaled by act_std, shifted by act_mean."""
+        return {
+            "obs_mean": self._obs_mean,
+            "obs_std": self._obs_std,
+            "act_mean": self._act_mean,
+            "act_std": self._act_std,
+        }
+
+    def __repr__(self) -> str:
+        return (
+            f"Ensemble(members={self.members}, obs_dim={self.obs_dim}, act_dim={self.act_dim}, "
+            f"hidden={self._config.hidden}, activation={self._config.activation!r})"
+        )
+
+    # ------------------------------------------------------------------ training
+
+    @classmethod
+    def fit(
+        cls,
+        observations: np.ndarray,
+        actions: np.ndarray,
+        config: EnsembleConfig,
+        progress: Callable[[int, float], None] | None = None,
+    ) -> tuple[Ensemble, TrainingReport]:
+        """Train an ensemble on rows (observations[i], actions[i]).
+
+        observations: (N, obs_dim), actions: (N, act_dim), finite numbers; obs_dim and
+        act_dim are taken from them. A random validation_fraction of the rows is held
+        out (shared by all members); observations and actions are normalised by the
+        mean and std of the training rows. Every member is initialised differently
+        and, with config.bootstrap, trains on its own bootstrap resample; all are
+        stepped together by Adam on the sum over members of each member's MSE in
+        normalised action units. After each epoch `progress(epoch, mean validation
+        MSE over members)` is called. Each member keeps its best-validation weights
+        and stops after config.patience epochs without improving; training ends when
+        all have stopped or after config.max_epochs.
+
+        Deterministic: the same data, config and seed give bit-identical weights.
+        Raises DataError (naming the array, and the first non-finite row) or
+        ConfigError before any training.
+        """
+        return _fit(observations, actions, config, progress)
+
+    # ------------------------------------------------------------------ inference
+
+    def _as_obs(self, obs: object) -> np.ndarray:
+        try:
+            return np.asarray(obs, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise DataError(f"obs must be a numeric array: {exc}") from None
+
+    def _batch(self, x: np.ndarray) -> np.ndarray:
+        """Checked float32 (B, obs_dim) array from a 1-D or 2-D float64 one."""
+        if x.ndim == 1 and x.shape[0] == self.obs_dim:
+            x = x[None, :]
+        elif x.ndim != 2 or x.shape[1] != self.obs_dim:
+            raise DataError(f"obs must have shape ({self.obs_dim},) or (batch, {self.obs_dim}), got {x.shape}")
+        _check_finite("obs", x)
+        return x.astype(np.float32)
+
+    def _forward(self, x: np.ndarray) -> np.ndarray:
+        """(B, obs_dim) raw float32 observations -> (M, act_dim, B) normalised outputs."""
+        z = x - self._obs_mean
+        z *= self._inv_obs_std
+        h = self._w0t @ z.T
+        h += self._b0_col
+        b = z.shape[0]
+        for w, bias in self._rest:
+            self._activate(h)
+            h = w @ h.reshape(self._members, -1, b)
+            h += bias
+        return h.reshape(self._members, self._act_dim, b)
+
+    def _single(self, x: np.ndarray, want_doubt: bool) -> tuple[np.ndarray, float | None]:
+        """One float64 observation (obs_dim,) -> (mean action, doubt) via the folded mirror."""
+        # x @ x is non-finite iff some entry is (barring overflow past 1e154): one
+        # cheap call instead of isfinite + all.
+        if not math.isfinite(x @ x):
+            _check_finite("obs", x[None, :])
+        if self._s_first is None:
+            h = x
+        else:
+            w, b = self._s_first
+            h = w @ x
+            h += b
+            self._activate(h)
+            for w, b in self._s_middle:
+                h = w @ h.reshape(self._members, -1, 1)
+                h += b
+                self._activate(h)
+            h = h.reshape(-1)
+        y = self._s_g @ h
+        y += self._s_gb
+        a = self._act_dim
+        if not want_doubt:
+            return y[:a], None
+        dev = y[a:]
+        var = self._s_var @ (dev * dev)
+        return y[:a], math.sqrt(var @ var)
+
+    def _evaluate(self, obs: object, want_doubt: bool) -> tuple[np.ndarray, np.ndarray | float | None]:
+        x = self._as_obs(obs)
+        if x.shape == (self._obs_dim,):
+            return self._single(x, want_doubt)
+        x = self._batch(x)
+        n = x.shape[0]
+        actions = np.empty((n, self._act_dim), dtype=np.float64)
+        doubts = np.empty(n, dtype=np.float64) if want_doubt else None
+        m = self._members
+        for lo in range(0, n, _CHUNK):
+            hi = min(lo + _CHUNK, n)
+            out = self._forward(x[lo:hi])  # (M, A, b), normalised
+            mean = out.sum(axis=0)
+            mean *= 1.0 / m
+            if want_doubt:
+                dev = out - mean
+                dev *= dev
+                var = dev.sum(axis=0)
+                var *= self._act_var_col * (1.0 / (m - 1))
+                var *= var
+                doubts[lo:hi] = np.sqrt(var.sum(axis=0))
+            mean *= self._act_std_col
+            mean += self._act_mean_col
+            actions[lo:hi] = mean.T
+        return actions, doubts
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Ensemble-mean action: (obs_dim,) -> (act_dim,), or (B, obs_dim) -> (B, act_dim)."""
+        return self._evaluate(obs, want_doubt=False)[0]
+
+    def doubt(self, obs: np.ndarray) -> np.ndarray | float:
+        """Doubt d_N = L2 norm of the per-output unbiased (ddof=1) variances across
+        members, in original action units: (obs_dim,) -> float, (B, obs_dim) -> (B,)."""
+        return self._evaluate(obs, want_doubt=True)[1]
+
+    def act_and_doubt(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray | float]:
+        """`act(obs)` and `doubt(obs)` from one forward pass.
+
+        One observation runs in float64, batches in float32 (in chunks of
+        8192 rows); the two agree to float32 precision, not bit for bit.
+        """
+        return self._evaluate(obs, want_doubt=True)
+
+    def member_actions(self, obs: np.ndarray) -> np.ndarray:
+        """Every member's action in original units (float32 arithmetic):
+        (obs_dim,) -> (M, act_dim), (B, obs_dim) -> (M, B, act_dim)."""
+        raw = self._as_obs(obs)
+        x = self._batch(raw)
+        n = x.shape[0]
+        result = np.empty((self._members, n, self._act_dim), dtype=np.float64)
+        for lo in range(0, n, _CHUNK):
+            hi = min(lo + _CHUNK, n)
+            out = self._forward(x[lo:hi])
+            out *= self._act_std_col
+            out += self._act_mean_col
+            result[:, lo:hi] = out.transpose(0, 2, 1)
+        return result[:, 0] if raw.ndim == 1 else result
+
+    # ------------------------------------------------------------------ checkpoints
+
+    def to_bytes(self) -> bytes:
+        """A safetensors checkpoint: tensors layers.{l}.weight (M, in, out) and
+        layers.{l}.bias (M, out), float32; metadata JSON with format version, a
+        sha256 of the tensors, obs_dim, act_dim, the config and the normalisation."""
+        tensors: dict[str, np.ndarray] = {}
+        for i, (w, b) in enumerate(zip(self._weights, self._biases)):
+            tensors[f"layers.{i}.weight"] = np.ascontiguousarray(w)
+            tensors[f"layers.{i}.bias"] = np.ascontiguousarray(b)
+        meta = {
+            "format": CHECKPOINT_FORMAT,
+            "tensors_sha256": _digest(tensors),
+            "obs_dim": self.obs_dim,
+            "act_dim": self.act_dim,
+            "config": self._config.to_dict(),
+            # float32 -> Python float -> JSON is exact, so the round trip is bit-identical.
+            "normalisation": {k: [float(v) for v in a] for k, a in self.normalisation.items()},
+        }
+        return safetensors.numpy.save(tensors, metadata={_METADATA_KEY: json.dumps(meta)})
+
+    @classmethod
+    def from_bytes(cls, data: bytes, expected_obs_dim: int | None = None) -> Ensemble:
+        """Load bytes written by `to_bytes`. Only JSON and raw float32 arrays are
+        read, never code. Raises CheckpointError for corrupt or truncated bytes
+        (tensors are checked against their sha256), a
+        different format version, missing or mis-shaped tensors, or an obs_dim other
+        than expected_obs_dim."""
+        if not isinstance(data, (bytes, bytearray, memoryview)):
+            raise CheckpointError(f"checkpoint must be bytes, got {type(data).__name__}")
+        data = bytes(data)
+        meta = _read_metadata(data)
+        version = meta.get("format")
+        if version != CHECKPOINT_FORMAT:
+            raise CheckpointError(f"checkpoint format version is {version!r}; this code reads {CHECKPOINT_FORMAT}")
+        try:
+            obs_dim = int(meta["obs_dim"])
+            act_dim = int(meta["act_dim"])
+            raw_config = dict(meta["config"])
+            norm = {k: np.asarray(meta["normalisation"][k], dtype=np.float32)
+                    for k in ("obs_mean", "obs_std", "act_mean", "act_std")}
+        except (KeyError, TypeError, ValueError) as exc:
+            raise CheckpointError(f"checkpoint metadata is incomplete or malformed: {exc!r}") from None
+        if expected_obs_dim is not None and obs_dim != expected_obs_dim:
+            raise CheckpointError(f"checkpoint has obs_dim={obs_dim}, expected {expected_obs_dim}")
+        try:
+            config = EnsembleConfig(**raw_config)
+        except (TypeError, ConfigError) as exc:
+            raise CheckpointError(f"checkpoint config is invalid: {exc}") from None
+        try:
+            tensors = safetensors.numpy.load(data)
+        except (safetensors.SafetensorError, ValueError, TypeError, OverflowError) as exc:
+            raise CheckpointError(f"checkpoint tensors are corrupt or truncated: {exc}") from None
+
+        if meta.get("tensors_sha256") != _digest(tensors):
+            raise CheckpointError("checkpoint tensors are corrupt: their sha256 does not match the metadata")
+        n_layers = len(config.hidden) + 1
+        expected = {f"layers.{i}.{part}" for i in range(n_layers) for part in ("weight", "bias")}
+        missing, extra = sorted(expected - tensors.keys()), sorted(tensors.keys() - expected)
+        if missing or extra:
+            raise CheckpointError(f"checkpoint tensors do not match config: missing {missing}, unexpected {extra}")
+        for name, tensor in tensors.items():
+            if tensor.dtype != np.float32:
+                raise CheckpointError(f"checkpoint tensor {name} has dtype {tensor.dtype}, expected float32")
+        weights = [tensors[f"layers.{i}.weight"] for i in range(n_layers)]
+        biases = [tensors[f"layers.{i}.bias"] for i in range(n_layers)]
+        try:
+            ensemble = cls(weights, biases, config=config, **norm)
+        except (DataError, ConfigError) as exc:
+            raise CheckpointError(f"checkpoint is inconsistent: {exc}") from None
+        if (ensemble.obs_dim, ensemble.act_dim) != (obs_dim, act_dim):
+            raise CheckpointError(
+                f"checkpoint tensors give obs_dim={ensemble.obs_dim}, act_dim={ensemble.act_dim} "
+                f"but metadata says {obs_dim}, {act_dim}"
+            )
+        return ensemble
+
+
+def _digest(tensors: dict[str, np.ndarray]) -> str:
+    """sha256 over names, dtypes, shapes and bytes: safetensors has no checksum, and a
+    flipped bit in a weight would otherwise load silently."""
+    h = hashlib.sha256()
+    for name in sorted(tensors):
+        t = np.ascontiguousarray(tensors[name])
+        h.update(f"{name}|{t.dtype.str}|{t.shape}|".encode())
+        h.update(t.tobytes())
+    return h.hexdigest()
+
+
+def _read_metadata(data: bytes) -> dict:
+    """The hgd metadata dict from a safetensors header (8-byte little-endian header
+    length, then a JSON header), parsed by hand because safetensors' in-memory
+    loaders do not return metadata."""
+    if len(data) < 8:
+        raise CheckpointError(f"checkpoint is truncated: {len(data)} bytes, not even a header")
+    header_len = int.from_bytes(data[:8], "little")
+    if header_len > len(data) - 8:
+        raise CheckpointError(
+            f"checkpoint is truncated or corrupt: header claims {header_len} bytes, {len(data) - 8} present"
+        )
+    try:
+        header = json.loads(data[8 : 8 + header_len])
+        meta = json.loads(header["__metadata__"][_METADATA_KEY])
+    except (UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise CheckpointError(f"checkpoint header is corrupt or not an hgd novice checkpoint: {exc!r}") from None
+    if not isinstance(meta, dict):
+        raise CheckpointError("checkpoint metadata is not a JSON object")
+    return meta

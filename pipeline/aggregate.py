@@ -1,0 +1,20 @@
+"""Stage `aggregate`: D <- D u D_i (python -m pipeline.aggregate method=M epoch=I)."""
+
+from __future__ import annotations
+
+from hgd.protocol import aggregate
+from pipeline.artifacts import read_records, write_bytes
+from pipeline.common import StageContext, run_stage
+
+
+def run(ctx: StageContext, method: str, epoch: int) -> dict:
+    previous = read_records(ctx.layout.dataset(method if epoch > 1 else None, epoch - 1),
+                            "seed" if epoch == 1 else f"aggregate (method={method} epoch={epoch - 1})")
+    new = read_records(ctx.layout.rollout(method, epoch), f"rollout (method={method} epoch={epoch})")
+    dataset = aggregate([previous, new])
+    write_bytes(ctx.layout.dataset(method, epoch), dataset.to_bytes())
+    return {"labels": dataset.n_labels, "added": new.n_labels}
+
+
+if __name__ == "__main__":
+    run_stage("aggregate", run, takes=("method", "epoch"))

@@ -1,0 +1,126 @@
+"""Where the pipeline's artifacts live, and how they are written: atomically.
+
+Every artifact is written to a temporary file in its folder and renamed into place,
+so a killed stage leaves either the previous artifact or the new one, never half of
+one; rerunning the stage completes it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from hgd.algorithms.records import Records
+from hgd.errors import HgdError
+from hgd.novice.ensemble import Ensemble
+from hgd.world.geometry import OBS_DIM
+
+
+class MissingArtifact(HgdError):
+    """An upstream artifact is absent: the message says which stage makes it."""
+
+
+def write_bytes(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _finite_or_none(value: Any) -> Any:
+    """JSON has no NaN/inf: write them as null."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite_or_none(v) for v in value]
+    return value
+
+
+def write_json(path: Path, data: Any) -> None:
+    write_bytes(path, (json.dumps(_finite_or_none(data), indent=2, sort_keys=True) + "\n").encode())
+
+
+def write_text(path: Path, text: str) -> None:
+    write_bytes(path, text.encode())
+
+
+@dataclass(frozen=True)
+class Layout:
+    """The artifact tree under one root (outputs/ for DVC, a job folder for a sweep)."""
+
+    root: Path
+
+    # seed stage: D_BC; train stage on it: N_1
+    @property
+    def seed_dir(self) -> Path:
+        return self.root / "seed"
+
+    def dataset(self, method: str | None, epoch: int) -> Path:
+        """D after `epoch` epochs of `method` (epoch 0: D_BC, shared)."""
+        return self.seed_dir / "dataset.npz" if epoch == 0 else self.epoch_dir(method, epoch) / "dataset.npz"
+
+    def novice(self, method: str | None, epoch: int) -> Path:
+        """N_{epoch+1}: trained on dataset(method, epoch)."""
+        return self.seed_dir / "novice.safetensors" if epoch == 0 else self.epoch_dir(method, epoch) / "novice.safetensors"
+
+    def rollout(self, method: str, epoch: int) -> Path:
+        return self.epoch_dir(method, epoch) / "rollout.npz"
+
+    def epoch_dir(self, method: str | None, epoch: int) -> Path:
+        return self.root / str(method) / f"epoch_{epoch}"
+
+    def threshold(self) -> Path:
+        return self.root / "hgdagger" / "threshold.json"
+
+    def evaluation(self, method: str) -> Path:
+        return self.root / "eval" / method
+
+    @property
+    def risk_dir(self) -> Path:
+        return self.root / "eval" / "risk"
+
+    @property
+    def compare(self) -> Path:
+        return self.root / "eval" / "compare.json"
+
+    @property
+    def report_dir(self) -> Path:
+        return self.root / "report"
+
+    def metrics(self, stage: str) -> Path:
+        return self.root / "metrics" / f"{stage}.json"
+
+
+def read_records(path: Path, made_by: str) -> Records:
+    if not path.exists():
+        raise MissingArtifact(f"{path} is missing: run the {made_by} stage first")
+    return Records.from_bytes(path.read_bytes(), source=str(path))
+
+
+def read_novice(path: Path, made_by: str) -> Ensemble:
+    if not path.exists():
+        raise MissingArtifact(f"{path} is missing: run the {made_by} stage first")
+    try:
+        return Ensemble.from_bytes(path.read_bytes(), expected_obs_dim=OBS_DIM)
+    except HgdError as exc:
+        raise type(exc)(f"{path}: {exc}") from None
+
+
+def read_json(path: Path, made_by: str) -> Any:
+    if not path.exists():
+        raise MissingArtifact(f"{path} is missing: run the {made_by} stage first")
+    return json.loads(path.read_text())

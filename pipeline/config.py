@@ -1,0 +1,201 @@
+"""How every stage gets its configuration.
+
+conf/ (Hydra) is the one source of every parameter. Two ways in:
+- `compose(overrides)`: Hydra's compose API on conf/, for sweeps, tests and params.yaml;
+- `load_params()`: params.yaml, the composition DVC tracks (written by `python -m
+  pipeline.params`, or by `dvc exp run` with Hydra composition enabled).
+Both are checked against the typed schema below, built from hgd's own config
+dataclasses, so a misspelt key or a wrong type stops the run at start, naming the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from hgd.algorithms.schedules import make_schedule
+from hgd.errors import ConfigError
+from hgd.evaluation.config import EvalConfig
+from hgd.experts.gate import GateConfig
+from hgd.experts.human import HumanConfig
+from hgd.experts.scripted import ExpertConfig
+from hgd.novice.ensemble import EnsembleConfig
+from hgd.protocol import ExpertSetup, MethodSetup, ProtocolConfig
+from hgd.world.config import WorldConfig, from_mapping
+
+ROOT = Path(__file__).resolve().parent.parent
+CONF_DIR = ROOT / "conf"
+PARAMS_FILE = ROOT / "params.yaml"
+
+
+@cache
+def schema_of(cls: type) -> type:
+    """A mutable OmegaConf-friendly twin of a frozen hgd config dataclass (tuples become lists)."""
+    hints = typing.get_type_hints(cls)
+    specs = []
+    for f in dataclasses.fields(cls):
+        kind = hints[f.name]
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
+        if typing.get_origin(kind) is tuple:
+            kind = list[typing.get_args(kind)[0]]  # type: ignore[valid-type]
+            specs.append((f.name, kind, dataclasses.field(default_factory=lambda d=default: list(d))))
+        else:
+            specs.append((f.name, kind, dataclasses.field(default=default)))
+    return dataclasses.make_dataclass(f"{cls.__name__}Schema", specs)
+
+
+def _nested(cls: type) -> Any:
+    return dataclasses.field(default_factory=schema_of(cls))
+
+
+@dataclasses.dataclass
+class ExpertSchema:
+    kind: str = "simulated"  # simulated | keyboard | joystick
+    preset: str = "human"
+    human: Any = _nested(HumanConfig)
+    driver: Any = _nested(ExpertConfig)
+    gate: Any = _nested(GateConfig)
+
+
+@dataclasses.dataclass
+class MethodSchema:
+    name: str = "hgdagger"
+
+
+@dataclasses.dataclass
+class ScheduleSchema:
+    kind: str = "exponential"
+    initial: float = 0.85
+    decay: float = 0.85  # exponential
+    final: float = 0.15  # linear
+    beta: float = 0.5  # constant
+
+
+@dataclasses.dataclass
+class TrackingSchema:
+    enabled: bool = True
+    uri: str = "sqlite:///outputs/mlflow.db"
+    experiment: str = "hgd"
+
+
+@dataclasses.dataclass
+class RootSchema:
+    seed: int = 1
+    env: Any = _nested(WorldConfig)
+    expert: ExpertSchema = dataclasses.field(default_factory=ExpertSchema)
+    novice: Any = _nested(EnsembleConfig)
+    method: MethodSchema = dataclasses.field(default_factory=MethodSchema)
+    schedule: ScheduleSchema = dataclasses.field(default_factory=ScheduleSchema)
+    protocol: Any = _nested(ProtocolConfig)
+    eval: Any = _nested(EvalConfig)
+    tracking: TrackingSchema = dataclasses.field(default_factory=TrackingSchema)
+
+
+# keys params.yaml carries beyond the schema: what dvc.yaml's matrix and per-method params read
+DERIVED_KEYS = ("methods", "epochs")
+
+
+def validate(cfg: DictConfig | dict) -> DictConfig:
+    """Merge onto the typed schema (naming any unknown key or bad type), then build the hgd
+    dataclasses once so their range checks run before any work."""
+    plain = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
+    plain = {k: v for k, v in plain.items() if k not in DERIVED_KEYS and k != "hydra"}
+    try:
+        merged = OmegaConf.merge(OmegaConf.structured(RootSchema), plain)
+    except OmegaConfBaseException as exc:
+        key = getattr(exc, "full_key", None)
+        raise ConfigError(f"config key {key!r}: {str(exc).splitlines()[0]}") from None
+    world(merged), expert_setup(merged), ensemble(merged), protocol(merged), evaluation(merged)
+    for name in ("bc", "dagger", "hgdagger"):
+        method_setup(merged, name)
+    method_setup(merged)
+    return merged
+
+
+def compose(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
+    """The validated config of conf/config.yaml with Hydra overrides (group choices and keys)."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = hydra_compose(config_name="config", overrides=list(overrides))
+    return validate(cfg)
+
+
+def load_params(path: Path = PARAMS_FILE, overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
+    """params.yaml (as DVC sees it) with optional `key=value` overrides, validated."""
+    if not path.exists():
+        raise ConfigError(f"{path} not found: run `python -m pipeline.params` to compose it from conf/")
+    cfg = OmegaConf.load(path)
+    bad = [o for o in overrides if "=" not in o]
+    if bad:
+        raise ConfigError(f"overrides must look like key=value, got {', '.join(bad)}")
+    if overrides:
+        cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist(list(overrides)))
+    return validate(cfg)
+
+
+# -- cfg -> hgd dataclasses ----------------------------------------------------------
+def _section(cfg: DictConfig, key: str) -> dict:
+    return OmegaConf.to_container(cfg[key], resolve=True)  # type: ignore[return-value]
+
+
+def world(cfg: DictConfig) -> WorldConfig:
+    return from_mapping(WorldConfig, _section(cfg, "env"), "env")
+
+
+def expert_setup(cfg: DictConfig) -> ExpertSetup:
+    e = _section(cfg, "expert")
+    return ExpertSetup(
+        preset=e["preset"],
+        human=from_mapping(HumanConfig, e["human"], "expert.human"),
+        driver=from_mapping(ExpertConfig, e["driver"], "expert.driver"),
+        gate=from_mapping(GateConfig, e["gate"], "expert.gate"),
+    )
+
+
+def schedule(cfg: DictConfig):
+    s = _section(cfg, "schedule")
+    kind = s.pop("kind")
+    params = {"exponential": ("initial", "decay"), "linear": ("initial", "final"), "constant": ("beta",)}.get(kind, ())
+    extra = {"epochs": cfg.protocol.epochs} if kind == "linear" else {}
+    return make_schedule(kind, **{k: s[k] for k in params}, **extra)
+
+
+def method_setup(cfg: DictConfig, name: str | None = None) -> MethodSetup:
+    return MethodSetup(name or cfg.method.name, schedule(cfg))
+
+
+def ensemble(cfg: DictConfig) -> EnsembleConfig:
+    return from_mapping(EnsembleConfig, _section(cfg, "novice"), "novice")
+
+
+def protocol(cfg: DictConfig) -> ProtocolConfig:
+    return from_mapping(ProtocolConfig, _section(cfg, "protocol"), "protocol")
+
+
+def evaluation(cfg: DictConfig) -> EvalConfig:
+    return from_mapping(EvalConfig, _section(cfg, "eval"), "eval")
+
+
+def flatten(cfg: DictConfig) -> dict[str, Any]:
+    """Dotted key -> value, for MLflow params and summaries."""
+    out: dict[str, Any] = {}
+
+    def walk(node: Any, prefix: str) -> None:
+        if isinstance(node, dict):
+            for k, v in node.items():
+                walk(v, f"{prefix}.{k}" if prefix else str(k))
+        else:
+            out[prefix] = node
+
+    walk(OmegaConf.to_container(cfg, resolve=True), "")
+    return out

@@ -1,0 +1,25 @@
+"""Stage `threshold`: tau <- mean of the final 25 % of HG-DAgger's intervention log (python -m pipeline.threshold)."""
+
+from __future__ import annotations
+
+from hgd.algorithms.records import Records
+from hgd.algorithms.threshold import fit_threshold
+from pipeline import config as C
+from pipeline.artifacts import read_records, write_json
+from pipeline.common import StageContext, run_stage
+
+
+def run(ctx: StageContext) -> dict:
+    epochs = C.protocol(ctx.cfg).epochs
+    rollouts = [read_records(ctx.layout.rollout("hgdagger", i), f"rollout (method=hgdagger epoch={i})")
+                for i in range(1, epochs + 1)]
+    log = Records.concatenate(rollouts).interventions()
+    fit = fit_threshold(log)
+    result = {"tau": fit.tau, "interventions": fit.interventions, "used": fit.used, "fallback": fit.fallback,
+              "log": [float(v) for v in log]}
+    write_json(ctx.layout.threshold(), result)
+    return {k: v for k, v in result.items() if k != "log"}
+
+
+if __name__ == "__main__":
+    run_stage("threshold", run)

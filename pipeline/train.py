@@ -1,0 +1,36 @@
+"""Stage `train`: N_{i+1} <- ensemble fit on D after epoch i (python -m pipeline.train method=M epoch=I).
+
+epoch=0 trains N_1 on D_BC (shared by every method; method is then ignored).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from hgd.protocol import train_novice, training_seed
+from pipeline import config as C
+from pipeline.artifacts import read_records, write_bytes
+from pipeline.common import StageContext, run_stage
+
+
+def run(ctx: StageContext, method: str, epoch: int) -> dict:
+    owner = None if epoch == 0 else method
+    made_by = "seed" if epoch == 0 else f"aggregate (method={method} epoch={epoch})"
+    dataset = read_records(ctx.layout.dataset(owner, epoch), made_by)
+    config = dataclasses.replace(C.ensemble(ctx.cfg), seed=training_seed(ctx.cfg.seed, owner, epoch))
+    with ctx.progress(config.max_epochs, f"train N_{epoch + 1}", unit="epoch") as bar:
+        def progress(done: int, val_loss: float) -> None:
+            bar.update(done - bar.n)
+            bar.set_postfix(val_mse=f"{val_loss:.4f}", refresh=False)
+        novice, report = train_novice(dataset, config, progress=progress)
+    write_bytes(ctx.layout.novice(owner, epoch), novice.to_bytes())
+    return {
+        "labels": dataset.n_labels,
+        "epochs_run": report.epochs_run,
+        "val_mse": sum(report.best_val_loss) / len(report.best_val_loss),
+        "train_time_s": report.wall_time_s,
+    }
+
+
+if __name__ == "__main__":
+    run_stage("train", run, takes=("method", "epoch"))
