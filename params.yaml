@@ -125,14 +125,124 @@ methods:
       beta: 0.5
   hgdagger:
     name: hgdagger
-epochs:
-- i: 1
-  prev: 0
-- i: 2
-  prev: 1
-- i: 3
-  prev: 2
-- i: 4
-  prev: 3
-- i: 5
-  prev: 4
+chain:
+  bc-1:
+    method: bc
+    epoch: 1
+    novice_in: outputs/seed/novice.safetensors
+    dataset_in: outputs/seed/dataset.npz
+    rollout: outputs/bc/epoch_1/rollout.npz
+    dataset: outputs/bc/epoch_1/dataset.npz
+    novice: outputs/bc/epoch_1/novice.safetensors
+  bc-2:
+    method: bc
+    epoch: 2
+    novice_in: outputs/bc/epoch_1/novice.safetensors
+    dataset_in: outputs/bc/epoch_1/dataset.npz
+    rollout: outputs/bc/epoch_2/rollout.npz
+    dataset: outputs/bc/epoch_2/dataset.npz
+    novice: outputs/bc/epoch_2/novice.safetensors
+  bc-3:
+    method: bc
+    epoch: 3
+    novice_in: outputs/bc/epoch_2/novice.safetensors
+    dataset_in: outputs/bc/epoch_2/dataset.npz
+    rollout: outputs/bc/epoch_3/rollout.npz
+    dataset: outputs/bc/epoch_3/dataset.npz
+    novice: outputs/bc/epoch_3/novice.safetensors
+  bc-4:
+    method: bc
+    epoch: 4
+    novice_in: outputs/bc/epoch_3/novice.safetensors
+    dataset_in: outputs/bc/epoch_3/dataset.npz
+    rollout: outputs/bc/epoch_4/rollout.npz
+    dataset: outputs/bc/epoch_4/dataset.npz
+    novice: outputs/bc/epoch_4/novice.safetensors
+  bc-5:
+    method: bc
+    epoch: 5
+    novice_in: outputs/bc/epoch_4/novice.safetensors
+    dataset_in: outputs/bc/epoch_4/dataset.npz
+    rollout: outputs/bc/epoch_5/rollout.npz
+    dataset: outputs/bc/epoch_5/dataset.npz
+    novice: outputs/bc/epoch_5/novice.safetensors
+  dagger-1:
+    method: dagger
+    epoch: 1
+    novice_in: outputs/seed/novice.safetensors
+    dataset_in: outputs/seed/dataset.npz
+    rollout: outputs/dagger/epoch_1/rollout.npz
+    dataset: outputs/dagger/epoch_1/dataset.npz
+    novice: outputs/dagger/epoch_1/novice.safetensors
+  dagger-2:
+    method: dagger
+    epoch: 2
+    novice_in: outputs/dagger/epoch_1/novice.safetensors
+    dataset_in: outputs/dagger/epoch_1/dataset.npz
+    rollout: outputs/dagger/epoch_2/rollout.npz
+    dataset: outputs/dagger/epoch_2/dataset.npz
+    novice: outputs/dagger/epoch_2/novice.safetensors
+  dagger-3:
+    method: dagger
+    epoch: 3
+    novice_in: outputs/dagger/epoch_2/novice.safetensors
+    dataset_in: outputs/dagger/epoch_2/dataset.npz
+    rollout: outputs/dagger/epoch_3/rollout.npz
+    dataset: outputs/dagger/epoch_3/dataset.npz
+    novice: outputs/dagger/epoch_3/novice.safetensors
+  dagger-4:
+    method: dagger
+    epoch: 4
+    novice_in: outputs/dagger/epoch_3/novice.safetensors
+    dataset_in: outputs/dagger/epoch_3/dataset.npz
+    rollout: outputs/dagger/epoch_4/rollout.npz
+    dataset: outputs/dagger/epoch_4/dataset.npz
+    novice: outputs/dagger/epoch_4/novice.safetensors
+  dagger-5:
+    method: dagger
+    epoch: 5
+    novice_in: outputs/dagger/epoch_4/novice.safetensors
+    dataset_in: outputs/dagger/epoch_4/dataset.npz
+    rollout: outputs/dagger/epoch_5/rollout.npz
+    dataset: outputs/dagger/epoch_5/dataset.npz
+    novice: outputs/dagger/epoch_5/novice.safetensors
+  hgdagger-1:
+    method: hgdagger
+    epoch: 1
+    novice_in: outputs/seed/novice.safetensors
+    dataset_in: outputs/seed/dataset.npz
+    rollout: outputs/hgdagger/epoch_1/rollout.npz
+    dataset: outputs/hgdagger/epoch_1/dataset.npz
+    novice: outputs/hgdagger/epoch_1/novice.safetensors
+  hgdagger-2:
+    method: hgdagger
+    epoch: 2
+    novice_in: outputs/hgdagger/epoch_1/novice.safetensors
+    dataset_in: outputs/hgdagger/epoch_1/dataset.npz
+    rollout: outputs/hgdagger/epoch_2/rollout.npz
+    dataset: outputs/hgdagger/epoch_2/dataset.npz
+    novice: outputs/hgdagger/epoch_2/novice.safetensors
+  hgdagger-3:
+    method: hgdagger
+    epoch: 3
+    novice_in: outputs/hgdagger/epoch_2/novice.safetensors
+    dataset_in: outputs/hgdagger/epoch_2/dataset.npz
+    rollout: outputs/hgdagger/epoch_3/rollout.npz
+    dataset: outputs/hgdagger/epoch_3/dataset.npz
+    novice: outputs/hgdagger/epoch_3/novice.safetensors
+  hgdagger-4:
+    method: hgdagger
+    epoch: 4
+    novice_in: outputs/hgdagger/epoch_3/novice.safetensors
+    dataset_in: outputs/hgdagger/epoch_3/dataset.npz
+    rollout: outputs/hgdagger/epoch_4/rollout.npz
+    dataset: outputs/hgdagger/epoch_4/dataset.npz
+    novice: outputs/hgdagger/epoch_4/novice.safetensors
+  hgdagger-5:
+    method: hgdagger
+    epoch: 5
+    novice_in: outputs/hgdagger/epoch_4/novice.safetensors
+    dataset_in: outputs/hgdagger/epoch_4/dataset.npz
+    rollout: outputs/hgdagger/epoch_5/rollout.npz
+    dataset: outputs/hgdagger/epoch_5/dataset.npz
+    novice: outputs/hgdagger/epoch_5/novice.safetensors

@@ -70,18 +70,21 @@ class Layout:
         return self.root / "seed"
 
     def dataset(self, method: str | None, epoch: int) -> Path:
-        """D after `epoch` epochs of `method` (epoch 0: D_BC, shared)."""
+        """D after `epoch` epochs of `method` (epoch 0: D_BC, shared by every method)."""
         return self.seed_dir / "dataset.npz" if epoch == 0 else self.epoch_dir(method, epoch) / "dataset.npz"
 
     def novice(self, method: str | None, epoch: int) -> Path:
-        """N_{epoch+1}: trained on dataset(method, epoch)."""
+        """N_{epoch+1}, trained on dataset(method, epoch) (epoch 0: N_1, shared)."""
         return self.seed_dir / "novice.safetensors" if epoch == 0 else self.epoch_dir(method, epoch) / "novice.safetensors"
+
+    def method_dir(self, method: str) -> Path:
+        return self.root / method
 
     def rollout(self, method: str, epoch: int) -> Path:
         return self.epoch_dir(method, epoch) / "rollout.npz"
 
     def epoch_dir(self, method: str | None, epoch: int) -> Path:
-        return self.root / str(method) / f"epoch_{epoch}"
+        return self.method_dir(str(method)) / f"epoch_{epoch}"
 
     def threshold(self) -> Path:
         return self.root / "hgdagger" / "threshold.json"

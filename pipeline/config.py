@@ -98,7 +98,7 @@ class RootSchema:
 
 
 # keys params.yaml carries beyond the schema: what dvc.yaml's matrix and per-method params read
-DERIVED_KEYS = ("methods", "epochs")
+DERIVED_KEYS = ("methods", "chain")
 
 
 def validate(cfg: DictConfig | dict) -> DictConfig:

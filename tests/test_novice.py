@@ -355,10 +355,11 @@ def test_config_errors_name_the_field(field, value):
         EnsembleConfig(**{field: value})
 
 
-def test_config_hidden_list_becomes_tuple():
-    config = EnsembleConfig(hidden=[16, 8])
-    assert config.hidden == (16, 8)
-    assert hash(config) == hash(EnsembleConfig(hidden=(16, 8)))
+def test_config_stores_plain_types():
+    config = EnsembleConfig(hidden=[16, np.int64(8)], members=np.int32(3), bootstrap=np.bool_(False))
+    assert config == EnsembleConfig(hidden=(16, 8), members=3, bootstrap=False)
+    assert hash(config) == hash(EnsembleConfig(hidden=(16, 8), members=3, bootstrap=False))
+    assert EnsembleConfig(**json.loads(json.dumps(config.to_dict()))) == config
 
 
 def _bad_fit(obs, actions, config=EnsembleConfig(members=2, max_epochs=1)):

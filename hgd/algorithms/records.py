@@ -164,6 +164,8 @@ class Records:
                 arrays = {name: npz[name] for name in npz.files if name != "__header__"}
         except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
             raise DataError(f"{source}: not a readable hgd records file ({exc})") from None
+        if not isinstance(header, dict) or not isinstance(header.get("sha256"), dict):
+            raise DataError(f"{source}: records header is malformed (not written by hgd?)")
         version = header.get("schema_version")
         if version != SCHEMA_VERSION:
             raise DataError(f"{source}: records schema version {version!r}, this hgd reads {SCHEMA_VERSION}")

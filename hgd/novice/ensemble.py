@@ -68,16 +68,17 @@ _TRAIN_THREADS = 1
 # --------------------------------------------------------------------------- config
 
 
-def _check_int(name: str, value: object, minimum: int) -> None:
+def _check_int(name: str, value: object, minimum: int) -> int:
     # bool is an int subclass, but `members=True` is surely a mistake.
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
         raise ConfigError(f"{name} must be an integer, got {value!r}")
     if value < minimum:
         raise ConfigError(f"{name} must be >= {minimum}, got {value}")
+    return int(value)
 
 
 def _check_float(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ConfigError(f"{name} must be a number, got {value!r}")
     if not math.isfinite(float(value)):
         raise ConfigError(f"{name} must be finite, got {value!r}")
@@ -116,29 +117,33 @@ class EnsembleConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        _check_int("members", self.members, 2)
+        # Values are checked, then stored as plain Python types (a numpy integer or a
+        # list from YAML is accepted), so the config is hashable and JSON-able.
+        def store(name: str, value: object) -> None:
+            object.__setattr__(self, name, value)
+
+        store("members", _check_int("members", self.members, 2))
         if isinstance(self.hidden, (str, bytes)) or not isinstance(self.hidden, Sequence):
             raise ConfigError(f"hidden must be a tuple of layer widths, got {self.hidden!r}")
-        for i, width in enumerate(self.hidden):
-            _check_int(f"hidden[{i}]", width, 1)
-        # A list (e.g. from JSON or YAML) is accepted but stored as a tuple, so the
-        # config stays hashable and compares equal to the tuple form.
-        object.__setattr__(self, "hidden", tuple(int(w) for w in self.hidden))
+        store("hidden", tuple(_check_int(f"hidden[{i}]", w, 1) for i, w in enumerate(self.hidden)))
         if self.activation not in ACTIVATIONS:
             raise ConfigError(f"activation must be one of {ACTIVATIONS}, got {self.activation!r}")
         if not isinstance(self.bootstrap, (bool, np.bool_)):
             raise ConfigError(f"bootstrap must be a bool, got {self.bootstrap!r}")
-        _check_int("max_epochs", self.max_epochs, 1)
-        _check_int("batch_size", self.batch_size, 1)
-        if _check_float("learning_rate", self.learning_rate) <= 0:
+        store("bootstrap", bool(self.bootstrap))
+        store("max_epochs", _check_int("max_epochs", self.max_epochs, 1))
+        store("batch_size", _check_int("batch_size", self.batch_size, 1))
+        store("learning_rate", _check_float("learning_rate", self.learning_rate))
+        if self.learning_rate <= 0:
             raise ConfigError(f"learning_rate must be > 0, got {self.learning_rate}")
-        if _check_float("weight_decay", self.weight_decay) < 0:
+        store("weight_decay", _check_float("weight_decay", self.weight_decay))
+        if self.weight_decay < 0:
             raise ConfigError(f"weight_decay must be >= 0, got {self.weight_decay}")
-        fraction = _check_float("validation_fraction", self.validation_fraction)
-        if not 0.0 < fraction < 1.0:
+        store("validation_fraction", _check_float("validation_fraction", self.validation_fraction))
+        if not 0.0 < self.validation_fraction < 1.0:
             raise ConfigError(f"validation_fraction must be in (0, 1), got {self.validation_fraction}")
-        _check_int("patience", self.patience, 1)
-        _check_int("seed", self.seed, 0)
+        store("patience", _check_int("patience", self.patience, 1))
+        store("seed", _check_int("seed", self.seed, 0))
 
     def to_dict(self) -> dict[str, object]:
         """Plain JSON-able values (hidden as a list)."""
@@ -194,11 +199,11 @@ def _check_finite(name: str, array: np.ndarray) -> None:
 
 def _normaliser(name: str, array: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per-column mean and population std (floored at STD_FLOOR), as float32."""
-    mean = array.mean(axis=0)
-    std = np.maximum(array.std(axis=0), STD_FLOOR)
+    mean = array.mean(axis=0).astype(np.float32)
+    std = np.maximum(array.std(axis=0), STD_FLOOR).astype(np.float32)
     if not (np.isfinite(mean).all() and np.isfinite(std).all()):
-        raise DataError(f"{name} is too large to normalise (mean or std overflows)")
-    return mean.astype(np.float32), std.astype(np.float32)
+        raise DataError(f"{name} is too large to normalise (its mean or std overflows float32)")
+    return mean, std
 
 
 # --------------------------------------------------------------------------- training
@@ -753,10 +758,9 @@ class Ensemble:
     @classmethod
     def from_bytes(cls, data: bytes, expected_obs_dim: int | None = None) -> Ensemble:
         """Load bytes written by `to_bytes`. Only JSON and raw float32 arrays are
-        read, never code. Raises CheckpointError for corrupt or truncated bytes
-        (tensors are checked against their sha256), a
-        different format version, missing or mis-shaped tensors, or an obs_dim other
-        than expected_obs_dim."""
+        read, never code. Raises CheckpointError for corrupt or truncated bytes (the
+        tensors are checked against their sha256), a different format version,
+        missing or mis-shaped tensors, or an obs_dim other than expected_obs_dim."""
         if not isinstance(data, (bytes, bytearray, memoryview)):
             raise CheckpointError(f"checkpoint must be bytes, got {type(data).__name__}")
         data = bytes(data)
@@ -768,8 +772,10 @@ class Ensemble:
             obs_dim = int(meta["obs_dim"])
             act_dim = int(meta["act_dim"])
             raw_config = dict(meta["config"])
-            norm = {k: np.asarray(meta["normalisation"][k], dtype=np.float32)
-                    for k in ("obs_mean", "obs_std", "act_mean", "act_std")}
+            norm = {
+                k: np.asarray(meta["normalisation"][k], dtype=np.float32)
+                for k in ("obs_mean", "obs_std", "act_mean", "act_std")
+            }
         except (KeyError, TypeError, ValueError) as exc:
             raise CheckpointError(f"checkpoint metadata is incomplete or malformed: {exc!r}") from None
         if expected_obs_dim is not None and obs_dim != expected_obs_dim:
