@@ -87,7 +87,8 @@ class Layout:
         return self.method_dir(str(method)) / f"epoch_{epoch}"
 
     def threshold(self) -> Path:
-        return self.root / "hgdagger" / "threshold.json"
+        # outside outputs/hgdagger/, which the stage reads as one directory
+        return self.root / "threshold" / "tau.json"
 
     def evaluation(self, method: str) -> Path:
         return self.root / "eval" / method

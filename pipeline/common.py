@@ -66,7 +66,10 @@ def stage_id(name: str, method: str | None, epoch: int | None) -> str:
     return "-".join(str(p) for p in (name, method, epoch) if p is not None)
 
 
-def run_stage(name: str, fn: Callable[..., dict], argv: list[str] | None = None, *, takes: tuple[str, ...] = ()) -> dict:
+def run_stage(
+    name: str, fn: Callable[..., dict], argv: list[str] | None = None, *,
+    takes: tuple[str, ...] = (), optional: tuple[str, ...] = (),
+) -> dict:
     """The command line of a stage: `python -m pipeline.<name> [method=M] [epoch=I] [key=value ...]`.
 
     Reads params.yaml (the composition DVC tracks) with the overrides, runs the stage
@@ -77,7 +80,7 @@ def run_stage(name: str, fn: Callable[..., dict], argv: list[str] | None = None,
     overrides = []
     for arg in argv:
         key, _, value = arg.partition("=")
-        if key in takes:
+        if key in takes or key in optional:
             stage_args[key] = int(value) if key == "epoch" else value
         else:
             overrides.append(arg)

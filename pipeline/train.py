@@ -7,13 +7,16 @@ from __future__ import annotations
 
 import dataclasses
 
+from hgd.errors import ConfigError
 from hgd.protocol import train_novice, training_seed
 from pipeline import config as C
 from pipeline.artifacts import read_records, write_bytes
 from pipeline.common import StageContext, run_stage
 
 
-def run(ctx: StageContext, method: str, epoch: int) -> dict:
+def run(ctx: StageContext, epoch: int, method: str | None = None) -> dict:
+    if epoch > 0 and method is None:
+        raise ConfigError(f"pipeline.train epoch={epoch} needs method=...")
     owner = None if epoch == 0 else method
     made_by = "seed" if epoch == 0 else f"aggregate (method={method} epoch={epoch})"
     dataset = read_records(ctx.layout.dataset(owner, epoch), made_by)
@@ -33,4 +36,4 @@ def run(ctx: StageContext, method: str, epoch: int) -> dict:
 
 
 if __name__ == "__main__":
-    run_stage("train", run, takes=("method", "epoch"))
+    run_stage("train", run, takes=("epoch",), optional=("method",))

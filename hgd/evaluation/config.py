@@ -25,6 +25,8 @@ class EvalConfig:
     safety_speed_max: float = 5.0
     safety_obstacle_distance: float = 8.0  # S requires an obstacle this close ahead (see hgd.evaluation.safety)
     tau_multiple: float = 1.0  # scales tau for the safety evaluation and the maps
+    safety_batch_size: int = 4096  # candidate states drawn per batch by the rejection sampler
+    safety_max_batches: int = 500  # the sampler gives up (reporting a shortfall) after this many batches
     # risk maps (Fig. 7) and classification against threshold (Fig. 8)
     map_length: float = 40.0  # m of road ahead of the ego
     map_behind: float = 5.0  # m of road behind the ego
@@ -47,3 +49,10 @@ class EvalConfig:
                 raise ConfigError(f"eval.{f.name} must be positive, got {value!r}")
         if self.safety_speed_min > self.safety_speed_max:
             raise ConfigError("eval.safety_speed_min must not exceed eval.safety_speed_max")
+        for name in ("safety_batch_size", "safety_max_batches"):
+            if not isinstance(getattr(self, name), int):
+                raise ConfigError(f"eval.{name} must be an integer, got {getattr(self, name)!r}")
+        for name in ("map_curvatures", "map_points_per_trajectory"):
+            # a risk map interpolates over a 2-D fan of samples: at least two arcs of two points
+            if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < 2:
+                raise ConfigError(f"eval.{name} must be an integer >= 2, got {getattr(self, name)!r}")

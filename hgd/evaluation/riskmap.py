@@ -1,0 +1,236 @@
+"""Risk maps (paper Fig. 7) and free/occupied classification against the doubt threshold (Fig. 8).
+
+"Individual pixels were assigned to P̂ or P̂' by sampling novice doubt along constant
+curvature trajectories and then performing linear interpolation" (paper Sec. IV-D).
+A pixel is predicted free (in P̂) when its interpolated doubt is <= the threshold; it is
+truly occupied when its centre is off the road or inside an obstacle car.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import LinearNDInterpolator, NearestNDInterpolator
+
+from hgd.errors import ConfigError, DataError
+from hgd.evaluation.config import EvalConfig
+from hgd.evaluation.driving import road
+from hgd.evaluation.metrics import SCORE_NAMES, best_threshold, threshold_sweep
+from hgd.world.config import LANES, WorldConfig
+from hgd.world.geometry import ego_box_overlaps, observe
+from hgd.world.layout import Layout
+
+Progress = Callable[[int], None]
+Pose = tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class RiskMap:
+    """Interpolated doubt over a pixel grid around an ego pose.
+
+    xs (W,), ys (H,): pixel-centre coordinates (m), increasing; doubt (H, W): the novice's
+    interpolated doubt at pixel (row i, column j) = (ys[i], xs[j]); occupied (H, W): the pixel
+    centre is off the road or inside an obstacle; layout; ego_pose (x, y, theta, speed);
+    samples (N, 4): the states the doubt was sampled at, sample_doubts (N,) their doubt;
+    resolution: the pixel size (m).
+    """
+
+    xs: np.ndarray
+    ys: np.ndarray
+    doubt: np.ndarray
+    occupied: np.ndarray
+    layout: Layout
+    ego_pose: Pose
+    samples: np.ndarray
+    sample_doubts: np.ndarray
+    resolution: float
+
+    def free(self, threshold: float) -> np.ndarray:
+        """(H, W) bools: the pixel is in P̂ (doubt <= threshold), predicted free."""
+        return self.doubt <= threshold
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """(left, right, bottom, top) of the pixel grid in metres (matplotlib's imshow extent)."""
+        h = self.resolution / 2
+        return (float(self.xs[0] - h), float(self.xs[-1] + h), float(self.ys[0] - h), float(self.ys[-1] + h))
+
+
+def pixel_grid(world: WorldConfig, x0: float, config: EvalConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel centres: xs over [x0 - map_behind, x0 + map_length], ys over
+    ±(half_width + map_margin), at map_resolution (a span that is not a whole number of pixels
+    is rounded to the nearest number of pixels, starting from the low edge)."""
+    res = config.map_resolution
+    lo_x, lo_y = x0 - config.map_behind, -(world.half_width + config.map_margin)
+    n_x = max(1, round((config.map_behind + config.map_length) / res))
+    n_y = max(1, round(2 * (world.half_width + config.map_margin) / res))
+    return lo_x + (np.arange(n_x) + 0.5) * res, lo_y + (np.arange(n_y) + 0.5) * res
+
+
+def occupancy(world: WorldConfig, layout: Layout, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """(len(ys), len(xs)) bools: pixel centre off the road (|y| > half_width, the env's
+    departure test) or inside an obstacle's box (closed: on its edge counts as inside)."""
+    xs, ys = np.asarray(xs, dtype=np.float64), np.asarray(ys, dtype=np.float64)
+    occupied = np.repeat((np.abs(ys) > world.half_width)[:, None], xs.size, axis=1)
+    hl, hw = world.obstacle_length / 2, world.obstacle_width / 2
+    centre, radius = (xs[0] + xs[-1]) / 2, (xs[-1] - xs[0]) / 2 + hl
+    for i in layout.indices_near(centre, radius):
+        in_x = np.abs(xs - layout.xs[i]) <= hl
+        in_y = np.abs(ys - layout.ys[i]) <= hw
+        occupied |= in_y[:, None] & in_x[None, :]
+    return occupied
+
+
+def fan_curvatures(world: WorldConfig, ego_y: float, config: EvalConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(curvatures, arc lengths) of the map_curvatures constant-curvature arcs from the ego.
+
+    In the ego's frame (forward u, left v) the arcs end on the boundary of the rectangle
+    [0, L] x [-D, D], L = map_length and D = half_width + map_margin + |ego_y| (the lateral
+    distance from the ego to the farther map edge, so the rectangle covers the map's width
+    on both sides). Arc i ends at the boundary point seen from the ego at chord angle
+    alpha_i, uniform in [-pi/4, pi/4]; an arc whose chord angle is alpha turns by 2 alpha,
+    so no arc turns more than 90 degrees. An end point on the far edge (L, L tan alpha) gives
+    curvature sin(2 alpha) / L, one on a side edge (D / tan|alpha|, ±D) gives
+    ±2 sin^2(alpha) / D; the arc length is 2 alpha / curvature (L for the straight arc).
+    So the curvatures are symmetric in [-k_max, k_max] with k_max = 1 / D (a quarter circle
+    of radius D reaches the farther edge), dense near 0 where small changes of curvature
+    sweep far across the distant road, and arc lengths are at most ~L.
+    """
+    n, length = int(config.map_curvatures), float(config.map_length)
+    depth = world.half_width + config.map_margin + abs(float(ego_y))
+    alpha = np.linspace(-math.pi / 4, math.pi / 4, n)
+    on_far_edge = np.abs(np.tan(alpha)) * length <= depth
+    kappa = np.where(on_far_edge, np.sin(2 * alpha) / length, 2 * np.sign(alpha) * np.sin(alpha) ** 2 / depth)
+    arc = np.full(n, length)
+    curved = kappa != 0
+    arc[curved] = 2 * alpha[curved] / kappa[curved]
+    return kappa, arc
+
+
+def fan_states(world: WorldConfig, ego_pose: Sequence[float], config: EvalConfig) -> np.ndarray:
+    """(1 + map_curvatures * map_points_per_trajectory, 4) states: the ego pose, then for
+    each arc of `fan_curvatures` the points at arc lengths s_j = arc * j / P, j = 1..P
+    (P = map_points_per_trajectory), each (x, y, heading along the arc, ego speed)."""
+    x0, y0, theta0, speed = (float(v) for v in ego_pose)
+    kappa, arc = fan_curvatures(world, y0, config)
+    p = int(config.map_points_per_trajectory)
+    s = arc[:, None] * (np.arange(1, p + 1) / p)[None, :]
+    turn = kappa[:, None] * s
+    # sin(ks)/k and (1 - cos(ks))/k with their straight-line limits s and 0
+    u = s * np.sinc(turn / math.pi)
+    v = np.divide(1 - np.cos(turn), kappa[:, None], out=np.zeros_like(s), where=kappa[:, None] != 0)
+    c, sn = math.cos(theta0), math.sin(theta0)
+    fan = np.column_stack([
+        (x0 + u * c - v * sn).ravel(), (y0 + u * sn + v * c).ravel(), (theta0 + turn).ravel(), np.full(s.size, speed),
+    ])
+    return np.vstack([[x0, y0, theta0, speed], fan])
+
+
+def risk_map(
+    novice: object, world: WorldConfig, layout: Layout, ego_pose: Sequence[float], config: EvalConfig | None = None
+) -> RiskMap:
+    """The risk map of `novice` around `ego_pose` = (x, y, theta, speed) on `layout`.
+
+    Doubt is sampled at the `fan_states` (one batched novice.doubt(observe(states, layout))
+    call), i.e. at each point the car would occupy, heading along its arc, if it drove that
+    constant-curvature arc at its current speed. Each pixel centre gets the linear
+    interpolation (scipy LinearNDInterpolator, on the Delaunay triangulation of the sample
+    positions) of the sample doubts; pixels outside the samples' convex hull (beside and
+    behind the ego, which no forward arc reaches) take the doubt of the nearest sample
+    (NearestNDInterpolator). See `pixel_grid` and `occupancy` for the grid and the truth.
+    """
+    config = config or EvalConfig()
+    pose = tuple(float(v) for v in ego_pose)
+    if len(pose) != 4 or not all(math.isfinite(v) for v in pose):
+        raise DataError(f"ego_pose must be four finite numbers (x, y, theta, speed), got {ego_pose!r}")
+    states = fan_states(world, pose, config)
+    doubts = np.asarray(novice.doubt(observe(states, layout)), dtype=np.float64).reshape(-1)
+    if doubts.shape[0] != states.shape[0] or not np.all(np.isfinite(doubts)):
+        raise DataError("novice.doubt must return one finite doubt per observation")
+    xs, ys = pixel_grid(world, pose[0], config)
+    gx, gy = np.meshgrid(xs, ys)
+    points = states[:, :2]
+    doubt = LinearNDInterpolator(points, doubts)(gx, gy)
+    outside = np.isnan(doubt)
+    if outside.any():
+        doubt[outside] = NearestNDInterpolator(points, doubts)(gx[outside], gy[outside])
+    return RiskMap(xs=xs, ys=ys, doubt=doubt, occupied=occupancy(world, layout, xs, ys), layout=layout,
+                   ego_pose=pose, samples=states, sample_doubts=doubts, resolution=float(config.map_resolution))
+
+
+def random_ego_pose(world: WorldConfig, layout: Layout, config: EvalConfig, rng: np.random.Generator) -> Pose:
+    """A pose for a map: a lane centre at random, x uniform in [ego_start_x, road_length -
+    map_length] (a full map of road ahead), heading 0, speed world.initial_speed (4.5 m/s by
+    default, the expert's nominal speed); redrawn (up to 1000 times) while the ego's box
+    overlaps an obstacle."""
+    hi = world.road_length - config.map_length
+    if hi < world.ego_start_x:
+        raise ConfigError(f"road_length {world.road_length} leaves no room for a map of {config.map_length} m")
+    reach = (world.ego_length + world.obstacle_length + world.ego_width + world.obstacle_width) / 2
+    for _ in range(1000):
+        y = world.lane_center(int(rng.integers(LANES)))
+        x = float(rng.uniform(world.ego_start_x, hi))
+        if not any(ego_box_overlaps(x, y, 0.0, layout.xs[j], layout.ys[j], world) for j in layout.indices_near(x, reach)):
+            return (x, y, 0.0, world.initial_speed)
+    raise DataError("no obstacle-free ego pose found in 1000 draws")
+
+
+def threshold_grid(tau: float, n: int) -> np.ndarray:
+    """n thresholds log-spaced from tau / 30 to 30 tau (both included; [tau / 30] when n = 1)."""
+    if not isinstance(tau, (int, float, np.floating)) or not math.isfinite(tau) or tau <= 0:
+        raise ConfigError(f"tau must be a positive finite number, got {tau!r}")
+    if isinstance(n, bool) or int(n) != n or n < 1:
+        raise ConfigError(f"number of thresholds must be a positive integer, got {n!r}")
+    return np.geomspace(tau / 30.0, tau * 30.0, int(n))
+
+
+def map_poses(world: WorldConfig, n_layouts: int, seed: int, config: EvalConfig) -> list[tuple[Layout, Pose]]:
+    """The (layout, ego pose) of each classification map: map i draws with
+    rng = default_rng(SeedSequence([seed, i])) a road seed uniform in [0, 2**31) (its road,
+    see driving.road), then a `random_ego_pose`."""
+    if isinstance(n_layouts, bool) or int(n_layouts) != n_layouts or n_layouts < 1:
+        raise ConfigError(f"n_layouts must be a positive integer, got {n_layouts!r}")
+    out = []
+    for i in range(int(n_layouts)):
+        rng = np.random.default_rng(np.random.SeedSequence([int(seed), i]))
+        layout = road(world, int(rng.integers(2**31)))
+        out.append((layout, random_ego_pose(world, layout, config, rng)))
+    return out
+
+
+def classification_sweep(
+    novice: object,
+    world: WorldConfig,
+    n_layouts: int,
+    seed: int,
+    thresholds: Sequence[float] | np.ndarray,
+    config: EvalConfig | None = None,
+    progress: Progress | None = None,
+) -> dict:
+    """Fig. 8: pixelwise free/occupied classification of the risk maps of `n_layouts` random
+    roads (`map_poses`), pooled over all their pixels, at each threshold (metrics.threshold_sweep:
+    occupied is the positive class, predicted occupied when doubt > threshold).
+
+    Returns plain lists/floats: thresholds and the scores of metrics.SCORE_NAMES (micro_f1,
+    macro_f1, balanced_accuracy, free_f1, occupied_f1), one per threshold; best_threshold (the
+    first threshold with the highest micro_f1); n_layouts, pixels, occupied_pixels.
+    progress(k) after each map.
+    """
+    config = config or EvalConfig()
+    doubts, occupied = [], []
+    for k, (layout, pose) in enumerate(map_poses(world, n_layouts, seed, config), 1):
+        m = risk_map(novice, world, layout, pose, config)
+        doubts.append(m.doubt.ravel())
+        occupied.append(m.occupied.ravel())
+        if progress is not None:
+            progress(k)
+    doubt, occ = np.concatenate(doubts), np.concatenate(occupied)
+    sweep = threshold_sweep(doubt, occ, thresholds)
+    out: dict = {"thresholds": [float(t) for t in sweep["thresholds"]]}
+    out.update({name: [float(v) for v in sweep[name]] for name in SCORE_NAMES})
+    out["best_threshold"] = best_threshold(sweep["thresholds"], sweep, key="micro_f1")
+    out.update(n_layouts=int(n_layouts), pixels=int(occ.size), occupied_pixels=int(occ.sum()))
+    return out
