@@ -133,3 +133,122 @@ stages:
     metrics:
       - outputs/metrics/threshold.json:
           cache: false
+
+  evaluate:
+    foreach: [bc, dagger, hgdagger]
+    do:
+      desc: "learning curve over N_1..N_{K+1} and the final novice's test drives"
+      cmd: python -m pipeline.evaluate method=${item}
+      deps:
+        - pipeline/evaluate.py
+        - pipeline/common.py
+        - pipeline/config.py
+        - pipeline/artifacts.py
+        - hgd/world
+        - hgd/evaluation
+        - hgd/novice
+        - outputs/seed
+        - outputs/${item}
+      params:
+        - env
+        - eval.curve_layouts
+        - eval.final_layouts
+        - eval.final_samples
+        - eval.layout_seed
+      outs:
+        - outputs/eval/${item}/final.json:
+            cache: false
+        - outputs/eval/${item}/drives.npz
+      plots:
+        - outputs/eval/${item}/curve.json:
+            cache: false
+            x: labels
+            y: departure_rate
+      metrics:
+        - outputs/metrics/evaluate-${item}.json:
+            cache: false
+
+  risk:
+    desc: "tau's meaning: safety inside/outside P-hat, risk maps, classification against threshold"
+    cmd: python -m pipeline.risk
+    deps:
+      - pipeline/risk.py
+      - pipeline/common.py
+      - pipeline/config.py
+      - pipeline/artifacts.py
+      - hgd/world
+      - hgd/evaluation
+      - hgd/novice
+      - outputs/hgdagger
+      - outputs/threshold/tau.json
+    params:
+      - env
+      - eval
+    outs:
+      - outputs/eval/risk
+    metrics:
+      - outputs/metrics/risk.json:
+          cache: false
+
+  compare:
+    desc: "Bhattacharyya distance of each method's steering to the expert's"
+    cmd: python -m pipeline.compare
+    deps:
+      - pipeline/compare.py
+      - pipeline/common.py
+      - pipeline/artifacts.py
+      - hgd/evaluation
+      - hgd/experts
+      - outputs/eval/bc/drives.npz
+      - outputs/eval/dagger/drives.npz
+      - outputs/eval/hgdagger/drives.npz
+    params:
+      - env
+      - expert
+      - eval.final_layouts
+      - eval.final_samples
+      - eval.layout_seed
+      - eval.steering_bins
+      - eval.steering_range
+    outs:
+      - outputs/eval/compare.json:
+          cache: false
+      - outputs/eval/expert_drives.npz
+    metrics:
+      - outputs/metrics/compare.json:
+          cache: false
+
+  report:
+    desc: "report.md, results.json and figures beside the paper's numbers"
+    cmd: python -m pipeline.report
+    deps:
+      - pipeline/report.py
+      - pipeline/artifacts.py
+      - hgd/evaluation
+      - outputs/eval
+      - outputs/threshold/tau.json
+      - outputs/bc
+      - outputs/dagger
+      - outputs/hgdagger
+    params:
+      - seed
+      - eval.layout_seed
+    outs:
+      - outputs/report
+    metrics:
+      - outputs/metrics/report.json:
+          cache: false
+
+plots:
+  - learning curve, road departures per metre:
+      x: labels
+      y:
+        outputs/eval/bc/curve.json: departure_rate
+        outputs/eval/dagger/curve.json: departure_rate
+        outputs/eval/hgdagger/curve.json: departure_rate
+  - learning curve, collisions per metre:
+      x: labels
+      y:
+        outputs/eval/bc/curve.json: collision_rate
+        outputs/eval/dagger/curve.json: collision_rate
+        outputs/eval/hgdagger/curve.json: collision_rate

@@ -8,6 +8,7 @@ defaults:
   - protocol: paper
   - eval: paper
   - tracking: local
+  - override hydra/launcher: local
   - _self_
 
 seed: 1
@@ -19,3 +20,6 @@ hydra:
   sweep:
     dir: outputs/hydra/sweeps/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
+  callbacks:
+    sweep_tracking:
+      _target_: pipeline.sweep.SweepTracking

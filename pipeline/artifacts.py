@@ -7,6 +7,7 @@ one; rerunning the stage completes it.
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
@@ -15,10 +16,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from hgd.algorithms.records import Records
 from hgd.errors import HgdError
 from hgd.novice.ensemble import Ensemble
+from hgd.world.config import WorldConfig
 from hgd.world.geometry import OBS_DIM
+from hgd.world.layout import Layout as WorldLayout
 
 
 class MissingArtifact(HgdError):
@@ -128,3 +133,52 @@ def read_json(path: Path, made_by: str) -> Any:
     if not path.exists():
         raise MissingArtifact(f"{path} is missing: run the {made_by} stage first")
     return json.loads(path.read_text())
+
+
+# -- evaluation arrays: drives (trajectories, steering) and risk maps ------------------
+_DRIVE_FIELDS = ("states", "actions", "doubts", "collision_start", "departure_start", "off_road", "distance")
+
+
+def drives_to_bytes(drives: list) -> bytes:
+    """Drives (hgd.evaluation.driving.Drive) as one .npz: fields and obstacles per drive."""
+    arrays: dict[str, np.ndarray] = {"count": np.array(len(drives)), "dt": np.array(drives[0].dt if drives else 0.1)}
+    for i, d in enumerate(drives):
+        for name in _DRIVE_FIELDS:
+            arrays[f"{i}.{name}"] = getattr(d, name)
+        arrays[f"{i}.obstacles"] = d.layout.as_array()
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    return buffer.getvalue()
+
+
+def read_drives(path: Path, world: WorldConfig, made_by: str) -> list:
+    from hgd.evaluation.driving import Drive
+
+    if not path.exists():
+        raise MissingArtifact(f"{path} is missing: run the {made_by} stage first")
+    with np.load(path, allow_pickle=False) as npz:
+        dt = float(npz["dt"])
+        return [
+            Drive(**{name: npz[f"{i}.{name}"] for name in _DRIVE_FIELDS}, dt=dt,
+                  layout=WorldLayout(npz[f"{i}.obstacles"], world))
+            for i in range(int(npz["count"]))
+        ]
+
+
+def risk_map_to_bytes(risk) -> bytes:
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, xs=risk.xs, ys=risk.ys, doubt=risk.doubt, occupied=risk.occupied,
+                        obstacles=risk.layout.as_array(), ego_pose=np.asarray(risk.ego_pose, dtype=np.float64),
+                        samples=risk.samples, sample_doubts=risk.sample_doubts, resolution=np.array(risk.resolution))
+    return buffer.getvalue()
+
+
+def read_risk_map(path: Path, world: WorldConfig, made_by: str):
+    from hgd.evaluation.riskmap import RiskMap
+
+    if not path.exists():
+        raise MissingArtifact(f"{path} is missing: run the {made_by} stage first")
+    with np.load(path, allow_pickle=False) as npz:
+        return RiskMap(xs=npz["xs"], ys=npz["ys"], doubt=npz["doubt"], occupied=npz["occupied"],
+                       layout=WorldLayout(npz["obstacles"], world), ego_pose=tuple(float(v) for v in npz["ego_pose"]),
+                       samples=npz["samples"], sample_doubts=npz["sample_doubts"], resolution=float(npz["resolution"]))

@@ -1,5 +1,20 @@
-"""Evaluation of novices: Bhattacharyya distance, risk-map classification, event rates, aggregation."""
+"""Evaluation of novices: Bhattacharyya distance, risk-map classification, event rates, aggregation,
+test drives (learning curves, Table II), safety inside/outside P-hat (Table I), risk maps and the
+paper's figures (hgd.evaluation.plots, imported on demand: it needs matplotlib)."""
 
+from hgd.evaluation.config import EvalConfig
+from hgd.evaluation.driving import (
+    Drive,
+    drive,
+    drive_layout,
+    driving_performance,
+    fixed_layouts,
+    lane_start,
+    learning_curve_point,
+    road,
+    steering_samples,
+    totals,
+)
 from hgd.evaluation.metrics import (
     SCORE_NAMES,
     EventSummary,
@@ -16,10 +31,35 @@ from hgd.evaluation.metrics import (
     pool_summaries,
     threshold_sweep,
 )
+from hgd.evaluation.riskmap import (
+    RiskMap,
+    classification_sweep,
+    fan_curvatures,
+    fan_states,
+    map_poses,
+    occupancy,
+    pixel_grid,
+    random_ego_pose,
+    risk_map,
+    threshold_grid,
+)
+from hgd.evaluation.safety import (
+    SafetyGroup,
+    SafetySample,
+    in_s,
+    ratio,
+    safety_evaluation,
+    sample_initialisations,
+)
 
 __all__ = [
     "SCORE_NAMES",
+    "Drive",
+    "EvalConfig",
     "EventSummary",
+    "RiskMap",
+    "SafetyGroup",
+    "SafetySample",
     "best_threshold",
     "bhattacharyya_coefficient",
     "bhattacharyya_distance",
@@ -32,4 +72,26 @@ __all__ = [
     "mean_and_se",
     "pool_summaries",
     "threshold_sweep",
+    "classification_sweep",
+    "drive",
+    "drive_layout",
+    "driving_performance",
+    "fan_curvatures",
+    "fan_states",
+    "fixed_layouts",
+    "in_s",
+    "lane_start",
+    "learning_curve_point",
+    "map_poses",
+    "occupancy",
+    "pixel_grid",
+    "random_ego_pose",
+    "ratio",
+    "risk_map",
+    "road",
+    "safety_evaluation",
+    "sample_initialisations",
+    "steering_samples",
+    "threshold_grid",
+    "totals",
 ]

@@ -56,3 +56,11 @@ class EvalConfig:
             # a risk map interpolates over a 2-D fan of samples: at least two arcs of two points
             if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < 2:
                 raise ConfigError(f"eval.{name} must be an integer >= 2, got {getattr(self, name)!r}")
+
+
+def paper_results() -> dict:
+    """The paper's numbers (Tables I-II, Fig. 8), kept as data in paper_results.json."""
+    import json
+    from importlib.resources import files
+
+    return json.loads(files("hgd.evaluation").joinpath("paper_results.json").read_text())

@@ -154,16 +154,18 @@ def drive(
 def fixed_layouts(world: WorldConfig, n: int, seed: int) -> list[tuple[int, int]]:
     """n fixed test layouts (road_seed, start_lane), a pure function of (n, seed).
 
-    Drawn by np.random.default_rng(np.random.SeedSequence(seed)): first n road seeds
-    uniform in [0, 2**31), then n start lanes uniform in {0, 1}. The pairs do not
-    depend on `world`; `world` only realises them (see `road`, `lane_start`).
+    Pair i is drawn by np.random.default_rng(SeedSequence(seed).spawn(n)[i]): a road seed
+    uniform in [0, 2**31), then a start lane uniform in {0, 1}; child i does not depend on
+    n, so fixed_layouts(world, k, seed) is a prefix of fixed_layouts(world, n, seed) for k <= n.
+    The pairs do not depend on `world`; `world` only realises them (see `road`, `lane_start`).
     """
     if isinstance(n, bool) or int(n) != n or n < 1:
         raise ConfigError(f"number of layouts must be a positive integer, got {n!r}")
-    rng = np.random.default_rng(np.random.SeedSequence(int(seed)))
-    road_seeds = rng.integers(2**31, size=int(n))
-    lanes = rng.integers(LANES, size=int(n))
-    return [(int(s), int(lane)) for s, lane in zip(road_seeds, lanes)]
+    pairs = []
+    for child in np.random.SeedSequence(int(seed)).spawn(int(n)):
+        rng = np.random.default_rng(child)
+        pairs.append((int(rng.integers(2**31)), int(rng.integers(LANES))))
+    return pairs
 
 
 def drive_layout(policy: Any, world: WorldConfig, pair: tuple[int, int], max_steps: int | None = None) -> Drive:

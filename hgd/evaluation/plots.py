@@ -1,0 +1,226 @@
+"""The paper's figures as matplotlib Figures (Figs. 3-4, 6, 7, 8 and Table I as bars).
+
+Every function builds a `matplotlib.figure.Figure` directly (no pyplot, no global state,
+safe under the Agg backend) and returns it; the caller saves it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+from matplotlib.colors import ListedColormap
+from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
+
+from hgd.evaluation.driving import Drive
+from hgd.evaluation.metrics import SCORE_NAMES
+from hgd.evaluation.riskmap import RiskMap
+from hgd.world.layout import Layout
+
+#: The paper's styling of each method: (legend name, colour, marker).
+METHOD_STYLE: dict[str, tuple[str, str, str]] = {
+    "bc": ("Behavioral Cloning", "teal", "^"),
+    "dagger": ("DAgger", "olive", "o"),
+    "hgdagger": ("HG-DAgger", "blue", "s"),
+}
+
+#: Legend names of the classification scores (paper Fig. 8).
+SCORE_LABELS: dict[str, str] = {
+    "micro_f1": "Micro-average F1",
+    "macro_f1": "Average F1",
+    "balanced_accuracy": "Balanced accuracy",
+    "free_f1": "Free-space F1",
+    "occupied_f1": "Occupied-space F1",
+}
+
+SAFE_COLOUR, UNSAFE_COLOUR, EGO_COLOUR = "#2b6cb0", "#c53030", "purple"
+
+
+def _style(method: str, index: int) -> tuple[str, str, str]:
+    return METHOD_STYLE.get(method, (method, f"C{index}", "D"))
+
+
+def _column(points: Sequence[Mapping[str, float]], key: str) -> np.ndarray:
+    return np.array([float(p.get(key, math.nan)) for p in points], dtype=np.float64)
+
+
+def learning_curves_figure(
+    curves: Mapping[str, Sequence[Mapping[str, float]]], paper: Mapping[str, Sequence[Mapping[str, float]]] | None = None
+) -> Figure:
+    """Figs. 3-4: road-departure rate (left) and collision rate (right), per metre, against the
+    number of expert labels each novice was trained on; one line per method with standard-error
+    bars. curves[method] is a list of points {labels, collision_rate, departure_rate,
+    collision_rate_se, departure_rate_se}; `paper`, in the same form (SE optional), is drawn
+    dashed without markers for comparison."""
+    fig = Figure(figsize=(11, 4), layout="constrained")
+    axes = fig.subplots(1, 2)
+    panels = (("departure_rate", "Mean road departure rate (1/m)", "Road departures"),
+              ("collision_rate", "Mean collision rate (1/m)", "Collisions"))
+    for ax, (key, ylabel, title) in zip(axes, panels):
+        for i, (method, points) in enumerate(curves.items()):
+            name, colour, marker = _style(method, i)
+            ax.errorbar(_column(points, "labels"), _column(points, key), yerr=_column(points, f"{key}_se"),
+                        color=colour, marker=marker, capsize=3, label=name)
+        for i, (method, points) in enumerate((paper or {}).items()):
+            name, colour, _ = _style(method, i)
+            se = _column(points, f"{key}_se")
+            ax.errorbar(_column(points, "labels"), _column(points, key), yerr=None if np.all(np.isnan(se)) else se,
+                        color=colour, linestyle="--", alpha=0.6, capsize=2, label=f"{name} (paper)")
+        ax.set_xlabel("Expert labels")
+        ax.set_ylabel(ylabel)
+        ax.set_title(f"{title} per metre over training")
+        ax.set_ylim(bottom=0)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize="small")
+    return fig
+
+
+def _draw_road(ax, layout: Layout, x_range: tuple[float, float], obstacle_colour: str, edge: str = "black",
+               alpha: float = 1.0) -> None:
+    """Road edges (solid), the lane line (dashed) and the obstacles with centres in x_range."""
+    w = layout.config
+    lo, hi = x_range
+    for y in (-w.half_width, w.half_width):
+        ax.plot([lo, hi], [y, y], color="black", linewidth=1.2)
+    ax.plot([lo, hi], [0, 0], color="0.5", linewidth=0.8, linestyle="--")
+    for x, y in zip(layout.xs, layout.ys):
+        if lo - w.obstacle_length <= x <= hi + w.obstacle_length:
+            ax.add_patch(Rectangle((x - w.obstacle_length / 2, y - w.obstacle_width / 2), w.obstacle_length,
+                                   w.obstacle_width, facecolor=obstacle_colour, edgecolor=edge, linewidth=0.6,
+                                   alpha=alpha))
+
+
+def _same_layout(a: Layout, b: Layout) -> bool:
+    return a is b or np.array_equal(a.as_array(), b.as_array())
+
+
+def trajectories_figure(drives_by_method: Mapping[str, Sequence[Drive]]) -> Figure:
+    """Fig. 6: one row per method; the road (edges, lane line), the obstacles of each distinct
+    layout (grey when every drive in the row shares one, else in the colour of the drive that
+    used it) and the ego's path (x, y) of each drive; collisions are marked with x and the
+    starts of road departures with o."""
+    n = max(1, len(drives_by_method))
+    fig = Figure(figsize=(14, 1.9 * n + 0.6), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(n, 1, squeeze=False)[:, 0])
+    for ax, (i, (method, drives)) in zip(axes, enumerate(drives_by_method.items())):
+        name = _style(method, i)[0]
+        drives = [d for d in drives if len(d)]
+        if not drives:
+            ax.set_title(f"{name}: no drives")
+            continue
+        lo = min(float(d.states[:, 0].min()) for d in drives)
+        hi = max(float(d.states[:, 0].max()) for d in drives)
+        layouts: list[tuple[Layout, int]] = []
+        for k, d in enumerate(drives):
+            if not any(_same_layout(d.layout, seen) for seen, _ in layouts):
+                layouts.append((d.layout, k))
+        shared = len(layouts) == 1
+        for layout, k in layouts:
+            _draw_road(ax, layout, (lo, hi), "0.6" if shared else f"C{k % 10}", alpha=1.0 if shared else 0.45)
+        for k, d in enumerate(drives):
+            colour = f"C{k % 10}"
+            ax.plot(d.states[:, 0], d.states[:, 1], color=colour, linewidth=1.0, label=f"drive {k + 1}")
+            hits = d.collision_start
+            ax.plot(d.states[hits, 0], d.states[hits, 1], "x", color="red", markersize=7)
+            deps = d.departure_start
+            ax.plot(d.states[deps, 0], d.states[deps, 1], "o", color="red", markersize=5, fillstyle="none")
+        w = drives[0].layout.config
+        ax.set_xlim(lo, hi)
+        ax.set_ylim(-w.half_width - 2.0, w.half_width + 2.0)
+        ax.set_ylabel("y (m)")
+        ax.set_title(f"{name}: test trajectories")
+        if len(drives) > 1:
+            ax.legend(fontsize="x-small", ncol=len(drives), loc="upper right")
+    axes[-1].set_xlabel("x along the road (m)")
+    return fig
+
+
+def _draw_ego(ax, pose: Sequence[float], length: float, width: float) -> None:
+    x, y, theta = (float(v) for v in pose[:3])
+    c, s = math.cos(theta), math.sin(theta)
+    # Rectangle rotates about its anchor corner: place the rear-right corner of the rotated box
+    corner = (x - c * length / 2 + s * width / 2, y - s * length / 2 - c * width / 2)
+    ax.add_patch(Rectangle(corner, length, width, angle=math.degrees(theta), facecolor=EGO_COLOUR,
+                           edgecolor="black", linewidth=0.8, zorder=3))
+
+
+def risk_maps_figure(maps: Sequence[tuple[str, RiskMap, float]]) -> Figure:
+    """Fig. 7: side by side, for each (label, map, threshold), the pixels of the map in P̂
+    (doubt <= threshold, safe) in blue and in P̂' in red; the ego as a purple box, obstacles as
+    white boxes, road edges as black lines. Panels are titled "label (threshold)"."""
+    n = max(1, len(maps))
+    fig = Figure(figsize=(4.2 * n, 3.2), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, n, squeeze=False)[0])
+    cmap = ListedColormap([SAFE_COLOUR, UNSAFE_COLOUR])
+    for ax, (label, m, threshold) in zip(axes, maps):
+        w = m.layout.config
+        ax.imshow((~m.free(threshold)).astype(float), origin="lower", extent=m.extent, cmap=cmap, vmin=0, vmax=1,
+                  interpolation="nearest", aspect="auto")
+        left, right, bottom, top = m.extent
+        _draw_road(ax, m.layout, (left, right), "white")
+        _draw_ego(ax, m.ego_pose, w.ego_length, w.ego_width)
+        ax.set_xlim(left, right)
+        ax.set_ylim(bottom, top)
+        ax.set_title(f"{label} (threshold {threshold:.3g})")
+        ax.set_xlabel("x along the road (m)")
+    axes[0].set_ylabel("y (m)")
+    return fig
+
+
+def classification_figure(sweep: Mapping[str, Sequence[float] | float], tau: float) -> Figure:
+    """Fig. 8: the five pixelwise classification scores against the doubt threshold (log axis),
+    the learned tau as a dashed black vertical line and the best threshold (by micro F1) as a
+    dotted grey line with a star on the micro-F1 curve."""
+    fig = Figure(figsize=(7, 4.2), layout="constrained")
+    ax = fig.subplots()
+    thresholds = np.asarray(sweep["thresholds"], dtype=np.float64)
+    for name in SCORE_NAMES:
+        ax.plot(thresholds, np.asarray(sweep[name], dtype=np.float64), marker="o", markersize=2.5,
+                label=SCORE_LABELS[name])
+    ax.axvline(tau, color="black", linestyle="--", linewidth=1.5, label=f"Learned doubt threshold τ = {tau:.3g}")
+    best = sweep.get("best_threshold")
+    if best is not None and math.isfinite(float(best)):
+        best = float(best)
+        micro = np.asarray(sweep["micro_f1"], dtype=np.float64)
+        ax.axvline(best, color="0.4", linestyle=":", linewidth=1.2)
+        ax.plot([best], [micro[int(np.argmin(np.abs(thresholds - best)))]], "*", color="black", markersize=11,
+                label=f"Best threshold (micro F1) = {best:.3g}")
+    ax.set_xscale("log")
+    ax.set_ylim(0, 1.02)
+    ax.set_xlabel("Doubt threshold τ (log scale)")
+    ax.set_ylabel("Classification performance")
+    ax.set_title("Pixelwise free vs. occupied classification")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize="small", ncol=2, loc="lower center")
+    return fig
+
+
+def safety_figure(safety: Mapping[str, Mapping[str, float]], paper: Mapping[str, Mapping[str, float]] | None = None
+                  ) -> Figure:
+    """Table I as grouped bars: collision rate (1/m), road-departure rate (1/m) and mean departure
+    duration (s) for initialisations inside P̂ and outside (P̂'); with `paper` (same
+    {"inside": {...}, "outside": {...}} form) the paper's values are hatched bars beside ours."""
+    fig = Figure(figsize=(11, 3.6), layout="constrained")
+    axes = fig.subplots(1, 3)
+    panels = (("collision_rate", "Collision rate (1/m)"), ("departure_rate", "Road departure rate (1/m)"),
+              ("departure_duration_s", "Departure duration (s)"))
+    groups = ("inside", "outside")
+    names = ("P̂ (doubt ≤ τ)", "P̂' (doubt > τ)")
+    positions = np.arange(len(groups))
+    width = 0.38 if paper else 0.6
+    for ax, (key, label) in zip(axes, panels):
+        ours = [float(safety.get(g, {}).get(key, math.nan)) for g in groups]
+        offset = -width / 2 if paper else 0.0
+        ax.bar(positions + offset, np.nan_to_num(ours), width, color=[SAFE_COLOUR, UNSAFE_COLOUR], label="ours")
+        if paper:
+            theirs = [float(paper.get(g, {}).get(key, math.nan)) for g in groups]
+            ax.bar(positions + width / 2, np.nan_to_num(theirs), width, color="white",
+                   edgecolor=[SAFE_COLOUR, UNSAFE_COLOUR], hatch="//", label="paper")
+            ax.legend(fontsize="small")
+        ax.set_xticks(positions, names)
+        ax.set_ylabel(label)
+        ax.set_title(label.split(" (")[0])
+    fig.suptitle("Novice initialised inside vs. outside the estimated permitted set")
+    return fig

@@ -1,0 +1,54 @@
+"""Stage `risk`: what tau means (python -m pipeline.risk).
+
+With the final HG-DAgger novice and tau' = eval.tau_multiple * tau:
+- safety (paper Table I): rollouts from initialisations in P-hat n S and P-hat' n S;
+- risk maps (Fig. 7) at 3 tau', tau', tau'/3 around one ego pose;
+- classification against threshold (Fig. 8): pixelwise free vs occupied over
+  eval.classification_layouts random layouts.
+"""
+
+from __future__ import annotations
+
+from hgd.evaluation.riskmap import classification_sweep, map_poses, risk_map, threshold_grid
+from hgd.evaluation.safety import safety_evaluation, sample_initialisations
+from pipeline import config as C
+from pipeline.artifacts import read_json, read_novice, risk_map_to_bytes, write_bytes, write_json
+from pipeline.common import StageContext, run_stage
+
+
+def run(ctx: StageContext) -> dict:
+    cfg, layout = ctx.cfg, ctx.layout
+    world, ev, epochs = C.world(cfg), C.evaluation(cfg), C.protocol(cfg).epochs
+    novice = read_novice(layout.novice("hgdagger", epochs), f"train (method=hgdagger epoch={epochs})")
+    learned = read_json(layout.threshold(), "threshold")["tau"]
+    tau = learned * ev.tau_multiple
+
+    with ctx.progress(2 * ev.safety_samples, "risk: safety rollouts", unit="rollout") as bar:
+        sample = sample_initialisations(novice, world, tau, ev.safety_samples, ev.layout_seed + 2, ev)
+        safety = safety_evaluation(novice, world, sample, ev.safety_horizon_s, progress=lambda k: bar.update(k - bar.n))
+    safety["shortfall"] = sample.shortfall
+    safety["tau_multiple"] = ev.tau_multiple
+
+    (map_layout, pose), = map_poses(world, 1, ev.layout_seed + 3, ev)
+    example = risk_map(novice, world, map_layout, pose, ev)
+
+    thresholds = threshold_grid(tau, ev.thresholds)
+    with ctx.progress(ev.classification_layouts, "risk: classification maps", unit="map") as bar:
+        sweep = classification_sweep(novice, world, ev.classification_layouts, ev.layout_seed + 4, thresholds, ev,
+                                     progress=lambda k: bar.update(k - bar.n))
+    out = layout.risk_dir
+    write_json(out / "safety.json", safety)
+    write_json(out / "classification.json", {**sweep, "tau": tau})
+    write_bytes(out / "riskmap.npz", risk_map_to_bytes(example))
+    return {
+        "tau": tau,
+        "learned_tau": learned,
+        "inside": {k: safety["inside"][k] for k in ("n", "collision_rate", "departure_rate", "departure_duration_s")},
+        "outside": {k: safety["outside"][k] for k in ("n", "collision_rate", "departure_rate", "departure_duration_s")},
+        "ratios": safety["ratios"],
+        "best_threshold": sweep["best_threshold"],
+    }
+
+
+if __name__ == "__main__":
+    run_stage("risk", run)

@@ -1,0 +1,416 @@
+"""Tests of hgd.evaluation's drives, safety sampler, risk maps and figures, against
+hand-computed cases with fake novices whose doubt is a known function (doubt = |y|)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from scipy.spatial import Delaunay
+
+from hgd.errors import ConfigError
+from hgd.evaluation import (
+    SCORE_NAMES,
+    Drive,
+    EvalConfig,
+    classification_sweep,
+    drive,
+    drive_layout,
+    driving_performance,
+    fan_curvatures,
+    fan_states,
+    fixed_layouts,
+    in_s,
+    lane_start,
+    learning_curve_point,
+    mean_and_se,
+    ratio,
+    risk_map,
+    road,
+    safety_evaluation,
+    sample_initialisations,
+    steering_samples,
+    threshold_grid,
+)
+from hgd.evaluation import plots
+from hgd.novice.ensemble import EnsembleConfig
+from hgd.protocol import ExpertSetup, collect_seed_data, make_expert, train_novice
+from hgd.world import Layout, Obstacle, WeaveEnv, WorldConfig, observe
+from hgd.world.geometry import ego_box_overlaps
+
+WORLD = WorldConfig(road_length=200)
+SMALL_MAP = EvalConfig(map_curvatures=11, map_points_per_trajectory=20, map_resolution=0.5, map_length=20.0)
+
+
+class FakeNovice:
+    """Constant action; doubt = |y| (the first observation feature)."""
+
+    def __init__(self, steering: float = 0.0, speed: float = 4.5) -> None:
+        self.action = np.array([steering, speed])
+
+    def act_and_doubt(self, obs: np.ndarray) -> tuple[np.ndarray, float]:
+        return self.action.copy(), abs(float(obs[0]))
+
+    def doubt(self, obs: np.ndarray) -> np.ndarray:
+        return np.abs(np.asarray(obs, dtype=np.float64)[:, 0])
+
+
+class RecordingExpert:
+    """pi_H-like: keeps its lane at 4.5 m/s; records reset and feedback calls."""
+
+    def __init__(self) -> None:
+        self.resets: list[int | None] = []
+        self.feedback_calls: list[bool] = []
+
+    def reset(self, seed: int | None = None) -> None:
+        self.resets.append(seed)
+
+    def act(self, state, layout) -> tuple[float, float]:
+        return -0.5 * state[1] - 1.0 * state[2], 4.5
+
+    def feedback(self, executed: bool) -> None:
+        self.feedback_calls.append(executed)
+
+
+def replay(world: WorldConfig, d: Drive) -> dict:
+    """Step a fresh env with the drive's executed actions; return the last info."""
+    env = WeaveEnv(world=world)
+    env.reset(options={"obstacles": d.layout, "ego": tuple(d.states[0])})
+    for action in d.actions:
+        info = env.step(action)[-1]
+    return info
+
+
+# ------------------------------------------------------------------ drives
+
+
+def test_drive_counts_a_collision_as_the_env_does():
+    layout = Layout([Obstacle(30.0, 1)], WORLD)
+    d = drive(FakeNovice(), WORLD, layout=layout, start=lane_start(WORLD, 1), max_steps=200)
+    info = replay(WORLD, d)
+    assert d.summary.collisions == info["collisions"] == 1
+    assert d.summary.departures == info["departures"] == 0
+    assert len(d) == 200 and d.states.shape == (200, 4) and d.actions.shape == (200, 2)
+    np.testing.assert_allclose(d.doubts, np.abs(d.states[:, 1]), atol=1e-6)  # the doubt of the state acted on
+    assert math.isclose(d.summary.metres, info["travelled"])
+
+
+def test_hard_left_from_the_centre_departs_once_and_rates_match_by_hand():
+    d = drive(FakeNovice(steering=1.0), WORLD, layout=Layout([], WORLD), start=(5.0, 0.0, 0.0, 4.5), max_steps=500)
+    info = replay(WORLD, d)
+    assert np.all(d.actions[:, 0] == WORLD.max_steering)  # clipped, as executed
+    assert len(d) < 500  # the car is gone (|y| > half_width + offroad_limit): terminated
+    s = d.summary
+    assert s.departures == info["departures"] == 1
+    assert s.collisions == 0
+    # constant 4.5 m/s: 0.45 m per step; one departure over the whole drive
+    metres = 0.45 * len(d)
+    assert math.isclose(s.metres, metres, rel_tol=1e-9)
+    assert math.isclose(s.departure_rate, 1 / metres, rel_tol=1e-9)
+    assert s.collision_rate == 0.0
+    first_off = int(np.argmax(d.off_road))
+    assert d.departure_start.sum() == 1 and d.departure_start[first_off]
+    assert np.all(d.off_road[first_off:])
+    assert math.isclose(s.departure_duration_s, (len(d) - first_off) * WORLD.dt)
+
+
+def test_a_start_off_the_road_is_a_departure_at_step_zero():
+    d = drive(FakeNovice(), WORLD, layout=Layout([], WORLD), start=(5.0, 3.5, 0.0, 4.5), max_steps=10)
+    assert d.off_road[0] and d.departure_start[0]
+    assert d.summary.departures == 1 and math.isclose(d.summary.departure_duration_s, 1.0)
+
+
+def test_expert_policies_are_reset_and_told_they_drive():
+    expert = RecordingExpert()
+    d = drive(expert, WORLD, seed=7, max_steps=30)
+    assert expert.resets == [7] and expert.feedback_calls == [True] * 30
+    assert np.all(np.isnan(d.doubts))
+    human = make_expert(WORLD, ExpertSetup())
+    drive(human, WORLD, seed=3, max_steps=50)
+    assert human.authority == pytest.approx(1.0)
+
+
+def test_fixed_layouts_are_deterministic_and_realise_the_envs_road():
+    a, b = fixed_layouts(WORLD, 8, 5), fixed_layouts(WORLD, 8, 5)
+    assert a == b and len(a) == 8
+    assert fixed_layouts(WORLD, 8, 6) != a
+    assert fixed_layouts(WORLD, 3, 5) == a[:3]
+    assert all(lane in (0, 1) for _, lane in a)
+    env = WeaveEnv(world=WORLD)
+    env.reset(seed=a[0][0])
+    np.testing.assert_array_equal(env.layout.as_array(), road(WORLD, a[0][0]).as_array())
+    with pytest.raises(ConfigError):
+        fixed_layouts(WORLD, 0, 5)
+
+
+def test_learning_curve_point_is_consistent_with_its_drives():
+    layouts = fixed_layouts(WORLD, 3, 11)
+    novice = FakeNovice()  # drives straight through every obstacle in its lane
+    done: list[int] = []
+    point = learning_curve_point(novice, WORLD, layouts, progress=done.append)
+    assert done == [1, 2, 3]
+    summaries = [drive_layout(novice, WORLD, pair).summary for pair in layouts]
+    assert point["collisions"] == sum(s.collisions for s in summaries) > 0
+    assert point["departures"] == sum(s.departures for s in summaries)
+    assert math.isclose(point["metres"], sum(s.metres for s in summaries))
+    assert math.isclose(point["collision_rate"], point["collisions"] / point["metres"])
+    assert math.isclose(point["departure_rate"], point["departures"] / point["metres"])
+    assert math.isclose(point["collision_rate_se"], mean_and_se([s.collision_rate for s in summaries])[1])
+    assert point["layouts"] == 3
+
+
+def test_driving_performance_shares_the_samples_out():
+    layouts = fixed_layouts(WORLD, 3, 2)
+    totals, drives = driving_performance(RecordingExpert(), WORLD, layouts, 301)
+    assert [len(d) for d in drives] == [101, 100, 100]
+    assert totals["samples"] == 301
+    assert math.isclose(totals["metres"], sum(d.summary.metres for d in drives))
+    assert set(totals) >= {"collisions", "collision_rate", "departures", "departure_rate", "metres",
+                           "departure_duration_s"}
+    steering = steering_samples(drives)
+    assert steering.shape == (301,)
+    np.testing.assert_array_equal(steering[:101], drives[0].actions[:, 0])
+
+
+# ------------------------------------------------------------------ safety (Table I)
+
+CONFIG = EvalConfig()
+
+
+def assert_in_s(states: np.ndarray, seeds: np.ndarray) -> None:
+    assert np.all(np.abs(states[:, 1]) <= CONFIG.safety_y_range)
+    assert np.all(np.abs(states[:, 2]) <= math.radians(CONFIG.safety_heading_deg))
+    assert np.all((states[:, 3] >= CONFIG.safety_speed_min) & (states[:, 3] <= CONFIG.safety_speed_max))
+    for state, seed in zip(states, seeds):
+        layout = road(WORLD, int(seed))
+        obs = observe(state[None], layout)[0]
+        assert 0.0 <= min(obs[5], obs[6]) < CONFIG.safety_obstacle_distance
+        assert not any(ego_box_overlaps(*state[:3], ox, oy, WORLD) for ox, oy in zip(layout.xs, layout.ys))
+
+
+def test_safety_sample_lies_in_s_on_the_right_side_of_tau():
+    sample = sample_initialisations(FakeNovice(), WORLD, 1.0, 40, seed=4)
+    assert len(sample.inside) == len(sample.outside) == 40
+    assert sample.shortfall == {"inside": 0, "outside": 0}
+    for group, side in ((sample.inside, np.less_equal), (sample.outside, np.greater)):
+        assert_in_s(group.states, group.road_seeds)
+        recomputed = np.concatenate([FakeNovice().doubt(observe(s[None], road(WORLD, int(k))))
+                                     for s, k in zip(group.states, group.road_seeds)])
+        np.testing.assert_allclose(group.doubts, recomputed)
+        assert np.all(side(recomputed, 1.0))
+    again = sample_initialisations(FakeNovice(), WORLD, 1.0, 40, seed=4)
+    np.testing.assert_array_equal(again.inside.states, sample.inside.states)
+    np.testing.assert_array_equal(again.outside.road_seeds, sample.outside.road_seeds)
+    other = sample_initialisations(FakeNovice(), WORLD, 1.0, 40, seed=5)
+    assert not np.array_equal(other.inside.states, sample.inside.states)
+
+
+def test_in_s_rejects_each_violation():
+    layout = Layout([Obstacle(30.0, 1)], WORLD)
+    ahead = 30.0 - 2.0 - 2.0 - 5.0  # front bumper 5 m behind the obstacle's rear
+    good = [ahead, -1.5, 0.0, 4.5]
+    bad = [
+        [ahead, 2.5, 0.0, 4.5],  # |y| too large
+        [ahead, -1.5, 0.5, 4.5],  # heading too large
+        [ahead, -1.5, 0.0, 3.0],  # too slow
+        [ahead - 10.0, -1.5, 0.0, 4.5],  # nothing within 8 m
+        [30.0, 0.0, 0.0, 4.5],  # alongside / overlapping the obstacle
+    ]
+    np.testing.assert_array_equal(in_s(np.array([good, *bad]), layout, CONFIG), [True] + [False] * 5)
+
+
+def test_safety_sampler_reports_a_shortfall_instead_of_hanging():
+    # doubt = |y| <= 2.25 < 100 everywhere in S: P-hat' ∩ S is empty
+    sample = sample_initialisations(FakeNovice(), WORLD, 100.0, 20, seed=1, max_batches=3, batch_size=512)
+    assert len(sample.inside) == 20 and len(sample.outside) == 0
+    assert sample.shortfall == {"inside": 0, "outside": 20}
+    assert sample.batches == 3 and sample.candidates == 3 * 512
+    result = safety_evaluation(FakeNovice(), WORLD, sample, 2.0)
+    assert result["outside"]["n"] == 0 and math.isnan(result["outside"]["collision_rate"])
+    assert math.isnan(result["ratios"]["collision_rate"])
+
+
+def test_safety_evaluation_pools_each_group():
+    sample = sample_initialisations(FakeNovice(), WORLD, 1.0, 5, seed=2)
+    done: list[int] = []
+    result = safety_evaluation(FakeNovice(), WORLD, sample, 3.0, progress=done.append)
+    assert done == list(range(1, 11))
+    for name, group in (("inside", sample.inside), ("outside", sample.outside)):
+        g = result[name]
+        assert g["n"] == 5 and g["samples"] == 5 * 30
+        drives = [drive(FakeNovice(), WORLD, layout=road(WORLD, int(k)), start=s, max_steps=30)
+                  for s, k in zip(group.states, group.road_seeds)]
+        assert g["collisions"] == sum(d.summary.collisions for d in drives)
+        assert math.isclose(g["metres"], sum(d.summary.metres for d in drives))
+        assert set(g) >= {"collision_rate", "departure_rate", "departure_duration_s", "departures"}
+    assert set(result["ratios"]) == {"collision_rate", "departure_rate", "departure_duration_s"}
+
+
+def test_ratio_conventions():
+    assert ratio(6.0, 2.0) == 3.0
+    assert ratio(1.0, 0.0) == math.inf
+    assert math.isnan(ratio(0.0, 0.0)) and math.isnan(ratio(math.nan, 1.0)) and math.isnan(ratio(1.0, math.nan))
+    assert ratio(0.0, 2.0) == 0.0
+
+
+# ------------------------------------------------------------------ risk maps (Figs. 7-8)
+
+
+def test_risk_map_occupancy_is_off_road_and_obstacle_pixels():
+    layout = Layout([Obstacle(30.0, 0), Obstacle(90.0, 1)], WORLD)  # the second lies outside the map
+    m = risk_map(FakeNovice(), WORLD, layout, (10.0, -1.5, 0.0, 4.5), CONFIG)
+    assert m.doubt.shape == m.occupied.shape == (36, 180)  # 9 m x 45 m at 0.25 m
+    off_road = np.abs(m.ys) > 3.0
+    assert off_road.sum() == 12
+    assert np.all(m.occupied[off_road])
+    on_road = m.occupied[~off_road]
+    # the 4 m x 1.5 m car at (30, 1.5) covers 16 x 6 pixel centres
+    assert on_road.sum() == 96
+    rows = np.flatnonzero((np.abs(m.ys - 1.5) <= 0.75))
+    cols = np.flatnonzero(np.abs(m.xs - 30.0) <= 2.0)
+    assert rows.size == 6 and cols.size == 16 and np.all(m.occupied[np.ix_(rows, cols)])
+
+
+class LinearDoubtNovice(FakeNovice):
+    """doubt = y + 10: linear in position, so linear interpolation reproduces it exactly."""
+
+    def doubt(self, obs: np.ndarray) -> np.ndarray:
+        return np.asarray(obs, dtype=np.float64)[:, 0] + 10.0
+
+
+def test_risk_map_interpolates_a_known_doubt():
+    layout = Layout([Obstacle(30.0, 0)], WORLD)
+    pose = (10.0, 1.0, 0.0, 4.5)
+    m = risk_map(FakeNovice(), WORLD, layout, pose, CONFIG)
+    gx, gy = np.meshgrid(m.xs, m.ys)
+    pixels = np.column_stack([gx.ravel(), gy.ravel()])
+    tri = Delaunay(m.samples[:, :2])
+    simplex = tri.find_simplex(pixels)
+    inside = simplex >= 0
+    assert inside.mean() > 0.5
+    # |y| is linear on every triangle whose corners lie on one side of y = 0: exact there
+    corner_y = m.samples[tri.simplices[simplex[inside]], 1]
+    one_side = np.all(corner_y >= 0, axis=1) | np.all(corner_y <= 0, axis=1)
+    exact = np.flatnonzero(inside)[one_side]
+    assert exact.size > 0.5 * inside.sum()
+    np.testing.assert_allclose(m.doubt.ravel()[exact], np.abs(pixels[exact, 1]), atol=1e-5)
+    # and it never leaves the range of |y| over its triangle's corners
+    lo, hi = np.abs(corner_y).min(axis=1), np.abs(corner_y).max(axis=1)
+    assert np.all((m.doubt.ravel()[inside] >= lo - 1e-9) & (m.doubt.ravel()[inside] <= hi + 1e-9))
+    # outside the hull: the nearest sample's doubt
+    outside = np.flatnonzero(~inside)
+    nearest = np.argmin(((pixels[outside, None, :] - m.samples[None, :, :2]) ** 2).sum(-1), axis=1)
+    np.testing.assert_allclose(m.doubt.ravel()[outside], m.sample_doubts[nearest])
+    np.testing.assert_array_equal(m.samples[0], pose)
+    np.testing.assert_array_equal(m.free(1.0), m.doubt <= 1.0)
+    # a doubt linear in position is reproduced at every pixel inside the hull
+    linear = risk_map(LinearDoubtNovice(), WORLD, layout, pose, CONFIG)
+    np.testing.assert_allclose(linear.doubt.ravel()[inside], pixels[inside, 1] + 10.0, atol=1e-5)
+
+
+def test_fan_is_symmetric_and_turns_at_most_a_quarter():
+    kappa, arc = fan_curvatures(WORLD, 0.0, CONFIG)
+    np.testing.assert_allclose(kappa, -kappa[::-1], atol=1e-15)
+    assert math.isclose(kappa.max(), 1 / (WORLD.half_width + CONFIG.map_margin))
+    assert np.all(np.abs(kappa * arc) <= math.pi / 2 + 1e-12)
+    assert np.all(arc <= CONFIG.map_length * 1.01)
+    states = fan_states(WORLD, (0.0, 0.0, 0.0, 4.2), CONFIG)
+    assert states.shape == (1 + CONFIG.map_curvatures * CONFIG.map_points_per_trajectory, 4)
+    assert np.all(states[:, 3] == 4.2)
+    # the fan spans the map's width and length ahead
+    assert states[:, 1].min() <= -4.5 + 1e-9 and states[:, 1].max() >= 4.5 - 1e-9
+    assert math.isclose(states[:, 0].max(), CONFIG.map_length)
+
+
+def test_classification_sweep_keys_and_determinism():
+    thresholds = threshold_grid(0.5, 7)
+    done: list[int] = []
+    sweep = classification_sweep(FakeNovice(), WORLD, 3, 9, thresholds, SMALL_MAP, progress=done.append)
+    assert done == [1, 2, 3]
+    for key in ("thresholds", *SCORE_NAMES):
+        assert isinstance(sweep[key], list) and len(sweep[key]) == 7
+    assert sweep["best_threshold"] in sweep["thresholds"]
+    assert sweep["pixels"] == 3 * 18 * 50 and 0 < sweep["occupied_pixels"] < sweep["pixels"]
+    assert classification_sweep(FakeNovice(), WORLD, 3, 9, thresholds, SMALL_MAP) == sweep
+
+
+def test_threshold_grid():
+    grid = threshold_grid(0.3, 5)
+    np.testing.assert_allclose(grid[[0, 2, -1]], [0.01, 0.3, 9.0])
+    assert np.all(np.diff(np.log(grid)) > 0)
+    with pytest.raises(ConfigError):
+        threshold_grid(0.0, 5)
+
+
+# ------------------------------------------------------------------ a real ensemble end to end
+
+
+@pytest.fixture(scope="module")
+def tiny_novice():
+    data = collect_seed_data(WORLD, ExpertSetup(), 300, 1)
+    novice, _ = train_novice(data, EnsembleConfig(members=3, hidden=(16,), max_epochs=5))
+    return novice
+
+
+def test_a_trained_ensemble_goes_through_every_evaluation(tiny_novice):
+    d = drive_layout(tiny_novice, WORLD, fixed_layouts(WORLD, 1, 0)[0], max_steps=100)
+    assert np.all(np.isfinite(d.doubts)) and np.all(d.doubts >= 0)
+    m = risk_map(tiny_novice, WORLD, road(WORLD, 3), (50.0, 1.5, 0.0, 4.5), SMALL_MAP)
+    tau = float(np.median(m.sample_doubts))
+    sample = sample_initialisations(tiny_novice, WORLD, tau, 3, seed=0)
+    assert np.all(sample.inside.doubts <= tau) and np.all(sample.outside.doubts > tau)
+    for group in (sample.inside, sample.outside):
+        recomputed = [tiny_novice.doubt(observe(s[None], road(WORLD, int(k))))[0]
+                      for s, k in zip(group.states, group.road_seeds)]
+        np.testing.assert_allclose(recomputed, group.doubts, rtol=1e-6)
+    result = safety_evaluation(tiny_novice, WORLD, sample, 1.0)
+    assert result["inside"]["n"] == len(sample.inside)
+
+
+# ------------------------------------------------------------------ figures
+
+
+def rendered(fig: Figure) -> Figure:
+    """Draw the figure in memory (Agg), so that a bad artist fails here; nothing is written."""
+    FigureCanvasAgg(fig).draw()
+    return fig
+
+
+def test_figures_have_the_expected_axes():
+    curve = [{"labels": 10_000 + 2000 * i, "collision_rate": 1e-3 / (i + 1), "departure_rate": 2e-3 / (i + 1),
+              "collision_rate_se": 1e-4, "departure_rate_se": 2e-4} for i in range(3)]
+    fig = plots.learning_curves_figure({"bc": curve, "dagger": curve, "hgdagger": curve}, paper={"hgdagger": curve})
+    assert isinstance(rendered(fig), Figure) and len(fig.axes) == 2
+
+    layouts = fixed_layouts(WORLD, 2, 0)
+    drives = [drive_layout(RecordingExpert(), WORLD, pair, max_steps=100) for pair in layouts]
+    fig = plots.trajectories_figure({"bc": drives, "dagger": drives[:1], "hgdagger": drives})
+    assert isinstance(rendered(fig), Figure) and len(fig.axes) == 3
+
+    layout = Layout([Obstacle(30.0, 0)], WORLD)
+    m = risk_map(FakeNovice(), WORLD, layout, (10.0, -1.5, 0.1, 4.5), SMALL_MAP)
+    fig = plots.risk_maps_figure([("3τ", m, 3.0), ("τ", m, 1.0), ("τ/3", m, 1 / 3)])
+    assert isinstance(rendered(fig), Figure) and len(fig.axes) == 3
+
+    sweep = classification_sweep(FakeNovice(), WORLD, 2, 0, threshold_grid(1.0, 6), SMALL_MAP)
+    fig = plots.classification_figure(sweep, 1.0)
+    assert isinstance(rendered(fig), Figure) and len(fig.axes) == 1
+    assert len(fig.axes[0].get_lines()) >= len(SCORE_NAMES) + 1
+
+    groups = {"inside": {"collision_rate": 0.6e-3, "departure_rate": 0.6e-3, "departure_duration_s": 1.6},
+              "outside": {"collision_rate": 7.5e-3, "departure_rate": math.nan, "departure_duration_s": 3.7}}
+    fig = plots.safety_figure(groups, paper=groups)
+    assert isinstance(rendered(fig), Figure) and len(fig.axes) == 3
+
+
+def test_eval_config_additions_are_validated():
+    assert EvalConfig().safety_batch_size == 4096
+    with pytest.raises(ConfigError):
+        EvalConfig(safety_max_batches=2.5)
+    with pytest.raises(ConfigError):
+        EvalConfig(map_curvatures=1)
+    assert dataclasses.replace(EvalConfig(), safety_max_batches=3).safety_max_batches == 3
