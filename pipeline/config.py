@@ -135,12 +135,21 @@ def load_params(path: Path = PARAMS_FILE, overrides: list[str] | tuple[str, ...]
     if not path.exists():
         raise ConfigError(f"{path} not found: run `python -m pipeline.params` to compose it from conf/")
     cfg = OmegaConf.load(path)
+    if "methods" not in cfg or "chain" not in cfg:
+        raise ConfigError(f"{path} lacks methods/chain: regenerate it with `python -m pipeline.params`")
+    cfg.schedule = cfg.methods.dagger.schedule  # the schedule's one place in params.yaml
     bad = [o for o in overrides if "=" not in o]
     if bad:
         raise ConfigError(f"overrides must look like key=value, got {', '.join(bad)}")
     if overrides:
         cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist(list(overrides)))
-    return validate(cfg)
+    checked = validate(cfg)
+    from pipeline.params import chain
+
+    if OmegaConf.to_container(cfg.chain) != chain(checked.protocol.epochs):
+        raise ConfigError(f"{path} is stale: its chain does not match protocol.epochs={checked.protocol.epochs}; "
+                          "regenerate it with `python -m pipeline.params [overrides]`")
+    return checked
 
 
 # -- cfg -> hgd dataclasses ----------------------------------------------------------
