@@ -36,6 +36,7 @@ expert:
     wheel_time_constant: 0.15
     overcorrection: 1.0
     authority_window: 1.0
+    lane_change_spread: 20.0
   driver:
     nominal_speed: 4.5
     lookahead_time: 1.5
@@ -73,39 +74,35 @@ novice:
   seed: 0
 method:
   name: hgdagger
-schedule:
-  kind: exponential
-  initial: 0.85
-  decay: 0.85
-  final: 0.15
-  beta: 0.5
 protocol:
-  seed_labels: 300
-  epochs: 2
-  labels_per_epoch: 100
-  max_steps_per_epoch: 600
-  max_seed_steps: 2000
+  seed_labels: 10000
+  epochs: 5
+  labels_per_epoch: 2000
+  max_steps_per_epoch: 40000
+  max_seed_steps: 200000
 eval:
-  curve_layouts: 2
+  curve_layouts: 8
   layout_seed: 20190520
-  final_layouts: 2
-  final_samples: 300
-  safety_samples: 4
-  safety_horizon_s: 3.0
+  final_layouts: 5
+  final_samples: 5000
+  safety_samples: 100
+  safety_horizon_s: 20.0
   safety_y_range: 2.25
   safety_heading_deg: 15.0
   safety_speed_min: 4.0
   safety_speed_max: 5.0
   safety_obstacle_distance: 8.0
   tau_multiple: 1.0
-  map_length: 20.0
+  safety_batch_size: 4096
+  safety_max_batches: 500
+  map_length: 40.0
   map_behind: 5.0
-  map_resolution: 0.5
+  map_resolution: 0.25
   map_margin: 1.5
-  map_curvatures: 11
-  map_points_per_trajectory: 20
-  classification_layouts: 2
-  thresholds: 8
+  map_curvatures: 41
+  map_points_per_trajectory: 80
+  classification_layouts: 40
+  thresholds: 60
   steering_bins: 41
   steering_range: 0.4
 tracking:
@@ -142,6 +139,30 @@ chain:
     rollout: outputs/bc/epoch_2/rollout.npz
     dataset: outputs/bc/epoch_2/dataset.npz
     novice: outputs/bc/epoch_2/novice.safetensors
+  bc-3:
+    method: bc
+    epoch: 3
+    novice_in: outputs/bc/epoch_2/novice.safetensors
+    dataset_in: outputs/bc/epoch_2/dataset.npz
+    rollout: outputs/bc/epoch_3/rollout.npz
+    dataset: outputs/bc/epoch_3/dataset.npz
+    novice: outputs/bc/epoch_3/novice.safetensors
+  bc-4:
+    method: bc
+    epoch: 4
+    novice_in: outputs/bc/epoch_3/novice.safetensors
+    dataset_in: outputs/bc/epoch_3/dataset.npz
+    rollout: outputs/bc/epoch_4/rollout.npz
+    dataset: outputs/bc/epoch_4/dataset.npz
+    novice: outputs/bc/epoch_4/novice.safetensors
+  bc-5:
+    method: bc
+    epoch: 5
+    novice_in: outputs/bc/epoch_4/novice.safetensors
+    dataset_in: outputs/bc/epoch_4/dataset.npz
+    rollout: outputs/bc/epoch_5/rollout.npz
+    dataset: outputs/bc/epoch_5/dataset.npz
+    novice: outputs/bc/epoch_5/novice.safetensors
   dagger-1:
     method: dagger
     epoch: 1
@@ -158,6 +179,30 @@ chain:
     rollout: outputs/dagger/epoch_2/rollout.npz
     dataset: outputs/dagger/epoch_2/dataset.npz
     novice: outputs/dagger/epoch_2/novice.safetensors
+  dagger-3:
+    method: dagger
+    epoch: 3
+    novice_in: outputs/dagger/epoch_2/novice.safetensors
+    dataset_in: outputs/dagger/epoch_2/dataset.npz
+    rollout: outputs/dagger/epoch_3/rollout.npz
+    dataset: outputs/dagger/epoch_3/dataset.npz
+    novice: outputs/dagger/epoch_3/novice.safetensors
+  dagger-4:
+    method: dagger
+    epoch: 4
+    novice_in: outputs/dagger/epoch_3/novice.safetensors
+    dataset_in: outputs/dagger/epoch_3/dataset.npz
+    rollout: outputs/dagger/epoch_4/rollout.npz
+    dataset: outputs/dagger/epoch_4/dataset.npz
+    novice: outputs/dagger/epoch_4/novice.safetensors
+  dagger-5:
+    method: dagger
+    epoch: 5
+    novice_in: outputs/dagger/epoch_4/novice.safetensors
+    dataset_in: outputs/dagger/epoch_4/dataset.npz
+    rollout: outputs/dagger/epoch_5/rollout.npz
+    dataset: outputs/dagger/epoch_5/dataset.npz
+    novice: outputs/dagger/epoch_5/novice.safetensors
   hgdagger-1:
     method: hgdagger
     epoch: 1
@@ -174,3 +219,27 @@ chain:
     rollout: outputs/hgdagger/epoch_2/rollout.npz
     dataset: outputs/hgdagger/epoch_2/dataset.npz
     novice: outputs/hgdagger/epoch_2/novice.safetensors
+  hgdagger-3:
+    method: hgdagger
+    epoch: 3
+    novice_in: outputs/hgdagger/epoch_2/novice.safetensors
+    dataset_in: outputs/hgdagger/epoch_2/dataset.npz
+    rollout: outputs/hgdagger/epoch_3/rollout.npz
+    dataset: outputs/hgdagger/epoch_3/dataset.npz
+    novice: outputs/hgdagger/epoch_3/novice.safetensors
+  hgdagger-4:
+    method: hgdagger
+    epoch: 4
+    novice_in: outputs/hgdagger/epoch_3/novice.safetensors
+    dataset_in: outputs/hgdagger/epoch_3/dataset.npz
+    rollout: outputs/hgdagger/epoch_4/rollout.npz
+    dataset: outputs/hgdagger/epoch_4/dataset.npz
+    novice: outputs/hgdagger/epoch_4/novice.safetensors
+  hgdagger-5:
+    method: hgdagger
+    epoch: 5
+    novice_in: outputs/hgdagger/epoch_4/novice.safetensors
+    dataset_in: outputs/hgdagger/epoch_4/dataset.npz
+    rollout: outputs/hgdagger/epoch_5/rollout.npz
+    dataset: outputs/hgdagger/epoch_5/dataset.npz
+    novice: outputs/hgdagger/epoch_5/novice.safetensors

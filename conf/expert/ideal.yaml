@@ -8,6 +8,7 @@ human:
   wheel_time_constant: 0.0
   overcorrection: 0.0
   authority_window: 1.0
+  lane_change_spread: 0.0
 driver:
   nominal_speed: 4.5
   lookahead_time: 1.5

@@ -5,6 +5,9 @@ Assumptions (each a parameter; the `ideal` preset turns them all off):
 - steering noise: Gaussian noise (std `steering_noise` rad) on the intended angle;
 - a steering wheel that moves toward the intended angle with a first-order response
   (time constant `wheel_time_constant` s), not instantly;
+- inconsistency: a person does not start every lane change at the same distance; for
+  each obstacle the plan distance is drawn uniformly from
+  [plan_distance - lane_change_spread, plan_distance] of pi_H's config;
 - the authority effect: a person who sees only part of their commands executed
   (shared control, as under DAgger's coin flips) over-corrects. Authority a is an
   exponential moving average (time constant `authority_window` s) of "my last command
@@ -34,9 +37,10 @@ class HumanConfig:
     wheel_time_constant: float = 0.15  # s
     overcorrection: float = 1.0  # extra gain at zero authority
     authority_window: float = 1.0  # s
+    lane_change_spread: float = 20.0  # m
 
     def __post_init__(self) -> None:
-        for name in ("reaction_delay", "steering_noise", "wheel_time_constant", "overcorrection"):
+        for name in ("reaction_delay", "steering_noise", "wheel_time_constant", "overcorrection", "lane_change_spread"):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0:
                 raise ConfigError(f"expert.human.{name} must be non-negative, got {value!r}")
@@ -45,7 +49,8 @@ class HumanConfig:
 
 
 HUMAN_PRESETS: dict[str, HumanConfig] = {
-    "ideal": HumanConfig(reaction_delay=0.0, steering_noise=0.0, wheel_time_constant=0.0, overcorrection=0.0),
+    "ideal": HumanConfig(reaction_delay=0.0, steering_noise=0.0, wheel_time_constant=0.0, overcorrection=0.0,
+                         lane_change_spread=0.0),
     "human": HumanConfig(),
 }
 
@@ -78,10 +83,17 @@ class SimulatedHuman:
         self._intents: deque[tuple[float, float]] = deque(maxlen=self.delay_steps + 1)
         self._wheel: float | None = None
         self.authority = 1.0
+        self._plan_for: int | None = None  # the obstacle the current plan distance was drawn for
+        self._plan = self.expert.config.plan_distance
 
     def act(self, state: tuple[float, float, float, float], layout: Layout) -> tuple[float, float]:
         c = self.config
-        self._intents.append(self.expert.act(state, layout))
+        if c.lane_change_spread > 0:
+            i = self.expert.reference_obstacle(state[0], layout)
+            if i != self._plan_for:
+                self._plan_for = i
+                self._plan = self.expert.config.plan_distance - c.lane_change_spread * float(self.rng.random())
+        self._intents.append(self.expert.act(state, layout, self._plan))
         steering, speed = self._intents[0]  # the oldest intent: reaction_delay seconds ago
         steering *= 1.0 + c.overcorrection * (1.0 - self.authority)
         if c.steering_noise > 0:

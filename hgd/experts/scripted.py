@@ -49,18 +49,25 @@ class ScriptedExpert:
         if self.config.nominal_speed > world.max_speed:
             raise ConfigError(f"expert.nominal_speed {self.config.nominal_speed} exceeds env.max_speed {world.max_speed}")
 
-    def target_lane(self, x: float, y: float, layout: Layout) -> tuple[int, int]:
+    def reference_obstacle(self, x: float, layout: Layout) -> int:
+        """Index of the first obstacle not yet passed by clear_margin (len(layout) if none)."""
+        return layout.first_uncleared(x - self.world.ego_length / 2 - self.config.clear_margin)
+
+    def target_lane(self, x: float, y: float, layout: Layout, plan_distance: float | None = None) -> tuple[int, int]:
         """(target lane, index of the obstacle that decided it or len(layout))."""
-        w, c = self.world, self.config
-        i = layout.first_uncleared(x - w.ego_length / 2 - c.clear_margin)
-        if i < len(layout) and layout.xs[i] - x < c.plan_distance:
+        i = self.reference_obstacle(x, layout)
+        plan = self.config.plan_distance if plan_distance is None else plan_distance
+        if i < len(layout) and layout.xs[i] - x < plan:
             return 1 - layout.obstacles[i].lane, i
         return (0 if y >= 0.0 else 1), i
 
-    def act(self, state: tuple[float, float, float, float], layout: Layout) -> tuple[float, float]:
+    def act(
+        self, state: tuple[float, float, float, float], layout: Layout, plan_distance: float | None = None
+    ) -> tuple[float, float]:
+        """(steering, speed command); plan_distance overrides the config's for this decision."""
         w, c = self.world, self.config
         x, y, theta, speed = state
-        lane, i = self.target_lane(x, y, layout)
+        lane, i = self.target_lane(x, y, layout, plan_distance)
         lookahead = max(c.lookahead_min, c.lookahead_time * speed)
         alpha = math.atan2(w.lane_center(lane) - y, lookahead) - theta
         steering = math.atan(2.0 * w.wheelbase * math.sin(alpha) / lookahead)
