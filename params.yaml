@@ -27,6 +27,7 @@ env:
   terminate_on_collision: false
   terminate_on_departure: false
   offroad_limit: 5.0
+  collision_separation: 1.0
 expert:
   kind: simulated
   preset: human

@@ -26,6 +26,7 @@ from hgd.algorithms.threshold import ThresholdFit, fit_threshold
 from hgd.errors import ConfigError, DataError
 from hgd.experts.gate import GateConfig
 from hgd.experts.human import HumanConfig, SimulatedHuman, human_preset
+from hgd.experts.person import PERSON_KINDS, JoystickConfig, KeyboardConfig, default_input
 from hgd.experts.scripted import ExpertConfig, ScriptedExpert
 from hgd.novice.ensemble import Ensemble, EnsembleConfig, TrainingReport
 from hgd.world.config import WorldConfig
@@ -36,12 +37,25 @@ Progress = Callable[[int, int], None]
 
 @dataclass(frozen=True)
 class ExpertSetup:
-    """Who labels: pi_H, the simulated person around it (a preset or explicit), their gate."""
+    """Who labels: pi_H, the simulated person around it (a preset or explicit), their gate;
+    or (kind keyboard | joystick) a real person at that device, mapped by `input`."""
 
     preset: str = "human"
     human: HumanConfig | None = None  # overrides the preset when given
     driver: ExpertConfig = field(default_factory=ExpertConfig)
     gate: GateConfig = field(default_factory=GateConfig)
+    kind: str = "simulated"  # simulated | keyboard | joystick
+    input: KeyboardConfig | JoystickConfig | None = None  # a person's device mapping (default: the kind's)
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("simulated", *PERSON_KINDS):
+            raise ConfigError(f"unknown expert.kind {self.kind!r} (known: simulated, {', '.join(PERSON_KINDS)})")
+        if self.kind in PERSON_KINDS:
+            if self.input is None:
+                object.__setattr__(self, "input", default_input(self.kind))
+            elif type(self.input) is not type(default_input(self.kind)):
+                raise ConfigError(f"expert.kind {self.kind!r} needs a {type(default_input(self.kind)).__name__} "
+                                  f"as expert.input, got {type(self.input).__name__}")
 
     def human_config(self) -> HumanConfig:
         return self.human if self.human is not None else human_preset(self.preset)
@@ -74,6 +88,10 @@ class ProtocolConfig:
 
 
 def make_expert(world: WorldConfig, setup: ExpertSetup) -> SimulatedHuman:
+    if setup.kind != "simulated":
+        raise ConfigError(f"expert.kind={setup.kind} is a real person: their data is collected in a real-time "
+                          "session (hgd.interactive.collect_with_person; `python -m pipeline.collect` or the "
+                          "rollout stage), not by a simulated expert")
     return SimulatedHuman(ScriptedExpert(world, setup.driver), setup.human_config(), world.dt)
 
 

@@ -169,7 +169,8 @@ def risk_map_to_bytes(risk) -> bytes:
     buffer = io.BytesIO()
     np.savez_compressed(buffer, xs=risk.xs, ys=risk.ys, doubt=risk.doubt, occupied=risk.occupied,
                         obstacles=risk.layout.as_array(), ego_pose=np.asarray(risk.ego_pose, dtype=np.float64),
-                        samples=risk.samples, sample_doubts=risk.sample_doubts, resolution=np.array(risk.resolution))
+                        samples=risk.samples, sample_doubts=risk.sample_doubts, resolution=np.array(risk.resolution),
+                        **({} if risk.interpolated is None else {"interpolated": risk.interpolated}))
     return buffer.getvalue()
 
 
@@ -181,4 +182,5 @@ def read_risk_map(path: Path, world: WorldConfig, made_by: str):
     with np.load(path, allow_pickle=False) as npz:
         return RiskMap(xs=npz["xs"], ys=npz["ys"], doubt=npz["doubt"], occupied=npz["occupied"],
                        layout=WorldLayout(npz["obstacles"], world), ego_pose=tuple(float(v) for v in npz["ego_pose"]),
-                       samples=npz["samples"], sample_doubts=npz["sample_doubts"], resolution=float(npz["resolution"]))
+                       samples=npz["samples"], sample_doubts=npz["sample_doubts"], resolution=float(npz["resolution"]),
+                       interpolated=npz["interpolated"] if "interpolated" in npz.files else None)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from scipy.spatial import Delaunay
+from scipy.spatial import ConvexHull
 
 from hgd.errors import ConfigError
 from hgd.evaluation import (
@@ -28,6 +28,7 @@ from hgd.evaluation import (
     lane_start,
     learning_curve_point,
     mean_and_se,
+    plots,
     ratio,
     risk_map,
     road,
@@ -36,7 +37,6 @@ from hgd.evaluation import (
     steering_samples,
     threshold_grid,
 )
-from hgd.evaluation import plots
 from hgd.novice.ensemble import EnsembleConfig
 from hgd.protocol import ExpertSetup, collect_seed_data, make_expert, train_novice
 from hgd.world import Layout, Obstacle, WeaveEnv, WorldConfig, observe
@@ -270,7 +270,7 @@ def test_risk_map_occupancy_is_off_road_and_obstacle_pixels():
     on_road = m.occupied[~off_road]
     # the 4 m x 1.5 m car at (30, 1.5) covers 16 x 6 pixel centres
     assert on_road.sum() == 96
-    rows = np.flatnonzero((np.abs(m.ys - 1.5) <= 0.75))
+    rows = np.flatnonzero(np.abs(m.ys - 1.5) <= 0.75)
     cols = np.flatnonzero(np.abs(m.xs - 30.0) <= 2.0)
     assert rows.size == 6 and cols.size == 16 and np.all(m.occupied[np.ix_(rows, cols)])
 
@@ -288,28 +288,27 @@ def test_risk_map_interpolates_a_known_doubt():
     m = risk_map(FakeNovice(), WORLD, layout, pose, CONFIG)
     gx, gy = np.meshgrid(m.xs, m.ys)
     pixels = np.column_stack([gx.ravel(), gy.ravel()])
-    tri = Delaunay(m.samples[:, :2])
-    simplex = tri.find_simplex(pixels)
-    inside = simplex >= 0
-    assert inside.mean() > 0.5
-    # |y| is linear on every triangle whose corners lie on one side of y = 0: exact there
-    corner_y = m.samples[tri.simplices[simplex[inside]], 1]
-    one_side = np.all(corner_y >= 0, axis=1) | np.all(corner_y <= 0, axis=1)
-    exact = np.flatnonzero(inside)[one_side]
-    assert exact.size > 0.5 * inside.sum()
-    np.testing.assert_allclose(m.doubt.ravel()[exact], np.abs(pixels[exact, 1]), atol=1e-5)
-    # and it never leaves the range of |y| over its triangle's corners
-    lo, hi = np.abs(corner_y).min(axis=1), np.abs(corner_y).max(axis=1)
-    assert np.all((m.doubt.ravel()[inside] >= lo - 1e-9) & (m.doubt.ravel()[inside] <= hi + 1e-9))
+    hull = ConvexHull(m.samples[:, :2])
+    signed = pixels @ hull.equations[:, :2].T + hull.equations[:, 2]  # <= 0 inside each half-plane
+    interpolated = m.interpolated.ravel()
+    assert np.all(interpolated[np.all(signed < -1e-6, axis=1)])  # well inside the hull: interpolated
+    assert not np.any(interpolated[np.any(signed > 1e-6, axis=1)])  # outside: not
+    assert 0.5 < interpolated.mean() < 1.0
+    # a doubt linear in position is reproduced exactly wherever it is interpolated
+    linear = risk_map(LinearDoubtNovice(), WORLD, layout, pose, CONFIG)
+    np.testing.assert_array_equal(linear.interpolated, m.interpolated)
+    np.testing.assert_allclose(linear.doubt.ravel()[interpolated], pixels[interpolated, 1] + 10.0, atol=1e-5)
+    # |y| is linear except at y = 0, and convex: exact on most pixels, never below |y| (within
+    # float32), never above the largest sampled doubt
+    err = m.doubt.ravel()[interpolated] - np.abs(pixels[interpolated, 1])
+    assert err.min() > -1e-5 and np.mean(np.abs(err) < 1e-5) > 0.8
+    assert m.doubt.max() <= m.sample_doubts.max() + 1e-12
     # outside the hull: the nearest sample's doubt
-    outside = np.flatnonzero(~inside)
+    outside = np.flatnonzero(~interpolated)
     nearest = np.argmin(((pixels[outside, None, :] - m.samples[None, :, :2]) ** 2).sum(-1), axis=1)
     np.testing.assert_allclose(m.doubt.ravel()[outside], m.sample_doubts[nearest])
     np.testing.assert_array_equal(m.samples[0], pose)
     np.testing.assert_array_equal(m.free(1.0), m.doubt <= 1.0)
-    # a doubt linear in position is reproduced at every pixel inside the hull
-    linear = risk_map(LinearDoubtNovice(), WORLD, layout, pose, CONFIG)
-    np.testing.assert_allclose(linear.doubt.ravel()[inside], pixels[inside, 1] + 10.0, atol=1e-5)
 
 
 def test_fan_is_symmetric_and_turns_at_most_a_quarter():

@@ -26,3 +26,4 @@ time_limit: 300.0
 terminate_on_collision: false
 terminate_on_departure: false
 offroad_limit: 5.0
+collision_separation: 1.0

@@ -2,16 +2,21 @@
 
 Each step: the novice acts and reports its doubt, the expert acts, the gate picks
 who is in control, the chosen action is executed, and the step is recorded.
+
+Two optional hooks let a real-time session (hgd.interactive) drive the same loop: on_step
+sees each step just before its action is executed (to draw it, pace it, read the person's
+input) and may raise SessionEnded to stop; on_rollout_end receives each completed rollout
+(to persist it). A collection stopped by SessionEnded returns its completed rollouts only.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from hgd.algorithms.gates import Gate
+from hgd.algorithms.gates import Decision, Gate
 from hgd.algorithms.records import Records
 from hgd.errors import ConfigError
 from hgd.world.env import WeaveEnv
@@ -34,6 +39,29 @@ class Expert(Protocol):
     def feedback(self, executed: bool) -> None: ...
 
 
+class SessionEnded(Exception):
+    """Raised by an on_step hook to stop a collection early (a person quit, their input device
+    was lost). collect keeps the completed rollouts and discards the one in progress."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+class Step(NamedTuple):
+    """What on_step sees: the step about to be executed from env.state."""
+
+    env: WeaveEnv
+    rollout: int  # index within this collection
+    t: int  # step index within the rollout
+    decision: Decision
+    expert_action: tuple[float, float]
+    novice_action: tuple[float, float]
+    doubt: float  # the novice's doubt at this state (NaN without a novice)
+    labels: int  # labels gathered so far in this collection, before this step
+    steps: int  # steps taken so far in this collection, before this step
+
+
 def derive_seed(*keys: int) -> int:
     """A well-mixed 63-bit seed from integer keys (base seed, epoch, rollout, stream)."""
     return int(np.random.SeedSequence([int(k) for k in keys]).generate_state(2, dtype=np.uint32).view(np.uint64)[0] >> 1)
@@ -50,12 +78,17 @@ def collect(
     seed: int,
     epoch: int,
     progress: Callable[[int, int], None] | None = None,
+    on_step: Callable[[Step], None] | None = None,
+    on_rollout_end: Callable[[Records], None] | None = None,
 ) -> Records:
     """Roll out on fresh random roads until `labels` labels are gathered or `max_steps` steps taken.
 
     Road j of this collection is drawn from derive_seed(seed, epoch, j), so every
     method sees the same roads in the same epoch. progress(labels, steps) is called
-    every 200 steps and at the end.
+    every 200 steps and at the end. on_step(step) is called before each action is
+    executed; if it raises SessionEnded the rollout in progress is discarded and the
+    completed ones are returned. on_rollout_end(records) receives each completed rollout
+    (ended by the env or by the label/step budget) as soon as it is complete.
     """
     if labels < 0 or max_steps < 0:
         raise ConfigError(f"labels and max_steps must be non-negative, got labels={labels}, max_steps={max_steps}")
@@ -65,12 +98,15 @@ def collect(
         "obs expert_action novice_action executed_action expert_in_control labelled takeover doubt "
         "state collision_start departure_start off_road distance epoch rollout seed").split()}
     n_labels = n_steps = rollout = 0
+    kept = 0  # rows of the completed rollouts
+    ended = False
     while n_labels < labels and n_steps < max_steps:
         road_seed = derive_seed(seed, epoch, rollout)
         obs, _ = env.reset(seed=road_seed)
         expert.reset(derive_seed(seed, epoch, rollout, 1))
         gate.reset(derive_seed(seed, epoch, rollout, 2))
         done = False
+        t = 0
         while not done and n_labels < labels and n_steps < max_steps:
             state = env.state
             if novice is not None:
@@ -81,6 +117,12 @@ def collect(
             decision = gate.decide(state, env.layout)
             if decision.attending:
                 expert.feedback(decision.expert_in_control)
+            if on_step is not None:
+                try:
+                    on_step(Step(env, rollout, t, decision, expert_action, novice_action, doubt, n_labels, n_steps))
+                except SessionEnded:
+                    ended = True
+                    break
             chosen = expert_action if decision.expert_in_control else novice_action
             next_obs, _, terminated, truncated, info = env.step(chosen)
 
@@ -103,12 +145,25 @@ def collect(
 
             n_labels += decision.labelled
             n_steps += 1
+            t += 1
             obs, done = next_obs, terminated or truncated
             if progress is not None and n_steps % 200 == 0:
                 progress(n_labels, n_steps)
+        if ended:  # the rollout in progress is incomplete: discard it
+            for values in columns.values():
+                del values[kept:]
+            n_labels, n_steps = int(sum(columns["labelled"])), kept
+            break
+        start, kept = kept, len(columns["obs"])
+        if on_rollout_end is not None:
+            on_rollout_end(_records(columns, start, kept))
         rollout += 1
     if progress is not None:
         progress(n_labels, n_steps)
-    if n_steps == 0:
+    return _records(columns, 0, len(columns["obs"]))
+
+
+def _records(columns: dict[str, list], start: int, stop: int) -> Records:
+    if stop <= start:
         return Records.empty()
-    return Records(**{name: np.asarray(values) for name, values in columns.items()})
+    return Records(**{name: np.asarray(values[start:stop]) for name, values in columns.items()})

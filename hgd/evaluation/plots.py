@@ -173,7 +173,7 @@ def classification_figure(sweep: Mapping[str, Sequence[float] | float], tau: flo
     """Fig. 8: the five pixelwise classification scores against the doubt threshold (log axis),
     the learned tau as a dashed black vertical line and the best threshold (by micro F1) as a
     dotted grey line with a star on the micro-F1 curve."""
-    fig = Figure(figsize=(7, 4.2), layout="constrained")
+    fig = Figure(figsize=(9.5, 4.2), layout="constrained")
     ax = fig.subplots()
     thresholds = np.asarray(sweep["thresholds"], dtype=np.float64)
     for name in SCORE_NAMES:
@@ -193,7 +193,7 @@ def classification_figure(sweep: Mapping[str, Sequence[float] | float], tau: flo
     ax.set_ylabel("Classification performance")
     ax.set_title("Pixelwise free vs. occupied classification")
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize="small", ncol=2, loc="lower center")
+    ax.legend(fontsize="small", loc="center left", bbox_to_anchor=(1.02, 0.5))
     return fig
 
 
@@ -214,6 +214,9 @@ def safety_figure(safety: Mapping[str, Mapping[str, float]], paper: Mapping[str,
         ours = [float(safety.get(g, {}).get(key, math.nan)) for g in groups]
         offset = -width / 2 if paper else 0.0
         ax.bar(positions + offset, np.nan_to_num(ours), width, color=[SAFE_COLOUR, UNSAFE_COLOUR], label="ours")
+        for x, value in zip(positions + offset, ours):
+            if math.isnan(value):  # an empty group or no departure: say so rather than draw 0
+                ax.text(x, 0, "n/a", ha="center", va="bottom", fontsize="small")
         if paper:
             theirs = [float(paper.get(g, {}).get(key, math.nan)) for g in groups]
             ax.bar(positions + width / 2, np.nan_to_num(theirs), width, color="white",

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.interpolate import LinearNDInterpolator, NearestNDInterpolator
+from scipy.spatial import Delaunay
 
 from hgd.errors import ConfigError, DataError
 from hgd.evaluation.config import EvalConfig
@@ -35,7 +36,9 @@ class RiskMap:
     interpolated doubt at pixel (row i, column j) = (ys[i], xs[j]); occupied (H, W): the pixel
     centre is off the road or inside an obstacle; layout; ego_pose (x, y, theta, speed);
     samples (N, 4): the states the doubt was sampled at, sample_doubts (N,) their doubt;
-    resolution: the pixel size (m).
+    resolution: the pixel size (m); interpolated (H, W): the pixel lies in the samples' convex
+    hull and got a linearly interpolated doubt, else the nearest sample's (None when not
+    recorded, e.g. for a map stored without it).
     """
 
     xs: np.ndarray
@@ -47,6 +50,7 @@ class RiskMap:
     samples: np.ndarray
     sample_doubts: np.ndarray
     resolution: float
+    interpolated: np.ndarray | None = None
 
     def free(self, threshold: float) -> np.ndarray:
         """(H, W) bools: the pixel is in P̂ (doubt <= threshold), predicted free."""
@@ -137,10 +141,12 @@ def risk_map(
     Doubt is sampled at the `fan_states` (one batched novice.doubt(observe(states, layout))
     call), i.e. at each point the car would occupy, heading along its arc, if it drove that
     constant-curvature arc at its current speed. Each pixel centre gets the linear
-    interpolation (scipy LinearNDInterpolator, on the Delaunay triangulation of the sample
-    positions) of the sample doubts; pixels outside the samples' convex hull (beside and
-    behind the ego, which no forward arc reaches) take the doubt of the nearest sample
-    (NearestNDInterpolator). See `pixel_grid` and `occupancy` for the grid and the truth.
+    interpolation (scipy LinearNDInterpolator, on a Delaunay triangulation of the sample
+    positions made with Qhull's deterministic joggle "QJ") of the sample doubts; pixels
+    outside the samples' convex hull (behind the ego, and beside it wider than 45 degrees
+    from its heading, which no forward arc reaches) take the doubt of the nearest sample
+    (NearestNDInterpolator) and are marked in `interpolated`. See `pixel_grid` and
+    `occupancy` for the grid and the truth.
     """
     config = config or EvalConfig()
     pose = tuple(float(v) for v in ego_pose)
@@ -152,13 +158,24 @@ def risk_map(
         raise DataError("novice.doubt must return one finite doubt per observation")
     xs, ys = pixel_grid(world, pose[0], config)
     gx, gy = np.meshgrid(xs, ys)
-    points = states[:, :2]
-    doubt = LinearNDInterpolator(points, doubts)(gx, gy)
-    outside = np.isnan(doubt)
-    if outside.any():
-        doubt[outside] = NearestNDInterpolator(points, doubts)(gx[outside], gy[outside])
-    return RiskMap(xs=xs, ys=ys, doubt=doubt, occupied=occupancy(world, layout, xs, ys), layout=layout,
-                   ego_pose=pose, samples=states, sample_doubts=doubts, resolution=float(config.map_resolution))
+    # Coordinates relative to the ego: the fan's triangulation then does not depend on where
+    # on the road it lies.
+    points = states[:, :2] - states[0, :2]
+    pixels = np.column_stack([gx.ravel() - pose[0], gy.ravel() - pose[1]])
+    # Each arc's points lie on one circle (the straight one on a line), so a plain Delaunay
+    # triangulation has many nearly flat triangles, on which LinearNDInterpolator's point
+    # location gives up its walk and searches every triangle (0.2-3 s per map, measured).
+    # Qhull's joggle (QJ, fixed seed: deterministic) avoids them (~5 ms per map); the
+    # interpolation itself uses the exact points.
+    tri = Delaunay(points, qhull_options="QJ")
+    doubt = LinearNDInterpolator(tri, doubts)(pixels)
+    interpolated = ~np.isnan(doubt)
+    if not interpolated.all():
+        doubt[~interpolated] = NearestNDInterpolator(points, doubts)(pixels[~interpolated])
+    doubt, interpolated = doubt.reshape(gx.shape), interpolated.reshape(gx.shape)
+    return RiskMap(xs=xs, ys=ys, doubt=doubt, occupied=occupancy(world, layout, xs, ys), interpolated=interpolated,
+                   layout=layout, ego_pose=pose, samples=states, sample_doubts=doubts,
+                   resolution=float(config.map_resolution))
 
 
 def random_ego_pose(world: WorldConfig, layout: Layout, config: EvalConfig, rng: np.random.Generator) -> Pose:

@@ -53,13 +53,14 @@ class WorldConfig:
     terminate_on_collision: bool = False
     terminate_on_departure: bool = False
     offroad_limit: float = 5.0  # m beyond the road edge at which the episode ends (car is gone)
+    collision_separation: float = 1.0  # s; renewed contact with the same car within this is one collision
 
     def __post_init__(self) -> None:
         positive = (
             "lane_width road_length obstacle_length obstacle_width obstacle_spacing ego_length "
             "ego_width front_axle rear_axle max_steering max_speed speed_gain max_acceleration "
             "max_deceleration sensor_range policy_frequency simulation_frequency time_limit "
-            "offroad_limit"
+            "offroad_limit collision_separation"
         ).split()
         for name in positive:
             value = getattr(self, name)

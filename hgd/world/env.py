@@ -91,7 +91,8 @@ class WeaveEnv(AbstractEnv):
       "obstacles": [(x, lane), ...] or a Layout                  -- an explicit layout
       "lane": 0 | 1                                              -- start lane (else random)
 
-    info holds this step's events: collision (ego box overlaps an obstacle), off_road
+    info holds this step's events: collision (ego box overlaps an obstacle; contact with the
+    same obstacle resumed within collision_separation seconds is the same collision), off_road
     (centre of mass beyond the road edge), their *_start flags (counted once per entry),
     running counts, departure_time (s off road in total), distance (m this step) and
     travelled (m in total). Collisions and departures end the episode only if the world
@@ -196,7 +197,9 @@ class WeaveEnv(AbstractEnv):
         self.collisions = self.departures = 0
         self.departure_time = 0.0
         self.travelled = 0.0
-        self._in_collision = self._colliding()
+        self._contact = self._touching()
+        self._in_collision = self._contact >= 0
+        self._last_touch = (self._contact, 0.0)  # (obstacle, time) of the latest contact
         self._off_road = abs(self._y) > w.half_width
         self._step_events = (self._in_collision, False, self._off_road, False, 0.0)
         self._scene_ready = False
@@ -222,17 +225,22 @@ class WeaveEnv(AbstractEnv):
         x, y, theta, speed = self._x, self._y, self._theta, self._speed
         collision = collision_start = departure_start = False
         distance = 0.0
-        for _ in range(w.substeps):
+        for k in range(1, w.substeps + 1):
             accel = min(max(w.speed_gain * (command - speed), -w.max_deceleration), w.max_acceleration)
             distance += speed * h
             x, y, theta, speed = bicycle_step(x, y, theta, speed, steering, accel, h, w)
             self._x, self._y, self._theta, self._speed = x, y, theta, speed
-            contact = self._colliding()
-            if contact and not self._in_collision:
-                collision_start = True
-                self.collisions += 1
-            self._in_collision = contact
-            collision |= contact
+            touching = self._touching()
+            if touching >= 0:
+                now = self.time + k * h
+                last, when = self._last_touch
+                # grazing along a car flickers in and out of contact: that is one collision
+                if not self._in_collision and (touching != last or now - when > w.collision_separation):
+                    collision_start = True
+                    self.collisions += 1
+                self._last_touch = (touching, now)
+            self._in_collision = touching >= 0
+            collision |= self._in_collision
             off = abs(y) > w.half_width
             if off:
                 self.departure_time += h
@@ -243,15 +251,16 @@ class WeaveEnv(AbstractEnv):
         self.travelled += distance
         self._step_events = (collision, collision_start, self._off_road, departure_start, distance)
 
-    def _colliding(self) -> bool:
+    def _touching(self) -> int:
+        """Index of an obstacle the ego box overlaps, or -1."""
         w, layout = self.world, self.layout
         x, y, theta = self._x, self._y, self._theta
         reach = (w.ego_length + w.obstacle_length + w.ego_width + w.obstacle_width) / 2
         xs, ys = layout.xs, layout.ys
         for i in layout.indices_near(x, reach):
             if ego_box_overlaps(x, y, theta, xs[i], ys[i], w):
-                return True
-        return False
+                return i
+        return -1
 
     def _reward(self, action: Any) -> float:
         """Progress in metres, minus 10 per collision or departure begun (not used by imitation)."""
