@@ -20,6 +20,11 @@ hydra:
   sweep:
     dir: outputs/hydra/sweeps/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
+  # `python -m pipeline.sweep -m` alone: every method over 3 training seeds
+  sweeper:
+    params:
+      method: bc,dagger,hgdagger
+      seed: 1,2,3
   callbacks:
     sweep_tracking:
       _target_: pipeline.sweep.SweepTracking

@@ -24,7 +24,9 @@ from hgd.errors import ConfigError
 from hgd.evaluation.config import EvalConfig
 from hgd.experts.gate import GateConfig
 from hgd.experts.human import HumanConfig
+from hgd.experts.person import JoystickConfig, KeyboardConfig
 from hgd.experts.scripted import ExpertConfig
+from hgd.interactive import SessionConfig
 from hgd.novice.ensemble import EnsembleConfig
 from hgd.protocol import ExpertSetup, MethodSetup, ProtocolConfig
 from hgd.world.config import WorldConfig, from_mapping
@@ -61,6 +63,24 @@ class ExpertSchema:
     human: Any = _nested(HumanConfig)
     driver: Any = _nested(ExpertConfig)
     gate: Any = _nested(GateConfig)
+
+
+@dataclasses.dataclass
+class KeyboardExpertSchema(ExpertSchema):
+    kind: str = "keyboard"
+    input: Any = _nested(KeyboardConfig)
+    session: Any = _nested(SessionConfig)
+
+
+@dataclasses.dataclass
+class JoystickExpertSchema(ExpertSchema):
+    kind: str = "joystick"
+    input: Any = _nested(JoystickConfig)
+    session: Any = _nested(SessionConfig)
+
+
+# a person's expert config has their device's mapping (input) and their session's settings
+PERSON_SCHEMAS = {"keyboard": (KeyboardExpertSchema, KeyboardConfig), "joystick": (JoystickExpertSchema, JoystickConfig)}
 
 
 @dataclasses.dataclass
@@ -106,12 +126,17 @@ def validate(cfg: DictConfig | dict) -> DictConfig:
     dataclasses once so their range checks run before any work."""
     plain = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
     plain = {k: v for k, v in plain.items() if k not in DERIVED_KEYS and k != "hydra"}
+    expert = plain.get("expert")
+    person = PERSON_SCHEMAS.get(expert.get("kind")) if isinstance(expert, dict) else None
     try:
-        merged = OmegaConf.merge(OmegaConf.structured(RootSchema), plain)
+        root = OmegaConf.structured(RootSchema)
+        if person is not None:
+            root.expert = OmegaConf.structured(person[0])
+        merged = OmegaConf.merge(root, plain)
     except OmegaConfBaseException as exc:
         key = getattr(exc, "full_key", None)
         raise ConfigError(f"config key {key!r}: {str(exc).splitlines()[0]}") from None
-    world(merged), expert_setup(merged), ensemble(merged), protocol(merged), evaluation(merged)
+    world(merged), expert_setup(merged), session(merged), ensemble(merged), protocol(merged), evaluation(merged)
     for name in ("bc", "dagger", "hgdagger"):
         method_setup(merged, name)
     method_setup(merged)
@@ -168,7 +193,14 @@ def expert_setup(cfg: DictConfig) -> ExpertSetup:
         human=from_mapping(HumanConfig, e["human"], "expert.human"),
         driver=from_mapping(ExpertConfig, e["driver"], "expert.driver"),
         gate=from_mapping(GateConfig, e["gate"], "expert.gate"),
+        kind=e["kind"],
+        input=from_mapping(PERSON_SCHEMAS[e["kind"]][1], e["input"], "expert.input") if e["kind"] in PERSON_SCHEMAS else None,
     )
+
+
+def session(cfg: DictConfig) -> SessionConfig:
+    """A person's session settings (defaults for the simulated expert, which has none)."""
+    return from_mapping(SessionConfig, _section(cfg, "expert").get("session"), "expert.session")
 
 
 def schedule(cfg: DictConfig):

@@ -1,33 +1,80 @@
 """Stage `rollout`: D_i and I_i for one method and epoch (python -m pipeline.rollout method=M epoch=I).
 
 pi_i = gate ? expert : N_i; the gate is the method's (bc, dagger with beta_i, hgdagger).
+With expert.kind keyboard or joystick the expert is a real person: the stage opens the
+session window (hgd.interactive) and waits for them, and writes the rollouts completed so
+far after each one, so quitting or a crash keeps every completed rollout.
 """
 
 from __future__ import annotations
 
-from hgd.protocol import interventions_per_metre, make_gate, rollout_epoch
+import sys
+from pathlib import Path
+
+from hgd.algorithms.records import Records
+from hgd.algorithms.rollout import Novice
+from hgd.errors import DataError
+from hgd.protocol import ExpertSetup, MethodSetup, interventions_per_metre, make_gate, rollout_epoch
 from pipeline import config as C
 from pipeline.artifacts import read_novice, write_bytes
-from pipeline.common import StageContext, label_progress, run_stage
+from pipeline.common import StageContext, label_progress, relative, run_stage
 
 
-def run(ctx: StageContext, method: str, epoch: int) -> dict:
+def run(ctx: StageContext, method: str, epoch: int, novice_path: Path | None = None) -> dict:
+    """novice_path (pipeline.collect's novice=...) drives with that N_i instead of the layout's."""
     cfg = ctx.cfg
     protocol, world, setup, setup_method = C.protocol(cfg), C.world(cfg), C.expert_setup(cfg), C.method_setup(cfg, method)
     gate = make_gate(world, setup_method, epoch, setup)
     novice = None
     if gate.needs_novice:
         made_by = "train (epoch=0)" if epoch == 1 else f"train (method={method} epoch={epoch - 1})"
-        novice = read_novice(ctx.layout.novice(method if epoch > 1 else None, epoch - 1), made_by)
-    with ctx.progress(protocol.labels_per_epoch, f"rollout {method} epoch {epoch}") as bar:
-        records = rollout_epoch(world, setup, setup_method, novice, epoch, labels=protocol.labels_per_epoch,
-                                max_steps=protocol.max_steps_per_epoch, seed=cfg.seed, progress=label_progress(bar))
-    write_bytes(ctx.layout.rollout(method, epoch), records.to_bytes())
+        novice = read_novice(novice_path or ctx.layout.novice(method if epoch > 1 else None, epoch - 1), made_by)
+    path = ctx.layout.rollout(method, epoch)
+    session: dict = {}
+    if setup.kind == "simulated":
+        with ctx.progress(protocol.labels_per_epoch, f"rollout {method} epoch {epoch}") as bar:
+            records = rollout_epoch(world, setup, setup_method, novice, epoch, labels=protocol.labels_per_epoch,
+                                    max_steps=protocol.max_steps_per_epoch, seed=cfg.seed, progress=label_progress(bar))
+    else:
+        records, session = person_collection(ctx, setup, setup_method, novice, epoch, labels=protocol.labels_per_epoch,
+                                             max_steps=protocol.max_steps_per_epoch, path=path)
+    write_bytes(path, records.to_bytes())
     metrics = records.summary()
     metrics["interventions_per_m"] = interventions_per_metre(records)
     if method == "dagger":
         metrics["beta"] = gate.beta  # type: ignore[attr-defined]
-    return metrics
+    return {**metrics, **session}
+
+
+def person_collection(
+    ctx: StageContext, setup: ExpertSetup, method: MethodSetup, novice: Novice | None, epoch: int, *,
+    labels: int, max_steps: int, path: Path,
+) -> tuple[Records, dict]:
+    """A person's session: after each completed rollout, every rollout completed so far is
+    written to `path` (atomically). Returns the records and the session's metrics."""
+    from hgd.interactive import collect_with_person  # the window and the person's device
+
+    completed: list[Records] = []
+
+    def persist(records: Records) -> None:
+        completed.append(records)
+        write_bytes(path, Records.concatenate(completed).to_bytes())
+
+    print(f"{method.name} epoch {epoch}: the session window is open and waits for you "
+          f"({setup.kind}; {labels} labels to collect; Esc ends the session, keeping every completed rollout)",
+          file=sys.stderr)
+    with ctx.progress(labels, f"{setup.kind} {method.name} epoch {epoch}") as bar:
+        outcome = collect_with_person(C.world(ctx.cfg), setup, method, novice, epoch, labels=labels, max_steps=max_steps,
+                                      seed=ctx.cfg.seed, session=C.session(ctx.cfg), on_rollout_end=persist,
+                                      progress=label_progress(bar))
+    if outcome.rollouts == 0:
+        raise DataError(f"the session ended ({outcome.reason}) before a rollout was complete: nothing written to "
+                        f"{relative(path)}")
+    if not outcome.complete:
+        print(f"session ended early ({outcome.reason}): {outcome.rollouts} completed rollout(s), "
+              f"{outcome.records.n_labels} labels kept in {relative(path)}", file=sys.stderr)
+    return outcome.records, {"expert_kind": setup.kind, "session_end": outcome.reason,
+                             "late_steps": outcome.late_steps}
 
 
 if __name__ == "__main__":

@@ -2,14 +2,17 @@
 
 Each job runs every stage of its method in process into its own folder
 (outputs/hydra/sweeps/<time>/<job>), as a nested MLflow run under one parent run per
-sweep. The sweep ends with a summary table across jobs: mean and 95 % confidence
-interval of the headline metrics per method (summary.md beside the job folders).
+sweep. The sweep ends with a summary across jobs that differ only by seed: mean and
+95 % confidence interval of the final metrics, and the learning curves with their
+intervals (summary.md, summary.json, learning_curves.png beside the job folders).
+`python -m pipeline.sweep -m` alone runs the default sweep: 3 methods x seeds 1, 2, 3.
 Launchers: joblib on the local cores by default (conf/hydra/launcher/local.yaml);
 `hydra/launcher=slurm` (submitit) or `hydra/launcher=ray` to go past one machine.
 """
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import sys
@@ -18,13 +21,15 @@ from pathlib import Path
 from typing import Any
 
 import hydra
+import yaml
 from hydra.core.hydra_config import HydraConfig
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
 from hgd.errors import HgdError
 from hgd.evaluation.metrics import confidence_interval
-from pipeline.artifacts import write_json, write_text
+from hgd.evaluation.plots import learning_curves_figure
+from pipeline.artifacts import write_bytes, write_json, write_text
 from pipeline.config import flatten, validate
 from pipeline.job import run_job
 from pipeline.tracking import Tracker
@@ -50,43 +55,72 @@ class SweepTracking(Callback):
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         sweep_dir = Path(config.hydra.sweep.dir)
-        table, summary = summarise(sweep_dir)
-        write_text(sweep_dir / "summary.md", table)
-        write_json(sweep_dir / "summary.json", summary)
+        table, summary, curves = summarise(sweep_dir)
+        write_text(sweep_dir / "summary.md", table + "\n![learning curves](learning_curves.png)\n")
+        write_json(sweep_dir / "summary.json", {"final": summary, "learning_curves": curves})
+        figure = learning_curves_figure(curves)  # error bars: 95 % CI half-widths across seeds
+        buffer = io.BytesIO()
+        figure.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
+        write_bytes(sweep_dir / "learning_curves.png", buffer.getvalue())
         print(table)
         tracker = _tracker(config)
         parent = os.environ.get(PARENT_ENV)
-        tracker.log_metrics(parent, {f"{m}.{k}.mean": v["mean"] for m, row in summary.items() for k, v in row.items()})
+        tracker.log_metrics(parent, {f"{g}.{k}.mean": v["mean"] for g, row in summary.items() for k, v in row.items()})
+        tracker.log_artifact(parent, sweep_dir / "learning_curves.png")
         tracker.log_text(parent, table, "summary.md")
         tracker.end_run(parent)
 
 
-def summarise(sweep_dir: Path) -> tuple[str, dict]:
-    """Mean and 95 % CI over jobs (e.g. training seeds) of each method's final metrics."""
-    values: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
-    for path in sorted(sweep_dir.glob("*/job_result.json")):
+def _groups(job_dirs: list[Path]) -> dict[Path, str]:
+    """Each job's group: the swept overrides (those that differ between jobs) except the
+    seed, so the seeds of a group are its replicates."""
+    overrides = {d: dict(o.split("=", 1) for o in yaml.safe_load((d / ".hydra" / "overrides.yaml").read_text()) or [])
+                 for d in job_dirs}
+    keys = sorted({k for o in overrides.values() for k in o})
+    swept = [k for k in keys if k != "seed" and len({o.get(k) for o in overrides.values()}) > 1]
+    return {d: " ".join(f"{k}={o.get(k)}" for k in swept) or "all" for d, o in overrides.items()}
+
+
+def _mean_ci(xs: list[float]) -> dict[str, float]:
+    mean = sum(xs) / len(xs)
+    low, high = confidence_interval(xs) if len(xs) > 1 else (mean, mean)
+    return {"mean": mean, "ci_low": float(low), "ci_high": float(high), "n": len(xs)}
+
+
+def summarise(sweep_dir: Path) -> tuple[str, dict, dict]:
+    """Mean and 95 % CI over the seeds of each group of jobs: final metrics and learning curves."""
+    finals: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
+    curves: dict[str, list[list[dict]]] = defaultdict(list)
+    paths = sorted(sweep_dir.glob("*/job_result.json"))
+    groups = _groups([p.parent for p in paths])
+    for path in paths:
+        group = groups[path.parent]
         result = json.loads(path.read_text())
         for key in HEADLINE:
-            value = result["final"].get(key)
-            if value is not None:
-                values[result["method"]][key].append(float(value))
-    summary: dict[str, dict[str, dict[str, float]]] = {}
-    lines = ["| method | jobs | " + " | ".join(HEADLINE) + " |", "|---|---|" + "---|" * len(HEADLINE)]
-    for method, row in sorted(values.items()):
-        summary[method] = {}
-        cells = []
-        for key in HEADLINE:
-            xs = row.get(key, [])
-            if not xs:
-                cells.append("n/a")
-                continue
-            low, high = confidence_interval(xs) if len(xs) > 1 else (xs[0], xs[0])
-            mean = sum(xs) / len(xs)
-            summary[method][key] = {"mean": mean, "ci_low": float(low), "ci_high": float(high), "n": len(xs)}
-            cells.append(f"{mean:.4g} [{low:.4g}, {high:.4g}]")
-        jobs = max(len(v) for v in row.values())
-        lines.append(f"| {method} | {jobs} | " + " | ".join(cells) + " |")
-    return "Sweep summary (mean [95 % CI] over jobs)\n\n" + "\n".join(lines) + "\n", summary
+            if result["final"].get(key) is not None:
+                finals[group][key].append(float(result["final"][key]))
+        report = json.loads((path.parent / "report" / "results.json").read_text())
+        curves[group].append(report["methods"][result["method"]]["learning_curve"])
+    summary: dict[str, dict] = {}
+    lines = ["| jobs (all seeds) | n | " + " | ".join(HEADLINE) + " |", "|---|---|" + "---|" * len(HEADLINE)]
+    for group in sorted(finals):
+        summary[group] = {key: _mean_ci(xs) for key, xs in finals[group].items() if xs}
+        cells = [f"{summary[group][k]['mean']:.4g} [{summary[group][k]['ci_low']:.4g}, {summary[group][k]['ci_high']:.4g}]"
+                 if k in summary[group] else "n/a" for k in HEADLINE]
+        lines.append(f"| {group} | {len(curves[group])} | " + " | ".join(cells) + " |")
+    # learning curves across seeds: epoch by epoch, mean labels and mean rate +- CI half-width
+    mean_curves: dict[str, list[dict]] = {}
+    for group, runs in curves.items():
+        points = []
+        for epoch in range(min(len(r) for r in runs)):
+            point: dict[str, float] = {"labels": sum(r[epoch]["labels"] for r in runs) / len(runs)}
+            for key in ("collision_rate", "departure_rate"):
+                stats = _mean_ci([r[epoch][key] for r in runs if r[epoch][key] is not None] or [float("nan")])
+                point[key], point[f"{key}_se"] = stats["mean"], (stats["ci_high"] - stats["ci_low"]) / 2
+            points.append(point)
+        mean_curves[group] = points
+    table = "Sweep summary (mean [95 % CI] over seeds)\n\n" + "\n".join(lines) + "\n"
+    return table, summary, mean_curves
 
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")

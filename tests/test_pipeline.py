@@ -292,11 +292,15 @@ def test_dvc_repro_runs_the_smoke_protocol_and_reruns_only_what_changed(tmp_path
 def test_two_parallel_sweep_jobs_lose_no_run_and_no_metric(tmp_path):
     db = tmp_path / "mlflow.db"
     run = subprocess.run(
-        [sys.executable, "-m", "pipeline.sweep", "-m", "method=bc,dagger", "protocol=smoke", "eval=smoke",
+        [sys.executable, "-m", "pipeline.sweep", "-m", "method=bc,dagger", "seed=1", "protocol=smoke", "eval=smoke",
          f"tracking.uri=sqlite:///{db}", f"hydra.sweep.dir={tmp_path / 'sweep'}"],
         cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
-    assert "Sweep summary" in run.stdout and "| bc |" in run.stdout and "| dagger |" in run.stdout
+    assert "Sweep summary" in run.stdout and "| method=bc |" in run.stdout and "| method=dagger |" in run.stdout
+    summary = json.loads((tmp_path / "sweep" / "summary.json").read_text())
+    assert set(summary["final"]) == {"method=bc", "method=dagger"}
+    assert len(summary["learning_curves"]["method=bc"]) == 3  # N_1 .. N_3 of the smoke protocol
+    assert (tmp_path / "sweep" / "learning_curves.png").exists()
     jobs = sorted((tmp_path / "sweep").glob("*/job_result.json"))
     assert [json.loads(p.read_text())["method"] for p in jobs] == ["bc", "dagger"]
     with sqlite3.connect(db) as con:

@@ -1,0 +1,103 @@
+"""A person's data, and a novice trained on it, one epoch per command.
+
+    python -m pipeline.collect expert=keyboard epoch=0                   # D_BC by the person, then N_1
+    python -m pipeline.collect expert=keyboard method=hgdagger epoch=1   # D_1, I_1 with N_1, then D, N_2
+    python -m pipeline.collect expert=joystick method=dagger epoch=2 novice=path/to/novice.safetensors
+
+Composes conf/ with Hydra overrides (group choices like expert=joystick work here; the DVC
+stages read params.yaml instead), opens the session window and waits for the person. The
+data goes where and how the pipeline's own stages put it, under root=DIR (default
+outputs/person, apart from the DVC-tracked outputs): epoch 0 is the seed stage (the person
+drives alone for protocol.seed_labels labels), epoch i the rollout stage of `method`, each
+completed rollout written at once, atomically. Then (train=true, the default) the aggregate
+and train stages make D and the next novice in the same root. novice=PATH drives with that
+N_i instead of root's. To start a person's epochs from the simulated expert's D_BC and N_1,
+copy outputs/seed/ into root first.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from hgd.errors import HgdError
+from hgd.protocol import MethodSetup
+from pipeline import aggregate, rollout, train
+from pipeline import config as C
+from pipeline.artifacts import Layout, write_bytes, write_json
+from pipeline.common import StageContext, flat_metrics, relative, stage_id
+from pipeline.config import ROOT
+from pipeline.tracking import Tracker
+
+ARGS = ("method", "epoch", "novice", "root", "train")
+
+
+def seed(ctx: StageContext) -> dict:
+    """The seed stage with a person: D_BC from their driving alone (BC mode, epoch 0)."""
+    protocol = C.protocol(ctx.cfg)
+    path = ctx.layout.dataset(None, 0)
+    records, session = rollout.person_collection(
+        ctx, C.expert_setup(ctx.cfg), MethodSetup("bc"), None, 0, labels=protocol.seed_labels,
+        max_steps=protocol.max_seed_steps, path=path)
+    write_bytes(path, records.to_bytes())
+    return {**records.summary(), **session}
+
+
+def main(argv: list[str] | None = None, *, show_progress: bool = True) -> dict[str, dict]:
+    """Returns each stage's metrics by stage id (also written to root/metrics/<id>.json)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = dict(a.split("=", 1) for a in argv if a.split("=", 1)[0] in ARGS)
+    overrides = [a for a in argv if a.split("=", 1)[0] not in ARGS]
+    try:
+        if "epoch" not in args:
+            raise HgdError("pipeline.collect needs epoch=I (0: the seed data D_BC) and, for I >= 1, method=M")
+        epoch = int(args["epoch"])
+        method = args.get("method")
+        if epoch >= 1 and method is None:
+            raise HgdError(f"pipeline.collect epoch={epoch} needs method=bc|dagger|hgdagger")
+        cfg = C.compose([*overrides, *([f"method={method}"] if method else [])])
+        kind = C.expert_setup(cfg).kind
+        if kind == "simulated":
+            raise HgdError("pipeline.collect is for a person: add expert=keyboard or expert=joystick "
+                           "(the simulated expert's data comes from `dvc repro`)")
+        train_after = args.get("train", "true").lower() in ("1", "true", "yes")
+    except (HgdError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
+    layout = Layout(Path(args.get("root", ROOT / "outputs" / "person")))
+    novice = Path(args["novice"]) if "novice" in args else None
+    if epoch == 0:
+        stages = [("seed", seed, {}), ("train-0", train.run, {"epoch": 0})]
+    else:
+        stages = [(stage_id("rollout", method, epoch), rollout.run, {"method": method, "epoch": epoch, "novice_path": novice}),
+                  (stage_id("aggregate", method, epoch), aggregate.run, {"method": method, "epoch": epoch}),
+                  (stage_id("train", method, epoch), train.run, {"method": method, "epoch": epoch})]
+    if not train_after:
+        stages = stages[:1]
+    tracker = Tracker(cfg.tracking.uri, cfg.tracking.experiment, cfg.tracking.enabled)
+    run_id = tracker.start_run(stage_id("collect", method, epoch), tags={"stage": "collect", "pipeline": "person",
+                                                                         "expert": kind})
+    tracker.log_params(run_id, C.flatten(cfg))
+    results: dict[str, dict] = {}
+    try:
+        for sid, fn, kwargs in stages:
+            ctx = StageContext(cfg, layout, tracker, run_id, show_progress=show_progress, metric_prefix=f"{sid}/")
+            start = time.perf_counter()
+            metrics = fn(ctx, **kwargs)
+            metrics["wall_time_s"] = round(time.perf_counter() - start, 3)
+            write_json(layout.metrics(sid), metrics)
+            tracker.log_metrics(run_id, flat_metrics(metrics, prefix=f"{sid}/"))
+            results[sid] = metrics
+            print(f"{sid}: " + ", ".join(f"{k}={v}" for k, v in metrics.items() if not isinstance(v, (dict, list))))
+    except HgdError as exc:
+        tracker.end_run(run_id, "FAILED")
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
+    tracker.end_run(run_id)
+    print(f"person's data and novice under {relative(layout.root)}")
+    return results
+
+
+if __name__ == "__main__":
+    main()
