@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
 from hgd.errors import HgdError
@@ -99,6 +99,7 @@ def run_stage(
     sid = stage_id(name, stage_args.get("method"), stage_args.get("epoch"))
     run_id = tracker.start_run(sid, tags={"stage": name, "pipeline": "dvc", **{k: str(v) for k, v in stage_args.items()}})
     tracker.log_params(run_id, flatten(cfg))
+    tracker.log_text(run_id, OmegaConf.to_yaml(cfg, resolve=True), "config.yaml")
     ctx = StageContext(cfg, layout, tracker, run_id)
     start = time.perf_counter()
     try:

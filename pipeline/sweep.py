@@ -39,7 +39,8 @@ HEADLINE = ("collision_rate", "departure_rate", "bhattacharyya")
 
 
 def _tracker(cfg: DictConfig) -> Tracker:
-    return Tracker(cfg.tracking.uri, cfg.tracking.experiment, cfg.tracking.enabled)
+    """Sweeps are their own pipeline: their own MLflow experiment beside DVC's."""
+    return Tracker(cfg.tracking.uri, f"{cfg.tracking.experiment}-sweep", cfg.tracking.enabled)
 
 
 class SweepTracking(Callback):

@@ -26,7 +26,9 @@ def run(ctx: StageContext, epoch: int, method: str | None = None) -> dict:
             bar.update(done - bar.n)
             bar.set_postfix(val_mse=f"{val_loss:.4f}", refresh=False)
         novice, report = train_novice(dataset, config, progress=progress)
-    write_bytes(ctx.layout.novice(owner, epoch), novice.to_bytes())
+    path = ctx.layout.novice(owner, epoch)
+    write_bytes(path, novice.to_bytes())
+    ctx.tracker.log_artifact(ctx.run_id, path, f"checkpoints/{owner or 'seed'}/epoch_{epoch}")
     return {
         "labels": dataset.n_labels,
         "epochs_run": report.epochs_run,
