@@ -89,7 +89,8 @@ def main(argv: list[str] | None = None, *, show_progress: bool = True) -> dict[s
             write_json(layout.metrics(sid), metrics)
             tracker.log_metrics(run_id, flat_metrics(metrics, prefix=f"{sid}/"))
             results[sid] = metrics
-            print(f"{sid}: " + ", ".join(f"{k}={v}" for k, v in metrics.items() if not isinstance(v, (dict, list))))
+            print(f"{sid}: " + ", ".join(f"{k}={f'{v:.4g}' if isinstance(v, float) else v}" for k, v in metrics.items()
+                                        if not isinstance(v, (dict, list))))
     except HgdError as exc:
         tracker.end_run(run_id, "FAILED")
         print(f"error: {exc}", file=sys.stderr)

@@ -14,7 +14,13 @@ from pathlib import Path
 from hgd.algorithms.records import Records
 from hgd.algorithms.rollout import Novice
 from hgd.errors import DataError
-from hgd.protocol import ExpertSetup, MethodSetup, interventions_per_metre, make_gate, rollout_epoch
+from hgd.protocol import (
+    ExpertSetup,
+    MethodSetup,
+    interventions_per_metre,
+    make_gate,
+    rollout_epoch,
+)
 from pipeline import config as C
 from pipeline.artifacts import read_novice, write_bytes
 from pipeline.common import StageContext, label_progress, relative, run_stage
@@ -52,7 +58,7 @@ def person_collection(
 ) -> tuple[Records, dict]:
     """A person's session: after each completed rollout, every rollout completed so far is
     written to `path` (atomically). Returns the records and the session's metrics."""
-    from hgd.interactive import collect_with_person  # the window and the person's device
+    from hgd.interactive import collect_with_person
 
     completed: list[Records] = []
 
@@ -60,9 +66,8 @@ def person_collection(
         completed.append(records)
         write_bytes(path, Records.concatenate(completed).to_bytes())
 
-    print(f"{method.name} epoch {epoch}: the session window is open and waits for you "
-          f"({setup.kind}; {labels} labels to collect; Esc ends the session, keeping every completed rollout)",
-          file=sys.stderr)
+    print(f"{method.name} epoch {epoch}: opening the session window for you ({setup.kind}, {labels} labels to "
+          "collect); Esc ends the session and keeps every completed rollout", file=sys.stderr)
     with ctx.progress(labels, f"{setup.kind} {method.name} epoch {epoch}") as bar:
         outcome = collect_with_person(C.world(ctx.cfg), setup, method, novice, epoch, labels=labels, max_steps=max_steps,
                                       seed=ctx.cfg.seed, session=C.session(ctx.cfg), on_rollout_end=persist,

@@ -31,5 +31,5 @@ session:
   wait_for_start: true
   stop_speed: 0.1
   stop_timeout: 15.0
-  doubt_full_scale: 0.6
-  threshold: null
+  doubt_range: [1.0e-06, 1.0]  # the doubt bar's ends (log scale)
+  threshold: null  # tau to mark on the doubt bar (outputs/threshold/tau.json)

@@ -25,5 +25,5 @@ session:
   wait_for_start: true  # prompt before each rollout
   stop_speed: 0.1
   stop_timeout: 15.0
-  doubt_full_scale: 0.6
-  threshold: null  # tau to mark on the doubt bar
+  doubt_range: [1.0e-06, 1.0]  # the doubt bar's ends (log scale)
+  threshold: null  # tau to mark on the doubt bar (outputs/threshold/tau.json)

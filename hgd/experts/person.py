@@ -34,21 +34,18 @@ get_axis/get_button/get_init (a pygame Joystick, or a fake in tests).
 
 from __future__ import annotations
 
-import logging
 import math
 import os
 import warnings
 from dataclasses import dataclass, fields
-from typing import Any, NamedTuple, Optional, Protocol
+from typing import Any, NamedTuple, Protocol
 
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
-import pygame  # noqa: E402
+import pygame
 
-from hgd.algorithms.gates import CoinFlipGate, Decision, ExpertOnlyGate, Gate  # noqa: E402
-from hgd.errors import ConfigError, HgdError  # noqa: E402
-from hgd.world.layout import Layout  # noqa: E402
-
-log = logging.getLogger(__name__)
+from hgd.algorithms.gates import CoinFlipGate, Decision, ExpertOnlyGate, Gate
+from hgd.errors import ConfigError, HgdError
+from hgd.world.layout import Layout
 
 PERSON_KINDS = ("keyboard", "joystick")
 
@@ -137,13 +134,13 @@ class JoystickConfig:
     invert_steering: bool = True  # most devices report right as +1; hgd's steering is positive to the left
     steering_range: float = 0.4  # rad at full deflection
     dead_band: float = 0.05  # fraction of full deflection: beyond it the person takes over
-    throttle_axis: Optional[int] = None  # a pedal raising the speed command (None: no pedal)
-    brake_axis: Optional[int] = None  # a pedal lowering it
+    throttle_axis: int | None = None  # a pedal raising the speed command (None: no pedal)
+    brake_axis: int | None = None  # a pedal lowering it
     pedal_released: float = 1.0  # pedal axis value at rest
     pedal_pressed: float = -1.0  # pedal axis value fully pressed
-    faster_button: Optional[int] = None
-    slower_button: Optional[int] = None
-    takeover_button: Optional[int] = None  # take control without steering (None: the wheel only)
+    faster_button: int | None = None
+    slower_button: int | None = None
+    takeover_button: int | None = None  # take control without steering (None: the wheel only)
     handback_button: int = 0  # give control back to the novice
     cruise_speed: float = 4.5  # m/s: the speed command at the start of each rollout
     speed_range: tuple[float, float] = (0.0, 8.0)  # m/s
@@ -190,6 +187,8 @@ class InputDevice(Protocol):
     def reset(self) -> None: ...
 
     def handle_event(self, event: Any) -> None: ...
+
+    def is_start(self, event: Any) -> bool: ...
 
     def read(self, dt: float) -> Command: ...
 
@@ -239,6 +238,7 @@ class KeyboardInput:
             self._held.discard(event.key)
         elif event.type == pygame.WINDOWFOCUSLOST:  # no KEYUP will come for keys held now
             self._held.clear()
+            self._pressed.clear()
 
     def is_start(self, event: Any) -> bool:
         return event.type == pygame.KEYDOWN and event.key == self._codes["start"]
@@ -285,14 +285,13 @@ class JoystickInput:
         self.joystick = joystick
         self.name = str(_call(joystick, "get_name", "joystick"))
         self.instance_id = _call(joystick, "get_instance_id", None)
-        for name, count in (("axis", _call(joystick, "get_numaxes", None)), ("button", _call(joystick, "get_numbuttons", None))):
-            if count is None:
-                continue
+        for suffix, count, plural in (("_axis", _call(joystick, "get_numaxes", None), "axes"),
+                                      ("_button", _call(joystick, "get_numbuttons", None), "buttons")):
             for f in fields(config):
                 index = getattr(config, f.name)
-                if f.name.endswith(f"_{name}") and index is not None and index >= count:
-                    raise ConfigError(f"expert.input.{f.name}={index} but {self.name!r} has {count} {name}"
-                                      f"{'es' if name == 'axis' else 's'} (indices 0..{count - 1})")
+                if f.name.endswith(suffix) and None not in (index, count) and index >= count:
+                    raise ConfigError(f"expert.input.{f.name}={index} but {self.name!r} has {count} {plural} "
+                                      f"(indices 0..{count - 1})")
         self.lost: str | None = None
         self._speed = _CruiseSpeed(config.cruise_speed, config.speed_range, config.speed_rate)
         self._previous: dict[int, bool] = {}
@@ -319,7 +318,6 @@ class JoystickInput:
     def _lose(self, why: str) -> None:
         if self.lost is None:
             self.lost = why
-            log.warning("%s: the car slows to a stop and the session ends; completed rollouts are kept", why)
 
     def handle_event(self, event: Any) -> None:
         if event.type == pygame.JOYDEVICEREMOVED and self._ours(event, removal=True):

@@ -1,0 +1,346 @@
+"""A real-time session with a person as the expert, around the one rollout loop.
+
+collect_with_person() opens a window, reads the person's device (hgd.experts.person)
+every step, and runs hgd.algorithms.rollout.collect with two hooks:
+
+- on_step (Session.on_step), before each action is executed: draw the road (highway-env's
+  viewer, offscreen) and the overlay -- who is in control, the novice's doubt, the
+  person's steering and speed, the counts, a "can't keep up" warning when a step took
+  longer than 1/policy_frequency -- then wait for the next tick of a pygame Clock at the
+  policy frequency, then read pygame's events into the device. Esc or closing the window
+  ends the session (SessionEnded): the rollout in progress is discarded, every completed
+  one kept. A lost device (joystick unplugged) makes the car slow to a stop under a
+  message on screen and in the log, then ends the session the same way.
+- on_rollout_end, after each completed rollout: the caller's callback (the pipeline writes
+  the completed rollouts so far, atomically, so a crash loses only the one in progress).
+
+The records are exactly those of a simulated expert's collection (hgd.algorithms.records):
+the person's command is expert_action, labelled/takeover come from the method's gate.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+import pygame
+
+from hgd.algorithms.records import Records
+from hgd.algorithms.rollout import Novice, SessionEnded, Step, collect
+from hgd.errors import ConfigError
+from hgd.experts.person import InputDevice, PersonExpert, make_input, make_person_gate
+from hgd.protocol import ExpertSetup, MethodSetup
+from hgd.world.config import WorldConfig
+from hgd.world.env import WeaveEnv
+
+log = logging.getLogger(__name__)
+
+PERSON = (255, 140, 0)  # the person drives
+NOVICE = (50, 130, 255)  # the novice drives
+WARN = (230, 40, 40)
+TEXT = (235, 235, 235)
+DIM = (150, 150, 150)
+PANEL_BG = (25, 25, 30)
+PANEL_HEIGHT = 100
+METHOD_NAMES = {"bc": "BC", "dagger": "DAgger", "hgdagger": "HG-DAgger"}
+
+
+@dataclass(frozen=True)
+class SessionConfig:
+    realtime: bool = True  # pace at env.policy_frequency; false runs as fast as the machine can (tests)
+    wait_for_start: bool = True  # before each rollout, wait for the start key or a joystick button
+    stop_speed: float = 0.1  # m/s: once the device is lost, the session ends when the car is this slow
+    stop_timeout: float = 15.0  # s (of driving): ... or this long after the loss, whichever comes first
+    doubt_range: tuple[float, float] = (1e-6, 1.0)  # the doubt bar's ends; log scale (doubts span decades)
+    threshold: float | None = None  # tau, marked on the doubt bar (e.g. from outputs/threshold/tau.json)
+
+    def __post_init__(self) -> None:
+        for name in ("stop_speed", "stop_timeout"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value <= 0:
+                raise ConfigError(f"expert.session.{name} must be a positive number, got {value!r}")
+        low, high = (tuple(self.doubt_range) + (0.0, 0.0))[:2]
+        if len(self.doubt_range) != 2 or not 0 < low < high or not math.isfinite(high):
+            raise ConfigError(f"expert.session.doubt_range must be [low, high] with 0 < low < high, got {list(self.doubt_range)!r}")
+        if self.threshold is not None and not (math.isfinite(self.threshold) and self.threshold >= 0):
+            raise ConfigError(f"expert.session.threshold must be a non-negative number or null, got {self.threshold!r}")
+
+
+@dataclass
+class SessionOutcome:
+    records: Records  # every completed rollout, in the simulated expert's format
+    reason: str  # "done" (the label/step budget), "quit" or why the device was lost
+    rollouts: int  # completed rollouts
+    late_steps: int  # steps that took longer than 1/policy_frequency
+
+    @property
+    def complete(self) -> bool:
+        return self.reason == "done"
+
+
+class Session:
+    """The window, the overlay, the pacing and the quit handling of one person's session."""
+
+    def __init__(self, expert: PersonExpert, config: SessionConfig, *, method: str, beta: float | None = None,
+                 labels: int = 0, epoch: int = 0) -> None:
+        self.expert = expert
+        self.device: InputDevice = expert.device
+        self.config = config
+        self.method, self.beta, self.labels_target, self.epoch = method, beta, labels, epoch
+        self.screen: pygame.Surface | None = None
+        self.clock = pygame.time.Clock()
+        self.ended: str | None = None  # the reason, once ended
+        self.message: str | None = None  # a banner over the road (lost device)
+        self.late_steps = 0
+        self.takeovers = 0
+        self._late_until = 0.0
+        self._late_ms = 0.0
+        self._tick_end: float | None = None
+        self._lost_at: int | None = None  # the step the device was lost at
+
+    # -- window ----------------------------------------------------------------------
+    def open(self, env: WeaveEnv) -> None:
+        pygame.display.init()
+        pygame.font.init()
+        self.size = (int(env.config["screen_width"]), int(env.config["screen_height"]))
+        self.screen = pygame.display.set_mode((self.size[0], self.size[1] + PANEL_HEIGHT))
+        self._captioned = False
+        self.fonts = {size: pygame.font.SysFont(None, size) for size in (18, 22, 30)}
+
+    def close(self) -> None:
+        if self.screen is not None:
+            pygame.display.quit()
+            self.screen = None
+
+    # -- the hook --------------------------------------------------------------------
+    def on_step(self, step: Step) -> None:
+        if self.screen is None:
+            self.open(step.env)
+        self.takeovers += step.decision.takeover
+        if self.expert.stopping:
+            self._stopping(step)
+        elif step.t == 0 and self.config.wait_for_start:
+            self._wait_for_start(step)
+        self.draw(step)
+        pygame.display.flip()
+        self._pace(step.env.world.dt)
+        self.pump()
+
+    def _pace(self, dt: float) -> None:
+        now = time.perf_counter()
+        if self._tick_end is not None and now - self._tick_end > dt:
+            self.late_steps += 1
+            self._late_ms = 1000 * (now - self._tick_end)
+            self._late_until = now + 1.0
+            if self.late_steps == 1 or self.late_steps % 100 == 0:
+                log.warning("can't keep up with real time: a step took %.0f ms > %.0f ms (%d late steps so far)",
+                            self._late_ms, 1000 * dt, self.late_steps)
+        if self.config.realtime:
+            self.clock.tick(1.0 / dt)
+        self._tick_end = time.perf_counter()
+
+    def pump(self) -> None:
+        """pygame's events to the device; Esc or closing the window ends the session."""
+        for event in pygame.event.get():
+            if event.type == pygame.QUIT:
+                self._end("quit", "the window was closed")
+            if event.type == pygame.KEYDOWN and event.key == pygame.K_ESCAPE:
+                self._end("quit", "Esc was pressed")
+            self.device.handle_event(event)
+
+    def _end(self, reason: str, why: str) -> None:
+        self.ended = reason
+        log.info("session ended: %s; the completed rollouts are kept, the one in progress is discarded", why)
+        raise SessionEnded(reason)
+
+    def _wait_for_start(self, step: Step) -> None:
+        prompt = (f"Rollout {step.rollout + 1}: press {getattr(self.device.config, 'start', 'return')}"
+                  f"{' or a joystick button' if self.device.kind == 'joystick' else ''} to start, Esc to finish")
+        while True:
+            for event in pygame.event.get():
+                if event.type == pygame.QUIT:
+                    self._end("quit", "the window was closed")
+                if event.type == pygame.KEYDOWN and event.key == pygame.K_ESCAPE:
+                    self._end("quit", "Esc was pressed")
+                self.device.handle_event(event)
+                if self.device.lost is not None:
+                    self._stopping(step)
+                if (event.type == pygame.KEYDOWN and event.key == pygame.K_RETURN) or self.device.is_start(event):
+                    self.device.reset()
+                    self._tick_end = None
+                    return
+            self.draw(step, banner=prompt)
+            pygame.display.flip()
+            self.clock.tick(30)
+
+    def _stopping(self, step: Step) -> None:
+        """The device is lost: the person's command slows the car; end once it has stopped."""
+        if self._lost_at is None:
+            self._lost_at = step.steps
+            self.message = (f"{self.device.lost}: slowing to a stop. The session ends when the car stops; "
+                            "completed rollouts are kept.")
+            log.warning("%s: the car slows to a stop, then the session ends (completed rollouts are kept)",
+                        self.device.lost)
+        waited = (step.steps - self._lost_at) * step.env.world.dt
+        if step.env.state.speed <= self.config.stop_speed:
+            why = "the car has stopped"
+        elif step.t == 0:
+            why = "before the next rollout"
+        elif waited > self.config.stop_timeout:
+            why = f"the car did not stop within {self.config.stop_timeout:g} s"
+        else:
+            return
+        self.draw(step)
+        pygame.display.flip()
+        self.ended = str(self.device.lost)
+        log.warning("session ended: %s (%s)", self.device.lost, why)
+        raise SessionEnded(self.ended)
+
+    # -- drawing ---------------------------------------------------------------------
+    def _text(self, text: str, pos: tuple[int, int], size: int = 22, color: tuple[int, int, int] = TEXT,
+              anchor: str = "topleft") -> pygame.Rect:
+        surface = self.fonts[size].render(text, True, color)
+        rect = surface.get_rect(**{anchor: pos})
+        self.screen.blit(surface, rect)  # type: ignore[union-attr]
+        return rect
+
+    def control_label(self, step: Step) -> tuple[str, tuple[int, int, int]]:
+        person = step.decision.expert_in_control
+        if self.expert.stopping:
+            return "STOPPING (input lost)", WARN
+        if self.method == "bc":
+            return "YOU ARE DRIVING", PERSON
+        if self.method == "dagger":
+            return ("YOUR command executed" if person else "NOVICE's command executed"), (PERSON if person else NOVICE)
+        return ("YOU ARE DRIVING" if person else "NOVICE DRIVING"), (PERSON if person else NOVICE)
+
+    def _doubt_fraction(self, doubt: float) -> float:
+        """Where a doubt lies on the bar (log scale between doubt_range's ends, clipped)."""
+        low, high = (math.log10(v) for v in self.config.doubt_range)
+        return min(max((math.log10(max(doubt, 1e-300)) - low) / (high - low), 0.0), 1.0)
+
+    def draw(self, step: Step, banner: str | None = None) -> None:
+        screen, env, (width, height) = self.screen, step.env, self.size
+        assert screen is not None
+        label, color = self.control_label(step)
+        env._sync_scene()  # our env mirrors its state into highway-env's objects: colour the ego by who drives
+        ego = env.controlled_vehicles[0]
+        ego.color = WARN if ego.crashed else color
+        env.render()  # highway-env's viewer draws the road, the obstacles and the ego offscreen
+        if not self._captioned:  # the viewer, made on the first render, names the window "Highway-env"
+            pygame.display.set_caption(f"hgd: a person as the expert ({METHOD_NAMES.get(self.method, self.method)})")
+            self._captioned = True
+        screen.blit(env.viewer.sim_surface, (0, 0))
+        pygame.draw.rect(screen, color, pygame.Rect(0, 0, width, height), 5)
+
+        # the panel: who drives, the novice's doubt, the person's command, the counts
+        panel = pygame.Rect(0, height, width, PANEL_HEIGHT)
+        screen.fill(PANEL_BG, panel)
+        y = height + 8
+        self._text(label, (14, y), 30, color)
+        self._text("labelled" if step.decision.labelled else "not labelled", (14, y + 28), 18,
+                   PERSON if step.decision.labelled else DIM)
+
+        x = 400
+        self._text("novice doubt (log scale)", (x, y), 18, DIM)
+        bar = pygame.Rect(x, y + 20, 200, 14)
+        pygame.draw.rect(screen, (60, 60, 70), bar)
+        tau = self.config.threshold
+        for decade in range(math.ceil(math.log10(self.config.doubt_range[0])), math.floor(math.log10(self.config.doubt_range[1])) + 1):
+            tick = x + round(200 * self._doubt_fraction(10.0**decade))
+            pygame.draw.line(screen, (100, 100, 110), (tick, y + 34), (tick, y + 38))
+        if math.isfinite(step.doubt):
+            fill = self._doubt_fraction(step.doubt)
+            high = tau is not None and step.doubt > tau
+            pygame.draw.rect(screen, WARN if high else (90, 200, 120), pygame.Rect(x, y + 20, round(200 * fill), 14))
+            self._text(f"{step.doubt:.3g}", (x + 208, y + 16), 22)
+        else:
+            self._text("no novice", (x + 208, y + 16), 22, DIM)
+        if tau is not None:
+            tx = x + round(200 * self._doubt_fraction(tau))
+            pygame.draw.line(screen, TEXT, (tx, y + 16), (tx, y + 37), 2)
+            self._text(f"tau {tau:.3g}", (tx, y + 38), 18, DIM, anchor="midtop")
+
+        x = 700
+        steering, speed = step.expert_action
+        limit = getattr(self.device.config, "steering_range", env.world.max_steering)
+        self._text(f"speed {env.state.speed:.1f} m/s   you: {speed:.1f} m/s", (x, y), 18, DIM)
+        wheel = pygame.Rect(x, y + 20, 200, 14)
+        pygame.draw.rect(screen, (60, 60, 70), wheel)
+        dead = getattr(self.device.config, "dead_band", 0.0)
+        pygame.draw.rect(screen, (85, 85, 95), pygame.Rect(x + 100 - round(100 * dead), y + 20, round(200 * dead) + 1, 14))
+        # screen x points right; hgd's steering is positive to the left
+        marker = x + 100 - round(100 * max(min(steering / limit, 1.0), -1.0))
+        pygame.draw.rect(screen, PERSON, pygame.Rect(marker - 3, y + 17, 6, 20))
+        self._text("your steering", (x + 208, y + 16), 18, DIM)
+
+        mode = METHOD_NAMES.get(self.method, self.method) + (f" (beta {self.beta:.2f})" if self.beta is not None else "")
+        target = f"/{self.labels_target}" if self.labels_target else ""
+        self._text(f"{mode}   epoch {self.epoch}   rollout {step.rollout + 1}   t {step.t * env.world.dt:5.1f} s   "
+                   f"labels {step.labels}{target}   takeovers {self.takeovers}", (14, y + 52), 22)
+        self._text(self.device.hints(), (14, y + 74), 18, DIM)
+
+        if time.perf_counter() < self._late_until:
+            self._text(f"can't keep up: a step took {self._late_ms:.0f} ms > {1000 * env.world.dt:.0f} ms",
+                       (width - 12, 10), 22, WARN, anchor="topright")
+        for text, row in ((self.message, 0), (banner, 1)):
+            if text:
+                rendered = self.fonts[22].render(text, True, TEXT)
+                box = rendered.get_rect(center=(width // 2, height // 2 + 34 * (row - 0.5)))
+                screen.fill(WARN if row == 0 else (20, 20, 20), box.inflate(20, 10))
+                screen.blit(rendered, box)
+
+
+def collect_with_person(
+    world: WorldConfig,
+    setup: ExpertSetup,
+    method: MethodSetup,
+    novice: Novice | None,
+    epoch: int,
+    *,
+    labels: int,
+    max_steps: int,
+    seed: int,
+    session: SessionConfig | None = None,
+    on_rollout_end: Callable[[Records], None] | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    device: InputDevice | None = None,
+) -> SessionOutcome:
+    """A person's collection for `method` (bc: they drive throughout; dagger: a coin with
+    P(person) = beta_epoch picks the executed action; hgdagger: they take over and hand
+    back). Same roads, records and budgets as hgd.protocol.rollout_epoch; epoch 0 with bc
+    is the seed data D_BC. `device` replaces the one setup.input names (tests)."""
+    if setup.kind == "simulated" and device is None:
+        raise ConfigError("collect_with_person needs a person's device: expert.kind keyboard or joystick")
+    config = session or SessionConfig()
+    if device is None:
+        device = make_input(setup.input)  # type: ignore[arg-type]
+    expert = PersonExpert(device, world.dt)
+    beta = method.schedule(epoch) if method.name == "dagger" else None
+    gate = make_person_gate(method.name, expert, beta)
+    env = WeaveEnv(world=world, render_mode="rgb_array")
+    view = Session(expert, config, method=method.name, beta=beta, labels=labels, epoch=epoch)
+    completed = 0
+
+    def rollout_done(records: Records) -> None:
+        nonlocal completed
+        completed += 1
+        log.info("rollout %d complete: %d steps, %d labels, %d takeovers", completed, len(records),
+                 records.n_labels, int(records.takeover.sum()))
+        if on_rollout_end is not None:
+            on_rollout_end(records)
+
+    try:
+        view.open(env)
+        records = collect(env, expert, gate, novice if gate.needs_novice else None, labels=labels,
+                          max_steps=max_steps, seed=seed, epoch=epoch, progress=progress,
+                          on_step=view.on_step, on_rollout_end=rollout_done)
+    finally:
+        view.close()
+        env.close()
+    return SessionOutcome(records, view.ended or "done", completed, view.late_steps)
