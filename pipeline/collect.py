@@ -18,16 +18,16 @@ copy outputs/seed/ into root first.
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 from hgd.errors import HgdError
 from hgd.protocol import MethodSetup
 from pipeline import aggregate, rollout, train
 from pipeline import config as C
-from pipeline.artifacts import Layout, write_bytes, write_json
-from pipeline.common import StageContext, flat_metrics, relative, stage_id
+from pipeline.artifacts import Layout, write_bytes
+from pipeline.common import StageContext, relative, stage_id, summary_line
 from pipeline.config import ROOT
+from pipeline.job import run_stages
 from pipeline.tracking import Tracker
 
 ARGS = ("method", "epoch", "novice", "root", "train")
@@ -79,18 +79,9 @@ def main(argv: list[str] | None = None, *, show_progress: bool = True) -> dict[s
     run_id = tracker.start_run(stage_id("collect", method, epoch), tags={"stage": "collect", "pipeline": "person",
                                                                          "expert": kind})
     tracker.log_params(run_id, C.flatten(cfg))
-    results: dict[str, dict] = {}
     try:
-        for sid, fn, kwargs in stages:
-            ctx = StageContext(cfg, layout, tracker, run_id, show_progress=show_progress, metric_prefix=f"{sid}/")
-            start = time.perf_counter()
-            metrics = fn(ctx, **kwargs)
-            metrics["wall_time_s"] = round(time.perf_counter() - start, 3)
-            write_json(layout.metrics(sid), metrics)
-            tracker.log_metrics(run_id, flat_metrics(metrics, prefix=f"{sid}/"))
-            results[sid] = metrics
-            print(f"{sid}: " + ", ".join(f"{k}={f'{v:.4g}' if isinstance(v, float) else v}" for k, v in metrics.items()
-                                        if not isinstance(v, (dict, list))))
+        results = run_stages(stages, cfg, layout, tracker, run_id, show_progress=show_progress,
+                             on_done=lambda sid, metrics: print(summary_line(sid, metrics)))
     except HgdError as exc:
         tracker.end_run(run_id, "FAILED")
         print(f"error: {exc}", file=sys.stderr)

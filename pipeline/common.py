@@ -112,8 +112,13 @@ def run_stage(
     write_json(layout.metrics(sid), metrics)
     tracker.log_metrics(run_id, flat_metrics(metrics))
     tracker.end_run(run_id)
-    print(f"{sid}: " + ", ".join(f"{k}={_short(v)}" for k, v in metrics.items() if not isinstance(v, (dict, list))))
+    print(summary_line(sid, metrics))
     return metrics
+
+
+def summary_line(sid: str, metrics: dict) -> str:
+    """The one-line summary a stage ends with."""
+    return f"{sid}: " + ", ".join(f"{k}={_short(v)}" for k, v in metrics.items() if not isinstance(v, (dict, list)))
 
 
 def _short(value: Any) -> str:

@@ -40,11 +40,14 @@ def job_stages(cfg: DictConfig) -> list[tuple[str, Callable[..., dict], dict]]:
     return stages
 
 
-def run_job(cfg: DictConfig, root: Path, tracker: Tracker, run_id: str | None, *, show_progress: bool = True) -> dict:
-    """Run the job's stages into `root`; returns every stage's metrics by stage id."""
-    layout = Layout(root)
+def run_stages(
+    stages: list[tuple[str, Callable[..., dict], dict]], cfg: DictConfig, layout: Layout, tracker: Tracker,
+    run_id: str | None, *, show_progress: bool = True, on_done: Callable[[str, dict], None] | None = None,
+) -> dict[str, dict]:
+    """Run stages in process, one after another, all logging into `run_id` with their stage
+    id as key prefix; each stage's metrics go to layout.metrics(stage id)."""
     results: dict[str, dict] = {}
-    for sid, fn, kwargs in job_stages(cfg):
+    for sid, fn, kwargs in stages:
         ctx = StageContext(cfg, layout, tracker, run_id, show_progress=show_progress, metric_prefix=f"{sid}/")
         start = time.perf_counter()
         metrics = fn(ctx, **kwargs)
@@ -52,4 +55,11 @@ def run_job(cfg: DictConfig, root: Path, tracker: Tracker, run_id: str | None, *
         write_json(layout.metrics(sid), metrics)
         tracker.log_metrics(run_id, flat_metrics(metrics, prefix=f"{sid}/"))
         results[sid] = metrics
+        if on_done is not None:
+            on_done(sid, metrics)
     return results
+
+
+def run_job(cfg: DictConfig, root: Path, tracker: Tracker, run_id: str | None, *, show_progress: bool = True) -> dict:
+    """Run the job's stages into `root`; returns every stage's metrics by stage id."""
+    return run_stages(job_stages(cfg), cfg, Layout(root), tracker, run_id, show_progress=show_progress)
