@@ -24,8 +24,17 @@ from hgd.evaluation.plots import (
     safety_figure,
     trajectories_figure,
 )
+from hgd.evaluation.safety import ratio
 from pipeline import config as C
-from pipeline.artifacts import read_drives, read_json, read_records, read_risk_map, write_bytes, write_json, write_text
+from pipeline.artifacts import (
+    read_drives,
+    read_json,
+    read_records,
+    read_risk_map,
+    write_bytes,
+    write_json,
+    write_text,
+)
 from pipeline.common import StageContext, flat_metrics, run_stage
 from pipeline.config import ROOT
 
@@ -113,7 +122,9 @@ def run(ctx: StageContext) -> dict:
     }
     if has_risk:
         safety = read_json(layout.risk_dir / "safety.json", "risk")
-        safety = {g: nulls_to_nan(safety[g]) for g in ("inside", "outside", "ratios")}
+        safety = {g: nulls_to_nan(safety[g]) for g in ("inside", "outside")}
+        # JSON cannot hold inf (outside > 0 = inside): recompute the ratios from the groups
+        safety["ratios"] = {k: ratio(safety["outside"][k], safety["inside"][k]) for k in SAFETY_KEYS[1:]}
         sweep = read_json(layout.risk_dir / "classification.json", "risk")
         tau = sweep["tau"]
         learned = read_json(layout.threshold(), "threshold")
