@@ -388,7 +388,8 @@ def test_figures_have_the_expected_axes():
     layouts = fixed_layouts(WORLD, 2, 0)
     drives = [drive_layout(RecordingExpert(), WORLD, pair, max_steps=100) for pair in layouts]
     fig = plots.trajectories_figure({"bc": drives, "dagger": drives[:1], "hgdagger": drives})
-    assert isinstance(rendered(fig), Figure) and len(fig.axes) == 3
+    assert isinstance(rendered(fig), Figure) and len(fig.axes) == 2  # one panel per test layout
+    assert [len(ax.get_lines()) for ax in fig.axes][1] < [len(ax.get_lines()) for ax in fig.axes][0]  # dagger has 1
 
     layout = Layout([Obstacle(30.0, 0)], WORLD)
     m = risk_map(FakeNovice(), WORLD, layout, (10.0, -1.5, 0.1, 4.5), SMALL_MAP)

@@ -92,47 +92,36 @@ def _draw_road(ax, layout: Layout, x_range: tuple[float, float], obstacle_colour
                                    alpha=alpha))
 
 
-def _same_layout(a: Layout, b: Layout) -> bool:
-    return a is b or np.array_equal(a.as_array(), b.as_array())
-
-
 def trajectories_figure(drives_by_method: Mapping[str, Sequence[Drive]]) -> Figure:
-    """Fig. 6: one row per method; the road (edges, lane line), the obstacles of each distinct
-    layout (grey when every drive in the row shares one, else in the colour of the drive that
-    used it) and the ego's path (x, y) of each drive; collisions are marked with x and the
-    starts of road departures with o."""
-    n = max(1, len(drives_by_method))
-    fig = Figure(figsize=(14, 1.9 * n + 0.6), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(n, 1, squeeze=False)[:, 0])
-    for ax, (i, (method, drives)) in zip(axes, enumerate(drives_by_method.items())):
-        name = _style(method, i)[0]
-        drives = [d for d in drives if len(d)]
-        if not drives:
-            ax.set_title(f"{name}: no drives")
-            continue
-        lo = min(float(d.states[:, 0].min()) for d in drives)
-        hi = max(float(d.states[:, 0].max()) for d in drives)
-        layouts: list[tuple[Layout, int]] = []
-        for k, d in enumerate(drives):
-            if not any(_same_layout(d.layout, seen) for seen, _ in layouts):
-                layouts.append((d.layout, k))
-        shared = len(layouts) == 1
-        for layout, k in layouts:
-            _draw_road(ax, layout, (lo, hi), "0.6" if shared else f"C{k % 10}", alpha=1.0 if shared else 0.45)
-        for k, d in enumerate(drives):
-            colour = f"C{k % 10}"
-            ax.plot(d.states[:, 0], d.states[:, 1], color=colour, linewidth=1.0, label=f"drive {k + 1}")
-            hits = d.collision_start
+    """Fig. 6: one panel per test layout, with the road (edges, lane line), its obstacles and
+    the ego's path (x, y) of every method's drive on that layout in the method's colour, so the
+    methods are compared on the same road. Collisions are marked with x and the starts of road
+    departures with o. Drive k of every method is taken to be on layout k (as the evaluation
+    drives the same fixed layouts for every policy)."""
+    methods = [(m, [d for d in drives if len(d)]) for m, drives in drives_by_method.items()]
+    n = max((len(drives) for _, drives in methods), default=0)
+    fig = Figure(figsize=(14, 1.7 * max(n, 1) + 0.6), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(max(n, 1), 1, squeeze=False)[:, 0])
+    if n == 0:
+        axes[0].set_title("no test drives")
+        return fig
+    for k, ax in enumerate(axes):
+        drives = [(i, m, ds[k]) for i, (m, ds) in enumerate(methods) if k < len(ds)]
+        lo = min(float(d.states[:, 0].min()) for _, _, d in drives)
+        hi = max(float(d.states[:, 0].max()) for _, _, d in drives)
+        _draw_road(ax, drives[0][2].layout, (lo, hi), "0.6")
+        for i, method, d in drives:
+            name, colour, _ = _style(method, i)
+            ax.plot(d.states[:, 0], d.states[:, 1], color=colour, linewidth=1.1, label=name)
+            hits, deps = d.collision_start, d.departure_start
             ax.plot(d.states[hits, 0], d.states[hits, 1], "x", color="red", markersize=7)
-            deps = d.departure_start
             ax.plot(d.states[deps, 0], d.states[deps, 1], "o", color="red", markersize=5, fillstyle="none")
-        w = drives[0].layout.config
+        w = drives[0][2].layout.config
         ax.set_xlim(lo, hi)
         ax.set_ylim(-w.half_width - 2.0, w.half_width + 2.0)
         ax.set_ylabel("y (m)")
-        ax.set_title(f"{name}: test trajectories")
-        if len(drives) > 1:
-            ax.legend(fontsize="x-small", ncol=len(drives), loc="upper right")
+        ax.set_title(f"test layout {k + 1}", fontsize="medium")
+    axes[0].legend(fontsize="small", ncol=len(methods), loc="upper right")
     axes[-1].set_xlabel("x along the road (m)")
     return fig
 
