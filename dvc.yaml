@@ -60,12 +60,14 @@ stages:
         - hgd/world
         - hgd/experts
         - hgd/algorithms
+        - hgd/novice
         - hgd/protocol.py
         - ${item.novice_in}
       params:
         - seed
         - env
         - expert
+        - protocol.epochs  # the linear beta schedule spans the epochs
         - protocol.labels_per_epoch
         - protocol.max_steps_per_epoch
         - methods.${item.method}
@@ -83,6 +85,7 @@ stages:
       deps:
         - pipeline/aggregate.py
         - pipeline/common.py
+        - pipeline/config.py
         - pipeline/artifacts.py
         - hgd/algorithms/records.py
         - ${item.dataset_in}
@@ -122,6 +125,7 @@ stages:
     deps:
       - pipeline/threshold.py
       - pipeline/common.py
+      - pipeline/config.py
       - pipeline/artifacts.py
       - hgd/algorithms
       - outputs/hgdagger
@@ -151,6 +155,7 @@ stages:
         - outputs/${item}
       params:
         - env
+        - protocol.epochs
         - eval.curve_layouts
         - eval.final_layouts
         - eval.final_samples
@@ -183,7 +188,27 @@ stages:
       - outputs/threshold/tau.json
     params:
       - env
-      - eval
+      - protocol.epochs
+      - eval.layout_seed
+      - eval.tau_multiple
+      - eval.safety_samples
+      - eval.safety_horizon_s
+      - eval.safety_y_range
+      - eval.safety_heading_deg
+      - eval.safety_speed_min
+      - eval.safety_speed_max
+      - eval.safety_obstacle_distance
+      - eval.safety_batch_size
+      - eval.safety_max_batches
+      - eval.safety_roads
+      - eval.map_length
+      - eval.map_behind
+      - eval.map_resolution
+      - eval.map_margin
+      - eval.map_curvatures
+      - eval.map_points_per_trajectory
+      - eval.classification_layouts
+      - eval.thresholds
     outs:
       - outputs/eval/risk
     metrics:
@@ -196,9 +221,12 @@ stages:
     deps:
       - pipeline/compare.py
       - pipeline/common.py
+      - pipeline/config.py
       - pipeline/artifacts.py
       - hgd/evaluation
       - hgd/experts
+      - hgd/world
+      - hgd/protocol.py
       - outputs/eval/bc/drives.npz
       - outputs/eval/dagger/drives.npz
       - outputs/eval/hgdagger/drives.npz
@@ -223,8 +251,11 @@ stages:
     cmd: python -m pipeline.report
     deps:
       - pipeline/report.py
+      - pipeline/common.py
+      - pipeline/config.py
       - pipeline/artifacts.py
       - hgd/evaluation
+      - hgd/algorithms/records.py
       - outputs/eval
       - outputs/threshold/tau.json
       - outputs/bc
@@ -232,6 +263,7 @@ stages:
       - outputs/hgdagger
     params:
       - seed
+      - protocol.epochs
       - eval.layout_seed
     outs:
       - outputs/report

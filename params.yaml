@@ -96,6 +96,7 @@ eval:
   tau_multiple: 1.0
   safety_batch_size: 4096
   safety_max_batches: 500
+  safety_roads: 20
   map_length: 40.0
   map_behind: 5.0
   map_resolution: 0.25
@@ -105,7 +106,7 @@ eval:
   classification_layouts: 40
   thresholds: 60
   steering_bins: 41
-  steering_range: 0.4
+  steering_range: 0.5
 tracking:
   enabled: true
   uri: sqlite:///outputs/mlflow.db

@@ -7,7 +7,8 @@ aggregate   D <- D_BC u D_1 u ... u D_i                        aggregate
 threshold   tau <- mean of the final 25 % of I                 fit_threshold
 
 Every function takes plain dataclasses and arrays and returns records, models or
-numbers: no paths, no Hydra, no tracking. run_protocol chains them in process.
+numbers: no paths, no Hydra, no tracking. run_method chains one method's epochs in
+process (the benchmark and the tests use it; the pipeline runs the same functions as stages).
 """
 
 from __future__ import annotations
@@ -82,7 +83,7 @@ class ProtocolConfig:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            minimum = 1 if f.name in ("seed_labels", "max_seed_steps", "max_steps_per_epoch") else 0
+            minimum = 1 if f.name in ("seed_labels", "epochs", "max_seed_steps", "max_steps_per_epoch") else 0
             if not isinstance(value, int) or isinstance(value, bool) or value < minimum:
                 raise ConfigError(f"protocol.{f.name} must be an integer >= {minimum}, got {value!r}")
 

@@ -12,6 +12,7 @@ import json
 import math
 import os
 import tempfile
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from hgd.algorithms.records import Records
-from hgd.errors import HgdError
+from hgd.errors import DataError, HgdError
 from hgd.novice.ensemble import Ensemble
 from hgd.world.config import WorldConfig
 from hgd.world.geometry import OBS_DIM
@@ -30,10 +31,20 @@ class MissingArtifact(HgdError):
     """An upstream artifact is absent: the message says which stage makes it."""
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_FILE_MODE = 0o666 & ~_umask()  # what open() would give; mkstemp's files are owner-only
+
+
 def write_bytes(path: Path, data: bytes) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, _FILE_MODE)
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
@@ -115,24 +126,44 @@ class Layout:
 
 
 def read_records(path: Path, made_by: str) -> Records:
-    if not path.exists():
-        raise MissingArtifact(f"{path} is missing: run the {made_by} stage first")
+    _require(path, made_by)
     return Records.from_bytes(path.read_bytes(), source=str(path))
 
 
 def read_novice(path: Path, made_by: str) -> Ensemble:
-    if not path.exists():
-        raise MissingArtifact(f"{path} is missing: run the {made_by} stage first")
+    _require(path, made_by)
     try:
         return Ensemble.from_bytes(path.read_bytes(), expected_obs_dim=OBS_DIM)
     except HgdError as exc:
         raise type(exc)(f"{path}: {exc}") from None
 
 
-def read_json(path: Path, made_by: str) -> Any:
+def _require(path: Path, made_by: str) -> None:
     if not path.exists():
         raise MissingArtifact(f"{path} is missing: run the {made_by} stage first")
-    return json.loads(path.read_text())
+
+
+def read_json(path: Path, made_by: str, keys: tuple[str, ...] = ()) -> Any:
+    """A JSON artifact; `keys` it must hold (a truncated or foreign file is refused by name)."""
+    _require(path, made_by)
+    try:
+        data = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise DataError(f"{path}: not valid JSON ({exc}); rerun the {made_by} stage") from None
+    missing = [k for k in keys if not isinstance(data, dict) or k not in data]
+    if missing:
+        raise DataError(f"{path}: lacks {', '.join(missing)}; rerun the {made_by} stage")
+    return data
+
+
+def _read_npz(path: Path, made_by: str, build):
+    """Parse an .npz artifact with `build(npz)`, naming the file if it is truncated or foreign."""
+    _require(path, made_by)
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            return build(npz)
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        raise DataError(f"{path}: unreadable ({type(exc).__name__}: {exc}); rerun the {made_by} stage") from None
 
 
 # -- evaluation arrays: drives (trajectories, steering) and risk maps ------------------
@@ -154,15 +185,14 @@ def drives_to_bytes(drives: list) -> bytes:
 def read_drives(path: Path, world: WorldConfig, made_by: str) -> list:
     from hgd.evaluation.driving import Drive
 
-    if not path.exists():
-        raise MissingArtifact(f"{path} is missing: run the {made_by} stage first")
-    with np.load(path, allow_pickle=False) as npz:
-        dt = float(npz["dt"])
+    def build(npz):
         return [
-            Drive(**{name: npz[f"{i}.{name}"] for name in _DRIVE_FIELDS}, dt=dt,
+            Drive(**{name: npz[f"{i}.{name}"] for name in _DRIVE_FIELDS}, dt=float(npz["dt"]),
                   layout=WorldLayout(npz[f"{i}.obstacles"], world))
             for i in range(int(npz["count"]))
         ]
+
+    return _read_npz(path, made_by, build)
 
 
 def risk_map_to_bytes(risk) -> bytes:
@@ -177,10 +207,10 @@ def risk_map_to_bytes(risk) -> bytes:
 def read_risk_map(path: Path, world: WorldConfig, made_by: str):
     from hgd.evaluation.riskmap import RiskMap
 
-    if not path.exists():
-        raise MissingArtifact(f"{path} is missing: run the {made_by} stage first")
-    with np.load(path, allow_pickle=False) as npz:
+    def build(npz):
         return RiskMap(xs=npz["xs"], ys=npz["ys"], doubt=npz["doubt"], occupied=npz["occupied"],
                        layout=WorldLayout(npz["obstacles"], world), ego_pose=tuple(float(v) for v in npz["ego_pose"]),
                        samples=npz["samples"], sample_doubts=npz["sample_doubts"], resolution=float(npz["resolution"]),
                        interpolated=npz["interpolated"] if "interpolated" in npz.files else None)
+
+    return _read_npz(path, made_by, build)

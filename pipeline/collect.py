@@ -25,9 +25,8 @@ from hgd.protocol import MethodSetup
 from pipeline import aggregate, rollout, train
 from pipeline import config as C
 from pipeline.artifacts import Layout, write_bytes
-from pipeline.common import StageContext, relative, stage_id, summary_line
+from pipeline.common import StageContext, relative, run_stages, stage_id, summary_line
 from pipeline.config import ROOT
-from pipeline.job import run_stages
 from pipeline.tracking import Tracker
 
 ARGS = ("method", "epoch", "novice", "root", "train")

@@ -78,14 +78,16 @@ def run_stage(
     argv = list(sys.argv[1:] if argv is None else argv)
     stage_args: dict[str, Any] = {}
     overrides = []
-    for arg in argv:
-        key, _, value = arg.partition("=")
-        if key in takes or key in optional:
-            stage_args[key] = int(value) if key == "epoch" else value
-        else:
-            overrides.append(arg)
-    missing = [k for k in takes if k not in stage_args]
     try:
+        for arg in argv:
+            key, _, value = arg.partition("=")
+            if key in takes or key in optional:
+                if key == "epoch" and not value.isdigit():
+                    raise HgdError(f"epoch must be a non-negative integer, got {value!r}")
+                stage_args[key] = int(value) if key == "epoch" else value
+            else:
+                overrides.append(arg)
+        missing = [k for k in takes if k not in stage_args]
         if missing:
             raise HgdError(f"pipeline.{name} needs {' '.join(f'{k}=...' for k in missing)}")
         if "method" in stage_args:
@@ -100,20 +102,38 @@ def run_stage(
     run_id = tracker.start_run(sid, tags={"stage": name, "pipeline": "dvc", **{k: str(v) for k, v in stage_args.items()}})
     tracker.log_params(run_id, flatten(cfg))
     tracker.log_text(run_id, OmegaConf.to_yaml(cfg, resolve=True), "config.yaml")
-    ctx = StageContext(cfg, layout, tracker, run_id)
-    start = time.perf_counter()
     try:
-        metrics = fn(ctx, **stage_args)
+        results = run_stages([(sid, fn, stage_args)], cfg, layout, tracker, run_id, prefix_keys=False,
+                             on_done=lambda sid, metrics: print(summary_line(sid, metrics)))
     except HgdError as exc:
         tracker.end_run(run_id, "FAILED")
         print(f"error: {exc}", file=sys.stderr)
         raise SystemExit(2) from None
-    metrics["wall_time_s"] = round(time.perf_counter() - start, 3)
-    write_json(layout.metrics(sid), metrics)
-    tracker.log_metrics(run_id, flat_metrics(metrics))
     tracker.end_run(run_id)
-    print(summary_line(sid, metrics))
-    return metrics
+    return results[sid]
+
+
+def run_stages(
+    stages: list[tuple[str, Callable[..., dict], dict]], cfg: DictConfig, layout: Layout, tracker: Tracker,
+    run_id: str | None, *, show_progress: bool = True, prefix_keys: bool = True,
+    on_done: Callable[[str, dict], None] | None = None,
+) -> dict[str, dict]:
+    """Run stages one after another, all logging into `run_id` (keys prefixed by the stage id
+    when several share a run); each stage's metrics, with its wall time, go to
+    layout.metrics(stage id)."""
+    results: dict[str, dict] = {}
+    for sid, fn, kwargs in stages:
+        prefix = f"{sid}/" if prefix_keys else ""
+        ctx = StageContext(cfg, layout, tracker, run_id, show_progress=show_progress, metric_prefix=prefix)
+        start = time.perf_counter()
+        metrics = fn(ctx, **kwargs)
+        metrics["wall_time_s"] = round(time.perf_counter() - start, 3)
+        write_json(layout.metrics(sid), metrics)
+        tracker.log_metrics(run_id, flat_metrics(metrics, prefix=prefix))
+        results[sid] = metrics
+        if on_done is not None:
+            on_done(sid, metrics)
+    return results
 
 
 def summary_line(sid: str, metrics: dict) -> str:

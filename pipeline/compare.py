@@ -3,7 +3,8 @@
 The expert (the simulated person of the config) drives the same fixed test layouts for
 the same number of samples as the novices' test drives; each distribution is a
 histogram of executed steering angles with eval.steering_bins equal bins on
-[-eval.steering_range, eval.steering_range]; D_B = -ln sum sqrt(p q).
+[-eval.steering_range, eval.steering_range] (saturated angles clipped into the edge bins);
+D_B = -ln sum sqrt(p q).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ def run(ctx: StageContext) -> dict:
     distances = {}
     for method in present:
         steering = steering_samples(read_drives(layout.evaluation(method) / "drives.npz", world, f"evaluate (method={method})"))
-        distances[method] = bhattacharyya_distance(steering, reference, bins=ev.steering_bins, range=span)
+        distances[method] = bhattacharyya_distance(steering, reference, bins=ev.steering_bins, range=span, clip=True)
     result: dict = {**distances, "expert": expert_final}
     if "dagger" in distances and "hgdagger" in distances and distances["dagger"] > 0:
         # the paper: HG-DAgger's steering was 21.1 % closer to the human's than DAgger's

@@ -136,6 +136,8 @@ def validate(cfg: DictConfig | dict) -> DictConfig:
     except OmegaConfBaseException as exc:
         key = getattr(exc, "full_key", None)
         raise ConfigError(f"config key {key!r}: {str(exc).splitlines()[0]}") from None
+    if merged.seed < 0:
+        raise ConfigError(f"seed must be a non-negative integer, got {merged.seed}")
     world(merged), expert_setup(merged), session(merged), ensemble(merged), protocol(merged), evaluation(merged)
     for name in ("bc", "dagger", "hgdagger"):
         method_setup(merged, name)
@@ -149,9 +151,16 @@ def compose(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
     from hydra import initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException as OmegaConfError
+
     GlobalHydra.instance().clear()
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = hydra_compose(config_name="config", overrides=list(overrides))
+    try:
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            cfg = hydra_compose(config_name="config", overrides=list(overrides))
+    except (HydraException, OmegaConfError) as exc:
+        # Hydra's messages name the override and list the available options
+        raise ConfigError(" ".join(str(exc).split("\n\n")[0].split())) from None
     return validate(cfg)
 
 

@@ -6,15 +6,14 @@ another; each logs into the job's MLflow run with its stage id as key prefix.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from pathlib import Path
 
 from omegaconf import DictConfig
 
 from pipeline import aggregate, compare, evaluate, report, risk, rollout, seed, threshold, train
-from pipeline.artifacts import Layout, write_json
-from pipeline.common import StageContext, flat_metrics, stage_id
+from pipeline.artifacts import Layout
+from pipeline.common import run_stages, stage_id
 from pipeline.tracking import Tracker
 
 
@@ -38,26 +37,6 @@ def job_stages(cfg: DictConfig) -> list[tuple[str, Callable[..., dict], dict]]:
         stages.append(("risk", risk.run, {}))
     stages += [("compare", compare.run, {}), ("report", report.run, {})]
     return stages
-
-
-def run_stages(
-    stages: list[tuple[str, Callable[..., dict], dict]], cfg: DictConfig, layout: Layout, tracker: Tracker,
-    run_id: str | None, *, show_progress: bool = True, on_done: Callable[[str, dict], None] | None = None,
-) -> dict[str, dict]:
-    """Run stages in process, one after another, all logging into `run_id` with their stage
-    id as key prefix; each stage's metrics go to layout.metrics(stage id)."""
-    results: dict[str, dict] = {}
-    for sid, fn, kwargs in stages:
-        ctx = StageContext(cfg, layout, tracker, run_id, show_progress=show_progress, metric_prefix=f"{sid}/")
-        start = time.perf_counter()
-        metrics = fn(ctx, **kwargs)
-        metrics["wall_time_s"] = round(time.perf_counter() - start, 3)
-        write_json(layout.metrics(sid), metrics)
-        tracker.log_metrics(run_id, flat_metrics(metrics, prefix=f"{sid}/"))
-        results[sid] = metrics
-        if on_done is not None:
-            on_done(sid, metrics)
-    return results
 
 
 def run_job(cfg: DictConfig, root: Path, tracker: Tracker, run_id: str | None, *, show_progress: bool = True) -> dict:

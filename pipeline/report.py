@@ -127,7 +127,7 @@ def run(ctx: StageContext) -> dict:
         safety["ratios"] = {k: ratio(safety["outside"][k], safety["inside"][k]) for k in SAFETY_KEYS[1:]}
         sweep = read_json(layout.risk_dir / "classification.json", "risk")
         tau = sweep["tau"]
-        learned = read_json(layout.threshold(), "threshold")
+        learned = read_json(layout.threshold(), "threshold", keys=("tau",))
         results["tau"] = learned["tau"]
         results["tau_used"] = tau
         results["safety"] = {g: {k: safety[g][k] for k in SAFETY_KEYS} for g in ("inside", "outside")}

@@ -20,7 +20,7 @@ def run(ctx: StageContext) -> dict:
     cfg, layout = ctx.cfg, ctx.layout
     world, ev, epochs = C.world(cfg), C.evaluation(cfg), C.protocol(cfg).epochs
     novice = read_novice(layout.novice("hgdagger", epochs), f"train (method=hgdagger epoch={epochs})")
-    learned = read_json(layout.threshold(), "threshold")["tau"]
+    learned = read_json(layout.threshold(), "threshold", keys=("tau",))["tau"]
     tau = learned * ev.tau_multiple
 
     with ctx.progress(2 * ev.safety_samples, "risk: safety rollouts", unit="rollout") as bar:

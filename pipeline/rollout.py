@@ -13,7 +13,7 @@ from pathlib import Path
 
 from hgd.algorithms.records import Records
 from hgd.algorithms.rollout import Novice
-from hgd.errors import DataError
+from hgd.errors import ConfigError, DataError
 from hgd.protocol import (
     ExpertSetup,
     MethodSetup,
@@ -28,6 +28,8 @@ from pipeline.common import StageContext, label_progress, relative, run_stage
 
 def run(ctx: StageContext, method: str, epoch: int, novice_path: Path | None = None) -> dict:
     """novice_path (pipeline.collect's novice=...) drives with that N_i instead of the layout's."""
+    if epoch < 1:
+        raise ConfigError(f"pipeline.rollout: epochs start at 1 (epoch 0 is the seed stage), got epoch={epoch}")
     cfg = ctx.cfg
     protocol, world, setup, setup_method = C.protocol(cfg), C.world(cfg), C.expert_setup(cfg), C.method_setup(cfg, method)
     gate = make_gate(world, setup_method, epoch, setup)

@@ -59,7 +59,9 @@ class SweepTracking(Callback):
         table, summary, curves = summarise(sweep_dir)
         write_text(sweep_dir / "summary.md", table + "\n![learning curves](learning_curves.png)\n")
         write_json(sweep_dir / "summary.json", {"final": summary, "learning_curves": curves})
-        figure = learning_curves_figure(curves)  # error bars: 95 % CI half-widths across seeds
+        # error bars: 95 % CI half-widths across seeds, in the figure's error-bar slots
+        figure = learning_curves_figure({g: [{**p, **{f"{k}_se": p[f"{k}_ci95"] for k in ("collision_rate", "departure_rate")}}
+                                             for p in points] for g, points in curves.items()})
         buffer = io.BytesIO()
         figure.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
         write_bytes(sweep_dir / "learning_curves.png", buffer.getvalue())
@@ -117,7 +119,7 @@ def summarise(sweep_dir: Path) -> tuple[str, dict, dict]:
             point: dict[str, float] = {"labels": sum(r[epoch]["labels"] for r in runs) / len(runs)}
             for key in ("collision_rate", "departure_rate"):
                 stats = _mean_ci([r[epoch][key] for r in runs if r[epoch][key] is not None] or [float("nan")])
-                point[key], point[f"{key}_se"] = stats["mean"], (stats["ci_high"] - stats["ci_low"]) / 2
+                point[key], point[f"{key}_ci95"] = stats["mean"], (stats["ci_high"] - stats["ci_low"]) / 2
             points.append(point)
         mean_curves[group] = points
     table = "Sweep summary (mean [95 % CI] over seeds)\n\n" + "\n".join(lines) + "\n"

@@ -15,7 +15,7 @@ def run(ctx: StageContext) -> dict:
                 for i in range(1, epochs + 1)]
     log = Records.concatenate(rollouts).interventions()
     fit = fit_threshold(log)
-    result = {"tau": fit.tau, "interventions": fit.interventions, "used": fit.used, "fallback": fit.fallback,
+    result = {"tau": fit.tau, "interventions": fit.interventions, "used": fit.used, "note": fit.note,
               "log": [float(v) for v in log]}
     write_json(ctx.layout.threshold(), result)
     return {k: v for k, v in result.items() if k != "log"}

@@ -489,10 +489,10 @@ def test_records_select_concatenate_and_summary():
 
 def test_tau_is_the_mean_of_the_final_quarter():
     fit = fit_threshold(np.arange(1, 9))  # floor(0.75 * 8) = 6: entries 6, 7 (zero-based) = 7, 8
-    assert fit.tau == 7.5 and fit.interventions == 8 and fit.used == 2 and fit.fallback is None
+    assert fit.tau == 7.5 and fit.interventions == 8 and fit.used == 2 and fit.note is None
 
     fit = fit_threshold([10.0, 20.0, 30.0, 40.0, 50.0])  # floor(3.75) = 3: mean(40, 50)
-    assert fit.tau == 45.0 and fit.used == 2 and fit.fallback is None
+    assert fit.tau == 45.0 and fit.used == 2 and fit.note is None
 
     fit = fit_threshold([1.0, 2.0, 3.0, 9.0])  # floor(3) = 3: only the last entry
     assert fit.tau == 9.0 and fit.used == 1
@@ -504,10 +504,11 @@ def test_tau_is_the_mean_of_the_final_quarter():
     assert fit_threshold([8.0, 7.0, 6.0, 5.0, 4.0, 3.0, 2.0, 1.0]).tau == 1.5
 
 
-def test_tau_with_fewer_than_four_entries_falls_back_to_the_mean():
-    fit = fit_threshold([1.0, 2.0, 6.0])
-    assert fit.tau == 3.0 and fit.interventions == 3 and fit.used == 3
-    assert fit.fallback is not None and "3 intervention" in fit.fallback
+def test_tau_with_fewer_than_four_entries_keeps_eq_4_and_warns():
+    fit = fit_threshold([1.0, 2.0, 6.0])  # floor(0.75 * 3) = 2: I[2:] = [6]
+    assert fit.tau == 6.0 and fit.interventions == 3 and fit.used == 1
+    assert fit.note is not None and "3 intervention" in fit.note
+    assert fit_threshold([0.1, 0.9]).tau == 0.9  # floor(1.5) = 1
     assert fit_threshold([0.25]).tau == 0.25
 
 

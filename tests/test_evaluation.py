@@ -209,6 +209,20 @@ def test_safety_sample_lies_in_s_on_the_right_side_of_tau():
     assert not np.array_equal(other.inside.states, sample.inside.states)
 
 
+def test_each_safety_group_spans_at_least_safety_roads_roads():
+    config = EvalConfig(safety_roads=10)
+    sample = sample_initialisations(FakeNovice(), WORLD, 1.0, 40, seed=4, config=config)
+    assert sample.shortfall == {"inside": 0, "outside": 0}
+    for group in (sample.inside, sample.outside):
+        seeds, counts = np.unique(group.road_seeds, return_counts=True)
+        assert len(seeds) >= config.safety_roads and counts.max() <= 4  # ceil(40 / 10)
+    # without the cap (one road may give everything) a single 4096-candidate road fills both
+    one = sample_initialisations(FakeNovice(), WORLD, 1.0, 40, seed=4, config=EvalConfig(safety_roads=1))
+    assert len(np.unique(one.inside.road_seeds)) == len(np.unique(one.outside.road_seeds)) == 1
+    again = sample_initialisations(FakeNovice(), WORLD, 1.0, 40, seed=4, config=config)
+    np.testing.assert_array_equal(again.outside.states, sample.outside.states)
+
+
 def test_in_s_rejects_each_violation():
     layout = Layout([Obstacle(30.0, 1)], WORLD)
     ahead = 30.0 - 2.0 - 2.0 - 5.0  # front bumper 5 m behind the obstacle's rear
@@ -225,10 +239,15 @@ def test_in_s_rejects_each_violation():
 
 def test_safety_sampler_reports_a_shortfall_instead_of_hanging():
     # doubt = |y| <= 2.25 < 100 everywhere in S: P-hat' ∩ S is empty
-    sample = sample_initialisations(FakeNovice(), WORLD, 100.0, 20, seed=1, max_batches=3, batch_size=512)
+    # (safety_roads=2: a road may give 10 of the 20, so 3 batches fill `inside`)
+    config = EvalConfig(safety_roads=2)
+    sample = sample_initialisations(FakeNovice(), WORLD, 100.0, 20, seed=1, config=config, max_batches=3, batch_size=512)
     assert len(sample.inside) == 20 and len(sample.outside) == 0
     assert sample.shortfall == {"inside": 0, "outside": 20}
     assert sample.batches == 3 and sample.candidates == 3 * 512
+    # with the default 20 roads a road gives at most 1 of 20: 3 batches leave `inside` short too
+    capped = sample_initialisations(FakeNovice(), WORLD, 100.0, 20, seed=1, max_batches=3, batch_size=512)
+    assert capped.shortfall == {"inside": 17, "outside": 20} and len(np.unique(capped.inside.road_seeds)) == 3
     result = safety_evaluation(FakeNovice(), WORLD, sample, 2.0)
     assert result["outside"]["n"] == 0 and math.isnan(result["outside"]["collision_rate"])
     assert math.isnan(result["ratios"]["collision_rate"])
@@ -414,3 +433,7 @@ def test_eval_config_additions_are_validated():
     with pytest.raises(ConfigError):
         EvalConfig(map_curvatures=1)
     assert dataclasses.replace(EvalConfig(), safety_max_batches=3).safety_max_batches == 3
+    assert EvalConfig().safety_roads == 20 and EvalConfig().steering_range == 0.5
+    for bad in (0, 2.5, True):
+        with pytest.raises(ConfigError, match="safety_roads"):
+            EvalConfig(safety_roads=bad)

@@ -186,6 +186,24 @@ def test_same_seed_same_human():
         env.step((0.05, 4.5))
 
 
+def test_unseeded_human_is_reproducible():
+    # reset() / reset(None) seed 0: a drive without a seed gives the same steering every time
+    from hgd.evaluation import drive
+
+    road = layout((40.0, 1), (75.0, 0), (110.0, 1))
+    world = dataclasses.replace(W, road_length=150.0)
+    start = (10.0, -1.5, 0.0, 4.5)
+    expert = ScriptedExpert(world)
+    runs = [drive(SimulatedHuman(expert, human_preset("human"), world.dt), world, layout=road, start=start, max_steps=200)
+            for _ in range(2)]
+    np.testing.assert_array_equal(runs[0].actions, runs[1].actions)
+    human = SimulatedHuman(expert, human_preset("human"), world.dt)
+    seeded = drive(human, world, layout=road, start=start, max_steps=200, seed=0)
+    np.testing.assert_array_equal(seeded.actions, runs[0].actions)
+    other = drive(human, world, layout=road, start=start, max_steps=200, seed=1)
+    assert not np.array_equal(other.actions, runs[0].actions)
+
+
 def _shared_control(human: SimulatedHuman, expert: ScriptedExpert, p_human: float, seeds) -> tuple[float, float]:
     """Mean |human steering - pi_H steering| on the visited states, and mean authority.
 

@@ -75,6 +75,24 @@ def test_range_drops_outside_samples():
     assert bhattacharyya_distance([0.5, 1.5, 9.0], [0.5, 1.5], bins=2, range=(0, 2)) == 0.0
 
 
+def test_clip_counts_saturated_samples_in_the_edge_bins():
+    # half of a saturates at +0.5, beyond the range +-0.4: dropped by default, last bin with clip
+    rng = np.random.default_rng(0)
+    inner = rng.uniform(-0.3, 0.3, 500)
+    a = np.concatenate([inner, np.full(500, 0.5)])
+    edge = np.concatenate([inner, np.full(500, 0.4)])  # the same, saturated exactly at the last edge
+    span = (-0.4, 0.4)
+    assert bhattacharyya_coefficient(a, inner, bins=8, range=span) == pytest.approx(1.0)
+    clipped = bhattacharyya_coefficient(a, inner, bins=8, range=span, clip=True)
+    assert clipped == pytest.approx(math.sqrt(0.5))  # half of a's mass sits in the last bin, none of inner's
+    assert bhattacharyya_coefficient(a, edge, bins=8, range=span, clip=True) == pytest.approx(1.0)
+    assert bhattacharyya_distance(a, inner, bins=8, range=span, clip=True) == pytest.approx(-math.log(clipped))
+    # b far below the range: the first bin takes it
+    assert bhattacharyya_coefficient([0.2], [-9.0], bins=2, range=(0.0, 1.0), clip=True) == 1.0
+    with pytest.raises(DataError, match="clip"):
+        bhattacharyya_coefficient(inner, inner, method="kde", clip=True)
+
+
 @pytest.mark.parametrize("method", ["hist", "kde"])
 def test_symmetric(method):
     rng = np.random.default_rng(1)

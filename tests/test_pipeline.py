@@ -75,10 +75,10 @@ def test_bad_config_stops_at_start_naming_the_key(override, named):
 
 
 def test_unknown_method_is_refused():
-    from hydra.errors import MissingConfigException
-
-    with pytest.raises(MissingConfigException, match="method/ddagger"):
+    with pytest.raises(ConfigError, match="method/ddagger"):
         C.compose(["method=ddagger"])
+    with pytest.raises(ConfigError, match="protocol"):
+        C.compose(["protocol=nope"])
     with pytest.raises(ConfigError, match="unknown method 'ddagger'"):
         C.validate(_with(C.compose(), "method.name", "ddagger"))
 
@@ -187,6 +187,33 @@ def test_a_stage_without_its_upstream_artifact_says_which_stage_to_run(tmp_path)
         threshold.run(_ctx(tmp_path))
 
 
+def test_truncated_or_foreign_json_and_npz_artifacts_are_refused_by_name(smoke_job, tmp_path):
+    from pipeline import risk
+
+    _, root, _ = smoke_job
+    layout = Layout(tmp_path)
+    shutil.copytree(root / "seed", tmp_path / "seed")
+    shutil.copytree(root / "hgdagger", tmp_path / "hgdagger")
+    for broken in (b'{"tau": 0.1', b'{"taux": 0.1}'):
+        write_bytes(layout.threshold(), broken)
+        with pytest.raises(DataError, match="tau.json"):
+            risk.run(_ctx(tmp_path))
+    from pipeline.artifacts import read_drives
+
+    data = (root / "eval" / "hgdagger" / "drives.npz").read_bytes()
+    write_bytes(tmp_path / "drives.npz", data[: len(data) // 2])
+    with pytest.raises(DataError, match="drives.npz"):
+        read_drives(tmp_path / "drives.npz", C.world(_ctx(tmp_path).cfg), "evaluate")
+
+
+def test_artifacts_get_the_usual_file_mode(tmp_path):
+    path = tmp_path / "a.json"
+    write_bytes(path, b"{}")
+    umask = os.umask(0)
+    os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~umask
+
+
 def test_a_truncated_or_corrupted_dataset_is_refused_not_half_read(smoke_job, tmp_path):
     from pipeline import train
 
@@ -233,6 +260,11 @@ def test_stage_command_line_reports_bad_input_clearly():
     run = subprocess.run([sys.executable, "-m", "pipeline.params", "protocol=smoke", "schedule.decay=2"], cwd=ROOT,
                          env=ENV, capture_output=True, text=True)
     assert run.returncode == 2 and "schedule.decay" in run.stderr
+    for args, named in ((["method=bc", "epoch=x"], "epoch must be"), (["method=bc", "epoch=0"], "epochs start at 1"),
+                        (["method=bc", "epoch=1", "seed=-1"], "seed must be")):
+        run = subprocess.run([sys.executable, "-m", "pipeline.rollout", *args], cwd=ROOT, env=ENV,
+                             capture_output=True, text=True)
+        assert run.returncode == 2 and named in run.stderr and "Traceback" not in run.stderr, run.stderr
 
 
 def _repo_copy(dest: Path) -> Path:

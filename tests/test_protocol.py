@@ -162,7 +162,9 @@ def test_protocol_config_names_the_bad_field():
         ProtocolConfig(epochs=2.5)
     with pytest.raises(ConfigError, match=r"protocol\.max_steps_per_epoch"):
         ProtocolConfig(max_steps_per_epoch=True)
-    assert ProtocolConfig(epochs=0, labels_per_epoch=0).epochs == 0
+    with pytest.raises(ConfigError, match=r"protocol\.epochs"):
+        ProtocolConfig(epochs=0)
+    assert ProtocolConfig(epochs=1, labels_per_epoch=0).labels_per_epoch == 0
 
 
 def test_method_setup_rejects_unknown_method():

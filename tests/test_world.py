@@ -284,6 +284,21 @@ def test_ego_box_overlaps_rotated_face_needs_ego_axes():
         assert ego_box_overlaps(0.0, 0.0, theta, ox, oy, W) is expected, d
 
 
+def test_layout_overlapping_is_the_box_test_over_nearby_obstacles():
+    layout = Layout([Obstacle(30.0, 1), Obstacle(50.0, 0), Obstacle(53.0, 0)], W)
+    assert layout.overlapping(30.0, -1.5, 0.0) == 0
+    assert layout.overlapping(26.001, -1.5, 0.0) == 0  # |dx| < 4: overlap
+    assert layout.overlapping(26.0, -1.5, 0.0) == -1  # touching faces are no overlap
+    assert layout.overlapping(30.0, 1.5, 0.0) == -1  # alongside in the other lane
+    assert layout.overlapping(51.5, 1.5, 0.0) == 1  # overlaps both: the first by x
+    assert layout.overlapping(100.0, 0.0, 0.0) == -1
+    assert Layout([], W).overlapping(0.0, 0.0, 0.0) == -1
+    rng = np.random.default_rng(0)
+    for x, y, theta in zip(rng.uniform(20, 60, 500), rng.uniform(-3, 3, 500), rng.uniform(-1.6, 1.6, 500)):
+        hits = [i for i, (ox, oy) in enumerate(zip(layout.xs, layout.ys)) if ego_box_overlaps(x, y, theta, ox, oy, W)]
+        assert layout.overlapping(x, y, theta) == (hits[0] if hits else -1)
+
+
 def test_collision_driving_through_an_obstacle():
     # ego at x=10 in the right lane, obstacle at x=30 in the same lane, straight at 4.5 m/s:
     # x after n substeps = 10 + 0.225 n; contact while |30 - x| < 4, i.e. substeps 72..106,

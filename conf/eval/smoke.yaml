@@ -11,6 +11,7 @@ safety_speed_min: 4.0
 safety_speed_max: 5.0
 safety_obstacle_distance: 8.0
 tau_multiple: 1.0
+safety_roads: 2
 map_length: 20.0
 map_behind: 5.0
 map_resolution: 0.5
@@ -20,4 +21,4 @@ map_points_per_trajectory: 20
 classification_layouts: 2
 thresholds: 8
 steering_bins: 41
-steering_range: 0.4
+steering_range: 0.5

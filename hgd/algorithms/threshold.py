@@ -15,15 +15,16 @@ class ThresholdFit:
     tau: float
     interventions: int  # len(I)
     used: int  # entries averaged
-    fallback: str | None  # why fewer than the final quarter was not possible, if so
+    note: str | None  # a warning when the log is too short for a meaningful quarter
 
 
 def fit_threshold(interventions: np.ndarray, fraction: float = 0.25) -> ThresholdFit:
     """tau = mean of the final `fraction` of the intervention log I (doubts at takeover, in order).
 
-    The final quarter starts at index floor(0.75 N), as in the paper. With fewer than
-    four entries there is no meaningful quarter: tau is then the mean of all entries and
-    the result says so in `fallback`. An empty log is an error (no takeovers happened).
+    The final quarter starts at index floor(0.75 N), as in the paper's Eq. 4, for every
+    N >= 1. With fewer than four entries that quarter is a single entry: tau is still
+    defined by the formula, and the result says so in `note` (a warning, not a
+    different estimator). An empty log is an error (no takeovers happened).
     """
     values = np.asarray(interventions, dtype=np.float64).reshape(-1)
     if not 0.0 < fraction <= 1.0:
@@ -34,7 +35,6 @@ def fit_threshold(interventions: np.ndarray, fraction: float = 0.25) -> Threshol
     if bad.any():
         raise DataError(f"the intervention log I has a non-finite doubt at entry {int(np.argmax(bad))}")
     n = values.size
-    if n < 4:
-        return ThresholdFit(float(values.mean()), n, n, f"only {n} intervention(s): tau is the mean of all of them")
     start = math.floor((1.0 - fraction) * n)
-    return ThresholdFit(float(values[start:].mean()), n, n - start, None)
+    note = f"only {n} intervention(s): tau rests on the last {n - start}" if n < 4 else None
+    return ThresholdFit(float(values[start:].mean()), n, n - start, note)

@@ -27,6 +27,7 @@ class EvalConfig:
     tau_multiple: float = 1.0  # scales tau for the safety evaluation and the maps
     safety_batch_size: int = 4096  # candidate states drawn per batch by the rejection sampler
     safety_max_batches: int = 500  # the sampler gives up (reporting a shortfall) after this many batches
+    safety_roads: int = 20  # each group spans >= this many roads: a batch (one road) adds <= ceil(n / roads)
     # risk maps (Fig. 7) and classification against threshold (Fig. 8)
     map_length: float = 40.0  # m of road ahead of the ego
     map_behind: float = 5.0  # m of road behind the ego
@@ -38,18 +39,19 @@ class EvalConfig:
     thresholds: int = 60  # log-spaced from tau / 30 to tau * 30
     # Bhattacharyya distance of steering distributions
     steering_bins: int = 41
-    steering_range: float = 0.4  # rad; histogram support [-range, range]
+    steering_range: float = 0.5  # rad; histogram support [-range, range] (the world's max_steering)
 
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise ConfigError(f"eval.{f.name} must be a finite number, got {value!r}")
-            if f.name != "layout_seed" and value <= 0:
-                raise ConfigError(f"eval.{f.name} must be positive, got {value!r}")
+            if value < 0 or (value == 0 and f.name != "layout_seed"):
+                raise ConfigError(f"eval.{f.name} must be {'non-negative' if f.name == 'layout_seed' else 'positive'}, "
+                                  f"got {value!r}")
         if self.safety_speed_min > self.safety_speed_max:
             raise ConfigError("eval.safety_speed_min must not exceed eval.safety_speed_max")
-        for name in ("safety_batch_size", "safety_max_batches"):
+        for name in ("safety_batch_size", "safety_max_batches", "safety_roads"):
             if not isinstance(getattr(self, name), int):
                 raise ConfigError(f"eval.{name} must be an integer, got {getattr(self, name)!r}")
         for name in ("map_curvatures", "map_points_per_trajectory"):

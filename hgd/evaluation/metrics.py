@@ -180,6 +180,7 @@ def bhattacharyya_coefficient(
     range: tuple[float, float] | None = None,
     method: str = "hist",
     grid_points: int = 2048,
+    clip: bool = False,
 ) -> float:
     """Bhattacharyya coefficient ``BC`` in [0, 1] between the distributions of samples ``a`` and ``b``.
 
@@ -194,7 +195,10 @@ def bhattacharyya_coefficient(
         Bins are half-open ``[e_i, e_{i+1})`` except the last, which is
         closed (``np.histogram``). Samples outside the edges are dropped and
         each histogram is normalised over the samples inside, giving
-        probabilities p, q; ``BC = Σ_i sqrt(p_i q_i)``.
+        probabilities p, q; ``BC = Σ_i sqrt(p_i q_i)``. With ``clip=True``
+        samples are first clipped into [first edge, last edge], so values
+        beyond the range (e.g. steering saturated at the world's limit) count
+        in the edge bins instead of being dropped.
 
     ``method="kde"`` (kernel estimator):
         Each sample gets a Gaussian KDE (``scipy.stats.gaussian_kde``, Scott's
@@ -204,7 +208,7 @@ def bhattacharyya_coefficient(
         (mass outside it is ignored, not renormalised), else the pooled sample
         span extended by 5 bandwidths of the wider kernel on each side. Needs
         at least 2 distinct values per sample. ``bins`` is not used (int
-        ignored, edges refused).
+        ignored, edges refused); ``clip=True`` is refused.
 
     The result is clipped to [0, 1] against rounding.
     """
@@ -212,6 +216,8 @@ def bhattacharyya_coefficient(
     b_arr = _float_array("b", b, ndim=1)
     if method == "hist":
         edges = _hist_edges(a_arr, b_arr, bins, range)
+        if clip:
+            a_arr, b_arr = np.clip(a_arr, edges[0], edges[-1]), np.clip(b_arr, edges[0], edges[-1])
         p, _ = np.histogram(a_arr, bins=edges)
         q, _ = np.histogram(b_arr, bins=edges)
         if p.sum() == 0:
@@ -222,6 +228,8 @@ def bhattacharyya_coefficient(
     if method == "kde":
         if not isinstance(bins, (int, np.integer)):
             raise DataError("bins: bin edges only apply to method='hist'")
+        if clip:
+            raise DataError("clip: only applies to method='hist'")
         if not isinstance(grid_points, (int, np.integer)) or grid_points < 3:
             raise DataError(f"grid_points: need an int >= 3, got {grid_points!r}")
         kdes = []
@@ -250,6 +258,7 @@ def bhattacharyya_distance(
     range: tuple[float, float] | None = None,
     method: str = "hist",
     grid_points: int = 2048,
+    clip: bool = False,
 ) -> float:
     """Bhattacharyya distance ``D_B = -ln(BC)`` between samples ``a`` and ``b``.
 
@@ -259,7 +268,7 @@ def bhattacharyya_distance(
     (disjoint supports: no shared bin / underflowing KDE overlap).
     """
     return _distance_from_bc(
-        bhattacharyya_coefficient(a, b, bins=bins, range=range, method=method, grid_points=grid_points)
+        bhattacharyya_coefficient(a, b, bins=bins, range=range, method=method, grid_points=grid_points, clip=clip)
     )
 
 

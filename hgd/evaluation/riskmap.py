@@ -21,7 +21,7 @@ from hgd.evaluation.config import EvalConfig
 from hgd.evaluation.driving import road
 from hgd.evaluation.metrics import SCORE_NAMES, best_threshold, threshold_sweep
 from hgd.world.config import LANES, WorldConfig
-from hgd.world.geometry import ego_box_overlaps, observe
+from hgd.world.geometry import observe
 from hgd.world.layout import Layout
 
 Progress = Callable[[int], None]
@@ -186,11 +186,10 @@ def random_ego_pose(world: WorldConfig, layout: Layout, config: EvalConfig, rng:
     hi = world.road_length - config.map_length
     if hi < world.ego_start_x:
         raise ConfigError(f"road_length {world.road_length} leaves no room for a map of {config.map_length} m")
-    reach = (world.ego_length + world.obstacle_length + world.ego_width + world.obstacle_width) / 2
     for _ in range(1000):
         y = world.lane_center(int(rng.integers(LANES)))
         x = float(rng.uniform(world.ego_start_x, hi))
-        if not any(ego_box_overlaps(x, y, 0.0, layout.xs[j], layout.ys[j], world) for j in layout.indices_near(x, reach)):
+        if layout.overlapping(x, y, 0.0) < 0:
             return (x, y, 0.0, world.initial_speed)
     raise DataError("no obstacle-free ego pose found in 1000 draws")
 

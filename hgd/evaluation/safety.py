@@ -33,7 +33,7 @@ from hgd.evaluation.config import EvalConfig
 from hgd.evaluation.driving import drive, road, totals
 from hgd.evaluation.metrics import pool_summaries
 from hgd.world.config import WorldConfig
-from hgd.world.geometry import ego_box_overlaps, observe
+from hgd.world.geometry import observe
 from hgd.world.layout import Layout
 
 Progress = Callable[[int], None]
@@ -81,7 +81,6 @@ class SafetySample:
 def in_s(states: np.ndarray, layout: Layout, config: EvalConfig) -> np.ndarray:
     """Membership of states (B, 4) in S on `layout` (module docstring), as (B,) bools."""
     states = np.asarray(states, dtype=np.float64).reshape(-1, 4)
-    w = layout.config
     obs = observe(states, layout)
     nearest = np.minimum(obs[:, 5], obs[:, 6]).astype(np.float64)
     ok = (
@@ -92,11 +91,9 @@ def in_s(states: np.ndarray, layout: Layout, config: EvalConfig) -> np.ndarray:
         & (nearest >= 0.0)
         & (nearest < config.safety_obstacle_distance)
     )
-    reach = (w.ego_length + w.obstacle_length + w.ego_width + w.obstacle_width) / 2
     # the box test is scalar; only the few states that passed the cheap tests reach it
     for i in np.flatnonzero(ok):
-        x, y, theta = states[i, :3]
-        if any(ego_box_overlaps(x, y, theta, layout.xs[j], layout.ys[j], w) for j in layout.indices_near(x, reach)):
+        if layout.overlapping(*states[i, :3]) >= 0:
             ok[i] = False
     return ok
 
@@ -120,9 +117,13 @@ def sample_initialisations(
     uniform on x in [0, road_length), y in ±safety_y_range, theta in ±safety_heading_deg,
     speed in [safety_speed_min, safety_speed_max]. Candidates outside S (in_s) are
     rejected; the rest get their doubt in one batched novice.doubt(observe(...)) call and
-    go to `inside` (doubt <= tau) or `outside` (doubt > tau), in draw order, each group
-    keeping its first n_each. Stops when both are full or after max_batches batches
-    (config.safety_max_batches by default), reporting what is missing in `shortfall`.
+    go to `inside` (doubt <= tau) or `outside` (doubt > tau), in draw order. So that no group
+    comes from a handful of roads, one batch (one road) adds at most
+    ceil(n_each / config.safety_roads) states to each group (its first ones in draw order):
+    a full group spans at least min(n_each, safety_roads) batches, each its own random road.
+    Stops when both
+    groups hold n_each or after max_batches batches (config.safety_max_batches by default),
+    reporting what is missing in `shortfall`.
     Deterministic for (novice, world, tau, n_each, seed, config). progress(b) after batch b.
     """
     config = config or EvalConfig()
@@ -134,6 +135,7 @@ def sample_initialisations(
     if not isinstance(tau, (int, float, np.floating)) or not math.isfinite(tau) or tau < 0:
         raise ConfigError(f"tau must be a finite number >= 0, got {tau!r}")
     heading = math.radians(config.safety_heading_deg)
+    per_road = -(-int(n_each) // int(config.safety_roads))  # ceil(n_each / safety_roads)
     found: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {g: [] for g in GROUPS}
     counts = dict.fromkeys(GROUPS, 0)
     candidates = accepted = batches = 0
@@ -154,7 +156,7 @@ def sample_initialisations(
         if len(states):
             doubts = np.asarray(novice.doubt(observe(states, layout)), dtype=np.float64).reshape(-1)
             for name, mask in (("inside", doubts <= tau), ("outside", doubts > tau)):
-                take = np.flatnonzero(mask)[: n_each - counts[name]]
+                take = np.flatnonzero(mask)[: min(per_road, n_each - counts[name])]
                 if take.size:
                     found[name].append((states[take], doubts[take], np.full(take.size, road_seed, dtype=np.int64)))
                     counts[name] += take.size
@@ -206,7 +208,9 @@ def safety_evaluation(
         layouts: dict[int, Layout] = {}
         summaries = []
         for state, road_seed in zip(g.states, g.road_seeds):
-            layout = layouts.setdefault(int(road_seed), road(world, int(road_seed)))
+            layout = layouts.get(int(road_seed))
+            if layout is None:
+                layout = layouts[int(road_seed)] = road(world, int(road_seed))
             summaries.append(drive(novice, world, layout=layout, start=state, max_steps=steps).summary)
             done += 1
             if progress is not None:

@@ -79,7 +79,12 @@ class SimulatedHuman:
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
-        self.rng = np.random.default_rng(seed)
+        """Start a rollout: clear the person's memory and seed their randomness.
+
+        seed=None means seed 0 (not fresh OS entropy), so a rollout without a seed is
+        still reproducible; pass distinct seeds for independent rollouts.
+        """
+        self.rng = np.random.default_rng(0 if seed is None else seed)
         self._intents: deque[tuple[float, float]] = deque(maxlen=self.delay_steps + 1)
         self._wheel: float | None = None
         self.authority = 1.0

@@ -68,17 +68,17 @@ _TRAIN_THREADS = 1
 def _check_int(name: str, value: object, minimum: int) -> int:
     # bool is an int subclass, but `members=True` is surely a mistake.
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise ConfigError(f"{name} must be an integer, got {value!r}")
+        raise ConfigError(f"novice.{name} must be an integer, got {value!r}")
     if value < minimum:
-        raise ConfigError(f"{name} must be >= {minimum}, got {value}")
+        raise ConfigError(f"novice.{name} must be >= {minimum}, got {value}")
     return int(value)
 
 
 def _check_float(name: str, value: object) -> float:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ConfigError(f"{name} must be a number, got {value!r}")
+        raise ConfigError(f"novice.{name} must be a number, got {value!r}")
     if not math.isfinite(float(value)):
-        raise ConfigError(f"{name} must be finite, got {value!r}")
+        raise ConfigError(f"novice.{name} must be finite, got {value!r}")
     return float(value)
 
 
@@ -121,24 +121,24 @@ class EnsembleConfig:
 
         store("members", _check_int("members", self.members, 2))
         if isinstance(self.hidden, (str, bytes)) or not isinstance(self.hidden, Sequence):
-            raise ConfigError(f"hidden must be a tuple of layer widths, got {self.hidden!r}")
+            raise ConfigError(f"novice.hidden must be a tuple of layer widths, got {self.hidden!r}")
         store("hidden", tuple(_check_int(f"hidden[{i}]", w, 1) for i, w in enumerate(self.hidden)))
         if self.activation not in ACTIVATIONS:
-            raise ConfigError(f"activation must be one of {ACTIVATIONS}, got {self.activation!r}")
+            raise ConfigError(f"novice.activation must be one of {ACTIVATIONS}, got {self.activation!r}")
         if not isinstance(self.bootstrap, (bool, np.bool_)):
-            raise ConfigError(f"bootstrap must be a bool, got {self.bootstrap!r}")
+            raise ConfigError(f"novice.bootstrap must be a bool, got {self.bootstrap!r}")
         store("bootstrap", bool(self.bootstrap))
         store("max_epochs", _check_int("max_epochs", self.max_epochs, 1))
         store("batch_size", _check_int("batch_size", self.batch_size, 1))
         store("learning_rate", _check_float("learning_rate", self.learning_rate))
         if self.learning_rate <= 0:
-            raise ConfigError(f"learning_rate must be > 0, got {self.learning_rate}")
+            raise ConfigError(f"novice.learning_rate must be > 0, got {self.learning_rate}")
         store("weight_decay", _check_float("weight_decay", self.weight_decay))
         if self.weight_decay < 0:
-            raise ConfigError(f"weight_decay must be >= 0, got {self.weight_decay}")
+            raise ConfigError(f"novice.weight_decay must be >= 0, got {self.weight_decay}")
         store("validation_fraction", _check_float("validation_fraction", self.validation_fraction))
         if not 0.0 < self.validation_fraction < 1.0:
-            raise ConfigError(f"validation_fraction must be in (0, 1), got {self.validation_fraction}")
+            raise ConfigError(f"novice.validation_fraction must be in (0, 1), got {self.validation_fraction}")
         store("patience", _check_int("patience", self.patience, 1))
         store("seed", _check_int("seed", self.seed, 0))
 

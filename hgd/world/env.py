@@ -22,7 +22,7 @@ from highway_env.envs.common.observation import ObservationType
 
 from hgd.errors import ConfigError
 from hgd.world.config import LANES, WorldConfig, from_mapping
-from hgd.world.geometry import ACT_DIM, OBS_DIM, bicycle_step, ego_box_overlaps, observe
+from hgd.world.geometry import ACT_DIM, OBS_DIM, bicycle_step, observe
 from hgd.world.layout import Layout, Obstacle, random_layout
 
 
@@ -223,6 +223,7 @@ class WeaveEnv(AbstractEnv):
         steering, command = action if action is not None else self.last_action
         h = w.dt / w.substeps
         x, y, theta, speed = self._x, self._y, self._theta, self._speed
+        overlapping = self.layout.overlapping
         collision = collision_start = departure_start = False
         distance = 0.0
         for k in range(1, w.substeps + 1):
@@ -230,7 +231,7 @@ class WeaveEnv(AbstractEnv):
             distance += speed * h
             x, y, theta, speed = bicycle_step(x, y, theta, speed, steering, accel, h, w)
             self._x, self._y, self._theta, self._speed = x, y, theta, speed
-            touching = self._touching()
+            touching = overlapping(x, y, theta)
             if touching >= 0:
                 now = self.time + k * h
                 last, when = self._last_touch
@@ -252,15 +253,8 @@ class WeaveEnv(AbstractEnv):
         self._step_events = (collision, collision_start, self._off_road, departure_start, distance)
 
     def _touching(self) -> int:
-        """Index of an obstacle the ego box overlaps, or -1."""
-        w, layout = self.world, self.layout
-        x, y, theta = self._x, self._y, self._theta
-        reach = (w.ego_length + w.obstacle_length + w.ego_width + w.obstacle_width) / 2
-        xs, ys = layout.xs, layout.ys
-        for i in layout.indices_near(x, reach):
-            if ego_box_overlaps(x, y, theta, xs[i], ys[i], w):
-                return i
-        return -1
+        """Index of an obstacle the ego box overlaps, or -1 (Layout.overlapping)."""
+        return self.layout.overlapping(self._x, self._y, self._theta)
 
     def _reward(self, action: Any) -> float:
         """Progress in metres, minus 10 per collision or departure begun (not used by imitation)."""

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from hgd.world.config import WorldConfig
-from hgd.world.layout import Layout
+
+if TYPE_CHECKING:  # layout.py imports this module (Layout.overlapping uses ego_box_overlaps)
+    from hgd.world.layout import Layout
 
 OBS_DIM = 7
 OBS_NAMES = ("y", "theta", "speed", "l_left", "l_right", "d_left", "d_right")

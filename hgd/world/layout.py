@@ -15,6 +15,7 @@ import numpy as np
 
 from hgd.errors import ConfigError
 from hgd.world.config import LANES, WorldConfig
+from hgd.world.geometry import ego_box_overlaps
 
 
 @dataclass(frozen=True)
@@ -43,6 +44,8 @@ class Layout:
         self.ys: list[float] = [config.lane_center(ob.lane) for ob in ordered]
         self.lane_xs: tuple[list[float], ...] = tuple([ob.x for ob in ordered if ob.lane == k] for k in range(LANES))
         self.lane_x_arrays = tuple(np.asarray(xs, dtype=np.float64) for xs in self.lane_xs)
+        # centre distance along x beyond which the ego box (any heading) cannot touch an obstacle
+        self.reach = (config.ego_length + config.obstacle_length + config.ego_width + config.obstacle_width) / 2
 
     def __len__(self) -> int:
         return len(self.obstacles)
@@ -51,13 +54,21 @@ class Layout:
         """(n, 2) array of (x, lane)."""
         return np.array([[ob.x, ob.lane] for ob in self.obstacles], dtype=np.float64).reshape(-1, 2)
 
-    def centers(self) -> np.ndarray:
-        """(n, 2) array of obstacle centres (x, y)."""
-        return np.column_stack([np.asarray(self.xs), np.asarray(self.ys)]).reshape(-1, 2)
-
     def indices_near(self, x: float, radius: float) -> range:
         """Indices of obstacles whose centre lies within `radius` of x along the road."""
         return range(bisect_left(self.xs, x - radius), bisect_right(self.xs, x + radius))
+
+    def overlapping(self, x: float, y: float, theta: float) -> int:
+        """Index of an obstacle the ego's box at (x, y, theta) overlaps (the first by x), or -1.
+
+        The one definition of "the ego touches an obstacle": candidates by `indices_near`
+        within `reach`, each tested by `hgd.world.geometry.ego_box_overlaps`.
+        """
+        xs, ys, config = self.xs, self.ys, self.config
+        for i in self.indices_near(x, self.reach):
+            if ego_box_overlaps(x, y, theta, xs[i], ys[i], config):
+                return i
+        return -1
 
     def first_uncleared(self, rear_x: float, start: int = 0) -> int:
         """Index of the first obstacle whose front bumper is still ahead of `rear_x` (len if none)."""
