@@ -120,8 +120,6 @@ methods:
       kind: exponential
       initial: 0.85
       decay: 0.85
-      final: 0.15
-      beta: 0.5
   hgdagger:
     name: hgdagger
 chain:

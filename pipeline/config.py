@@ -212,10 +212,14 @@ def session(cfg: DictConfig) -> SessionConfig:
     return from_mapping(SessionConfig, _section(cfg, "expert").get("session"), "expert.session")
 
 
+# the schedule keys each kind reads (ScheduleSchema holds the union)
+SCHEDULE_FIELDS = {"exponential": ("initial", "decay"), "linear": ("initial", "final"), "constant": ("beta",)}
+
+
 def schedule(cfg: DictConfig):
     s = _section(cfg, "schedule")
     kind = s.pop("kind")
-    params = {"exponential": ("initial", "decay"), "linear": ("initial", "final"), "constant": ("beta",)}.get(kind, ())
+    params = SCHEDULE_FIELDS.get(kind, ())
     extra = {"epochs": cfg.protocol.epochs} if kind == "linear" else {}
     return make_schedule(kind, **{k: s[k] for k in params}, **extra)
 
