@@ -147,11 +147,15 @@ class Session:
     def pump(self) -> None:
         """pygame's events to the device; Esc or closing the window ends the session."""
         for event in pygame.event.get():
-            if event.type == pygame.QUIT:
-                self._end("quit", "the window was closed")
-            if event.type == pygame.KEYDOWN and event.key == pygame.K_ESCAPE:
-                self._end("quit", "Esc was pressed")
-            self.device.handle_event(event)
+            self._dispatch(event)
+
+    def _dispatch(self, event: pygame.event.Event) -> None:
+        """One event: Esc or closing the window ends the session, the rest goes to the device."""
+        if event.type == pygame.QUIT:
+            self._end("quit", "the window was closed")
+        if event.type == pygame.KEYDOWN and event.key == pygame.K_ESCAPE:
+            self._end("quit", "Esc was pressed")
+        self.device.handle_event(event)
 
     def _end(self, reason: str, why: str) -> None:
         self.ended = reason
@@ -163,11 +167,7 @@ class Session:
                   f"{' or a joystick button' if self.device.kind == 'joystick' else ''} to start, Esc to finish")
         while True:
             for event in pygame.event.get():
-                if event.type == pygame.QUIT:
-                    self._end("quit", "the window was closed")
-                if event.type == pygame.KEYDOWN and event.key == pygame.K_ESCAPE:
-                    self._end("quit", "Esc was pressed")
-                self.device.handle_event(event)
+                self._dispatch(event)
                 if self.device.lost is not None:
                     self._stopping(step)
                 if (event.type == pygame.KEYDOWN and event.key == pygame.K_RETURN) or self.device.is_start(event):

@@ -25,9 +25,8 @@ from hgd.protocol import MethodSetup
 from pipeline import aggregate, rollout, train
 from pipeline import config as C
 from pipeline.artifacts import Layout, write_bytes
-from pipeline.common import StageContext, relative, run_stages, stage_id, summary_line
+from pipeline.common import StageContext, relative, run_tracked, stage_id
 from pipeline.config import ROOT
-from pipeline.tracking import Tracker
 
 ARGS = ("method", "epoch", "novice", "root", "train")
 
@@ -74,18 +73,8 @@ def main(argv: list[str] | None = None, *, show_progress: bool = True) -> dict[s
                   (stage_id("train", method, epoch), train.run, {"method": method, "epoch": epoch})]
     if not train_after:
         stages = stages[:1]
-    tracker = Tracker(cfg.tracking.uri, cfg.tracking.experiment, cfg.tracking.enabled)
-    run_id = tracker.start_run(stage_id("collect", method, epoch), tags={"stage": "collect", "pipeline": "person",
-                                                                         "expert": kind})
-    tracker.log_params(run_id, C.flatten(cfg))
-    try:
-        results = run_stages(stages, cfg, layout, tracker, run_id, show_progress=show_progress,
-                             on_done=lambda sid, metrics: print(summary_line(sid, metrics)))
-    except HgdError as exc:
-        tracker.end_run(run_id, "FAILED")
-        print(f"error: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
-    tracker.end_run(run_id)
+    results = run_tracked(cfg, layout, stages, stage_id("collect", method, epoch),
+                          {"stage": "collect", "pipeline": "person", "expert": kind}, show_progress=show_progress)
     print(f"person's data and novice under {relative(layout.root)}")
     return results
 

@@ -96,21 +96,30 @@ def run_stage(
     except HgdError as exc:
         print(f"error: {exc}", file=sys.stderr)
         raise SystemExit(2) from None
-    layout = Layout(ROOT / "outputs")
-    tracker = Tracker(cfg.tracking.uri, cfg.tracking.experiment, cfg.tracking.enabled)
     sid = stage_id(name, stage_args.get("method"), stage_args.get("epoch"))
-    run_id = tracker.start_run(sid, tags={"stage": name, "pipeline": "dvc", **{k: str(v) for k, v in stage_args.items()}})
+    tags = {"stage": name, "pipeline": "dvc", **{k: str(v) for k, v in stage_args.items()}}
+    return run_tracked(cfg, Layout(ROOT / "outputs"), [(sid, fn, stage_args)], sid, tags, prefix_keys=False)[sid]
+
+
+def run_tracked(
+    cfg: DictConfig, layout: Layout, stages: list[tuple[str, Callable[..., dict], dict]], run_name: str,
+    tags: dict[str, str], *, prefix_keys: bool = True, show_progress: bool = True,
+) -> dict[str, dict]:
+    """A command line's stages in one MLflow run (params, resolved config, metrics), each ending
+    with its summary line; bad input ends the command with its message and exit status 2."""
+    tracker = Tracker(cfg.tracking.uri, cfg.tracking.experiment, cfg.tracking.enabled)
+    run_id = tracker.start_run(run_name, tags=tags)
     tracker.log_params(run_id, flatten(cfg))
     tracker.log_text(run_id, OmegaConf.to_yaml(cfg, resolve=True), "config.yaml")
     try:
-        results = run_stages([(sid, fn, stage_args)], cfg, layout, tracker, run_id, prefix_keys=False,
+        results = run_stages(stages, cfg, layout, tracker, run_id, prefix_keys=prefix_keys, show_progress=show_progress,
                              on_done=lambda sid, metrics: print(summary_line(sid, metrics)))
     except HgdError as exc:
         tracker.end_run(run_id, "FAILED")
         print(f"error: {exc}", file=sys.stderr)
         raise SystemExit(2) from None
     tracker.end_run(run_id)
-    return results[sid]
+    return results
 
 
 def run_stages(
