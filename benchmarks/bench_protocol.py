@@ -39,7 +39,7 @@ from hgd.protocol import (  # noqa: E402
     training_seed,
 )
 from hgd.world.config import WorldConfig  # noqa: E402
-from hgd.world.env import WeaveEnv  # noqa: E402
+from hgd.world.sim import WeaveSim  # noqa: E402
 
 TARGET_S = 180.0
 
@@ -49,7 +49,7 @@ def drive_alone(novice: Ensemble, world: WorldConfig, road_seeds: list[int]) -> 
     collisions = departures = steps = 0
     metres = 0.0
     for s in road_seeds:
-        env = WeaveEnv(world=world)
+        env = WeaveSim(world=world)
         obs, _ = env.reset(seed=s)
         done = False
         while not done:

@@ -8,7 +8,8 @@ median over repeats; resets and road rebuilds happen outside the timed spans.
 1. hgd/Weave-v0 `env.step` on a 1 km road (default world, 30+ obstacles) and on a 10 km road
    with a constant action (0 rad, 4.5 m/s): the car drives straight through the obstacles
    in its lane, so collision tests run every substep. Targets: >= 5,000 steps/s on one core;
-   10 km no slower than 1 km.
+   10 km no slower than 1 km. Beside it, the bare simulator `WeaveSim.step` (what the
+   rollout loop and the evaluation drive) on the same roads.
 2. Baseline: highway-env's own road step on the same obstacles (a Road of two StraightLanes,
    the obstacles as highway_env Obstacle objects, an ego Vehicle); one env step = 2 substeps
    of ego.act / road.act / road.step(1/20). The obstacles are made non-solid so that the ego
@@ -31,7 +32,7 @@ import numpy as np
 
 import hgd
 from hgd.experts import HumanGate, ScriptedExpert, SimulatedHuman, human_preset
-from hgd.world import WorldConfig
+from hgd.world import WeaveSim, WorldConfig
 
 ACTION = (0.0, 4.5)
 WORLD_1KM = WorldConfig()
@@ -63,7 +64,15 @@ def median_rate(repeat: Callable[[], tuple[int, float]], repeats: int) -> float:
 
 def env_repeat(world: WorldConfig, steps: int, wrapped: bool, seed: int = 0) -> Callable[[], tuple[int, float]]:
     env = gym.make(hgd.ENV_ID, world=world)
-    target = env if wrapped else env.unwrapped
+    return stepping_repeat(env if wrapped else env.unwrapped, steps, seed)
+
+
+def sim_repeat(world: WorldConfig, steps: int, seed: int = 0) -> Callable[[], tuple[int, float]]:
+    return stepping_repeat(WeaveSim(world=world), steps, seed)
+
+
+def stepping_repeat(target, steps: int, seed: int) -> Callable[[], tuple[int, float]]:
+    """Time `steps` steps of the constant action on the road of `seed` (resets untimed)."""
     target.reset(seed=seed)
     target.step(ACTION)  # the passive checker inspects the first step: keep it outside timing
 
@@ -201,6 +210,8 @@ def main(argv: list[str] | None = None) -> int:
     ours_1 = median_rate(env_repeat(WORLD_1KM, args.steps, wrapped=False), args.repeats)
     ours_10 = median_rate(env_repeat(WORLD_10KM, args.steps, wrapped=False), args.repeats)
     ours_1w = median_rate(env_repeat(WORLD_1KM, args.steps, wrapped=True), args.repeats)
+    sim_1 = median_rate(sim_repeat(WORLD_1KM, args.steps), args.repeats)
+    sim_10 = median_rate(sim_repeat(WORLD_10KM, args.steps), args.repeats)
     hw_rep_1, n_1 = highway_repeat(WORLD_1KM, args.baseline_steps)
     hw_rep_10, n_10 = highway_repeat(WORLD_10KM, args.baseline_steps)
     hw_1 = median_rate(hw_rep_1, args.baseline_repeats)
@@ -220,6 +231,8 @@ def main(argv: list[str] | None = None) -> int:
         ("Weave-v0 step, 10 km road", f"{n_10} obstacles", f"{ours_10:10,.0f} steps/s"),
         ("  ratio 10 km / 1 km", "", f"{ours_10 / ours_1:10.2f}"),
         ("Weave-v0 via gym.make wrappers, 1 km", f"{n_1} obstacles", f"{ours_1w:10,.0f} steps/s"),
+        ("WeaveSim step, 1 km road", f"{n_1} obstacles", f"{sim_1:10,.0f} steps/s"),
+        ("WeaveSim step, 10 km road", f"{n_10} obstacles", f"{sim_10:10,.0f} steps/s"),
         ("highway-env road step, 1 km", f"{n_1} obstacles", f"{hw_1:10,.0f} steps/s"),
         ("highway-env road step, 10 km", f"{n_10} obstacles", f"{hw_10:10,.0f} steps/s"),
         ("  ratio 10 km / 1 km", "", f"{hw_10 / hw_1:10.2f}"),

@@ -11,7 +11,6 @@ defaults:
   - override hydra/launcher: local
   - _self_
 
-seed: 1
 
 # Hydra's own run folders live apart from DVC's outputs (outputs/seed, outputs/<method>, ...).
 hydra:
@@ -20,11 +19,10 @@ hydra:
   sweep:
     dir: outputs/hydra/sweeps/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
-  # `python -m pipeline.sweep -m` alone: every method over 3 training seeds
+  # `python -m pipeline.sweep -m` alone: one job per method, each over protocol.seeds
   sweeper:
     params:
       method: bc,dagger,hgdagger
-      seed: 1,2,3
   callbacks:
     sweep_tracking:
       _target_: pipeline.sweep.SweepTracking

@@ -21,8 +21,10 @@ import numpy as np
 import pygame
 
 from hgd.algorithms.rollout import SessionEnded
-from hgd.interactive import Session, SessionConfig, collect_with_person
 from hgd.novice.ensemble import Ensemble
+from hgd.person.config import SessionConfig
+from hgd.person.session import collect_with_person
+from hgd.person.window import Session
 from hgd.protocol import ExpertSetup, MethodSetup
 from hgd.world.config import WorldConfig
 from hgd.world.geometry import OBS_DIM

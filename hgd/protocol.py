@@ -8,7 +8,8 @@ threshold   tau <- mean of the final 25 % of I                 fit_threshold
 
 Every function takes plain dataclasses and arrays and returns records, models or
 numbers: no paths, no Hydra, no tracking. run_method chains one method's epochs in
-process (the benchmark and the tests use it; the pipeline runs the same functions as stages).
+process as a loop over run_epoch (the sweep job, a person's epochs, the benchmark and the tests
+use it); the pipeline's stages run the same pieces one per process.
 """
 
 from __future__ import annotations
@@ -19,7 +20,8 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-from hgd.algorithms.gates import METHODS, CoinFlipGate, ExpertOnlyGate, Gate, HumanGatedGate
+from hgd.algorithms.gates import ExpertOnlyGate, Gate
+from hgd.algorithms.methods import method as get_method
 from hgd.algorithms.records import Records
 from hgd.algorithms.rollout import Novice, collect, derive_seed
 from hgd.algorithms.schedules import BetaSchedule, ExponentialSchedule
@@ -27,11 +29,11 @@ from hgd.algorithms.threshold import ThresholdFit, fit_threshold
 from hgd.errors import ConfigError, DataError
 from hgd.experts.gate import GateConfig
 from hgd.experts.human import HumanConfig, SimulatedHuman, human_preset
-from hgd.experts.person import PERSON_KINDS, JoystickConfig, KeyboardConfig, default_input
 from hgd.experts.scripted import ExpertConfig, ScriptedExpert
 from hgd.novice.ensemble import Ensemble, EnsembleConfig, TrainingReport
+from hgd.person.config import PERSON_KINDS, JoystickConfig, KeyboardConfig, default_input
 from hgd.world.config import WorldConfig
-from hgd.world.env import WeaveEnv
+from hgd.world.sim import WeaveSim
 
 Progress = Callable[[int, int], None]
 
@@ -68,8 +70,7 @@ class MethodSetup:
     schedule: BetaSchedule = field(default_factory=ExponentialSchedule)  # used by dagger only
 
     def __post_init__(self) -> None:
-        if self.name not in METHODS:
-            raise ConfigError(f"unknown method {self.name!r} (known: {', '.join(METHODS)})")
+        get_method(self.name)  # refuses an unknown name, listing the known ones
 
 
 @dataclass(frozen=True)
@@ -79,29 +80,38 @@ class ProtocolConfig:
     labels_per_epoch: int = 2_000
     max_steps_per_epoch: int = 40_000  # bounds HG-DAgger epochs whose novice rarely needs help
     max_seed_steps: int = 200_000
+    seeds: tuple[int, ...] = (1, 2, 3, 4, 5)  # training seeds: the whole protocol runs once for each
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
+            if f.name == "seeds":
+                continue
             value = getattr(self, f.name)
             minimum = 1 if f.name in ("seed_labels", "epochs", "max_seed_steps", "max_steps_per_epoch") else 0
             if not isinstance(value, int) or isinstance(value, bool) or value < minimum:
                 raise ConfigError(f"protocol.{f.name} must be an integer >= {minimum}, got {value!r}")
+        seeds = list(self.seeds)
+        if not seeds:
+            raise ConfigError("protocol.seeds must list at least one training seed, got []")
+        bad = [s for s in seeds if isinstance(s, bool) or not isinstance(s, int) or s < 0]
+        if bad:
+            raise ConfigError(f"protocol.seeds must be non-negative integers, got {bad[0]!r} in {seeds}")
+        twice = sorted({s for s in seeds if seeds.count(s) > 1})
+        if twice:
+            raise ConfigError(f"protocol.seeds lists {', '.join(map(str, twice))} more than once: {seeds}")
+        object.__setattr__(self, "seeds", tuple(seeds))
 
 
 def make_expert(world: WorldConfig, setup: ExpertSetup) -> SimulatedHuman:
     if setup.kind != "simulated":
-        raise ConfigError(f"expert.kind={setup.kind} is a real person: their data is collected in a real-time "
-                          "session (hgd.interactive.collect_with_person; `python -m pipeline.collect` or the "
-                          "rollout stage), not by a simulated expert")
+        raise ConfigError(f"expert kind {setup.kind!r} is a real person: their labels come from a real-time "
+                          "session with their input device, not from a simulated expert")
     return SimulatedHuman(ScriptedExpert(world, setup.driver), setup.human_config(), world.dt)
 
 
 def make_gate(world: WorldConfig, method: MethodSetup, epoch: int, setup: ExpertSetup) -> Gate:
-    if method.name == "bc":
-        return ExpertOnlyGate()
-    if method.name == "dagger":
-        return CoinFlipGate(method.schedule(epoch))
-    return HumanGatedGate(world, setup.gate)
+    """The gate of `method` in `epoch` (see hgd.algorithms.methods)."""
+    return get_method(method.name).gate(world, setup.gate, method.schedule, epoch)
 
 
 def collect_seed_data(
@@ -109,7 +119,7 @@ def collect_seed_data(
     progress: Progress | None = None,
 ) -> Records:
     """D_BC: `labels` expert labels from expert-only driving (epoch 0)."""
-    env = WeaveEnv(world=world)
+    env = WeaveSim(world=world)
     return collect(env, make_expert(world, setup), ExpertOnlyGate(), None, labels=labels, max_steps=max_steps,
                    seed=seed, epoch=0, progress=progress)
 
@@ -122,7 +132,7 @@ def rollout_epoch(
     (labelled rows are D_i, the doubts at takeover rows are I_i)."""
     if epoch < 1:
         raise ConfigError(f"rollout epochs start at 1, got {epoch}")
-    env = WeaveEnv(world=world)
+    env = WeaveSim(world=world)
     gate = make_gate(world, method, epoch, setup)
     return collect(env, make_expert(world, setup), gate, novice if gate.needs_novice else None,
                    labels=labels, max_steps=max_steps, seed=seed, epoch=epoch, progress=progress)
@@ -144,7 +154,42 @@ def train_novice(
 
 def training_seed(seed: int, method: str | None, epoch: int) -> int:
     """The ensemble seed for N_{epoch+1} of a method (N_1, shared, has method None)."""
-    return derive_seed(seed, 0 if method is None else 1 + METHODS.index(method), epoch) % (2**31)
+    return derive_seed(seed, 0 if method is None else get_method(method).stream, epoch) % (2**31)
+
+
+@dataclass
+class Epoch:
+    """What epoch i of a method leaves: D_i and I_i (every step taken), D after it, N_{i+1}."""
+
+    rollout: Records
+    dataset: Records
+    novice: Ensemble
+    report: TrainingReport
+
+
+def run_epoch(
+    world: WorldConfig, setup: ExpertSetup, method: MethodSetup, protocol: ProtocolConfig, ensemble: EnsembleConfig,
+    novice: Ensemble, dataset: Records, epoch: int, seed: int, *, rollout: Records | None = None,
+    progress: Progress | None = None,
+) -> Epoch:
+    """Epoch i of Algorithm 1: roll out pi_i = gate ? expert : N_i (or take `rollout`, a person's
+    session's records), D <- D u D_i, N_{i+1} <- fit on D with the epoch's ensemble seed."""
+    if rollout is None:
+        rollout = rollout_epoch(world, setup, method, novice, epoch, labels=protocol.labels_per_epoch,
+                                max_steps=protocol.max_steps_per_epoch, seed=seed, progress=progress)
+    dataset = aggregate([dataset, rollout])
+    config = dataclasses.replace(ensemble, seed=training_seed(seed, method.name, epoch))
+    trained, report = train_novice(dataset, config)
+    return Epoch(rollout, dataset, trained, report)
+
+
+def threshold_of(method: MethodSetup, rollouts: Sequence[Records]) -> ThresholdFit | None:
+    """tau from the method's intervention log (Eq. 4): None for a method that does not fit one,
+    or when its gate never fired (an empty log has no tau)."""
+    if not get_method(method.name).fits_tau:
+        return None
+    log = Records.concatenate(list(rollouts)).interventions() if rollouts else None
+    return fit_threshold(log) if log is not None and log.size else None
 
 
 @dataclass
@@ -160,30 +205,24 @@ class MethodRun:
 def run_method(
     world: WorldConfig, setup: ExpertSetup, method: MethodSetup, protocol: ProtocolConfig, ensemble: EnsembleConfig,
     seed_data: Records, first_novice: Ensemble, seed: int,
+    on_epoch: Callable[[int, Epoch], None] | None = None,
 ) -> MethodRun:
-    """Epochs 1..K of one method from the shared N_1 (trained on D_BC)."""
-    timings = {"rollout_s": 0.0, "train_s": 0.0}
-    novices, parts, rollouts = [first_novice], [seed_data], []
-    counts = [seed_data.n_labels]
-    for epoch in range(1, protocol.epochs + 1):
+    """Algorithm 1 for one method: epochs 1..K from the shared N_1 (trained on D_BC), as a loop
+    over run_epoch; on_epoch(i, epoch) sees each epoch's result (to persist it)."""
+    timings = {"epoch_s": 0.0}
+    novices, rollouts, counts = [first_novice], [], [seed_data.n_labels]
+    dataset = seed_data
+    for i in range(1, protocol.epochs + 1):
         t0 = time.perf_counter()
-        records = rollout_epoch(world, setup, method, novices[-1], epoch, labels=protocol.labels_per_epoch,
-                                max_steps=protocol.max_steps_per_epoch, seed=seed)
-        t1 = time.perf_counter()
-        rollouts.append(records)
-        parts.append(records)
-        dataset = aggregate(parts)
-        config = dataclasses.replace(ensemble, seed=training_seed(seed, method.name, epoch))
-        novice, _ = train_novice(dataset, config)
-        timings["rollout_s"] += t1 - t0
-        timings["train_s"] += time.perf_counter() - t1
-        novices.append(novice)
+        result = run_epoch(world, setup, method, protocol, ensemble, novices[-1], dataset, i, seed)
+        timings["epoch_s"] += time.perf_counter() - t0
+        dataset = result.dataset
+        rollouts.append(result.rollout)
+        novices.append(result.novice)
         counts.append(dataset.n_labels)
-    threshold = None
-    if method.name == "hgdagger":
-        log = Records.concatenate(rollouts).interventions()
-        threshold = fit_threshold(log) if log.size else None
-    return MethodRun(method.name, novices, counts, rollouts, threshold, timings)
+        if on_epoch is not None:
+            on_epoch(i, result)
+    return MethodRun(method.name, novices, counts, rollouts, threshold_of(method, rollouts), timings)
 
 
 def interventions_per_metre(records: Records) -> float:

@@ -13,7 +13,7 @@ import math
 import os
 import tempfile
 import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -76,53 +76,99 @@ def write_text(path: Path, text: str) -> None:
 
 @dataclass(frozen=True)
 class Layout:
-    """The artifact tree under one root (outputs/ for DVC, a job folder for a sweep)."""
+    """The artifact tree under one root (outputs/ for DVC, a job folder for a sweep).
+
+    Every stage output is one folder holding one file per training seed (seed_<s>.npz, ...),
+    so a DVC stage that runs every seed has one output and each seed's artifacts stay
+    apart. A Layout with `seed` set names that seed's files; `for_seed(s)` gives it.
+    """
 
     root: Path
+    seed: int | None = None
 
-    # seed stage: D_BC; train stage on it: N_1
-    @property
-    def seed_dir(self) -> Path:
-        return self.root / "seed"
+    def for_seed(self, seed: int) -> Layout:
+        return replace(self, seed=int(seed))
 
-    def dataset(self, method: str | None, epoch: int) -> Path:
+    def _own(self, folder: Path, suffix: str = "") -> Path:
+        if self.seed is None:
+            raise ValueError("this Layout names no training seed: use layout.for_seed(s)")
+        return folder / f"seed_{self.seed}{suffix}"
+
+    # -- one folder per stage output, every seed's file inside ---------------------------
+    def datasets_dir(self, method: str | None, epoch: int) -> Path:
         """D after `epoch` epochs of `method` (epoch 0: D_BC, shared by every method)."""
-        return self.seed_dir / "dataset.npz" if epoch == 0 else self.epoch_dir(method, epoch) / "dataset.npz"
+        return self.root / "seed" / "datasets" if epoch == 0 else self.epoch_dir(method, epoch) / "datasets"
 
-    def novice(self, method: str | None, epoch: int) -> Path:
-        """N_{epoch+1}, trained on dataset(method, epoch) (epoch 0: N_1, shared)."""
-        return self.seed_dir / "novice.safetensors" if epoch == 0 else self.epoch_dir(method, epoch) / "novice.safetensors"
+    def novices_dir(self, method: str | None, epoch: int) -> Path:
+        """N_{epoch+1}, trained on datasets_dir(method, epoch) (epoch 0: N_1, shared)."""
+        return self.root / "seed" / "novices" if epoch == 0 else self.epoch_dir(method, epoch) / "novices"
+
+    def rollouts_dir(self, method: str, epoch: int) -> Path:
+        return self.epoch_dir(method, epoch) / "rollouts"
 
     def method_dir(self, method: str) -> Path:
         return self.root / method
 
-    def rollout(self, method: str, epoch: int) -> Path:
-        return self.epoch_dir(method, epoch) / "rollout.npz"
-
     def epoch_dir(self, method: str | None, epoch: int) -> Path:
         return self.method_dir(str(method)) / f"epoch_{epoch}"
 
-    def threshold(self) -> Path:
+    @property
+    def threshold_dir(self) -> Path:
         # outside outputs/hgdagger/, which the stage reads as one directory
-        return self.root / "threshold" / "tau.json"
+        return self.root / "threshold"
 
-    def evaluation(self, method: str) -> Path:
+    def evaluation_dir(self, method: str) -> Path:
         return self.root / "eval" / method
 
     @property
-    def risk_dir(self) -> Path:
+    def risk_root(self) -> Path:
         return self.root / "eval" / "risk"
 
     @property
-    def compare(self) -> Path:
-        return self.root / "eval" / "compare.json"
+    def compare_root(self) -> Path:
+        return self.root / "eval" / "compare"
 
+    # -- one seed's files ------------------------------------------------------------------
+    def dataset(self, method: str | None, epoch: int) -> Path:
+        return self._own(self.datasets_dir(method, epoch), ".npz")
+
+    def novice(self, method: str | None, epoch: int) -> Path:
+        return self._own(self.novices_dir(method, epoch), ".safetensors")
+
+    def rollout(self, method: str, epoch: int) -> Path:
+        return self._own(self.rollouts_dir(method, epoch), ".npz")
+
+    def threshold(self) -> Path:
+        return self._own(self.threshold_dir, ".json")
+
+    def evaluation(self, method: str) -> Path:
+        """This seed's folder of `method`'s evaluation (curve.json, final.json, drives.npz)."""
+        return self._own(self.evaluation_dir(method))
+
+    @property
+    def risk_dir(self) -> Path:
+        return self._own(self.risk_root)
+
+    @property
+    def compare(self) -> Path:
+        return self._own(self.compare_root) / "compare.json"
+
+    @property
+    def expert_drives(self) -> Path:
+        return self._own(self.compare_root) / "expert_drives.npz"
+
+    # -- across seeds --------------------------------------------------------------------
     @property
     def report_dir(self) -> Path:
         return self.root / "report"
 
     def metrics(self, stage: str) -> Path:
+        """A stage's metrics, every seed's (DVC metrics: identical runs give identical files)."""
         return self.root / "metrics" / f"{stage}.json"
+
+    def timings(self, stage: str) -> Path:
+        """A stage's wall times (not a DVC output: they differ on every run)."""
+        return self.root / "timings" / f"{stage}.json"
 
 
 def read_records(path: Path, made_by: str) -> Records:
@@ -166,35 +212,7 @@ def _read_npz(path: Path, made_by: str, build):
         raise DataError(f"{path}: unreadable ({type(exc).__name__}: {exc}); rerun the {made_by} stage") from None
 
 
-# -- evaluation arrays: drives (trajectories, steering) and risk maps ------------------
-_DRIVE_FIELDS = ("states", "actions", "doubts", "collision_start", "departure_start", "off_road", "distance")
-
-
-def drives_to_bytes(drives: list) -> bytes:
-    """Drives (hgd.evaluation.driving.Drive) as one .npz: fields and obstacles per drive."""
-    arrays: dict[str, np.ndarray] = {"count": np.array(len(drives)), "dt": np.array(drives[0].dt if drives else 0.1)}
-    for i, d in enumerate(drives):
-        for name in _DRIVE_FIELDS:
-            arrays[f"{i}.{name}"] = getattr(d, name)
-        arrays[f"{i}.obstacles"] = d.layout.as_array()
-    buffer = io.BytesIO()
-    np.savez_compressed(buffer, **arrays)
-    return buffer.getvalue()
-
-
-def read_drives(path: Path, world: WorldConfig, made_by: str) -> list:
-    from hgd.evaluation.driving import Drive
-
-    def build(npz):
-        return [
-            Drive(**{name: npz[f"{i}.{name}"] for name in _DRIVE_FIELDS}, dt=float(npz["dt"]),
-                  layout=WorldLayout(npz[f"{i}.obstacles"], world))
-            for i in range(int(npz["count"]))
-        ]
-
-    return _read_npz(path, made_by, build)
-
-
+# -- evaluation arrays: risk maps (test drives are Records: read_records) -------------
 def risk_map_to_bytes(risk) -> bytes:
     buffer = io.BytesIO()
     np.savez_compressed(buffer, xs=risk.xs, ys=risk.ys, doubt=risk.doubt, occupied=risk.occupied,

@@ -11,8 +11,9 @@ outputs/person, apart from the DVC-tracked outputs): epoch 0 is the seed stage (
 drives alone for protocol.seed_labels labels), epoch i the rollout stage of `method`, each
 completed rollout written at once, atomically. Then (train=true, the default) the aggregate
 and train stages make D and the next novice in the same root. novice=PATH drives with that
-N_i instead of root's. To start a person's epochs from the simulated expert's D_BC and N_1,
-copy outputs/seed/ into root first.
+N_i instead of root's. A session is one run of the protocol: its files are named by the
+first of protocol.seeds (seed_1 by default). To start a person's epochs from the simulated
+expert's D_BC and N_1, copy outputs/seed/ into root first.
 """
 
 from __future__ import annotations
@@ -22,11 +23,12 @@ from pathlib import Path
 
 from hgd.errors import HgdError
 from hgd.protocol import MethodSetup
-from pipeline import aggregate, rollout, train
+from pipeline import rollout, train
 from pipeline import config as C
 from pipeline.artifacts import Layout, write_bytes
-from pipeline.common import StageContext, relative, run_tracked, stage_id
+from pipeline.common import StageContext, relative, run_guarded
 from pipeline.config import ROOT
+from pipeline.job import epoch_stages
 
 ARGS = ("method", "epoch", "novice", "root", "train")
 
@@ -55,6 +57,8 @@ def main(argv: list[str] | None = None, *, show_progress: bool = True) -> dict[s
         if epoch >= 1 and method is None:
             raise HgdError(f"pipeline.collect epoch={epoch} needs method=bc|dagger|hgdagger")
         cfg = C.compose([*overrides, *([f"method={method}"] if method else [])])
+        if len(cfg.protocol.seeds) != 1:  # a person's session is one run: the first training seed names it
+            cfg = C.compose([*overrides, *([f"method={method}"] if method else []), f"protocol.seeds=[{cfg.protocol.seeds[0]}]"])
         kind = C.expert_setup(cfg).kind
         if kind == "simulated":
             raise HgdError("pipeline.collect is for a person: add expert=keyboard or expert=joystick "
@@ -68,13 +72,11 @@ def main(argv: list[str] | None = None, *, show_progress: bool = True) -> dict[s
     if epoch == 0:
         stages = [("seed", seed, {}), ("train-0", train.run, {"epoch": 0})]
     else:
-        stages = [(stage_id("rollout", method, epoch), rollout.run, {"method": method, "epoch": epoch, "novice_path": novice}),
-                  (stage_id("aggregate", method, epoch), aggregate.run, {"method": method, "epoch": epoch}),
-                  (stage_id("train", method, epoch), train.run, {"method": method, "epoch": epoch})]
+        stages = epoch_stages(method, epoch)
+        stages[0] = (stages[0][0], stages[0][1], {**stages[0][2], "novice_path": novice})
     if not train_after:
         stages = stages[:1]
-    results = run_tracked(cfg, layout, stages, stage_id("collect", method, epoch),
-                          {"stage": "collect", "pipeline": "person", "expert": kind}, show_progress=show_progress)
+    results = run_guarded(stages, cfg, layout, show_progress=show_progress)
     print(f"person's data and novice under {relative(layout.root)}")
     return results
 

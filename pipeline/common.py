@@ -1,49 +1,64 @@
-"""What every stage shares: its context, its command line, progress bars, metrics files."""
+"""What every stage shares: its context, its command line, progress, the loop over seeds, metrics files.
+
+A stage is a function `run(ctx, **args) -> metrics` for one training seed: ctx.cfg has that
+seed in `seed`, ctx.layout names that seed's files (a function marked `across_seeds = True`,
+the report, runs once over every seed's artifacts instead). The scaffold here runs it for every seed
+of `protocol.seeds` (in parallel over the cores, each seed in its own forked process: the results do
+not depend on how many run at once), then writes outputs/metrics/<stage>.json (every seed's
+metrics; identical runs give identical files) and outputs/timings/<stage>.json (wall times,
+which differ on every run). Stages never talk to MLflow: the `track` stage logs what they
+wrote, in one go (pipeline.tracking).
+"""
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
-from tqdm import tqdm
 
 from hgd.errors import HgdError
 from pipeline.artifacts import Layout, write_json
-from pipeline.config import ROOT, flatten, load_params
-from pipeline.tracking import Tracker
+from pipeline.config import ROOT, load_params
+
+StageFn = Callable[..., dict]
+Stage = tuple[str, StageFn, dict]  # (stage id, function, its arguments)
+JOBS_ENV = "HGD_JOBS"  # processes per stage (default: the machine's cores)
 
 
 @dataclass
 class StageContext:
-    cfg: DictConfig
-    layout: Layout
-    tracker: Tracker
-    run_id: str | None = None  # the MLflow run this stage logs into
+    cfg: DictConfig  # the composed config, `seed` set to this context's training seed
+    layout: Layout  # names this seed's files
     show_progress: bool = True
-    metric_prefix: str = ""  # sweeps log every stage into one job run, keys prefixed by stage
     series: list[tuple[str, float, int]] = field(default_factory=list)
 
     @contextmanager
-    def progress(self, total: int, desc: str, unit: str = "label") -> Iterator[tqdm]:
-        bar = tqdm(total=total, desc=desc, unit=unit, disable=not self.show_progress, leave=False,
-                   dynamic_ncols=True, file=sys.stderr)
+    def progress(self, total: int, desc: str, unit: str = "label") -> Iterator[Any]:
+        """A progress bar on a terminal only (nothing on a log file or a pipe)."""
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, desc=f"[seed {self.cfg.seed}] {desc}", unit=unit, leave=False, dynamic_ncols=True,
+                   file=sys.stderr, disable=True if not self.show_progress else None)
         try:
             yield bar
         finally:
             bar.close()
 
     def log_series(self, key: str, value: float, step: int) -> None:
-        """A point of a curve (e.g. a learning curve with step = expert labels), for MLflow."""
-        self.tracker.log_metric_series(self.run_id, [(self.metric_prefix + key, value, step)])
+        """A point of a curve (e.g. a learning curve with step = expert labels), tracked with the stage."""
+        self.series.append((key, float(value), int(step)))
 
 
-def label_progress(bar: tqdm) -> Callable[[int, int], None]:
+def label_progress(bar: Any) -> Callable[[int, int], None]:
     """A rollout progress callback (labels, steps) drawing labels on the bar, steps beside it."""
     def update(labels: int, steps: int) -> None:
         bar.update(labels - bar.n)
@@ -51,103 +66,151 @@ def label_progress(bar: tqdm) -> Callable[[int, int], None]:
     return update
 
 
-def flat_metrics(metrics: dict[str, Any], prefix: str = "") -> dict[str, float]:
-    out: dict[str, float] = {}
-    for k, v in metrics.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(flat_metrics(v, key + "."))
-        elif isinstance(v, (int, float)) and not isinstance(v, bool):
-            out[key] = v
-    return out
-
-
 def stage_id(name: str, method: str | None, epoch: int | None) -> str:
     return "-".join(str(p) for p in (name, method, epoch) if p is not None)
 
 
-def run_stage(
-    name: str, fn: Callable[..., dict], argv: list[str] | None = None, *,
-    takes: tuple[str, ...] = (), optional: tuple[str, ...] = (),
-) -> dict:
-    """The command line of a stage: `python -m pipeline.<name> [method=M] [epoch=I] [key=value ...]`.
+def seed_config(cfg: DictConfig, seed: int) -> DictConfig:
+    """cfg for one training seed: `seed` set (read-only)."""
+    one = OmegaConf.merge(cfg, {"seed": int(seed)})
+    OmegaConf.set_readonly(one, True)
+    return one
 
-    Reads params.yaml (the composition DVC tracks) with the overrides, runs the stage
-    into outputs/, writes outputs/metrics/<stage>.json and logs to MLflow.
-    """
-    argv = list(sys.argv[1:] if argv is None else argv)
-    stage_args: dict[str, Any] = {}
-    overrides = []
+
+def _jobs(n: int) -> int:
     try:
-        for arg in argv:
-            key, _, value = arg.partition("=")
-            if key in takes or key in optional:
-                if key == "epoch" and not value.isdigit():
-                    raise HgdError(f"epoch must be a non-negative integer, got {value!r}")
-                stage_args[key] = int(value) if key == "epoch" else value
-            else:
-                overrides.append(arg)
-        missing = [k for k in takes if k not in stage_args]
-        if missing:
-            raise HgdError(f"pipeline.{name} needs {' '.join(f'{k}=...' for k in missing)}")
-        if "method" in stage_args:
-            overrides.append(f"method.name={stage_args['method']}")
-        cfg = load_params(overrides=overrides)
-    except HgdError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
-    sid = stage_id(name, stage_args.get("method"), stage_args.get("epoch"))
-    tags = {"stage": name, "pipeline": "dvc", **{k: str(v) for k, v in stage_args.items()}}
-    return run_tracked(cfg, Layout(ROOT / "outputs"), [(sid, fn, stage_args)], sid, tags, prefix_keys=False)[sid]
+        wanted = int(os.environ.get(JOBS_ENV, "0"))
+    except ValueError:
+        wanted = 0
+    return max(1, min(n, wanted or os.cpu_count() or 1))
 
 
-def run_tracked(
-    cfg: DictConfig, layout: Layout, stages: list[tuple[str, Callable[..., dict], dict]], run_name: str,
-    tags: dict[str, str], *, prefix_keys: bool = True, show_progress: bool = True,
-) -> dict[str, dict]:
-    """A command line's stages in one MLflow run (params, resolved config, metrics), each ending
-    with its summary line; bad input ends the command with its message and exit status 2."""
-    tracker = Tracker(cfg.tracking.uri, cfg.tracking.experiment, cfg.tracking.enabled)
-    run_id = tracker.start_run(run_name, tags=tags)
-    tracker.log_params(run_id, flatten(cfg))
-    tracker.log_text(run_id, OmegaConf.to_yaml(cfg, resolve=True), "config.yaml")
-    try:
-        results = run_stages(stages, cfg, layout, tracker, run_id, prefix_keys=prefix_keys, show_progress=show_progress,
-                             on_done=lambda sid, metrics: print(summary_line(sid, metrics)))
-    except HgdError as exc:
-        tracker.end_run(run_id, "FAILED")
-        print(f"error: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
-    tracker.end_run(run_id)
-    return results
+def _one_seed(fn: StageFn, cfg: DictConfig, layout: Layout, seed: int, kwargs: dict, show_progress: bool) -> dict:
+    ctx = StageContext(seed_config(cfg, seed), layout.for_seed(seed), show_progress=show_progress)
+    start = time.perf_counter()
+    metrics = fn(ctx, **kwargs)
+    return {"metrics": metrics, "series": ctx.series, "wall_time_s": time.perf_counter() - start}
+
+
+def run_seeds(fn: StageFn, cfg: DictConfig, layout: Layout, kwargs: dict, *, show_progress: bool = True,
+              jobs: int | None = None) -> dict[int, dict]:
+    """fn for every seed of cfg.protocol.seeds; {seed: {"metrics", "series", "wall_time_s"}} in seed order."""
+    seeds = [int(s) for s in cfg.protocol.seeds]
+    jobs = _jobs(len(seeds)) if jobs is None else max(1, min(jobs, len(seeds)))
+    if jobs == 1:
+        return {s: _one_seed(fn, cfg, layout, s, kwargs, show_progress) for s in seeds}
+    # forked workers share the parent's imports; a bar per worker would interleave, so none
+    with ProcessPoolExecutor(jobs, mp_context=get_context("fork")) as pool:
+        futures = {s: pool.submit(_one_seed, fn, cfg, layout, s, kwargs, False) for s in seeds}
+        return {s: f.result() for s, f in futures.items()}
 
 
 def run_stages(
-    stages: list[tuple[str, Callable[..., dict], dict]], cfg: DictConfig, layout: Layout, tracker: Tracker,
-    run_id: str | None, *, show_progress: bool = True, prefix_keys: bool = True,
+    stages: list[Stage], cfg: DictConfig, layout: Layout, *, show_progress: bool = True, jobs: int | None = None,
     on_done: Callable[[str, dict], None] | None = None,
 ) -> dict[str, dict]:
-    """Run stages one after another, all logging into `run_id` (keys prefixed by the stage id
-    when several share a run); each stage's metrics, with its wall time, go to
-    layout.metrics(stage id)."""
+    """Run stages one after another, each over every seed; each stage's metrics go to
+    layout.metrics(stage id) as {"seed_<s>": metrics, ...} (plus "series" where it logged curves)."""
     results: dict[str, dict] = {}
     for sid, fn, kwargs in stages:
-        prefix = f"{sid}/" if prefix_keys else ""
-        ctx = StageContext(cfg, layout, tracker, run_id, show_progress=show_progress, metric_prefix=prefix)
         start = time.perf_counter()
-        metrics = fn(ctx, **kwargs)
-        metrics["wall_time_s"] = round(time.perf_counter() - start, 3)
-        write_json(layout.metrics(sid), metrics)
-        tracker.log_metrics(run_id, flat_metrics(metrics, prefix=prefix))
+        if getattr(fn, "across_seeds", False):  # one run over every seed's artifacts (the report)
+            ctx = StageContext(cfg, layout, show_progress=show_progress)
+            metrics = fn(ctx, **kwargs)
+            write_json(layout.metrics(sid), metrics)
+            write_json(layout.timings(sid), {"wall_time_s": round(time.perf_counter() - start, 3)})
+            results[sid] = metrics
+            if on_done is not None:
+                on_done(sid, metrics)
+            continue
+        per_seed = run_seeds(fn, cfg, layout, kwargs, show_progress=show_progress, jobs=jobs)
+        metrics = {f"seed_{s}": r["metrics"] for s, r in per_seed.items()}
+        series = {f"seed_{s}": r["series"] for s, r in per_seed.items() if r["series"]}
+        write_json(layout.metrics(sid), {**metrics, **({"series": series} if series else {})})
+        write_json(layout.timings(sid), {"wall_time_s": round(time.perf_counter() - start, 3),
+                                         "per_seed_s": {f"seed_{s}": round(r["wall_time_s"], 3) for s, r in per_seed.items()}})
         results[sid] = metrics
         if on_done is not None:
             on_done(sid, metrics)
     return results
 
 
+def run_stage(
+    name: str, fn: StageFn, argv: list[str] | None = None, *,
+    takes: tuple[str, ...] = (), optional: tuple[str, ...] = (),
+) -> dict:
+    """The command line of a stage: `python -m pipeline.<name> [method=M] [epoch=I] [key=value ...]`.
+
+    Reads params.yaml (the composition DVC tracks) with the overrides, runs the stage for
+    every seed into outputs/ and ends with one summary line; bad input ends the command with
+    its message and exit status 2, before any work."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        stage_args, overrides = parse_stage_args(name, argv, takes, optional)
+        cfg = load_params(overrides=overrides)
+        check_stage_args(cfg, stage_args)
+    except HgdError as exc:
+        fail(exc)
+    sid = stage_id(name, stage_args.get("method"), stage_args.get("epoch"))
+    return run_guarded([(sid, fn, stage_args)], cfg, Layout(ROOT / "outputs"))[sid]
+
+
+def parse_stage_args(name: str, argv: list[str], takes: tuple[str, ...], optional: tuple[str, ...]
+                     ) -> tuple[dict[str, Any], list[str]]:
+    stage_args: dict[str, Any] = {}
+    overrides = []
+    for arg in argv:
+        key, _, value = arg.partition("=")
+        if key in takes or key in optional:
+            if key == "epoch" and not value.isdigit():
+                raise HgdError(f"epoch must be a non-negative integer, got {value!r}")
+            stage_args[key] = int(value) if key == "epoch" else value
+        else:
+            overrides.append(arg)
+    missing = [k for k in takes if k not in stage_args]
+    if missing:
+        raise HgdError(f"pipeline.{name} needs {' '.join(f'{k}=...' for k in missing)}")
+    if "method" in stage_args:
+        overrides.append(f"method.name={stage_args['method']}")
+    return stage_args, overrides
+
+
+def check_stage_args(cfg: DictConfig, stage_args: dict[str, Any]) -> None:
+    """An epoch outside the protocol's 1..K (0 for the initial training) is refused before any work."""
+    epoch = stage_args.get("epoch")
+    if epoch is not None and epoch > cfg.protocol.epochs:
+        raise HgdError(f"epoch={epoch} lies outside the protocol: protocol.epochs is {cfg.protocol.epochs}")
+
+
+def run_guarded(stages: list[Stage], cfg: DictConfig, layout: Layout, *, show_progress: bool = True) -> dict[str, dict]:
+    """run_stages, each stage ending with its summary line; an HgdError ends the command with exit 2."""
+    try:
+        return run_stages(stages, cfg, layout, show_progress=show_progress,
+                          on_done=lambda sid, metrics: print(summary_line(sid, metrics), flush=True))
+    except HgdError as exc:
+        fail(exc)
+
+
+def fail(exc: BaseException) -> None:
+    print(f"error: {exc}", file=sys.stderr)
+    raise SystemExit(2) from None
+
+
 def summary_line(sid: str, metrics: dict) -> str:
-    """The one-line summary a stage ends with."""
-    return f"{sid}: " + ", ".join(f"{k}={_short(v)}" for k, v in metrics.items() if not isinstance(v, (dict, list)))
+    """The one-line summary a stage ends with: its scalar metrics, as mean over seeds."""
+    seeds = [m for k, m in metrics.items() if k.startswith("seed_")] or [metrics]
+    keys = [k for k, v in (seeds[0] if seeds else {}).items() if _scalar(v)]
+    parts = []
+    for k in keys:
+        values = [m[k] for m in seeds if _scalar(m.get(k))]
+        if values:
+            mean = sum(values) / len(values)
+            parts.append(f"{k}={_short(mean)}")
+    return f"{sid} ({len(seeds)} seed{'s' * (len(seeds) != 1)}, means): " + ", ".join(parts)
+
+
+def _scalar(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and v == v
 
 
 def _short(value: Any) -> str:

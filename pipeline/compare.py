@@ -1,20 +1,31 @@
-"""Stage `compare`: Bhattacharyya distance of each method's steering to the expert's (python -m pipeline.compare).
+"""Stage `compare`: Bhattacharyya distance of each method's steering to the expert's, on matched
+drives (python -m pipeline.compare).
 
-The expert (the simulated person of the config) drives the same fixed test layouts for
-the same number of samples as the novices' test drives; each distribution is a
-histogram of executed steering angles with eval.steering_bins equal bins on
-[-eval.steering_range, eval.steering_range] (saturated angles clipped into the edge bins);
-D_B = -ln sum sqrt(p q).
+Each method's final novice drove the final test episodes (stage evaluate:
+hgd.evaluation.driving.final_episodes, the same layouts, starts and step caps for every
+method and training seed). Two references drive the same episodes: the simulated person of
+the config (its preset, or its explicit human settings; for a person-collected run, that
+preset's simulated person) and the `ideal` preset (no delay, noise or overcorrection). Each
+distribution is a histogram of executed steering angles with eval.steering_bins equal bins
+on [-eval.steering_range, eval.steering_range] (saturated angles clipped into the edge
+bins); D_B = -ln sum sqrt(p q).
+
+compare.json: {m: {"bhattacharyya": D_B vs the config's expert, "bhattacharyya_ideal": D_B vs
+the ideal expert} for each evaluated method m, "expert" and "ideal": driving.summarise of each
+reference's drives, "hgdagger_closer_than_dagger_pct" when both are present}; the config
+expert's drives (Records) go to layout.expert_drives.
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 from hgd.algorithms.gates import METHODS
-from hgd.evaluation.driving import driving_performance, fixed_layouts, steering_samples
+from hgd.evaluation.driving import driving_performance, final_episodes, steering_samples
 from hgd.evaluation.metrics import bhattacharyya_distance
 from hgd.protocol import make_expert
 from pipeline import config as C
-from pipeline.artifacts import MissingArtifact, drives_to_bytes, read_drives, write_bytes, write_json
+from pipeline.artifacts import MissingArtifact, read_records, write_bytes, write_json
 from pipeline.common import StageContext, run_stage
 
 
@@ -23,21 +34,31 @@ def run(ctx: StageContext) -> dict:
     world, ev = C.world(cfg), C.evaluation(cfg)
     present = [m for m in METHODS if (layout.evaluation(m) / "drives.npz").exists()]
     if not present:
-        raise MissingArtifact(f"no test drives under {layout.root / 'eval'}: run the evaluate stage first")
-    expert = make_expert(world, C.expert_setup(cfg))
-    final_layouts = fixed_layouts(world, ev.final_layouts, ev.layout_seed + 1)
-    expert_final, expert_drives = driving_performance(expert, world, final_layouts, ev.final_samples)
-    reference = steering_samples(expert_drives)
+        raise MissingArtifact(f"no test drives for seed {layout.seed} under {layout.root / 'eval'}: run the evaluate stage first")
+    setup = dataclasses.replace(C.expert_setup(cfg), kind="simulated", input=None)
+    ideal = dataclasses.replace(setup, preset="ideal", human=None)
+    episodes = final_episodes(world, ev)
+    with ctx.progress(2 * len(episodes), "compare: expert drives", unit="drive") as bar:
+        expert, expert_drives = driving_performance(make_expert(world, setup), world, episodes, ev,
+                                                    progress=lambda k: bar.update(1))
+        if ideal.human_config() == setup.human_config():
+            ideal_summary, ideal_drives = expert, expert_drives
+        else:
+            ideal_summary, ideal_drives = driving_performance(make_expert(world, ideal), world, episodes, ev,
+                                                              progress=lambda k: bar.update(1))
     span = (-ev.steering_range, ev.steering_range)
-    distances = {}
+    references = {"bhattacharyya": steering_samples(expert_drives), "bhattacharyya_ideal": steering_samples(ideal_drives)}
+    methods = {}
     for method in present:
-        steering = steering_samples(read_drives(layout.evaluation(method) / "drives.npz", world, f"evaluate (method={method})"))
-        distances[method] = bhattacharyya_distance(steering, reference, bins=ev.steering_bins, range=span, clip=True)
-    result: dict = {**distances, "expert": expert_final}
-    if "dagger" in distances and "hgdagger" in distances and distances["dagger"] > 0:
+        steering = steering_samples(read_records(layout.evaluation(method) / "drives.npz", f"evaluate (method={method})"))
+        methods[method] = {key: bhattacharyya_distance(steering, reference, bins=ev.steering_bins, range=span, clip=True)
+                           for key, reference in references.items()}
+    result: dict = {**methods, "expert": expert, "ideal": ideal_summary}
+    if "dagger" in methods and "hgdagger" in methods and methods["dagger"]["bhattacharyya"] > 0:
         # the paper: HG-DAgger's steering was 21.1 % closer to the human's than DAgger's
-        result["hgdagger_closer_than_dagger_pct"] = 100.0 * (1.0 - distances["hgdagger"] / distances["dagger"])
-    write_bytes(layout.root / "eval" / "expert_drives.npz", drives_to_bytes(expert_drives))
+        result["hgdagger_closer_than_dagger_pct"] = 100.0 * (
+            1.0 - methods["hgdagger"]["bhattacharyya"] / methods["dagger"]["bhattacharyya"])
+    write_bytes(layout.expert_drives, expert_drives.to_bytes())
     write_json(layout.compare, result)
     return result
 

@@ -24,12 +24,12 @@ from hgd.errors import ConfigError
 from hgd.evaluation.config import EvalConfig
 from hgd.experts.gate import GateConfig
 from hgd.experts.human import HumanConfig
-from hgd.experts.person import JoystickConfig, KeyboardConfig
 from hgd.experts.scripted import ExpertConfig
-from hgd.interactive import SessionConfig
 from hgd.novice.ensemble import EnsembleConfig
+from hgd.person.config import JoystickConfig, KeyboardConfig, SessionConfig
 from hgd.protocol import ExpertSetup, MethodSetup, ProtocolConfig
 from hgd.world.config import WorldConfig, from_mapping
+from pipeline.plan import chain
 
 ROOT = Path(__file__).resolve().parent.parent
 CONF_DIR = ROOT / "conf"
@@ -49,7 +49,10 @@ def schema_of(cls: type) -> type:
             specs.append((f.name, kind, dataclasses.field(default_factory=lambda d=default: list(d))))
         else:
             specs.append((f.name, kind, dataclasses.field(default=default)))
-    return dataclasses.make_dataclass(f"{cls.__name__}Schema", specs)
+    schema = dataclasses.make_dataclass(f"{cls.__name__}Schema", specs)
+    schema.__module__ = __name__
+    globals()[schema.__name__] = schema  # importable by name, so a config pickles (to a worker process)
+    return schema
 
 
 def _nested(cls: type) -> Any:
@@ -106,7 +109,7 @@ class TrackingSchema:
 
 @dataclasses.dataclass
 class RootSchema:
-    seed: int = 1
+    seed: Any = None  # the one training seed a stage is running for: set by the pipeline, not a setting
     env: Any = _nested(WorldConfig)
     expert: ExpertSchema = dataclasses.field(default_factory=ExpertSchema)
     novice: Any = _nested(EnsembleConfig)
@@ -136,13 +139,25 @@ def validate(cfg: DictConfig | dict) -> DictConfig:
     except OmegaConfBaseException as exc:
         key = getattr(exc, "full_key", None)
         raise ConfigError(f"config key {key!r}: {str(exc).splitlines()[0]}") from None
-    if merged.seed < 0:
-        raise ConfigError(f"seed must be a non-negative integer, got {merged.seed}")
     world(merged), expert_setup(merged), session(merged), ensemble(merged), protocol(merged), evaluation(merged)
     for name in ("bc", "dagger", "hgdagger"):
         method_setup(merged, name)
     method_setup(merged)
     return merged
+
+
+def _preset_choice(overrides: list[str]) -> list[str]:
+    """`expert.preset=X` picks the preset's group file, as `expert=X` does: presets live in conf/expert/."""
+    out = []
+    for o in overrides:
+        key, _, value = o.partition("=")
+        out.append(f"expert={value}" if key.lstrip("+") == "expert.preset" and value in _expert_presets() else o)
+    return out
+
+
+@cache
+def _expert_presets() -> tuple[str, ...]:
+    return tuple(sorted(p.stem for p in (CONF_DIR / "expert").glob("*.yaml") if "preset:" in p.read_text()))
 
 
 def compose(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
@@ -157,7 +172,7 @@ def compose(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
     GlobalHydra.instance().clear()
     try:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-            cfg = hydra_compose(config_name="config", overrides=list(overrides))
+            cfg = hydra_compose(config_name="config", overrides=_preset_choice(list(overrides)))
     except (HydraException, OmegaConfError) as exc:
         # Hydra's messages name the override and list the available options
         raise ConfigError(" ".join(str(exc).split("\n\n")[0].split())) from None
@@ -178,8 +193,6 @@ def load_params(path: Path = PARAMS_FILE, overrides: list[str] | tuple[str, ...]
     if overrides:
         cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist(list(overrides)))
     checked = validate(cfg)
-    from pipeline.params import chain
-
     if OmegaConf.to_container(cfg.chain) != chain(checked.protocol.epochs):
         raise ConfigError(f"{path} is stale: its chain does not match protocol.epochs={checked.protocol.epochs}; "
                           "regenerate it with `python -m pipeline.params [overrides]`")

@@ -1,20 +1,26 @@
 """Stage `evaluate`: learning curve and driving performance of one method (python -m pipeline.evaluate method=M).
 
 Learning curve (paper Figs. 3-4): every novice N_1 .. N_{K+1} of the method drives the
-same fixed layouts without intervention; rates per metre against the labels it was
-trained on. Driving performance (Table II): the final novice on other fixed layouts,
-totals over the first eval.final_samples samples; its drives are kept for the
-trajectory plots and the steering comparison.
+same fixed episodes (hgd.evaluation.driving.curve_episodes) without intervention; rates
+per metre against the labels it was trained on. Driving performance (Table II): the final
+novice on other fixed episodes (final_episodes), totals over the first eval.final_samples
+samples; its drives (Records) are kept for the trajectory plots and the steering
+comparison. The episodes start where eval.starts says (random: in the set S, nominal: the
+lane centre) and are the same for every method, training seed and the expert (compare).
+
+Writes, in the seed's evaluation folder: curve.json (a list of points, one per novice:
+labels and the keys of learning_curve_point), final.json (driving.summarise of the test
+drives), drives.npz (the test drives as Records).
 """
 
 from __future__ import annotations
 
-from hgd.evaluation.driving import driving_performance, fixed_layouts, learning_curve_point
+from hgd.evaluation.driving import curve_episodes, driving_performance, final_episodes, learning_curve_point
 from pipeline import config as C
-from pipeline.artifacts import drives_to_bytes, read_novice, read_records, write_bytes, write_json
+from pipeline.artifacts import read_novice, read_records, write_bytes, write_json
 from pipeline.common import StageContext, run_stage
 
-CURVE_KEYS = ("labels", "collision_rate", "departure_rate", "collision_rate_se", "departure_rate_se")
+SERIES = ("collision_rate", "departure_rate", "stall_rate", "progress")  # logged per point, step = labels
 
 
 def run(ctx: StageContext, method: str) -> dict:
@@ -26,24 +32,23 @@ def run(ctx: StageContext, method: str) -> dict:
     labels = [read_records(layout.dataset(m, i), "seed" if i == 0 else f"aggregate (method={method} epoch={i})").n_labels
               for m, i in owners]
 
-    curve_layouts = fixed_layouts(world, ev.curve_layouts, ev.layout_seed)
+    episodes = curve_episodes(world, ev)
     curve = []
-    with ctx.progress(len(novices) * len(curve_layouts), f"evaluate {method}: learning curve", unit="drive") as bar:
+    with ctx.progress(len(novices) * len(episodes), f"evaluate {method}: learning curve", unit="drive") as bar:
         for novice, n_labels in zip(novices, labels):
-            point = learning_curve_point(novice, world, curve_layouts, progress=lambda k: bar.update(1))
-            point = {"labels": n_labels, **{k: point[k] for k in CURVE_KEYS[1:]}, "metres": point["metres"]}
+            point = {"labels": n_labels,
+                     **learning_curve_point(novice, world, episodes, ev, progress=lambda k: bar.update(1))}
             curve.append(point)
-            for key in ("collision_rate", "departure_rate"):
+            for key in SERIES:
                 ctx.log_series(f"curve.{method}.{key}", point[key], step=n_labels)
 
-    final_layouts = fixed_layouts(world, ev.final_layouts, ev.layout_seed + 1)
-    with ctx.progress(len(final_layouts), f"evaluate {method}: test drives", unit="drive") as bar:
-        final, drives = driving_performance(novices[-1], world, final_layouts, ev.final_samples,
-                                            progress=lambda k: bar.update(k - bar.n))
+    episodes = final_episodes(world, ev)
+    with ctx.progress(len(episodes), f"evaluate {method}: test drives", unit="drive") as bar:
+        final, drives = driving_performance(novices[-1], world, episodes, ev, progress=lambda k: bar.update(k - bar.n))
     out = layout.evaluation(method)
     write_json(out / "curve.json", curve)
     write_json(out / "final.json", final)
-    write_bytes(out / "drives.npz", drives_to_bytes(drives))
+    write_bytes(out / "drives.npz", drives.to_bytes())
     return {"final": final, "learning_curve_last": curve[-1], "labels_final": labels[-1]}
 
 

@@ -1,12 +1,16 @@
-"""Print the headline table of outputs/report/results.json (python -m pipeline.headline)."""
+"""Print the headline of outputs/report/results.json (python -m pipeline.headline)."""
 
 from __future__ import annotations
 
 import json
 import sys
 
+from hgd.algorithms.methods import display_name
 from pipeline.config import ROOT
-from pipeline.report import NAMES, fmt
+from pipeline.report import interval
+
+COLUMNS = (("collision_rate", "collisions /m"), ("departure_rate", "departures /m"), ("stall_rate", "stalls /m"),
+           ("progress", "progress"), ("bhattacharyya", "Bhattacharyya"))
 
 
 def main() -> None:
@@ -15,16 +19,15 @@ def main() -> None:
         print(f"{path} not found: run `dvc repro` first", file=sys.stderr)
         raise SystemExit(2)
     results = json.loads(path.read_text())
-    print(f"{'method':<20}{'collisions':>11}{'coll./m':>11}{'departures':>11}{'dep./m':>11}{'Bhattacharyya':>15}")
-    for m, data in results["methods"].items():
-        f = data["final"]
-        print(f"{NAMES[m]:<20}{fmt(f['collisions']):>11}{fmt(f['collision_rate']):>11}{fmt(f['departures']):>11}"
-              f"{fmt(f['departure_rate']):>11}{fmt(f['bhattacharyya']):>15}")
-    if "safety" in results:
-        s = results["safety"]
-        print(f"\ntau = {fmt(results['tau'])}; from P-hat: coll./m {fmt(s['inside']['collision_rate'])}, "
-              f"dep./m {fmt(s['inside']['departure_rate'])}; from P-hat': coll./m {fmt(s['outside']['collision_rate'])}, "
-              f"dep./m {fmt(s['outside']['departure_rate'])}")
+    print(f"mean [95 % interval] over training seeds {', '.join(map(str, results['seeds']))}")
+    rows = [["method", *(label for _, label in COLUMNS)]]
+    rows += [[display_name(m), *(interval(d["final"].get(k)) for k, _ in COLUMNS)] for m, d in results["methods"].items()]
+    widths = [max(len(r[i]) for r in rows) + 2 for i in range(len(rows[0]))]
+    for r in rows:
+        print("".join(c.ljust(w) for c, w in zip(r, widths)))
+    print()
+    for k, c in results.get("claims", {}).items():
+        print(f"{k:<6}{ {True: 'holds', False: 'fails', None: 'undecided'}[c.get('holds')]:<10} {c.get('sentence', '')}")
 
 
 if __name__ == "__main__":

@@ -4,10 +4,20 @@ With the final HG-DAgger novice and tau' = eval.tau_multiple * tau:
 - safety (paper Table I): rollouts from initialisations in P-hat n S and P-hat' n S;
 - risk maps (Fig. 7) at 3 tau', tau', tau'/3 around one ego pose;
 - classification against threshold (Fig. 8): pixelwise free vs occupied over
-  eval.classification_layouts random layouts.
+  eval.classification_layouts random layouts, on eval.thresholds thresholds log-spaced over
+  [eval.threshold_min, eval.threshold_max] * tau'.
+Maps sample headings the car can have (within the gate's expert.gate.max_heading) and
+leave the pixels no arc reaches unclassified (eval.map_headings, eval.map_unreached).
+
+Writes, in the seed's risk folder: safety.json (inside/outside: driving.summarise of each
+group with n; ratios; tau, horizon_s, shortfall, tau_multiple), classification.json
+(riskmap.classification_sweep with tau; an optimum on the grid's edge is flagged in
+on_edge/warnings and printed as a warning), riskmap.npz (the example map).
 """
 
 from __future__ import annotations
+
+import sys
 
 from hgd.evaluation.riskmap import classification_sweep, map_poses, risk_map, threshold_grid
 from hgd.evaluation.safety import safety_evaluation, sample_initialisations
@@ -25,17 +35,21 @@ def run(ctx: StageContext) -> dict:
 
     with ctx.progress(2 * ev.safety_samples, "risk: safety rollouts", unit="rollout") as bar:
         sample = sample_initialisations(novice, world, tau, ev.safety_samples, ev.layout_seed + 2, ev)
-        safety = safety_evaluation(novice, world, sample, ev.safety_horizon_s, progress=lambda k: bar.update(k - bar.n))
+        safety = safety_evaluation(novice, world, sample, ev.safety_horizon_s, ev,
+                                   progress=lambda k: bar.update(k - bar.n))
     safety["shortfall"] = sample.shortfall
     safety["tau_multiple"] = ev.tau_multiple
 
+    max_heading = C.expert_setup(cfg).gate.max_heading
     (map_layout, pose), = map_poses(world, 1, ev.layout_seed + 3, ev)
-    example = risk_map(novice, world, map_layout, pose, ev)
+    example = risk_map(novice, world, map_layout, pose, ev, max_heading=max_heading)
 
-    thresholds = threshold_grid(tau, ev.thresholds)
+    thresholds = threshold_grid(tau, ev.thresholds, ev.threshold_min, ev.threshold_max)
     with ctx.progress(ev.classification_layouts, "risk: classification maps", unit="map") as bar:
         sweep = classification_sweep(novice, world, ev.classification_layouts, ev.layout_seed + 4, thresholds, ev,
-                                     progress=lambda k: bar.update(k - bar.n))
+                                     progress=lambda k: bar.update(k - bar.n), tau=tau, max_heading=max_heading)
+    for warning in sweep["warnings"]:
+        print(f"warning: risk (seed {layout.seed}): {warning}", file=sys.stderr)
     out = layout.risk_dir
     write_json(out / "safety.json", safety)
     write_json(out / "classification.json", {**sweep, "tau": tau})
@@ -47,6 +61,9 @@ def run(ctx: StageContext) -> dict:
         "outside": {k: safety["outside"][k] for k in ("n", "collision_rate", "departure_rate", "departure_duration_s")},
         "ratios": safety["ratios"],
         "best_threshold": sweep["best_threshold"],
+        "best_threshold_balanced_accuracy": sweep["best_threshold_balanced_accuracy"],
+        "best_threshold_macro_f1": sweep["best_threshold_macro_f1"],
+        "on_edge": sweep["on_edge"],
     }
 
 

@@ -2,7 +2,7 @@
 
 pi_i = gate ? expert : N_i; the gate is the method's (bc, dagger with beta_i, hgdagger).
 With expert.kind keyboard or joystick the expert is a real person: the stage opens the
-session window (hgd.interactive) and waits for them, and writes the rollouts completed so
+session window (hgd.person.session) and waits for them, and writes the rollouts completed so
 far after each one, so quitting or a crash keeps every completed rollout.
 """
 
@@ -60,7 +60,7 @@ def person_collection(
 ) -> tuple[Records, dict]:
     """A person's session: after each completed rollout, every rollout completed so far is
     written to `path` (atomically). Returns the records and the session's metrics."""
-    from hgd.interactive import collect_with_person
+    from hgd.person.session import collect_with_person
 
     completed: list[Records] = []
 

@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from hgd.algorithms.records import Records
-from hgd.algorithms.threshold import fit_threshold
+from hgd.protocol import MethodSetup, threshold_of
 from pipeline import config as C
 from pipeline.artifacts import read_records, write_json
 from pipeline.common import StageContext, run_stage
@@ -13,10 +12,13 @@ def run(ctx: StageContext) -> dict:
     epochs = C.protocol(ctx.cfg).epochs
     rollouts = [read_records(ctx.layout.rollout("hgdagger", i), f"rollout (method=hgdagger epoch={i})")
                 for i in range(1, epochs + 1)]
-    log = Records.concatenate(rollouts).interventions()
-    fit = fit_threshold(log)
-    result = {"tau": fit.tau, "interventions": fit.interventions, "used": fit.used, "note": fit.note,
-              "log": [float(v) for v in log]}
+    fit = threshold_of(MethodSetup("hgdagger"), rollouts)
+    if fit is None:  # the gate never fired: no tau for this seed; the risk evaluation says so
+        result = {"tau": None, "interventions": 0, "used": 0, "note": f"HG-DAgger's gate never fired in {epochs} epochs: "
+                  "the intervention log is empty, so this seed has no tau", "log": []}
+    else:
+        result = {"tau": fit.tau, "interventions": fit.interventions, "used": fit.used, "note": fit.note,
+                  "log": [float(v) for v in fit.log]}
     write_json(ctx.layout.threshold(), result)
     return {k: v for k, v in result.items() if k != "log"}
 

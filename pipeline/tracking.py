@@ -47,7 +47,10 @@ class Tracker:
                 if self.uri.startswith("sqlite:///"):
                     location = (Path(self.uri.removeprefix("sqlite:///")).resolve().parent / "mlartifacts").as_uri()
                 try:
-                    self._experiment_id = client.create_experiment(self.experiment, artifact_location=location)
+                    # opens in MLflow's model-training view, not its GenAI one
+                    self._experiment_id = client.create_experiment(
+                        self.experiment, artifact_location=location,
+                        tags={"mlflow.experimentKind": "custom_model_development"})
                 except Exception:  # another process created it first
                     self._experiment_id = client.get_experiment_by_name(self.experiment).experiment_id
             else:
@@ -119,6 +122,11 @@ class Tracker:
     def log_artifact(self, run_id: str | None, path: Path, folder: str | None = None) -> None:
         if run_id and Path(path).exists():
             self._call("log artifact", lambda c: c.log_artifact(run_id, str(path), folder))
+
+    def set_tags(self, run_id: str | None, tags: Mapping[str, str]) -> None:
+        if run_id:
+            for k, v in tags.items():
+                self._call("set tag", lambda c, k=k, v=v: c.set_tag(run_id, k, str(v)[:5000]))
 
     def log_text(self, run_id: str | None, text: str, name: str) -> None:
         if run_id:

@@ -28,12 +28,10 @@ def run(ctx: StageContext, epoch: int, method: str | None = None) -> dict:
         novice, report = train_novice(dataset, config, progress=progress)
     path = ctx.layout.novice(owner, epoch)
     write_bytes(path, novice.to_bytes())
-    ctx.tracker.log_artifact(ctx.run_id, path, f"checkpoints/{owner or 'seed'}/epoch_{epoch}")
     return {
         "labels": dataset.n_labels,
         "epochs_run": report.epochs_run,
         "val_mse": sum(report.best_val_loss) / len(report.best_val_loss),
-        "train_time_s": report.wall_time_s,
     }
 
 

@@ -35,8 +35,8 @@ from hgd.experts.human import SimulatedHuman, human_preset
 from hgd.experts.scripted import ScriptedExpert
 from hgd.novice.ensemble import Ensemble, EnsembleConfig
 from hgd.world.config import WorldConfig
-from hgd.world.env import WeaveEnv
 from hgd.world.layout import Layout
+from hgd.world.sim import WeaveSim
 
 WORLD = WorldConfig(road_length=300)
 
@@ -59,8 +59,8 @@ class HardLeftNovice:
         return np.asarray(obs, dtype=np.float64)[..., 0]
 
 
-def make_env() -> WeaveEnv:
-    return WeaveEnv(world=WORLD)
+def make_env() -> WeaveSim:
+    return WeaveSim(world=WORLD)
 
 
 def make_expert(preset: str = "human") -> SimulatedHuman:

@@ -12,17 +12,20 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from scipy.spatial import ConvexHull
 
+from hgd.algorithms.rollout import Episode
 from hgd.errors import ConfigError
 from hgd.evaluation import (
     SCORE_NAMES,
-    Drive,
     EvalConfig,
     classification_sweep,
-    drive,
-    drive_layout,
+    curve_episodes,
+    drive_episodes,
     driving_performance,
+    events,
     fan_curvatures,
     fan_states,
+    final_episodes,
+    fixed_episodes,
     fixed_layouts,
     in_s,
     lane_start,
@@ -34,16 +37,20 @@ from hgd.evaluation import (
     road,
     safety_evaluation,
     sample_initialisations,
+    split_drives,
     steering_samples,
+    summarise,
     threshold_grid,
 )
 from hgd.novice.ensemble import EnsembleConfig
 from hgd.protocol import ExpertSetup, collect_seed_data, make_expert, train_novice
-from hgd.world import Layout, Obstacle, WeaveEnv, WorldConfig, observe
+from hgd.world import Layout, Obstacle, WeaveSim, WorldConfig, observe
 from hgd.world.geometry import ego_box_overlaps
 
 WORLD = WorldConfig(road_length=200)
 SMALL_MAP = EvalConfig(map_curvatures=11, map_points_per_trajectory=20, map_resolution=0.5, map_length=20.0)
+CONFIG = EvalConfig()
+NOMINAL = EvalConfig(starts="nominal")
 
 
 class FakeNovice:
@@ -76,12 +83,24 @@ class RecordingExpert:
         self.feedback_calls.append(executed)
 
 
-def replay(world: WorldConfig, d: Drive) -> dict:
-    """Step a fresh env with the drive's executed actions; return the last info."""
-    env = WeaveEnv(world=world)
-    env.reset(options={"obstacles": d.layout, "ego": tuple(d.states[0])})
-    for action in d.actions:
-        info = env.step(action)[-1]
+def one(policy, layout: Layout, start, max_steps: int | None = None, world: WorldConfig = WORLD, seed: int = 0):
+    """One drive of `policy` on `layout` from `start`: its Records and its events."""
+    episode = Episode(layout, tuple(start), seed, max_steps)
+    records = drive_episodes(policy, world, [episode])
+    return records, events(records, world, CONFIG), episode
+
+
+def key(episodes) -> list:
+    """What identifies episodes (a Layout has no ==; its road is that of the seed)."""
+    return [(e.start, e.seed, e.max_steps) for e in episodes]
+
+
+def replay(world: WorldConfig, layout: Layout, records) -> dict:
+    """Step a fresh simulator with the drive's executed actions; return the last info."""
+    sim = WeaveSim(world=world)
+    sim.reset(options={"obstacles": layout, "ego": tuple(records.state[0])})
+    for action in records.executed_action:
+        info = sim.step(action)[-1]
     return info
 
 
@@ -90,95 +109,197 @@ def replay(world: WorldConfig, d: Drive) -> dict:
 
 def test_drive_counts_a_collision_as_the_env_does():
     layout = Layout([Obstacle(30.0, 1)], WORLD)
-    d = drive(FakeNovice(), WORLD, layout=layout, start=lane_start(WORLD, 1), max_steps=200)
-    info = replay(WORLD, d)
-    assert d.summary.collisions == info["collisions"] == 1
-    assert d.summary.departures == info["departures"] == 0
-    assert len(d) == 200 and d.states.shape == (200, 4) and d.actions.shape == (200, 2)
-    np.testing.assert_allclose(d.doubts, np.abs(d.states[:, 1]), atol=1e-6)  # the doubt of the state acted on
-    assert math.isclose(d.summary.metres, info["travelled"])
+    d, s, _ = one(FakeNovice(), layout, lane_start(WORLD, 1), max_steps=200)
+    info = replay(WORLD, layout, d)
+    assert s.collisions == info["collisions"] == 1
+    assert s.departures == info["departures"] == 0
+    assert len(d) == 200 and d.state.shape == (200, 4) and d.executed_action.shape == (200, 2)
+    np.testing.assert_allclose(d.doubt, np.abs(d.state[:, 1]), atol=1e-6)  # the doubt of the state acted on
+    assert math.isclose(s.metres, info["travelled"], rel_tol=1e-6)  # distances are stored as float32
+
+
+def test_a_novice_drive_is_novice_only():
+    d, _, _ = one(FakeNovice(), road(WORLD, 3), lane_start(WORLD, 0), max_steps=50)
+    assert not d.labelled.any() and not d.takeover.any() and not d.expert_in_control.any()
+    assert np.all(np.isnan(d.expert_action)) and d.n_labels == 0
+    np.testing.assert_array_equal(d.executed_action, np.tile([0.0, 4.5], (50, 1)))
+    assert np.all(d.seed == 0) and np.all(d.rollout == 0)
 
 
 def test_hard_left_from_the_centre_departs_once_and_rates_match_by_hand():
-    d = drive(FakeNovice(steering=1.0), WORLD, layout=Layout([], WORLD), start=(5.0, 0.0, 0.0, 4.5), max_steps=500)
-    info = replay(WORLD, d)
-    assert np.all(d.actions[:, 0] == WORLD.max_steering)  # clipped, as executed
+    layout = Layout([], WORLD)
+    d, s, episode = one(FakeNovice(steering=1.0), layout, (5.0, 0.0, 0.0, 4.5), max_steps=500)
+    info = replay(WORLD, layout, d)
+    assert np.all(d.executed_action[:, 0] == WORLD.max_steering)  # clipped, as executed
     assert len(d) < 500  # the car is gone (|y| > half_width + offroad_limit): terminated
-    s = d.summary
     assert s.departures == info["departures"] == 1
     assert s.collisions == 0
     # constant 4.5 m/s: 0.45 m per step; one departure over the whole drive
     metres = 0.45 * len(d)
-    assert math.isclose(s.metres, metres, rel_tol=1e-9)
-    assert math.isclose(s.departure_rate, 1 / metres, rel_tol=1e-9)
+    assert math.isclose(s.metres, metres, rel_tol=1e-6)
+    assert math.isclose(s.departure_rate, 1 / metres, rel_tol=1e-6)
     assert s.collision_rate == 0.0
-    first_off = int(np.argmax(d.off_road))
-    assert d.departure_start.sum() == 1 and d.departure_start[first_off]
-    assert np.all(d.off_road[first_off:])
+    off = d.off_road | d.departure_start
+    first_off = int(np.argmax(off))
+    assert np.all(off[first_off:])
     assert math.isclose(s.departure_duration_s, (len(d) - first_off) * WORLD.dt)
+    # it went round in circles off the road: little progress along it, no stall
+    summary = summarise(d, WORLD, CONFIG, [episode])
+    assert summary["stalls"] == 0 and summary["progress"] < 0.2
 
 
 def test_a_start_off_the_road_is_a_departure_at_step_zero():
-    d = drive(FakeNovice(), WORLD, layout=Layout([], WORLD), start=(5.0, 3.5, 0.0, 4.5), max_steps=10)
-    assert d.off_road[0] and d.departure_start[0]
-    assert d.summary.departures == 1 and math.isclose(d.summary.departure_duration_s, 1.0)
+    _, s, _ = one(FakeNovice(), Layout([], WORLD), (5.0, 3.5, 0.0, 4.5), max_steps=10)
+    assert s.departures == 1 and math.isclose(s.departure_duration_s, 1.0)
 
 
-def test_expert_policies_are_reset_and_told_they_drive():
+def test_expert_policies_are_reset_with_the_road_seed_and_told_they_drive():
     expert = RecordingExpert()
-    d = drive(expert, WORLD, seed=7, max_steps=30)
+    d, _, _ = one(expert, road(WORLD, 7), lane_start(WORLD, 0), max_steps=30, seed=7)
     assert expert.resets == [7] and expert.feedback_calls == [True] * 30
-    assert np.all(np.isnan(d.doubts))
+    assert np.all(np.isnan(d.doubt)) and d.labelled.all() and d.expert_in_control.all()
     human = make_expert(WORLD, ExpertSetup())
-    drive(human, WORLD, seed=3, max_steps=50)
+    one(human, road(WORLD, 3), lane_start(WORLD, 1), max_steps=50, seed=3)
     assert human.authority == pytest.approx(1.0)
 
 
-def test_fixed_layouts_are_deterministic_and_realise_the_envs_road():
+def test_collect_on_given_episodes():
+    from hgd.algorithms.gates import ExpertOnlyGate, NoviceOnlyGate
+    from hgd.algorithms.rollout import collect
+
+    sim = WeaveSim(world=WORLD)
+    e = Episode(road(WORLD, 5), lane_start(WORLD, 0), 5, 10)
+    with pytest.raises(ConfigError, match="expert is required"):
+        collect(sim, None, ExpertOnlyGate(), None, seed=0, epoch=0, episodes=[e])
+    with pytest.raises(ConfigError, match="budgets"):
+        collect(sim, None, NoviceOnlyGate(), FakeNovice(), seed=0, epoch=0)
+    with pytest.raises(ConfigError, match="max_steps"):
+        collect(sim, None, NoviceOnlyGate(), FakeNovice(), seed=0, epoch=0, episodes=[e._replace(max_steps=0)])
+    # every episode to its cap; a step budget, when given, still ends the collection
+    assert [len(d) for d in split_drives(collect(sim, None, NoviceOnlyGate(), FakeNovice(), seed=0, epoch=0,
+                                                 episodes=[e, e._replace(seed=6)]))] == [10, 10]
+    capped = collect(sim, None, NoviceOnlyGate(), FakeNovice(), max_steps=15, seed=0, epoch=0, episodes=[e, e])
+    assert [len(d) for d in split_drives(capped)] == [10, 5]
+    assert len(collect(sim, None, NoviceOnlyGate(), FakeNovice(), seed=0, epoch=0, episodes=[])) == 0
+
+
+def test_fixed_layouts_are_deterministic_and_realise_the_simulators_road():
     a, b = fixed_layouts(WORLD, 8, 5), fixed_layouts(WORLD, 8, 5)
     assert a == b and len(a) == 8
     assert fixed_layouts(WORLD, 8, 6) != a
     assert fixed_layouts(WORLD, 3, 5) == a[:3]
     assert all(lane in (0, 1) for _, lane in a)
-    env = WeaveEnv(world=WORLD)
-    env.reset(seed=a[0][0])
-    np.testing.assert_array_equal(env.layout.as_array(), road(WORLD, a[0][0]).as_array())
+    sim = WeaveSim(world=WORLD)
+    sim.reset(seed=a[0][0])
+    np.testing.assert_array_equal(sim.layout.as_array(), road(WORLD, a[0][0]).as_array())
     with pytest.raises(ConfigError):
         fixed_layouts(WORLD, 0, 5)
 
 
+def test_nominal_starts_are_the_lane_centres():
+    episodes = fixed_episodes(WORLD, NOMINAL, 4, 5)
+    assert [e.start for e in episodes] == [lane_start(WORLD, lane) for _, lane in fixed_layouts(WORLD, 4, 5)]
+    assert [e.seed for e in episodes] == [k for k, _ in fixed_layouts(WORLD, 4, 5)]
+    assert all(e.max_steps is None for e in episodes)
+
+
+def test_random_starts_lie_in_s_and_are_the_same_for_every_policy():
+    episodes = fixed_episodes(WORLD, CONFIG, 8, 5)
+    starts = np.array([e.start for e in episodes])
+    for e in episodes:
+        assert in_s(np.array([e.start]), e.layout, CONFIG)[0]
+        np.testing.assert_array_equal(e.layout.as_array(), road(WORLD, e.seed).as_array())
+    assert len({e.start for e in episodes}) == 8  # a start of its own per layout
+    assert np.all(starts[:, 0] <= WORLD.first_obstacle_x + WORLD.obstacle_spacing)  # near the start of the road
+    # a pure function of the layouts and S: the same for another call, other settings outside S,
+    # a prefix of more layouts, and the capped Table II episodes
+    assert key(fixed_episodes(WORLD, dataclasses.replace(CONFIG, curve_layouts=3, stall_speed=1.0), 8, 5)) == key(episodes)
+    assert [e.start for e in fixed_episodes(WORLD, CONFIG, 3, 5)] == [e.start for e in episodes[:3]]
+    assert [e.start for e in fixed_episodes(WORLD, CONFIG, 8, 5, total_samples=800)] == [e.start for e in episodes]
+    # every policy, novice or expert, starts every drive exactly there
+    for policy in (FakeNovice(), FakeNovice(steering=0.2, speed=2.0), RecordingExpert()):
+        drives = split_drives(drive_episodes(policy, WORLD, episodes[:3]))
+        np.testing.assert_array_equal([d.state[0] for d in drives], starts[:3])
+        assert [int(d.seed[0]) for d in drives] == [e.seed for e in episodes[:3]]
+    with pytest.raises(ConfigError, match="eval.starts"):
+        EvalConfig(starts="anywhere")
+
+
+def test_curve_and_final_episodes_follow_the_config():
+    config = dataclasses.replace(CONFIG, curve_layouts=3, final_layouts=2, final_samples=301)
+    assert key(curve_episodes(WORLD, config)) == key(fixed_episodes(WORLD, config, 3, config.layout_seed))
+    final = final_episodes(WORLD, config)
+    assert [e.max_steps for e in final] == [151, 150]
+    assert [e.seed for e in final] == [k for k, _ in fixed_layouts(WORLD, 2, config.layout_seed + 1)]
+
+
 def test_learning_curve_point_is_consistent_with_its_drives():
-    layouts = fixed_layouts(WORLD, 3, 11)
+    episodes = fixed_episodes(WORLD, NOMINAL, 3, 11)
     novice = FakeNovice()  # drives straight through every obstacle in its lane
     done: list[int] = []
-    point = learning_curve_point(novice, WORLD, layouts, progress=done.append)
+    point = learning_curve_point(novice, WORLD, episodes, CONFIG, progress=done.append)
     assert done == [1, 2, 3]
-    summaries = [drive_layout(novice, WORLD, pair).summary for pair in layouts]
-    assert point["collisions"] == sum(s.collisions for s in summaries) > 0
-    assert point["departures"] == sum(s.departures for s in summaries)
-    assert math.isclose(point["metres"], sum(s.metres for s in summaries))
+    per_drive = [one(novice, e.layout, e.start, seed=e.seed)[1] for e in episodes]
+    assert point["collisions"] == sum(s.collisions for s in per_drive) > 0
+    assert point["departures"] == sum(s.departures for s in per_drive)
+    assert math.isclose(point["metres"], sum(s.metres for s in per_drive))
     assert math.isclose(point["collision_rate"], point["collisions"] / point["metres"])
     assert math.isclose(point["departure_rate"], point["departures"] / point["metres"])
-    assert math.isclose(point["collision_rate_se"], mean_and_se([s.collision_rate for s in summaries])[1])
+    assert math.isclose(point["collision_rate_se"], mean_and_se([s.collision_rate for s in per_drive])[1])
     assert point["layouts"] == 3
+    # straight on at a steady 4.5 m/s (through the cars): every drive reaches the road's end
+    assert point["progress"] == pytest.approx(1.0) and point["stalls"] == 0
+    assert point["mean_speed"] == pytest.approx(4.5, rel=1e-6)
 
 
 def test_driving_performance_shares_the_samples_out():
-    layouts = fixed_layouts(WORLD, 3, 2)
-    totals, drives = driving_performance(RecordingExpert(), WORLD, layouts, 301)
-    assert [len(d) for d in drives] == [101, 100, 100]
+    episodes = fixed_episodes(WORLD, CONFIG, 3, 2, total_samples=301)
+    totals, drives = driving_performance(RecordingExpert(), WORLD, episodes, CONFIG)
+    assert [len(d) for d in split_drives(drives)] == [101, 100, 100]
     assert totals["samples"] == 301
-    assert math.isclose(totals["metres"], sum(d.summary.metres for d in drives))
+    assert math.isclose(totals["metres"], events(drives, WORLD, CONFIG).metres)
     assert set(totals) >= {"collisions", "collision_rate", "departures", "departure_rate", "metres",
-                           "departure_duration_s"}
+                           "departure_duration_s", "progress", "mean_speed", "stalls", "stall_rate"}
     steering = steering_samples(drives)
     assert steering.shape == (301,)
-    np.testing.assert_array_equal(steering[:101], drives[0].actions[:, 0])
+    np.testing.assert_array_equal(steering[:101], split_drives(drives)[0].executed_action[:, 0])
+
+
+def test_progress_by_hand():
+    # from (5, lane centre) at a steady 4.5 m/s on an empty 200 m road: a drive capped at 100 steps
+    # covers 45 m of its nominal 100 * 0.1 s * 4.5 m/s = 45 m; uncapped it reaches the end
+    # (x = 200 - 4 = 196 m) of its nominal 191 m
+    layout = Layout([], WORLD)
+    capped = Episode(layout, lane_start(WORLD, 0), 0, 100)
+    free = Episode(layout, lane_start(WORLD, 1), 0, None)
+    records = drive_episodes(FakeNovice(), WORLD, [capped, free])
+    assert summarise(records, WORLD, CONFIG, [capped, free])["progress"] == pytest.approx(1.0)
+    # at half the speed the capped drive covers about half (22.5 m, + ~1.1 m while slowing from
+    # 4.5 m/s with the speed controller's 0.5 s time constant); uncapped it still reaches the end
+    slow = drive_episodes(FakeNovice(speed=2.25), WORLD, [capped])
+    summary = summarise(slow, WORLD, CONFIG, [capped])
+    assert summary["progress"] == pytest.approx(23.6 / 45, abs=0.01) and summary["stalls"] == 0
+    assert summarise(drive_episodes(FakeNovice(speed=2.25), WORLD, [free]), WORLD, CONFIG, [free])["progress"] == 1.0
+
+
+def test_a_policy_that_stops_stalls_and_gets_no_perfect_score():
+    # commands 0 m/s: brakes to a standstill within a second, then stands until the time limit
+    world = dataclasses.replace(WORLD, time_limit=30.0)
+    episodes = fixed_episodes(world, CONFIG, 2, 4)
+    point = learning_curve_point(FakeNovice(speed=0.0), world, episodes, CONFIG)
+    assert point["stalls"] == 2  # one per drive: below 0.5 m/s for >= 5 s
+    assert point["collisions"] == point["departures"] == 0  # the rates alone would look perfect ...
+    assert point["stall_rate"] == pytest.approx(2 / max(point["metres"], 1.0)) and point["stall_rate"] > 0.1
+    assert point["progress"] < 0.02 and point["mean_speed"] < 0.1  # ... the stalls and progress do not
+    # standing still from the start: no metre driven -> rates undefined (NaN), not 0
+    start = (10.0, -1.5, 0.0, 0.0)
+    still = Episode(Layout([], world), start, 0, 100)
+    s = summarise(drive_episodes(FakeNovice(speed=0.0), world, [still]), world, CONFIG, [still])
+    assert s["metres"] == 0.0 and math.isnan(s["collision_rate"]) and math.isnan(s["departure_rate"])
+    assert s["stalls"] == 1 and s["stall_rate"] == 1.0 and s["progress"] == 0.0
 
 
 # ------------------------------------------------------------------ safety (Table I)
-
-CONFIG = EvalConfig()
 
 
 def assert_in_s(states: np.ndarray, seeds: np.ndarray) -> None:
@@ -217,8 +338,8 @@ def test_each_safety_group_spans_at_least_safety_roads_roads():
         seeds, counts = np.unique(group.road_seeds, return_counts=True)
         assert len(seeds) >= config.safety_roads and counts.max() <= 4  # ceil(40 / 10)
     # without the cap (one road may give everything) a single 4096-candidate road fills both
-    one = sample_initialisations(FakeNovice(), WORLD, 1.0, 40, seed=4, config=EvalConfig(safety_roads=1))
-    assert len(np.unique(one.inside.road_seeds)) == len(np.unique(one.outside.road_seeds)) == 1
+    single = sample_initialisations(FakeNovice(), WORLD, 1.0, 40, seed=4, config=EvalConfig(safety_roads=1))
+    assert len(np.unique(single.inside.road_seeds)) == len(np.unique(single.outside.road_seeds)) == 1
     again = sample_initialisations(FakeNovice(), WORLD, 1.0, 40, seed=4, config=config)
     np.testing.assert_array_equal(again.outside.states, sample.outside.states)
 
@@ -261,11 +382,12 @@ def test_safety_evaluation_pools_each_group():
     for name, group in (("inside", sample.inside), ("outside", sample.outside)):
         g = result[name]
         assert g["n"] == 5 and g["samples"] == 5 * 30
-        drives = [drive(FakeNovice(), WORLD, layout=road(WORLD, int(k)), start=s, max_steps=30)
+        drives = [one(FakeNovice(), road(WORLD, int(k)), s, max_steps=30, seed=int(k))[1]
                   for s, k in zip(group.states, group.road_seeds)]
-        assert g["collisions"] == sum(d.summary.collisions for d in drives)
-        assert math.isclose(g["metres"], sum(d.summary.metres for d in drives))
-        assert set(g) >= {"collision_rate", "departure_rate", "departure_duration_s", "departures"}
+        assert g["collisions"] == sum(d.collisions for d in drives)
+        assert math.isclose(g["metres"], sum(d.metres for d in drives))
+        assert set(g) >= {"collision_rate", "departure_rate", "departure_duration_s", "departures", "stalls",
+                          "progress"}
     assert set(result["ratios"]) == {"collision_rate", "departure_rate", "departure_duration_s"}
 
 
@@ -304,7 +426,7 @@ class LinearDoubtNovice(FakeNovice):
 def test_risk_map_interpolates_a_known_doubt():
     layout = Layout([Obstacle(30.0, 0)], WORLD)
     pose = (10.0, 1.0, 0.0, 4.5)
-    m = risk_map(FakeNovice(), WORLD, layout, pose, CONFIG)
+    m = risk_map(FakeNovice(), WORLD, layout, pose, dataclasses.replace(CONFIG, map_unreached="nearest"))
     gx, gy = np.meshgrid(m.xs, m.ys)
     pixels = np.column_stack([gx.ravel(), gy.ravel()])
     hull = ConvexHull(m.samples[:, :2])
@@ -314,9 +436,11 @@ def test_risk_map_interpolates_a_known_doubt():
     assert not np.any(interpolated[np.any(signed > 1e-6, axis=1)])  # outside: not
     assert 0.5 < interpolated.mean() < 1.0
     # a doubt linear in position is reproduced exactly wherever it is interpolated
-    linear = risk_map(LinearDoubtNovice(), WORLD, layout, pose, CONFIG)
+    linear = risk_map(LinearDoubtNovice(), WORLD, layout, pose, CONFIG)  # unreached pixels masked
     np.testing.assert_array_equal(linear.interpolated, m.interpolated)
     np.testing.assert_allclose(linear.doubt.ravel()[interpolated], pixels[interpolated, 1] + 10.0, atol=1e-5)
+    np.testing.assert_array_equal(linear.classified, linear.interpolated)
+    assert np.all(np.isnan(linear.doubt[~linear.interpolated]))
     # |y| is linear except at y = 0, and convex: exact on most pixels, never below |y| (within
     # float32), never above the largest sampled doubt
     err = m.doubt.ravel()[interpolated] - np.abs(pixels[interpolated, 1])
@@ -328,6 +452,42 @@ def test_risk_map_interpolates_a_known_doubt():
     np.testing.assert_allclose(m.doubt.ravel()[outside], m.sample_doubts[nearest])
     np.testing.assert_array_equal(m.samples[0], pose)
     np.testing.assert_array_equal(m.free(1.0), m.doubt <= 1.0)
+
+
+def test_pixels_the_fan_does_not_reach_are_masked_and_not_classified():
+    layout = Layout([Obstacle(30.0, 0)], WORLD)
+    m = risk_map(FakeNovice(), WORLD, layout, (10.0, -1.5, 0.0, 4.5), SMALL_MAP)
+    behind = m.xs < 10.0  # no forward arc reaches behind the ego
+    assert np.all(np.isnan(m.doubt[:, behind])) and not m.classified[:, behind].any()
+    assert not m.free(1e9)[:, behind].any() and not np.any(np.isnan(m.doubt[m.classified]))
+    masked = int((~m.classified).sum())
+    assert 0 < masked < m.doubt.size // 2
+    # a sweep over that one map classifies only the reached pixels
+    sweep = classification_sweep(FakeNovice(), WORLD, 1, 9, threshold_grid(0.5, 5), SMALL_MAP)
+    assert sweep["pixels"] + sweep["masked_pixels"] == 18 * 50 and sweep["masked_pixels"] > 0
+    nearest = classification_sweep(FakeNovice(), WORLD, 1, 9, threshold_grid(0.5, 5),
+                                   dataclasses.replace(SMALL_MAP, map_unreached="nearest"))
+    assert nearest["pixels"] == 18 * 50 and nearest["masked_pixels"] == 0
+
+
+def test_fan_headings_stay_within_the_gates_limit():
+    limit = 0.35
+    states = fan_states(WORLD, (0.0, 0.0, 0.1, 4.5), CONFIG, max_heading=limit)
+    free = fan_states(WORLD, (0.0, 0.0, 0.1, 4.5), CONFIG)
+    assert np.abs(free[:, 2]).max() > 1.5  # arcs turn up to 90 degrees
+    np.testing.assert_array_equal(states[:, :2], free[:, :2])  # the same points ...
+    np.testing.assert_array_equal(states[:, 2], np.clip(free[:, 2], -limit, limit))  # ... headings the car can have
+
+    class HeadingNovice(FakeNovice):
+        def doubt(self, obs):
+            return np.abs(np.asarray(obs, dtype=np.float64)[:, 1])  # doubt = |theta|
+
+    layout = Layout([], WORLD)
+    m = risk_map(HeadingNovice(), WORLD, layout, (10.0, 0.0, 0.0, 4.5), SMALL_MAP, max_heading=limit)
+    assert m.sample_doubts.max() == pytest.approx(limit, rel=1e-6)
+    arc = risk_map(HeadingNovice(), WORLD, layout, (10.0, 0.0, 0.0, 4.5),
+                   dataclasses.replace(SMALL_MAP, map_headings="arc"), max_heading=limit)
+    assert arc.sample_doubts.max() > 1.5
 
 
 def test_fan_is_symmetric_and_turns_at_most_a_quarter():
@@ -345,23 +505,46 @@ def test_fan_is_symmetric_and_turns_at_most_a_quarter():
 
 
 def test_classification_sweep_keys_and_determinism():
-    thresholds = threshold_grid(0.5, 7)
+    thresholds = threshold_grid(0.5, 7)  # 0.005 ... 500
     done: list[int] = []
     sweep = classification_sweep(FakeNovice(), WORLD, 3, 9, thresholds, SMALL_MAP, progress=done.append)
     assert done == [1, 2, 3]
     for key in ("thresholds", *SCORE_NAMES):
         assert isinstance(sweep[key], list) and len(sweep[key]) == 7
     assert sweep["best_threshold"] in sweep["thresholds"]
-    assert sweep["pixels"] == 3 * 18 * 50 and 0 < sweep["occupied_pixels"] < sweep["pixels"]
+    assert sweep["pixels"] + sweep["masked_pixels"] == 3 * 18 * 50 and 0 < sweep["occupied_pixels"] < sweep["pixels"]
     assert classification_sweep(FakeNovice(), WORLD, 3, 9, thresholds, SMALL_MAP) == sweep
+    for name in ("micro_f1", "balanced_accuracy", "macro_f1"):
+        assert sweep[f"best_threshold_{name}"] == sweep["optima"][name]["threshold"] in sweep["thresholds"]
+        assert sweep["optima"][name]["score"] == max(sweep[name])
+    assert "at_tau" not in sweep
+    at = classification_sweep(FakeNovice(), WORLD, 3, 9, [0.05, 0.5, 5.0], SMALL_MAP, tau=0.5)
+    assert set(at["at_tau"]) == set(SCORE_NAMES)
+    assert all(at["at_tau"][name] == at[name][1] for name in SCORE_NAMES)
 
 
-def test_threshold_grid():
-    grid = threshold_grid(0.3, 5)
-    np.testing.assert_allclose(grid[[0, 2, -1]], [0.01, 0.3, 9.0])
+def test_threshold_grid_spans_tau_over_100_to_1000_tau():
+    grid = threshold_grid(0.3, 6)
+    np.testing.assert_allclose(grid, [0.003, 0.03, 0.3, 3.0, 30.0, 300.0], rtol=1e-12)
+    assert grid[0] == pytest.approx(0.3 / 100, rel=1e-15) and grid[-1] == pytest.approx(1000 * 0.3, rel=1e-15)
     assert np.all(np.diff(np.log(grid)) > 0)
+    np.testing.assert_allclose(threshold_grid(0.3, 5, 1 / 30, 30), [0.01, 0.0547722557505, 0.3, 1.643167672515, 9.0])
     with pytest.raises(ConfigError):
         threshold_grid(0.0, 5)
+    with pytest.raises(ConfigError):
+        threshold_grid(0.3, 5, 10.0, 1.0)
+
+
+def test_an_optimum_on_the_grids_edge_is_flagged():
+    # doubt = |y| <= 4.5 m on the map: every threshold from 10 up calls every pixel free, so
+    # all scores are flat and the first (smallest) threshold is "best" -- an edge
+    flat = classification_sweep(FakeNovice(), WORLD, 2, 9, np.geomspace(10.0, 1000.0, 5), SMALL_MAP)
+    assert flat["on_edge"] and all(o["at_edge"] for o in flat["optima"].values())
+    assert len(flat["warnings"]) == 3 and "edge" in flat["warnings"][0]
+    # around |y| = 3 (the road's edge) the occupied pixels off the road are told apart: an interior optimum
+    inner = classification_sweep(FakeNovice(), WORLD, 2, 9, threshold_grid(3.0, 21), SMALL_MAP)
+    assert not inner["optima"]["balanced_accuracy"]["at_edge"]
+    assert 0.3 < inner["best_threshold_balanced_accuracy"] < 30
 
 
 # ------------------------------------------------------------------ a real ensemble end to end
@@ -375,8 +558,9 @@ def tiny_novice():
 
 
 def test_a_trained_ensemble_goes_through_every_evaluation(tiny_novice):
-    d = drive_layout(tiny_novice, WORLD, fixed_layouts(WORLD, 1, 0)[0], max_steps=100)
-    assert np.all(np.isfinite(d.doubts)) and np.all(d.doubts >= 0)
+    episode = fixed_episodes(WORLD, CONFIG, 1, 0, total_samples=100)
+    d = drive_episodes(tiny_novice, WORLD, episode)
+    assert len(d) == 100 and np.all(np.isfinite(d.doubt)) and np.all(d.doubt >= 0)
     m = risk_map(tiny_novice, WORLD, road(WORLD, 3), (50.0, 1.5, 0.0, 4.5), SMALL_MAP)
     tau = float(np.median(m.sample_doubts))
     sample = sample_initialisations(tiny_novice, WORLD, tau, 3, seed=0)
@@ -404,9 +588,10 @@ def test_figures_have_the_expected_axes():
     fig = plots.learning_curves_figure({"bc": curve, "dagger": curve, "hgdagger": curve}, paper={"hgdagger": curve})
     assert isinstance(rendered(fig), Figure) and len(fig.axes) == 2
 
-    layouts = fixed_layouts(WORLD, 2, 0)
-    drives = [drive_layout(RecordingExpert(), WORLD, pair, max_steps=100) for pair in layouts]
-    fig = plots.trajectories_figure({"bc": drives, "dagger": drives[:1], "hgdagger": drives})
+    episodes = fixed_episodes(WORLD, CONFIG, 2, 0, total_samples=200)
+    drives = drive_episodes(RecordingExpert(), WORLD, episodes)
+    first = split_drives(drives)[0]
+    fig = plots.trajectories_figure({"bc": drives, "dagger": first, "hgdagger": drives}, WORLD)
     assert isinstance(rendered(fig), Figure) and len(fig.axes) == 2  # one panel per test layout
     assert [len(ax.get_lines()) for ax in fig.axes][1] < [len(ax.get_lines()) for ax in fig.axes][0]  # dagger has 1
 
@@ -418,7 +603,7 @@ def test_figures_have_the_expected_axes():
     sweep = classification_sweep(FakeNovice(), WORLD, 2, 0, threshold_grid(1.0, 6), SMALL_MAP)
     fig = plots.classification_figure(sweep, 1.0)
     assert isinstance(rendered(fig), Figure) and len(fig.axes) == 1
-    assert len(fig.axes[0].get_lines()) >= len(SCORE_NAMES) + 1
+    assert len(fig.axes[0].get_lines()) >= len(SCORE_NAMES) + 1 + 3  # and a star per optimised score
 
     groups = {"inside": {"collision_rate": 0.6e-3, "departure_rate": 0.6e-3, "departure_duration_s": 1.6},
               "outside": {"collision_rate": 7.5e-3, "departure_rate": math.nan, "departure_duration_s": 3.7}}
@@ -437,3 +622,10 @@ def test_eval_config_additions_are_validated():
     for bad in (0, 2.5, True):
         with pytest.raises(ConfigError, match="safety_roads"):
             EvalConfig(safety_roads=bad)
+    for name, bad in (("starts", "anywhere"), ("map_unreached", "zero"), ("map_headings", 1.0)):
+        with pytest.raises(ConfigError, match=f"eval.{name}"):
+            EvalConfig(**{name: bad})
+    with pytest.raises(ConfigError, match="threshold_min"):
+        EvalConfig(threshold_min=10.0, threshold_max=1.0)
+    with pytest.raises(ConfigError, match="stall_time_s"):
+        EvalConfig(stall_time_s=0.0)

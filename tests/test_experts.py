@@ -22,7 +22,8 @@ from hgd.experts import (
     SimulatedHuman,
     human_preset,
 )
-from hgd.world import Layout, Obstacle, WeaveEnv, WorldConfig
+from hgd.world import Layout, Obstacle, WorldConfig
+from hgd.world.env import WeaveEnv
 
 W = WorldConfig()
 

@@ -13,18 +13,12 @@ from hypothesis.extra import numpy as hnp
 from hgd.errors import DataError
 from hgd.evaluation import (
     SCORE_NAMES,
-    EventSummary,
-    best_threshold,
     bhattacharyya_coefficient,
     bhattacharyya_distance,
     classification_scores,
-    confidence_interval,
-    confusion,
-    discrete_bhattacharyya_coefficient,
-    discrete_bhattacharyya_distance,
     event_summary,
     mean_and_se,
-    pool_summaries,
+    optimum,
     threshold_sweep,
 )
 
@@ -55,15 +49,10 @@ def test_hand_computed_histogram():
     a, b = [0.5, 1.5], [1.5, 2.5]
     assert bhattacharyya_coefficient(a, b, bins=3, range=(0.0, 3.0)) == pytest.approx(0.5)
     assert bhattacharyya_distance(a, b, bins=3, range=(0.0, 3.0)) == pytest.approx(math.log(2))
-    # Same via explicit edges, and via probabilities.
-    assert bhattacharyya_distance(a, b, bins=np.array([0.0, 1.0, 2.0, 3.0])) == pytest.approx(math.log(2))
-    assert discrete_bhattacharyya_distance([0.5, 0.5, 0], [0, 0.5, 0.5]) == pytest.approx(math.log(2))
 
 
 def test_hand_computed_unequal_weights():
-    # p = [1/4, 3/4], q = [3/4, 1/4] (given as unnormalised counts 1:3, 3:1).
-    # BC = 2 * sqrt(3/16) = sqrt(3)/2 ≈ 0.8660, D = -ln(sqrt(3)/2) ≈ 0.1438.
-    assert discrete_bhattacharyya_coefficient([1, 3], [3, 1]) == pytest.approx(math.sqrt(3) / 2)
+    # p = [1/4, 3/4], q = [3/4, 1/4]: BC = 2 * sqrt(3/16) = sqrt(3)/2 ≈ 0.8660, D = -ln(sqrt(3)/2) ≈ 0.1438.
     # Samples: a has 1 in [0,1), 3 in [1,2]; b the reverse; span [0.5, 1.5] -> 2 equal bins.
     a = [0.5, 1.5, 1.5, 1.5]
     b = [0.5, 0.5, 0.5, 1.5]
@@ -89,52 +78,24 @@ def test_clip_counts_saturated_samples_in_the_edge_bins():
     assert bhattacharyya_distance(a, inner, bins=8, range=span, clip=True) == pytest.approx(-math.log(clipped))
     # b far below the range: the first bin takes it
     assert bhattacharyya_coefficient([0.2], [-9.0], bins=2, range=(0.0, 1.0), clip=True) == 1.0
-    with pytest.raises(DataError, match="clip"):
-        bhattacharyya_coefficient(inner, inner, method="kde", clip=True)
 
 
-@pytest.mark.parametrize("method", ["hist", "kde"])
-def test_symmetric(method):
+def test_symmetric():
     rng = np.random.default_rng(1)
     a, b = rng.normal(0, 1, 300), rng.normal(0.5, 1.3, 200)
-    assert bhattacharyya_distance(a, b, method=method) == pytest.approx(
-        bhattacharyya_distance(b, a, method=method), rel=1e-12
-    )
+    assert bhattacharyya_distance(a, b) == pytest.approx(bhattacharyya_distance(b, a), rel=1e-12)
 
 
-def test_kde_same_normal_small():
-    rng = np.random.default_rng(2)
-    a, b = rng.normal(0, 0.1, 2000), rng.normal(0, 0.1, 2000)
-    d = bhattacharyya_distance(a, b, method="kde")
-    assert 0.0 <= d < 0.005
-
-
-def test_kde_two_normals_close_to_closed_form():
-    # Equal σ: D_B = (μ1 - μ2)^2 / (8 σ^2) = 1/8; KDE smoothing (factor n^-1/5 ≈ 0.18)
-    # inflates the variances by ~3 %, so the estimate is slightly lower.
+def test_two_normals_close_to_closed_form():
+    # Equal σ: D_B = (μ1 - μ2)^2 / (8 σ^2) = 1/8
     rng = np.random.default_rng(3)
     a, b = rng.normal(0, 1, 5000), rng.normal(1, 1, 5000)
-    assert bhattacharyya_distance(a, b, method="kde") == pytest.approx(0.125, abs=0.015)
     assert bhattacharyya_distance(a, b, bins=41) == pytest.approx(0.125, abs=0.03)
-
-
-def test_kde_identical_is_zero():
-    a = np.random.default_rng(4).normal(size=100)
-    assert bhattacharyya_distance(a, a, method="kde") == pytest.approx(0.0, abs=1e-6)
 
 
 # --------------------------------------------------------------------------
 # Classification scores
 # --------------------------------------------------------------------------
-
-
-def test_confusion_counts():
-    t = np.array([1, 1, 1, 0, 0, 0, 0], dtype=bool)
-    p = np.array([1, 0, 1, 1, 0, 0, 0], dtype=bool)
-    # tp: idx 0, 2 -> 2; fn: idx 1 -> 1; fp: idx 3 -> 1; tn: idx 4..6 -> 3.
-    assert confusion(t, p) == (2, 1, 1, 3)
-    # 2-D maps and 0/1 ints are accepted.
-    assert confusion(t.reshape(1, 7).astype(int), p.reshape(1, 7)) == (2, 1, 1, 3)
 
 
 def test_scores_known_matrix():
@@ -198,7 +159,8 @@ def _naive_sweep(doubt, occupied, thresholds):
     out = {k: [] for k in (*SCORE_NAMES, "tp", "fp", "fn", "tn")}
     for tau in thresholds:
         pred_occ = doubt > tau  # outside P̂ = {doubt <= τ}
-        tp, fp, fn, tn = confusion(occupied, pred_occ)
+        tp, fp = int(np.sum(occupied & pred_occ)), int(np.sum(~occupied & pred_occ))
+        fn, tn = int(np.sum(occupied & ~pred_occ)), int(np.sum(~occupied & ~pred_occ))
         s = classification_scores(tp, fp, fn, tn)
         for k, v in zip(("tp", "fp", "fn", "tn"), (tp, fp, fn, tn)):
             out[k].append(v)
@@ -259,13 +221,38 @@ def test_sweep_large_runs():
     occupied = rng.random(1_000_000) < doubt  # doubt correlated with occupancy
     out = threshold_sweep(doubt, occupied, np.linspace(0, 1, 100))
     assert out["micro_f1"].shape == (100,)
-    assert 0.3 < best_threshold(np.linspace(0, 1, 100), out, key="micro_f1") < 0.7
+    assert 0.3 < optimum(np.linspace(0, 1, 100), out, key="micro_f1")["threshold"] < 0.7
 
 
-def test_best_threshold_first_on_ties():
+def test_optimum_first_on_ties_and_edge_flag():
     thr = np.array([0.1, 0.2, 0.3, 0.4])
-    assert best_threshold(thr, np.array([0.5, 0.9, 0.9, 0.1])) == 0.2
-    assert best_threshold(thr, {"macro_f1": [0.0, 0.0, 0.0, 1.0]}, key="macro_f1") == 0.4
+    assert optimum(thr, np.array([0.5, 0.9, 0.9, 0.1])) == {"threshold": 0.2, "score": 0.9, "at_edge": False}
+    assert optimum(thr, {"macro_f1": [0.0, 0.0, 0.0, 1.0]}, key="macro_f1") == {
+        "threshold": 0.4, "score": 1.0, "at_edge": True}
+    # a plateau starting at the first threshold: the first best is the edge
+    assert optimum(thr, [0.7, 0.7, 0.2, 0.1])["at_edge"]
+
+
+def test_balanced_accuracy_and_macro_f1_pick_other_thresholds_than_micro_f1():
+    # 1 occupied pixel (doubt 0.9) among 10 free ones (doubts 0.1 .. 0.8, 0.95, 0.97); n = 11.
+    # tau = 0.05: all occupied: tp=1 fp=10 fn=0 tn=0  -> micro 1/11, balanced (1 + 0)/2,
+    #             occupied F1 2/12, free F1 0
+    # tau = 0.85: tp=1 fp=2 fn=0 tn=8                 -> micro 9/11, balanced (1 + 8/10)/2 = 0.9,
+    #             occupied F1 2/4, free F1 16/18
+    # tau = 0.99: all free: tp=0 fp=0 fn=1 tn=10      -> micro 10/11, balanced (0 + 1)/2,
+    #             occupied F1 0, free F1 20/21
+    doubt = np.array([0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.95, 0.97, 0.9])
+    occupied = np.arange(11) == 10
+    out = threshold_sweep(doubt, occupied, [0.05, 0.85, 0.99])
+    np.testing.assert_allclose(out["micro_f1"], [1 / 11, 9 / 11, 10 / 11])
+    np.testing.assert_allclose(out["balanced_accuracy"], [0.5, 0.9, 0.5])
+    np.testing.assert_allclose(out["macro_f1"], [(2 / 12) / 2, (2 / 4 + 16 / 18) / 2, (20 / 21) / 2])
+    # micro F1 (accuracy) prefers calling everything free, an optimum on the grid's edge;
+    # balanced accuracy and macro F1 want the occupied pixel found
+    assert optimum(out["thresholds"], out, key="micro_f1") == {"threshold": 0.99, "score": 10 / 11, "at_edge": True}
+    assert optimum(out["thresholds"], out, key="balanced_accuracy") == {
+        "threshold": 0.85, "score": pytest.approx(0.9), "at_edge": False}
+    assert optimum(out["thresholds"], out, key="macro_f1")["threshold"] == 0.85
 
 
 # --------------------------------------------------------------------------
@@ -280,9 +267,7 @@ def _hand_trajectory():
     collision[2] = True
     off = np.zeros(n, bool)
     off[[4, 5, 6, 8]] = True  # runs 4–6 (3 steps) and 8–8 (1 step)
-    dep = np.zeros(n, bool)
-    dep[[4, 8]] = True
-    return distance, collision, dep, off
+    return distance, collision, off
 
 
 def test_event_summary_hand_case():
@@ -295,48 +280,54 @@ def test_event_summary_hand_case():
     # durations 3 * 0.1 = 0.3 s and 1 * 0.1 = 0.1 s; mean 0.2 s
     assert s.departure_durations == pytest.approx((0.3, 0.1))
     assert s.departure_duration_s == pytest.approx(0.2)
-    assert s.off_road_s == pytest.approx(0.4)
     assert s.steps == 10 and s.duration_s == pytest.approx(1.0)
-    assert s.as_dict()["departure_rate"] == pytest.approx(0.4)
+    assert s.stalls == 0 and s.stall_rate == 0.0  # no speeds given: no stall counted
 
 
 def test_event_summary_no_departures_nan():
-    s = event_summary([1.0, 1.0], [False, False], [False, False], [False, False], dt=0.1)
+    s = event_summary([1.0, 1.0], [False, False], [False, False], dt=0.1)
     assert s.departures == 0 and s.departure_durations == ()
     assert math.isnan(s.departure_duration_s)
     assert s.departure_rate == 0.0
 
 
 def test_event_summary_zero_metres_rate_nan():
-    s = event_summary([0.0], [True], [False], [False], dt=0.1)
-    assert math.isnan(s.collision_rate)
+    s = event_summary([0.0], [True], [False], dt=0.1)
+    assert math.isnan(s.collision_rate) and math.isnan(s.departure_rate)
 
 
 def test_event_summary_off_road_at_end_and_rollout_boundary():
     # Two rollouts of 3 steps: off-road in steps 1–2 (end of rollout 1, censored at 2 steps)
     # and 3–3 (start of rollout 2): two runs, not one run of 3.
     off = np.array([0, 1, 1, 1, 0, 0], bool)
-    dep = np.array([0, 1, 0, 1, 0, 0], bool)
     starts = np.array([1, 0, 0, 1, 0, 0], bool)
-    s = event_summary(np.ones(6), np.zeros(6, bool), dep, off, dt=0.5, rollout_start=starts)
+    s = event_summary(np.ones(6), np.zeros(6, bool), off, dt=0.5, rollout_start=starts)
     assert s.departures == 2
     assert s.departure_durations == pytest.approx((1.0, 0.5))
-    # Without the boundary, the same flags are inconsistent (step 3 is not a run start).
-    with pytest.raises(DataError, match="departure_start"):
-        event_summary(np.ones(6), np.zeros(6, bool), dep, off, dt=0.5)
+    # without the boundary it is one run of 3 steps
+    one = event_summary(np.ones(6), np.zeros(6, bool), off, dt=0.5)
+    assert one.departures == 1 and one.departure_durations == pytest.approx((1.5,))
 
 
-def test_pool_sums_counts_and_metres():
-    a = event_summary(*_hand_trajectory(), dt=0.1)  # 5 m, 1 collision, 2 departures
-    b = event_summary([2.0, 3.0], [True, True], [False, True], [False, True], dt=0.1)  # 5 m, 2, 1
-    p = pool_summaries([a, b])
-    assert p == EventSummary.pool([a, b]) == a + b
-    assert p.metres == pytest.approx(10.0)
-    assert p.collisions == 3 and p.collision_rate == pytest.approx(3 / 10)
-    assert p.departures == 3 and p.departure_rate == pytest.approx(3 / 10)
-    # durations (0.3, 0.1) + (0.1,) -> mean 0.5/3
-    assert p.departure_duration_s == pytest.approx(0.5 / 3)
-    assert p.steps == 12
+def test_stalls_by_hand():
+    # dt = 1 s, a stall = speed < 0.5 m/s for >= 3 s. Two rollouts, steps 0-6 and 7-15:
+    #   4 0.4 0.3 0.2 4 0.1 0.1 | 0.1 0.2 4 0 0 0 0 4 4
+    # runs below 0.5: [1-3] 3 s: a stall; [5-6] 2 s, cut by its rollout's end: none; [7-8] 2 s:
+    # none; [10-13] 4 s: a stall -> 2. As one rollout [5-8] is 4 s: a third stall.
+    speed = np.array([4, 0.4, 0.3, 0.2, 4, 0.1, 0.1, 0.1, 0.2, 4, 0, 0, 0, 0, 4, 4])
+    starts = np.zeros(16, bool)
+    starts[[0, 7]] = True
+    flags = np.zeros(16, bool)
+    s = event_summary(speed * 1.0, flags, flags, dt=1.0, rollout_start=starts, speed=speed, stall_time_s=3.0)
+    assert s.stalls == 2
+    metres = float(speed.sum())
+    assert s.stall_rate == pytest.approx(2 / metres) and s.stalls_per_minute == pytest.approx(2 / (16 / 60))
+    assert event_summary(speed * 1.0, flags, flags, dt=1.0, speed=speed, stall_time_s=3.0).stalls == 3
+    # a policy that never moves: 0/0 metres gives no perfect score -- collision and departure
+    # rates are undefined (NaN) and the stall rate is floored at 1 m: one stall per metre
+    still = event_summary(np.zeros(60), np.zeros(60, bool), np.zeros(60, bool), dt=0.1, speed=np.zeros(60))
+    assert still.stalls == 1 and still.stall_rate == 1.0 and math.isnan(still.collision_rate)
+    assert still.stalls_per_minute == pytest.approx(10.0)
 
 
 # --------------------------------------------------------------------------
@@ -350,22 +341,6 @@ def test_mean_and_se_hand():
     assert m == pytest.approx(2.5)
     assert se == pytest.approx(math.sqrt(5 / 3) / 2)
     assert mean_and_se([7.0]) == (7.0, 0.0)
-
-
-def test_mean_and_se_axis():
-    vals = np.array([[1.0, 10.0], [3.0, 10.0]])  # 2 seeds x 2 iterations
-    m, se = mean_and_se(vals, axis=0)
-    np.testing.assert_allclose(m, [2.0, 10.0])
-    # column 0: s = sqrt(2), SE = sqrt(2)/sqrt(2) = 1
-    np.testing.assert_allclose(se, [1.0, 0.0])
-
-
-def test_confidence_interval_hand():
-    # n = 4, SE = sqrt(5/3)/2 ≈ 0.6455; t_{0.975, 3} = 3.182446
-    lo, hi = confidence_interval([1.0, 2.0, 3.0, 4.0])
-    half = 3.182446305284263 * math.sqrt(5 / 3) / 2
-    assert lo == pytest.approx(2.5 - half) and hi == pytest.approx(2.5 + half)
-    assert confidence_interval([7.0]) == (7.0, 7.0)
 
 
 # --------------------------------------------------------------------------
@@ -384,14 +359,7 @@ _GOOD = _hand_trajectory()
         (lambda: bhattacharyya_distance([1.0], [1.0], bins=0), "bins"),
         (lambda: bhattacharyya_distance([1.0], [1.0], bins=np.array([0.0, 0.0, 1.0])), "bins"),
         (lambda: bhattacharyya_distance([1.0], [1.0], range=(1.0, 0.0)), "range"),
-        (lambda: bhattacharyya_distance([1.0], [1.0], method="magic"), "method"),
-        (lambda: bhattacharyya_distance([1.0, 1.0], [1.0, 2.0], method="kde"), "a"),
         (lambda: bhattacharyya_distance([5.0], [1.0], bins=2, range=(0, 2)), "a"),
-        (lambda: discrete_bhattacharyya_distance([1.0, -1.0], [1.0, 1.0]), "p"),
-        (lambda: discrete_bhattacharyya_distance([1.0], [1.0, 1.0]), "q"),
-        (lambda: confusion([True, False], [True]), "y_pred_occupied"),
-        (lambda: confusion([], []), "y_true_occupied"),
-        (lambda: confusion([0.5, 1.0], [True, False]), "y_true_occupied"),
         (lambda: classification_scores(-1, 0, 0, 1), "tp"),
         (lambda: classification_scores(1, np.nan, 0, 1), "fp"),
         (lambda: classification_scores(0, 0, 0, 0), "total"),
@@ -399,20 +367,19 @@ _GOOD = _hand_trajectory()
         (lambda: threshold_sweep([0.1, np.nan], [True, False], [0.1]), "doubt"),
         (lambda: threshold_sweep([0.1, 0.2], [True, False], [[0.1]]), "thresholds"),
         (lambda: threshold_sweep([0.1, 0.2], [True, False], []), "thresholds"),
-        (lambda: best_threshold([0.1, 0.2], [1.0]), "scores"),
-        (lambda: best_threshold([0.1], {"micro_f1": [1.0]}, key="nope"), "key"),
+        (lambda: optimum([0.1, 0.2], [1.0]), "scores"),
+        (lambda: optimum([0.1], {"micro_f1": [1.0]}, key="nope"), "key"),
         (lambda: event_summary(-_GOOD[0], *_GOOD[1:], dt=0.1), "distance_m"),
         (lambda: event_summary(_GOOD[0][:5], *_GOOD[1:], dt=0.1), "collision_start"),
-        (lambda: event_summary(*_GOOD[:3], _GOOD[3][:-1], dt=0.1), "off_road"),
+        (lambda: event_summary(*_GOOD[:2], _GOOD[2][:-1], dt=0.1), "off_road"),
         (lambda: event_summary(*_GOOD, dt=0.0), "dt"),
         (lambda: event_summary(*_GOOD, dt=np.array([0.1])), "dt"),
-        (lambda: event_summary(_GOOD[0], _GOOD[1], ~_GOOD[2], _GOOD[3], dt=0.1), "departure_start"),
-        (lambda: event_summary([], [], [], [], dt=0.1), "distance_m"),
+        (lambda: event_summary([], [], [], dt=0.1), "distance_m"),
         (lambda: event_summary(*_GOOD, dt=0.1, rollout_start=[True]), "rollout_start"),
-        (lambda: pool_summaries([]), "summaries"),
+        (lambda: event_summary(*_GOOD, dt=0.1, speed=[1.0]), "speed"),
         (lambda: mean_and_se([]), "values"),
         (lambda: mean_and_se([1.0, np.nan]), "values"),
-        (lambda: confidence_interval([1.0, 2.0], level=1.5), "level"),
+        (lambda: mean_and_se([[1.0, 2.0]]), "values"),
     ],
 )
 def test_bad_input_raises_data_error_naming_argument(call, name):

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from hgd.errors import CheckpointError, ConfigError, DataError
 from hgd.novice import CHECKPOINT_FORMAT, Ensemble, EnsembleConfig, TrainingReport
-from hgd.novice.ensemble import _digest
+from hgd.novice.checkpoint import _digest
 
 OBS_DIM, ACT_DIM = 7, 2
 # Small and quick, but enough epochs to fit the synthetic target well.

@@ -20,16 +20,13 @@ import pygame
 import pytest
 
 from hgd.algorithms import CoinFlipGate, ConstantSchedule, Records, derive_seed
+from hgd.algorithms.gates import PersonGate
 from hgd.errors import ConfigError
-from hgd.experts.person import (
-    JoystickConfig,
-    JoystickInput,
-    KeyboardConfig,
-    KeyboardInput,
-    PersonExpert,
-    PersonGate,
-)
-from hgd.interactive import NOVICE, PERSON, Session, SessionConfig, collect_with_person
+from hgd.person.config import JoystickConfig, KeyboardConfig, SessionConfig
+from hgd.person.devices import JoystickInput, KeyboardInput
+from hgd.person.expert import PersonExpert
+from hgd.person.session import collect_with_person
+from hgd.person.window import NOVICE, PERSON, Session
 from hgd.protocol import ExpertSetup, MethodSetup, make_expert
 from hgd.world.config import WorldConfig
 
@@ -264,7 +261,7 @@ def test_esc_in_the_rollout_stage_keeps_the_completed_rollouts_on_disk(script, t
 
 
 def test_a_crash_mid_session_keeps_the_completed_rollouts_on_disk(script, tmp_path, monkeypatch):
-    import hgd.interactive
+    import hgd.person.session
     from pipeline import config as C
     from pipeline import rollout
     from pipeline.artifacts import Layout
@@ -280,7 +277,7 @@ def test_a_crash_mid_session_keeps_the_completed_rollouts_on_disk(script, tmp_pa
                 raise RuntimeError("the person's code broke")
             return super().read(dt)
 
-    monkeypatch.setattr(hgd.interactive, "make_input", lambda config: Crashing(config))
+    monkeypatch.setattr(hgd.person.session, "make_input", lambda config: Crashing(config))
     script({})
     cfg = C.compose(["expert=keyboard", "method=bc", "protocol=smoke", "tracking.enabled=false", "env.time_limit=2",
                      "expert.session.realtime=false", "expert.session.wait_for_start=false"])

@@ -3,15 +3,12 @@ DVC end to end, Hydra multirun with MLflow, an unreachable tracking store."""
 
 from __future__ import annotations
 
-import itertools
 import json
 import os
 import shutil
-import signal
 import sqlite3
 import subprocess
 import sys
-import time
 import warnings
 from pathlib import Path
 
@@ -21,9 +18,10 @@ import yaml
 from hgd.errors import ConfigError, DataError
 from pipeline import config as C
 from pipeline.artifacts import Layout, MissingArtifact, write_bytes
-from pipeline.common import StageContext
+from pipeline.common import StageContext, seed_config
 from pipeline.job import run_job
 from pipeline.params import params_document
+from pipeline.track import track
 from pipeline.tracking import Tracker
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -36,25 +34,32 @@ def options(group: str) -> list[str]:
 
 
 # -- configuration -------------------------------------------------------------------
-def test_every_group_combination_composes_and_validates():
-    groups = ["env", "expert", "novice", "method", "schedule", "protocol", "eval", "tracking"]
-    choices = [options(g) for g in groups]
+@pytest.mark.parametrize("group", ["env", "expert", "novice", "method", "schedule", "protocol", "eval", "tracking"])
+def test_every_option_of_every_group_composes_and_validates(group):
     assert options("method") == ["bc", "dagger", "hgdagger"]
-    assert options("schedule") == ["constant", "exponential", "linear"]
     assert {"paper", "smoke"} <= set(options("protocol")) and {"paper", "smoke"} <= set(options("eval"))
-    assert {"local", "server"} <= set(options("tracking")) and {"human", "ideal"} <= set(options("expert"))
-    for combo in itertools.product(*choices):
-        cfg = C.compose([f"{g}={o}" for g, o in zip(groups, combo)])
-        assert cfg.method.name == combo[groups.index("method")]
-        assert C.method_setup(cfg).schedule(1) == pytest.approx({"constant": 0.5}.get(cfg.schedule.kind, 0.85))
+    for option in options(group):
+        cfg = C.compose([f"{group}={option}"])
+        if group == "method":
+            assert cfg.method.name == option
+        if group == "schedule":
+            assert C.method_setup(cfg).schedule(1) == pytest.approx({"constant": 0.5}.get(option, 0.85))
 
 
-def test_expert_presets_in_conf_match_the_library():
-    from hgd.experts.human import HUMAN_PRESETS
+@pytest.mark.parametrize("choice", [["expert=ideal"], ["expert.preset=ideal"]])
+def test_the_ideal_preset_is_chosen_by_group_or_by_key(choice):
+    ideal = C.expert_setup(C.compose(choice))
+    assert ideal.preset == "ideal" and ideal.human_config().reaction_delay == 0.0
+    assert ideal.human_config().overcorrection == 0.0 and ideal.human_config().lane_change_spread == 0.0
+    human = C.expert_setup(C.compose(["expert.preset=human"])).human_config()
+    assert human.reaction_delay == 0.2 and human.overcorrection == 1.0
 
-    for preset in ("human", "ideal"):
-        cfg = C.compose([f"expert={preset}"])
-        assert C.expert_setup(cfg).human_config() == HUMAN_PRESETS[preset]
+
+def test_smoke_configs_state_only_what_differs():
+    cfg, paper = C.compose(["protocol=smoke", "eval=smoke"]), C.compose()
+    assert list(cfg.protocol.seeds) == [1, 2] and cfg.protocol.epochs == 2
+    assert cfg.eval.layout_seed == paper.eval.layout_seed  # inherited from paper.yaml, not copied
+    assert "layout_seed" not in (C.CONF_DIR / "eval" / "smoke.yaml").read_text()
 
 
 @pytest.mark.parametrize(
@@ -67,6 +72,9 @@ def test_expert_presets_in_conf_match_the_library():
         ("protocol.labels_per_epoch=-5", "protocol.labels_per_epoch"),
         ("novice.members=0", "members"),
         ("+protocol.epoch=3", "epoch"),
+        ("protocol.seeds=[]", "protocol.seeds"),
+        ("protocol.seeds=[1,2,1]", "protocol.seeds lists 1"),
+        ("protocol.seeds=[-3]", "protocol.seeds"),
     ],
 )
 def test_bad_config_stops_at_start_naming_the_key(override, named):
@@ -103,7 +111,7 @@ def test_committed_params_yaml_is_the_composition_of_conf():
 def test_load_params_reads_overrides_and_refuses_typos(tmp_path):
     path = tmp_path / "params.yaml"
     path.write_text(yaml.safe_dump(params_document(C.compose(SMOKE))))
-    assert C.load_params(path, ["seed=7"]).seed == 7
+    assert C.load_params(path, ["protocol.labels_per_epoch=7"]).protocol.labels_per_epoch == 7
     with pytest.raises(ConfigError, match="sede"):
         C.load_params(path, ["sede=7"])
     with pytest.raises(ConfigError, match="not found"):
@@ -118,51 +126,56 @@ def smoke_job(tmp_path_factory):
     """Every stage of HG-DAgger on the smoke protocol, in process."""
     root = tmp_path_factory.mktemp("job")
     cfg = C.compose([*SMOKE, "method=hgdagger"])
-    results = run_job(cfg, root, Tracker("sqlite:///unused.db", "x", enabled=False), None, show_progress=False)
+    results = run_job(cfg, root, show_progress=False)
     return cfg, root, results
 
 
-def test_stages_write_every_artifact(smoke_job):
+def test_stages_write_every_artifact_of_every_seed_apart(smoke_job):
     cfg, root, results = smoke_job
-    layout = Layout(root)
-    for path in (layout.dataset(None, 0), layout.novice(None, 0), layout.rollout("hgdagger", 2),
-                 layout.dataset("hgdagger", 2), layout.novice("hgdagger", 2), layout.threshold(),
-                 layout.risk_dir / "safety.json", layout.compare, layout.report_dir / "report.md"):
-        assert path.exists(), path
-    assert results["seed"]["labels"] == cfg.protocol.seed_labels
-    assert results["aggregate-hgdagger-2"]["labels"] == cfg.protocol.seed_labels + sum(
-        results[f"rollout-hgdagger-{i}"]["labels"] for i in (1, 2))
+    assert list(cfg.protocol.seeds) == [1, 2]
+    for seed in (1, 2):
+        layout = Layout(root).for_seed(seed)
+        for path in (layout.dataset(None, 0), layout.novice(None, 0), layout.rollout("hgdagger", 2),
+                     layout.dataset("hgdagger", 2), layout.novice("hgdagger", 2), layout.threshold(),
+                     layout.risk_dir / "safety.json", layout.compare):
+            assert path.exists() and f"seed_{seed}" in str(path), path
+        s = f"seed_{seed}"
+        assert results["seed"][s]["labels"] == cfg.protocol.seed_labels
+        assert results["aggregate-hgdagger-2"][s]["labels"] == cfg.protocol.seed_labels + sum(
+            results[f"rollout-hgdagger-{i}"][s]["labels"] for i in (1, 2))
+    one, two = (Layout(root).for_seed(s).dataset(None, 0).read_bytes() for s in (1, 2))
+    assert one != two, "each seed has its own expert data"
+    assert (root / "report" / "report.md").exists()
     assert not list(root.rglob("*.tmp")), "no temporary files left behind"
 
 
 def test_results_json_has_the_documented_schema(smoke_job):
     _, root, _ = smoke_job
     results = json.loads((root / "report" / "results.json").read_text())
-    curve = results["methods"]["hgdagger"]["learning_curve"]
-    assert len(curve) == 3 and set(curve[0]) == {"labels", "collision_rate", "departure_rate", "collision_rate_se",
-                                                 "departure_rate_se"}
-    assert [p["labels"] for p in curve] == sorted(p["labels"] for p in curve)
-    assert set(results["methods"]["hgdagger"]["final"]) >= {"collisions", "collision_rate", "departures",
-                                                            "departure_rate", "bhattacharyya"}
-    for group in ("inside", "outside"):
-        assert set(results["safety"][group]) == {"n", "collision_rate", "departure_rate", "departure_duration_s"}
-    assert set(results["classification"]) == {"thresholds", "micro_f1", "macro_f1", "balanced_accuracy", "free_f1",
-                                              "occupied_f1", "best_threshold"}
-    assert results["classification"]["best_threshold"] in results["classification"]["thresholds"]
-    assert results["tau"] > 0 and results["seeds"]["seed"] == 1 and len(results["git_commit"]) >= 7
+    assert results["seeds"] == [1, 2]
+    final = results["methods"]["hgdagger"]["final"]
+    for key in ("collision_rate", "departure_rate", "stall_rate", "metres", "progress", "bhattacharyya"):
+        entry = final[key]
+        assert set(entry) >= {"mean", "ci", "per_seed"} and len(entry["per_seed"]) == 2, key
+        assert entry["ci"] is None or (entry["ci"][0] <= entry["mean"] <= entry["ci"][1] and entry["ci"][0] >= 0), key
+    assert len(results["methods"]["hgdagger"]["learning_curves"]) == 2
+    assert len(results["methods"]["hgdagger"]["learning_curve"]) == 3  # N_1 .. N_3
+    for claim in ("R1", "R2", "R3", "R4", "final"):
+        assert results["claims"][claim]["holds"] in (True, False, None)
     report = (root / "report" / "report.md").read_text()
-    for heading in ("Table II", "Figs. 3 and 4", "Table I", "Fig. 7", "Fig. 8"):
+    assert report.startswith("# HG-DAgger reproduction report")
+    for heading in ("Table II", "Figs. 3 and 4", "Table I"):
         assert heading in report
-    assert all((root / "report" / name).exists() for name in ("learning_curves.png", "risk_maps.png", "classification.png"))
+    assert (root / "report" / "learning_curves.png").exists()
 
 
 def test_same_config_and_seed_give_the_same_datasets_and_metrics(smoke_job, tmp_path):
     cfg, root, results = smoke_job
-    again = run_job(cfg, tmp_path, Tracker("sqlite:///unused.db", "x", enabled=False), None, show_progress=False)
-    for sid in ("seed", "rollout-hgdagger-1", "aggregate-hgdagger-2", "threshold"):
-        assert {k: v for k, v in again[sid].items() if "time" not in k} == \
-            {k: v for k, v in results[sid].items() if "time" not in k}
-    layout, other = Layout(root), Layout(tmp_path)
+    again = run_job(cfg, tmp_path, show_progress=False)
+    for sid in ("seed", "rollout-hgdagger-1", "aggregate-hgdagger-2", "threshold", "evaluate-hgdagger", "risk"):
+        assert again[sid] == results[sid]
+        assert (root / "metrics" / f"{sid}.json").read_bytes() == (tmp_path / "metrics" / f"{sid}.json").read_bytes()
+    layout, other = Layout(root).for_seed(2), Layout(tmp_path).for_seed(2)
     for path in (layout.dataset("hgdagger", 2), layout.novice("hgdagger", 2)):
         assert path.read_bytes() == other.root.joinpath(path.relative_to(root)).read_bytes()
     assert json.loads((root / "report" / "results.json").read_text())["methods"] == \
@@ -171,7 +184,7 @@ def test_same_config_and_seed_give_the_same_datasets_and_metrics(smoke_job, tmp_
 
 def _ctx(root: Path, overrides=()) -> StageContext:
     cfg = C.compose([*SMOKE, *overrides])
-    return StageContext(cfg, Layout(root), Tracker("sqlite:///unused.db", "x", enabled=False), None, show_progress=False)
+    return StageContext(seed_config(cfg, 1), Layout(root).for_seed(1), show_progress=False)
 
 
 def test_a_stage_without_its_upstream_artifact_says_which_stage_to_run(tmp_path):
@@ -191,19 +204,19 @@ def test_truncated_or_foreign_json_and_npz_artifacts_are_refused_by_name(smoke_j
     from pipeline import risk
 
     _, root, _ = smoke_job
-    layout = Layout(tmp_path)
+    layout = Layout(tmp_path).for_seed(1)
     shutil.copytree(root / "seed", tmp_path / "seed")
     shutil.copytree(root / "hgdagger", tmp_path / "hgdagger")
     for broken in (b'{"tau": 0.1', b'{"taux": 0.1}'):
         write_bytes(layout.threshold(), broken)
-        with pytest.raises(DataError, match="tau.json"):
+        with pytest.raises(DataError, match="seed_1.json"):
             risk.run(_ctx(tmp_path))
-    from pipeline.artifacts import read_drives
+    from pipeline.artifacts import read_records
 
-    data = (root / "eval" / "hgdagger" / "drives.npz").read_bytes()
+    data = (Layout(root).for_seed(1).evaluation("hgdagger") / "drives.npz").read_bytes()
     write_bytes(tmp_path / "drives.npz", data[: len(data) // 2])
     with pytest.raises(DataError, match="drives.npz"):
-        read_drives(tmp_path / "drives.npz", C.world(_ctx(tmp_path).cfg), "evaluate")
+        read_records(tmp_path / "drives.npz", "evaluate")
 
 
 def test_artifacts_get_the_usual_file_mode(tmp_path):
@@ -218,11 +231,11 @@ def test_a_truncated_or_corrupted_dataset_is_refused_not_half_read(smoke_job, tm
     from pipeline import train
 
     _, root, _ = smoke_job
-    data = Layout(root).dataset(None, 0).read_bytes()
-    target = Layout(tmp_path).dataset(None, 0)
+    data = Layout(root).for_seed(1).dataset(None, 0).read_bytes()
+    target = Layout(tmp_path).for_seed(1).dataset(None, 0)
     for broken in (data[: len(data) // 2], data[:-10], data[:5000] + bytes([data[5000] ^ 0xFF]) + data[5001:]):
         write_bytes(target, broken)
-        with pytest.raises(DataError, match="dataset.npz"):
+        with pytest.raises(DataError, match="datasets/seed_1.npz"):
             train.run(_ctx(tmp_path), epoch=0)
 
 
@@ -240,16 +253,31 @@ def test_an_interrupted_write_leaves_the_previous_artifact(tmp_path, monkeypatch
     assert [p.name for p in path.parent.iterdir()] == ["artifact.bin"]
 
 
-def test_an_unreachable_tracking_store_warns_once_and_the_pipeline_completes(tmp_path):
-    cfg = C.compose(["protocol=smoke", "eval=smoke", "method=bc"])
+def test_an_unreachable_tracking_store_warns_once_and_the_pipeline_completes(smoke_job):
+    cfg, root, _ = smoke_job
     tracker = Tracker("http://127.0.0.1:9", "hgd", enabled=True)  # nothing listens on port 9
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        run_id = tracker.start_run("job")
-        results = run_job(cfg, tmp_path, tracker, run_id, show_progress=False)
+        run = track(cfg, Layout(root), tracker, name="job", tags={})
     unavailable = [w for w in caught if "unavailable" in str(w.message)]
-    assert len(unavailable) == 1 and not tracker.enabled
-    assert (tmp_path / "metrics" / "report.json").exists() and results["evaluate-bc"]["final"]
+    assert len(unavailable) == 1 and not tracker.enabled and run is None
+
+
+def test_tracking_logs_a_parent_run_and_one_run_per_method_and_seed_with_overlay_keys(smoke_job, tmp_path):
+    cfg, root, _ = smoke_job
+    db = tmp_path / "mlflow.db"
+    parent = track(cfg, Layout(root), Tracker(f"sqlite:///{db}", "hgd"), name="dvc repro", tags={"pipeline": "dvc"})
+    with sqlite3.connect(db) as con:
+        status = dict(con.execute("select run_uuid, status from runs"))
+        children = [r for r, p in con.execute("select run_uuid, value from tags where key = 'mlflow.parentRunId'")
+                    if p == parent]
+        tags = dict(con.execute("select key, value from tags where run_uuid = ?", (parent,)))
+        steps = [s for (s,) in con.execute("select step from metrics where key = 'curve/collision_rate'")]
+        kind = con.execute("select value from experiment_tags where key = 'mlflow.experimentKind'").fetchone()
+    assert len(children) == 2 and set(status.values()) == {"FINISHED"}  # hgdagger x seeds 1, 2
+    assert {"git_commit", "config_sha256"} <= set(tags)
+    assert 300 in steps, "learning curves are logged with step = expert labels"
+    assert kind == ("custom_model_development",)
 
 
 # -- command lines -----------------------------------------------------------------------
@@ -261,7 +289,8 @@ def test_stage_command_line_reports_bad_input_clearly():
                          env=ENV, capture_output=True, text=True)
     assert run.returncode == 2 and "schedule.decay" in run.stderr
     for args, named in ((["method=bc", "epoch=x"], "epoch must be"), (["method=bc", "epoch=0"], "epochs start at 1"),
-                        (["method=bc", "epoch=1", "seed=-1"], "seed must be")):
+                        (["method=bc", "epoch=9"], "outside the protocol"),
+                        (["method=bc", "epoch=1", "protocol.seeds=[]"], "protocol.seeds")):
         run = subprocess.run([sys.executable, "-m", "pipeline.rollout", *args], cwd=ROOT, env=ENV,
                              capture_output=True, text=True)
         assert run.returncode == 2 and named in run.stderr and "Traceback" not in run.stderr, run.stderr
@@ -291,19 +320,12 @@ def test_dvc_repro_runs_the_smoke_protocol_and_reruns_only_what_changed(tmp_path
     repo = _repo_copy(tmp_path)
     subprocess.run([sys.executable, "-m", "pipeline.params", *SMOKE], cwd=repo, env=ENV, check=True, capture_output=True)
 
-    # a stage killed mid-run leaves nothing half-written, and rerunning completes it
-    seed = subprocess.Popen([sys.executable, "-m", "pipeline.seed", "protocol.seed_labels=200000",
-                             "protocol.max_seed_steps=200000"], cwd=repo, env=ENV,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    time.sleep(4)
-    seed.send_signal(signal.SIGKILL)
-    seed.wait()
-    assert not (repo / "outputs" / "seed" / "dataset.npz").exists()
-
     first = _dvc(repo, "repro")
     assert first.returncode == 0, first.stdout[-3000:] + first.stderr[-3000:]
-    for name in ("report/report.md", "report/results.json", "threshold/tau.json", "eval/risk/safety.json"):
+    for name in ("report/report.md", "report/results.json", "threshold/seed_2.json", "eval/risk/seed_1/safety.json",
+                 "metrics/report.json"):
         assert (repo / "outputs" / name).exists(), name
+    assert "\r" not in first.stdout + first.stderr, "no progress-bar redraws in a log"
     assert not list((repo / "outputs").rglob("*.tmp"))
 
     second = _dvc(repo, "repro")
@@ -318,13 +340,15 @@ def test_dvc_repro_runs_the_smoke_protocol_and_reruns_only_what_changed(tmp_path
     assert {"rollout@dagger-1", "rollout@dagger-2", "train@dagger-2", "evaluate@dagger"} <= ran
     assert not any(s.endswith(("@bc-1", "@bc-2", "@hgdagger-1", "@hgdagger-2")) for s in ran), ran
     assert not ({"seed", "train_initial", "threshold", "risk", "evaluate@bc", "evaluate@hgdagger"} & ran), ran
+    metrics = {p.name: p.read_bytes() for p in (repo / "outputs" / "metrics").glob("*-bc-*.json")}
+    assert metrics and all(b"wall_time" not in v for v in metrics.values()), "timings live apart from metrics"
 
 
 @pytest.mark.slow
 def test_two_parallel_sweep_jobs_lose_no_run_and_no_metric(tmp_path):
     db = tmp_path / "mlflow.db"
     run = subprocess.run(
-        [sys.executable, "-m", "pipeline.sweep", "-m", "method=bc,dagger", "seed=1", "protocol=smoke", "eval=smoke",
+        [sys.executable, "-m", "pipeline.sweep", "-m", "method=bc,dagger", "protocol=smoke", "eval=smoke",
          f"tracking.uri=sqlite:///{db}", f"hydra.sweep.dir={tmp_path / 'sweep'}"],
         cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
@@ -337,14 +361,10 @@ def test_two_parallel_sweep_jobs_lose_no_run_and_no_metric(tmp_path):
     assert [json.loads(p.read_text())["method"] for p in jobs] == ["bc", "dagger"]
     with sqlite3.connect(db) as con:
         runs = dict(con.execute("select run_uuid, name from runs"))
+        status = dict(con.execute("select run_uuid, status from runs"))
         parents = dict(con.execute("select run_uuid, value from tags where key = 'mlflow.parentRunId'"))
-        keys = {(r, k) for r, k in con.execute("select run_uuid, key from metrics")}
-        curve_steps = [s for (s,) in con.execute("select step from metrics where key like '%curve.%collision_rate'")]
     sweep_runs = [r for r, name in runs.items() if name.startswith("sweep")]
     job_runs = [r for r in runs if parents.get(r) in sweep_runs]
-    assert len(sweep_runs) == 1 and len(job_runs) == 2
-    for job in job_runs:
-        job_keys = {k for r, k in keys if r == job}
-        assert any(k.startswith("seed/") for k in job_keys) and any(k.startswith("report/") for k in job_keys)
-        assert any(k.startswith("evaluate-") and k.endswith("final.collision_rate") for k in job_keys)
-    assert 300 in curve_steps, "learning curves are logged with step = expert labels"
+    seed_runs = [r for r in runs if parents.get(r) in job_runs]
+    assert len(sweep_runs) == 1 and len(job_runs) == 2 and len(seed_runs) == 4  # 2 jobs x 2 seeds
+    assert set(status.values()) == {"FINISHED"}

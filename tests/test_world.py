@@ -16,8 +16,10 @@ from gymnasium.utils.env_checker import check_env
 
 import hgd
 from hgd.errors import ConfigError
-from hgd.world import Layout, Obstacle, WeaveEnv, WorldConfig, observe, random_layout
+from hgd.world import Layout, Obstacle, WorldConfig, observe, random_layout
 from hgd.world.config import from_mapping
+from hgd.world.env import WeaveEnv
+from hgd.world.sim import WeaveSim
 from hgd.world.geometry import ego_box_overlaps
 
 W = WorldConfig()
@@ -541,6 +543,56 @@ def test_bad_reset_options_name_the_field(options, field):
     env = make_env()
     with pytest.raises(ConfigError, match=field):
         env.reset(options=options)
+
+
+# --------------------------------------------------------------------------
+# the bare simulator (no gymnasium, no highway-env)
+# --------------------------------------------------------------------------
+
+
+def test_sim_and_env_are_the_same_world_bit_for_bit():
+    world = WorldConfig(road_length=300.0)
+    env, sim = make_env(road_length=300.0), WeaveSim(world)
+    actions = np.random.default_rng(3).uniform([-0.5, 0.0], [0.5, 9.0], size=(250, 2))
+    resets = [{"seed": 5}, {}, {"seed": 2**40}, {"options": {"lane": 1}},
+              {"options": {"ego": (20.0, 0.5, 0.2, 3.0), "obstacles": [(40.0, 0), (45.0, 1)]}}]
+    for kwargs in resets:
+        a, b = env.reset(**kwargs), sim.reset(**kwargs)
+        assert np.array_equal(a[0], b[0]) and a[1] == b[1]
+        assert np.array_equal(env.layout.as_array(), sim.layout.as_array()) and env.state == sim.state
+        for action in actions:
+            a, b = env.step(action), sim.step(action)
+            assert np.array_equal(a[0], b[0]) and a[1:] == b[1:]
+            assert env.state == sim.state and env.last_action == sim.last_action
+            if a[2] or a[3]:
+                break
+        assert (env.sim.collisions, env.sim.departure_time) == (sim.collisions, sim.departure_time)
+
+
+def test_sim_generator_is_gymnasiums():
+    from gymnasium.utils import seeding
+
+    for seed in (0, 7, 2**62):
+        sim = WeaveSim(W)
+        sim.reset(seed=seed)
+        rng, _ = seeding.np_random(seed)
+        assert np.array_equal(sim.layout.as_array(), random_layout(W, rng).as_array())
+        assert sim.state.y == W.lane_center(int(rng.integers(2)))
+        assert sim.np_random.bit_generator.state == rng.bit_generator.state
+    with pytest.raises(ConfigError, match="seed"):
+        WeaveSim(W).reset(seed=-1)
+    with pytest.raises(ConfigError, match="seed"):
+        WeaveSim(W).reset(seed=1.5)
+
+
+def test_rollout_loop_and_protocol_import_no_highway_env():
+    import subprocess
+    import sys
+
+    code = ("import sys, hgd.world, hgd.algorithms.rollout, hgd.protocol; "
+            "print(sorted(m for m in ('highway_env', 'pandas', 'matplotlib') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
 
 
 # --------------------------------------------------------------------------

@@ -3,6 +3,9 @@ curve_layouts: 8
 layout_seed: 20190520
 final_layouts: 5
 final_samples: 5000
+starts: random  # random: test drives start in S (fixed per layout) | nominal: lane centre
+stall_speed: 0.5
+stall_time_s: 5.0
 safety_samples: 100
 safety_horizon_s: 20.0
 safety_y_range: 2.25
@@ -20,5 +23,9 @@ map_curvatures: 41
 map_points_per_trajectory: 80
 classification_layouts: 40
 thresholds: 60
+threshold_min: 0.01  # the threshold grid spans [threshold_min, threshold_max] * tau
+threshold_max: 1000.0
+map_unreached: mask  # mask | nearest
+map_headings: gate  # gate (clipped to expert.gate.max_heading) | arc
 steering_bins: 41
 steering_range: 0.5

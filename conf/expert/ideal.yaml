@@ -1,32 +1,13 @@
-# The simulated expert, preset 'ideal': pi_H (driver), the person around it (human)
-# and the person's judgement of safety (gate). See hgd/experts/.
-kind: simulated
+# The simulated expert, preset 'ideal': the `human` preset's driver (pi_H) and gate, with
+# none of a person's imperfections (no reaction delay, noise, wheel lag, over-correction
+# or lane-change timing spread). Only what differs from human.yaml.
+defaults:
+  - human
+  - _self_
 preset: ideal
 human:
   reaction_delay: 0.0
   steering_noise: 0.0
   wheel_time_constant: 0.0
   overcorrection: 0.0
-  authority_window: 1.0
   lane_change_spread: 0.0
-driver:
-  nominal_speed: 4.5
-  lookahead_time: 1.5
-  lookahead_min: 6.0
-  plan_distance: 45.0
-  clear_margin: 1.0
-  max_steering: 0.4
-  brake_gain: 0.8
-  standoff: 1.5
-  lateral_margin: 0.3
-gate:
-  edge_margin: 0.2
-  edge_horizon: 1.0
-  max_heading: 0.35
-  ttc: 2.5
-  lateral_margin: 0.2
-  return_ttc: 4.0
-  return_edge_margin: 0.5
-  return_heading: 0.1
-  return_lane_offset: 0.4
-  min_hold: 1.0

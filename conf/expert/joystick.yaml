@@ -1,5 +1,5 @@
 # A real person with a joystick, gamepad or steering wheel and pedals as the expert
-# (hgd/experts/person.py, hgd/interactive.py), read through pygame's joystick API.
+# (hgd/person/), read through pygame's joystick API.
 # Under hgdagger they take over by turning the wheel past the dead band (or with the
 # takeover button) and hand back with the hand-back button -- the paper's protocol; under
 # bc they drive throughout; under dagger a coin picks whose command is executed each step.

@@ -1,4 +1,4 @@
-# A real person at the keyboard as the expert (hgd/experts/person.py, hgd/interactive.py):
+# A real person at the keyboard as the expert (hgd/person/):
 # a window opens and waits for them. Under hgdagger they take over by steering (past the
 # dead band) or with the takeover key and hand back with the hand-back key; under bc they
 # drive throughout; under dagger a coin picks whose command is executed each step.

@@ -1,6 +1,10 @@
-# A tiny protocol for tests: seconds, not minutes.
+# A tiny protocol for tests: seconds, not minutes. Only what differs from the paper's.
+defaults:
+  - paper
+  - _self_
 seed_labels: 300
 epochs: 2
 labels_per_epoch: 100
 max_steps_per_epoch: 600
 max_seed_steps: 2000
+seeds: [1, 2]

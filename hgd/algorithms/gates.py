@@ -50,6 +50,20 @@ class ExpertOnlyGate:
         return Decision(True, True, False, True)
 
 
+class NoviceOnlyGate:
+    """Evaluation: the novice drives alone; nothing is labelled, the expert never takes over
+    and is not attending (collect may then run without an expert)."""
+
+    needs_novice = True
+    needs_expert = False
+
+    def reset(self, seed: int) -> None:
+        pass
+
+    def decide(self, state: tuple[float, float, float, float], layout: Layout) -> Decision:
+        return Decision(False, False, False, False)
+
+
 class CoinFlipGate:
     """DAgger with mixing probability beta (for one epoch)."""
 
@@ -82,3 +96,45 @@ class HumanGatedGate:
     def decide(self, state: tuple[float, float, float, float], layout: Layout) -> Decision:
         in_control, taking_over = self.human_gate.update(state, layout)
         return Decision(in_control, in_control, taking_over, in_control)
+
+
+class PersonIntent(Protocol):
+    takeover: bool  # the person means to take control (wheel past its dead band, the takeover key)
+    handback: bool  # the hand-back key/button was pressed since the last read
+
+
+class Attending(Protocol):
+    """What PersonGate reads of the expert: its latest command (hgd.person.expert.PersonExpert)."""
+
+    @property
+    def command(self) -> PersonIntent: ...
+
+
+class PersonGate:
+    """HG-DAgger with a real person (hgd.person): the novice drives until the person's takeover
+    intent begins (wheel out of its dead band, or the takeover key/button); the person then
+    drives, every step labelled, until they press hand back. A takeover needs the intent to
+    begin anew: handing back with the wheel still turned does not retake control at once.
+
+    Reads the command PersonExpert.act read this step (collect calls act before decide).
+    """
+
+    needs_novice = True
+
+    def __init__(self, expert: Attending) -> None:
+        self.expert = expert
+        self.reset(0)
+
+    def reset(self, seed: int) -> None:
+        self.in_control = False
+        self._intent = False
+
+    def decide(self, state: tuple[float, float, float, float], layout: Layout) -> Decision:
+        command = self.expert.command
+        takeover = not self.in_control and command.takeover and not self._intent
+        self._intent = command.takeover
+        if takeover:
+            self.in_control = True
+        elif self.in_control and command.handback:
+            self.in_control = False
+        return Decision(self.in_control, self.in_control, takeover, self.in_control)

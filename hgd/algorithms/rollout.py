@@ -3,7 +3,7 @@
 Each step: the novice acts and reports its doubt, the expert acts, the gate picks
 who is in control, the chosen action is executed, and the step is recorded.
 
-Two optional hooks let a real-time session (hgd.interactive) drive the same loop: on_step
+Two optional hooks let a real-time session (hgd.person.session) drive the same loop: on_step
 sees each step just before its action is executed (to draw it, pace it, read the person's
 input) and may raise SessionEnded to stop; on_rollout_end receives each completed rollout
 (to persist it). A collection stopped by SessionEnded returns its completed rollouts only.
@@ -11,18 +11,39 @@ input) and may raise SessionEnded to stop; on_rollout_end receives each complete
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import NamedTuple, Protocol
+import math
+from collections.abc import Callable, Sequence
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
 from hgd.algorithms.gates import Decision, Gate
 from hgd.algorithms.records import Records
 from hgd.errors import ConfigError
-from hgd.world.env import WeaveEnv
+from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout
+from hgd.world.sim import EgoState
 
 NAN_ACTION = (float("nan"), float("nan"))
+
+
+class Simulator(Protocol):
+    """What collect drives: an hgd.world.sim.WeaveSim, or the env hgd.world.env.WeaveEnv around one."""
+
+    world: WorldConfig
+
+    @property
+    def state(self) -> EgoState: ...
+
+    @property
+    def layout(self) -> Layout: ...
+
+    @property
+    def last_action(self) -> tuple[float, float]: ...
+
+    def reset(self, *, seed: int | None = None, options: Any = None) -> tuple[np.ndarray, dict]: ...
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]: ...
 
 
 class Novice(Protocol):
@@ -51,7 +72,7 @@ class SessionEnded(Exception):
 class Step(NamedTuple):
     """What on_step sees: the step about to be executed from env.state."""
 
-    env: WeaveEnv
+    env: Simulator
     rollout: int  # index within this collection
     t: int  # step index within the rollout
     decision: Decision
@@ -62,21 +83,31 @@ class Step(NamedTuple):
     steps: int  # steps taken so far in this collection, before this step
 
 
+class Episode(NamedTuple):
+    """One given drive for collect(episodes=...): the road, the start and a step cap."""
+
+    layout: Layout  # the obstacles
+    start: tuple[float, float, float, float]  # the ego's (x, y, theta, speed) at reset
+    seed: int  # the road's seed: env.reset(seed=...), expert.reset(...) and the records' seed column
+    max_steps: int | None = None  # end the drive after this many steps (None: when the env ends it)
+
+
 def derive_seed(*keys: int) -> int:
     """A well-mixed 63-bit seed from integer keys (base seed, epoch, rollout, stream)."""
     return int(np.random.SeedSequence([int(k) for k in keys]).generate_state(2, dtype=np.uint32).view(np.uint64)[0] >> 1)
 
 
 def collect(
-    env: WeaveEnv,
-    expert: Expert,
+    env: Simulator,
+    expert: Expert | None,
     gate: Gate,
     novice: Novice | None,
     *,
-    labels: int,
-    max_steps: int,
+    labels: int | None = None,
+    max_steps: int | None = None,
     seed: int,
     epoch: int,
+    episodes: Sequence[Episode] | None = None,
     progress: Callable[[int, int], None] | None = None,
     on_step: Callable[[Step], None] | None = None,
     on_rollout_end: Callable[[Records], None] | None = None,
@@ -84,38 +115,63 @@ def collect(
     """Roll out on fresh random roads until `labels` labels are gathered or `max_steps` steps taken.
 
     Road j of this collection is drawn from derive_seed(seed, epoch, j), so every
-    method sees the same roads in the same epoch. progress(labels, steps) is called
+    method sees the same roads in the same epoch. With `episodes`, rollout j drives
+    episodes[j] instead: env.reset(seed=e.seed, options={"obstacles": e.layout, "ego": e.start}),
+    expert.reset(e.seed) (as a test drive of the expert alone on that road), for at most
+    e.max_steps steps; the collection ends after the last episode (or earlier at a label/step
+    budget, which is then optional: None is no budget). `expert` may be None for a gate that
+    never asks it (needs_expert False, e.g. NoviceOnlyGate): its actions are then recorded as
+    NaN. progress(labels, steps) is called
     every 200 steps and at the end. on_step(step) is called before each action is
     executed; if it raises SessionEnded the rollout in progress is discarded and the
     completed ones are returned. on_rollout_end(records) receives each completed rollout
     (ended by the env or by the label/step budget) as soon as it is complete.
     """
-    if labels < 0 or max_steps < 0:
+    if episodes is None and (labels is None or max_steps is None):
+        raise ConfigError("collect on random roads needs both budgets, labels and max_steps")
+    if (labels is not None and labels < 0) or (max_steps is not None and max_steps < 0):
         raise ConfigError(f"labels and max_steps must be non-negative, got labels={labels}, max_steps={max_steps}")
     if gate.needs_novice and novice is None:
         raise ConfigError("this method lets the novice drive: a novice is required")
+    if expert is None and getattr(gate, "needs_expert", True):
+        raise ConfigError("this gate lets the expert drive or label: an expert is required")
+    for e in episodes or ():
+        if e.max_steps is not None and (isinstance(e.max_steps, bool) or int(e.max_steps) != e.max_steps
+                                        or e.max_steps < 1):
+            raise ConfigError(f"an episode's max_steps must be a positive integer or None, got {e.max_steps!r}")
+    label_budget = math.inf if labels is None else labels
+    step_budget = math.inf if max_steps is None else max_steps
     columns: dict[str, list] = {name: [] for name in (
         "obs expert_action novice_action executed_action expert_in_control labelled takeover doubt "
         "state collision_start departure_start off_road distance epoch rollout seed").split()}
     n_labels = n_steps = rollout = 0
     kept = 0  # rows of the completed rollouts
     ended = False
-    while n_labels < labels and n_steps < max_steps:
-        road_seed = derive_seed(seed, epoch, rollout)
-        obs, _ = env.reset(seed=road_seed)
-        expert.reset(derive_seed(seed, epoch, rollout, 1))
+    while n_labels < label_budget and n_steps < step_budget and (episodes is None or rollout < len(episodes)):
+        if episodes is None:
+            road_seed = derive_seed(seed, epoch, rollout)
+            obs, _ = env.reset(seed=road_seed)
+            expert_seed, cap = derive_seed(seed, epoch, rollout, 1), math.inf
+        else:
+            episode = episodes[rollout]
+            road_seed = int(episode.seed)
+            obs, _ = env.reset(seed=road_seed, options={"obstacles": episode.layout,
+                                                        "ego": tuple(float(v) for v in episode.start)})
+            expert_seed, cap = road_seed, math.inf if episode.max_steps is None else int(episode.max_steps)
+        if expert is not None:
+            expert.reset(expert_seed)
         gate.reset(derive_seed(seed, epoch, rollout, 2))
         done = False
         t = 0
-        while not done and n_labels < labels and n_steps < max_steps:
+        while not done and n_labels < label_budget and n_steps < step_budget and t < cap:
             state = env.state
             if novice is not None:
                 novice_action, doubt = novice.act_and_doubt(obs)
             else:
                 novice_action, doubt = NAN_ACTION, float("nan")
-            expert_action = expert.act(state, env.layout)
+            expert_action = NAN_ACTION if expert is None else expert.act(state, env.layout)
             decision = gate.decide(state, env.layout)
-            if decision.attending:
+            if decision.attending and expert is not None:
                 expert.feedback(decision.expert_in_control)
             if on_step is not None:
                 try:

@@ -16,6 +16,7 @@ class ThresholdFit:
     interventions: int  # len(I)
     used: int  # entries averaged
     note: str | None  # a warning when the log is too short for a meaningful quarter
+    log: tuple[float, ...] = ()  # I itself, in order
 
 
 def fit_threshold(interventions: np.ndarray, fraction: float = 0.25) -> ThresholdFit:
@@ -34,7 +35,10 @@ def fit_threshold(interventions: np.ndarray, fraction: float = 0.25) -> Threshol
     bad = ~np.isfinite(values)
     if bad.any():
         raise DataError(f"the intervention log I has a non-finite doubt at entry {int(np.argmax(bad))}")
+    if (values < 0).any():  # a doubt is a norm of variances
+        raise DataError(f"the intervention log I has a negative doubt at entry {int(np.argmax(values < 0))}: "
+                        f"{values[values < 0][0]}")
     n = values.size
     start = math.floor((1.0 - fraction) * n)
     note = f"only {n} intervention(s): tau rests on the last {n - start}" if n < 4 else None
-    return ThresholdFit(float(values[start:].mean()), n, n - start, note)
+    return ThresholdFit(float(values[start:].mean()), n, n - start, note, tuple(float(v) for v in values))

@@ -7,6 +7,10 @@ from dataclasses import dataclass, fields
 
 from hgd.errors import ConfigError
 
+#: The settings that are words, and the words each accepts.
+CHOICES: dict[str, tuple[str, ...]] = {"starts": ("random", "nominal"), "map_unreached": ("mask", "nearest"),
+                                       "map_headings": ("gate", "arc")}
+
 
 @dataclass(frozen=True)
 class EvalConfig:
@@ -16,6 +20,12 @@ class EvalConfig:
     # driving performance (Table II): final novices on fixed layouts, totals over the first samples
     final_layouts: int = 5
     final_samples: int = 5000
+    # where test drives start: "random" = one initialisation in S per layout (hgd.evaluation.driving
+    # .random_start, fixed by the layout's road seed), "nominal" = the lane centre at ego_start_x
+    starts: str = "random"
+    # a stall: speed below stall_speed (m/s) for at least stall_time_s seconds (counted like a collision)
+    stall_speed: float = 0.5
+    stall_time_s: float = 5.0
     # safety inside / outside the estimated permitted set (Table I)
     safety_samples: int = 100  # initialisations in each of P-hat and P-hat'
     safety_horizon_s: float = 20.0  # novice rollout length from each initialisation
@@ -36,19 +46,30 @@ class EvalConfig:
     map_curvatures: int = 41  # constant-curvature trajectories sampled from the ego pose
     map_points_per_trajectory: int = 80
     classification_layouts: int = 40
-    thresholds: int = 60  # log-spaced from tau / 30 to tau * 30
+    thresholds: int = 60  # log-spaced from threshold_min * tau to threshold_max * tau
+    threshold_min: float = 0.01
+    threshold_max: float = 1000.0
+    map_unreached: str = "mask"  # pixels outside the fan's reach: "mask" (not classified) | "nearest" sample's doubt
+    map_headings: str = "gate"  # fan sample headings: "gate" = clipped to the gate's max_heading | "arc" = along the arc
     # Bhattacharyya distance of steering distributions
     steering_bins: int = 41
     steering_range: float = 0.5  # rad; histogram support [-range, range] (the world's max_steering)
 
     def __post_init__(self) -> None:
+        for name, allowed in CHOICES.items():
+            if getattr(self, name) not in allowed:
+                raise ConfigError(f"eval.{name} must be one of {', '.join(allowed)}, got {getattr(self, name)!r}")
         for f in fields(self):
             value = getattr(self, f.name)
+            if f.name in CHOICES:
+                continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise ConfigError(f"eval.{f.name} must be a finite number, got {value!r}")
             if value < 0 or (value == 0 and f.name != "layout_seed"):
                 raise ConfigError(f"eval.{f.name} must be {'non-negative' if f.name == 'layout_seed' else 'positive'}, "
                                   f"got {value!r}")
+        if self.threshold_min >= self.threshold_max:
+            raise ConfigError("eval.threshold_min must be below eval.threshold_max")
         if self.safety_speed_min > self.safety_speed_max:
             raise ConfigError("eval.safety_speed_min must not exceed eval.safety_speed_max")
         for name in ("safety_batch_size", "safety_max_batches", "safety_roads"):

@@ -1,154 +1,83 @@
-"""Test drives of a policy on fixed roads: learning curves (paper Figs. 3-4), driving
+"""Test drives of a policy on fixed episodes: learning curves (paper Figs. 3-4), driving
 performance and trajectories (Table II, Fig. 6), steering samples for the Bhattacharyya
 metric.
 
-A *fixed layout* is a pair (road_seed, start_lane): the road is
-`random_layout(world, np.random.default_rng(road_seed))` (the road `WeaveEnv.reset(seed=
-road_seed)` draws) and the ego starts at (ego_start_x, lane centre, 0, initial_speed).
-The same pairs serve every policy, so every novice is tested on "the same eight randomly
-selected obstacle configurations and initializations" (paper Sec. IV-A).
+Every drive is a rollout of the one loop, hgd.algorithms.rollout.collect, on given
+episodes (road, start, step cap): a novice drives alone (NoviceOnlyGate: nothing labelled,
+no takeover, no expert), an expert (pi_H, a SimulatedHuman) alone (ExpertOnlyGate, reset
+with the road seed and told after every action that it drives). Drives come back as
+Records, rollout j being episode j.
+
+A *fixed layout* is a pair (road_seed, start_lane): the road is `road(world, road_seed)`
+(the road WeaveSim.reset(seed=road_seed) draws). Its start is, by eval.starts,
+  nominal: `lane_start` -- (ego_start_x, the lane's centre, heading 0, initial_speed);
+  random:  `random_start` -- an initialisation in the paper's set S (hgd.evaluation.safety.in_s)
+           near the start of that road, drawn from the road seed alone.
+Either way the episodes depend on (world, eval settings) only, so every policy, every
+training seed and the expert's reference drives meet "the same eight randomly selected
+obstacle configurations and initializations" (paper Sec. IV-A).
+
+Summaries (`summarise`) pool a set of drives: counts, per-metre rates, stalls, metres,
+mean speed and progress (see `summarise` for the definitions).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from hgd.algorithms.gates import ExpertOnlyGate, NoviceOnlyGate
+from hgd.algorithms.records import Records
+from hgd.algorithms.rollout import Episode, collect
 from hgd.errors import ConfigError, DataError
-from hgd.evaluation.metrics import EventSummary, event_summary, mean_and_se, pool_summaries
+from hgd.evaluation.config import EvalConfig
+from hgd.evaluation.metrics import EventSummary, event_summary, mean_and_se
 from hgd.world.config import LANES, WorldConfig
-from hgd.world.env import WeaveEnv
 from hgd.world.layout import Layout, random_layout
+from hgd.world.sim import WeaveSim
 
 Progress = Callable[[int], None]
 Pose = tuple[float, float, float, float]
-
-
-@dataclass(frozen=True)
-class Drive:
-    """Per-step record of one rollout of T steps.
-
-    states[t]:          (x, y, theta, speed) at the start of step t (what the policy acted on)
-    actions[t]:         the executed action (steering rad, speed command m/s), after the env's clipping
-    doubts[t]:          the novice's doubt at states[t]; NaN for a policy that is not a novice
-    collision_start[t]: a collision began during step t (the env's info["collision_start"])
-    off_road[t]:        the centre of mass was off the road at the end of step t, or left it during
-                        step t (a sub-step excursion counts as one step off road)
-    departure_start[t]: off_road[t] and not off_road[t-1] (and off_road[0] for t = 0): the first
-                        step of each off-road run. This is the env's info["departure_start"] except
-                        that a start off the road counts as a departure at step 0 and a re-departure
-                        within the step in which the car regained the road merges into the run
-                        (per-step arrays cannot resolve it)
-    distance[t]:        metres travelled during step t
-    dt:                 seconds per step; layout: the obstacles
-    """
-
-    states: np.ndarray
-    actions: np.ndarray
-    doubts: np.ndarray
-    collision_start: np.ndarray
-    departure_start: np.ndarray
-    off_road: np.ndarray
-    distance: np.ndarray
-    dt: float
-    layout: Layout
-
-    def __len__(self) -> int:
-        return int(self.distance.shape[0])
-
-    @property
-    def summary(self) -> EventSummary:
-        """Counts, metres and per-metre rates of this rollout (metrics.event_summary)."""
-        return event_summary(self.distance, self.collision_start, self.departure_start, self.off_road, self.dt)
+START_STREAM = 1  # a layout's random start is drawn from SeedSequence([road_seed, START_STREAM])
 
 
 def road(world: WorldConfig, road_seed: int) -> Layout:
-    """The random road of `road_seed`: the same layout `WeaveEnv.reset(seed=road_seed)` draws."""
+    """The random road of `road_seed`: the same layout `WeaveSim.reset(seed=road_seed)` draws."""
     return random_layout(world, np.random.default_rng(int(road_seed)))
 
 
 def lane_start(world: WorldConfig, lane: int) -> Pose:
-    """The env's default start in `lane`: (ego_start_x, lane centre, 0, initial_speed)."""
+    """The default start in `lane`: (ego_start_x, lane centre, 0, initial_speed)."""
     if lane not in range(LANES):
         raise ConfigError(f"start lane must be 0 (left) or 1 (right), got {lane!r}")
     return (world.ego_start_x, world.lane_center(lane), 0.0, world.initial_speed)
 
 
-def _is_novice(policy: Any) -> bool:
-    return callable(getattr(policy, "act_and_doubt", None))
+def random_start(world: WorldConfig, layout: Layout, road_seed: int, config: EvalConfig) -> Pose:
+    """An initialisation in S (hgd.evaluation.safety.in_s) near the start of the road, a pure
+    function of (road_seed, world, S's settings): with rng = default_rng(SeedSequence([road_seed,
+    START_STREAM])), batches of 64 candidates uniform on x in [ego_start_x, first_obstacle_x +
+    obstacle_spacing] (behind one of the first obstacles, so the drive covers nearly the whole
+    road), |y| <= safety_y_range, |theta| <= safety_heading_deg, speed in [safety_speed_min,
+    safety_speed_max]; the first candidate in S is taken."""
+    from hgd.evaluation.safety import in_s  # safety drives through this module
 
-
-def drive(
-    policy: Any,
-    world: WorldConfig,
-    *,
-    seed: int | None = None,
-    layout: Layout | None = None,
-    start: Sequence[float] | None = None,
-    max_steps: int | None = None,
-) -> Drive:
-    """Roll `policy` out in `WeaveEnv(world=world)` and record every step.
-
-    policy: a novice (has `act_and_doubt(obs) -> (action, doubt)`, acts on the observation)
-    or an expert-like object (has `act(state, layout) -> action`, acts on the full state;
-    `reset(seed)` is called first and `feedback(True)` after every action when present, so
-    a SimulatedHuman drives with full authority). The env is reset with `seed` and the
-    options {"obstacles": layout, "ego": start} for those given (a missing layout is the
-    seed's random road, a missing start the env's default in a random lane). The rollout
-    ends when the env terminates or truncates, or after `max_steps` steps (>= 1).
-    """
-    if max_steps is not None and (isinstance(max_steps, bool) or int(max_steps) != max_steps or max_steps < 1):
-        raise ConfigError(f"max_steps must be a positive integer or None, got {max_steps!r}")
-    novice = _is_novice(policy)
-    if not novice and not callable(getattr(policy, "act", None)):
-        raise ConfigError(f"policy {type(policy).__name__} has neither act_and_doubt(obs) nor act(state, layout)")
-    env = WeaveEnv(world=world)
-    options: dict[str, Any] = {}
-    if layout is not None:
-        options["obstacles"] = layout
-    if start is not None:
-        options["ego"] = tuple(float(v) for v in start)
-    obs, _ = env.reset(seed=seed, options=options)
-    if not novice and callable(getattr(policy, "reset", None)):
-        policy.reset(seed)
-    feedback = None if novice else getattr(policy, "feedback", None)
-
-    states, actions, doubts = [], [], []
-    collision, off_road, distance = [], [], []
-    limit = math.inf if max_steps is None else int(max_steps)
-    done = False
-    while not done and len(states) < limit:
-        state = env.state
-        if novice:
-            action, doubt = policy.act_and_doubt(obs)
-        else:
-            action, doubt = policy.act(state, env.layout), math.nan
-            if callable(feedback):
-                feedback(True)
-        obs, _, terminated, truncated, info = env.step(action)
-        states.append(state)
-        actions.append(env.last_action)
-        doubts.append(float(doubt))
-        collision.append(info["collision_start"])
-        off_road.append(info["off_road"] or info["departure_start"])
-        distance.append(info["distance"])
-        done = terminated or truncated
-    off = np.asarray(off_road, dtype=bool)
-    return Drive(
-        states=np.asarray(states, dtype=np.float64).reshape(-1, 4),
-        actions=np.asarray(actions, dtype=np.float64).reshape(-1, 2),
-        doubts=np.asarray(doubts, dtype=np.float64),
-        collision_start=np.asarray(collision, dtype=bool),
-        departure_start=off & ~np.concatenate(([False], off[:-1])),
-        off_road=off,
-        distance=np.asarray(distance, dtype=np.float64),
-        dt=world.dt,
-        layout=env.layout,
-    )
+    rng = np.random.default_rng(np.random.SeedSequence([int(road_seed), START_STREAM]))
+    heading = math.radians(config.safety_heading_deg)
+    for _ in range(1000):
+        states = np.column_stack([
+            rng.uniform(world.ego_start_x, world.first_obstacle_x + world.obstacle_spacing, 64),
+            rng.uniform(-config.safety_y_range, config.safety_y_range, 64),
+            rng.uniform(-heading, heading, 64),
+            rng.uniform(config.safety_speed_min, config.safety_speed_max, 64),
+        ])
+        ok = np.flatnonzero(in_s(states, layout, config))
+        if ok.size:
+            return tuple(float(v) for v in states[ok[0]])  # type: ignore[return-value]
+    raise DataError(f"no start in S found near the start of road {road_seed}")
 
 
 def fixed_layouts(world: WorldConfig, n: int, seed: int) -> list[tuple[int, int]]:
@@ -168,95 +97,169 @@ def fixed_layouts(world: WorldConfig, n: int, seed: int) -> list[tuple[int, int]
     return pairs
 
 
-def drive_layout(policy: Any, world: WorldConfig, pair: tuple[int, int], max_steps: int | None = None) -> Drive:
-    """drive() on the fixed layout `pair` = (road_seed, start_lane); road_seed also seeds the expert."""
-    road_seed, lane = pair
-    return drive(policy, world, seed=road_seed, layout=road(world, road_seed), start=lane_start(world, lane),
-                 max_steps=max_steps)
+def fixed_episodes(world: WorldConfig, config: EvalConfig, n: int, seed: int, total_samples: int | None = None
+                  ) -> list[Episode]:
+    """The episodes of `fixed_layouts(world, n, seed)` with config.starts starts (module docstring).
+
+    Without total_samples each drive runs until the env ends it (the end of the road, the
+    time limit, the car gone off the road). With total_samples (Table II: totals over the
+    first samples) layout j is capped at total_samples // n steps, the first total_samples % n
+    layouts one step more, so the caps sum to total_samples.
+    """
+    pairs = fixed_layouts(world, n, seed)
+    caps: list[int | None] = [None] * len(pairs)
+    if total_samples is not None:
+        if isinstance(total_samples, bool) or int(total_samples) != total_samples or total_samples < n:
+            raise ConfigError(f"total_samples must be an integer >= the number of layouts ({n}), got {total_samples!r}")
+        share, extra = divmod(int(total_samples), int(n))
+        caps = [share + (j < extra) for j in range(len(pairs))]
+    out = []
+    for (road_seed, lane), cap in zip(pairs, caps):
+        layout = road(world, road_seed)
+        start = random_start(world, layout, road_seed, config) if config.starts == "random" else lane_start(world, lane)
+        out.append(Episode(layout, start, road_seed, cap))
+    return out
 
 
-def _rate_mean_se(rates: list[float]) -> float:
+def curve_episodes(world: WorldConfig, config: EvalConfig) -> list[Episode]:
+    """The learning curves' episodes: eval.curve_layouts layouts of eval.layout_seed, to the end."""
+    return fixed_episodes(world, config, config.curve_layouts, config.layout_seed)
+
+
+def final_episodes(world: WorldConfig, config: EvalConfig) -> list[Episode]:
+    """Table II's episodes: eval.final_layouts layouts of eval.layout_seed + 1, eval.final_samples in all."""
+    return fixed_episodes(world, config, config.final_layouts, config.layout_seed + 1, config.final_samples)
+
+
+def drive_episodes(policy: Any, world: WorldConfig, episodes: Sequence[Episode], progress: Progress | None = None
+                   ) -> Records:
+    """`policy` drives each episode alone (collect on the episodes); returns every step.
+
+    policy: a novice (has act_and_doubt(obs) -> (action, doubt)), or an expert (reset(seed),
+    act(state, layout), feedback(executed): reset with the episode's road seed, told True after
+    every action, as a SimulatedHuman driving with full authority). progress(k) after episode k.
+    """
+    if not episodes:
+        raise DataError("episodes: need at least one episode to drive")
+    done = [0]
+
+    def ended(_: Records) -> None:
+        done[0] += 1
+        if progress is not None:
+            progress(done[0])
+
+    sim = WeaveSim(world=world)
+    if callable(getattr(policy, "act_and_doubt", None)):
+        return collect(sim, None, NoviceOnlyGate(), policy, seed=0, epoch=0, episodes=episodes, on_rollout_end=ended)
+    if not callable(getattr(policy, "act", None)):
+        raise ConfigError(f"policy {type(policy).__name__} has neither act_and_doubt(obs) nor act(state, layout)")
+    return collect(sim, policy, ExpertOnlyGate(), None, seed=0, epoch=0, episodes=episodes, on_rollout_end=ended)
+
+
+def split_drives(records: Records) -> list[Records]:
+    """The drives (rollouts) of `records`, in order."""
+    if len(records) == 0:
+        return []
+    cuts = np.flatnonzero(np.diff(records.rollout) != 0) + 1
+    bounds = [0, *cuts.tolist(), len(records)]
+    return [records.select(slice(a, b)) for a, b in zip(bounds[:-1], bounds[1:])]
+
+
+def events(records: Records, world: WorldConfig, config: EvalConfig) -> EventSummary:
+    """Counts of `records` (one or more drives). A departure is the first step of an off-road
+    run, off road meaning the centre ended the step off the road or left it during the step
+    (a sub-step excursion counts as one step off road); a drive that starts off the road departs
+    at its step 0. A stall: speed < eval.stall_speed for >= eval.stall_time_s (metrics.event_summary)."""
+    first = np.concatenate(([True], np.diff(records.rollout) != 0))
+    return event_summary(records.distance, records.collision_start, records.off_road | records.departure_start,
+                         world.dt, rollout_start=first, speed=records.state[:, 3], stall_speed=config.stall_speed,
+                         stall_time_s=config.stall_time_s)
+
+
+def _progress(drive: Records, episode: Episode, world: WorldConfig) -> tuple[float, float]:
+    """(metres of road covered, nominal metres) of one drive: the nominal distance is from the
+    start x to the road's end (x = road_length - ego_length, where the env ends a drive), or, for
+    a drive capped at N steps, at most N * dt * initial_speed (the horizon at the expert's
+    nominal speed). Covered: the x after the last step (its start x plus its metres, exact for
+    a straight last step) minus the start x, clipped to [0, nominal]."""
+    x0 = float(drive.state[0, 0])
+    nominal = max(0.0, world.road_length - world.ego_length - x0)
+    if episode.max_steps is not None:
+        nominal = min(nominal, episode.max_steps * world.dt * world.initial_speed)
+    covered = float(drive.state[-1, 0]) + float(drive.distance[-1]) - x0
+    return min(max(covered, 0.0), nominal), nominal
+
+
+def summarise(records: Records, world: WorldConfig, config: EvalConfig, episodes: Sequence[Episode]) -> dict[str, Any]:
+    """The pooled summary of drives of `episodes` (records' rollout j drove episodes[j]).
+
+    collisions, departures, stalls (counts, see `events`); collision_rate, departure_rate
+    (per metre, NaN when no metre was driven: never a 0/0 perfect score); stall_rate (per
+    metre with metres floored at 1 m, so a policy that stops gets a large rate, not 0/0) and
+    stalls_per_minute (per minute driven); departure_duration_s (mean length of an off-road
+    run, NaN if none); metres; samples (steps); mean_speed (metres / seconds driven);
+    progress = sum of metres of road covered / sum of nominal metres over the drives (see
+    `_progress`: 1 = every drive reached the end of its road or covered its capped horizon at
+    the nominal speed; a stopped policy scores ~0).
+    """
+    s = events(records, world, config)
+    covered = nominal = 0.0
+    for drive in split_drives(records):
+        c, n = _progress(drive, episodes[int(drive.rollout[0])], world)
+        covered, nominal = covered + c, nominal + n
+    return {
+        "collisions": int(s.collisions), "collision_rate": s.collision_rate,
+        "departures": int(s.departures), "departure_rate": s.departure_rate,
+        "departure_duration_s": s.departure_duration_s,
+        "stalls": int(s.stalls), "stall_rate": s.stall_rate, "stalls_per_minute": s.stalls_per_minute,
+        "metres": float(s.metres), "samples": int(s.steps),
+        "mean_speed": s.metres / s.duration_s if s.duration_s > 0 else math.nan,
+        "progress": covered / nominal if nominal > 0 else math.nan,
+    }
+
+
+def empty_summary() -> dict[str, Any]:
+    """`summarise`'s keys for no drive at all: counts 0, rates and means NaN."""
+    counts = ("collisions", "departures", "stalls", "samples")
+    keys = ("collision_rate", "departure_rate", "departure_duration_s", "stall_rate", "stalls_per_minute", "mean_speed",
+            "progress")
+    return {**dict.fromkeys(counts, 0), **dict.fromkeys(keys, math.nan), "metres": 0.0}
+
+
+def _rate_se(rates: list[float]) -> float:
     finite = [r for r in rates if math.isfinite(r)]
     return mean_and_se(finite)[1] if finite else math.nan
 
 
-def learning_curve_point(
-    novice: Any, world: WorldConfig, layouts: Sequence[tuple[int, int]], progress: Progress | None = None
-) -> dict[str, float]:
-    """One point of the learning curves: `novice` drives each fixed layout to the end of the road.
+def learning_curve_point(novice: Any, world: WorldConfig, episodes: Sequence[Episode], config: EvalConfig,
+                         progress: Progress | None = None) -> dict[str, Any]:
+    """One point of the learning curves: `novice` drives each episode (`curve_episodes`).
 
-    collision_rate, departure_rate: pooled over layouts, total events / total metres (NaN
-    if no metre was driven); collision_rate_se, departure_rate_se: standard error of the
-    mean of the per-layout rates (metrics.mean_and_se; a layout with no distance has no
-    rate and is left out; 0 for a single layout). Also metres, collisions, departures
-    (totals) and layouts (how many). progress(k) after each layout, k = layouts done.
+    The pooled `summarise` of the drives (rates = total events / total metres), plus
+    collision_rate_se, departure_rate_se: the standard error of the mean of the per-drive
+    rates (metrics.mean_and_se; a drive with no distance has no rate and is left out; 0 for a
+    single drive); layouts: how many drives. progress(k) after each drive.
     """
-    if not layouts:
-        raise DataError("layouts: need at least one fixed layout")
-    summaries = []
-    for k, pair in enumerate(layouts, 1):
-        summaries.append(drive_layout(novice, world, pair).summary)
-        if progress is not None:
-            progress(k)
-    pooled = pool_summaries(summaries)
+    records = drive_episodes(novice, world, episodes, progress)
+    per_drive = [events(d, world, config) for d in split_drives(records)]
     return {
-        "collision_rate": pooled.collision_rate,
-        "departure_rate": pooled.departure_rate,
-        "collision_rate_se": _rate_mean_se([s.collision_rate for s in summaries]),
-        "departure_rate_se": _rate_mean_se([s.departure_rate for s in summaries]),
-        "metres": float(pooled.metres),
-        "collisions": int(pooled.collisions),
-        "departures": int(pooled.departures),
-        "layouts": len(summaries),
+        **summarise(records, world, config, episodes),
+        "collision_rate_se": _rate_se([s.collision_rate for s in per_drive]),
+        "departure_rate_se": _rate_se([s.departure_rate for s in per_drive]),
+        "layouts": len(per_drive),
     }
 
 
-def totals(summary: EventSummary) -> dict[str, float]:
-    """The Table I/II quantities of a (pooled) summary: collisions, collision_rate, departures,
-    departure_rate, metres, departure_duration_s (mean length of an off-road run, NaN if none),
-    samples (steps)."""
-    return {
-        "collisions": int(summary.collisions),
-        "collision_rate": summary.collision_rate,
-        "departures": int(summary.departures),
-        "departure_rate": summary.departure_rate,
-        "metres": float(summary.metres),
-        "departure_duration_s": summary.departure_duration_s,
-        "samples": int(summary.steps),
-    }
+def driving_performance(policy: Any, world: WorldConfig, episodes: Sequence[Episode], config: EvalConfig,
+                        progress: Progress | None = None) -> tuple[dict[str, Any], Records]:
+    """Table II: `policy` (a novice or an expert, see `drive_episodes`) drives the episodes
+    (`final_episodes`: capped so that they total eval.final_samples steps; a drive that reaches
+    the end of its road first contributes fewer, `samples` says how many were driven).
+    Returns (`summarise` of the drives, the drives)."""
+    records = drive_episodes(policy, world, episodes, progress)
+    return summarise(records, world, config, episodes), records
 
 
-def driving_performance(
-    policy: Any,
-    world: WorldConfig,
-    layouts: Sequence[tuple[int, int]],
-    total_samples: int,
-    progress: Progress | None = None,
-) -> tuple[dict[str, float], list[Drive]]:
-    """Table II: totals over the first `total_samples` steps, shared out over the fixed layouts.
-
-    Layout j is driven for total_samples // n steps, the first total_samples % n layouts
-    one step more, so the shares sum to total_samples; a drive that reaches the end of
-    the road first contributes fewer (`samples` in the result says how many were driven).
-    Returns (totals of the pooled drives, see `totals`; the drives, in layout order).
-    progress(k) after each layout.
-    """
-    if not layouts:
-        raise DataError("layouts: need at least one fixed layout")
-    n = len(layouts)
-    if isinstance(total_samples, bool) or int(total_samples) != total_samples or total_samples < n:
-        raise ConfigError(f"total_samples must be an integer >= the number of layouts ({n}), got {total_samples!r}")
-    share, extra = divmod(int(total_samples), n)
-    drives = []
-    for k, pair in enumerate(layouts):
-        drives.append(drive_layout(policy, world, pair, max_steps=share + (k < extra)))
-        if progress is not None:
-            progress(k + 1)
-    return totals(pool_summaries(d.summary for d in drives)), drives
-
-
-def steering_samples(drives: Sequence[Drive]) -> np.ndarray:
-    """The executed steering angles (rad) of all drives, concatenated in order."""
-    if not drives:
-        return np.empty(0, dtype=np.float64)
-    return np.concatenate([d.actions[:, 0] for d in drives])
+def steering_samples(records: Records) -> np.ndarray:
+    """The executed steering angles (rad) of every step, in order."""
+    return records.executed_action[:, 0].astype(np.float64)

@@ -14,9 +14,11 @@ from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
-from hgd.evaluation.driving import Drive
+from hgd.algorithms.records import Records
+from hgd.evaluation.driving import road, split_drives
 from hgd.evaluation.metrics import SCORE_NAMES
-from hgd.evaluation.riskmap import RiskMap
+from hgd.evaluation.riskmap import OPTIMISED, RiskMap
+from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout
 
 #: The paper's styling of each method: (legend name, colour, marker).
@@ -35,7 +37,7 @@ SCORE_LABELS: dict[str, str] = {
     "occupied_f1": "Occupied-space F1",
 }
 
-SAFE_COLOUR, UNSAFE_COLOUR, EGO_COLOUR = "#2b6cb0", "#c53030", "purple"
+SAFE_COLOUR, UNSAFE_COLOUR, EGO_COLOUR, MASKED_COLOUR = "#2b6cb0", "#c53030", "purple", "0.85"
 
 
 def _style(method: str, index: int) -> tuple[str, str, str]:
@@ -92,13 +94,20 @@ def _draw_road(ax, layout: Layout, x_range: tuple[float, float], obstacle_colour
                                    alpha=alpha))
 
 
-def trajectories_figure(drives_by_method: Mapping[str, Sequence[Drive]]) -> Figure:
+def _departure_starts(drive: Records) -> np.ndarray:
+    """The first step of each off-road run of one drive (hgd.evaluation.driving.events)."""
+    off = drive.off_road | drive.departure_start
+    return off & ~np.concatenate(([False], off[:-1]))
+
+
+def trajectories_figure(drives_by_method: Mapping[str, Records], world: WorldConfig) -> Figure:
     """Fig. 6: one panel per test layout, with the road (edges, lane line), its obstacles and
     the ego's path (x, y) of every method's drive on that layout in the method's colour, so the
     methods are compared on the same road. Collisions are marked with x and the starts of road
-    departures with o. Drive k of every method is taken to be on layout k (as the evaluation
-    drives the same fixed layouts for every policy)."""
-    methods = [(m, [d for d in drives if len(d)]) for m, drives in drives_by_method.items()]
+    departures with o. drives_by_method[m] holds a method's test drives (Records, one rollout per
+    layout, its road rebuilt from the records' road seed); drive k of every method is taken to be
+    on layout k (as the evaluation drives the same fixed episodes for every policy)."""
+    methods = [(m, split_drives(drives)) for m, drives in drives_by_method.items()]
     n = max((len(drives) for _, drives in methods), default=0)
     fig = Figure(figsize=(14, 1.7 * max(n, 1) + 0.6), layout="constrained")
     axes = np.atleast_1d(fig.subplots(max(n, 1), 1, squeeze=False)[:, 0])
@@ -107,16 +116,16 @@ def trajectories_figure(drives_by_method: Mapping[str, Sequence[Drive]]) -> Figu
         return fig
     for k, ax in enumerate(axes):
         drives = [(i, m, ds[k]) for i, (m, ds) in enumerate(methods) if k < len(ds)]
-        lo = min(float(d.states[:, 0].min()) for _, _, d in drives)
-        hi = max(float(d.states[:, 0].max()) for _, _, d in drives)
-        _draw_road(ax, drives[0][2].layout, (lo, hi), "0.6")
+        lo = min(float(d.state[:, 0].min()) for _, _, d in drives)
+        hi = max(float(d.state[:, 0].max()) for _, _, d in drives)
+        _draw_road(ax, road(world, int(drives[0][2].seed[0])), (lo, hi), "0.6")
         for i, method, d in drives:
             name, colour, _ = _style(method, i)
-            ax.plot(d.states[:, 0], d.states[:, 1], color=colour, linewidth=1.1, label=name)
-            hits, deps = d.collision_start, d.departure_start
-            ax.plot(d.states[hits, 0], d.states[hits, 1], "x", color="red", markersize=7)
-            ax.plot(d.states[deps, 0], d.states[deps, 1], "o", color="red", markersize=5, fillstyle="none")
-        w = drives[0][2].layout.config
+            ax.plot(d.state[:, 0], d.state[:, 1], color=colour, linewidth=1.1, label=name)
+            hits, deps = d.collision_start, _departure_starts(d)
+            ax.plot(d.state[hits, 0], d.state[hits, 1], "x", color="red", markersize=7)
+            ax.plot(d.state[deps, 0], d.state[deps, 1], "o", color="red", markersize=5, fillstyle="none")
+        w = world
         ax.set_xlim(lo, hi)
         ax.set_ylim(-w.half_width - 2.0, w.half_width + 2.0)
         ax.set_ylabel("y (m)")
@@ -137,15 +146,17 @@ def _draw_ego(ax, pose: Sequence[float], length: float, width: float) -> None:
 
 def risk_maps_figure(maps: Sequence[tuple[str, RiskMap, float]]) -> Figure:
     """Fig. 7: side by side, for each (label, map, threshold), the pixels of the map in P̂
-    (doubt <= threshold, safe) in blue and in P̂' in red; the ego as a purple box, obstacles as
-    white boxes, road edges as black lines. Panels are titled "label (threshold)"."""
+    (doubt <= threshold, safe) in blue and in P̂' in red, masked pixels (the fan of arcs does
+    not reach them: not classified) in light grey; the ego as a purple box, obstacles as white
+    boxes, road edges as black lines. Panels are titled "label (threshold)"."""
     n = max(1, len(maps))
     fig = Figure(figsize=(4.2 * n, 3.2), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, n, squeeze=False)[0])
-    cmap = ListedColormap([SAFE_COLOUR, UNSAFE_COLOUR])
+    cmap = ListedColormap([SAFE_COLOUR, UNSAFE_COLOUR]).with_extremes(bad=MASKED_COLOUR)
     for ax, (label, m, threshold) in zip(axes, maps):
         w = m.layout.config
-        ax.imshow((~m.free(threshold)).astype(float), origin="lower", extent=m.extent, cmap=cmap, vmin=0, vmax=1,
+        unsafe = np.ma.masked_array((~m.free(threshold)).astype(float), mask=~m.classified)
+        ax.imshow(unsafe, origin="lower", extent=m.extent, cmap=cmap, vmin=0, vmax=1,
                   interpolation="nearest", aspect="auto")
         left, right, bottom, top = m.extent
         _draw_road(ax, m.layout, (left, right), "white")
@@ -160,8 +171,9 @@ def risk_maps_figure(maps: Sequence[tuple[str, RiskMap, float]]) -> Figure:
 
 def classification_figure(sweep: Mapping[str, Sequence[float] | float], tau: float) -> Figure:
     """Fig. 8: the five pixelwise classification scores against the doubt threshold (log axis),
-    the learned tau as a dashed black vertical line and the best threshold (by micro F1) as a
-    dotted grey line with a star on the micro-F1 curve."""
+    the learned tau as a dashed black vertical line and the best threshold of each optimised
+    score (sweep["optima"], else best_threshold by micro F1) as a star on its curve (hollow when
+    it lies on the grid's edge), with a dotted grey line at the micro-F1 best."""
     fig = Figure(figsize=(9.5, 4.2), layout="constrained")
     ax = fig.subplots()
     thresholds = np.asarray(sweep["thresholds"], dtype=np.float64)
@@ -169,13 +181,18 @@ def classification_figure(sweep: Mapping[str, Sequence[float] | float], tau: flo
         ax.plot(thresholds, np.asarray(sweep[name], dtype=np.float64), marker="o", markersize=2.5,
                 label=SCORE_LABELS[name])
     ax.axvline(tau, color="black", linestyle="--", linewidth=1.5, label=f"Learned doubt threshold τ = {tau:.3g}")
-    best = sweep.get("best_threshold")
-    if best is not None and math.isfinite(float(best)):
+    optima = sweep.get("optima") or {"micro_f1": {"threshold": sweep.get("best_threshold"), "at_edge": False}}
+    for name in (n for n in OPTIMISED if n in optima):
+        best = optima[name]["threshold"]
+        if best is None or not math.isfinite(float(best)):
+            continue
         best = float(best)
-        micro = np.asarray(sweep["micro_f1"], dtype=np.float64)
-        ax.axvline(best, color="0.4", linestyle=":", linewidth=1.2)
-        ax.plot([best], [micro[int(np.argmin(np.abs(thresholds - best)))]], "*", color="black", markersize=11,
-                label=f"Best threshold (micro F1) = {best:.3g}")
+        values = np.asarray(sweep[name], dtype=np.float64)
+        if name == "micro_f1":
+            ax.axvline(best, color="0.4", linestyle=":", linewidth=1.2)
+        edge = " (grid edge)" if optima[name].get("at_edge") else ""
+        ax.plot([best], [values[int(np.argmin(np.abs(thresholds - best)))]], "*", color="black", markersize=11,
+                fillstyle="none" if edge else "full", label=f"Best threshold ({SCORE_LABELS[name]}) = {best:.3g}{edge}")
     ax.set_xscale("log")
     ax.set_ylim(0, 1.02)
     ax.set_xlabel("Doubt threshold τ (log scale)")

@@ -3,7 +3,9 @@
 "Individual pixels were assigned to P̂ or P̂' by sampling novice doubt along constant
 curvature trajectories and then performing linear interpolation" (paper Sec. IV-D).
 A pixel is predicted free (in P̂) when its interpolated doubt is <= the threshold; it is
-truly occupied when its centre is off the road or inside an obstacle car.
+truly occupied when its centre is off the road or inside an obstacle car. Samples carry
+headings the car can have (eval.map_headings=gate: clipped to the gate's max_heading), and
+pixels the fan of arcs does not reach are masked, i.e. not classified (eval.map_unreached=mask).
 """
 
 from __future__ import annotations
@@ -19,9 +21,9 @@ from scipy.spatial import Delaunay
 from hgd.errors import ConfigError, DataError
 from hgd.evaluation.config import EvalConfig
 from hgd.evaluation.driving import road
-from hgd.evaluation.metrics import SCORE_NAMES, best_threshold, threshold_sweep
+from hgd.evaluation.metrics import SCORE_NAMES, optimum, threshold_sweep
 from hgd.world.config import LANES, WorldConfig
-from hgd.world.geometry import observe
+from hgd.world.observation import observe
 from hgd.world.layout import Layout
 
 Progress = Callable[[int], None]
@@ -37,8 +39,8 @@ class RiskMap:
     centre is off the road or inside an obstacle; layout; ego_pose (x, y, theta, speed);
     samples (N, 4): the states the doubt was sampled at, sample_doubts (N,) their doubt;
     resolution: the pixel size (m); interpolated (H, W): the pixel lies in the samples' convex
-    hull and got a linearly interpolated doubt, else the nearest sample's (None when not
-    recorded, e.g. for a map stored without it).
+    hull and got a linearly interpolated doubt; elsewhere doubt is NaN (masked: not classified)
+    or, with eval.map_unreached=nearest, the nearest sample's (None when not recorded).
     """
 
     xs: np.ndarray
@@ -53,8 +55,13 @@ class RiskMap:
     interpolated: np.ndarray | None = None
 
     def free(self, threshold: float) -> np.ndarray:
-        """(H, W) bools: the pixel is in P̂ (doubt <= threshold), predicted free."""
+        """(H, W) bools: the pixel is in P̂ (doubt <= threshold), predicted free (False where masked)."""
         return self.doubt <= threshold
+
+    @property
+    def classified(self) -> np.ndarray:
+        """(H, W) bools: the pixel has a doubt (is not masked)."""
+        return np.isfinite(self.doubt)
 
     @property
     def extent(self) -> tuple[float, float, float, float]:
@@ -114,10 +121,12 @@ def fan_curvatures(world: WorldConfig, ego_y: float, config: EvalConfig) -> tupl
     return kappa, arc
 
 
-def fan_states(world: WorldConfig, ego_pose: Sequence[float], config: EvalConfig) -> np.ndarray:
+def fan_states(world: WorldConfig, ego_pose: Sequence[float], config: EvalConfig, max_heading: float | None = None
+               ) -> np.ndarray:
     """(1 + map_curvatures * map_points_per_trajectory, 4) states: the ego pose, then for
     each arc of `fan_curvatures` the points at arc lengths s_j = arc * j / P, j = 1..P
-    (P = map_points_per_trajectory), each (x, y, heading along the arc, ego speed)."""
+    (P = map_points_per_trajectory), each (x, y, heading along the arc, ego speed); every
+    heading clipped to [-max_heading, max_heading] when max_heading is given."""
     x0, y0, theta0, speed = (float(v) for v in ego_pose)
     kappa, arc = fan_curvatures(world, y0, config)
     p = int(config.map_points_per_trajectory)
@@ -130,29 +139,36 @@ def fan_states(world: WorldConfig, ego_pose: Sequence[float], config: EvalConfig
     fan = np.column_stack([
         (x0 + u * c - v * sn).ravel(), (y0 + u * sn + v * c).ravel(), (theta0 + turn).ravel(), np.full(s.size, speed),
     ])
-    return np.vstack([[x0, y0, theta0, speed], fan])
+    states = np.vstack([[x0, y0, theta0, speed], fan])
+    if max_heading is not None:
+        states[:, 2] = np.clip(states[:, 2], -float(max_heading), float(max_heading))
+    return states
 
 
 def risk_map(
-    novice: object, world: WorldConfig, layout: Layout, ego_pose: Sequence[float], config: EvalConfig | None = None
+    novice: object, world: WorldConfig, layout: Layout, ego_pose: Sequence[float], config: EvalConfig | None = None,
+    max_heading: float | None = None,
 ) -> RiskMap:
     """The risk map of `novice` around `ego_pose` = (x, y, theta, speed) on `layout`.
 
     Doubt is sampled at the `fan_states` (one batched novice.doubt(observe(states, layout))
     call), i.e. at each point the car would occupy, heading along its arc, if it drove that
-    constant-curvature arc at its current speed. Each pixel centre gets the linear
+    constant-curvature arc at its current speed; with config.map_headings == "gate" and
+    `max_heading` given (the gate's heading limit, rad) headings are clipped to it, the
+    headings the car can have. Each pixel centre gets the linear
     interpolation (scipy LinearNDInterpolator, on a Delaunay triangulation of the sample
     positions made with Qhull's deterministic joggle "QJ") of the sample doubts; pixels
     outside the samples' convex hull (behind the ego, and beside it wider than 45 degrees
-    from its heading, which no forward arc reaches) take the doubt of the nearest sample
-    (NearestNDInterpolator) and are marked in `interpolated`. See `pixel_grid` and
-    `occupancy` for the grid and the truth.
+    from its heading, which no forward arc reaches) are marked False in `interpolated` and
+    get doubt NaN (config.map_unreached == "mask": not classified), or the doubt of the
+    nearest sample ("nearest", NearestNDInterpolator). See `pixel_grid` and `occupancy` for
+    the grid and the truth.
     """
     config = config or EvalConfig()
     pose = tuple(float(v) for v in ego_pose)
     if len(pose) != 4 or not all(math.isfinite(v) for v in pose):
         raise DataError(f"ego_pose must be four finite numbers (x, y, theta, speed), got {ego_pose!r}")
-    states = fan_states(world, pose, config)
+    states = fan_states(world, pose, config, max_heading if config.map_headings == "gate" else None)
     doubts = np.asarray(novice.doubt(observe(states, layout)), dtype=np.float64).reshape(-1)
     if doubts.shape[0] != states.shape[0] or not np.all(np.isfinite(doubts)):
         raise DataError("novice.doubt must return one finite doubt per observation")
@@ -170,7 +186,7 @@ def risk_map(
     tri = Delaunay(points, qhull_options="QJ")
     doubt = LinearNDInterpolator(tri, doubts)(pixels)
     interpolated = ~np.isnan(doubt)
-    if not interpolated.all():
+    if not interpolated.all() and config.map_unreached == "nearest":
         doubt[~interpolated] = NearestNDInterpolator(points, doubts)(pixels[~interpolated])
     doubt, interpolated = doubt.reshape(gx.shape), interpolated.reshape(gx.shape)
     return RiskMap(xs=xs, ys=ys, doubt=doubt, occupied=occupancy(world, layout, xs, ys), interpolated=interpolated,
@@ -194,13 +210,16 @@ def random_ego_pose(world: WorldConfig, layout: Layout, config: EvalConfig, rng:
     raise DataError("no obstacle-free ego pose found in 1000 draws")
 
 
-def threshold_grid(tau: float, n: int) -> np.ndarray:
-    """n thresholds log-spaced from tau / 30 to 30 tau (both included; [tau / 30] when n = 1)."""
+def threshold_grid(tau: float, n: int, low: float = 0.01, high: float = 1000.0) -> np.ndarray:
+    """n thresholds log-spaced from low * tau to high * tau, both included ([low * tau] when
+    n = 1); the defaults span tau / 100 ... 1000 tau (eval.threshold_min, eval.threshold_max)."""
     if not isinstance(tau, (int, float, np.floating)) or not math.isfinite(tau) or tau <= 0:
         raise ConfigError(f"tau must be a positive finite number, got {tau!r}")
     if isinstance(n, bool) or int(n) != n or n < 1:
         raise ConfigError(f"number of thresholds must be a positive integer, got {n!r}")
-    return np.geomspace(tau / 30.0, tau * 30.0, int(n))
+    if not 0 < low < high or not math.isfinite(high):
+        raise ConfigError(f"threshold grid needs 0 < low < high, got low={low!r}, high={high!r}")
+    return np.geomspace(tau * low, tau * high, int(n))
 
 
 def map_poses(world: WorldConfig, n_layouts: int, seed: int, config: EvalConfig) -> list[tuple[Layout, Pose]]:
@@ -217,6 +236,10 @@ def map_poses(world: WorldConfig, n_layouts: int, seed: int, config: EvalConfig)
     return out
 
 
+#: The scores whose optimum over the thresholds classification_sweep reports.
+OPTIMISED = ("micro_f1", "balanced_accuracy", "macro_f1")
+
+
 def classification_sweep(
     novice: object,
     world: WorldConfig,
@@ -225,28 +248,49 @@ def classification_sweep(
     thresholds: Sequence[float] | np.ndarray,
     config: EvalConfig | None = None,
     progress: Progress | None = None,
+    *,
+    tau: float | None = None,
+    max_heading: float | None = None,
 ) -> dict:
     """Fig. 8: pixelwise free/occupied classification of the risk maps of `n_layouts` random
-    roads (`map_poses`), pooled over all their pixels, at each threshold (metrics.threshold_sweep:
-    occupied is the positive class, predicted occupied when doubt > threshold).
+    roads (`map_poses`, `risk_map` with `max_heading`), pooled over all their classified
+    (unmasked) pixels, at each threshold (metrics.threshold_sweep: occupied is the positive
+    class, predicted occupied when doubt > threshold).
 
     Returns plain lists/floats: thresholds and the scores of metrics.SCORE_NAMES (micro_f1,
-    macro_f1, balanced_accuracy, free_f1, occupied_f1), one per threshold; best_threshold (the
-    first threshold with the highest micro_f1); n_layouts, pixels, occupied_pixels.
-    progress(k) after each map.
+    macro_f1, balanced_accuracy, free_f1, occupied_f1), one per threshold; for each score s of
+    OPTIMISED, optima[s] = {threshold, score, at_edge} (metrics.optimum: the first best
+    threshold; at_edge when it is the grid's first or last) and best_threshold_<s> (the same
+    threshold; best_threshold alone is micro_f1's); on_edge (any optimum at an edge) and
+    warnings (a sentence per such optimum); with `tau`, at_tau = every score at exactly tau;
+    n_layouts, pixels (classified), occupied_pixels (of those), masked_pixels. progress(k)
+    after each map.
     """
     config = config or EvalConfig()
     doubts, occupied = [], []
     for k, (layout, pose) in enumerate(map_poses(world, n_layouts, seed, config), 1):
-        m = risk_map(novice, world, layout, pose, config)
+        m = risk_map(novice, world, layout, pose, config, max_heading=max_heading)
         doubts.append(m.doubt.ravel())
         occupied.append(m.occupied.ravel())
         if progress is not None:
             progress(k)
     doubt, occ = np.concatenate(doubts), np.concatenate(occupied)
+    classified = np.isfinite(doubt)
+    if not classified.any():
+        raise DataError("no pixel of the classification maps is reached by the fan of arcs")
+    doubt, occ, masked = doubt[classified], occ[classified], int((~classified).sum())
     sweep = threshold_sweep(doubt, occ, thresholds)
     out: dict = {"thresholds": [float(t) for t in sweep["thresholds"]]}
     out.update({name: [float(v) for v in sweep[name]] for name in SCORE_NAMES})
-    out["best_threshold"] = best_threshold(sweep["thresholds"], sweep, key="micro_f1")
-    out.update(n_layouts=int(n_layouts), pixels=int(occ.size), occupied_pixels=int(occ.sum()))
+    out["optima"] = {name: optimum(sweep["thresholds"], sweep, key=name) for name in OPTIMISED}
+    out.update({f"best_threshold_{name}": o["threshold"] for name, o in out["optima"].items()})
+    out["best_threshold"] = out["optima"]["micro_f1"]["threshold"]
+    edge = [name for name, o in out["optima"].items() if o["at_edge"]]
+    out["on_edge"] = bool(edge)
+    out["warnings"] = [f"the best {name} threshold {out['optima'][name]['threshold']:.4g} lies on the edge of the "
+                       f"grid [{out['thresholds'][0]:.4g}, {out['thresholds'][-1]:.4g}]: widen it" for name in edge]
+    if tau is not None:
+        at_tau = threshold_sweep(doubt, occ, [float(tau)])
+        out["at_tau"] = {name: float(at_tau[name][0]) for name in SCORE_NAMES}
+    out.update(n_layouts=int(n_layouts), pixels=int(occ.size), occupied_pixels=int(occ.sum()), masked_pixels=masked)
     return out

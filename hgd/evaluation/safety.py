@@ -17,7 +17,8 @@ both lanes never have an obstacle within 8 m ahead at once. We read it as "an ob
 within safety_obstacle_distance ahead in either lane": the nearer leading gap is in
 [0, d), so no obstacle is alongside (a negative gap) and one is close ahead.
 The paper's y range is [-6, 6] m on a wider road; our default 2.25 m keeps the ego's body
-on our 6 m road.
+on our 6 m road. The same S gives the test drives their starts (eval.starts=random,
+hgd.evaluation.driving.random_start).
 """
 
 from __future__ import annotations
@@ -28,12 +29,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hgd.algorithms.rollout import Episode
 from hgd.errors import ConfigError
 from hgd.evaluation.config import EvalConfig
-from hgd.evaluation.driving import drive, road, totals
-from hgd.evaluation.metrics import pool_summaries
+from hgd.evaluation.driving import drive_episodes, empty_summary, road, summarise
 from hgd.world.config import WorldConfig
-from hgd.world.geometry import observe
+from hgd.world.observation import observe
 from hgd.world.layout import Layout
 
 Progress = Callable[[int], None]
@@ -185,41 +186,43 @@ def ratio(outside: float, inside: float) -> float:
 
 
 def safety_evaluation(
-    novice: object, world: WorldConfig, sample: SafetySample, horizon_s: float, progress: Progress | None = None
+    novice: object, world: WorldConfig, sample: SafetySample, horizon_s: float, config: EvalConfig | None = None,
+    progress: Progress | None = None,
 ) -> dict:
     """Table I: roll the novice out for horizon_s seconds (round(horizon_s / dt) steps, fewer if
-    the road ends) from every initialisation of `sample`, on its road.
+    the road ends) from every initialisation of `sample`, on its road (driving.drive_episodes).
 
     Returns {"inside": g, "outside": g, "ratios": r, "tau": tau, "horizon_s": horizon_s} with
-    g = {n, collision_rate, departure_rate, departure_duration_s, collisions, departures,
-    metres, samples} pooled over the group's rollouts (rates are total events / total metres;
-    departure_duration_s is the mean length of an off-road run; rates and duration are NaN
-    for an empty group or when nothing happened to measure) and r = outside / inside for
+    g = {n, **driving.summarise of the group's rollouts} (collisions, collision_rate, departures,
+    departure_rate, departure_duration_s, stalls, stall_rate, metres, samples, progress, ...:
+    rates are total events / total metres; departure_duration_s is the mean length of an
+    off-road run; rates and duration are NaN for an empty group or when nothing happened to
+    measure) and r = outside / inside for
     collision_rate, departure_rate, departure_duration_s (see `ratio`: inf when inside is 0
     and outside positive, NaN when both are 0 or either is NaN). progress(k) after each rollout.
     """
     if not isinstance(horizon_s, (int, float)) or not math.isfinite(horizon_s) or horizon_s <= 0:
         raise ConfigError(f"horizon_s must be a positive number, got {horizon_s!r}")
     steps = max(1, round(horizon_s / world.dt))
+    config = config or EvalConfig()
     out: dict = {"tau": sample.tau, "horizon_s": float(horizon_s)}
     done = 0
     for name in GROUPS:
         g = sample.group(name)
         layouts: dict[int, Layout] = {}
-        summaries = []
+        episodes = []
         for state, road_seed in zip(g.states, g.road_seeds):
-            layout = layouts.get(int(road_seed))
-            if layout is None:
-                layout = layouts[int(road_seed)] = road(world, int(road_seed))
-            summaries.append(drive(novice, world, layout=layout, start=state, max_steps=steps).summary)
-            done += 1
-            if progress is not None:
-                progress(done)
-        if summaries:
-            out[name] = {"n": len(summaries), **totals(pool_summaries(summaries))}
+            key = int(road_seed)
+            if key not in layouts:
+                layouts[key] = road(world, key)
+            episodes.append(Episode(layouts[key], tuple(float(v) for v in state), key, steps))
+        if episodes:
+            report = None if progress is None else (lambda k, before=done: progress(before + k))
+            records = drive_episodes(novice, world, episodes, progress=report)
+            out[name] = {"n": len(episodes), **summarise(records, world, config, episodes)}
         else:
-            out[name] = {"n": 0, "collisions": 0, "collision_rate": math.nan, "departures": 0,
-                         "departure_rate": math.nan, "metres": 0.0, "departure_duration_s": math.nan, "samples": 0}
+            out[name] = {"n": 0, **empty_summary()}
+        done += len(episodes)
     out["ratios"] = {
         key: ratio(out["outside"][key], out["inside"][key])
         for key in ("collision_rate", "departure_rate", "departure_duration_s")

@@ -1,13 +1,14 @@
-"""The novice policy: a stacked-weight MLP ensemble whose member disagreement is its doubt."""
+"""The novice policy: a stacked-weight MLP ensemble whose member disagreement is its doubt.
 
-from hgd.novice.ensemble import (
-    ACTIVATIONS,
-    CHECKPOINT_FORMAT,
-    STD_FLOOR,
-    Ensemble,
-    EnsembleConfig,
-    TrainingReport,
-)
+  config      EnsembleConfig, TrainingReport and the checks of the input arrays
+  ensemble    Ensemble: construction, numpy inference (act, doubt), fit, to/from bytes
+  training    the torch training behind Ensemble.fit (imported only to train)
+  checkpoint  the safetensors checkpoint format behind Ensemble.to_bytes / from_bytes
+"""
+
+from hgd.novice.checkpoint import CHECKPOINT_FORMAT
+from hgd.novice.config import ACTIVATIONS, STD_FLOOR, EnsembleConfig, TrainingReport
+from hgd.novice.ensemble import Ensemble
 
 __all__ = [
     "ACTIVATIONS",

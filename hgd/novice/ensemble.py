@@ -11,199 +11,31 @@ ORIGINAL action units, i.e. after de-normalisation):
 * variance v_j(o) = 1/(M-1) sum_m (a_m,j(o) - a_N,j(o))^2    (unbiased, ddof=1, per output j)
 * doubt    d_N(o) = ||v(o)||_2 = sqrt(sum_j v_j(o)^2)        (L2 norm of diag(C))
 
-Training is torch (Adam, minibatches, every member stepped in the same step).
-Inference runs on numpy mirrors of the same weights (float32 for batches, float64
+Training is torch (Adam, minibatches, every member stepped in the same step; see
+hgd.novice.training, imported only to train). Inference runs on numpy mirrors of the same weights (float32 for batches, float64
 for one observation), because torch's per-operation overhead (several
-microseconds) would dominate a one-observation call.
+microseconds) would dominate a one-observation call. The settings are
+hgd.novice.config.EnsembleConfig; the checkpoint bytes are hgd.novice.checkpoint's.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
+from __future__ import annotations
+
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
 
 import numpy as np
-import safetensors
-import safetensors.numpy
 
 from hgd.errors import CheckpointError, ConfigError, DataError
+from hgd.novice import checkpoint
+from hgd.novice.config import EnsembleConfig, TrainingReport, check_finite
 
-__all__ = [
-    "CHECKPOINT_FORMAT",
-    "STD_FLOOR",
-    "ACTIVATIONS",
-    "EnsembleConfig",
-    "TrainingReport",
-    "Ensemble",
-]
+__all__ = ["Ensemble", "EnsembleConfig", "TrainingReport"]
 
-CHECKPOINT_FORMAT = 1
-"""Version of the bytes written by `Ensemble.to_bytes`; bumped on any incompatible change."""
-
-STD_FLOOR = 1e-3
-"""Smallest standard deviation used to normalise a feature (in its own units), so a
-feature that is constant in the data does not divide by zero."""
-
-ACTIVATIONS = ("tanh", "relu")
-
-_METADATA_KEY = "hgd.novice.ensemble"
 # Rows per chunk at inference: large enough to amortise numpy call overhead, small
 # enough that the (M*H, chunk) float32 hidden activations stay in cache (measured).
 _CHUNK = 8192
-# Rows per validation chunk during training, to bound memory on large datasets.
-_VAL_CHUNK = 65536
-# Torch threads during training: with matrices this small a second thread gains
-# only ~20%, and when the cores are busy with other work OpenMP's waiting made a
-# two-thread fit 10-40x slower (measured); one thread also keeps the arithmetic
-# independent of the machine's core count.
-_TRAIN_THREADS = 1
-
-
-# --------------------------------------------------------------------------- config
-
-
-def _check_int(name: str, value: object, minimum: int) -> int:
-    # bool is an int subclass, but `members=True` is surely a mistake.
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise ConfigError(f"novice.{name} must be an integer, got {value!r}")
-    if value < minimum:
-        raise ConfigError(f"novice.{name} must be >= {minimum}, got {value}")
-    return int(value)
-
-
-def _check_float(name: str, value: object) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ConfigError(f"novice.{name} must be a number, got {value!r}")
-    if not math.isfinite(float(value)):
-        raise ConfigError(f"novice.{name} must be finite, got {value!r}")
-    return float(value)
-
-
-@dataclass(frozen=True)
-class EnsembleConfig:
-    """Architecture and training settings of a novice ensemble.
-
-    members: ensemble size M (>= 2: doubt is an unbiased variance across members).
-    hidden: hidden-layer widths, shared by all members.
-    activation: "tanh" or "relu", after every hidden layer (the output layer is linear).
-    bootstrap: each member trains on its own bootstrap resample (n_train draws with
-        replacement) of the training split; otherwise all members see the whole split
-        and differ only by initialisation and minibatch order.
-    max_epochs, batch_size, learning_rate, weight_decay: Adam settings (weight_decay
-        is Adam's L2 penalty added to the gradient).
-    validation_fraction: share of the rows held out (the same rows for every member)
-        for early stopping.
-    patience: epochs without improvement of a member's validation loss after which
-        that member stops; each member keeps its best-validation weights.
-    seed: seeds the split, the bootstrap, the minibatch order and the initialisation.
-    """
-
-    members: int = 5
-    hidden: tuple[int, ...] = (32, 32)
-    activation: str = "tanh"
-    bootstrap: bool = True
-    max_epochs: int = 60
-    batch_size: int = 512
-    learning_rate: float = 3e-3
-    weight_decay: float = 0.0
-    validation_fraction: float = 0.1
-    patience: int = 8
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        # Values are checked, then stored as plain Python types (a numpy integer or a
-        # list from YAML is accepted), so the config is hashable and JSON-able.
-        def store(name: str, value: object) -> None:
-            object.__setattr__(self, name, value)
-
-        store("members", _check_int("members", self.members, 2))
-        if isinstance(self.hidden, (str, bytes)) or not isinstance(self.hidden, Sequence):
-            raise ConfigError(f"novice.hidden must be a tuple of layer widths, got {self.hidden!r}")
-        store("hidden", tuple(_check_int(f"hidden[{i}]", w, 1) for i, w in enumerate(self.hidden)))
-        if self.activation not in ACTIVATIONS:
-            raise ConfigError(f"novice.activation must be one of {ACTIVATIONS}, got {self.activation!r}")
-        if not isinstance(self.bootstrap, (bool, np.bool_)):
-            raise ConfigError(f"novice.bootstrap must be a bool, got {self.bootstrap!r}")
-        store("bootstrap", bool(self.bootstrap))
-        store("max_epochs", _check_int("max_epochs", self.max_epochs, 1))
-        store("batch_size", _check_int("batch_size", self.batch_size, 1))
-        store("learning_rate", _check_float("learning_rate", self.learning_rate))
-        if self.learning_rate <= 0:
-            raise ConfigError(f"novice.learning_rate must be > 0, got {self.learning_rate}")
-        store("weight_decay", _check_float("weight_decay", self.weight_decay))
-        if self.weight_decay < 0:
-            raise ConfigError(f"novice.weight_decay must be >= 0, got {self.weight_decay}")
-        store("validation_fraction", _check_float("validation_fraction", self.validation_fraction))
-        if not 0.0 < self.validation_fraction < 1.0:
-            raise ConfigError(f"novice.validation_fraction must be in (0, 1), got {self.validation_fraction}")
-        store("patience", _check_int("patience", self.patience, 1))
-        store("seed", _check_int("seed", self.seed, 0))
-
-    def to_dict(self) -> dict[str, object]:
-        """Plain JSON-able values (hidden as a list)."""
-        d = asdict(self)
-        d["hidden"] = list(self.hidden)
-        return d
-
-
-@dataclass(frozen=True)
-class TrainingReport:
-    """What `Ensemble.fit` did. Losses are mean squared errors in normalised action
-    units (each action dimension scaled to unit variance on the training split)."""
-
-    epochs_run: int
-    stopped_early: bool  # every member ran out of patience before max_epochs
-    best_epoch: tuple[int, ...]  # per member, 1-based epoch whose weights were kept
-    best_val_loss: tuple[float, ...]  # per member, validation MSE at best_epoch
-    train_loss: tuple[float, ...]  # per member, mean minibatch MSE over best_epoch
-    wall_time_s: float
-    n_train: int
-    n_val: int
-    val_loss_history: tuple[float, ...] = field(default=(), repr=False)  # member mean, per epoch
-
-
-# --------------------------------------------------------------------------- input checks
-
-
-def _as_2d_float(name: str, value: object) -> np.ndarray:
-    """A finite 2-D float64 copy of `value`, or DataError naming `name`."""
-    if value is None:
-        raise DataError(f"{name} is None")
-    array = np.asarray(value)
-    if array.dtype.kind not in "fiu":
-        raise DataError(f"{name} must be a numeric array, got dtype {array.dtype}")
-    if array.ndim != 2:
-        raise DataError(f"{name} must be 2-D (rows, features), got shape {array.shape}")
-    if array.shape[0] == 0:
-        raise DataError(f"{name} is empty (0 rows)")
-    if array.shape[1] == 0:
-        raise DataError(f"{name} has 0 columns")
-    array = array.astype(np.float64)
-    _check_finite(name, array)
-    return array
-
-
-def _check_finite(name: str, array: np.ndarray) -> None:
-    """DataError naming the first row of a 2-D array with a NaN or infinite entry."""
-    finite = np.isfinite(array)
-    if not finite.all():
-        row = int(np.flatnonzero(~finite.all(axis=1))[0])
-        raise DataError(f"{name} has a non-finite value (NaN or inf) in row {row}: {array[row].tolist()}")
-
-
-def _normaliser(name: str, array: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-column mean and population std (floored at STD_FLOOR), as float32."""
-    mean = array.mean(axis=0).astype(np.float32)
-    std = np.maximum(array.std(axis=0), STD_FLOOR).astype(np.float32)
-    if not (np.isfinite(mean).all() and np.isfinite(std).all()):
-        raise DataError(f"{name} is too large to normalise (its mean or std overflows float32)")
-    return mean, std
-
-
-# --------------------------------------------------------------------------- ensemble
 
 
 def _block_diagonal(blocks: np.ndarray) -> np.ndarray:
@@ -420,9 +252,10 @@ class Ensemble:
         Raises DataError (naming the array, and the first non-finite row) or
         ConfigError before any training.
         """
-        from hgd.novice.training import _fit  # torch is imported only to train
+        from hgd.novice.training import fit_arrays  # torch is imported only to train
 
-        return _fit(observations, actions, config, progress)
+        weights, biases, normalisation, report = fit_arrays(observations, actions, config, progress)
+        return cls(weights, biases, config=config, **normalisation), report
 
     # ------------------------------------------------------------------ inference
 
@@ -438,7 +271,7 @@ class Ensemble:
             x = x[None, :]
         elif x.ndim != 2 or x.shape[1] != self.obs_dim:
             raise DataError(f"obs must have shape ({self.obs_dim},) or (batch, {self.obs_dim}), got {x.shape}")
-        _check_finite("obs", x)
+        check_finite("obs", x)
         return x.astype(np.float32)
 
     def _forward(self, x: np.ndarray) -> np.ndarray:
@@ -459,7 +292,7 @@ class Ensemble:
         # x @ x is non-finite iff some entry is (barring overflow past 1e154): one
         # cheap call instead of isfinite + all.
         if not math.isfinite(x @ x):
-            _check_finite("obs", x[None, :])
+            check_finite("obs", x[None, :])
         if self._s_first is None:
             h = x
         else:
@@ -542,23 +375,11 @@ class Ensemble:
     # ------------------------------------------------------------------ checkpoints
 
     def to_bytes(self) -> bytes:
-        """A safetensors checkpoint: tensors layers.{l}.weight (M, in, out) and
-        layers.{l}.bias (M, out), float32; metadata JSON with format version, a
-        sha256 of the tensors, obs_dim, act_dim, the config and the normalisation."""
-        tensors: dict[str, np.ndarray] = {}
-        for i, (w, b) in enumerate(zip(self._weights, self._biases)):
-            tensors[f"layers.{i}.weight"] = np.ascontiguousarray(w)
-            tensors[f"layers.{i}.bias"] = np.ascontiguousarray(b)
-        meta = {
-            "format": CHECKPOINT_FORMAT,
-            "tensors_sha256": _digest(tensors),
-            "obs_dim": self.obs_dim,
-            "act_dim": self.act_dim,
-            "config": self._config.to_dict(),
-            # float32 -> Python float -> JSON is exact, so the round trip is bit-identical.
-            "normalisation": {k: [float(v) for v in a] for k, a in self.normalisation.items()},
-        }
-        return safetensors.numpy.save(tensors, metadata={_METADATA_KEY: json.dumps(meta)})
+        """A safetensors checkpoint (hgd.novice.checkpoint.encode): tensors layers.{l}.weight
+        (M, in, out) and layers.{l}.bias (M, out), float32; metadata JSON with format version,
+        a sha256 of the tensors, obs_dim, act_dim, the config and the normalisation."""
+        return checkpoint.encode(self._weights, self._biases, self.normalisation, self._config,
+                                 self.obs_dim, self.act_dim)
 
     @classmethod
     def from_bytes(cls, data: bytes, expected_obs_dim: int | None = None) -> Ensemble:
@@ -566,85 +387,14 @@ class Ensemble:
         read, never code. Raises CheckpointError for corrupt or truncated bytes (the
         tensors are checked against their sha256), a different format version,
         missing or mis-shaped tensors, or an obs_dim other than expected_obs_dim."""
-        if not isinstance(data, (bytes, bytearray, memoryview)):
-            raise CheckpointError(f"checkpoint must be bytes, got {type(data).__name__}")
-        data = bytes(data)
-        meta = _read_metadata(data)
-        version = meta.get("format")
-        if version != CHECKPOINT_FORMAT:
-            raise CheckpointError(f"checkpoint format version is {version!r}; this code reads {CHECKPOINT_FORMAT}")
+        saved = checkpoint.decode(data, expected_obs_dim)
         try:
-            obs_dim = int(meta["obs_dim"])
-            act_dim = int(meta["act_dim"])
-            raw_config = dict(meta["config"])
-            norm = {
-                k: np.asarray(meta["normalisation"][k], dtype=np.float32)
-                for k in ("obs_mean", "obs_std", "act_mean", "act_std")
-            }
-        except (KeyError, TypeError, ValueError) as exc:
-            raise CheckpointError(f"checkpoint metadata is incomplete or malformed: {exc!r}") from None
-        if expected_obs_dim is not None and obs_dim != expected_obs_dim:
-            raise CheckpointError(f"checkpoint has obs_dim={obs_dim}, expected {expected_obs_dim}")
-        try:
-            config = EnsembleConfig(**raw_config)
-        except (TypeError, ConfigError) as exc:
-            raise CheckpointError(f"checkpoint config is invalid: {exc}") from None
-        try:
-            tensors = safetensors.numpy.load(data)
-        except (safetensors.SafetensorError, ValueError, TypeError, OverflowError) as exc:
-            raise CheckpointError(f"checkpoint tensors are corrupt or truncated: {exc}") from None
-
-        if meta.get("tensors_sha256") != _digest(tensors):
-            raise CheckpointError("checkpoint tensors are corrupt: their sha256 does not match the metadata")
-        n_layers = len(config.hidden) + 1
-        expected = {f"layers.{i}.{part}" for i in range(n_layers) for part in ("weight", "bias")}
-        missing, extra = sorted(expected - tensors.keys()), sorted(tensors.keys() - expected)
-        if missing or extra:
-            raise CheckpointError(f"checkpoint tensors do not match config: missing {missing}, unexpected {extra}")
-        for name, tensor in tensors.items():
-            if tensor.dtype != np.float32:
-                raise CheckpointError(f"checkpoint tensor {name} has dtype {tensor.dtype}, expected float32")
-        weights = [tensors[f"layers.{i}.weight"] for i in range(n_layers)]
-        biases = [tensors[f"layers.{i}.bias"] for i in range(n_layers)]
-        try:
-            ensemble = cls(weights, biases, config=config, **norm)
+            ensemble = cls(saved.weights, saved.biases, config=saved.config, **saved.normalisation)
         except (DataError, ConfigError) as exc:
             raise CheckpointError(f"checkpoint is inconsistent: {exc}") from None
-        if (ensemble.obs_dim, ensemble.act_dim) != (obs_dim, act_dim):
+        if (ensemble.obs_dim, ensemble.act_dim) != (saved.obs_dim, saved.act_dim):
             raise CheckpointError(
                 f"checkpoint tensors give obs_dim={ensemble.obs_dim}, act_dim={ensemble.act_dim} "
-                f"but metadata says {obs_dim}, {act_dim}"
+                f"but metadata says {saved.obs_dim}, {saved.act_dim}"
             )
         return ensemble
-
-
-def _digest(tensors: dict[str, np.ndarray]) -> str:
-    """sha256 over names, dtypes, shapes and bytes: safetensors has no checksum, and a
-    flipped bit in a weight would otherwise load silently."""
-    h = hashlib.sha256()
-    for name in sorted(tensors):
-        t = np.ascontiguousarray(tensors[name])
-        h.update(f"{name}|{t.dtype.str}|{t.shape}|".encode())
-        h.update(t.tobytes())
-    return h.hexdigest()
-
-
-def _read_metadata(data: bytes) -> dict:
-    """The hgd metadata dict from a safetensors header (8-byte little-endian header
-    length, then a JSON header), parsed by hand because safetensors' in-memory
-    loaders do not return metadata."""
-    if len(data) < 8:
-        raise CheckpointError(f"checkpoint is truncated: {len(data)} bytes, not even a header")
-    header_len = int.from_bytes(data[:8], "little")
-    if header_len > len(data) - 8:
-        raise CheckpointError(
-            f"checkpoint is truncated or corrupt: header claims {header_len} bytes, {len(data) - 8} present"
-        )
-    try:
-        header = json.loads(data[8 : 8 + header_len])
-        meta = json.loads(header["__metadata__"][_METADATA_KEY])
-    except (UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as exc:
-        raise CheckpointError(f"checkpoint header is corrupt or not an hgd novice checkpoint: {exc!r}") from None
-    if not isinstance(meta, dict):
-        raise CheckpointError("checkpoint metadata is not a JSON object")
-    return meta

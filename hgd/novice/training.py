@@ -1,5 +1,6 @@
 """Training of the stacked-weight ensemble (torch). Imported by Ensemble.fit only, so
-that inference -- rollouts, evaluation -- never pays torch's import time."""
+that inference -- rollouts, evaluation -- never pays torch's import time. fit_arrays
+returns the trained arrays; Ensemble.fit builds the Ensemble from them."""
 
 from __future__ import annotations
 
@@ -12,15 +13,16 @@ import numpy as np
 import torch
 
 from hgd.errors import ConfigError, DataError
-from hgd.novice.ensemble import (
-    _TRAIN_THREADS,
-    _VAL_CHUNK,
-    Ensemble,
-    EnsembleConfig,
-    TrainingReport,
-    _as_2d_float,
-    _normaliser,
-)
+from hgd.novice.config import EnsembleConfig, TrainingReport, as_2d_float, normaliser
+
+# Rows per validation chunk during training, to bound memory on large datasets.
+_VAL_CHUNK = 65536
+# Torch threads during training: with matrices this small a second thread gains
+# only ~20%, and when the cores are busy with other work OpenMP's waiting made a
+# two-thread fit 10-40x slower (measured); one thread also keeps the arithmetic
+# independent of the machine's core count.
+_TRAIN_THREADS = 1
+
 
 @contextmanager
 def _torch_threads(n: int) -> Iterator[None]:
@@ -71,8 +73,8 @@ def _checked_training_data(
         raise ConfigError(f"config must be an EnsembleConfig, got {type(config).__name__}")
     if progress is not None and not callable(progress):
         raise ConfigError(f"progress must be callable or None, got {progress!r}")
-    obs = _as_2d_float("observations", observations)
-    act = _as_2d_float("actions", actions)
+    obs = as_2d_float("observations", observations)
+    act = as_2d_float("actions", actions)
     n = obs.shape[0]
     if act.shape[0] != n:
         raise DataError(f"observations has {n} rows but actions has {act.shape[0]}; they must match")
@@ -85,12 +87,14 @@ def _checked_training_data(
     return obs, act, n_val
 
 
-def _fit(
+def fit_arrays(
     observations: object,
     actions: object,
     config: EnsembleConfig,
     progress: Callable[[int, float], None] | None,
-) -> tuple[Ensemble, TrainingReport]:
+) -> tuple[list[np.ndarray], list[np.ndarray], dict[str, np.ndarray], TrainingReport]:
+    """Ensemble.fit's training (see its docstring): (weights, biases, normalisation, report),
+    the arrays in the shapes and with the keys of the Ensemble constructor's arguments."""
     start = time.perf_counter()
     obs, act, n_val = _checked_training_data(observations, actions, config, progress)
     n = obs.shape[0]
@@ -104,8 +108,8 @@ def _fit(
     perm = rng.permutation(n)
     val_rows, train_rows = perm[:n_val], perm[n_val:]
     # Normalisers come from the training split only, so validation stays held out.
-    obs_mean, obs_std = _normaliser("observations", obs[train_rows])
-    act_mean, act_std = _normaliser("actions", act[train_rows])
+    obs_mean, obs_std = normaliser("observations", obs[train_rows])
+    act_mean, act_std = normaliser("actions", act[train_rows])
 
     def normalised(a: np.ndarray, mean: np.ndarray, std: np.ndarray) -> torch.Tensor:
         return torch.from_numpy(((a - mean) / std).astype(np.float32))
@@ -163,7 +167,7 @@ def _fit(
 
     weights = [best_params[2 * i].numpy() for i in range(len(layers))]
     biases = [best_params[2 * i + 1].numpy()[:, 0, :] for i in range(len(layers))]
-    ensemble = Ensemble(weights, biases, obs_mean, obs_std, act_mean, act_std, config)
+    normalisation = {"obs_mean": obs_mean, "obs_std": obs_std, "act_mean": act_mean, "act_std": act_std}
     report = TrainingReport(
         epochs_run=epoch,
         stopped_early=not active.any() and epoch < config.max_epochs,
@@ -175,7 +179,7 @@ def _fit(
         n_val=n_val,
         val_loss_history=tuple(history),
     )
-    return ensemble, report
+    return weights, biases, normalisation, report
 
 
 def _train_epoch(

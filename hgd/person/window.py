@@ -1,21 +1,14 @@
-"""A real-time session with a person as the expert, around the one rollout loop.
+"""The window of a person's session: the road, the overlay, the pacing, quit and a lost device.
 
-collect_with_person() opens a window, reads the person's device (hgd.experts.person)
-every step, and runs hgd.algorithms.rollout.collect with two hooks:
-
-- on_step (Session.on_step), before each action is executed: draw the road (highway-env's
-  viewer, offscreen) and the overlay -- who is in control, the novice's doubt, the
-  person's steering and speed, the counts, a "can't keep up" warning when a step took
-  longer than 1/policy_frequency -- then wait for the next tick of a pygame Clock at the
-  policy frequency, then read pygame's events into the device. Esc or closing the window
-  ends the session (SessionEnded): the rollout in progress is discarded, every completed
-  one kept. A lost device (joystick unplugged) makes the car slow to a stop under a
-  message on screen and in the log, then ends the session the same way.
-- on_rollout_end, after each completed rollout: the caller's callback (the pipeline writes
-  the completed rollouts so far, atomically, so a crash loses only the one in progress).
-
-The records are exactly those of a simulated expert's collection (hgd.algorithms.records):
-the person's command is expert_action, labelled/takeover come from the method's gate.
+Session.on_step is the rollout loop's on_step hook (hgd.algorithms.rollout.collect): before
+each action is executed it draws the road (highway-env's viewer, offscreen, through the
+env hgd.world.env.WeaveEnv) and the overlay -- who is in control, the novice's doubt, the
+person's steering and speed, the counts, a "can't keep up" warning when a step took
+longer than 1/policy_frequency -- then waits for the next tick of a pygame Clock at the
+policy frequency, then reads pygame's events into the device. Esc or closing the window
+ends the session (SessionEnded): the rollout in progress is discarded, every completed
+one kept. A lost device (joystick unplugged) makes the car slow to a stop under a
+message on screen and in the log, then ends the session the same way.
 """
 
 from __future__ import annotations
@@ -24,18 +17,15 @@ import logging
 import math
 import os
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
 
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 import pygame
 
-from hgd.algorithms.records import Records
-from hgd.algorithms.rollout import Novice, SessionEnded, Step, collect
-from hgd.errors import ConfigError
-from hgd.experts.person import InputDevice, PersonExpert, make_input, make_person_gate
-from hgd.protocol import ExpertSetup, MethodSetup
-from hgd.world.config import WorldConfig
+from hgd.algorithms.methods import display_name
+from hgd.algorithms.rollout import SessionEnded, Step
+from hgd.person.config import SessionConfig
+from hgd.person.devices import InputDevice
+from hgd.person.expert import PersonExpert
 from hgd.world.env import WeaveEnv
 
 log = logging.getLogger(__name__)
@@ -47,40 +37,6 @@ TEXT = (235, 235, 235)
 DIM = (150, 150, 150)
 PANEL_BG = (25, 25, 30)
 PANEL_HEIGHT = 100
-METHOD_NAMES = {"bc": "BC", "dagger": "DAgger", "hgdagger": "HG-DAgger"}
-
-
-@dataclass(frozen=True)
-class SessionConfig:
-    realtime: bool = True  # pace at env.policy_frequency; false runs as fast as the machine can (tests)
-    wait_for_start: bool = True  # before each rollout, wait for the start key or a joystick button
-    stop_speed: float = 0.1  # m/s: once the device is lost, the session ends when the car is this slow
-    stop_timeout: float = 15.0  # s (of driving): ... or this long after the loss, whichever comes first
-    doubt_range: tuple[float, float] = (1e-6, 1.0)  # the doubt bar's ends; log scale (doubts span decades)
-    threshold: float | None = None  # tau, marked on the doubt bar (e.g. from outputs/threshold/tau.json)
-
-    def __post_init__(self) -> None:
-        for name in ("stop_speed", "stop_timeout"):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value <= 0:
-                raise ConfigError(f"expert.session.{name} must be a positive number, got {value!r}")
-        low, high = (tuple(self.doubt_range) + (0.0, 0.0))[:2]
-        if len(self.doubt_range) != 2 or not 0 < low < high or not math.isfinite(high):
-            raise ConfigError(f"expert.session.doubt_range must be [low, high] with 0 < low < high, got {list(self.doubt_range)!r}")
-        if self.threshold is not None and not (math.isfinite(self.threshold) and self.threshold >= 0):
-            raise ConfigError(f"expert.session.threshold must be a non-negative number or null, got {self.threshold!r}")
-
-
-@dataclass
-class SessionOutcome:
-    records: Records  # every completed rollout, in the simulated expert's format
-    reason: str  # "done" (the label/step budget), "quit" or why the device was lost
-    rollouts: int  # completed rollouts
-    late_steps: int  # steps that took longer than 1/policy_frequency
-
-    @property
-    def complete(self) -> bool:
-        return self.reason == "done"
 
 
 class Session:
@@ -233,7 +189,7 @@ class Session:
         ego.color = WARN if ego.crashed else color
         env.render()  # highway-env's viewer draws the road, the obstacles and the ego offscreen
         if not self._captioned:  # the viewer, made on the first render, names the window "Highway-env"
-            pygame.display.set_caption(f"hgd: a person as the expert ({METHOD_NAMES.get(self.method, self.method)})")
+            pygame.display.set_caption(f"hgd: a person as the expert ({display_name(self.method)})")
             self._captioned = True
         screen.blit(env.viewer.sim_surface, (0, 0))
         pygame.draw.rect(screen, color, pygame.Rect(0, 0, width, height), 5)
@@ -279,7 +235,7 @@ class Session:
         pygame.draw.rect(screen, PERSON, pygame.Rect(marker - 3, y + 17, 6, 20))
         self._text("your steering", (x + 208, y + 16), 18, DIM)
 
-        mode = METHOD_NAMES.get(self.method, self.method) + (f" (beta {self.beta:.2f})" if self.beta is not None else "")
+        mode = display_name(self.method) + (f" (beta {self.beta:.2f})" if self.beta is not None else "")
         target = f"/{self.labels_target}" if self.labels_target else ""
         self._text(f"{mode}   epoch {self.epoch}   rollout {step.rollout + 1}   t {step.t * env.world.dt:5.1f} s   "
                    f"labels {step.labels}{target}   takeovers {self.takeovers}", (14, y + 52), 22)
@@ -294,53 +250,3 @@ class Session:
                 box = rendered.get_rect(center=(width // 2, height // 2 + 34 * (row - 0.5)))
                 screen.fill(WARN if row == 0 else (20, 20, 20), box.inflate(20, 10))
                 screen.blit(rendered, box)
-
-
-def collect_with_person(
-    world: WorldConfig,
-    setup: ExpertSetup,
-    method: MethodSetup,
-    novice: Novice | None,
-    epoch: int,
-    *,
-    labels: int,
-    max_steps: int,
-    seed: int,
-    session: SessionConfig | None = None,
-    on_rollout_end: Callable[[Records], None] | None = None,
-    progress: Callable[[int, int], None] | None = None,
-    device: InputDevice | None = None,
-) -> SessionOutcome:
-    """A person's collection for `method` (bc: they drive throughout; dagger: a coin with
-    P(person) = beta_epoch picks the executed action; hgdagger: they take over and hand
-    back). Same roads, records and budgets as hgd.protocol.rollout_epoch; epoch 0 with bc
-    is the seed data D_BC. `device` replaces the one setup.input names (tests)."""
-    if setup.kind == "simulated" and device is None:
-        raise ConfigError("collect_with_person needs a person's device: expert.kind keyboard or joystick")
-    config = session or SessionConfig()
-    if device is None:
-        device = make_input(setup.input)  # type: ignore[arg-type]
-    expert = PersonExpert(device, world.dt)
-    beta = method.schedule(epoch) if method.name == "dagger" else None
-    gate = make_person_gate(method.name, expert, beta)
-    env = WeaveEnv(world=world, render_mode="rgb_array")
-    view = Session(expert, config, method=method.name, beta=beta, labels=labels, epoch=epoch)
-    completed = 0
-
-    def rollout_done(records: Records) -> None:
-        nonlocal completed
-        completed += 1
-        log.info("rollout %d complete: %d steps, %d labels, %d takeovers", completed, len(records),
-                 records.n_labels, int(records.takeover.sum()))
-        if on_rollout_end is not None:
-            on_rollout_end(records)
-
-    try:
-        view.open(env)
-        records = collect(env, expert, gate, novice if gate.needs_novice else None, labels=labels,
-                          max_steps=max_steps, seed=seed, epoch=epoch, progress=progress,
-                          on_step=view.on_step, on_rollout_end=rollout_done)
-    finally:
-        view.close()
-        env.close()
-    return SessionOutcome(records, view.ended or "done", completed, view.late_steps)

@@ -1,0 +1,80 @@
+"""The person as the Expert of the rollout loop, and the gates of a person's session.
+
+PersonExpert reads the person's device once per step (hgd.person.devices); HG-DAgger's
+gate for a person is hgd.algorithms.gates.PersonGate; make_person_gate picks the method's
+gate and wraps it in FailSafeGate, which gives the car to the person's "slow to a stop"
+command once their device is lost.
+"""
+
+from __future__ import annotations
+
+from hgd.algorithms.gates import CoinFlipGate, Decision, ExpertOnlyGate, Gate, PersonGate
+from hgd.errors import ConfigError
+from hgd.person.devices import Command, InputDevice
+from hgd.world.layout import Layout
+
+
+class PersonExpert:
+    """The Expert protocol over a person's input device.
+
+    act() reads the device once per step and returns the person's command, whether or
+    not it will be executed (under HG-DAgger the person watches the novice and steers
+    only to take over). `command` is the last read, for the gate and the overlay.
+    """
+
+    def __init__(self, device: InputDevice, dt: float) -> None:
+        self.device = device
+        self.dt = dt
+        self.executed = False
+        self.reset()
+
+    def reset(self, seed: int | None = None) -> None:
+        self.device.reset()
+        self.command = Command(0.0, getattr(self.device.config, "cruise_speed", 0.0), False, False)
+
+    def act(self, state: tuple[float, float, float, float], layout: Layout) -> tuple[float, float]:
+        self.command = self.device.read(self.dt)
+        return self.command.steering, self.command.speed
+
+    def feedback(self, executed: bool) -> None:
+        self.executed = executed
+
+    @property
+    def stopping(self) -> bool:
+        """The device is lost: the person's command is now 'slow to a stop'."""
+        return self.device.lost is not None
+
+
+class FailSafeGate:
+    """Any method's gate, until the person's device is lost: from then on the person's
+    command (slow to a stop) is executed, unlabelled, whatever the method would do."""
+
+    def __init__(self, inner: Gate, expert: PersonExpert) -> None:
+        self.inner = inner
+        self.expert = expert
+        self.needs_novice = inner.needs_novice
+
+    def reset(self, seed: int) -> None:
+        self.inner.reset(seed)
+
+    def decide(self, state: tuple[float, float, float, float], layout: Layout) -> Decision:
+        decision = self.inner.decide(state, layout)
+        if self.expert.stopping:
+            return Decision(True, False, False, True)
+        return decision
+
+
+def make_person_gate(method: str, expert: PersonExpert, beta: float | None = None) -> FailSafeGate:
+    """bc: the person drives throughout; dagger: a coin with P(person) = beta picks the executed
+    action, every step labelled; hgdagger: PersonGate."""
+    if method == "bc":
+        inner: Gate = ExpertOnlyGate()
+    elif method == "dagger":
+        if beta is None:
+            raise ConfigError("dagger needs beta for a person's session")
+        inner = CoinFlipGate(beta)
+    elif method == "hgdagger":
+        inner = PersonGate(expert)
+    else:
+        raise ConfigError(f"unknown method {method!r} (known: bc, dagger, hgdagger)")
+    return FailSafeGate(inner, expert)

@@ -1,0 +1,103 @@
+"""Stage `track`: everything the pipeline wrote, logged to MLflow in one go (python -m pipeline.track).
+
+Stages never talk to MLflow (it costs seconds of start-up per process); this stage reads
+their metric files and the report and logs, under one parent run for this reproduction
+(tags git_commit, config_sha256 and, under `dvc exp run`, dvc_exp):
+- a nested run per method and training seed: its learning curve under method-independent
+  keys (curve/collision_rate, curve/departure_rate, curve/progress, step = expert labels),
+  so selecting the runs overlays the methods; its final test-drive figures (final/...); its
+  per-epoch training figures (train/val_mse, step = epoch);
+- on the parent: the headline means, the resolved config, report.md and results.json.
+An unreachable store warns once and the stage completes (pipeline.tracking.Tracker).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+from hgd.errors import HgdError
+from pipeline.artifacts import Layout, read_json
+from pipeline.config import ROOT, flatten, load_params
+from pipeline.tracking import Tracker
+
+NUMBER = (int, float)
+
+
+def _number(v: Any) -> bool:
+    return isinstance(v, NUMBER) and not isinstance(v, bool) and v == v and abs(v) != float("inf")
+
+
+def track(cfg: DictConfig, layout: Layout, tracker: Tracker, *, name: str, tags: dict[str, str],
+          parent_run_id: str | None = None) -> str | None:
+    """Log one reproduction (its report's results.json and stage metrics under `layout`); returns the parent run id."""
+    results = read_json(layout.report_dir / "results.json", "report", keys=("methods", "seeds"))
+    tags = {**tags, "git_commit": str(results.get("git_commit", "unknown")),
+            "config_sha256": str(results.get("config_sha256", "")), "seeds": ",".join(map(str, results["seeds"]))}
+    if os.environ.get("DVC_EXP_NAME"):
+        tags["dvc_exp"] = os.environ["DVC_EXP_NAME"]
+    parent = tracker.start_run(name, tags=tags, parent_run_id=parent_run_id)
+    try:
+        tracker.log_params(parent, flatten(cfg))
+        tracker.log_text(parent, OmegaConf.to_yaml(cfg, resolve=True), "config.yaml")
+        headline = {f"{m}/{k}": v["mean"] for m, data in results["methods"].items()
+                    for k, v in data.get("final", {}).items() if isinstance(v, dict) and _number(v.get("mean"))}
+        tracker.log_metrics(parent, headline)
+        for claim, verdict in results.get("claims", {}).items():
+            tracker.set_tags(parent, {f"claim.{claim}": str(verdict.get("holds"))})
+        for f in ("report.md", "results.json"):
+            tracker.log_artifact(parent, layout.report_dir / f, "report")
+        for m, data in results["methods"].items():
+            for i, seed in enumerate(results["seeds"]):
+                _method_seed_run(tracker, parent, layout, m, int(seed), i, data, cfg)
+    except BaseException as exc:
+        tracker.set_tags(parent, {"error": f"{type(exc).__name__}: {exc}"})
+        tracker.end_run(parent, "FAILED")
+        raise
+    tracker.end_run(parent)
+    return parent
+
+
+def _method_seed_run(tracker: Tracker, parent: str | None, layout: Layout, method: str, seed: int, index: int,
+                     data: dict, cfg: DictConfig) -> None:
+    run = tracker.start_run(f"{method} seed {seed}", tags={"method": method, "seed": str(seed)}, parent_run_id=parent)
+    points = []
+    curves = data.get("learning_curves") or []
+    for p in (curves[index] if index < len(curves) else []):
+        points += [(f"curve/{k}", p[k], int(p["labels"])) for k in ("collision_rate", "departure_rate", "stall_rate",
+                                                                    "progress") if _number(p.get(k))]
+    for k, v in data.get("final", {}).items():
+        if isinstance(v, dict) and index < len(v.get("per_seed") or []) and _number(v["per_seed"][index]):
+            points.append((f"final/{k}", v["per_seed"][index], 0))
+    for i in range(0, cfg.protocol.epochs + 1):
+        path = layout.metrics(f"train-{method}-{i}" if i else "train-0")
+        if path.exists():
+            m = json.loads(path.read_text()).get(f"seed_{seed}", {})
+            points += [(f"train/{k}", m[k], i) for k in ("val_mse", "epochs_run", "labels") if _number(m.get(k))]
+    tracker.log_metric_series(run, points)
+    tracker.end_run(run)
+
+
+def main(argv: list[str] | None = None) -> None:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        cfg = load_params(overrides=argv)
+        layout = Layout(ROOT / "outputs")
+        tracker = Tracker(cfg.tracking.uri, cfg.tracking.experiment, cfg.tracking.enabled)
+        commit = ""
+        results_path = layout.report_dir / "results.json"
+        if results_path.exists():
+            commit = str(json.loads(results_path.read_text()).get("git_commit", ""))[:8]
+        run = track(cfg, layout, tracker, name=f"dvc repro {commit}".strip(), tags={"pipeline": "dvc"})
+    except HgdError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
+    print(f"track: MLflow run {run or '(tracking off)'} in experiment {cfg.tracking.experiment!r} at {cfg.tracking.uri}")
+
+
+if __name__ == "__main__":
+    main()
