@@ -92,6 +92,7 @@ eval:
   final_layouts: 5
   final_samples: 5000
   starts: random
+  start_check_s: 10.0
   stall_speed: 0.5
   stall_time_s: 5.0
   safety_samples: 100

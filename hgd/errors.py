@@ -15,3 +15,8 @@ class DataError(HgdError):
 
 class CheckpointError(HgdError):
     """A corrupt, incompatible or mismatched novice checkpoint."""
+
+
+class StorageError(HgdError):
+    """A file the operating system will not let hgd write (no permission, a full disk, a file
+    where a folder should be): names the path."""

@@ -7,12 +7,14 @@ one; rerunning the stage completes it.
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import math
 import os
 import tempfile
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -20,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from hgd.algorithms.records import Records
-from hgd.errors import DataError, HgdError
+from hgd.errors import DataError, HgdError, StorageError
 from hgd.novice.ensemble import Ensemble
 from hgd.world.config import WorldConfig
 from hgd.world.geometry import OBS_DIM
@@ -41,8 +43,14 @@ _FILE_MODE = 0o666 & ~_umask()  # what open() would give; mkstemp's files are ow
 
 
 def write_bytes(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    """Write `data` to a temporary file beside `path` and rename it into place: `path` holds the
+    old bytes or the new ones, never half. What the operating system refuses (no permission, a
+    full disk, a file where the folder should be) is a StorageError naming `path`."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise StorageError(f"cannot write {path}: {exc.strerror or exc}") from None
     try:
         os.fchmod(fd, _FILE_MODE)
         with os.fdopen(fd, "wb") as f:
@@ -50,8 +58,11 @@ def write_bytes(path: Path, data: bytes) -> None:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+    except BaseException as exc:
+        with contextlib.suppress(OSError):
+            Path(tmp).unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            raise StorageError(f"cannot write {path}: {exc.strerror or exc}") from None
         raise
 
 
@@ -189,17 +200,75 @@ def _require(path: Path, made_by: str) -> None:
         raise MissingArtifact(f"{path} is missing: run the {made_by} stage first")
 
 
-def read_json(path: Path, made_by: str, keys: tuple[str, ...] = ()) -> Any:
-    """A JSON artifact; `keys` it must hold (a truncated or foreign file is refused by name)."""
+JsonType = type | tuple[type, ...]
+_JSON_NAMES = {dict: "an object", list: "a list", str: "a string", bool: "true or false", int: "a whole number",
+               float: "a finite number", type(None): "null"}
+
+
+def _json_is(value: Any, kind: type) -> bool:
+    """JSON's types as Python reads them: a bool is no number, float is any finite number."""
+    if kind is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if kind is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    return isinstance(value, kind)
+
+
+def read_json(path: Path, made_by: str, keys: tuple[str, ...] = (), types: dict[str, JsonType] | None = None,
+              check: Callable[[dict], str | None] | None = None) -> Any:
+    """A JSON artifact, refused by name (a DataError saying to rerun `made_by`) where it is truncated,
+    foreign or hand-edited: it must be an object holding `keys` and the keys of `types`, each of
+    those of its type(s) there (dict, list, str, bool; int: a whole number; float: any finite
+    number; type(None): null; a bool is neither number), and `check(data)`, where given, returns
+    what else is wrong with it (None: nothing)."""
     _require(path, made_by)
+    rerun = f"rerun the {made_by} stage"
     try:
         data = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise DataError(f"{path}: not valid JSON ({exc}); rerun the {made_by} stage") from None
-    missing = [k for k in keys if not isinstance(data, dict) or k not in data]
+        raise DataError(f"{path}: not valid JSON ({exc}); {rerun}") from None
+    except OSError as exc:
+        raise DataError(f"{path}: unreadable ({exc.strerror or exc}); {rerun}") from None
+    types = types or {}
+    required = (*keys, *(k for k in types if k not in keys))
+    if required and not isinstance(data, dict):
+        raise DataError(f"{path}: holds {_JSON_NAMES.get(type(data), type(data).__name__)}, not an object; {rerun}")
+    missing = [k for k in required if k not in data]
     if missing:
-        raise DataError(f"{path}: lacks {', '.join(missing)}; rerun the {made_by} stage")
+        raise DataError(f"{path}: lacks {', '.join(missing)}; {rerun}")
+    for key, kinds in types.items():
+        kinds = kinds if isinstance(kinds, tuple) else (kinds,)
+        if not any(_json_is(data[key], kind) for kind in kinds):
+            wanted = " or ".join(_JSON_NAMES.get(kind, kind.__name__) for kind in kinds)
+            raise DataError(f"{path}: {key} must be {wanted}, got {data[key]!r}; {rerun}")
+    problem = None if check is None else check(data)
+    if problem:
+        raise DataError(f"{path}: {problem}; {rerun}")
     return data
+
+
+def read_tau(path: Path, made_by: str = "threshold") -> float | None:
+    """The learned threshold tau of a threshold file (pipeline/threshold.py writes it): a finite
+    number >= 0, or None where the file says this seed has none -- `"tau": null` with
+    `"interventions": 0` and a note (HG-DAgger's gate never fired, so there is no log to average).
+    Anything else (null without that, a string, a negative or non-finite number, a broken file)
+    is a DataError naming the file."""
+
+    def check(data: dict) -> str | None:
+        tau = data["tau"]
+        if tau is None:
+            fired = data.get("interventions")
+            never_fired = _json_is(fired, int) and fired == 0
+            if not never_fired or not isinstance(data.get("note"), str) or not data["note"].strip():
+                return ("tau is null, but the file does not say why (a seed has no tau only when the gate never "
+                        "fired: interventions 0 and a note)")
+            return None
+        if tau < 0:
+            return f"tau must be >= 0 (a mean of ensemble doubts), got {tau!r}"
+        return None
+
+    data = read_json(path, made_by, types={"tau": (float, type(None))}, check=check)
+    return None if data["tau"] is None else float(data["tau"])
 
 
 def _read_npz(path: Path, made_by: str, build):

@@ -16,6 +16,7 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
+import yaml
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
@@ -127,7 +128,10 @@ DERIVED_KEYS = ("methods", "chain")
 def validate(cfg: DictConfig | dict) -> DictConfig:
     """Merge onto the typed schema (naming any unknown key or bad type), then build the hgd
     dataclasses once so their range checks run before any work."""
-    plain = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
+    try:
+        plain = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
+    except OmegaConfBaseException as exc:  # e.g. an interpolation naming no key
+        raise ConfigError(f"config key {getattr(exc, 'full_key', None)!r}: {str(exc).splitlines()[0]}") from None
     plain = {k: v for k, v in plain.items() if k not in DERIVED_KEYS and k != "hydra"}
     expert = plain.get("expert")
     person = PERSON_SCHEMAS.get(expert.get("kind")) if isinstance(expert, dict) else None
@@ -140,10 +144,23 @@ def validate(cfg: DictConfig | dict) -> DictConfig:
         key = getattr(exc, "full_key", None)
         raise ConfigError(f"config key {key!r}: {str(exc).splitlines()[0]}") from None
     world(merged), expert_setup(merged), session(merged), ensemble(merged), protocol(merged), evaluation(merged)
+    starts_in_world(world(merged), evaluation(merged))
     for name in ("bc", "dagger", "hgdagger"):
         method_setup(merged, name)
     method_setup(merged)
     return merged
+
+
+def starts_in_world(w: WorldConfig, ev: EvalConfig) -> None:
+    """The set S the evaluation draws its starts from (hgd.evaluation.safety) must hold states a
+    reset accepts: on the road, at most max_speed, heading within [-pi, pi]."""
+    if ev.safety_y_range > w.half_width:
+        raise ConfigError(f"eval.safety_y_range {ev.safety_y_range} reaches off the road (its edges are at "
+                          f"|y| = {w.half_width:g} m for env.lane_width {w.lane_width})")
+    if ev.safety_speed_max > w.max_speed:
+        raise ConfigError(f"eval.safety_speed_max {ev.safety_speed_max} exceeds env.max_speed {w.max_speed}")
+    if ev.safety_heading_deg > 180:
+        raise ConfigError(f"eval.safety_heading_deg must be at most 180, got {ev.safety_heading_deg}")
 
 
 def _preset_choice(overrides: list[str]) -> list[str]:
@@ -174,29 +191,75 @@ def compose(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
             cfg = hydra_compose(config_name="config", overrides=_preset_choice(list(overrides)))
     except (HydraException, OmegaConfError) as exc:
-        # Hydra's messages name the override and list the available options
-        raise ConfigError(" ".join(str(exc).split("\n\n")[0].split())) from None
+        raise ConfigError(hydra_message(exc)) from None
     return validate(cfg)
+
+
+def hydra_message(exc: BaseException) -> str:
+    """Hydra's message on one line: the override at fault and, where it lists them, the available
+    options ("... Available options in 'schedule': constant, exponential, linear"); its config
+    search path is left out."""
+    text = str(exc).split("\nConfig search path:")[0]
+    head, _, rest = text.partition("\n\n")
+    message = " ".join(head.split())
+    lines = [line.strip() for line in rest.splitlines() if line.strip()]
+    if lines:
+        message += f". {lines[0]} {', '.join(lines[1:])}".rstrip()
+    return message
 
 
 def load_params(path: Path = PARAMS_FILE, overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
     """params.yaml (as DVC sees it) with optional `key=value` overrides, validated."""
-    if not path.exists():
-        raise ConfigError(f"{path} not found: run `python -m pipeline.params` to compose it from conf/")
-    cfg = OmegaConf.load(path)
-    if "methods" not in cfg or "chain" not in cfg:
-        raise ConfigError(f"{path} lacks methods/chain: regenerate it with `python -m pipeline.params`")
-    cfg.schedule = cfg.methods.dagger.schedule  # the schedule's one place in params.yaml
     bad = [o for o in overrides if "=" not in o]
     if bad:
         raise ConfigError(f"overrides must look like key=value, got {', '.join(bad)}")
+    try:
+        dotlist = OmegaConf.from_dotlist(list(overrides))
+    except (OmegaConfBaseException, yaml.YAMLError) as exc:
+        raise ConfigError(f"overrides {' '.join(overrides)}: {' '.join(str(exc).split())}") from None
+    _refuse_group_choices(overrides, dotlist)
+    if not path.exists():
+        raise ConfigError(f"{path} not found: run `python -m pipeline.params` to compose it from conf/")
+    regenerate = "regenerate it with `python -m pipeline.params [overrides]`"
+    try:
+        cfg = OmegaConf.load(path)
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, OmegaConfBaseException) as exc:
+        raise ConfigError(f"{path} is not readable YAML ({' '.join(str(exc).split())}): {regenerate}") from None
+    if not isinstance(cfg, DictConfig):
+        raise ConfigError(f"{path} holds a {type(cfg).__name__}, not a mapping of settings: {regenerate}")
+    if not isinstance(cfg.get("methods"), DictConfig) or not isinstance(cfg.get("chain"), DictConfig):
+        raise ConfigError(f"{path} lacks methods/chain: {regenerate}")
+    schedule = OmegaConf.select(cfg, "methods.dagger.schedule", default=None)
+    if not isinstance(schedule, DictConfig):
+        raise ConfigError(f"{path} lacks methods.dagger.schedule (a mapping): {regenerate}")
+    cfg.schedule = schedule  # the schedule's one place in params.yaml
     if overrides:
-        cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist(list(overrides)))
+        try:
+            cfg = OmegaConf.merge(cfg, dotlist)
+        except OmegaConfBaseException as exc:
+            raise ConfigError(f"overrides {' '.join(overrides)}: {str(exc).splitlines()[0]}") from None
     checked = validate(cfg)
     if OmegaConf.to_container(cfg.chain) != chain(checked.protocol.epochs):
         raise ConfigError(f"{path} is stale: its chain does not match protocol.epochs={checked.protocol.epochs}; "
-                          "regenerate it with `python -m pipeline.params [overrides]`")
+                          f"{regenerate}")
     return checked
+
+
+@cache
+def config_groups() -> tuple[str, ...]:
+    """The config groups of conf/ (its folders: env, eval, expert, ...; hydra's own aside)."""
+    return tuple(sorted(p.name for p in CONF_DIR.iterdir() if p.is_dir() and p.name != "hydra"))
+
+
+def _refuse_group_choices(overrides: list[str] | tuple[str, ...], dotlist: DictConfig) -> None:
+    """`schedule=linear` picks a file of conf/schedule/: params.yaml holds the composition, not the
+    choice, so a stage cannot make it (a mapping, `env={lane_width: 3.5}`, merges as keys do)."""
+    for o in overrides:
+        key, _, value = o.partition("=")
+        group = key.strip().lstrip("+~")
+        if group in config_groups() and not isinstance(dotlist.get(key.strip()), DictConfig):
+            raise ConfigError(f"{o} is a group choice: compose it into params.yaml with "
+                              f"`python -m pipeline.params {group}={value}`")
 
 
 # -- cfg -> hgd dataclasses ----------------------------------------------------------

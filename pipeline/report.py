@@ -19,8 +19,15 @@ from omegaconf import OmegaConf
 from hgd.algorithms.methods import display_name
 from hgd.evaluation.claims import DECISION_RULE, summary_text
 from hgd.evaluation.config import paper_results
-from hgd.evaluation.plots import learning_curves_figure
-from pipeline.artifacts import write_bytes, write_json, write_text
+from hgd.evaluation.plots import (
+    classification_figure,
+    learning_curves_figure,
+    risk_maps_figure,
+    safety_figure,
+    trajectories_figure,
+)
+from pipeline import config as C
+from pipeline.artifacts import read_json, read_records, read_risk_map, write_bytes, write_json, write_text
 from pipeline.common import StageContext, run_stage
 from pipeline.config import ROOT
 from pipeline.results import gather
@@ -87,9 +94,24 @@ def run(ctx: StageContext) -> dict:
         write_bytes(out / name, buffer.getvalue())
         return name
 
-    curves = {display_name(m): [{**p, **{f"{k}_se": p.get(f"{k}_ci95", 0.0) for k in ("collision_rate", "departure_rate")}}
+    curves = {m: [{**p, **{f"{k}_se": p.get(f"{k}_ci95", 0.0) for k in ("collision_rate", "departure_rate")}}
                                 for p in d["learning_curve"]] for m, d in results["methods"].items()}
     figures = {"curves": save(learning_curves_figure(curves), "learning_curves.png")}
+    first = layout.for_seed(results["seeds"][0])  # per-seed figures show the first training seed
+    world = C.world(cfg)
+    figures["trajectories"] = save(trajectories_figure(
+        {m: read_records(first.evaluation(m) / "drives.npz", f"evaluate (method={m})")
+         for m in results["methods"]}, world), "trajectories.png")
+    if "safety" in results:
+        means = {g: {k: v["mean"] for k, v in results["safety"][g].items()} for g in ("inside", "outside")}
+        figures["safety"] = save(safety_figure(means, paper_results()["safety"]), "safety.png")
+    if (first.risk_dir / "riskmap.npz").exists():
+        sweep = read_json(first.risk_dir / "classification.json", "risk", keys=("tau",))
+        tau = sweep["tau"]
+        example = read_risk_map(first.risk_dir / "riskmap.npz", world, "risk")
+        figures["risk"] = save(risk_maps_figure([("3τ", example, 3 * tau), ("τ", example, tau), ("τ/3", example, tau / 3)]),
+                               "risk_maps.png")
+        figures["classification"] = save(classification_figure(sweep, tau), "classification.png")
     write_text(out / "report.md", render(results, paper_results(), figures, cfg))
     write_json(out / "results.json", results)
     write_text(out / "config.yaml", resolved)
@@ -147,6 +169,10 @@ def render(results: dict, paper: dict, figures: dict[str, str], cfg) -> str:
                     [[display_name(m), p["labels"], p.get("collision_rate"), p.get("collision_rate_ci95"),
                       p.get("departure_rate"), p.get("departure_rate_ci95"), p.get("progress")]
                      for m in methods for p in results["methods"][m]["learning_curve"]]), ""]
+    lines += ["## Test drives (paper Fig. 6)", "",
+              f"![Test drives of seed {seeds[0]}]({figures['trajectories']})", "",
+              f"*Figure 2. The final novices' test drives of training seed {seeds[0]}, one panel per layout, every "
+              "method's path on the same road (x: collision, o: start of a road departure).*", ""]
     lines += ["## Training-time safety (all data-gathering rollouts)", "",
               table(["method", *(label for _, label in TRAINING_COLUMNS)],
                     [[display_name(m), *(interval(results["methods"][m]["training"].get(k)) for k, _ in TRAINING_COLUMNS)]
@@ -160,7 +186,19 @@ def render(results: dict, paper: dict, figures: dict[str, str], cfg) -> str:
                         [[label, interval(s["inside"][k]), interval(s["outside"][k]), interval(s["ratios"][k]),
                           paper["safety"]["inside"][k], paper["safety"]["outside"][k]] for k, label in SAFETY_ROWS]), "",
                   "A ratio is undefined for a seed whose P̂ value is 0 (or whose group drove no metre): such seeds are "
-                  "counted in the ratio's `infinite`/`undefined` fields of results.json and left out of its interval.", ""]
+                  "counted in the ratio's `n_inf` field of results.json and left out of its interval; `pooled` is the "
+                  "ratio of the means.", ""]
+        if "safety" in figures:
+            lines += [f"![Safety inside and outside P̂]({figures['safety']})", "",
+                      "*Figure 3. Table I as bars: means over seeds (ours) beside the paper's (hatched).*", ""]
+        if "risk" in figures:
+            lines += ["## Risk maps (paper Fig. 7)", "", f"![Risk maps]({figures['risk']})", "",
+                      f"*Figure 4. Training seed {seeds[0]}'s final HG-DAgger novice around one ego pose: blue pixels "
+                      "have doubt ≤ the threshold (P̂), red above (P̂′), grey ones no sampled arc reaches (not "
+                      "classified); the ego is the purple box, obstacles white.*", "",
+                      f"![Classification against threshold]({figures['classification']})", "",
+                      f"*Figure 5. Free vs occupied pixels classified by doubt against the threshold (seed {seeds[0]}); "
+                      "dashed: the learned τ; stars: each score's optimum (hollow on the grid's edge).*", ""]
         lines += ["## τ against the classification optimum (paper Fig. 8)", "",
                   table(["seed", "τ", "balanced-accuracy optimum", "τ / optimum", "optimum on the grid's edge"],
                         [[str(seed), r["tau"], r["classification"]["best_threshold_balanced_accuracy"],

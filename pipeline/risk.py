@@ -31,6 +31,11 @@ def run(ctx: StageContext) -> dict:
     world, ev, epochs = C.world(cfg), C.evaluation(cfg), C.protocol(cfg).epochs
     novice = read_novice(layout.novice("hgdagger", epochs), f"train (method=hgdagger epoch={epochs})")
     learned = read_json(layout.threshold(), "threshold", keys=("tau",))["tau"]
+    if learned is None:  # HG-DAgger's gate never fired for this seed: there is no tau to evaluate
+        note = f"seed {layout.seed} has no tau (empty intervention log): no risk evaluation"
+        write_json(layout.risk_dir / "none.json", {"tau": None, "note": note})
+        print(f"warning: risk: {note}", file=sys.stderr)
+        return {"tau": None, "note": note}
     tau = learned * ev.tau_multiple
 
     with ctx.progress(2 * ev.safety_samples, "risk: safety rollouts", unit="rollout") as bar:

@@ -33,7 +33,7 @@ from hgd.errors import ConfigError, DataError
 from hgd.experts.gate import GateConfig
 from hgd.experts.human import SimulatedHuman, human_preset
 from hgd.experts.scripted import ScriptedExpert
-from hgd.novice.ensemble import Ensemble, EnsembleConfig
+from hgd.novice.ensemble import Ensemble
 from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout
 from hgd.world.sim import WeaveSim
@@ -96,15 +96,10 @@ def repack(data: bytes, header_update: dict | None = None, **arrays: np.ndarray)
 
 
 @pytest.fixture(scope="module")
-def bc_records() -> Records:
-    return collect(make_env(), make_expert(), ExpertOnlyGate(), None, labels=300, max_steps=10**6, seed=3, epoch=0)
-
-
-@pytest.fixture(scope="module")
-def trained_novice(bc_records: Records) -> Ensemble:
-    obs, act = bc_records.training_arrays()
-    novice, _ = Ensemble.fit(obs, act, EnsembleConfig(members=3, hidden=(16,), max_epochs=5, seed=1))
-    return novice
+def bc_records(tiny_seed_data: Records, tiny_world: WorldConfig) -> Records:
+    """conftest's D_BC: 300 labels of expert-only driving (collect with ExpertOnlyGate, epoch 0)."""
+    assert tiny_world == WORLD  # the world this module's helpers clip and gate with
+    return tiny_seed_data
 
 
 # --------------------------------------------------------------------------
@@ -248,14 +243,14 @@ def clip_actions(actions: np.ndarray) -> np.ndarray:
     return np.clip(actions, lo, hi)
 
 
-def test_collect_bc_rows(bc_records: Records):
+def test_collect_bc_rows(bc_records: Records, tiny_seed: int):
     r = bc_records
     assert len(r) == 300 and r.n_labels == 300
     assert r.labelled.all() and r.expert_in_control.all() and not r.takeover.any()
     assert np.isnan(r.novice_action).all() and np.isnan(r.doubt).all()
     assert np.array_equal(r.executed_action, clip_actions(r.expert_action))
     assert (r.epoch == 0).all() and (r.rollout == 0).all()
-    assert r.seed[0] == derive_seed(3, 0, 0)  # road j of epoch e is derive_seed(seed, e, j)
+    assert r.seed[0] == derive_seed(tiny_seed, 0, 0)  # road j of epoch e is derive_seed(seed, e, j)
     assert np.isfinite(r.obs).all() and np.isfinite(r.state).all()
     assert (r.distance > 0).all()
     # state x_t is recorded before the step: the next row's state is where the step took the car,
@@ -309,12 +304,12 @@ def test_collect_hgdagger_with_a_bad_novice():
     np.testing.assert_allclose(log, r.state[r.takeover, 1], atol=1e-6)
 
 
-def test_collect_hgdagger_with_a_trained_ensemble(trained_novice: Ensemble):
-    r = collect(make_env(), make_expert(), HumanGatedGate(WORLD), trained_novice, labels=150, max_steps=5000, seed=6, epoch=1)
+def test_collect_hgdagger_with_a_trained_ensemble(tiny_novice: Ensemble):
+    r = collect(make_env(), make_expert(), HumanGatedGate(WORLD), tiny_novice, labels=150, max_steps=5000, seed=6, epoch=1)
     check_hgdagger_records(r)
     takeover_obs = r.obs[r.takeover]
-    np.testing.assert_allclose(r.interventions(), trained_novice.doubt(takeover_obs), rtol=1e-5, atol=1e-7)
-    np.testing.assert_allclose(r.novice_action, trained_novice.act(r.obs), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(r.interventions(), tiny_novice.doubt(takeover_obs), rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(r.novice_action, tiny_novice.act(r.obs), rtol=1e-5, atol=1e-6)
 
 
 def test_collect_label_budget_is_exact():

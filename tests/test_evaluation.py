@@ -83,9 +83,10 @@ class RecordingExpert:
         self.feedback_calls.append(executed)
 
 
-def one(policy, layout: Layout, start, max_steps: int | None = None, world: WorldConfig = WORLD, seed: int = 0):
+def one(policy, layout: Layout, start, max_steps: int | None = None, world: WorldConfig = WORLD, seed: int = 0,
+        allow_off_road: bool = False):
     """One drive of `policy` on `layout` from `start`: its Records and its events."""
-    episode = Episode(layout, tuple(start), seed, max_steps)
+    episode = Episode(layout, tuple(start), seed, max_steps, allow_off_road)
     records = drive_episodes(policy, world, [episode])
     return records, events(records, world, CONFIG), episode
 
@@ -149,7 +150,7 @@ def test_hard_left_from_the_centre_departs_once_and_rates_match_by_hand():
 
 
 def test_a_start_off_the_road_is_a_departure_at_step_zero():
-    _, s, _ = one(FakeNovice(), Layout([], WORLD), (5.0, 3.5, 0.0, 4.5), max_steps=10)
+    _, s, _ = one(FakeNovice(), Layout([], WORLD), (5.0, 3.5, 0.0, 4.5), max_steps=10, allow_off_road=True)
     assert s.departures == 1 and math.isclose(s.departure_duration_s, 1.0)
 
 

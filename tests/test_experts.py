@@ -5,11 +5,9 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import gymnasium as gym
 import numpy as np
 import pytest
 
-import hgd
 from hgd.errors import ConfigError
 from hgd.experts import (
     HUMAN_PRESETS,
@@ -23,13 +21,9 @@ from hgd.experts import (
     human_preset,
 )
 from hgd.world import Layout, Obstacle, WorldConfig
-from hgd.world.env import WeaveEnv
+from hgd.world.sim import WeaveSim
 
-W = WorldConfig()
-
-
-def make_env() -> WeaveEnv:
-    return gym.make(hgd.ENV_ID).unwrapped
+W = WorldConfig()  # the paper's 1 km road; the drives below use a bare WeaveSim on it (make_sim())
 
 
 def layout(*obstacles: tuple[float, int]) -> Layout:
@@ -42,8 +36,8 @@ def layout(*obstacles: tuple[float, int]) -> Layout:
 
 
 @pytest.mark.slow
-def test_scripted_expert_is_safe_on_100_roads():
-    env = make_env()
+def test_scripted_expert_is_safe_on_100_roads(make_sim):
+    env = make_sim()
     expert = ScriptedExpert(env.world)
     collisions = departures = finished = 0
     for seed in range(100):
@@ -60,8 +54,8 @@ def test_scripted_expert_is_safe_on_100_roads():
 
 
 @pytest.mark.slow
-def test_simulated_human_is_safe_on_100_roads():
-    env = make_env()
+def test_simulated_human_is_safe_on_100_roads(make_sim):
+    env = make_sim()
     human = SimulatedHuman(ScriptedExpert(env.world), human_preset("human"), env.world.dt)
     collisions = departures = finished = 0
     for seed in range(100):
@@ -111,8 +105,8 @@ def test_scripted_expert_hand_placed_decisions():
 # --------------------------------------------------------------------------
 
 
-def test_ideal_preset_labels_equal_scripted_expert_exactly():
-    env = make_env()
+def test_ideal_preset_labels_equal_scripted_expert_exactly(make_sim):
+    env = make_sim()
     expert = ScriptedExpert(env.world)
     human = SimulatedHuman(expert, human_preset("ideal"), env.world.dt)
     rng = np.random.default_rng(0)
@@ -175,8 +169,8 @@ def test_authority_is_an_average_of_executed_commands():
     assert human.authority == 1.0
 
 
-def test_same_seed_same_human():
-    env = make_env()
+def test_same_seed_same_human(make_sim):
+    env = make_sim()
     env.reset(seed=5)
     expert = ScriptedExpert(W)
     a, b = (SimulatedHuman(expert, human_preset("human"), W.dt) for _ in range(2))
@@ -187,31 +181,43 @@ def test_same_seed_same_human():
         env.step((0.05, 4.5))
 
 
-def test_unseeded_human_is_reproducible():
-    # reset() / reset(None) seed 0: a drive without a seed gives the same steering every time
-    from hgd.evaluation import drive
-
+def test_unseeded_human_is_reproducible(make_sim):
+    # reset() / reset(None) is seed 0: a drive without a seed gives the same steering every time
     road = layout((40.0, 1), (75.0, 0), (110.0, 1))
-    world = dataclasses.replace(W, road_length=150.0)
+    env = make_sim(road_length=150.0)
     start = (10.0, -1.5, 0.0, 4.5)
-    expert = ScriptedExpert(world)
-    runs = [drive(SimulatedHuman(expert, human_preset("human"), world.dt), world, layout=road, start=start, max_steps=200)
-            for _ in range(2)]
-    np.testing.assert_array_equal(runs[0].actions, runs[1].actions)
-    human = SimulatedHuman(expert, human_preset("human"), world.dt)
-    seeded = drive(human, world, layout=road, start=start, max_steps=200, seed=0)
-    np.testing.assert_array_equal(seeded.actions, runs[0].actions)
-    other = drive(human, world, layout=road, start=start, max_steps=200, seed=1)
-    assert not np.array_equal(other.actions, runs[0].actions)
+    expert = ScriptedExpert(env.world)
+
+    def drive(human: SimulatedHuman, **seed) -> np.ndarray:
+        """The human drives the road alone for at most 200 steps; their commands, in order."""
+        human.reset(**seed)
+        env.reset(options={"ego": start, "obstacles": road})
+        actions = []
+        for _ in range(200):
+            action = human.act(env.state, env.layout)
+            human.feedback(True)
+            actions.append(action)
+            _, _, term, trunc, _ = env.step(action)
+            if term or trunc:
+                break
+        return np.array(actions)
+
+    runs = [drive(SimulatedHuman(expert, human_preset("human"), env.world.dt)) for _ in range(2)]
+    assert len(runs[0]) > 100
+    np.testing.assert_array_equal(runs[0], runs[1])
+    human = SimulatedHuman(expert, human_preset("human"), env.world.dt)
+    np.testing.assert_array_equal(drive(human, seed=None), runs[0])
+    np.testing.assert_array_equal(drive(human, seed=0), runs[0])
+    assert not np.array_equal(drive(human, seed=1), runs[0])
 
 
-def _shared_control(human: SimulatedHuman, expert: ScriptedExpert, p_human: float, seeds) -> tuple[float, float]:
+def _shared_control(env: WeaveSim, human: SimulatedHuman, expert: ScriptedExpert, p_human: float, seeds
+                    ) -> tuple[float, float]:
     """Mean |human steering - pi_H steering| on the visited states, and mean authority.
 
     Each step a seeded coin executes the human's action with probability p_human, else pi_H's
     action with steering noise (std 0.05 rad); the human is told whether it was executed.
     """
-    env = make_env()
     rng = np.random.default_rng(123)
     deviations, authority = [], []
     for seed in seeds:
@@ -234,18 +240,19 @@ def _shared_control(human: SimulatedHuman, expert: ScriptedExpert, p_human: floa
     return float(np.mean(deviations)), float(np.mean(authority))
 
 
-def test_authority_effect_under_random_switching():
+def test_authority_effect_under_random_switching(make_sim):
+    env = make_sim()
     expert = ScriptedExpert(W)
     human = SimulatedHuman(expert, human_preset("human"), W.dt)
-    dev_continuous, auth_continuous = _shared_control(human, expert, 1.0, range(3))
-    dev_switching, auth_switching = _shared_control(human, expert, 0.5, range(3))
+    dev_continuous, auth_continuous = _shared_control(env, human, expert, 1.0, range(3))
+    dev_switching, auth_switching = _shared_control(env, human, expert, 0.5, range(3))
     assert auth_continuous == 1.0
     assert 0.4 < auth_switching < 0.6
     assert dev_switching > 1.3 * dev_continuous
     # the effect is the over-correction: without it, the same switching barely changes the labels
     calm = SimulatedHuman(expert, dataclasses.replace(human_preset("human"), overcorrection=0.0), W.dt)
-    calm_continuous, _ = _shared_control(calm, expert, 1.0, range(3))
-    calm_switching, _ = _shared_control(calm, expert, 0.5, range(3))
+    calm_continuous, _ = _shared_control(env, calm, expert, 1.0, range(3))
+    calm_switching, _ = _shared_control(env, calm, expert, 0.5, range(3))
     assert calm_continuous == dev_continuous  # a = 1: overcorrection plays no part
     assert calm_switching < 1.15 * calm_continuous
     assert dev_switching > 1.25 * calm_switching
@@ -336,8 +343,8 @@ def test_gate_takeover_counts():
     assert [ctrl for ctrl, _ in results[:15]] == [True] * 10 + [False] * 5
 
 
-def test_gate_keeps_a_wandering_novice_safe():
-    env = make_env()
+def test_gate_keeps_a_wandering_novice_safe(make_sim):
+    env = make_sim()
     w = env.world
     expert = ScriptedExpert(w)
     human = SimulatedHuman(expert, human_preset("human"), w.dt)
@@ -368,9 +375,9 @@ def test_gate_keeps_a_wandering_novice_safe():
     assert novice_steps > 1000  # the novice does drive: the gate hands back
 
 
-def test_novice_alone_is_unsafe():
+def test_novice_alone_is_unsafe(make_sim):
     """The counterfactual of the test above: without the gate the same novice crashes or leaves the road."""
-    env = make_env()
+    env = make_sim()
     rng = np.random.default_rng(0)
     env.reset(seed=0)
     bias = 0.0

@@ -170,10 +170,10 @@ def test_results_json_has_the_documented_schema(smoke_job):
 
 
 def test_same_config_and_seed_give_the_same_datasets_and_metrics(smoke_job, tmp_path):
-    cfg, root, results = smoke_job
-    again = run_job(cfg, tmp_path, show_progress=False)
+    cfg, root, _ = smoke_job
+    run_job(cfg, tmp_path, show_progress=False)
     for sid in ("seed", "rollout-hgdagger-1", "aggregate-hgdagger-2", "threshold", "evaluate-hgdagger", "risk"):
-        assert again[sid] == results[sid]
+        # (the files, not the dicts: NaN != NaN)
         assert (root / "metrics" / f"{sid}.json").read_bytes() == (tmp_path / "metrics" / f"{sid}.json").read_bytes()
     layout, other = Layout(root).for_seed(2), Layout(tmp_path).for_seed(2)
     for path in (layout.dataset("hgdagger", 2), layout.novice("hgdagger", 2)):

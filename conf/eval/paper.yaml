@@ -4,6 +4,7 @@ layout_seed: 20190520
 final_layouts: 5
 final_samples: 5000
 starts: random  # random: test drives start in S (fixed per layout) | nominal: lane centre
+start_check_s: 10.0  # a random start is kept only if the scripted expert recovers from it within this many s (0: every state of S)
 stall_speed: 0.5
 stall_time_s: 5.0
 safety_samples: 100

@@ -1,31 +1,16 @@
-# A tiny evaluation for tests.
+# A tiny evaluation for tests: only what differs from the paper's (paper.yaml).
+defaults:
+  - paper
+  - _self_
 curve_layouts: 2
-layout_seed: 20190520
 final_layouts: 2
 final_samples: 300
-starts: random  # random: test drives start in S (fixed per layout) | nominal: lane centre
-stall_speed: 0.5
-stall_time_s: 5.0
 safety_samples: 4
 safety_horizon_s: 3.0
-safety_y_range: 2.25
-safety_heading_deg: 15.0
-safety_speed_min: 4.0
-safety_speed_max: 5.0
-safety_obstacle_distance: 8.0
-tau_multiple: 1.0
 safety_roads: 2
 map_length: 20.0
-map_behind: 5.0
 map_resolution: 0.5
-map_margin: 1.5
 map_curvatures: 11
 map_points_per_trajectory: 20
 classification_layouts: 2
 thresholds: 8
-threshold_min: 0.01  # the threshold grid spans [threshold_min, threshold_max] * tau
-threshold_max: 1000.0
-map_unreached: mask  # mask | nearest
-map_headings: gate  # gate (clipped to expert.gate.max_heading) | arc
-steering_bins: 41
-steering_range: 0.5

@@ -90,6 +90,7 @@ class Episode(NamedTuple):
     start: tuple[float, float, float, float]  # the ego's (x, y, theta, speed) at reset
     seed: int  # the road's seed: env.reset(seed=...), expert.reset(...) and the records' seed column
     max_steps: int | None = None  # end the drive after this many steps (None: when the env ends it)
+    allow_off_road: bool = False  # a start beyond a road edge is meant (env.reset's allow_off_road option)
 
 
 def derive_seed(*keys: int) -> int:
@@ -155,8 +156,10 @@ def collect(
         else:
             episode = episodes[rollout]
             road_seed = int(episode.seed)
-            obs, _ = env.reset(seed=road_seed, options={"obstacles": episode.layout,
-                                                        "ego": tuple(float(v) for v in episode.start)})
+            options = {"obstacles": episode.layout, "ego": tuple(float(v) for v in episode.start)}
+            if episode.allow_off_road:
+                options["allow_off_road"] = True
+            obs, _ = env.reset(seed=road_seed, options=options)
             expert_seed, cap = road_seed, math.inf if episode.max_steps is None else int(episode.max_steps)
         if expert is not None:
             expert.reset(expert_seed)

@@ -2,63 +2,62 @@
 test drives (learning curves, Table II), safety inside/outside P-hat (Table I), risk maps and the
 paper's figures (hgd.evaluation.plots, imported on demand: it needs matplotlib)."""
 
-from hgd.evaluation.config import EvalConfig
-from hgd.evaluation.driving import (
-    curve_episodes,
-    drive_episodes,
-    driving_performance,
-    empty_summary,
-    events,
-    final_episodes,
-    fixed_episodes,
-    fixed_layouts,
-    lane_start,
-    learning_curve_point,
-    random_start,
-    road,
-    split_drives,
-    steering_samples,
-    summarise,
-)
-from hgd.evaluation.metrics import (
-    SCORE_NAMES,
-    EventSummary,
-    bhattacharyya_coefficient,
-    bhattacharyya_distance,
-    classification_scores,
-    event_summary,
-    mean_and_se,
-    optimum,
-    threshold_sweep,
-)
-from hgd.evaluation.riskmap import (
-    OPTIMISED,
-    RiskMap,
-    classification_sweep,
-    fan_curvatures,
-    fan_states,
-    map_poses,
-    occupancy,
-    pixel_grid,
-    random_ego_pose,
-    risk_map,
-    threshold_grid,
-)
-from hgd.evaluation.safety import (
-    SafetyGroup,
-    SafetySample,
-    in_s,
-    ratio,
-    safety_evaluation,
-    sample_initialisations,
-)
+from __future__ import annotations
 
-__all__ = [
-    "OPTIMISED", "SCORE_NAMES", "EvalConfig", "EventSummary", "RiskMap", "SafetyGroup", "SafetySample",
-    "bhattacharyya_coefficient", "bhattacharyya_distance", "classification_scores", "classification_sweep",
-    "curve_episodes", "drive_episodes", "driving_performance", "empty_summary",
-    "event_summary", "events", "fan_curvatures", "fan_states", "final_episodes", "fixed_episodes", "fixed_layouts",
-    "in_s", "lane_start", "learning_curve_point", "map_poses", "mean_and_se", "occupancy", "optimum", "pixel_grid",
-    "random_ego_pose", "random_start", "ratio", "risk_map", "road", "safety_evaluation", "sample_initialisations",
-    "split_drives", "steering_samples", "summarise", "threshold_grid", "threshold_sweep",
-]
+import importlib
+from typing import Any
+
+# name -> module: loaded on first use, so `import hgd.evaluation.config` (every pipeline stage does) does
+# not pay for scipy and the risk maps
+_EXPORTS = {
+    "EvalConfig": "config",
+    "EventSummary": "metrics",
+    "OPTIMISED": "riskmap",
+    "RiskMap": "riskmap",
+    "SCORE_NAMES": "metrics",
+    "SafetyGroup": "safety",
+    "SafetySample": "safety",
+    "bhattacharyya_coefficient": "metrics",
+    "bhattacharyya_distance": "metrics",
+    "classification_scores": "metrics",
+    "classification_sweep": "riskmap",
+    "curve_episodes": "driving",
+    "drive_episodes": "driving",
+    "driving_performance": "driving",
+    "empty_summary": "driving",
+    "event_summary": "metrics",
+    "events": "driving",
+    "fan_curvatures": "riskmap",
+    "fan_states": "riskmap",
+    "final_episodes": "driving",
+    "fixed_episodes": "driving",
+    "fixed_layouts": "driving",
+    "in_s": "safety",
+    "lane_start": "driving",
+    "learning_curve_point": "driving",
+    "map_poses": "riskmap",
+    "mean_and_se": "metrics",
+    "occupancy": "riskmap",
+    "optimum": "metrics",
+    "pixel_grid": "riskmap",
+    "random_ego_pose": "riskmap",
+    "random_start": "driving",
+    "ratio": "safety",
+    "risk_map": "riskmap",
+    "road": "driving",
+    "safety_evaluation": "safety",
+    "sample_initialisations": "safety",
+    "split_drives": "driving",
+    "steering_samples": "driving",
+    "summarise": "driving",
+    "threshold_grid": "riskmap",
+    "threshold_sweep": "metrics",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f"hgd.evaluation.{_EXPORTS[name]}"), name)
+    raise AttributeError(f"module 'hgd.evaluation' has no attribute {name!r}")

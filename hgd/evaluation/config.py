@@ -23,6 +23,8 @@ class EvalConfig:
     # where test drives start: "random" = one initialisation in S per layout (hgd.evaluation.driving
     # .random_start, fixed by the layout's road seed), "nominal" = the lane centre at ego_start_x
     starts: str = "random"
+    # random starts are kept only if pi_H recovers from them within this many seconds (0: all of S)
+    start_check_s: float = 10.0
     # a stall: speed below stall_speed (m/s) for at least stall_time_s seconds (counted like a collision)
     stall_speed: float = 0.5
     stall_time_s: float = 5.0
@@ -65,8 +67,9 @@ class EvalConfig:
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise ConfigError(f"eval.{f.name} must be a finite number, got {value!r}")
-            if value < 0 or (value == 0 and f.name != "layout_seed"):
-                raise ConfigError(f"eval.{f.name} must be {'non-negative' if f.name == 'layout_seed' else 'positive'}, "
+            may_be_zero = f.name in ("layout_seed", "start_check_s")
+            if value < 0 or (value == 0 and not may_be_zero):
+                raise ConfigError(f"eval.{f.name} must be {'non-negative' if may_be_zero else 'positive'}, "
                                   f"got {value!r}")
         if self.threshold_min >= self.threshold_max:
             raise ConfigError("eval.threshold_min must be below eval.threshold_max")

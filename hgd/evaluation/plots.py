@@ -14,6 +14,7 @@ from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
+from hgd.algorithms.methods import display_name
 from hgd.algorithms.records import Records
 from hgd.evaluation.driving import road, split_drives
 from hgd.evaluation.metrics import SCORE_NAMES
@@ -22,10 +23,9 @@ from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout
 
 #: The paper's styling of each method: (legend name, colour, marker).
-METHOD_STYLE: dict[str, tuple[str, str, str]] = {
-    "bc": ("Behavioral Cloning", "teal", "^"),
-    "dagger": ("DAgger", "olive", "o"),
-    "hgdagger": ("HG-DAgger", "blue", "s"),
+METHOD_STYLE: dict[str, tuple[str, str, str]] = {  # legend name (the method registry's), colour, marker
+    m: (display_name(m), colour, marker)
+    for m, colour, marker in (("bc", "teal", "^"), ("dagger", "olive", "o"), ("hgdagger", "blue", "s"))
 }
 
 #: Legend names of the classification scores (paper Fig. 8).

@@ -11,70 +11,94 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import types
+import typing
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import Any, TypeVar
 
 from hgd.errors import ConfigError
 
 LANES = 2  # the paper's road; the observation (d_l, d_r) is defined for two lanes
 
+# Limits on what one reset or one episode may cost; the fields' bounds below follow from them.
+MAX_OBSTACLES = 100_000  # obstacles one road may hold: random_layout draws every one at each reset (~1 s)
+MAX_SUBSTEPS = 1_000  # physics sub-steps per env step (simulation_frequency / policy_frequency)
+MAX_EPISODE_SUBSTEPS = 10_000_000  # physics sub-steps per episode (time_limit * simulation_frequency):
+# a car that stands still never reaches the road's end, so the time limit is what ends its episode
+
+
+def _number(default: float, low: float, high: float, *, low_open: bool = True) -> Any:
+    """A number field with its range, (low, high] (low_open) or [low, high], checked by WorldConfig."""
+    return field(default=default, metadata={"range": (low, high, low_open)})
+
 
 @dataclass(frozen=True)
 class WorldConfig:
+    # Every number has a range (checked in __post_init__; a bool is not a number): the ranges are
+    # generous for the geometry, and tight enough where a size drives memory or time.
     # road
-    lane_width: float = 3.0
-    road_length: float = 1000.0
-    # stationary obstacle cars: every `obstacle_spacing` +- `obstacle_jitter` (uniform), lane at random
-    obstacle_length: float = 4.0
-    obstacle_width: float = 1.5
-    obstacle_spacing: float = 30.0
-    obstacle_jitter: float = 5.0
-    first_obstacle_x: float = 40.0
-    end_clearance: float = 30.0  # no obstacle this close to the end of the road
+    lane_width: float = _number(3.0, 0, 20)  # m, (0, 20]: beyond any real lane
+    # m, (0, 100 km]: a road's obstacles are drawn at every reset (and at most MAX_OBSTACLES of them):
+    # 100 km is 100x the paper's road and resets in milliseconds; 1e9 m would build its road without end
+    road_length: float = _number(1000.0, 0, 100_000)
+    # stationary obstacle cars: every `obstacle_spacing` +- `obstacle_jitter` (uniform), lane at random;
+    # spacing - jitter >= obstacle_length + ego_length, so a car fits between two obstacles
+    obstacle_length: float = _number(4.0, 0.1, 50, low_open=False)  # m, [0.1, 50]: >= 0.1 m bounds the obstacle count
+    obstacle_width: float = _number(1.5, 0.1, 20, low_open=False)  # m, [0.1, 20], and <= lane_width
+    obstacle_spacing: float = _number(30.0, 0, 100_000)  # m, (0, 100 km]
+    obstacle_jitter: float = _number(5.0, 0, 100_000, low_open=False)  # m, [0, 100 km]
+    first_obstacle_x: float = _number(40.0, 0, 100_000, low_open=False)  # m, [0, 100 km]
+    end_clearance: float = _number(30.0, 0, 100_000, low_open=False)  # m, [0, 100 km]: no obstacle this close to the end of the road
     # ego: kinematic bicycle; axle distances of a mid-size sedan (wheelbase 2.65 m)
-    ego_length: float = 4.0
-    ego_width: float = 1.5
-    front_axle: float = 1.25  # centre of mass to front axle
-    rear_axle: float = 1.40  # centre of mass to rear axle
-    max_steering: float = 0.5  # rad; actions are clipped to +-max_steering
-    max_speed: float = 10.0  # m/s; speed commands are clipped to [0, max_speed]
-    speed_gain: float = 2.0  # 1/s; low-level speed controller a = gain * (command - speed)
-    max_acceleration: float = 3.0  # m/s^2
-    max_deceleration: float = 6.0  # m/s^2
-    ego_start_x: float = 5.0
-    initial_speed: float = 4.5
+    ego_length: float = _number(4.0, 0.1, 50, low_open=False)  # m, [0.1, 50]: >= 0.1 m bounds the obstacle count
+    ego_width: float = _number(1.5, 0.1, 20, low_open=False)  # m, [0.1, 20], and <= lane_width
+    front_axle: float = _number(1.25, 0, 50)  # m, (0, 50]: centre of mass to front axle
+    rear_axle: float = _number(1.40, 0, 50)  # m, (0, 50]: centre of mass to rear axle
+    max_steering: float = _number(0.5, 0, math.pi / 2)  # rad, (0, pi/2); actions are clipped to +-max_steering
+    max_speed: float = _number(10.0, 0, 100)  # m/s, (0, 100]; speed commands are clipped to [0, max_speed]
+    speed_gain: float = _number(2.0, 0, 1000)  # 1/s, (0, 1000]; low-level speed controller a = gain * (command - speed)
+    max_acceleration: float = _number(3.0, 0, 1000)  # m/s^2, (0, 1000]
+    max_deceleration: float = _number(6.0, 0, 1000)  # m/s^2, (0, 1000]
+    ego_start_x: float = _number(5.0, 0, 100_000, low_open=False)  # m, [0, road_length)
+    initial_speed: float = _number(4.5, 0, 100, low_open=False)  # m/s, [0, max_speed]
     # novice sensor: leading-obstacle distances beyond this read as this value ("nothing ahead")
-    sensor_range: float = 50.0
-    # simulation
-    policy_frequency: float = 10.0  # Hz; one env step
-    simulation_frequency: float = 20.0  # Hz; physics sub-steps, a multiple of policy_frequency
-    time_limit: float = 300.0  # s; the episode is truncated after this
+    sensor_range: float = _number(50.0, 0, 100_000)  # m, (0, 100 km]
+    # simulation; the bounds keep one step and one episode finite in time: a step runs
+    # simulation_frequency / policy_frequency <= MAX_SUBSTEPS physics sub-steps, an episode
+    # time_limit * simulation_frequency <= MAX_EPISODE_SUBSTEPS of them
+    policy_frequency: float = _number(10.0, 0, 1000)  # Hz, (0, 1000]; one env step
+    simulation_frequency: float = _number(20.0, 0, 10_000)  # Hz, (0, 10 kHz]; physics sub-steps, a multiple of policy_frequency
+    time_limit: float = _number(300.0, 0, 86_400)  # s, (0, one day]; the episode is truncated after this
     terminate_on_collision: bool = False
     terminate_on_departure: bool = False
-    offroad_limit: float = 5.0  # m beyond the road edge at which the episode ends (car is gone)
-    collision_separation: float = 1.0  # s; renewed contact with the same car within this is one collision
+    offroad_limit: float = _number(5.0, 0, 1000)  # m, (0, 1000]: beyond the road edge at which the episode ends (car is gone)
+    collision_separation: float = _number(1.0, 0, 86_400)  # s, (0, one day]; renewed contact with the same car within this is one collision
 
     def __post_init__(self) -> None:
-        positive = (
-            "lane_width road_length obstacle_length obstacle_width obstacle_spacing ego_length "
-            "ego_width front_axle rear_axle max_steering max_speed speed_gain max_acceleration "
-            "max_deceleration sensor_range policy_frequency simulation_frequency time_limit "
-            "offroad_limit collision_separation"
-        ).split()
-        for name in positive:
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-                raise ConfigError(f"env.{name} must be a positive finite number, got {value!r}")
-        for name in ("obstacle_jitter", "first_obstacle_x", "end_clearance", "ego_start_x", "initial_speed"):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-                raise ConfigError(f"env.{name} must be a non-negative finite number, got {value!r}")
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if "range" not in f.metadata:  # the switches
+                if not isinstance(value, bool):
+                    raise ConfigError(f"env.{f.name} must be true or false, got {value!r}")
+                continue
+            low, high, low_open = f.metadata["range"]
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ConfigError(f"env.{f.name} must be a finite number, got {value!r}")
+            if value < low or (low_open and value == low) or value > high:
+                raise ConfigError(f"env.{f.name} must lie in {'(' if low_open else '['}{low:g}, {high:g}], got {value!r}")
         if self.obstacle_spacing - self.obstacle_jitter < self.obstacle_length + self.ego_length:
             raise ConfigError(
                 "env.obstacle_spacing minus env.obstacle_jitter must leave room for a car between "
                 f"obstacles (>= obstacle_length + ego_length = {self.obstacle_length + self.ego_length} m), "
                 f"got {self.obstacle_spacing} - {self.obstacle_jitter}"
+            )
+        gap = self.obstacle_spacing - self.obstacle_jitter  # the least distance between two obstacles
+        obstacles = 1 + (self.road_length - self.end_clearance - self.first_obstacle_x) / gap
+        if obstacles > MAX_OBSTACLES:
+            raise ConfigError(
+                f"env.road_length {self.road_length} holds up to {obstacles:.0f} obstacles at env.obstacle_spacing "
+                f"{self.obstacle_spacing} - env.obstacle_jitter {self.obstacle_jitter}: at most {MAX_OBSTACLES} are allowed"
             )
         if self.obstacle_width > self.lane_width:
             raise ConfigError(f"env.obstacle_width {self.obstacle_width} is wider than env.lane_width {self.lane_width}")
@@ -89,6 +113,17 @@ class WorldConfig:
             raise ConfigError(
                 "env.simulation_frequency must be a whole multiple of env.policy_frequency, "
                 f"got {self.simulation_frequency} / {self.policy_frequency}"
+            )
+        if round(ratio) > MAX_SUBSTEPS:
+            raise ConfigError(
+                f"env.simulation_frequency / env.policy_frequency is {round(ratio)} physics sub-steps per step: "
+                f"at most {MAX_SUBSTEPS} are allowed"
+            )
+        if self.time_limit * self.simulation_frequency > MAX_EPISODE_SUBSTEPS:
+            raise ConfigError(
+                f"env.time_limit {self.time_limit} s at env.simulation_frequency {self.simulation_frequency} Hz is "
+                f"{self.time_limit * self.simulation_frequency:.0f} physics sub-steps per episode: "
+                f"at most {MAX_EPISODE_SUBSTEPS} are allowed"
             )
         if self.ego_start_x >= self.road_length:
             raise ConfigError(f"env.ego_start_x {self.ego_start_x} is beyond env.road_length {self.road_length}")
@@ -132,8 +167,24 @@ def from_mapping(cls: type[T], values: Mapping[str, Any] | T | None, section: st
     unknown = sorted(set(values) - known)
     if unknown:
         raise ConfigError(f"unknown {section} setting(s): {', '.join(unknown)} (known: {', '.join(sorted(known))})")
+    numeric = _numeric_fields(cls)
+    for k, v in values.items():
+        if k in numeric and isinstance(v, bool):  # bool is an int to Python, not a number to a setting
+            raise ConfigError(f"{section}.{k} must be a number, got {v!r}")
     converted = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
     return cls(**converted)
+
+
+def _numeric_fields(cls: type) -> frozenset[str]:
+    """The fields of a config dataclass typed as numbers (int or float, possibly optional)."""
+    hints = typing.get_type_hints(cls)
+    out = set()
+    for f in fields(cls):  # type: ignore[arg-type]
+        kind = hints.get(f.name)
+        args = set(typing.get_args(kind)) if typing.get_origin(kind) in (typing.Union, types.UnionType) else {kind}
+        if args & {int, float} and bool not in args:
+            out.add(f.name)
+    return frozenset(out)
 
 
 def as_dict(config: Any) -> dict[str, Any]:

@@ -72,7 +72,9 @@ class WeaveEnv(AbstractEnv):
     reset(seed=s) draws a reproducible random layout; reset(options=...) accepts
       "ego": (x, y, theta, speed) or a mapping with those keys   -- an explicit start state
       "obstacles": [(x, lane), ...] or a Layout                  -- an explicit layout
-      "lane": 0 | 1                                              -- start lane (else random)
+      "lane": 0 | 1                                              -- start lane (else random; not with ego)
+      "allow_off_road": True                                     -- let ego start beyond a road edge
+    (every entry checked as hgd.world.sim.WeaveSim.reset says: ConfigError names a bad one)
 
     info holds this step's events, as hgd.world.sim.WeaveSim defines them: collision,
     collision_start, off_road, departure_start, the running counts collisions and departures,

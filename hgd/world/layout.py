@@ -31,12 +31,18 @@ class Layout:
         if isinstance(obstacles, np.ndarray):
             if obstacles.ndim != 2 or obstacles.shape[1] != 2:
                 raise ConfigError(f"obstacles array must have shape (n, 2) as (x, lane), got {obstacles.shape}")
+            for i, lane in enumerate(obstacles[:, 1]):
+                if lane not in range(LANES):  # a fractional lane is refused, not truncated
+                    raise ConfigError(f"obstacles[{i}].lane must be 0 (left) or 1 (right), got {lane}")
             obstacles = [Obstacle(float(x), int(lane)) for x, lane in obstacles]
+        obstacles = list(obstacles)
         for i, ob in enumerate(obstacles):
-            if ob.lane not in range(LANES):
-                raise ConfigError(f"obstacles[{i}].lane must be 0 (left) or 1 (right), got {ob.lane}")
-            if not np.isfinite(ob.x):
-                raise ConfigError(f"obstacles[{i}].x must be finite, got {ob.x}")
+            if not isinstance(ob, Obstacle):
+                raise ConfigError(f"obstacles[{i}] must be an Obstacle(x, lane), got {ob!r}")
+            if isinstance(ob.lane, bool) or ob.lane not in range(LANES):
+                raise ConfigError(f"obstacles[{i}].lane must be 0 (left) or 1 (right), got {ob.lane!r}")
+            if isinstance(ob.x, bool) or not isinstance(ob.x, (int, float, np.number)) or not np.isfinite(ob.x):
+                raise ConfigError(f"obstacles[{i}].x must be a finite number, got {ob.x!r}")
         ordered = sorted(obstacles, key=lambda ob: (ob.x, ob.lane))
         self.config = config
         self.obstacles: tuple[Obstacle, ...] = tuple(ordered)
@@ -73,6 +79,20 @@ class Layout:
     def first_uncleared(self, rear_x: float, start: int = 0) -> int:
         """Index of the first obstacle whose front bumper is still ahead of `rear_x` (len if none)."""
         return bisect_right(self.xs, rear_x - self.config.obstacle_length / 2, lo=start)
+
+
+def refuse_overlaps(obstacles: Sequence[Obstacle], config: WorldConfig) -> None:
+    """ConfigError naming two obstacles (indices as given) that stand in one lane closer than a car's
+    length: no road has them. (A Layout itself holds any obstacles: its queries are defined for all.)"""
+    last: dict[int, int] = {}  # lane -> the index of its previous obstacle along x
+    for i in sorted(range(len(obstacles)), key=lambda i: (obstacles[i].x, obstacles[i].lane)):
+        j = last.get(obstacles[i].lane)
+        if j is not None and obstacles[i].x - obstacles[j].x < config.obstacle_length:
+            raise ConfigError(
+                f"obstacles[{j}] (x={obstacles[j].x}) and obstacles[{i}] (x={obstacles[i].x}) overlap in lane "
+                f"{obstacles[i].lane}: cars in one lane stand at least obstacle_length {config.obstacle_length} m apart"
+            )
+        last[obstacles[i].lane] = i
 
 
 def random_layout(config: WorldConfig, rng: np.random.Generator) -> Layout:

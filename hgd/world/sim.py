@@ -12,7 +12,7 @@ one for the gymnasium API and highway-env's viewer.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -20,11 +20,13 @@ import numpy as np
 from hgd.errors import ConfigError
 from hgd.world.config import LANES, WorldConfig, from_mapping
 from hgd.world.geometry import ACT_DIM, bicycle_step
-from hgd.world.layout import Layout, Obstacle, random_layout
+from hgd.world.layout import Layout, Obstacle, random_layout, refuse_overlaps
 from hgd.world.observation import observe
 
-RESET_OPTIONS = ("ego", "obstacles", "lane")
+RESET_OPTIONS = ("ego", "obstacles", "lane", "allow_off_road")
 EGO_KEYS = ("x", "y", "theta", "speed")
+# the settings a Layout's queries read: a Layout handed to reset must share them with the world
+LAYOUT_GEOMETRY = ("lane_width", "obstacle_length", "obstacle_width", "ego_length", "ego_width")
 
 
 class EgoState(NamedTuple):
@@ -34,6 +36,11 @@ class EgoState(NamedTuple):
     y: float
     theta: float
     speed: float
+
+
+def _is_number(value: Any) -> bool:
+    """A real number (a bool is not one)."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
 
 
 def seeded_generator(seed: int | None) -> np.random.Generator:
@@ -55,7 +62,12 @@ class WeaveSim:
     reset() without a seed continues the generator); reset(options=...) accepts
       "ego": (x, y, theta, speed) or a mapping with those keys   -- an explicit start state
       "obstacles": [(x, lane), ...] or a Layout                  -- an explicit layout
-      "lane": 0 | 1                                              -- start lane (else random)
+      "lane": 0 | 1                                              -- start lane (else random; not with ego)
+      "allow_off_road": True                                     -- let ego start beyond a road edge
+    Every entry is checked and the offending one named (ConfigError): obstacles must not overlap
+    and stand in lane 0 or 1; ego must lie on the road ([0, road_length] along it, within its
+    edges unless allow_off_road, never past offroad_limit), head within [-pi, pi] and drive at
+    most max_speed.
 
     step(action) executes (steering rad, speed command m/s), clipped to the world's bounds
     (see `clip`), for one policy step of `world.substeps` physics sub-steps.
@@ -109,23 +121,17 @@ class WeaveSim:
 
     # -- episode --------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: Mapping[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        obstacles, ego, lane = self._read_options(options)  # all of it checked before anything changes
         if seed is not None or self.np_random is None:
             self.np_random = seeded_generator(seed)
-        options = dict(options or {})
-        unknown = set(options) - set(RESET_OPTIONS)
-        if unknown:
-            raise ConfigError(f"unknown reset option(s): {', '.join(sorted(unknown))} (known: {', '.join(RESET_OPTIONS)})")
         self.time = 0.0
         self.steps = 0
         w = self.world
-        obstacles = options.get("obstacles")
-        if obstacles is None:
-            self.layout = random_layout(w, self.np_random)
-        elif isinstance(obstacles, Layout):
-            self.layout = obstacles
-        else:
-            self.layout = Layout([ob if isinstance(ob, Obstacle) else Obstacle(float(ob[0]), int(ob[1])) for ob in obstacles], w)
-        self._x, self._y, self._theta, self._speed = self._start(options)
+        self.layout = random_layout(w, self.np_random) if obstacles is None else obstacles
+        if ego is None:  # the default start: a lane centre, straight, initial_speed
+            lane = int(self.np_random.integers(LANES)) if lane is None else lane
+            ego = (w.ego_start_x, w.lane_center(lane), 0.0, w.initial_speed)
+        self._x, self._y, self._theta, self._speed = ego
         self.last_action = (0.0, self._speed)
         self.collisions = self.departures = 0
         self.departure_time = 0.0
@@ -137,30 +143,102 @@ class WeaveSim:
         self._step_events = (self.in_collision, False, self.off_road, False, 0.0)
         return self.observe(), self._info()
 
-    def _start(self, options: Mapping[str, Any]) -> tuple[float, float, float, float]:
-        """The start state the options ask for (the default: a lane centre, straight, initial_speed)."""
+    # -- reset options: every entry checked, the offending one named ----------------------
+    def _read_options(self, options: Any) -> tuple[Layout | None, tuple[float, float, float, float] | None, int | None]:
+        """(layout, ego start, start lane) the options ask for, None where they leave it to chance."""
+        if options is None:
+            options = {}
+        if not isinstance(options, Mapping):
+            raise ConfigError(f"reset options must be a mapping with keys from {', '.join(RESET_OPTIONS)}, "
+                              f"got {type(options).__name__}")
+        unknown = [k for k in options if k not in RESET_OPTIONS]
+        if unknown:
+            raise ConfigError(f"unknown reset option(s): {', '.join(sorted(map(str, unknown)))} "
+                              f"(known: {', '.join(RESET_OPTIONS)})")
+        allow_off_road = options.get("allow_off_road", False)
+        if not isinstance(allow_off_road, (bool, np.bool_)):
+            raise ConfigError(f"reset option allow_off_road must be true or false, got {allow_off_road!r}")
+        lane = options.get("lane")
+        if lane is not None:
+            if not _is_number(lane) or lane not in range(LANES):
+                raise ConfigError(f"reset option lane must be 0 (left) or 1 (right), got {lane!r}")
+            if options.get("ego") is not None:
+                raise ConfigError("reset options ego and lane exclude each other: ego's y sets the start")
+            lane = int(lane)
+        return self._read_obstacles(options.get("obstacles")), self._read_ego(options.get("ego"), bool(allow_off_road)), lane
+
+    def _read_obstacles(self, obstacles: Any) -> Layout | None:
         w = self.world
-        ego = options.get("ego")
+        if obstacles is None:
+            return None
+        if isinstance(obstacles, Layout):
+            for name in LAYOUT_GEOMETRY:
+                if getattr(obstacles.config, name) != getattr(w, name):
+                    raise ConfigError(f"reset option obstacles is a Layout of another world: its {name} is "
+                                      f"{getattr(obstacles.config, name)}, this world's {getattr(w, name)}")
+            parsed = list(obstacles.obstacles)
+        elif isinstance(obstacles, (str, bytes)) or not isinstance(obstacles, (Sequence, np.ndarray)):
+            raise ConfigError(f"reset option obstacles must be a list of (x, lane) pairs or a Layout, got {obstacles!r:.80}")
+        else:
+            parsed = self._read_obstacle_list(obstacles)
+        try:
+            refuse_overlaps(parsed, w)
+            return obstacles if isinstance(obstacles, Layout) else Layout(parsed, w)
+        except ConfigError as exc:  # Layout and refuse_overlaps name the obstacles
+            raise ConfigError(f"reset option {exc}") from None
+
+    @staticmethod
+    def _read_obstacle_list(obstacles: Sequence[Any] | np.ndarray) -> list[Obstacle]:
+        parsed = []
+        for i, ob in enumerate(obstacles):
+            if isinstance(ob, Obstacle):
+                x, lane = ob.x, ob.lane
+            elif isinstance(ob, (str, bytes)) or not isinstance(ob, (Sequence, np.ndarray)) or np.ndim(ob) != 1 or len(ob) != 2:
+                raise ConfigError(f"reset option obstacles[{i}] must be a pair (x, lane), got {ob!r}")
+            else:
+                x, lane = ob
+            if not _is_number(x) or not math.isfinite(x):
+                raise ConfigError(f"reset option obstacles[{i}]: x must be a finite number, got {x!r}")
+            if not _is_number(lane) or lane not in range(LANES):  # a fractional lane is refused, not truncated
+                raise ConfigError(f"reset option obstacles[{i}]: lane must be 0 (left) or 1 (right), got {lane!r}")
+            parsed.append(ob if isinstance(ob, Obstacle) else Obstacle(float(x), int(lane)))
+        return parsed
+
+    def _read_ego(self, ego: Any, allow_off_road: bool) -> tuple[float, float, float, float] | None:
+        """An explicit start state, refused where no car can be: faster than max_speed, beyond the
+        road's ends, gone past the off-road limit, heading outside [-pi, pi]; off the road (beyond
+        an edge, within offroad_limit) only with allow_off_road."""
         if ego is None:
-            lane = options.get("lane")
-            lane = int(self.np_random.integers(LANES)) if lane is None else int(lane)  # type: ignore[union-attr]
-            if lane not in range(LANES):
-                raise ConfigError(f"reset option lane must be 0 or 1, got {lane}")
-            ego = (w.ego_start_x, w.lane_center(lane), 0.0, w.initial_speed)
-        elif isinstance(ego, Mapping):
+            return None
+        if isinstance(ego, Mapping):
             missing = set(EGO_KEYS) - set(ego)
             if missing:
                 raise ConfigError(f"reset option ego lacks {', '.join(sorted(missing))}")
             unknown = set(ego) - set(EGO_KEYS)
             if unknown:
                 raise ConfigError(f"reset option ego has unknown key(s) {', '.join(sorted(map(str, unknown)))}")
-            ego = tuple(ego[k] for k in EGO_KEYS)
-        try:
-            x, y, theta, speed = (float(v) for v in ego)
-        except (TypeError, ValueError) as exc:
-            raise ConfigError(f"reset option ego must be (x, y, theta, speed), got {ego!r}") from exc
-        if not all(math.isfinite(v) for v in (x, y, theta, speed)) or speed < 0:
-            raise ConfigError(f"reset option ego must be finite with speed >= 0, got {ego}")
+            values = tuple(ego[k] for k in EGO_KEYS)
+        elif isinstance(ego, (str, bytes)) or not isinstance(ego, (Sequence, np.ndarray)) or np.ndim(ego) != 1 or len(ego) != 4:
+            raise ConfigError(f"reset option ego must be (x, y, theta, speed), got {ego!r}")
+        else:
+            values = tuple(ego)
+        for name, v in zip(EGO_KEYS, values):
+            if not _is_number(v) or not math.isfinite(v):
+                raise ConfigError(f"reset option ego.{name} must be a finite number, got {v!r}")
+        x, y, theta, speed = (float(v) for v in values)
+        w = self.world
+        if not 0.0 <= x <= w.road_length:
+            raise ConfigError(f"reset option ego.x must lie on the road, in [0, env.road_length = {w.road_length:g}], got {x}")
+        if not -math.pi <= theta <= math.pi:
+            raise ConfigError(f"reset option ego.theta must be a heading in [-pi, pi] rad, got {theta}")
+        if not 0.0 <= speed <= w.max_speed:
+            raise ConfigError(f"reset option ego.speed must lie in [0, env.max_speed = {w.max_speed:g}], got {speed}")
+        if abs(y) > w.half_width + w.offroad_limit:
+            raise ConfigError(f"reset option ego.y {y} is more than env.offroad_limit = {w.offroad_limit:g} m beyond the "
+                              f"road edge (|y| = {w.half_width:g}): the car would be gone before it starts")
+        if abs(y) > w.half_width and not allow_off_road:
+            raise ConfigError(f"reset option ego.y {y} starts off the road (beyond |y| = {w.half_width:g}): "
+                              "pass the option allow_off_road=True to start there on purpose")
         return x, y, theta, speed
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:

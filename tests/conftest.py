@@ -1,0 +1,103 @@
+"""Fixtures shared by the test modules: one tiny world, its seed data and N_1, and env factories.
+
+Session-scoped (under pytest-xdist: once per worker), so the tiny novice is collected and
+trained once, not once per module. The tiny protocol:
+
+  tiny_world           WorldConfig(road_length=300): a road takes ~660 steps
+  tiny_seed            21, the training seed
+  tiny_setup           ExpertSetup(): pi_H under the `human` preset, the default gate
+  tiny_ensemble        EnsembleConfig(members=3, hidden=(16,), max_epochs=5): trains in ~0.1 s
+  tiny_seed_data       D_BC: 300 expert-only labels (collect_seed_data, epoch 0)
+  tiny_novice          N_1: tiny_ensemble fitted on D_BC with the protocol's seed for it
+                       (training_seed(tiny_seed, None, 0)), exactly as run_method's first novice
+
+Shared objects are read-only (the Ensemble is immutable; the seed data's arrays are made
+non-writeable here), so no test can change what another one sees.
+
+make_sim(world=None, **fields) and make_env(world=None, **fields) build a bare WeaveSim or
+the gymnasium env `hgd/Weave-v0` (unwrapped: a WeaveEnv) on `world` (default: the paper's
+WorldConfig()) with `fields` replaced.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import pytest
+
+from hgd.algorithms.records import COLUMNS, Records
+from hgd.novice.ensemble import Ensemble, EnsembleConfig
+from hgd.protocol import ExpertSetup, collect_seed_data, train_novice, training_seed
+from hgd.world.config import WorldConfig
+from hgd.world.sim import WeaveSim
+
+if TYPE_CHECKING:  # highway-env is imported by the env's first gym.make, not by every test session
+    from hgd.world.env import WeaveEnv
+
+
+def _world(world: WorldConfig | None, fields: dict) -> WorldConfig:
+    base = WorldConfig() if world is None else world
+    return dataclasses.replace(base, **fields) if fields else base
+
+
+@pytest.fixture(scope="session")
+def make_sim() -> Callable[..., WeaveSim]:
+    """make_sim(world=None, **fields) -> a WeaveSim (what the rollout loop and the evaluation drive)."""
+
+    def make(world: WorldConfig | None = None, **fields) -> WeaveSim:
+        return WeaveSim(world=_world(world, fields))
+
+    return make
+
+
+@pytest.fixture(scope="session")
+def make_env() -> Callable[..., WeaveEnv]:
+    """make_env(world=None, **fields) -> gym.make("hgd/Weave-v0", world=...).unwrapped."""
+
+    import gymnasium as gym
+
+    import hgd
+
+    def make(world: WorldConfig | None = None, **fields) -> WeaveEnv:
+        return gym.make(hgd.ENV_ID, world=_world(world, fields)).unwrapped
+
+    return make
+
+
+@pytest.fixture(scope="session")
+def tiny_world() -> WorldConfig:
+    return WorldConfig(road_length=300)
+
+
+@pytest.fixture(scope="session")
+def tiny_seed() -> int:
+    return 21
+
+
+@pytest.fixture(scope="session")
+def tiny_setup() -> ExpertSetup:
+    return ExpertSetup()
+
+
+@pytest.fixture(scope="session")
+def tiny_ensemble() -> EnsembleConfig:
+    return EnsembleConfig(members=3, hidden=(16,), max_epochs=5)
+
+
+@pytest.fixture(scope="session")
+def tiny_seed_data(tiny_world: WorldConfig, tiny_setup: ExpertSetup, tiny_seed: int) -> Records:
+    """D_BC of the tiny protocol: 300 labels of expert-only driving (epoch 0), read-only."""
+    data = collect_seed_data(tiny_world, tiny_setup, 300, tiny_seed)
+    for name in COLUMNS:
+        getattr(data, name).flags.writeable = False
+    return data
+
+
+@pytest.fixture(scope="session")
+def tiny_novice(tiny_seed_data: Records, tiny_ensemble: EnsembleConfig, tiny_seed: int) -> Ensemble:
+    """N_1 of the tiny protocol, trained on tiny_seed_data."""
+    config = dataclasses.replace(tiny_ensemble, seed=training_seed(tiny_seed, None, 0))
+    novice, _ = train_novice(tiny_seed_data, config)
+    return novice
