@@ -7,7 +7,8 @@ epochs of 2 000 labels), EnsembleConfig() for every novice:
 
   seed        D_BC by expert-only driving
   N_1         the shared first novice, trained on D_BC
-  bc, dagger, hgdagger   epochs 1..K from N_1 (rollout and training time separately)
+  bc, dagger, hgdagger   epochs 1..K from N_1 (run_method; training time from each epoch's
+                         TrainingReport, rollout and aggregation the rest of the epoch)
 
 Then prints the label counts per epoch, HG-DAgger's interventions per metre and tau,
 and the collision and departure rates per metre of N_1 and of each method's final
@@ -25,9 +26,10 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from hgd.algorithms import METHODS  # noqa: E402
+from hgd.algorithms.methods import METHOD_NAMES  # noqa: E402
 from hgd.novice.ensemble import Ensemble, EnsembleConfig  # noqa: E402
 from hgd.protocol import (  # noqa: E402
+    Epoch,
     ExpertSetup,
     MethodRun,
     MethodSetup,
@@ -94,11 +96,18 @@ def main() -> None:
     timings.append(("N_1 training", time.perf_counter() - t0))
 
     runs: dict[str, MethodRun] = {}
-    for name in METHODS:
+    for name in METHOD_NAMES:
+        train_s = [0.0]
+
+        def on_epoch(i: int, epoch: Epoch, train_s: list[float] = train_s) -> None:
+            train_s[0] += epoch.report.wall_time_s
+
         t0 = time.perf_counter()
-        runs[name] = run_method(world, setup, MethodSetup(name), protocol, ensemble, seed_data, first_novice, seed)
-        timings.append((f"{name}: rollouts", runs[name].timings["rollout_s"]))
-        timings.append((f"{name}: training", runs[name].timings["train_s"]))
+        runs[name] = run_method(world, setup, MethodSetup(name), protocol, ensemble, seed_data, first_novice, seed,
+                                on_epoch=on_epoch)
+        epoch_s = runs[name].timings["epoch_s"]
+        timings.append((f"{name}: rollouts", epoch_s - train_s[0]))
+        timings.append((f"{name}: training", train_s[0]))
         timings.append((f"{name}: total", time.perf_counter() - t0))
     total = time.perf_counter() - t_start
 
@@ -132,7 +141,7 @@ def main() -> None:
     if fit is None:
         print("  tau: none (no takeovers)")
     else:
-        note = f"; fallback: {fit.fallback}" if fit.fallback else ""
+        note = f"; {fit.note}" if fit.note else ""
         print(f"  tau = {fit.tau:.6g} (mean of the last {fit.used} of {fit.interventions} interventions{note})")
 
     road_seeds = list(range(1000, 1000 + args.eval_roads))

@@ -165,9 +165,9 @@ def render(results: dict, paper: dict, figures: dict[str, str], cfg) -> str:
               f"![Learning curves: mean over {len(seeds)} seeds, bars the 95 % interval]({figures['curves']})", "",
               f"*Figure 1. Collisions and road departures per metre of each method's novices N_1..N_{{K+1}} against "
               f"the labels they were trained on; mean over {len(seeds)} training seeds, bars the 95 % interval.*", ""]
-    lines += [table(["method", "labels", "collisions /m", "± 95 %", "departures /m", "± 95 %", "progress"],
+    lines += [table(["method", "labels", "collisions /m", "± 95 %", "departures /m", "± 95 %", "metres", "progress"],
                     [[display_name(m), p["labels"], p.get("collision_rate"), p.get("collision_rate_ci95"),
-                      p.get("departure_rate"), p.get("departure_rate_ci95"), p.get("progress")]
+                      p.get("departure_rate"), p.get("departure_rate_ci95"), _int(p.get("metres")), p.get("progress")]
                      for m in methods for p in results["methods"][m]["learning_curve"]]), ""]
     lines += ["## Test drives (paper Fig. 6)", "",
               f"![Test drives of seed {seeds[0]}]({figures['trajectories']})", "",
@@ -206,6 +206,10 @@ def render(results: dict, paper: dict, figures: dict[str, str], cfg) -> str:
                           "yes" if r["classification"]["on_edge"] else "no"]
                          for seed, r in zip(seeds, results["risk"])]), ""]
     return "\n".join(lines)
+
+
+def _int(v: Any) -> Any:
+    return int(round(v)) if isinstance(v, float) and math.isfinite(v) else v
 
 
 def _verdict(holds: bool | None) -> str:

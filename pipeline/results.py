@@ -59,7 +59,7 @@ def mean_curve(curves: list[list[dict]]) -> list[dict]:
     for epoch in range(min(len(c) for c in curves)):
         rows = [c[epoch] for c in curves]
         point: dict[str, Any] = {"labels": sum(r["labels"] for r in rows) / len(rows)}
-        for key in ("collision_rate", "departure_rate", "stall_rate", "progress"):
+        for key in ("collision_rate", "departure_rate", "stall_rate", "progress", "metres"):
             if any(key in r for r in rows):
                 s = seed_summary([_value(r.get(key)) for r in rows], nonnegative=True, name=key)
                 point[key] = s["mean"]

@@ -22,7 +22,7 @@ import sys
 from hgd.evaluation.riskmap import classification_sweep, map_poses, risk_map, threshold_grid
 from hgd.evaluation.safety import safety_evaluation, sample_initialisations
 from pipeline import config as C
-from pipeline.artifacts import read_json, read_novice, risk_map_to_bytes, write_bytes, write_json
+from pipeline.artifacts import read_novice, read_tau, risk_map_to_bytes, write_bytes, write_json
 from pipeline.common import StageContext, run_stage
 
 
@@ -30,7 +30,7 @@ def run(ctx: StageContext) -> dict:
     cfg, layout = ctx.cfg, ctx.layout
     world, ev, epochs = C.world(cfg), C.evaluation(cfg), C.protocol(cfg).epochs
     novice = read_novice(layout.novice("hgdagger", epochs), f"train (method=hgdagger epoch={epochs})")
-    learned = read_json(layout.threshold(), "threshold", keys=("tau",))["tau"]
+    learned = read_tau(layout.threshold(), "threshold")
     if learned is None:  # HG-DAgger's gate never fired for this seed: there is no tau to evaluate
         note = f"seed {layout.seed} has no tau (empty intervention log): no risk evaluation"
         write_json(layout.risk_dir / "none.json", {"tau": None, "note": note})

@@ -16,7 +16,8 @@ non-writeable here), so no test can change what another one sees.
 
 make_sim(world=None, **fields) and make_env(world=None, **fields) build a bare WeaveSim or
 the gymnasium env `hgd/Weave-v0` (unwrapped: a WeaveEnv) on `world` (default: the paper's
-WorldConfig()) with `fields` replaced.
+WorldConfig()) with `fields` replaced; make_sim(state_only=True) skips the observation, for
+drives by the scripted or simulated expert (three times faster).
 """
 
 from __future__ import annotations
@@ -42,12 +43,22 @@ def _world(world: WorldConfig | None, fields: dict) -> WorldConfig:
     return dataclasses.replace(base, **fields) if fields else base
 
 
+class StateOnlySim(WeaveSim):
+    """A WeaveSim that skips the novice's observation (reset and step return None for it): the
+    same physics, events and roads, for drives by pi_H, which reads the state and the layout.
+    The observation is most of a step's cost (hgd.world.observation.observe)."""
+
+    def observe(self) -> None:  # type: ignore[override]
+        return None
+
+
 @pytest.fixture(scope="session")
 def make_sim() -> Callable[..., WeaveSim]:
-    """make_sim(world=None, **fields) -> a WeaveSim (what the rollout loop and the evaluation drive)."""
+    """make_sim(world=None, *, state_only=False, **fields) -> a WeaveSim (what the rollout loop and
+    the evaluation drive); state_only: a StateOnlySim, for drives that never read an observation."""
 
-    def make(world: WorldConfig | None = None, **fields) -> WeaveSim:
-        return WeaveSim(world=_world(world, fields))
+    def make(world: WorldConfig | None = None, *, state_only: bool = False, **fields) -> WeaveSim:
+        return (StateOnlySim if state_only else WeaveSim)(world=_world(world, fields))
 
     return make
 

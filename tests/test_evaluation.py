@@ -561,7 +561,7 @@ def tiny_novice():
 def test_a_trained_ensemble_goes_through_every_evaluation(tiny_novice):
     episode = fixed_episodes(WORLD, CONFIG, 1, 0, total_samples=100)
     d = drive_episodes(tiny_novice, WORLD, episode)
-    assert len(d) == 100 and np.all(np.isfinite(d.doubt)) and np.all(d.doubt >= 0)
+    assert 0 < len(d) <= 100 and np.all(np.isfinite(d.doubt)) and np.all(d.doubt >= 0)  # capped; may leave the road
     m = risk_map(tiny_novice, WORLD, road(WORLD, 3), (50.0, 1.5, 0.0, 4.5), SMALL_MAP)
     tau = float(np.median(m.sample_doubts))
     sample = sample_initialisations(tiny_novice, WORLD, tau, 3, seed=0)

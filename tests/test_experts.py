@@ -23,7 +23,7 @@ from hgd.experts import (
 from hgd.world import Layout, Obstacle, WorldConfig
 from hgd.world.sim import WeaveSim
 
-W = WorldConfig()  # the paper's 1 km road; the drives below use a bare WeaveSim on it (make_sim())
+W = WorldConfig()  # the paper's 1 km road; drives use make_sim(state_only=True): pi_H reads states, not observations
 
 
 def layout(*obstacles: tuple[float, int]) -> Layout:
@@ -37,7 +37,7 @@ def layout(*obstacles: tuple[float, int]) -> Layout:
 
 @pytest.mark.slow
 def test_scripted_expert_is_safe_on_100_roads(make_sim):
-    env = make_sim()
+    env = make_sim(state_only=True)
     expert = ScriptedExpert(env.world)
     collisions = departures = finished = 0
     for seed in range(100):
@@ -55,7 +55,7 @@ def test_scripted_expert_is_safe_on_100_roads(make_sim):
 
 @pytest.mark.slow
 def test_simulated_human_is_safe_on_100_roads(make_sim):
-    env = make_sim()
+    env = make_sim(state_only=True)
     human = SimulatedHuman(ScriptedExpert(env.world), human_preset("human"), env.world.dt)
     collisions = departures = finished = 0
     for seed in range(100):
@@ -106,7 +106,7 @@ def test_scripted_expert_hand_placed_decisions():
 
 
 def test_ideal_preset_labels_equal_scripted_expert_exactly(make_sim):
-    env = make_sim()
+    env = make_sim(state_only=True)
     expert = ScriptedExpert(env.world)
     human = SimulatedHuman(expert, human_preset("ideal"), env.world.dt)
     rng = np.random.default_rng(0)
@@ -170,7 +170,7 @@ def test_authority_is_an_average_of_executed_commands():
 
 
 def test_same_seed_same_human(make_sim):
-    env = make_sim()
+    env = make_sim(state_only=True)
     env.reset(seed=5)
     expert = ScriptedExpert(W)
     a, b = (SimulatedHuman(expert, human_preset("human"), W.dt) for _ in range(2))
@@ -184,7 +184,7 @@ def test_same_seed_same_human(make_sim):
 def test_unseeded_human_is_reproducible(make_sim):
     # reset() / reset(None) is seed 0: a drive without a seed gives the same steering every time
     road = layout((40.0, 1), (75.0, 0), (110.0, 1))
-    env = make_sim(road_length=150.0)
+    env = make_sim(road_length=150.0, state_only=True)
     start = (10.0, -1.5, 0.0, 4.5)
     expert = ScriptedExpert(env.world)
 
@@ -241,7 +241,7 @@ def _shared_control(env: WeaveSim, human: SimulatedHuman, expert: ScriptedExpert
 
 
 def test_authority_effect_under_random_switching(make_sim):
-    env = make_sim()
+    env = make_sim(state_only=True)
     expert = ScriptedExpert(W)
     human = SimulatedHuman(expert, human_preset("human"), W.dt)
     dev_continuous, auth_continuous = _shared_control(env, human, expert, 1.0, range(3))
@@ -344,7 +344,7 @@ def test_gate_takeover_counts():
 
 
 def test_gate_keeps_a_wandering_novice_safe(make_sim):
-    env = make_sim()
+    env = make_sim(state_only=True)
     w = env.world
     expert = ScriptedExpert(w)
     human = SimulatedHuman(expert, human_preset("human"), w.dt)
@@ -377,7 +377,7 @@ def test_gate_keeps_a_wandering_novice_safe(make_sim):
 
 def test_novice_alone_is_unsafe(make_sim):
     """The counterfactual of the test above: without the gate the same novice crashes or leaves the road."""
-    env = make_sim()
+    env = make_sim(state_only=True)
     rng = np.random.default_rng(0)
     env.reset(seed=0)
     bias = 0.0

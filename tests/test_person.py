@@ -122,6 +122,17 @@ def person_rows(records: Records) -> np.ndarray:
     return np.flatnonzero(records.labelled)
 
 
+def stage_context(overrides: list[str], root):
+    """A pipeline stage's context for the first training seed of the composed config, under root."""
+    from pipeline import config as C
+    from pipeline.artifacts import Layout
+    from pipeline.common import StageContext, seed_config
+
+    cfg = C.compose(overrides)
+    seed = int(cfg.protocol.seeds[0])
+    return StageContext(seed_config(cfg, seed), Layout(root).for_seed(seed), show_progress=False)
+
+
 # -- HG-DAgger: takeover by steering or key, hand back by key -----------------------------
 def test_takeover_and_hand_back_label_the_persons_steps_and_log_the_doubt_at_takeover(script):
     frames = script({
@@ -242,16 +253,12 @@ def test_a_joystick_reporting_itself_detached_counts_as_unplugged():
 
 
 def test_esc_in_the_rollout_stage_keeps_the_completed_rollouts_on_disk(script, tmp_path):
-    from pipeline import config as C
     from pipeline import rollout
-    from pipeline.artifacts import Layout
-    from pipeline.common import StageContext
-    from pipeline.tracking import Tracker
 
-    cfg = C.compose(["expert=keyboard", "method=bc", "protocol=smoke", "tracking.enabled=false", "env.time_limit=3",
-                     "expert.session.realtime=false"])  # wait_for_start stays on: the script answers the prompts
+    # wait_for_start stays on: the script answers the prompts
+    ctx = stage_context(["expert=keyboard", "method=bc", "protocol=smoke", "env.time_limit=3",
+                         "expert.session.realtime=false"], tmp_path)
     frames = script({75: [key(pygame.KEYDOWN, "escape")]}, answer_prompts=True)
-    ctx = StageContext(cfg, Layout(tmp_path), Tracker("sqlite:///unused.db", "x", enabled=False), show_progress=False)
     metrics = rollout.run(ctx, "bc", 1)
     r = Records.from_bytes(ctx.layout.rollout("bc", 1).read_bytes())
     assert metrics["session_end"] == "quit" and metrics["expert_kind"] == "keyboard"
@@ -262,11 +269,7 @@ def test_esc_in_the_rollout_stage_keeps_the_completed_rollouts_on_disk(script, t
 
 def test_a_crash_mid_session_keeps_the_completed_rollouts_on_disk(script, tmp_path, monkeypatch):
     import hgd.person.session
-    from pipeline import config as C
     from pipeline import rollout
-    from pipeline.artifacts import Layout
-    from pipeline.common import StageContext
-    from pipeline.tracking import Tracker
 
     class Crashing(KeyboardInput):
         reads = 0
@@ -279,9 +282,8 @@ def test_a_crash_mid_session_keeps_the_completed_rollouts_on_disk(script, tmp_pa
 
     monkeypatch.setattr(hgd.person.session, "make_input", lambda config: Crashing(config))
     script({})
-    cfg = C.compose(["expert=keyboard", "method=bc", "protocol=smoke", "tracking.enabled=false", "env.time_limit=2",
-                     "expert.session.realtime=false", "expert.session.wait_for_start=false"])
-    ctx = StageContext(cfg, Layout(tmp_path), Tracker("sqlite:///unused.db", "x", enabled=False), show_progress=False)
+    ctx = stage_context(["expert=keyboard", "method=bc", "protocol=smoke", "env.time_limit=2",
+                         "expert.session.realtime=false", "expert.session.wait_for_start=false"], tmp_path)
     with pytest.raises(RuntimeError, match="broke"):
         rollout.run(ctx, "bc", 1)
     r = Records.from_bytes(ctx.layout.rollout("bc", 1).read_bytes())
@@ -289,20 +291,23 @@ def test_a_crash_mid_session_keeps_the_completed_rollouts_on_disk(script, tmp_pa
     assert not [p for p in tmp_path.rglob("*") if p.name.endswith(".tmp")]
 
 
+@pytest.mark.slow
 def test_collect_command_gathers_a_persons_data_and_trains_on_it(script, tmp_path):
     from pipeline import collect
+    from pipeline.artifacts import Layout
 
     script({10: [key(pygame.KEYDOWN, "left")], 12: [key(pygame.KEYUP, "left")]})
-    common = [f"root={tmp_path}", "expert=keyboard", "protocol=smoke", "tracking.enabled=false", "env.time_limit=3",
+    common = [f"root={tmp_path}", "expert=keyboard", "protocol=smoke", "env.time_limit=3",
               "expert.session.realtime=false", "expert.session.wait_for_start=false", "protocol.seed_labels=60",
               "protocol.labels_per_epoch=20", "protocol.max_steps_per_epoch=90", "novice.members=2",
               "novice.hidden=[8]", "novice.max_epochs=3"]
     seed = collect.main([*common, "epoch=0"], show_progress=False)
-    assert seed["seed"]["labels"] == 60 and seed["train-0"]["labels"] == 60
+    # a session is one run, named by the first of protocol.seeds (the smoke protocol's 1)
+    assert seed["seed"]["seed_1"]["labels"] == 60 and seed["train-0"]["seed_1"]["labels"] == 60
     first = collect.main([*common, "epoch=1", "method=hgdagger"], show_progress=False)
-    assert first["rollout-hgdagger-1"]["session_end"] == "done"
-    assert first["aggregate-hgdagger-1"]["labels"] == 60 + first["rollout-hgdagger-1"]["labels"]
-    assert (tmp_path / "hgdagger" / "epoch_1" / "novice.safetensors").exists()
+    assert first["rollout-hgdagger-1"]["seed_1"]["session_end"] == "done"
+    assert first["aggregate-hgdagger-1"]["seed_1"]["labels"] == 60 + first["rollout-hgdagger-1"]["seed_1"]["labels"]
+    assert Layout(tmp_path).for_seed(1).novice("hgdagger", 1).exists()
     with pytest.raises(SystemExit):
         collect.main([f"root={tmp_path}", "epoch=1", "method=hgdagger"])  # the simulated expert is not a person
 

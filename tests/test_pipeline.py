@@ -26,7 +26,9 @@ from pipeline.tracking import Tracker
 
 ROOT = Path(__file__).resolve().parent.parent
 SMOKE = ["protocol=smoke", "eval=smoke", "tracking.enabled=false"]
-ENV = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}", "PYTHONUNBUFFERED": "1"}
+# HGD_JOBS=1: a stage runs its seeds one after another (xdist already puts a test on each core)
+ENV = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}", "PYTHONUNBUFFERED": "1",
+       "HGD_JOBS": "1"}
 
 
 def options(group: str) -> list[str]:

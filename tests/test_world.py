@@ -26,10 +26,6 @@ W = WorldConfig()
 H = W.dt / W.substeps  # 0.05 s substep
 
 
-def make_env(**world) -> WeaveEnv:
-    return gym.make(hgd.ENV_ID, world=WorldConfig(**world)).unwrapped
-
-
 def place(env: WeaveEnv, ego, obstacles=()):
     return env.reset(options={"ego": ego, "obstacles": list(obstacles)})
 
@@ -118,7 +114,7 @@ def test_layout_sorts_and_queries():
         Layout([Obstacle(30.0, 0), Obstacle(math.nan, 0)], W)
 
 
-def test_same_seed_same_layout_and_trajectory_bit_for_bit():
+def test_same_seed_same_layout_and_trajectory_bit_for_bit(make_env):
     actions = np.random.default_rng(7).uniform([-0.3, 2.0], [0.3, 6.0], size=(300, 2))
 
     def rollout():
@@ -140,7 +136,7 @@ def test_same_seed_same_layout_and_trajectory_bit_for_bit():
         assert step_a[2:] == step_b[2:]
 
 
-def test_different_seeds_different_layouts():
+def test_different_seeds_different_layouts(make_env):
     env = make_env()
     arrays = []
     for seed in range(5):
@@ -151,7 +147,7 @@ def test_different_seeds_different_layouts():
             assert arrays[i].shape != arrays[j].shape or not np.array_equal(arrays[i], arrays[j])
 
 
-def test_reset_seed_start_state():
+def test_reset_seed_start_state(make_env):
     env = make_env()
     lanes = set()
     for seed in range(10):
@@ -167,7 +163,7 @@ def test_reset_seed_start_state():
     assert env.state.y == -1.5
 
 
-def test_reset_options_place_ego_and_obstacles_exactly():
+def test_reset_options_place_ego_and_obstacles_exactly(make_env):
     env = make_env()
     obs, info = env.reset(options={"ego": (12.5, -0.7, 0.1, 3.25), "obstacles": [(60.0, 1), (33.0, 0)]})
     assert env.state == (12.5, -0.7, 0.1, 3.25)
@@ -187,7 +183,7 @@ def test_reset_options_place_ego_and_obstacles_exactly():
 # --------------------------------------------------------------------------
 
 
-def test_observation_hand_placed_right_lane():
+def test_observation_hand_placed_right_lane(make_env):
     env = make_env()
     obs, _ = place(env, (10.0, -1.5, 0.05, 4.2), [(30.0, 0), (50.0, 1)])
     assert obs.dtype == np.float32 and obs.shape == (7,)
@@ -216,7 +212,7 @@ def test_observation_left_lane_signs_and_offsets():
     assert tuple(observe(np.array([[0.0, -3.5, 0.0, 0.0]]), layout)[0][3:5]) == (3.5, -0.5)
 
 
-def test_observation_nothing_ahead_reads_sensor_range():
+def test_observation_nothing_ahead_reads_sensor_range(make_env):
     env = make_env()
     obs, _ = place(env, (10.0, 1.5, 0.0, 4.5), [])
     assert obs[5] == obs[6] == W.sensor_range == 50.0
@@ -245,7 +241,7 @@ def test_observation_alongside_reads_negative_gap():
         assert np.array_equal(batch[i], observe(states[i], layout)[0])
 
 
-def test_env_observation_matches_state():
+def test_env_observation_matches_state(make_env):
     env = make_env()
     env.reset(seed=3)
     for _ in range(20):
@@ -301,7 +297,7 @@ def test_layout_overlapping_is_the_box_test_over_nearby_obstacles():
         assert layout.overlapping(x, y, theta) == (hits[0] if hits else -1)
 
 
-def test_collision_driving_through_an_obstacle():
+def test_collision_driving_through_an_obstacle(make_env):
     # ego at x=10 in the right lane, obstacle at x=30 in the same lane, straight at 4.5 m/s:
     # x after n substeps = 10 + 0.225 n; contact while |30 - x| < 4, i.e. substeps 72..106,
     # i.e. env steps 36..53 (step k holds substeps 2k-1 and 2k).
@@ -324,7 +320,7 @@ def test_collision_driving_through_an_obstacle():
     assert rewards[0] == pytest.approx(0.45)
 
 
-def test_passing_in_the_other_lane_with_clearance_is_no_collision():
+def test_passing_in_the_other_lane_with_clearance_is_no_collision(make_env):
     env = make_env()
     place(env, (10.0, -1.5, 0.0, 4.5), [(30.0, 0), (60.0, 0)])
     trace = drive(env, (0.0, 4.5), 150)
@@ -337,7 +333,7 @@ def test_passing_in_the_other_lane_with_clearance_is_no_collision():
     assert drive(env, (0.0, 4.5), 100)[-1][3]["collisions"] == 1
 
 
-def test_terminate_on_collision():
+def test_terminate_on_collision(make_env):
     env = make_env()
     place(env, (10.0, -1.5, 0.0, 4.5), [(30.0, 1)])
     trace = drive(env, (0.0, 4.5), 100)
@@ -348,7 +344,7 @@ def test_terminate_on_collision():
     assert len(trace) == 36 and trace[-1][1] and trace[-1][3]["collision_start"]
 
 
-def test_start_in_contact_is_not_counted_as_new_collision():
+def test_start_in_contact_is_not_counted_as_new_collision(make_env):
     env = make_env()
     place(env, (30.0, -1.5, 0.0, 4.5), [(30.0, 1)])
     trace = drive(env, (0.0, 4.5), 30)
@@ -361,7 +357,7 @@ def test_start_in_contact_is_not_counted_as_new_collision():
 # --------------------------------------------------------------------------
 
 
-def test_departure_counted_once_with_departure_time():
+def test_departure_counted_once_with_departure_time(make_env):
     # straight out at theta = 0.1 from y = 2.5: y after n substeps = 2.5 + n * 4.5 sin(0.1) * 0.05.
     # Off the road (y > 3) from substep 23 (step 12); beyond 3 + offroad_limit 5 = 8 at substep 245 (step 123).
     env = make_env()
@@ -381,7 +377,7 @@ def test_departure_counted_once_with_departure_time():
     assert info["departure_time"] == pytest.approx(224 * H)  # substeps 23..246
 
 
-def test_departure_and_return_counts_twice():
+def test_departure_and_return_counts_twice(make_env):
     # constant right steering from near the left edge, heading out: leaves left, comes back,
     # crosses the road on its circle (radius ~8.7 m) and leaves on the right
     env = make_env()
@@ -404,7 +400,7 @@ def test_departure_and_return_counts_twice():
     assert abs(info["departure_time"] - off_steps * 0.1) <= 2 * 0.1
 
 
-def test_terminate_on_departure():
+def test_terminate_on_departure(make_env):
     env = make_env(terminate_on_departure=True)
     place(env, (10.0, 2.5, 0.1, 4.5), [])
     trace = drive(env, (0.0, 4.5), 500)
@@ -416,7 +412,7 @@ def test_terminate_on_departure():
 # --------------------------------------------------------------------------
 
 
-def test_travelled_is_speed_times_time():
+def test_travelled_is_speed_times_time(make_env):
     env = make_env()
     place(env, (10.0, -1.5, 0.0, 4.5), [])
     trace = drive(env, (0.0, 4.5), 100)
@@ -430,7 +426,7 @@ def test_travelled_is_speed_times_time():
     assert 0 < info["travelled"] < 8.0 * 5.0
 
 
-def test_speed_controller_limits_acceleration():
+def test_speed_controller_limits_acceleration(make_env):
     env = make_env()
     place(env, (10.0, -1.5, 0.0, 0.0), [])
     env.step((0.0, 10.0))  # gain 2 * 10 = 20 m/s^2, clipped to 3: two substeps of 0.05 s -> 0.3 m/s
@@ -440,7 +436,7 @@ def test_speed_controller_limits_acceleration():
     assert env.state.speed == pytest.approx(9.4)
 
 
-def test_time_limit_truncates():
+def test_time_limit_truncates(make_env):
     env = make_env(time_limit=1.0)
     place(env, (10.0, -1.5, 0.0, 4.5), [])
     trace = drive(env, (0.0, 4.5), 50)
@@ -449,7 +445,7 @@ def test_time_limit_truncates():
     assert not trace[-1][1]
 
 
-def test_road_end_terminates():
+def test_road_end_terminates(make_env):
     # road 100 m, episode ends once x >= 100 - ego_length = 96; at 10 m/s from 80.25 that is step 16
     env = make_env(road_length=100.0)
     place(env, (80.25, -1.5, 0.0, 10.0), [])
@@ -494,14 +490,14 @@ def test_config_error_is_value_error_and_from_mapping_names_typo():
 
 
 @pytest.mark.parametrize("bad", [(math.nan, 4.5), (0.0, math.inf), (0.0, -math.inf)])
-def test_non_finite_action_raises(bad):
+def test_non_finite_action_raises(bad, make_env):
     env = make_env()
     env.reset(seed=0)
     with pytest.raises(ValueError, match="finite"):
         env.step(bad)
 
 
-def test_malformed_action_raises():
+def test_malformed_action_raises(make_env):
     env = make_env()
     env.reset(seed=0)
     with pytest.raises(ValueError, match="action"):
@@ -510,7 +506,7 @@ def test_malformed_action_raises():
         env.step("left")
 
 
-def test_out_of_range_action_is_clipped():
+def test_out_of_range_action_is_clipped(make_env):
     env_a, env_b = make_env(), make_env()
     for env in (env_a, env_b):
         place(env, (10.0, -1.5, 0.0, 4.5), [])
@@ -539,7 +535,7 @@ def test_out_of_range_action_is_clipped():
         ({"obstacles": [(30.0, 5)]}, "lane"),
     ],
 )
-def test_bad_reset_options_name_the_field(options, field):
+def test_bad_reset_options_name_the_field(options, field, make_env):
     env = make_env()
     with pytest.raises(ConfigError, match=field):
         env.reset(options=options)
@@ -550,7 +546,7 @@ def test_bad_reset_options_name_the_field(options, field):
 # --------------------------------------------------------------------------
 
 
-def test_sim_and_env_are_the_same_world_bit_for_bit():
+def test_sim_and_env_are_the_same_world_bit_for_bit(make_env):
     world = WorldConfig(road_length=300.0)
     env, sim = make_env(road_length=300.0), WeaveSim(world)
     actions = np.random.default_rng(3).uniform([-0.5, 0.0], [0.5, 9.0], size=(250, 2))
@@ -617,7 +613,7 @@ def test_rgb_array_render_headless(monkeypatch):
     env.close()
 
 
-def test_render_without_mode_returns_none():
+def test_render_without_mode_returns_none(make_env):
     env = make_env()
     env.reset(seed=0)
     assert env.render() is None

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import types
 import typing
 from collections.abc import Mapping
@@ -172,12 +173,25 @@ def from_mapping(cls: type[T], values: Mapping[str, Any] | T | None, section: st
         if k in numeric and isinstance(v, bool):  # bool is an int to Python, not a number to a setting
             raise ConfigError(f"{section}.{k} must be a number, got {v!r}")
     converted = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
-    return cls(**converted)
+    try:
+        return cls(**converted)
+    except ConfigError as exc:  # the dataclass names its field; the caller knows the section it sits in
+        raise ConfigError(_full_paths(str(exc), section, known)) from None
+
+
+def _full_paths(message: str, section: str, names: set[str]) -> str:
+    """`message` with every mention of a field (bare, or after a short prefix such as `gate.`)
+    written as its full key path `section.field`."""
+    pattern = r"(?<![\w.])(?:[a-z_]+\.)*(" + "|".join(sorted(map(re.escape, names), key=len, reverse=True)) + r")\b"
+    return re.sub(pattern, lambda m: f"{section}.{m.group(1)}", message)
 
 
 def _numeric_fields(cls: type) -> frozenset[str]:
     """The fields of a config dataclass typed as numbers (int or float, possibly optional)."""
-    hints = typing.get_type_hints(cls)
+    try:
+        hints = typing.get_type_hints(cls)
+    except (NameError, TypeError):  # an annotation that does not resolve: nothing to check by type
+        return frozenset()
     out = set()
     for f in fields(cls):  # type: ignore[arg-type]
         kind = hints.get(f.name)
