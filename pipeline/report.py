@@ -40,6 +40,7 @@ TRAINING_COLUMNS = (("labels", "labels"), ("rows", "steps"), ("expert_share", "e
                     ("collisions", "collisions"), ("departures", "departures"), ("metres", "metres"))
 SAFETY_ROWS = (("collision_rate", "collisions /m"), ("departure_rate", "departures /m"),
                ("departure_duration_s", "departure duration s"))
+REFERENCE = {"human": "simulated human", "ideal": "ideal expert"}
 HEADLINE = ("collision_rate", "departure_rate", "stall_rate", "progress", "bhattacharyya")
 
 
@@ -61,7 +62,9 @@ def fmt(value: Any) -> str:
             return "inf"
         if value == 0:
             return "0"
-        return f"{value:.2e}" if abs(value) < 1e-2 or abs(value) >= 1e4 else f"{value:.3g}"
+        if abs(value) >= 100:  # metres, labels, steps
+            return f"{value:,.0f}"
+        return f"{value:.1e}" if abs(value) < 1e-2 else f"{value:.3g}"  # rates: 2 significant digits
     return str(value)
 
 
@@ -143,8 +146,13 @@ def render(results: dict, paper: dict, figures: dict[str, str], cfg) -> str:
         "**Assumptions.** The paper does not give the distribution of its test initialisations; with "
         f"`eval.starts: {cfg.eval.get('starts', 'nominal')}` the learning-curve and test drives start from states drawn "
         "from its conservative set S (|y| within the road, |θ| ≤ 15°, speed 4–5 m/s, an obstacle within 8 m ahead), "
-        "fixed per layout. Rates are per metre driven and always shown beside the metres and the fraction of the road "
-        "completed, so a policy that stops cannot score a perfect rate.",
+        "fixed per layout, keeping only starts from which the scripted expert drives "
+        f"{cfg.eval.get('start_check_s', 0)} s without a collision, departure or stall (S also holds states a car "
+        "length behind a stationary car at 4–5 m/s, from which no driver avoids a crash; a drive from there measures "
+        "the start, not the policy); the experts' own drives from these starts are the reference rows of the driving "
+        "table. Rates are per metre driven and always shown beside the metres "
+        "and the fraction of the road completed, so a policy that stops or leaves the road early cannot score a "
+        "perfect rate; a stall (speed below eval.stall_speed for eval.stall_time_s) counts like a collision.",
         "",
         "## The claims",
         "",
@@ -157,7 +165,9 @@ def render(results: dict, paper: dict, figures: dict[str, str], cfg) -> str:
               "expert's).", ""]
     lines += [table(["method", *(label for _, label in FINAL_COLUMNS)],
                     [[display_name(m), *(interval(results["methods"][m]["final"].get(k)) for k, _ in FINAL_COLUMNS)]
-                     for m in methods]), ""]
+                     for m in methods]
+                    + [[f"{REFERENCE[r]} (reference)", *(interval(row.get(k)) if k in row else "–" for k, _ in FINAL_COLUMNS)]
+                       for r, row in results.get("reference", {}).items()]), ""]
     lines += [table(["paper (vehicle)", "collisions /m", "departures /m", "Bhattacharyya"],
                     [[display_name(m), paper["driving"][m]["collision_rate"], paper["driving"][m]["departure_rate"],
                       paper["driving"][m]["bhattacharyya"]] for m in methods if m in paper["driving"]]), ""]

@@ -6,6 +6,7 @@ results.json (the contract outside checks rely on):
   methods.<m>.learning_curves         per seed, the learning curve N_1..N_{K+1}
   methods.<m>.learning_curve          mean over seeds, epoch by epoch, with 95 % half-widths
   methods.<m>.training.<metric>       data-gathering rollouts: labels, expert share, takeovers, ...
+  reference.<human|ideal>.<metric>    the simulated human's and the ideal expert's own test drives
   risk                                per seed: tau, safety inside/outside P-hat, classification optimum
   safety.<inside|outside|ratios>.<k>  over seeds, as final
   claims.<R1|R2|R3|R4|final>          holds (true/false/null), statement, numbers, sentence
@@ -97,6 +98,9 @@ def gather(cfg: DictConfig, layout: Layout) -> dict[str, Any]:
         }
         claim_input["methods"][m] = {"curve": curves, "final": finals,
                                      "bhattacharyya": [f.get("bhattacharyya") for f in finals]}
+    # the experts' own drives from the same starts (the Bhattacharyya references)
+    out["reference"] = {name: over_seeds([c[key] for c in compares])
+                        for name, key in (("human", "expert"), ("ideal", "ideal")) if all(key in c for c in compares)}
     risk = [_risk(v) for v in views]
     out["risk"] = risk
     if all(r is not None for r in risk):

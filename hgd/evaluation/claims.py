@@ -262,12 +262,14 @@ def _r2(risk: list) -> dict[str, Any]:
             "outside-inside": t,
             "ratio": ratio_summary(g["outside"], g["inside"]),
         }
-    iv = [_iv(numbers[k]["outside-inside"]["diff"]) for k in _SAFETY]
+    iv = [f"{_iv(numbers[k]['outside-inside']['diff'])} (n = {numbers[k]['outside-inside']['diff']['n']})"
+          for k in _SAFETY]
     ratios = []
     for k in _SAFETY:
         r = numbers[k]["ratio"]
         ratios.append(f"{_f(r['mean'])}×" + (f" (∞ in {r['n_inf']} seed(s))" if r["n_inf"] else ""))
-    head = (f"Outside minus inside P̂ over {_n(tests)} seeds, the collision rate differed by {iv[0]} /m, the "
+    head = ("Outside minus inside P̂ (n: the seeds where both groups have the quantity), the collision rate differed "
+            f"by {iv[0]} /m, the "
             f"departure rate by {iv[1]} /m and the departure duration by {iv[2]} s (mean ratios outside/inside "
             f"{', '.join(ratios)})")
     return _joint(tests, numbers, head, "all three are larger outside, as the paper reports")

@@ -11,7 +11,7 @@ Records, rollout j being episode j.
 A *fixed layout* is a pair (road_seed, start_lane): the road is `road(world, road_seed)`
 (the road WeaveSim.reset(seed=road_seed) draws). Its start is, by eval.starts,
   nominal: `lane_start` -- (ego_start_x, the lane's centre, heading 0, initial_speed);
-  random:  `random_start` -- an initialisation in the paper's set S (hgd.evaluation.safety.in_s)
+  random:  `random_start` -- an initialisation in the paper's set S (hgd.evaluation.starts.in_s)
            near the start of that road that the expert recovers from, drawn from the road seed alone.
 Either way the episodes depend on (world, eval settings) only, so every policy, every
 training seed and the expert's reference drives meet "the same eight randomly selected
@@ -35,14 +35,13 @@ from hgd.algorithms.rollout import Episode, collect
 from hgd.errors import ConfigError, DataError
 from hgd.evaluation.config import EvalConfig
 from hgd.evaluation.metrics import EventSummary, event_summary, mean_and_se
-from hgd.experts.scripted import ScriptedExpert
+from hgd.evaluation.starts import random_start
 from hgd.world.config import LANES, WorldConfig
 from hgd.world.layout import Layout, random_layout
 from hgd.world.sim import WeaveSim
 
 Progress = Callable[[int], None]
 Pose = tuple[float, float, float, float]
-START_STREAM = 1  # a layout's random start is drawn from SeedSequence([road_seed, START_STREAM])
 
 
 def road(world: WorldConfig, road_seed: int) -> Layout:
@@ -55,55 +54,6 @@ def lane_start(world: WorldConfig, lane: int) -> Pose:
     if lane not in range(LANES):
         raise ConfigError(f"start lane must be 0 (left) or 1 (right), got {lane!r}")
     return (world.ego_start_x, world.lane_center(lane), 0.0, world.initial_speed)
-
-
-def random_start(world: WorldConfig, layout: Layout, road_seed: int, config: EvalConfig) -> Pose:
-    """An initialisation in S (hgd.evaluation.safety.in_s) near the start of the road that the
-    expert can recover from, a pure function of (road_seed, world, eval settings): with rng =
-    default_rng(SeedSequence([road_seed, START_STREAM])), batches of 64 candidates uniform on x in
-    [ego_start_x, first_obstacle_x + obstacle_spacing] (behind one of the first obstacles, so the
-    drive covers nearly the whole road), |y| <= safety_y_range, |theta| <= safety_heading_deg, speed
-    in [safety_speed_min, safety_speed_max]; the first candidate in S that `recoverable` accepts is
-    taken. S holds states a car length behind a stationary car at 4-5 m/s, from which no driver
-    can avoid a collision or must stop for good; a test drive from there measures the start, not
-    the policy, so those starts are left out (eval.start_check_s = 0 keeps every state of S)."""
-    from hgd.evaluation.safety import in_s  # safety drives through this module
-
-    rng = np.random.default_rng(np.random.SeedSequence([int(road_seed), START_STREAM]))
-    heading = math.radians(config.safety_heading_deg)
-    for _ in range(1000):
-        states = np.column_stack([
-            rng.uniform(world.ego_start_x, world.first_obstacle_x + world.obstacle_spacing, 64),
-            rng.uniform(-config.safety_y_range, config.safety_y_range, 64),
-            rng.uniform(-heading, heading, 64),
-            rng.uniform(config.safety_speed_min, config.safety_speed_max, 64),
-        ])
-        for k in np.flatnonzero(in_s(states, layout, config)):
-            start = tuple(float(v) for v in states[k])
-            if recoverable(world, layout, start, config):  # type: ignore[arg-type]
-                return start  # type: ignore[return-value]
-    raise DataError(f"no start in S that the expert recovers from found near the start of road {road_seed}")
-
-
-def recoverable(world: WorldConfig, layout: Layout, start: Pose, config: EvalConfig) -> bool:
-    """The scripted expert pi_H (default settings, full authority, no human imperfections: the
-    same test starts for every expert preset) drives config.start_check_s seconds from `start`
-    without a collision, a road departure or a stall (speed < stall_speed for stall_time_s)."""
-    if config.start_check_s <= 0:
-        return True
-    sim, expert = WeaveSim(world=world), ScriptedExpert(world)
-    sim.reset(seed=0, options={"obstacles": layout, "ego": start})
-    slow = 0.0
-    for _ in range(int(round(config.start_check_s / world.dt))):
-        _, _, terminated, truncated, info = sim.step(expert.act(sim.state, sim.layout))
-        if info["collisions"] or info["departures"]:
-            return False
-        slow = slow + world.dt if sim.state.speed < config.stall_speed else 0.0
-        if slow >= config.stall_time_s - 1e-9:
-            return False
-        if terminated or truncated:
-            break
-    return True
 
 
 def fixed_layouts(world: WorldConfig, n: int, seed: int) -> list[tuple[int, int]]:

@@ -33,6 +33,7 @@ from hgd.algorithms.rollout import Episode
 from hgd.errors import ConfigError
 from hgd.evaluation.config import EvalConfig
 from hgd.evaluation.driving import drive_episodes, empty_summary, road, summarise
+from hgd.evaluation.starts import in_s
 from hgd.world.config import WorldConfig
 from hgd.world.observation import observe
 from hgd.world.layout import Layout
@@ -77,26 +78,6 @@ class SafetySample:
         if name not in GROUPS:
             raise ConfigError(f"safety group must be one of {GROUPS}, got {name!r}")
         return getattr(self, name)
-
-
-def in_s(states: np.ndarray, layout: Layout, config: EvalConfig) -> np.ndarray:
-    """Membership of states (B, 4) in S on `layout` (module docstring), as (B,) bools."""
-    states = np.asarray(states, dtype=np.float64).reshape(-1, 4)
-    obs = observe(states, layout)
-    nearest = np.minimum(obs[:, 5], obs[:, 6]).astype(np.float64)
-    ok = (
-        (np.abs(states[:, 1]) <= config.safety_y_range)
-        & (np.abs(states[:, 2]) <= math.radians(config.safety_heading_deg))
-        & (states[:, 3] >= config.safety_speed_min)
-        & (states[:, 3] <= config.safety_speed_max)
-        & (nearest >= 0.0)
-        & (nearest < config.safety_obstacle_distance)
-    )
-    # the box test is scalar; only the few states that passed the cheap tests reach it
-    for i in np.flatnonzero(ok):
-        if layout.overlapping(*states[i, :3]) >= 0:
-            ok[i] = False
-    return ok
 
 
 def sample_initialisations(

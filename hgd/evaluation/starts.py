@@ -1,0 +1,91 @@
+"""The paper's set S of conservative initialisations, and the test drives' random starts in it.
+
+S (paper Sec. IV-C) on a layout: |y| <= eval.safety_y_range, |theta| <= eval.safety_heading_deg,
+speed in [eval.safety_speed_min, eval.safety_speed_max], the nearer leading gap (the observation's
+d_left, d_right) in [0, eval.safety_obstacle_distance), not overlapping an obstacle (see
+hgd.evaluation.safety for why the paper's max(d_l, d_r) is read as the nearer gap).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hgd.errors import DataError
+from hgd.evaluation.config import EvalConfig
+from hgd.experts.scripted import ScriptedExpert
+from hgd.world.config import WorldConfig
+from hgd.world.layout import Layout
+from hgd.world.observation import observe
+from hgd.world.sim import WeaveSim
+
+Pose = tuple[float, float, float, float]
+START_STREAM = 1  # a layout's random start is drawn from SeedSequence([road_seed, START_STREAM])
+
+
+def in_s(states: np.ndarray, layout: Layout, config: EvalConfig) -> np.ndarray:
+    """Membership of states (B, 4) in S on `layout` (module docstring), as (B,) bools."""
+    states = np.asarray(states, dtype=np.float64).reshape(-1, 4)
+    obs = observe(states, layout)
+    nearest = np.minimum(obs[:, 5], obs[:, 6]).astype(np.float64)
+    ok = (
+        (np.abs(states[:, 1]) <= config.safety_y_range)
+        & (np.abs(states[:, 2]) <= math.radians(config.safety_heading_deg))
+        & (states[:, 3] >= config.safety_speed_min)
+        & (states[:, 3] <= config.safety_speed_max)
+        & (nearest >= 0.0)
+        & (nearest < config.safety_obstacle_distance)
+    )
+    # the box test is scalar; only the few states that passed the cheap tests reach it
+    for i in np.flatnonzero(ok):
+        if layout.overlapping(*states[i, :3]) >= 0:
+            ok[i] = False
+    return ok
+
+
+def random_start(world: WorldConfig, layout: Layout, road_seed: int, config: EvalConfig) -> Pose:
+    """An initialisation in S (hgd.evaluation.safety.in_s) near the start of the road that the
+    expert can recover from, a pure function of (road_seed, world, eval settings): with rng =
+    default_rng(SeedSequence([road_seed, START_STREAM])), batches of 64 candidates uniform on x in
+    [ego_start_x, first_obstacle_x + obstacle_spacing] (behind one of the first obstacles, so the
+    drive covers nearly the whole road), |y| <= safety_y_range, |theta| <= safety_heading_deg, speed
+    in [safety_speed_min, safety_speed_max]; the first candidate in S that `recoverable` accepts is
+    taken. S holds states a car length behind a stationary car at 4-5 m/s, from which no driver
+    can avoid a collision or must stop for good; a test drive from there measures the start, not
+    the policy, so those starts are left out (eval.start_check_s = 0 keeps every state of S)."""
+    rng = np.random.default_rng(np.random.SeedSequence([int(road_seed), START_STREAM]))
+    heading = math.radians(config.safety_heading_deg)
+    for _ in range(1000):
+        states = np.column_stack([
+            rng.uniform(world.ego_start_x, world.first_obstacle_x + world.obstacle_spacing, 64),
+            rng.uniform(-config.safety_y_range, config.safety_y_range, 64),
+            rng.uniform(-heading, heading, 64),
+            rng.uniform(config.safety_speed_min, config.safety_speed_max, 64),
+        ])
+        for k in np.flatnonzero(in_s(states, layout, config)):
+            start = tuple(float(v) for v in states[k])
+            if recoverable(world, layout, start, config):  # type: ignore[arg-type]
+                return start  # type: ignore[return-value]
+    raise DataError(f"no start in S that the expert recovers from found near the start of road {road_seed}")
+
+
+def recoverable(world: WorldConfig, layout: Layout, start: Pose, config: EvalConfig) -> bool:
+    """The scripted expert pi_H (default settings, full authority, no human imperfections: the
+    same test starts for every expert preset) drives config.start_check_s seconds from `start`
+    without a collision, a road departure or a stall (speed < stall_speed for stall_time_s)."""
+    if config.start_check_s <= 0:
+        return True
+    sim, expert = WeaveSim(world=world), ScriptedExpert(world)
+    sim.reset(seed=0, options={"obstacles": layout, "ego": start})
+    slow = 0.0
+    for _ in range(int(round(config.start_check_s / world.dt))):
+        _, _, terminated, truncated, info = sim.step(expert.act(sim.state, sim.layout))
+        if info["collisions"] or info["departures"]:
+            return False
+        slow = slow + world.dt if sim.state.speed < config.stall_speed else 0.0
+        if slow >= config.stall_time_s - 1e-9:
+            return False
+        if terminated or truncated:
+            break
+    return True
