@@ -39,6 +39,15 @@ stages:
         - protocol.epochs  # the linear beta schedule spans the epochs
         - protocol.labels_per_epoch
         - protocol.max_steps_per_epoch
+        - protocol.starts  # random: S's settings below draw the starts
+        - eval.safety_y_range
+        - eval.safety_heading_deg
+        - eval.safety_speed_min
+        - eval.safety_speed_max
+        - eval.safety_obstacle_distance
+        - eval.start_check_s
+        - eval.stall_speed
+        - eval.stall_time_s
         - methods.${item.method}
       outs: ["${item.rollout}"]
       metrics:

@@ -50,7 +50,7 @@ expert:
   gate:
     edge_margin: 0.2
     edge_horizon: 1.0
-    max_heading: 0.35
+    max_heading: 0.4
     ttc: 2.5
     lateral_margin: 0.2
     return_ttc: 4.0
@@ -86,6 +86,7 @@ protocol:
   - 3
   - 4
   - 5
+  starts: nominal
 eval:
   curve_layouts: 8
   layout_seed: 20190520

@@ -27,6 +27,8 @@ from hgd.algorithms.rollout import Novice, collect, derive_seed
 from hgd.algorithms.schedules import BetaSchedule, ExponentialSchedule
 from hgd.algorithms.threshold import ThresholdFit, fit_threshold
 from hgd.errors import ConfigError, DataError
+from hgd.evaluation.config import EvalConfig
+from hgd.evaluation.starts import RandomStarts
 from hgd.experts.gate import GateConfig
 from hgd.experts.human import HumanConfig, SimulatedHuman, human_preset
 from hgd.experts.scripted import ExpertConfig, ScriptedExpert
@@ -81,10 +83,11 @@ class ProtocolConfig:
     max_steps_per_epoch: int = 40_000  # bounds HG-DAgger epochs whose novice rarely needs help
     max_seed_steps: int = 200_000
     seeds: tuple[int, ...] = (1, 2, 3, 4, 5)  # training seeds: the whole protocol runs once for each
+    starts: str = "nominal"  # training rollouts of DAgger and HG-DAgger: nominal (lane centre) | random (in S)
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            if f.name == "seeds":
+            if f.name in ("seeds", "starts"):
                 continue
             value = getattr(self, f.name)
             minimum = 1 if f.name in ("seed_labels", "epochs", "max_seed_steps", "max_steps_per_epoch") else 0
@@ -100,6 +103,8 @@ class ProtocolConfig:
         if twice:
             raise ConfigError(f"protocol.seeds lists {', '.join(map(str, twice))} more than once: {seeds}")
         object.__setattr__(self, "seeds", tuple(seeds))
+        if self.starts not in ("nominal", "random"):
+            raise ConfigError(f"protocol.starts must be nominal or random, got {self.starts!r}")
 
 
 def make_expert(world: WorldConfig, setup: ExpertSetup) -> SimulatedHuman:
@@ -127,15 +132,24 @@ def collect_seed_data(
 def rollout_epoch(
     world: WorldConfig, setup: ExpertSetup, method: MethodSetup, novice: Novice | None, epoch: int, *,
     labels: int, max_steps: int, seed: int, progress: Progress | None = None,
+    starts: str = "nominal", start_set: EvalConfig | None = None,
 ) -> Records:
     """One epoch of data gathering with pi_i = gate ? expert : N_i. Returns every step taken
-    (labelled rows are D_i, the doubts at takeover rows are I_i)."""
+    (labelled rows are D_i, the doubts at takeover rows are I_i).
+
+    starts "nominal": each road starts at a lane centre (the env's default); "random": a method
+    whose novice drives (DAgger, HG-DAgger) starts road j, derive_seed(seed, epoch, j), from a
+    random state in S that the expert recovers from (hgd.evaluation.starts.RandomStarts, S's
+    settings from start_set); BC's expert-only epochs keep the nominal starts."""
     if epoch < 1:
         raise ConfigError(f"rollout epochs start at 1, got {epoch}")
     env = WeaveSim(world=world)
     gate = make_gate(world, method, epoch, setup)
+    episodes = None
+    if starts == "random" and gate.needs_novice:
+        episodes = RandomStarts(world, start_set or EvalConfig(), seed, epoch)
     return collect(env, make_expert(world, setup), gate, novice if gate.needs_novice else None,
-                   labels=labels, max_steps=max_steps, seed=seed, epoch=epoch, progress=progress)
+                   labels=labels, max_steps=max_steps, seed=seed, epoch=epoch, progress=progress, episodes=episodes)
 
 
 def aggregate(parts: Sequence[Records]) -> Records:
@@ -175,7 +189,7 @@ def run_epoch(
     """Epoch i of Algorithm 1: roll out pi_i = gate ? expert : N_i (or take `rollout`, a person's
     session's records), D <- D u D_i, N_{i+1} <- fit on D with the epoch's ensemble seed."""
     if rollout is None:
-        rollout = rollout_epoch(world, setup, method, novice, epoch, labels=protocol.labels_per_epoch,
+        rollout = rollout_epoch(world, setup, method, novice, epoch, labels=protocol.labels_per_epoch, starts=protocol.starts,
                                 max_steps=protocol.max_steps_per_epoch, seed=seed, progress=progress)
     dataset = aggregate([dataset, rollout])
     config = dataclasses.replace(ensemble, seed=training_seed(seed, method.name, epoch))

@@ -248,7 +248,8 @@ def load_params(path: Path = PARAMS_FILE, overrides: list[str] | tuple[str, ...]
 @cache
 def config_groups() -> tuple[str, ...]:
     """The config groups of conf/ (its folders: env, eval, expert, ...; hydra's own aside)."""
-    return tuple(sorted(p.name for p in CONF_DIR.iterdir() if p.is_dir() and p.name != "hydra"))
+    # hydra/ holds launchers, study/ the condition study's specs (pipeline.study): not groups of the root config
+    return tuple(sorted(p.name for p in CONF_DIR.iterdir() if p.is_dir() and p.name not in ("hydra", "study")))
 
 
 def _refuse_group_choices(overrides: list[str] | tuple[str, ...], dotlist: DictConfig) -> None:

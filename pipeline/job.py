@@ -24,16 +24,16 @@ def epoch_stages(method: str, epoch: int, names: tuple[str, ...] = tuple(EPOCH_F
     return [(stage_id(n, method, epoch), EPOCH_FUNCTIONS[n], {"method": method, "epoch": epoch}) for n in names]
 
 
-def job_stages(cfg: DictConfig) -> list[Stage]:
-    """(stage id, stage function, its arguments) in DAG order for cfg.method."""
-    name = cfg.method.name
+def job_stages(cfg: DictConfig, methods: tuple[str, ...] | None = None) -> list[Stage]:
+    """(stage id, stage function, its arguments) in DAG order for `methods` (default: cfg.method)."""
+    methods = methods or (cfg.method.name,)
     stages: list[Stage] = [("seed", seed.run, {}), ("train-0", train.run, {"epoch": 0})]
-    for m, i in epochs_of(cfg.protocol.epochs, (name,)):
+    for m, i in epochs_of(cfg.protocol.epochs, methods):
         stages += epoch_stages(m, i)
-    fits_tau = get_method(name).fits_tau
+    fits_tau = any(get_method(m).fits_tau for m in methods)
     if fits_tau:
         stages.append(("threshold", threshold.run, {}))
-    stages.append((stage_id("evaluate", name, None), evaluate.run, {"method": name}))
+    stages += [(stage_id("evaluate", m, None), evaluate.run, {"method": m}) for m in methods]
     if fits_tau:
         stages.append(("risk", risk.run, {}))
     stages += [("compare", compare.run, {}), ("report", report.run, {})]

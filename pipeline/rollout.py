@@ -42,7 +42,8 @@ def run(ctx: StageContext, method: str, epoch: int, novice_path: Path | None = N
     if setup.kind == "simulated":
         with ctx.progress(protocol.labels_per_epoch, f"rollout {method} epoch {epoch}") as bar:
             records = rollout_epoch(world, setup, setup_method, novice, epoch, labels=protocol.labels_per_epoch,
-                                    max_steps=protocol.max_steps_per_epoch, seed=cfg.seed, progress=label_progress(bar))
+                                    max_steps=protocol.max_steps_per_epoch, seed=cfg.seed, progress=label_progress(bar),
+                                    starts=protocol.starts, start_set=C.evaluation(cfg))
     else:
         records, session = person_collection(ctx, setup, setup_method, novice, epoch, labels=protocol.labels_per_epoch,
                                              max_steps=protocol.max_steps_per_epoch, path=path)

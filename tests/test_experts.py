@@ -54,14 +54,22 @@ def test_scripted_expert_is_safe_on_100_roads(make_sim):
 
 
 @pytest.mark.slow
-def test_simulated_human_is_safe_on_100_roads(make_sim):
+@pytest.mark.parametrize("preset", ["human", "ideal"])
+def test_simulated_human_is_safe_on_100_roads_and_stays_inside_its_permitted_set(make_sim, preset):
+    """The permitted set P contains the expert's own envelope: driving alone, the expert spends
+    < 0.1 % of its steps outside P (with the gate's default settings, which conf/ uses)."""
+    from hgd.experts.gate import GateConfig, PermittedSet
+
     env = make_sim(state_only=True)
-    human = SimulatedHuman(ScriptedExpert(env.world), human_preset("human"), env.world.dt)
-    collisions = departures = finished = 0
+    human = SimulatedHuman(ScriptedExpert(env.world), human_preset(preset), env.world.dt)
+    permitted = PermittedSet(env.world, GateConfig())
+    collisions = departures = finished = steps = outside = 0
     for seed in range(100):
         env.reset(seed=seed)
         human.reset(seed)
         while True:
+            outside += not permitted.is_safe(env.state, env.layout)
+            steps += 1
             action = human.act(env.state, env.layout)
             human.feedback(True)
             _, _, term, trunc, info = env.step(action)
@@ -72,6 +80,7 @@ def test_simulated_human_is_safe_on_100_roads(make_sim):
         finished += term and not trunc
     assert (collisions, departures) == (0, 0)
     assert finished == 100
+    assert outside / steps < 1e-3, f"{outside} of {steps} expert steps outside P"
 
 
 def test_scripted_expert_hand_placed_decisions():

@@ -22,7 +22,7 @@ driver:
 gate:
   edge_margin: 0.2
   edge_horizon: 1.0
-  max_heading: 0.35
+  max_heading: 0.40  # holds the expert's own lane changes: it reaches 0.364 rad (tests/test_experts.py)
   ttc: 2.5
   lateral_margin: 0.2
   return_ttc: 4.0

@@ -5,3 +5,4 @@ labels_per_epoch: 2000
 max_steps_per_epoch: 40000  # the paper's footnote: an epoch may end before its labels when the novice rarely needs help
 max_seed_steps: 200000
 seeds: [1, 2, 3, 4, 5]  # training seeds: every claim is decided over these
+starts: nominal  # training rollouts (DAgger, HG-DAgger) start at a lane centre, as in the paper | random: in S

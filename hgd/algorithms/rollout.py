@@ -136,7 +136,7 @@ def collect(
         raise ConfigError("this method lets the novice drive: a novice is required")
     if expert is None and getattr(gate, "needs_expert", True):
         raise ConfigError("this gate lets the expert drive or label: an expert is required")
-    for e in episodes or ():
+    for e in episodes if isinstance(episodes, (list, tuple)) else ():  # a lazy sequence is checked as drawn
         if e.max_steps is not None and (isinstance(e.max_steps, bool) or int(e.max_steps) != e.max_steps
                                         or e.max_steps < 1):
             raise ConfigError(f"an episode's max_steps must be a positive integer or None, got {e.max_steps!r}")

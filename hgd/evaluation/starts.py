@@ -9,14 +9,16 @@ hgd.evaluation.safety for why the paper's max(d_l, d_r) is read as the nearer ga
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
+from hgd.algorithms.rollout import Episode, derive_seed
 from hgd.errors import DataError
 from hgd.evaluation.config import EvalConfig
 from hgd.experts.scripted import ScriptedExpert
 from hgd.world.config import WorldConfig
-from hgd.world.layout import Layout
+from hgd.world.layout import Layout, random_layout
 from hgd.world.observation import observe
 from hgd.world.sim import WeaveSim
 
@@ -89,3 +91,22 @@ def recoverable(world: WorldConfig, layout: Layout, start: Pose, config: EvalCon
         if terminated or truncated:
             break
     return True
+
+
+class RandomStarts(Sequence):
+    """Training roads with random starts, drawn as collect reaches them: item j is road
+    derive_seed(seed, epoch, j) (the road collect's random-road mode would draw) started from
+    random_start on it. Its length only bounds the collection; the label and step budgets end it."""
+
+    def __init__(self, world: WorldConfig, config: EvalConfig, seed: int, epoch: int, bound: int = 10**6) -> None:
+        self.world, self.config, self.seed, self.epoch, self.bound = world, config, int(seed), int(epoch), bound
+
+    def __len__(self) -> int:
+        return self.bound
+
+    def __getitem__(self, j: int):  # type: ignore[override]
+        if not 0 <= j < self.bound:
+            raise IndexError(j)
+        road_seed = derive_seed(self.seed, self.epoch, j)
+        layout = random_layout(self.world, np.random.default_rng(road_seed))
+        return Episode(layout, random_start(self.world, layout, road_seed, self.config), road_seed, None)

@@ -26,7 +26,9 @@ from hgd.world.layout import Layout
 class GateConfig:
     edge_margin: float = 0.2  # m between the body and the road edge
     edge_horizon: float = 1.0  # s
-    max_heading: float = 0.35  # rad (20 deg)
+    # rad (23 deg): P must hold the expert's own lane changes (the human preset reaches |theta| 0.364 rad
+    # on 100 roads; 0.35 put 0.44 % of its own steps outside P); the tightest 0.05 step that does
+    max_heading: float = 0.40
     ttc: float = 2.5  # s
     lateral_margin: float = 0.2  # m
     # hand-back: stricter

@@ -1,0 +1,32 @@
+# The condition study (python -m pipeline.study): where do the paper's claims hold?
+# Each condition is the main job's configuration (conf/config.yaml) with its overrides,
+# run for every method over `seeds`, and judged with the same claims as the report.
+seeds: [1, 2, 3]
+base: []  # overrides every condition shares
+# Factors, each with two levels (name: overrides); the first level listed is the "-" level.
+factors:
+  eval_starts:   # where the learning-curve and test drives start
+    nominal: [eval.starts=nominal]
+    random: [eval.starts=random]
+  expert:        # the simulated expert's imperfections
+    human: [expert=human]
+    ideal: [expert=ideal]
+  train_starts:  # where the training rollouts start (HG-DAgger's and DAgger's epochs, and D_BC)
+    nominal: [protocol.starts=nominal]
+    random: [protocol.starts=random]
+  spacing:       # obstacle spacing: the paper's 30 +- 5 m or denser
+    paper: []
+    dense: [env.obstacle_spacing=22.0]
+  heading:       # the permitted set's heading limit: the earlier 0.35 rad or the envelope-respecting default
+    old: [expert.gate.max_heading=0.35, expert.gate.return_heading=0.1]
+    envelope: []
+# full: every combination (32); half: the 2^(5-1) fraction whose last factor's level is the
+# parity of the others' (resolution V: no main effect or two-factor interaction is aliased
+# with another main effect or two-factor interaction), 16 conditions.
+design: half
+# R5 (DAgger's late-epoch instability): DAgger alone under other beta schedules, both experts
+extra:
+  - {name: r5-dagger-human-linear, methods: [dagger], overrides: [expert=human, schedule=linear]}
+  - {name: r5-dagger-human-constant, methods: [dagger], overrides: [expert=human, schedule=constant]}
+  - {name: r5-dagger-ideal-linear, methods: [dagger], overrides: [expert=ideal, schedule=linear]}
+  - {name: r5-dagger-ideal-constant, methods: [dagger], overrides: [expert=ideal, schedule=constant]}

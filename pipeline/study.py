@@ -1,0 +1,224 @@
+"""The condition study: where do the paper's claims hold? (python -m pipeline.study [spec=FILE] [only=a,b] [jobs=N])
+
+The study spec (conf/study/default.yaml) lists two-level factors, a design (full or half
+factorial) and extra conditions. Each condition is the main job's configuration with its
+overrides, run for its methods (default: all three) over the spec's seeds, in process, into
+outputs/study/<condition>/ with the same stages, report and claims as the main job. Conditions
+run `jobs` at a time (default 2, one per core; each runs its seeds one after another).
+
+Resumable: a finished condition leaves outputs/study/<condition>/done.json (its overrides and
+config hash) and is not recomputed; an interrupted one starts again. Every condition is
+composed before any work, so a bad key or an empty list stops the study naming the condition.
+At the end outputs/study/study.json (per condition: overrides, per-method final figures with
+intervals and per-seed values, learning curves, claims), study.md (conditions x claims) and
+study.png (final rates per condition) are written.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import itertools
+import json
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from pathlib import Path
+
+import yaml
+from omegaconf import DictConfig, OmegaConf
+
+from hgd.algorithms.methods import METHOD_NAMES, method
+from hgd.errors import ConfigError, HgdError
+from pipeline import config as C
+from pipeline.artifacts import Layout, write_bytes, write_json, write_text
+from pipeline.common import fail, run_stages
+from pipeline.job import job_stages
+
+SPEC = C.CONF_DIR / "study" / "default.yaml"
+OUT = C.ROOT / "outputs" / "study"
+CLAIMS = ("R1", "R2", "R3", "R4", "final")
+
+
+def conditions(spec: dict) -> list[dict]:
+    """[{name, overrides, methods}] of the spec's design and extras (names unique)."""
+    if not isinstance(spec, dict) or not isinstance(spec.get("factors", {}), dict):
+        raise ConfigError("study spec: expected a mapping with `factors`")
+    factors = spec.get("factors") or {}
+    for f, levels in factors.items():
+        if not isinstance(levels, dict) or len(levels) != 2:
+            raise ConfigError(f"study factor {f!r}: needs exactly two levels (name: [overrides])")
+    design = spec.get("design", "full")
+    if design not in ("full", "half"):
+        raise ConfigError(f"study design must be full or half, got {design!r}")
+    base = list(spec.get("base") or [])
+    out = []
+    names = list(factors)
+    for combo in itertools.product((0, 1), repeat=len(names)):
+        if design == "half" and names and sum(combo[:-1]) % 2 != combo[-1]:
+            continue
+        levels = [list(factors[f])[k] for f, k in zip(names, combo)]
+        overrides = base + [o for f, lv in zip(names, levels) for o in factors[f][lv]]
+        out.append({"name": "-".join(levels), "overrides": overrides, "methods": list(METHOD_NAMES),
+                    "levels": dict(zip(names, levels))})
+    for extra in spec.get("extra") or []:
+        if not isinstance(extra, dict) or "name" not in extra:
+            raise ConfigError(f"study extra condition {extra!r}: needs a name")
+        out.append({"name": str(extra["name"]), "overrides": base + list(extra.get("overrides") or []),
+                    "methods": list(extra.get("methods") or METHOD_NAMES), "levels": {}})
+    if not out:
+        raise ConfigError("the study has no condition: give factors or extra conditions")
+    seen = [c["name"] for c in out]
+    twice = sorted({n for n in seen if seen.count(n) > 1})
+    if twice:
+        raise ConfigError(f"study conditions named twice: {', '.join(twice)}")
+    return out
+
+
+def compose_condition(cond: dict, seeds: list[int]) -> DictConfig:
+    """The condition's validated config; a bad override stops the study naming the condition."""
+    try:
+        for m in cond["methods"]:
+            method(m)
+        return C.compose([*cond["overrides"], f"protocol.seeds=[{','.join(map(str, seeds))}]", "tracking.enabled=false"])
+    except HgdError as exc:
+        raise ConfigError(f"study condition {cond['name']!r}: {exc}") from None
+
+
+def _fingerprint(cfg: DictConfig, cond: dict) -> str:
+    text = OmegaConf.to_yaml(cfg, resolve=True) + json.dumps(cond["methods"])
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def run_condition(cond: dict, cfg: DictConfig, root: Path) -> dict:
+    """Every stage of the condition's methods into root/<name>; its results.json (report stage)."""
+    folder = root / cond["name"]
+    done = folder / "done.json"
+    fingerprint = _fingerprint(cfg, cond)
+    if done.exists() and json.loads(done.read_text()).get("fingerprint") == fingerprint:
+        return json.loads((folder / "report" / "results.json").read_text())
+    run_stages(job_stages(cfg, tuple(cond["methods"])), cfg, Layout(folder), show_progress=False, jobs=1)
+    write_json(done, {"name": cond["name"], "overrides": cond["overrides"], "fingerprint": fingerprint})
+    print(f"study: condition {cond['name']} done", flush=True)
+    return json.loads((folder / "report" / "results.json").read_text())
+
+
+def summary_entry(cond: dict, results: dict) -> dict:
+    return {
+        "name": cond["name"],
+        "overrides": cond["overrides"],
+        "levels": cond["levels"],
+        "methods": {m: {"final": d["final"], "learning_curve": d["learning_curve"]} for m, d in results["methods"].items()},
+        "claims": results.get("claims", {}),
+        "safety": results.get("safety"),
+        "tau": results.get("tau"),
+    }
+
+
+def main(argv: list[str] | None = None) -> dict:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = dict(a.split("=", 1) for a in argv if "=" in a)
+    try:
+        unknown = sorted(set(args) - {"spec", "only", "jobs", "out"})
+        if unknown or any("=" not in a for a in argv):
+            raise ConfigError(f"pipeline.study takes spec=FILE only=a,b jobs=N out=DIR, got {' '.join(argv)}")
+        path = Path(args.get("spec", SPEC))
+        if not path.exists():
+            raise ConfigError(f"study spec {path} not found")
+        try:
+            spec = yaml.safe_load(path.read_text())
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"study spec {path}: not valid YAML ({exc})") from None
+        seeds = list((spec or {}).get("seeds") or [])
+        if not seeds:
+            raise ConfigError(f"study spec {path}: `seeds` must list at least one training seed")
+        conds = conditions(spec)
+        if "only" in args:
+            wanted = args["only"].split(",")
+            missing = sorted(set(wanted) - {c["name"] for c in conds})
+            if missing:
+                raise ConfigError(f"unknown study condition(s) {', '.join(missing)} (known: {', '.join(c['name'] for c in conds)})")
+            conds = [c for c in conds if c["name"] in wanted]
+        cfgs = [compose_condition(c, seeds) for c in conds]  # every condition composes before any work
+        jobs = int(args.get("jobs", 2))
+    except (HgdError, ValueError) as exc:
+        fail(exc)
+    root = Path(args.get("out", OUT))
+    print(f"study: {len(conds)} conditions x seeds {seeds}, {jobs} at a time, into {root}", flush=True)
+    try:
+        if jobs > 1:
+            with ProcessPoolExecutor(jobs, mp_context=get_context("fork")) as pool:
+                results = list(pool.map(run_condition, conds, cfgs, [root] * len(conds)))
+        else:
+            results = [run_condition(c, cfg, root) for c, cfg in zip(conds, cfgs)]
+    except HgdError as exc:
+        fail(exc)
+    study = {"seeds": seeds, "spec": str(path), "conditions": [summary_entry(c, r) for c, r in zip(conds, results)]}
+    write_json(root / "study.json", study)
+    write_text(root / "study.md", render(study))
+    write_bytes(root / "study.png", figure(study))
+    print(render(study))
+    return study
+
+
+def _verdict(claim: dict) -> str:
+    return {True: "holds", False: "fails", None: "undecided"}[claim.get("holds")]
+
+
+def render(study: dict) -> str:
+    lines = ["# Where the claims hold", "",
+             f"Each condition: the main job's configuration with its overrides, every method over training seeds "
+             f"{', '.join(map(str, study['seeds']))}; verdicts by the report's rule (95 % intervals of paired per-seed "
+             "differences). Final rates are means over seeds.", "",
+             "| condition | " + " | ".join(CLAIMS) + " | HG-DAgger coll./m | DAgger coll./m | BC coll./m | "
+             "HG-DAgger progress |", "|---|" + "---|" * (len(CLAIMS) + 4)]
+    for c in study["conditions"]:
+        cells = [_verdict(c["claims"].get(k, {})) for k in CLAIMS]
+        rates = [_mean(c, m, "collision_rate") for m in ("hgdagger", "dagger", "bc")]
+        lines.append(f"| {c['name']} | " + " | ".join(cells) + " | " + " | ".join(rates) + f" | "
+                     f"{_mean(c, 'hgdagger', 'progress')} |")
+    lines += ["", "Overrides per condition:", ""]
+    lines += [f"- **{c['name']}**: `{' '.join(c['overrides']) or '(main job)'}`" for c in study["conditions"]]
+    return "\n".join(lines) + "\n\n![final rates per condition](study.png)\n"
+
+
+def _mean(cond: dict, m: str, key: str) -> str:
+    entry = cond["methods"].get(m, {}).get("final", {}).get(key)
+    mean = entry.get("mean") if isinstance(entry, dict) else None
+    return "–" if mean is None else f"{mean:.2g}"
+
+
+def figure(study: dict) -> bytes:
+    from matplotlib.figure import Figure
+
+    from hgd.evaluation.plots import METHOD_STYLE
+
+    conds = study["conditions"]
+    fig = Figure(figsize=(12, 1.2 + 0.32 * len(conds)), layout="constrained")
+    axes = fig.subplots(1, 3, sharey=True)
+    for ax, key in zip(axes, ("collision_rate", "departure_rate", "progress")):
+        for k, m in enumerate(METHOD_STYLE):
+            name, colour, marker = METHOD_STYLE[m]
+            ys = [i + (k - 1) * 0.22 for i in range(len(conds))]
+            xs, lo, hi = [], [], []
+            for c in conds:
+                e = c["methods"].get(m, {}).get("final", {}).get(key) or {}
+                mean = e.get("mean")
+                xs.append(float("nan") if mean is None else mean)
+                ci = e.get("ci") or [mean, mean]
+                lo.append(0 if mean is None or ci[0] is None else mean - ci[0])
+                hi.append(0 if mean is None or ci[1] is None else ci[1] - mean)
+            ax.errorbar(xs, ys, xerr=[lo, hi], fmt=marker, color=colour, label=name, capsize=2, markersize=4)
+        ax.set_xlabel({"collision_rate": "collisions per metre", "departure_rate": "road departures per metre",
+                       "progress": "fraction of the road completed"}[key])
+        ax.grid(alpha=0.3)
+    axes[0].set_yticks(range(len(conds)), [c["name"] for c in conds], fontsize="small")
+    axes[0].invert_yaxis()
+    axes[-1].legend(fontsize="small")
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=100)
+    return buffer.getvalue()
+
+
+if __name__ == "__main__":
+    main()
