@@ -20,7 +20,8 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-from hgd.algorithms.gates import ExpertOnlyGate, Gate
+from hgd.algorithms.gates import ExpertOnlyGate, Gate, RobotGateConfig
+from hgd.algorithms.methods import GateContext
 from hgd.algorithms.methods import method as get_method
 from hgd.algorithms.records import Records
 from hgd.algorithms.rollout import Novice, collect, derive_seed
@@ -70,6 +71,7 @@ class ExpertSetup:
 class MethodSetup:
     name: str
     schedule: BetaSchedule = field(default_factory=ExponentialSchedule)  # used by dagger only
+    robot: RobotGateConfig = field(default_factory=RobotGateConfig)  # used by ensembledagger, thriftydagger only
 
     def __post_init__(self) -> None:
         get_method(self.name)  # refuses an unknown name, listing the known ones
@@ -114,9 +116,12 @@ def make_expert(world: WorldConfig, setup: ExpertSetup) -> SimulatedHuman:
     return SimulatedHuman(ScriptedExpert(world, setup.driver), setup.human_config(), world.dt)
 
 
-def make_gate(world: WorldConfig, method: MethodSetup, epoch: int, setup: ExpertSetup) -> Gate:
-    """The gate of `method` in `epoch` (see hgd.algorithms.methods)."""
-    return get_method(method.name).gate(world, setup.gate, method.schedule, epoch)
+def make_gate(world: WorldConfig, method: MethodSetup, epoch: int, setup: ExpertSetup, *,
+              novice: Novice | None = None, dataset: Records | None = None, history: Sequence[Records] = ()) -> Gate:
+    """The gate of `method` in `epoch` (see hgd.algorithms.methods). A robot-gated method's gate also
+    reads N_i (`novice`), the dataset D it was trained on and this method's rollouts of epochs 1..i-1."""
+    context = GateContext(world, setup.gate, method.schedule, epoch, method.robot, novice, dataset, tuple(history))
+    return get_method(method.name).make_gate(context)
 
 
 def collect_seed_data(
@@ -133,6 +138,7 @@ def rollout_epoch(
     world: WorldConfig, setup: ExpertSetup, method: MethodSetup, novice: Novice | None, epoch: int, *,
     labels: int, max_steps: int, seed: int, progress: Progress | None = None,
     starts: str = "nominal", start_set: EvalConfig | None = None,
+    dataset: Records | None = None, history: Sequence[Records] = (),
 ) -> Records:
     """One epoch of data gathering with pi_i = gate ? expert : N_i. Returns every step taken
     (labelled rows are D_i, the doubts at takeover rows are I_i).
@@ -140,11 +146,14 @@ def rollout_epoch(
     starts "nominal": each road starts at a lane centre (the env's default); "random": a method
     whose novice drives (DAgger, HG-DAgger) starts road j, derive_seed(seed, epoch, j), from a
     random state in S that the expert recovers from (hgd.evaluation.starts.RandomStarts, S's
-    settings from start_set); BC's expert-only epochs keep the nominal starts."""
+    settings from start_set); BC's expert-only epochs keep the nominal starts.
+
+    dataset (D, what N_i was trained on) and history (this method's rollouts of epochs 1..i-1)
+    are read by the robot-gated methods' gates only (hgd.algorithms.methods: needs)."""
     if epoch < 1:
         raise ConfigError(f"rollout epochs start at 1, got {epoch}")
     env = WeaveSim(world=world)
-    gate = make_gate(world, method, epoch, setup)
+    gate = make_gate(world, method, epoch, setup, novice=novice, dataset=dataset, history=history)
     episodes = None
     if starts == "random" and gate.needs_novice:
         episodes = RandomStarts(world, start_set or EvalConfig(), seed, epoch)
@@ -184,13 +193,15 @@ class Epoch:
 def run_epoch(
     world: WorldConfig, setup: ExpertSetup, method: MethodSetup, protocol: ProtocolConfig, ensemble: EnsembleConfig,
     novice: Ensemble, dataset: Records, epoch: int, seed: int, *, rollout: Records | None = None,
-    progress: Progress | None = None,
+    progress: Progress | None = None, history: Sequence[Records] = (),
 ) -> Epoch:
     """Epoch i of Algorithm 1: roll out pi_i = gate ? expert : N_i (or take `rollout`, a person's
-    session's records), D <- D u D_i, N_{i+1} <- fit on D with the epoch's ensemble seed."""
+    session's records), D <- D u D_i, N_{i+1} <- fit on D with the epoch's ensemble seed.
+    history: this method's rollouts of epochs 1..i-1 (read by thriftydagger's risk model only)."""
     if rollout is None:
         rollout = rollout_epoch(world, setup, method, novice, epoch, labels=protocol.labels_per_epoch, starts=protocol.starts,
-                                max_steps=protocol.max_steps_per_epoch, seed=seed, progress=progress)
+                                max_steps=protocol.max_steps_per_epoch, seed=seed, progress=progress,
+                                dataset=dataset, history=history)
     dataset = aggregate([dataset, rollout])
     config = dataclasses.replace(ensemble, seed=training_seed(seed, method.name, epoch))
     trained, report = train_novice(dataset, config)
@@ -228,7 +239,8 @@ def run_method(
     dataset = seed_data
     for i in range(1, protocol.epochs + 1):
         t0 = time.perf_counter()
-        result = run_epoch(world, setup, method, protocol, ensemble, novices[-1], dataset, i, seed)
+        result = run_epoch(world, setup, method, protocol, ensemble, novices[-1], dataset, i, seed,
+                           history=tuple(rollouts))
         timings["epoch_s"] += time.perf_counter() - t0
         dataset = result.dataset
         rollouts.append(result.rollout)

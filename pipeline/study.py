@@ -54,7 +54,7 @@ def conditions(spec: dict) -> list[dict]:
     base = list(spec.get("base") or [])
     out = []
     names = list(factors)
-    for combo in itertools.product((0, 1), repeat=len(names)):
+    for combo in itertools.product((0, 1), repeat=len(names)) if names else ():
         if design == "half" and names and sum(combo[:-1]) % 2 != combo[-1]:
             continue
         levels = [list(factors[f])[k] for f, k in zip(names, combo)]

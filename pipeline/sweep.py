@@ -123,7 +123,17 @@ def main(cfg: DictConfig) -> float | None:
         raise SystemExit(2) from None
     job_dir = Path(HydraConfig.get().runtime.output_dir)
     multirun = HydraConfig.get().mode.name == "MULTIRUN"
-    results = run_job(checked, job_dir, show_progress=not multirun)
+    try:
+        results = run_job(checked, job_dir, show_progress=not multirun)
+    except BaseException as exc:  # the sweep stops: its parent run must not stay RUNNING
+        parent = os.environ.get(PARENT_ENV)
+        tracker = _tracker(checked)
+        tracker.set_tags(parent, {"error": f"job {job_dir.name}: {type(exc).__name__}: {exc}"})
+        tracker.end_run(parent, "FAILED")
+        if isinstance(exc, HgdError):
+            print(f"error: {exc}", file=sys.stderr)
+            raise SystemExit(2) from None
+        raise
     final = results[f"evaluate-{checked.method.name}"]
     write_json(job_dir / "job_result.json", {"method": checked.method.name, "seeds": list(checked.protocol.seeds)})
     overrides = " ".join(HydraConfig.get().overrides.task) or checked.method.name

@@ -7,18 +7,34 @@
             permitted set); the expert keeps control until it hands back; only steps under
             expert control are labelled; each takeover moment is flagged so the novice's
             doubt there goes to the intervention log I.
+
+Beyond the paper, two robot-gated methods (the novice itself asks for help; see each class):
+- ensembledagger: EnsembleDAggerGate, the expert acts while the novice's doubt or its
+            disagreement with the expert is too large (Menda et al. 2019);
+- thriftydagger: ThriftyDAggerGate, the novice asks for help on novelty or risk and the expert
+            hands back on agreement and low risk (after Hoque et al. 2021).
+A gate that reads the step's observation, doubt and actions defines observe(obs, novice_action,
+doubt, expert_action); collect calls it before decide. Gates without it never see them.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple, Protocol
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, NamedTuple, Protocol
 
 import numpy as np
 
+from hgd.algorithms.records import Records
+from hgd.algorithms.risk import RiskModel, failure_labels
 from hgd.errors import ConfigError
 from hgd.experts.gate import GateConfig, HumanGate
 from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout
+
+if TYPE_CHECKING:
+    from hgd.algorithms.rollout import Novice
 
 METHODS = ("bc", "dagger", "hgdagger")
 
@@ -31,6 +47,10 @@ class Decision(NamedTuple):
 
 
 class Gate(Protocol):
+    """Who is in control at each step. Optional: needs_expert (False: collect may run without an
+    expert) and observe(obs, novice_action, doubt, expert_action), which collect calls before
+    decide for a gate that reads them (the robot-gated gates, the test-time fallback)."""
+
     needs_novice: bool
 
     def reset(self, seed: int) -> None: ...
@@ -138,3 +158,188 @@ class PersonGate:
         elif self.in_control and command.handback:
             self.in_control = False
         return Decision(self.in_control, self.in_control, takeover, self.in_control)
+
+
+# --------------------------------------------------------------------------------------------
+# Robot-gated methods (beyond the paper): the novice decides when it needs the expert.
+# --------------------------------------------------------------------------------------------
+
+
+def _positive(key: str, value: object) -> float:
+    """`value` as a positive finite float, else a ConfigError naming `key`."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise ConfigError(f"{key} must be a positive finite number, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class RobotGateConfig:
+    """Settings of the robot-gated methods (config keys robot.<name>). How the defaults were chosen
+    (the pilot numbers: N_1 of the paper config, training seed 1, its epoch-1 rollouts):
+
+    tau_doubt        EnsembleDAgger's doubt threshold tau_d. HG-DAgger's learned tau is the natural
+                     value but exists only after HG-DAgger's run; the rule is a fixed number, the
+                     mean learned tau of the committed five-seed paper run (0.79e-3; 0.20e-3 .. 2.0e-3
+                     over seeds) rounded to 1e-3, so ensembledagger does not wait on hgdagger (N_1's
+                     doubt at HG-DAgger's takeovers in the pilot: mean 1.3e-3; on D_BC: p99 5e-5).
+                     Pass a seed's own tau to tie the two.
+    tau_discrepancy  EnsembleDAgger's tau_c on ||pi_N(o) - pi_H(o)||_2 (rad and m/s; the speed
+                     commands agree to < 1e-5 m/s on D_BC, so it is the steering's): the steering
+                     disagreement that, held for 1 s at the expert's 4.5 m/s with the 2.65 m wheelbase,
+                     moves the car sideways by the human gate's lateral_margin 0.2 m,
+                     2 * 2.65 * 0.2 / 4.5**2 = 0.052, rounded to 0.05 (N_1 against its own labels on
+                     D_BC: median 0.005, p99 0.07; at HG-DAgger's takeovers: median 0.24).
+    alpha            ThriftyDAgger's target intervention rate: 0.01, Hoque et al.'s own default. Its
+                     novelty threshold is a quantile of doubts on D, where N_i is surer than on its
+                     own states: in the pilot the expert drove 7.4 % of epoch 1 (alpha 0.05: 8.7 %;
+                     HG-DAgger 3.7 %, and 4.5 % over the committed five seeds).
+    risk_horizon_s   the risk classifier's horizon: a collision or departure within this many
+                     seconds; 2.5 s, the human gate's own look-ahead (gate.ttc) for unsafe states.
+    agreement_tolerance  ThriftyDAgger hands back when ||pi_N - pi_H||_2 <= this. None (default):
+                     Hoque et al.'s rule refit each epoch, the mean ||pi_N(o) - label|| of N_i over
+                     D (0.0074 for the pilot's N_1).
+    """
+
+    tau_doubt: float = 1e-3
+    tau_discrepancy: float = 0.05
+    alpha: float = 0.01
+    risk_horizon_s: float = 2.5
+    agreement_tolerance: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("tau_doubt", "tau_discrepancy", "alpha", "risk_horizon_s", "agreement_tolerance"):
+            value = getattr(self, name)
+            if not (name == "agreement_tolerance" and value is None):
+                _positive(f"robot.{name}", value)
+        if not 0.0 < self.alpha < 1.0:
+            raise ConfigError(f"robot.alpha must lie in (0, 1), got {self.alpha!r}")
+
+
+def discrepancy(novice_action: Sequence[float], expert_action: Sequence[float]) -> float:
+    """||pi_N(o) - pi_H(o)||_2 of one step's (steering, speed) commands (NaN if either is NaN)."""
+    return math.hypot(float(novice_action[0]) - float(expert_action[0]),
+                      float(novice_action[1]) - float(expert_action[1]))
+
+
+class EnsembleDAggerGate:
+    """EnsembleDAgger (Menda, Driggs-Campbell, Kochenderfer 2019): the novice acts while its doubt
+    <= tau_doubt and ||pi_N(o) - pi_H(o)|| <= tau_discrepancy; otherwise the expert acts and the step
+    is labelled. The decision is remade every step (no hysteresis); a takeover is a step where the
+    expert gets control it did not have at the step before. A NaN doubt or action counts as unsafe.
+
+    Differences from the original: only expert-driven steps are labelled (as HG-DAgger, so the
+    label budgets compare), and the discrepancy test needs pi_H(o) at every step, so the simulated
+    person is attending throughout (told whether each command was executed: shared control).
+    """
+
+    needs_novice = True
+
+    def __init__(self, tau_doubt: float, tau_discrepancy: float) -> None:
+        self.tau_doubt = _positive("robot.tau_doubt", tau_doubt)
+        self.tau_discrepancy = _positive("robot.tau_discrepancy", tau_discrepancy)
+        self.reset(0)
+
+    def reset(self, seed: int) -> None:
+        self.in_control = False
+        self._novice_ok: bool | None = None
+
+    def observe(self, obs: object, novice_action: Sequence[float], doubt: float,
+                expert_action: Sequence[float]) -> None:
+        self._novice_ok = doubt <= self.tau_doubt and discrepancy(novice_action, expert_action) <= self.tau_discrepancy
+
+    def decide(self, state: tuple[float, float, float, float], layout: Layout) -> Decision:
+        if self._novice_ok is None:
+            raise RuntimeError("EnsembleDAggerGate.decide needs observe(...) first at every step")
+        expert = not self._novice_ok
+        self._novice_ok = None
+        takeover = expert and not self.in_control
+        self.in_control = expert
+        return Decision(expert, expert, takeover, True)
+
+
+def novelty_threshold(doubts: np.ndarray, alpha: float) -> float:
+    """The (1 - alpha) quantile of `doubts` (numpy's linear interpolation): about a share alpha lie above."""
+    values = np.asarray(doubts, dtype=np.float64).reshape(-1)
+    values = values[np.isfinite(values)]
+    if values.size == 0:
+        raise ConfigError("novelty threshold: no finite doubt to take a quantile of")
+    return float(np.quantile(values, 1.0 - alpha))
+
+
+class ThriftyDAggerGate:
+    """After ThriftyDAgger (Hoque et al. 2021). The novice drives until it asks for help, on
+    novelty (doubt > novelty_threshold) or on risk (risk(o) > risk_takeover); the expert then drives,
+    every step labelled, until it hands back: its action and the novice's agree
+    (||pi_N - pi_H|| <= agreement_tolerance), the risk is low (<= risk_handback) and the state is
+    not novel. `from_data` sets the thresholds for an epoch.
+
+    What differs from the original, and why:
+    - risk is not 1 - Q from a safety critic learned by RL: it is a logistic-regression estimate
+      of P(collision or departure within risk_horizon_s | o) (hgd.algorithms.risk.RiskModel) fit on
+      this method's earlier rollouts' own outcomes, which the protocol already records; it is an
+      estimate under the earlier epochs' gated policy, not the novice's own value, and in epoch 1
+      (no rollouts yet) there is none: risk 0, novelty only.
+    - thresholds are refit once per epoch, not after every episode: novelty from N_i's doubts on
+      its training data D (the original's first estimate, on held-out demonstrations), risk from
+      the classifier's estimates on the novice-driven rows it was fit on ((1 - alpha) quantile to
+      take over, the median to hand back, as in the original's code).
+    - hand-back also requires doubt <= novelty_threshold, so a hand-back is not undone at the next
+      step by the novelty test (one switch, not two).
+    """
+
+    needs_novice = True
+
+    def __init__(self, novelty_threshold: float, agreement_tolerance: float, risk: RiskModel | None = None,
+                 risk_takeover: float = math.inf, risk_handback: float = math.inf) -> None:
+        self.novelty_threshold = _positive("novelty threshold", novelty_threshold)
+        self.agreement_tolerance = _positive("robot.agreement_tolerance", agreement_tolerance)
+        self.risk, self.risk_takeover, self.risk_handback = risk, float(risk_takeover), float(risk_handback)
+        self.reset(0)
+
+    @classmethod
+    def from_data(cls, novice: Novice, dataset: Records, history: Sequence[Records], config: RobotGateConfig,
+                  dt: float) -> ThriftyDAggerGate:
+        """The epoch's gate: N_i (`novice`), D (`dataset`, what N_i was trained on) and this method's
+        earlier rollouts (`history`, epochs 1 .. i-1; empty in epoch 1: no risk model)."""
+        obs, labels = dataset.training_arrays()
+        actions, doubts = novice.act_and_doubt(obs)
+        tolerance = config.agreement_tolerance
+        if tolerance is None:
+            tolerance = float(np.mean(np.linalg.norm(np.asarray(actions, np.float64) - labels, axis=1)))
+        past = Records.concatenate([r for r in history if len(r)])
+        if len(past) == 0:
+            return cls(novelty_threshold(doubts, config.alpha), tolerance)
+        horizon = max(1, round(config.risk_horizon_s / dt))
+        risk = RiskModel.fit(past.obs, failure_labels(past, horizon))
+        own = past.obs[~past.expert_in_control] if (~past.expert_in_control).any() else past.obs
+        estimates = risk.predict(own)
+        return cls(novelty_threshold(doubts, config.alpha), tolerance, risk,
+                   float(np.quantile(estimates, 1.0 - config.alpha)), float(np.median(estimates)))
+
+    def reset(self, seed: int) -> None:
+        self.in_control = False
+        self._step: tuple | None = None
+
+    def observe(self, obs: np.ndarray, novice_action: Sequence[float], doubt: float,
+                expert_action: Sequence[float]) -> None:
+        self._step = (obs, novice_action, doubt, expert_action)
+
+    def risk_of(self, obs: np.ndarray) -> float:
+        return 0.0 if self.risk is None else self.risk.predict_one(obs)
+
+    def decide(self, state: tuple[float, float, float, float], layout: Layout) -> Decision:
+        if self._step is None:
+            raise RuntimeError("ThriftyDAggerGate.decide needs observe(...) first at every step")
+        obs, novice_action, doubt, expert_action = self._step
+        self._step = None
+        familiar = doubt <= self.novelty_threshold  # False for a NaN doubt
+        if not self.in_control:
+            if familiar and not self.risk_of(obs) > self.risk_takeover:
+                return Decision(False, False, False, False)
+            self.in_control = True
+            return Decision(True, True, True, True)
+        if (familiar and discrepancy(novice_action, expert_action) <= self.agreement_tolerance
+                and self.risk_of(obs) <= self.risk_handback):
+            self.in_control = False
+            return Decision(False, False, False, False)
+        return Decision(True, True, False, True)

@@ -8,14 +8,30 @@ facts the protocol and the report need. Adding a method is adding an entry here:
   gate          make_gate(world, gate_config, schedule, epoch) -> the epoch's Gate
   fits_tau      its intervention log I yields the risk threshold tau (HG-DAgger)
   stream        its key in seed derivation (ensemble seeds); never reuse or renumber
+  needs         what else its gate reads, from a GateContext: "novice" (N_i), "dataset" (D, what
+                N_i was trained on), "history" (this method's rollouts of epochs 1 .. i-1)
+  context_gate  with needs: the factory GateContext -> Gate (then `gate` is not used)
+
+PAPER_METHODS are the paper's three (the main job's DAG: METHOD_NAMES); ALL_METHODS adds the
+robot-gated ones beyond the paper (ensembledagger, thriftydagger).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from hgd.algorithms.gates import CoinFlipGate, ExpertOnlyGate, Gate, HumanGatedGate
+from hgd.algorithms.gates import (
+    CoinFlipGate,
+    EnsembleDAggerGate,
+    ExpertOnlyGate,
+    Gate,
+    HumanGatedGate,
+    RobotGateConfig,
+    ThriftyDAggerGate,
+)
+from hgd.algorithms.records import Records
+from hgd.algorithms.rollout import Novice
 from hgd.algorithms.schedules import BetaSchedule
 from hgd.errors import ConfigError
 from hgd.experts.gate import GateConfig
@@ -25,13 +41,50 @@ GateFactory = Callable[[WorldConfig, GateConfig, BetaSchedule, int], Gate]
 
 
 @dataclass(frozen=True)
+class GateContext:
+    """Everything an epoch's gate may read: the world, the human gate's settings, DAgger's beta
+    schedule, the epoch, the robot-gated settings and, for the methods that need them, N_i, the
+    dataset D it was trained on and this method's earlier rollouts."""
+
+    world: WorldConfig
+    gate: GateConfig
+    schedule: BetaSchedule
+    epoch: int
+    robot: RobotGateConfig = RobotGateConfig()
+    novice: Novice | None = None
+    dataset: Records | None = None
+    history: Sequence[Records] = ()
+
+
+ContextFactory = Callable[[GateContext], Gate]
+NEEDS = ("novice", "dataset", "history")
+
+
+@dataclass(frozen=True)
 class Method:
     name: str
     display: str
-    gate: GateFactory
+    gate: GateFactory | None
     fits_tau: bool
     stream: int
     description: str
+    needs: frozenset[str] = frozenset()
+    context_gate: ContextFactory | None = None
+
+    def make_gate(self, context: GateContext) -> Gate:
+        """The epoch's gate from `context`; refuses a context that lacks what the method needs."""
+        for need, what in (("novice", "the epoch's novice N_i"), ("dataset", "the dataset D N_i was trained on")):
+            if need in self.needs and getattr(context, need) is None:
+                raise ConfigError(f"method {self.name!r} is robot-gated: its gate needs {what} ({need}=...)")
+        if self.context_gate is not None:
+            return self.context_gate(context)
+        assert self.gate is not None, f"method {self.name!r} has no gate factory"
+        return self.gate(context.world, context.gate, context.schedule, context.epoch)
+
+
+def _thrifty(c: GateContext) -> Gate:
+    assert c.novice is not None and c.dataset is not None
+    return ThriftyDAggerGate.from_data(c.novice, c.dataset, c.history, c.robot, c.world.dt)
 
 
 REGISTRY: dict[str, Method] = {
@@ -43,10 +96,21 @@ REGISTRY: dict[str, Method] = {
                "a coin with P(expert) = beta_i picks the executed action; every visited state is labelled"),
         Method("hgdagger", "HG-DAgger", lambda world, gate, schedule, epoch: HumanGatedGate(world, gate), True, 3,
                "the novice drives until the expert takes over; only the expert's recovery labels are kept"),
+        Method("ensembledagger", "EnsembleDAgger", None, False, 4,
+               "robot-gated: the expert drives (labelled) while the novice's doubt or its disagreement "
+               "with the expert exceeds robot.tau_doubt / robot.tau_discrepancy",
+               frozenset({"novice"}),
+               lambda c: EnsembleDAggerGate(c.robot.tau_doubt, c.robot.tau_discrepancy)),
+        Method("thriftydagger", "ThriftyDAgger", None, False, 5,
+               "robot-gated: the novice asks for help on novelty (its doubt quantile on D) or learned "
+               "risk; the expert drives (labelled) until their actions agree and risk is low",
+               frozenset(NEEDS), _thrifty),
     )
 }
 
-METHOD_NAMES: tuple[str, ...] = tuple(REGISTRY)
+PAPER_METHODS: tuple[str, ...] = ("bc", "dagger", "hgdagger")
+ALL_METHODS: tuple[str, ...] = tuple(REGISTRY)
+METHOD_NAMES: tuple[str, ...] = PAPER_METHODS  # the main job's methods (the DVC DAG): the paper's three
 
 
 def method(name: str) -> Method:
@@ -54,8 +118,11 @@ def method(name: str) -> Method:
     try:
         return REGISTRY[name]
     except (KeyError, TypeError):
-        raise ConfigError(f"unknown method {name!r} (known: {', '.join(REGISTRY)})") from None
+        beyond = [m for m in REGISTRY if m not in PAPER_METHODS]
+        raise ConfigError(f"unknown method {name!r} (known: {', '.join(PAPER_METHODS)}) or, beyond the paper, "
+                          f"{', '.join(beyond)}") from None
 
 
 def display_name(name: str) -> str:
     return method(name).display
+

@@ -1,7 +1,8 @@
 """The one rollout loop every method shares (paper Algorithm 1, inner loops).
 
 Each step: the novice acts and reports its doubt, the expert acts, the gate picks
-who is in control, the chosen action is executed, and the step is recorded.
+who is in control (a gate with observe() is shown the observation, doubt and both actions
+first), the chosen action is executed, and the step is recorded.
 
 Two optional hooks let a real-time session (hgd.person.session) drive the same loop: on_step
 sees each step just before its action is executed (to draw it, pace it, read the person's
@@ -140,6 +141,7 @@ def collect(
         if e.max_steps is not None and (isinstance(e.max_steps, bool) or int(e.max_steps) != e.max_steps
                                         or e.max_steps < 1):
             raise ConfigError(f"an episode's max_steps must be a positive integer or None, got {e.max_steps!r}")
+    observe = getattr(gate, "observe", None)  # a gate that reads the step's doubt and actions (Gate)
     label_budget = math.inf if labels is None else labels
     step_budget = math.inf if max_steps is None else max_steps
     columns: dict[str, list] = {name: [] for name in (
@@ -173,6 +175,8 @@ def collect(
             else:
                 novice_action, doubt = NAN_ACTION, float("nan")
             expert_action = NAN_ACTION if expert is None else expert.act(state, env.layout)
+            if observe is not None:
+                observe(obs, novice_action, doubt, expert_action)
             decision = gate.decide(state, env.layout)
             if decision.attending and expert is not None:
                 expert.feedback(decision.expert_in_control)
