@@ -125,6 +125,12 @@ tracking:
   enabled: true
   uri: sqlite:///outputs/mlflow.db
   experiment: hgd
+robot:
+  tau_doubt: 0.001
+  tau_discrepancy: 0.05
+  alpha: 0.01
+  risk_horizon_s: 2.5
+  agreement_tolerance: null
 methods:
   bc:
     name: bc

@@ -12,6 +12,15 @@ defaults:
   - _self_
 
 
+# The robot-gated methods (method=ensembledagger|thriftydagger; not in the main job): why each
+# default is what it is: hgd.algorithms.gates.RobotGateConfig.
+robot:
+  tau_doubt: 0.001  # EnsembleDAgger's doubt threshold (the committed five-seed run's mean learned tau, rounded)
+  tau_discrepancy: 0.05  # EnsembleDAgger's action-discrepancy threshold (0.2 m drift in 1 s at 4.5 m/s)
+  alpha: 0.01  # ThriftyDAgger's target intervention rate (Hoque et al.'s default)
+  risk_horizon_s: 2.5  # ThriftyDAgger's risk horizon (the human gate's ttc)
+  agreement_tolerance: null  # ThriftyDAgger's hand-back agreement; null: refit each epoch on D
+
 # Hydra's own run folders live apart from DVC's outputs (outputs/seed, outputs/<method>, ...).
 hydra:
   run:

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from hgd.algorithms.gates import METHODS
+from hgd.algorithms.methods import ALL_METHODS
 from hgd.evaluation.driving import driving_performance, final_episodes, steering_samples
 from hgd.evaluation.metrics import bhattacharyya_distance
 from hgd.protocol import make_expert
@@ -32,7 +32,7 @@ from pipeline.common import StageContext, run_stage
 def run(ctx: StageContext) -> dict:
     cfg, layout = ctx.cfg, ctx.layout
     world, ev = C.world(cfg), C.evaluation(cfg)
-    present = [m for m in METHODS if (layout.evaluation(m) / "drives.npz").exists()]
+    present = [m for m in ALL_METHODS if (layout.evaluation(m) / "drives.npz").exists()]
     if not present:
         raise MissingArtifact(f"no test drives for seed {layout.seed} under {layout.root / 'eval'}: run the evaluate stage first")
     setup = dataclasses.replace(C.expert_setup(cfg), kind="simulated", input=None)

@@ -20,6 +20,7 @@ import yaml
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from hgd.algorithms.gates import RobotGateConfig
 from hgd.algorithms.schedules import make_schedule
 from hgd.errors import ConfigError
 from hgd.evaluation.config import EvalConfig
@@ -119,6 +120,7 @@ class RootSchema:
     protocol: Any = _nested(ProtocolConfig)
     eval: Any = _nested(EvalConfig)
     tracking: TrackingSchema = dataclasses.field(default_factory=TrackingSchema)
+    robot: Any = _nested(RobotGateConfig)  # the robot-gated methods' settings (ensembledagger, thriftydagger)
 
 
 # keys params.yaml carries beyond the schema: what dvc.yaml's matrix and per-method params read
@@ -302,7 +304,7 @@ def schedule(cfg: DictConfig):
 
 
 def method_setup(cfg: DictConfig, name: str | None = None) -> MethodSetup:
-    return MethodSetup(name or cfg.method.name, schedule(cfg))
+    return MethodSetup(name or cfg.method.name, schedule(cfg), robot=from_mapping(RobotGateConfig, _section(cfg, "robot"), "robot"))
 
 
 def ensemble(cfg: DictConfig) -> EnsembleConfig:

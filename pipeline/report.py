@@ -37,6 +37,7 @@ FINAL_COLUMNS = (("collisions", "# collisions"), ("collision_rate", "collisions 
                  ("progress", "progress"), ("bhattacharyya", "Bhattacharyya (human)"),
                  ("bhattacharyya_ideal", "Bhattacharyya (ideal)"))
 TRAINING_COLUMNS = (("labels", "labels"), ("rows", "steps"), ("expert_share", "expert share"), ("takeovers", "takeovers"),
+                    ("mean_intervention_s", "mean intervention s"), ("context_switches_per_km", "switches /km"),
                     ("collisions", "collisions"), ("departures", "departures"), ("metres", "metres"))
 SAFETY_ROWS = (("collision_rate", "collisions /m"), ("departure_rate", "departures /m"),
                ("departure_duration_s", "departure duration s"))
@@ -159,7 +160,19 @@ def render(results: dict, paper: dict, figures: dict[str, str], cfg) -> str:
     ]
     for k, c in results["claims"].items():
         lines += [f"- **{k}** — {c.get('statement', '')} **{_verdict(c.get('holds'))}.** {c.get('sentence', '')}"]
-    lines += ["", DECISION_RULE, "", "## Driving performance of the final novices (paper Table II)", "",
+    lines += ["", DECISION_RULE, "", "## Where the claims hold, and why this condition", "",
+              "The verdicts above are for one condition. `python -m pipeline.study` reruns the protocol (every method, "
+              "seeds 1–3) under a half-factorial design over the assumptions we had to make — evaluation starts, the "
+              "expert's imperfections, training starts, obstacle spacing, the permitted set's heading limit — and "
+              "tabulates the same verdicts per condition in `outputs/study/study.md`. This report's condition is chosen "
+              "by a rule, not by which condition favours HG-DAgger: the paper's stated parameters (obstacles every "
+              "30 ± 5 m, β₁ = 0.85 decaying by 0.85, |D_BC| = 10,000, 5 epochs of 2,000 labels); where the paper is "
+              "silent, the assumption closest to its description — a human expert (the `human` preset: reaction "
+              "delay, steering noise, wheel lag, over-correction under shared control), test initialisations drawn "
+              "at random from its set S, training rollouts from the env's default lane-centre start (its procedure "
+              "names no other), and a permitted set that contains the expert's own driving (heading limit "
+              f"{cfg.expert.gate.max_heading} rad: the expert's lane changes reach 0.364 rad).", "",
+              "## Driving performance of the final novices (paper Table II)", "",
               "Totals over the first samples of the fixed test layouts, per seed; Bhattacharyya distance of the executed "
               "steering angles to the simulated human's own steering on the same starts and layouts (and to the ideal "
               "expert's).", ""]
@@ -183,7 +196,9 @@ def render(results: dict, paper: dict, figures: dict[str, str], cfg) -> str:
               f"![Test drives of seed {seeds[0]}]({figures['trajectories']})", "",
               f"*Figure 2. The final novices' test drives of training seed {seeds[0]}, one panel per layout, every "
               "method's path on the same road (x: collision, o: start of a road departure).*", ""]
-    lines += ["## Training-time safety (all data-gathering rollouts)", "",
+    lines += ["## Training-time safety and the expert's burden (all data-gathering rollouts, epochs 1..K)", "",
+              "Expert share: the fraction of steps the expert drove; switches /km: changes of who drives per km "
+              "driven (the burden ThriftyDAgger and later work report).", "",
               table(["method", *(label for _, label in TRAINING_COLUMNS)],
                     [[display_name(m), *(interval(results["methods"][m]["training"].get(k)) for k, _ in TRAINING_COLUMNS)]
                      for m in methods]), ""]

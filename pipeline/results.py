@@ -21,14 +21,17 @@ from typing import Any
 
 from omegaconf import DictConfig
 
-from hgd.algorithms.methods import METHOD_NAMES
+from hgd.algorithms.burden import burden
+from hgd.algorithms.methods import ALL_METHODS, METHOD_NAMES
 from hgd.algorithms.records import Records
 from hgd.evaluation.claims import claims
 from hgd.evaluation.stats import ratio_summary, seed_summary
+from pipeline import config as C
 from pipeline.artifacts import Layout, MissingArtifact, read_json, read_records
 
 SAFETY_KEYS = ("collision_rate", "departure_rate", "departure_duration_s")
 TRAINING_KEYS = ("labels", "rows", "expert_share", "takeovers", "collisions", "departures", "metres")
+BURDEN_KEYS = ("interventions", "expert_time_s", "mean_intervention_s", "context_switches_per_km")
 SIGNED = ("bhattacharyya_diff",)  # quantities that may be negative (none of the final metrics today)
 
 
@@ -74,7 +77,8 @@ def gather(cfg: DictConfig, layout: Layout) -> dict[str, Any]:
     seeds = [int(s) for s in cfg.protocol.seeds]
     epochs = cfg.protocol.epochs
     views = [layout.for_seed(s) for s in seeds]
-    methods = [m for m in METHOD_NAMES if (views[0].evaluation(m) / "final.json").exists()]
+    world = C.world(cfg)
+    methods = [m for m in ALL_METHODS if (views[0].evaluation(m) / "final.json").exists()]
     if not methods:
         raise MissingArtifact(f"no evaluation under {layout.root / 'eval'}: run the evaluate stages first")
     compares = [read_json(v.compare, "compare") for v in views]
@@ -88,8 +92,8 @@ def gather(cfg: DictConfig, layout: Layout) -> dict[str, Any]:
             curves.append(read_json(v.evaluation(m) / "curve.json", f"evaluate (method={m})"))
             rollouts = Records.concatenate([read_records(v.rollout(m, i), f"rollout (method={m} epoch={i})")
                                             for i in range(1, epochs + 1)])
-            summary = rollouts.summary()
-            training.append({k: summary.get(k) for k in TRAINING_KEYS})
+            summary, load = rollouts.summary(), burden(rollouts, world.dt)
+            training.append({**{k: summary.get(k) for k in TRAINING_KEYS}, **{k: load.get(k) for k in BURDEN_KEYS}})
         out["methods"][m] = {
             "final": over_seeds(finals),
             "learning_curves": curves,
@@ -109,11 +113,11 @@ def gather(cfg: DictConfig, layout: Layout) -> dict[str, Any]:
                                                     [_value(r["safety"]["inside"].get(k)) for r in risk])
                                    for k in SAFETY_KEYS}
         out["tau"] = seed_summary([_value(r["tau"]) for r in risk], nonnegative=True, name="tau")
-    if set(methods) == set(METHOD_NAMES) and all(r is not None for r in risk):
+    if set(METHOD_NAMES) <= set(methods) and all(r is not None for r in risk):
         claim_input["risk"] = risk
         out["claims"] = claims(claim_input)
     else:
-        why = "a method was not evaluated" if set(methods) != set(METHOD_NAMES) else "a seed has no risk evaluation"
+        why = "a paper method was not evaluated" if not set(METHOD_NAMES) <= set(methods) else "a seed has no risk evaluation"
         out["claims"] = {k: {"holds": None, "sentence": f"undecidable: {why}"} for k in ("R1", "R2", "R3", "R4", "final")}
     return out
 

@@ -11,6 +11,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from hgd.algorithms.burden import burden
+from hgd.algorithms.methods import method as get_method
 from hgd.algorithms.records import Records
 from hgd.algorithms.rollout import Novice
 from hgd.errors import ConfigError, DataError
@@ -22,7 +24,7 @@ from hgd.protocol import (
     rollout_epoch,
 )
 from pipeline import config as C
-from pipeline.artifacts import read_novice, write_bytes
+from pipeline.artifacts import read_novice, read_records, write_bytes
 from pipeline.common import StageContext, label_progress, relative, run_stage
 
 
@@ -32,23 +34,33 @@ def run(ctx: StageContext, method: str, epoch: int, novice_path: Path | None = N
         raise ConfigError(f"pipeline.rollout: epochs start at 1 (epoch 0 is the seed stage), got epoch={epoch}")
     cfg = ctx.cfg
     protocol, world, setup, setup_method = C.protocol(cfg), C.world(cfg), C.expert_setup(cfg), C.method_setup(cfg, method)
-    gate = make_gate(world, setup_method, epoch, setup)
-    novice = None
-    if gate.needs_novice:
+    entry = get_method(method)
+    needs = entry.needs  # what the method's gate reads beyond the state
+    novice = dataset = None
+    history: list[Records] = []
+    previous = method if epoch > 1 else None
+    if entry.novice_drives or "novice" in needs:
         made_by = "train (epoch=0)" if epoch == 1 else f"train (method={method} epoch={epoch - 1})"
-        novice = read_novice(novice_path or ctx.layout.novice(method if epoch > 1 else None, epoch - 1), made_by)
+        novice = read_novice(novice_path or ctx.layout.novice(previous, epoch - 1), made_by)
+    if "dataset" in needs:  # D that N_i was trained on
+        dataset = read_records(ctx.layout.dataset(previous, epoch - 1),
+                               "seed" if epoch == 1 else f"aggregate (method={method} epoch={epoch - 1})")
+    if "history" in needs:  # this method's rollouts of the earlier epochs
+        history = [read_records(ctx.layout.rollout(method, i), f"rollout (method={method} epoch={i})")
+                   for i in range(1, epoch)]
+    gate = make_gate(world, setup_method, epoch, setup, novice=novice, dataset=dataset, history=history)
     path = ctx.layout.rollout(method, epoch)
     session: dict = {}
     if setup.kind == "simulated":
         with ctx.progress(protocol.labels_per_epoch, f"rollout {method} epoch {epoch}") as bar:
             records = rollout_epoch(world, setup, setup_method, novice, epoch, labels=protocol.labels_per_epoch,
                                     max_steps=protocol.max_steps_per_epoch, seed=cfg.seed, progress=label_progress(bar),
-                                    starts=protocol.starts, start_set=C.evaluation(cfg))
+                                    starts=protocol.starts, start_set=C.evaluation(cfg), dataset=dataset, history=history)
     else:
         records, session = person_collection(ctx, setup, setup_method, novice, epoch, labels=protocol.labels_per_epoch,
                                              max_steps=protocol.max_steps_per_epoch, path=path)
     write_bytes(path, records.to_bytes())
-    metrics = records.summary()
+    metrics = {**records.summary(), **burden(records, world.dt)}
     metrics["interventions_per_m"] = interventions_per_metre(records)
     if method == "dagger":
         metrics["beta"] = gate.beta  # type: ignore[attr-defined]

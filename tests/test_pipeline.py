@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from hgd.algorithms.methods import ALL_METHODS
 from hgd.errors import ConfigError, DataError
 from pipeline import config as C
 from pipeline.artifacts import Layout, MissingArtifact, write_bytes
@@ -38,7 +39,7 @@ def options(group: str) -> list[str]:
 # -- configuration -------------------------------------------------------------------
 @pytest.mark.parametrize("group", ["env", "expert", "novice", "method", "schedule", "protocol", "eval", "tracking"])
 def test_every_option_of_every_group_composes_and_validates(group):
-    assert options("method") == ["bc", "dagger", "hgdagger"]
+    assert options("method") == sorted(ALL_METHODS)  # one file per registry entry
     assert {"paper", "smoke"} <= set(options("protocol")) and {"paper", "smoke"} <= set(options("eval"))
     for option in options(group):
         cfg = C.compose([f"{group}={option}"])
@@ -370,3 +371,16 @@ def test_two_parallel_sweep_jobs_lose_no_run_and_no_metric(tmp_path):
     seed_runs = [r for r in runs if parents.get(r) in job_runs]
     assert len(sweep_runs) == 1 and len(job_runs) == 2 and len(seed_runs) == 4  # 2 jobs x 2 seeds
     assert set(status.values()) == {"FINISHED"}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["ensembledagger", "thriftydagger"])
+def test_a_robot_gated_method_runs_through_the_pipeline_with_its_burden(tmp_path, method):
+    cfg = C.compose([*SMOKE, f"method={method}", "protocol.seeds=[1]"])
+    results = run_job(cfg, tmp_path, show_progress=False)
+    rollout = results[f"rollout-{method}-1"]["seed_1"]
+    assert {"expert_share", "context_switches_per_km", "mean_intervention_s", "interventions"} <= set(rollout)
+    assert rollout["labels"] == rollout["expert_steps"]  # robot-gated: only the expert's steps are labelled
+    report = json.loads((tmp_path / "report" / "results.json").read_text())
+    assert set(report["methods"]) == {method}
+    assert "context_switches_per_km" in report["methods"][method]["training"]

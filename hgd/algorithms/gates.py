@@ -36,7 +36,6 @@ from hgd.world.layout import Layout
 if TYPE_CHECKING:
     from hgd.algorithms.rollout import Novice
 
-METHODS = ("bc", "dagger", "hgdagger")
 
 
 class Decision(NamedTuple):

@@ -70,6 +70,7 @@ class Method:
     description: str
     needs: frozenset[str] = frozenset()
     context_gate: ContextFactory | None = None
+    novice_drives: bool = True  # the novice N_i drives some of the epoch's steps (so a rollout needs it)
 
     def make_gate(self, context: GateContext) -> Gate:
         """The epoch's gate from `context`; refuses a context that lacks what the method needs."""
@@ -91,7 +92,7 @@ REGISTRY: dict[str, Method] = {
     m.name: m
     for m in (
         Method("bc", "BC", lambda world, gate, schedule, epoch: ExpertOnlyGate(), False, 1,
-               "behavioural cloning: the expert drives, every step is labelled"),
+               "behavioural cloning: the expert drives, every step is labelled", novice_drives=False),
         Method("dagger", "DAgger", lambda world, gate, schedule, epoch: CoinFlipGate(schedule(epoch)), False, 2,
                "a coin with P(expert) = beta_i picks the executed action; every visited state is labelled"),
         Method("hgdagger", "HG-DAgger", lambda world, gate, schedule, epoch: HumanGatedGate(world, gate), True, 3,

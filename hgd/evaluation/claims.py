@@ -61,14 +61,15 @@ from typing import Any
 
 import numpy as np
 
+from hgd.algorithms.methods import PAPER_METHODS, display_name
 from hgd.errors import DataError
 from hgd.evaluation.stats import floats, paired_verdict, ratio_summary, seed_summary, verdict_word
 
 __all__ = ["METHODS", "CLAIMS", "DECISION_RULE", "curve_window_means", "claims", "summary_text"]
 
-METHODS = ("bc", "dagger", "hgdagger")
+METHODS = PAPER_METHODS  # the claims compare the paper's three
 CLAIMS = ("R1", "R2", "R3", "R4", "final")
-_NAME = {"bc": "BC", "dagger": "DAgger", "hgdagger": "HG-DAgger"}
+_NAME = {m: display_name(m) for m in PAPER_METHODS}
 _RATES = {"collision_rate": "collision rate", "departure_rate": "departure rate"}
 _SAFETY = {**_RATES, "departure_duration_s": "departure duration"}
 _TOPIC = {"R1": "learning curves", "R2": "safety outside P̂", "R3": "τ near-optimal",
