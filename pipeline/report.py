@@ -107,7 +107,8 @@ def run(ctx: StageContext) -> dict:
         {m: read_records(first.evaluation(m) / "drives.npz", f"evaluate (method={m})")
          for m in results["methods"]}, world), "trajectories.png")
     if "safety" in results:
-        means = {g: {k: v["mean"] for k, v in results["safety"][g].items()} for g in ("inside", "outside")}
+        means = {g: {k: math.nan if v["mean"] is None else v["mean"] for k, v in results["safety"][g].items()}
+                 for g in ("inside", "outside")}
         figures["safety"] = save(safety_figure(means, paper_results()["safety"]), "safety.png")
     if (first.risk_dir / "riskmap.npz").exists():
         sweep = read_json(first.risk_dir / "classification.json", "risk", keys=("tau",))

@@ -7,7 +7,8 @@ outputs/study/<condition>/ with the same stages, report and claims as the main j
 run `jobs` at a time (default 2, one per core; each runs its seeds one after another).
 
 Resumable: a finished condition leaves outputs/study/<condition>/done.json (its overrides and
-config hash) and is not recomputed; an interrupted one starts again. Every condition is
+config hash) and is not recomputed; an interrupted one (same config hash, fingerprint.json)
+resumes after its last finished stage. Every condition is
 composed before any work, so a bad key or an empty list stops the study naming the condition.
 At the end outputs/study/study.json (per condition: overrides, per-method final figures with
 intervals and per-seed values, learning curves, claims), study.md (conditions x claims) and
@@ -93,11 +94,18 @@ def _fingerprint(cfg: DictConfig, cond: dict) -> str:
 def run_condition(cond: dict, cfg: DictConfig, root: Path) -> dict:
     """Every stage of the condition's methods into root/<name>; its results.json (report stage)."""
     folder = root / cond["name"]
-    done = folder / "done.json"
+    done, started = folder / "done.json", folder / "fingerprint.json"
     fingerprint = _fingerprint(cfg, cond)
     if done.exists() and json.loads(done.read_text()).get("fingerprint") == fingerprint:
         return json.loads((folder / "report" / "results.json").read_text())
-    run_stages(job_stages(cfg, tuple(cond["methods"])), cfg, Layout(folder), show_progress=False, jobs=1)
+    layout, stages = Layout(folder), job_stages(cfg, tuple(cond["methods"]))
+    if started.exists() and json.loads(started.read_text()).get("fingerprint") == fingerprint:
+        # an interrupted condition of the same config: a stage whose metrics file exists finished
+        # (a stage writes it last, atomically, after its artifacts); the report always reruns
+        stages = [s for s in stages if s[0] == "report" or not layout.metrics(s[0]).exists()]
+    else:
+        write_json(started, {"name": cond["name"], "fingerprint": fingerprint})
+    run_stages(stages, cfg, layout, show_progress=False, jobs=1)
     write_json(done, {"name": cond["name"], "overrides": cond["overrides"], "fingerprint": fingerprint})
     print(f"study: condition {cond['name']} done", flush=True)
     return json.loads((folder / "report" / "results.json").read_text())
