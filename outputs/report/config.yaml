@@ -50,7 +50,7 @@ expert:
   gate:
     edge_margin: 0.2
     edge_horizon: 1.0
-    max_heading: 0.35
+    max_heading: 0.4
     ttc: 2.5
     lateral_margin: 0.2
     return_ttc: 4.0
@@ -92,6 +92,7 @@ protocol:
   - 3
   - 4
   - 5
+  starts: nominal
 eval:
   curve_layouts: 8
   layout_seed: 20190520
@@ -130,3 +131,9 @@ tracking:
   enabled: true
   uri: sqlite:///outputs/mlflow.db
   experiment: hgd
+robot:
+  tau_doubt: 0.001
+  tau_discrepancy: 0.05
+  alpha: 0.01
+  risk_horizon_s: 2.5
+  agreement_tolerance: null
