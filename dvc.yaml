@@ -145,3 +145,23 @@ stages:
     cmd: python -m pipeline.track
     deps: [pipeline/track.py, pipeline/tracking.py, outputs/report]
     params: [tracking]
+
+# `dvc plots show` (HTML; offline it is blank: the PNG is outputs/report/learning_curves.png):
+# the learning curves, mean over seeds, one colour per method
+plots:
+  - collisions per metre over training:
+      x: labels
+      y:
+        outputs/report/curves/BC.json: collision_rate
+        outputs/report/curves/DAgger.json: collision_rate
+        outputs/report/curves/HG-DAgger.json: collision_rate
+      x_label: expert labels
+      y_label: collisions per metre (1/m)
+  - road departures per metre over training:
+      x: labels
+      y:
+        outputs/report/curves/BC.json: departure_rate
+        outputs/report/curves/DAgger.json: departure_rate
+        outputs/report/curves/HG-DAgger.json: departure_rate
+      x_label: expert labels
+      y_label: road departures per metre (1/m)

@@ -117,6 +117,10 @@ def run(ctx: StageContext) -> dict:
         figures["risk"] = save(risk_maps_figure([("3τ", example, 3 * tau), ("τ", example, tau), ("τ/3", example, tau / 3)]),
                                "risk_maps.png")
         figures["classification"] = save(classification_figure(sweep, tau), "classification.png")
+    for m, d in results["methods"].items():  # dvc plots: one file (so one colour) per method, named by it
+        write_json(out / "curves" / f"{display_name(m)}.json",
+                   [{"labels": p["labels"], **{k: p.get(k) for k in ("collision_rate", "departure_rate", "progress")}}
+                    for p in d["learning_curve"]])
     write_text(out / "report.md", render(results, paper_results(), figures, cfg))
     write_json(out / "results.json", results)
     write_text(out / "config.yaml", resolved)

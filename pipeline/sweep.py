@@ -8,7 +8,7 @@ learning curve (summary.md, summary.json, learning_curves.png beside the job fol
 `python -m pipeline.sweep -m` alone runs the default sweep: one job per method, each over
 protocol.seeds (1..5); `protocol.seeds=[1,2]` changes the seeds of every job.
 Launchers: joblib on the local cores by default (conf/hydra/launcher/local.yaml);
-`hydra/launcher=slurm` (submitit) or `hydra/launcher=ray` to go past one machine.
+`hydra/launcher=slurm` (submitit) or `hydra/launcher=ray_cluster` to go past one machine.
 """
 
 from __future__ import annotations
@@ -36,6 +36,7 @@ from pipeline.tracking import Tracker
 
 PARENT_ENV = "HGD_MLFLOW_PARENT_RUN"
 HEADLINE = ("collision_rate", "departure_rate", "stall_rate", "progress", "bhattacharyya")
+SAFETY = ("inside.collision_rate", "outside.collision_rate", "inside.departure_rate", "outside.departure_rate")
 
 
 def _tracker(cfg: DictConfig) -> Tracker:
@@ -93,15 +94,20 @@ def summarise(sweep_dir: Path) -> tuple[str, dict, dict]:
     groups = _groups([p.parent.parent for p in paths])
     summary: dict[str, dict] = {}
     curves: dict[str, list[dict]] = {}
-    lines = ["| job | seeds | " + " | ".join(HEADLINE) + " |", "|---|---|" + "---|" * len(HEADLINE)]
+    lines = ["| job | seeds | " + " | ".join(HEADLINE) + " | " + " | ".join(SAFETY) + " |",
+             "|---|---|" + "---|" * (len(HEADLINE) + len(SAFETY))]
     for path in paths:
         group = groups[path.parent.parent]
         results = json.loads(path.read_text())
         method = json.loads((path.parent.parent / "job_result.json").read_text())["method"]
         data = results["methods"][method]
         summary[group] = {k: data["final"][k] for k in HEADLINE if k in data["final"]}
+        # what eval.tau_multiple changes: safety from P-hat and P-hat' (HG-DAgger's tau)
+        safety = results.get("safety") or {}
+        summary[group].update({f"{g}.{k}": safety[g][k] for g, k in (c.split(".") for c in SAFETY)
+                               if k in safety.get(g, {})})
         curves[group] = data["learning_curve"]
-        cells = [_cell(summary[group].get(k)) for k in HEADLINE]
+        cells = [_cell(summary[group].get(k)) for k in (*HEADLINE, *SAFETY)]
         lines.append(f"| {group} | {len(results['seeds'])} | " + " | ".join(cells) + " |")
     table = "Sweep summary (mean [95 % CI] over each job's training seeds)\n\n" + "\n".join(lines) + "\n"
     return table, summary, curves

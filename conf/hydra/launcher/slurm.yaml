@@ -1,5 +1,5 @@
 # Sweeps on a SLURM cluster through submitit: pip install 'hgd[slurm]', then
-#   python -m pipeline.sweep -m hydra/launcher=slurm tracking=server method=bc,dagger,hgdagger seed=1,2,3
+#   python -m pipeline.sweep -m hydra/launcher=slurm tracking=server method=bc,dagger,hgdagger 
 defaults:
   - submitit_slurm
 
