@@ -206,7 +206,9 @@ def summary_line(sid: str, metrics: dict) -> str:
         if values:
             mean = sum(values) / len(values)
             parts.append(f"{k}={_short(mean)}")
-    return f"{sid} ({len(seeds)} seed{'s' * (len(seeds) != 1)}, means): " + ", ".join(parts)
+    per_seed = any(k.startswith("seed_") for k in metrics)
+    head = f"{sid} ({len(seeds)} seed{'s' * (len(seeds) != 1)}, means)" if per_seed else sid
+    return f"{head}: " + ", ".join(parts)
 
 
 def _scalar(v: Any) -> bool:
