@@ -32,7 +32,8 @@ from pipeline.artifacts import Layout, MissingArtifact, read_json, read_records
 SAFETY_KEYS = ("collision_rate", "departure_rate", "departure_duration_s")
 TRAINING_KEYS = ("labels", "rows", "expert_share", "takeovers", "collisions", "departures", "metres")
 BURDEN_KEYS = ("interventions", "expert_time_s", "mean_intervention_s", "context_switches_per_km")
-SIGNED = ("bhattacharyya_diff",)  # quantities that may be negative (none of the final metrics today)
+SIGNED = ("bhattacharyya_diff",)
+FRACTIONS = ("progress", "expert_share")  # intervals clipped at 1 as well as 0  # quantities that may be negative (none of the final metrics today)
 
 
 def _number(v: Any) -> bool:
@@ -46,7 +47,8 @@ def _value(v: Any) -> float | None:
 def over_seeds(rows: list[dict], keys: list[str] | None = None) -> dict[str, dict]:
     """{key: seed_summary of row[key] over rows (seeds)} for every numeric key of the rows."""
     keys = keys or sorted({k for r in rows for k, v in r.items() if _number(v) or v is None})
-    return {k: seed_summary([_value(r.get(k)) for r in rows], nonnegative=k not in SIGNED, name=k) for k in keys}
+    return {k: seed_summary([_value(r.get(k)) for r in rows], nonnegative=k not in SIGNED, name=k,
+                            upper=1.0 if k in FRACTIONS else None) for k in keys}
 
 
 def _bhattacharyya(compare: dict, method: str) -> dict[str, float | None]:

@@ -289,3 +289,10 @@ def test_r1_without_a_window_is_undecided():
     r1 = claims(_results("hold"), from_labels=50_000)["R1"]
     assert r1["holds"] is None and "could not be measured" in r1["sentence"]
     assert "50,000" in r1["statement"]
+
+
+def test_a_fraction_s_interval_is_clipped_at_one():
+    from hgd.evaluation.stats import seed_summary
+
+    s = seed_summary([0.9, 1.0, 1.0], nonnegative=True, upper=1.0)
+    assert s["ci"][1] == 1.0 and s["ci"][0] < s["mean"] < 1.0

@@ -60,10 +60,11 @@ def _t_interval(x: np.ndarray) -> tuple[float, float]:
     return mean - half, mean + half
 
 
-def seed_summary(values: Any, *, nonnegative: bool, name: str = "values") -> dict[str, Any]:
+def seed_summary(values: Any, *, nonnegative: bool, name: str = "values", upper: float | None = None) -> dict[str, Any]:
     """``{"mean", "ci": [lo, hi] or None, "per_seed", "n"}`` over training seeds (see the module doc).
 
-    ``nonnegative`` clips the interval at 0 and refuses negative values (DataError).
+    ``nonnegative`` clips the interval at 0 and refuses negative values (DataError); ``upper``
+    clips it at a bound the quantity cannot exceed (1 for a fraction).
     ``mean`` is None when no value is finite.
     """
     x = floats(name, values)
@@ -76,6 +77,8 @@ def seed_summary(values: Any, *, nonnegative: bool, name: str = "values") -> dic
         lo, hi = _t_interval(good)
         if nonnegative:
             lo, hi = max(lo, 0.0), max(hi, 0.0)
+        if upper is not None:
+            lo, hi = min(lo, upper), min(hi, upper)
         ci = [lo, hi]
     return {
         "mean": float(good.mean()) if good.size else None,
