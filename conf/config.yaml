@@ -27,7 +27,7 @@ hydra:
     dir: outputs/hydra/runs/${now:%Y-%m-%d_%H-%M-%S}
   sweep:
     dir: outputs/hydra/sweeps/${now:%Y-%m-%d_%H-%M-%S}
-    subdir: ${hydra.job.num}_${hydra.job.override_dirname}  # the folder names the swept values
+    subdir: ${hydra.job.num}  # the job's overrides: its run name, .hydra/overrides.yaml and job_result.json
   # `python -m pipeline.sweep -m` alone: one job per method, each over protocol.seeds
   sweeper:
     params:

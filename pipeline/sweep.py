@@ -141,8 +141,9 @@ def main(cfg: DictConfig) -> float | None:
             raise SystemExit(2) from None
         raise
     final = results[f"evaluate-{checked.method.name}"]
-    write_json(job_dir / "job_result.json", {"method": checked.method.name, "seeds": list(checked.protocol.seeds)})
     overrides = " ".join(HydraConfig.get().overrides.task) or checked.method.name
+    write_json(job_dir / "job_result.json", {"method": checked.method.name, "seeds": list(checked.protocol.seeds),
+                                             "overrides": overrides})
     track(checked, Layout(job_dir), _tracker(checked), name=f"job {HydraConfig.get().job.num if multirun else 0}: {overrides}",
           tags={"pipeline": "sweep", "method": checked.method.name, "overrides": overrides},
           parent_run_id=os.environ.get(PARENT_ENV))
