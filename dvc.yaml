@@ -31,7 +31,8 @@ stages:
       desc: "D_i, I_i: one epoch of the method's gated rollouts with N_i"
       cmd: python -m pipeline.rollout method=${item.method} epoch=${item.epoch}
       deps: [pipeline/rollout.py, hgd/errors.py, hgd/world, hgd/experts, hgd/algorithms, hgd/novice, hgd/protocol.py,
-             pipeline/common.py, pipeline/config.py, pipeline/artifacts.py, "${item.novice_in}"]
+             hgd/evaluation, hgd/person, pipeline/common.py, pipeline/config.py, pipeline/artifacts.py,
+             "${item.novice_in}"]
       params:
         - protocol.seeds
         - env
@@ -96,7 +97,7 @@ stages:
     do:
       desc: "learning curve over N_1..N_{K+1} and the final novice's test drives"
       cmd: python -m pipeline.evaluate method=${item}
-      deps: [pipeline/evaluate.py, hgd/world, hgd/evaluation, hgd/novice, hgd/algorithms, pipeline/common.py,
+      deps: [pipeline/evaluate.py, hgd/world, hgd/evaluation, hgd/experts, hgd/novice, hgd/algorithms, pipeline/common.py,
              pipeline/config.py, pipeline/artifacts.py, outputs/seed, "outputs/${item}"]
       params: [protocol.seeds, env, protocol.epochs, eval]
       outs: ["outputs/eval/${item}"]
@@ -107,7 +108,7 @@ stages:
   risk:
     desc: "tau's meaning: safety inside/outside P-hat, risk maps, classification against threshold"
     cmd: python -m pipeline.risk
-    deps: [pipeline/risk.py, hgd/world, hgd/evaluation, hgd/novice, pipeline/common.py, pipeline/config.py,
+    deps: [pipeline/risk.py, hgd/world, hgd/evaluation, hgd/experts, hgd/novice, pipeline/common.py, pipeline/config.py,
            pipeline/artifacts.py, outputs/hgdagger, outputs/threshold]
     params: [protocol.seeds, env, expert.gate, protocol.epochs, eval]
     outs: [outputs/eval/risk]
@@ -130,9 +131,9 @@ stages:
   report:
     desc: "report.md, results.json and figures over seeds, beside the paper's numbers, with a verdict per claim"
     cmd: python -m pipeline.report
-    deps: [pipeline/report.py, hgd/evaluation, hgd/algorithms, pipeline/common.py, pipeline/config.py,
-           pipeline/artifacts.py, outputs/eval, outputs/threshold, outputs/bc, outputs/dagger, outputs/hgdagger]
-    params: [protocol.seeds, protocol.epochs, eval.layout_seed]
+    deps: [pipeline/report.py, pipeline/results.py, hgd/evaluation, hgd/algorithms, hgd/world, pipeline/common.py,
+           pipeline/config.py, pipeline/artifacts.py, params.yaml, outputs/eval, outputs/threshold, outputs/bc,
+           outputs/dagger, outputs/hgdagger]  # params.yaml: the report carries the resolved config and its hash
     outs:
       - outputs/report:
           cache: false
@@ -143,8 +144,8 @@ stages:
   track:
     desc: "MLflow: one parent run for this reproduction, a run per method and seed with its curves"
     cmd: python -m pipeline.track
-    deps: [pipeline/track.py, pipeline/tracking.py, outputs/report]
-    params: [tracking]
+    deps: [pipeline/track.py, pipeline/tracking.py, pipeline/config.py, pipeline/artifacts.py, params.yaml,
+           outputs/report, outputs/metrics]
 
 # `dvc plots show` (HTML; offline it is blank: the PNG is outputs/report/learning_curves.png):
 # the learning curves, mean over seeds, one colour per method

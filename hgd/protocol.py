@@ -8,8 +8,9 @@ threshold   tau <- mean of the final 25 % of I                 fit_threshold
 
 Every function takes plain dataclasses and arrays and returns records, models or
 numbers: no paths, no Hydra, no tracking. run_method chains one method's epochs in
-process as a loop over run_epoch (the sweep job, a person's epochs, the benchmark and the tests
-use it); the pipeline's stages run the same pieces one per process.
+process as a loop over run_epoch (library users, the benchmark and the tests use it); the
+pipeline's stages (one per process under DVC, in process in a sweep job or a person's epochs)
+run the same pieces.
 """
 
 from __future__ import annotations
@@ -193,15 +194,16 @@ class Epoch:
 def run_epoch(
     world: WorldConfig, setup: ExpertSetup, method: MethodSetup, protocol: ProtocolConfig, ensemble: EnsembleConfig,
     novice: Ensemble, dataset: Records, epoch: int, seed: int, *, rollout: Records | None = None,
-    progress: Progress | None = None, history: Sequence[Records] = (),
+    progress: Progress | None = None, history: Sequence[Records] = (), start_set: EvalConfig | None = None,
 ) -> Epoch:
     """Epoch i of Algorithm 1: roll out pi_i = gate ? expert : N_i (or take `rollout`, a person's
     session's records), D <- D u D_i, N_{i+1} <- fit on D with the epoch's ensemble seed.
-    history: this method's rollouts of epochs 1..i-1 (read by thriftydagger's risk model only)."""
+    history: this method's rollouts of epochs 1..i-1 (read by thriftydagger's risk model only);
+    start_set: S's settings for protocol.starts = random (the evaluation config's)."""
     if rollout is None:
         rollout = rollout_epoch(world, setup, method, novice, epoch, labels=protocol.labels_per_epoch, starts=protocol.starts,
                                 max_steps=protocol.max_steps_per_epoch, seed=seed, progress=progress,
-                                dataset=dataset, history=history)
+                                dataset=dataset, history=history, start_set=start_set)
     dataset = aggregate([dataset, rollout])
     config = dataclasses.replace(ensemble, seed=training_seed(seed, method.name, epoch))
     trained, report = train_novice(dataset, config)
@@ -230,17 +232,18 @@ class MethodRun:
 def run_method(
     world: WorldConfig, setup: ExpertSetup, method: MethodSetup, protocol: ProtocolConfig, ensemble: EnsembleConfig,
     seed_data: Records, first_novice: Ensemble, seed: int,
-    on_epoch: Callable[[int, Epoch], None] | None = None,
+    on_epoch: Callable[[int, Epoch], None] | None = None, start_set: EvalConfig | None = None,
 ) -> MethodRun:
     """Algorithm 1 for one method: epochs 1..K from the shared N_1 (trained on D_BC), as a loop
-    over run_epoch; on_epoch(i, epoch) sees each epoch's result (to persist it)."""
+    over run_epoch; on_epoch(i, epoch) sees each epoch's result (to persist it); start_set: S's
+    settings for protocol.starts = random."""
     timings = {"epoch_s": 0.0}
     novices, rollouts, counts = [first_novice], [], [seed_data.n_labels]
     dataset = seed_data
     for i in range(1, protocol.epochs + 1):
         t0 = time.perf_counter()
         result = run_epoch(world, setup, method, protocol, ensemble, novices[-1], dataset, i, seed,
-                           history=tuple(rollouts))
+                           history=tuple(rollouts), start_set=start_set)
         timings["epoch_s"] += time.perf_counter() - t0
         dataset = result.dataset
         rollouts.append(result.rollout)

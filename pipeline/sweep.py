@@ -90,7 +90,7 @@ def _groups(job_dirs: list[Path]) -> dict[Path, str]:
 def summarise(sweep_dir: Path) -> tuple[str, dict, dict]:
     """Per job (one condition, every training seed inside it): mean and 95 % CI over its seeds of
     the final metrics (of its method) and its learning curve."""
-    paths = sorted(sweep_dir.glob("*/report/results.json"))
+    paths = sorted(sweep_dir.glob("*/report/results.json"), key=lambda p: (len(p.parent.parent.name), p.parent.parent.name))
     groups = _groups([p.parent.parent for p in paths])
     summary: dict[str, dict] = {}
     curves: dict[str, list[dict]] = {}

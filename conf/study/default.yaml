@@ -11,7 +11,7 @@ factors:
   expert:        # the simulated expert's imperfections
     human: [expert=human]
     ideal: [expert=ideal]
-  train_starts:  # where the training rollouts start (HG-DAgger's and DAgger's epochs, and D_BC)
+  train_starts:  # where the training rollouts start (HG-DAgger's and DAgger's epochs; D_BC and BC stay nominal)
     nominal: [protocol.starts=nominal]
     random: [protocol.starts=random]
   spacing:       # obstacle spacing: the paper's 30 +- 5 m or denser
