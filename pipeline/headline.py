@@ -6,6 +6,7 @@ import json
 import sys
 
 from hgd.algorithms.methods import display_name
+from hgd.evaluation.stats import verdict_word
 from pipeline.config import ROOT
 from pipeline.report import interval
 
@@ -27,7 +28,7 @@ def main() -> None:
         print("".join(c.ljust(w) for c, w in zip(r, widths)))
     print()
     for k, c in results.get("claims", {}).items():
-        print(f"{k:<6}{ {True: 'holds', False: 'fails', None: 'undecided'}[c.get('holds')]:<10} {c.get('sentence', '')}")
+        print(f"{k:<6}{verdict_word(c.get('holds')):<10} {c.get('sentence', '')}")
 
 
 if __name__ == "__main__":

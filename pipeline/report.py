@@ -26,6 +26,7 @@ from hgd.evaluation.plots import (
     safety_figure,
     trajectories_figure,
 )
+from hgd.evaluation.stats import verdict_word
 from pipeline import config as C
 from pipeline.artifacts import read_json, read_records, read_risk_map, write_bytes, write_json, write_text
 from pipeline.common import StageContext, run_stage
@@ -243,7 +244,7 @@ def _int(v: Any) -> Any:
 
 
 def _verdict(holds: bool | None) -> str:
-    return {True: "Holds", False: "Fails", None: "Undecided"}[holds]
+    return verdict_word(holds).capitalize()
 
 
 def _ratio(a: Any, b: Any) -> float | None:

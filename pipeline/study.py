@@ -31,6 +31,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from hgd.algorithms.methods import METHOD_NAMES, method
 from hgd.errors import ConfigError, HgdError
+from hgd.evaluation.stats import verdict_word
 from pipeline import config as C
 from pipeline.artifacts import Layout, write_bytes, write_json, write_text
 from pipeline.common import fail, run_stages
@@ -169,10 +170,6 @@ def main(argv: list[str] | None = None) -> dict:
     return study
 
 
-def _verdict(claim: dict) -> str:
-    return {True: "holds", False: "fails", None: "undecided"}[claim.get("holds")]
-
-
 def render(study: dict) -> str:
     lines = ["# Where the claims hold", "",
              f"Each condition: the main job's configuration with its overrides, every method over training seeds "
@@ -181,7 +178,7 @@ def render(study: dict) -> str:
              "| condition | " + " | ".join(CLAIMS) + " | HG-DAgger coll./m | DAgger coll./m | BC coll./m | "
              "HG-DAgger progress |", "|---|" + "---|" * (len(CLAIMS) + 4)]
     for c in study["conditions"]:
-        cells = [_verdict(c["claims"].get(k, {})) for k in CLAIMS]
+        cells = [verdict_word(c["claims"].get(k, {}).get("holds")) for k in CLAIMS]
         rates = [_mean(c, m, "collision_rate") for m in ("hgdagger", "dagger", "bc")]
         lines.append(f"| {c['name']} | " + " | ".join(cells) + " | " + " | ".join(rates) + f" | "
                      f"{_mean(c, 'hgdagger', 'progress')} |")
