@@ -30,9 +30,11 @@ stages:
     do:
       desc: "D_i, I_i: one epoch of the method's gated rollouts with N_i"
       cmd: python -m pipeline.rollout method=${item.method} epoch=${item.epoch}
+      # N_i and the D it was trained on (robot-gated gates read both; ThriftyDAgger also reads the
+      # method's earlier rollouts, which N_i depends on through D)
       deps: [pipeline/rollout.py, hgd/errors.py, hgd/world, hgd/experts, hgd/algorithms, hgd/novice, hgd/protocol.py,
              hgd/evaluation, hgd/person, pipeline/common.py, pipeline/config.py, pipeline/artifacts.py,
-             "${item.novice_in}"]
+             "${item.novice_in}", "${item.dataset_in}"]
       params:
         - protocol.seeds
         - env
@@ -93,9 +95,9 @@ stages:
           cache: false
 
   evaluate:
-    foreach: [bc, dagger, hgdagger]
+    foreach: ${protocol.methods}
     do:
-      desc: "learning curve over N_1..N_{K+1} and the final novice's test drives"
+      desc: "learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden"
       cmd: python -m pipeline.evaluate method=${item}
       deps: [pipeline/evaluate.py, hgd/world, hgd/evaluation, hgd/experts, hgd/novice, hgd/algorithms, pipeline/common.py,
              pipeline/config.py, pipeline/artifacts.py, outputs/seed, "outputs/${item}"]
@@ -111,7 +113,7 @@ stages:
     deps: [pipeline/risk.py, hgd/world, hgd/evaluation, hgd/experts, hgd/novice, pipeline/common.py, pipeline/config.py,
            pipeline/artifacts.py, outputs/hgdagger, outputs/threshold]
     params: [protocol.seeds, env, expert.gate, protocol.epochs, eval]
-    outs: [outputs/eval/risk]
+    outs: [outputs/risk]
     metrics:
       - outputs/metrics/risk.json:
           cache: false
@@ -120,20 +122,35 @@ stages:
     desc: "Bhattacharyya distance of each method's steering to the expert's, on matched drives"
     cmd: python -m pipeline.compare
     deps: [pipeline/compare.py, hgd/evaluation, hgd/experts, hgd/world, hgd/algorithms, hgd/protocol.py,
-           pipeline/common.py, pipeline/config.py, pipeline/artifacts.py, outputs/eval/bc, outputs/eval/dagger,
-           outputs/eval/hgdagger]
+           pipeline/common.py, pipeline/config.py, pipeline/artifacts.py, outputs/eval,
+           conf/expert/human.yaml, conf/expert/ideal.yaml]  # the `ideal` reference's person (composed from conf/)
     params: [protocol.seeds, env, expert, eval]
-    outs: [outputs/eval/compare]
+    outs: [outputs/compare]
     metrics:
       - outputs/metrics/compare.json:
           cache: false
+
+  fallback:
+    foreach: ${protocol.methods}
+    do:
+      desc: "the future work at test time: the final novice under a doubt-gated fallback (brake, expert)"
+      cmd: python -m pipeline.fallback method=${item}
+      deps: [pipeline/fallback.py, hgd/world, hgd/evaluation, hgd/experts, hgd/novice, hgd/algorithms,
+             pipeline/common.py, pipeline/config.py, pipeline/artifacts.py, outputs/threshold, "outputs/${item}",
+             conf/expert/human.yaml, conf/expert/ideal.yaml]  # the expert fallback's person (the `ideal` preset's)
+      params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
+      outs: ["outputs/fallback/${item}"]
+      metrics:
+        - outputs/metrics/fallback-${item}.json:
+            cache: false
 
   report:
     desc: "report.md, results.json and figures over seeds, beside the paper's numbers, with a verdict per claim"
     cmd: python -m pipeline.report
     deps: [pipeline/report.py, pipeline/results.py, hgd/evaluation, hgd/algorithms, hgd/world, pipeline/common.py,
-           pipeline/config.py, pipeline/artifacts.py, params.yaml, outputs/eval, outputs/threshold, outputs/bc,
-           outputs/dagger, outputs/hgdagger]  # params.yaml: the report carries the resolved config and its hash
+           pipeline/config.py, pipeline/artifacts.py, params.yaml, outputs/eval, outputs/threshold, outputs/risk,
+           outputs/compare, outputs/fallback, pipeline/report_study.py,
+           outputs/study/study.json]  # params.yaml: the report carries the resolved config and its hash; study.json: its "Where the claims hold" tables
     outs:
       - outputs/report:
           cache: false

@@ -87,6 +87,12 @@ protocol:
   - 4
   - 5
   starts: nominal
+  methods:
+  - bc
+  - dagger
+  - hgdagger
+  - ensembledagger
+  - thriftydagger
 eval:
   curve_layouts: 8
   layout_seed: 20190520
@@ -121,16 +127,20 @@ eval:
   map_headings: gate
   steering_bins: 41
   steering_range: 0.5
+  fallback_tau_multiple: 1.0
+  fallback_hold_s: 1.0
+  fallback_multiples:
+  - 0.33
+  - 0.5
+  - 1.0
+  - 2.0
+  - 3.0
+  - 5.0
+  - 10.0
 tracking:
   enabled: true
   uri: sqlite:///outputs/mlflow.db
   experiment: hgd
-robot:
-  tau_doubt: 0.001
-  tau_discrepancy: 0.05
-  alpha: 0.01
-  risk_horizon_s: 2.5
-  agreement_tolerance: null
 methods:
   bc:
     name: bc
@@ -142,6 +152,17 @@ methods:
       decay: 0.85
   hgdagger:
     name: hgdagger
+  ensembledagger:
+    name: ensembledagger
+    robot:
+      tau_doubt: 0.001
+      tau_discrepancy: 0.05
+  thriftydagger:
+    name: thriftydagger
+    robot:
+      alpha: 0.01
+      risk_horizon_s: 2.5
+      agreement_tolerance: null
 chain:
   bc-1:
     method: bc
@@ -263,3 +284,83 @@ chain:
     rollout: outputs/hgdagger/epoch_5/rollouts
     dataset: outputs/hgdagger/epoch_5/datasets
     novice: outputs/hgdagger/epoch_5/novices
+  ensembledagger-1:
+    method: ensembledagger
+    epoch: 1
+    novice_in: outputs/seed/novices
+    dataset_in: outputs/seed/datasets
+    rollout: outputs/ensembledagger/epoch_1/rollouts
+    dataset: outputs/ensembledagger/epoch_1/datasets
+    novice: outputs/ensembledagger/epoch_1/novices
+  ensembledagger-2:
+    method: ensembledagger
+    epoch: 2
+    novice_in: outputs/ensembledagger/epoch_1/novices
+    dataset_in: outputs/ensembledagger/epoch_1/datasets
+    rollout: outputs/ensembledagger/epoch_2/rollouts
+    dataset: outputs/ensembledagger/epoch_2/datasets
+    novice: outputs/ensembledagger/epoch_2/novices
+  ensembledagger-3:
+    method: ensembledagger
+    epoch: 3
+    novice_in: outputs/ensembledagger/epoch_2/novices
+    dataset_in: outputs/ensembledagger/epoch_2/datasets
+    rollout: outputs/ensembledagger/epoch_3/rollouts
+    dataset: outputs/ensembledagger/epoch_3/datasets
+    novice: outputs/ensembledagger/epoch_3/novices
+  ensembledagger-4:
+    method: ensembledagger
+    epoch: 4
+    novice_in: outputs/ensembledagger/epoch_3/novices
+    dataset_in: outputs/ensembledagger/epoch_3/datasets
+    rollout: outputs/ensembledagger/epoch_4/rollouts
+    dataset: outputs/ensembledagger/epoch_4/datasets
+    novice: outputs/ensembledagger/epoch_4/novices
+  ensembledagger-5:
+    method: ensembledagger
+    epoch: 5
+    novice_in: outputs/ensembledagger/epoch_4/novices
+    dataset_in: outputs/ensembledagger/epoch_4/datasets
+    rollout: outputs/ensembledagger/epoch_5/rollouts
+    dataset: outputs/ensembledagger/epoch_5/datasets
+    novice: outputs/ensembledagger/epoch_5/novices
+  thriftydagger-1:
+    method: thriftydagger
+    epoch: 1
+    novice_in: outputs/seed/novices
+    dataset_in: outputs/seed/datasets
+    rollout: outputs/thriftydagger/epoch_1/rollouts
+    dataset: outputs/thriftydagger/epoch_1/datasets
+    novice: outputs/thriftydagger/epoch_1/novices
+  thriftydagger-2:
+    method: thriftydagger
+    epoch: 2
+    novice_in: outputs/thriftydagger/epoch_1/novices
+    dataset_in: outputs/thriftydagger/epoch_1/datasets
+    rollout: outputs/thriftydagger/epoch_2/rollouts
+    dataset: outputs/thriftydagger/epoch_2/datasets
+    novice: outputs/thriftydagger/epoch_2/novices
+  thriftydagger-3:
+    method: thriftydagger
+    epoch: 3
+    novice_in: outputs/thriftydagger/epoch_2/novices
+    dataset_in: outputs/thriftydagger/epoch_2/datasets
+    rollout: outputs/thriftydagger/epoch_3/rollouts
+    dataset: outputs/thriftydagger/epoch_3/datasets
+    novice: outputs/thriftydagger/epoch_3/novices
+  thriftydagger-4:
+    method: thriftydagger
+    epoch: 4
+    novice_in: outputs/thriftydagger/epoch_3/novices
+    dataset_in: outputs/thriftydagger/epoch_3/datasets
+    rollout: outputs/thriftydagger/epoch_4/rollouts
+    dataset: outputs/thriftydagger/epoch_4/datasets
+    novice: outputs/thriftydagger/epoch_4/novices
+  thriftydagger-5:
+    method: thriftydagger
+    epoch: 5
+    novice_in: outputs/thriftydagger/epoch_4/novices
+    dataset_in: outputs/thriftydagger/epoch_4/datasets
+    rollout: outputs/thriftydagger/epoch_5/rollouts
+    dataset: outputs/thriftydagger/epoch_5/datasets
+    novice: outputs/thriftydagger/epoch_5/novices

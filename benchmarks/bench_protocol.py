@@ -2,8 +2,8 @@
 
     python benchmarks/bench_protocol.py [--seed 0] [--eval-roads 4]
 
-Default world, the `human` expert preset, ProtocolConfig() (|D_BC| = 10 000, K = 5
-epochs of 2 000 labels), EnsembleConfig() for every novice:
+Default world, the default expert (HumanConfig(): the `human` preset's person), ProtocolConfig()
+(|D_BC| = 10 000, K = 5 epochs of 2 000 labels), EnsembleConfig() for every novice:
 
   seed        D_BC by expert-only driving
   N_1         the shared first novice, trained on D_BC
@@ -26,7 +26,7 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from hgd.algorithms.methods import METHOD_NAMES  # noqa: E402
+from hgd.algorithms.methods import PAPER_METHODS  # noqa: E402
 from hgd.novice.ensemble import Ensemble, EnsembleConfig  # noqa: E402
 from hgd.protocol import (  # noqa: E402
     Epoch,
@@ -80,7 +80,7 @@ def main() -> None:
 
     world, setup, protocol, ensemble = WorldConfig(), ExpertSetup(), ProtocolConfig(), EnsembleConfig()
     seed = args.seed
-    print(f"hgd full protocol: seed {seed}, preset {setup.preset!r}, |D_BC| = {protocol.seed_labels}, "
+    print(f"hgd full protocol: seed {seed}, person {setup.human}, |D_BC| = {protocol.seed_labels}, "
           f"K = {protocol.epochs} epochs x {protocol.labels_per_epoch} labels, ensemble {ensemble.members} x "
           f"{ensemble.hidden} ({ensemble.max_epochs} max epochs), {os.cpu_count()} CPU(s)")
 
@@ -96,7 +96,7 @@ def main() -> None:
     timings.append(("N_1 training", time.perf_counter() - t0))
 
     runs: dict[str, MethodRun] = {}
-    for name in METHOD_NAMES:
+    for name in PAPER_METHODS:
         train_s = [0.0]
 
         def on_epoch(i: int, epoch: Epoch, train_s: list[float] = train_s) -> None:

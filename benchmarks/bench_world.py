@@ -31,7 +31,7 @@ import gymnasium as gym
 import numpy as np
 
 import hgd
-from hgd.experts import HumanGate, ScriptedExpert, SimulatedHuman, human_preset
+from hgd.experts import HumanConfig, HumanGate, ScriptedExpert, SimulatedHuman
 from hgd.world import WeaveSim, WorldConfig
 
 ACTION = (0.0, 4.5)
@@ -164,7 +164,7 @@ def gated_drive_states(seed: int = 0):
     """States of one 1 km drive by a wandering novice under the human gate (both gate branches)."""
     env = gym.make(hgd.ENV_ID).unwrapped
     w = env.world
-    human = SimulatedHuman(ScriptedExpert(w), human_preset("human"), w.dt)
+    human = SimulatedHuman(ScriptedExpert(w), HumanConfig(), w.dt)
     gate = HumanGate(w)
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
@@ -220,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
     env, states, takeovers = gated_drive_states()
     w, layout = env.world, env.layout
     expert = ScriptedExpert(w)
-    human = SimulatedHuman(expert, human_preset("human"), w.dt)
+    human = SimulatedHuman(expert, HumanConfig(), w.dt)
     gate = HumanGate(w)
     us_expert = per_call_us(expert.act, states, layout, args.repeats)
     us_human = per_call_us(human.act, states, layout, args.repeats, before=lambda: human.reset(0))

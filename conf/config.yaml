@@ -12,8 +12,9 @@ defaults:
   - _self_
 
 
-# The robot-gated methods (method=ensembledagger|thriftydagger; not in the main job): why each
-# default is what it is: hgd.algorithms.gates.RobotGateConfig.
+# The robot-gated methods' settings (ensembledagger, thriftydagger: in the main job through
+# protocol.methods; params.yaml files each key under the method that reads it): why each default
+# is what it is: hgd.algorithms.gates.RobotGateConfig.
 robot:
   tau_doubt: 0.001  # EnsembleDAgger's doubt threshold (the committed five-seed run's mean learned tau, rounded)
   tau_discrepancy: 0.05  # EnsembleDAgger's action-discrepancy threshold (0.2 m drift in 1 s at 4.5 m/s)

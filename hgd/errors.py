@@ -6,7 +6,7 @@ class HgdError(ValueError):
 
 
 class ConfigError(HgdError):
-    """An invalid setting, e.g. a non-positive lane width or an unknown preset."""
+    """An invalid setting, e.g. a non-positive lane width or an unknown method name."""
 
 
 class DataError(HgdError):

@@ -22,36 +22,39 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 from hgd.algorithms.gates import ExpertOnlyGate, Gate, RobotGateConfig
-from hgd.algorithms.methods import GateContext
+from hgd.algorithms.methods import ALL_METHODS, GateContext
 from hgd.algorithms.methods import method as get_method
 from hgd.algorithms.records import Records
 from hgd.algorithms.rollout import Novice, collect, derive_seed
-from hgd.algorithms.schedules import BetaSchedule, ExponentialSchedule
+from hgd.algorithms.schedules import MAX_EPOCHS, BetaSchedule, ExponentialSchedule
 from hgd.algorithms.threshold import ThresholdFit, fit_threshold
 from hgd.errors import ConfigError, DataError
 from hgd.evaluation.config import EvalConfig
 from hgd.evaluation.starts import RandomStarts
 from hgd.experts.gate import GateConfig
-from hgd.experts.human import HumanConfig, SimulatedHuman, human_preset
+from hgd.experts.human import HumanConfig, SimulatedHuman
 from hgd.experts.scripted import ExpertConfig, ScriptedExpert
 from hgd.novice.ensemble import Ensemble, EnsembleConfig, TrainingReport
 from hgd.person.config import PERSON_KINDS, JoystickConfig, KeyboardConfig, default_input
+from hgd.validate import SEED_MAX, Range, check_number, check_ranges, number
 from hgd.world.config import WorldConfig
 from hgd.world.sim import WeaveSim
 
 Progress = Callable[[int, int], None]
 
+MAX_STEPS = 10_000_000  # steps (or labels) of one collection: a step is a 114-byte row of Records, 10 million ~1.1 GB
+MAX_SEEDS = 1_000  # training seeds of one protocol: each reruns every method's epochs
+
 
 @dataclass(frozen=True)
 class ExpertSetup:
-    """Who labels: pi_H, the simulated person around it (a preset or explicit), their gate;
-    or (kind keyboard | joystick) a real person at that device, mapped by `input`."""
+    """Who labels: pi_H, the simulated person around it (`human`: by default the paper-faithful
+    person), their gate; or (kind keyboard | joystick) a real person at that device, mapped by `input`."""
 
-    preset: str = "human"
-    human: HumanConfig | None = None  # overrides the preset when given
+    kind: str = "simulated"  # simulated | keyboard | joystick
+    human: HumanConfig = field(default_factory=HumanConfig)
     driver: ExpertConfig = field(default_factory=ExpertConfig)
     gate: GateConfig = field(default_factory=GateConfig)
-    kind: str = "simulated"  # simulated | keyboard | joystick
     input: KeyboardConfig | JoystickConfig | None = None  # a person's device mapping (default: the kind's)
 
     def __post_init__(self) -> None:
@@ -63,9 +66,6 @@ class ExpertSetup:
             elif type(self.input) is not type(default_input(self.kind)):
                 raise ConfigError(f"expert.kind {self.kind!r} needs a {type(default_input(self.kind)).__name__} "
                                   f"as expert.input, got {type(self.input).__name__}")
-
-    def human_config(self) -> HumanConfig:
-        return self.human if self.human is not None else human_preset(self.preset)
 
 
 @dataclass(frozen=True)
@@ -80,41 +80,52 @@ class MethodSetup:
 
 @dataclass(frozen=True)
 class ProtocolConfig:
-    seed_labels: int = 10_000  # |D_BC|
-    epochs: int = 5  # K
-    labels_per_epoch: int = 2_000
-    max_steps_per_epoch: int = 40_000  # bounds HG-DAgger epochs whose novice rarely needs help
-    max_seed_steps: int = 200_000
-    seeds: tuple[int, ...] = (1, 2, 3, 4, 5)  # training seeds: the whole protocol runs once for each
+    # Every number has a range (hgd.validate), bounded where it drives time or memory: a step is
+    # simulated and recorded (a row of Records), an epoch retrains the ensemble, a seed reruns it all.
+    seed_labels: int = number(10_000, 1, MAX_STEPS)  # |D_BC|, [1, 10 million]
+    epochs: int = number(5, 1, MAX_EPOCHS)  # K, [1, 100]: one rollout, aggregate and training stage per method each
+    labels_per_epoch: int = number(2_000, 0, MAX_STEPS)  # [0, 10 million]
+    # [1, 10 million]: bounds HG-DAgger epochs whose novice rarely needs help
+    max_steps_per_epoch: int = number(40_000, 1, MAX_STEPS)
+    max_seed_steps: int = number(200_000, 1, MAX_STEPS)  # [1, 10 million]
+    # training seeds: the whole protocol runs once for each; 1 to MAX_SEEDS = 1,000 of them, each in [0, 2**31 - 1]
+    seeds: tuple[int, ...] = (1, 2, 3, 4, 5)
     starts: str = "nominal"  # training rollouts of DAgger and HG-DAgger: nominal (lane centre) | random (in S)
+    # the methods a pipeline run compares (its DAG): the paper's three and the robot-gated two beyond it
+    methods: tuple[str, ...] = ALL_METHODS
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            if f.name in ("seeds", "starts"):
-                continue
-            value = getattr(self, f.name)
-            minimum = 1 if f.name in ("seed_labels", "epochs", "max_seed_steps", "max_steps_per_epoch") else 0
-            if not isinstance(value, int) or isinstance(value, bool) or value < minimum:
-                raise ConfigError(f"protocol.{f.name} must be an integer >= {minimum}, got {value!r}")
+        check_ranges(self, "protocol")
         seeds = list(self.seeds)
-        if not seeds:
-            raise ConfigError("protocol.seeds must list at least one training seed, got []")
-        bad = [s for s in seeds if isinstance(s, bool) or not isinstance(s, int) or s < 0]
-        if bad:
-            raise ConfigError(f"protocol.seeds must be non-negative integers, got {bad[0]!r} in {seeds}")
+        if not 1 <= len(seeds) <= MAX_SEEDS:
+            raise ConfigError(f"protocol.seeds must list 1 to {MAX_SEEDS} training seed values, got {len(seeds)}")
+        for i, s in enumerate(seeds):
+            check_number(f"protocol.seeds[{i}]", s, Range(0, SEED_MAX), integer=True)
         twice = sorted({s for s in seeds if seeds.count(s) > 1})
         if twice:
             raise ConfigError(f"protocol.seeds lists {', '.join(map(str, twice))} more than once: {seeds}")
-        object.__setattr__(self, "seeds", tuple(seeds))
+        object.__setattr__(self, "seeds", tuple(int(s) for s in seeds))
         if self.starts not in ("nominal", "random"):
             raise ConfigError(f"protocol.starts must be nominal or random, got {self.starts!r}")
+        methods = list(self.methods) if isinstance(self.methods, (list, tuple)) else None
+        if not methods:
+            raise ConfigError(f"protocol.methods must list at least one method, got {self.methods!r}")
+        for name in methods:
+            try:
+                get_method(name)
+            except ConfigError as exc:
+                raise ConfigError(f"protocol.methods: {exc}") from None
+        twice = sorted({m for m in methods if methods.count(m) > 1})
+        if twice:
+            raise ConfigError(f"protocol.methods lists {', '.join(twice)} more than once: {methods}")
+        object.__setattr__(self, "methods", tuple(methods))
 
 
 def make_expert(world: WorldConfig, setup: ExpertSetup) -> SimulatedHuman:
     if setup.kind != "simulated":
         raise ConfigError(f"expert kind {setup.kind!r} is a real person: their labels come from a real-time "
                           "session with their input device, not from a simulated expert")
-    return SimulatedHuman(ScriptedExpert(world, setup.driver), setup.human_config(), world.dt)
+    return SimulatedHuman(ScriptedExpert(world, setup.driver), setup.human, world.dt)
 
 
 def make_gate(world: WorldConfig, method: MethodSetup, epoch: int, setup: ExpertSetup, *,

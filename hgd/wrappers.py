@@ -34,7 +34,7 @@ import numpy as np
 
 from hgd.algorithms.rollout import derive_seed
 from hgd.errors import ConfigError
-from hgd.experts.human import HumanConfig, SimulatedHuman, human_preset
+from hgd.experts.human import HumanConfig, SimulatedHuman
 from hgd.experts.scripted import ExpertConfig, ScriptedExpert
 from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout
@@ -103,8 +103,8 @@ class ExpertLabels(_SimAttributes, gym.Wrapper, gym.utils.RecordConstructorArgs)
 
     expert: anything with act(state, layout) -> (steering, speed) and optionally reset(seed) and
     feedback(executed) (a SimulatedHuman built otherwise, a bare ScriptedExpert);
-    default: pi_H (ScriptedExpert with `driver`) inside SimulatedHuman with `preset` (a preset
-    name or a HumanConfig), or pi_H alone for preset=None. Built from the env's world.
+    default: pi_H (ScriptedExpert with `driver`) inside SimulatedHuman with `human` (a HumanConfig;
+    default the paper-faithful person), or pi_H alone for human=None. Built from the env's world.
 
     Per episode the expert is reset with, in order of precedence: reset(options={"expert_seed":
     n}) (taken out of the options before they reach the env), info["expert_seed"] from a
@@ -122,20 +122,21 @@ class ExpertLabels(_SimAttributes, gym.Wrapper, gym.utils.RecordConstructorArgs)
     what collect would.
     """
 
-    def __init__(self, env: gym.Env, expert: Any = None, preset: str | HumanConfig | None = "human", *,
+    def __init__(self, env: gym.Env, expert: Any = None, human: HumanConfig | None = HumanConfig(), *,
                  driver: ExpertConfig | None = None, tolerance: float = 1e-5) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self, expert=expert, preset=preset, driver=driver, tolerance=tolerance)
+        gym.utils.RecordConstructorArgs.__init__(self, expert=expert, human=human, driver=driver, tolerance=tolerance)
         gym.Wrapper.__init__(self, env)
         if not (np.isfinite(tolerance) and tolerance >= 0):
             raise ConfigError(f"ExpertLabels tolerance must be a non-negative number, got {tolerance!r}")
         if expert is None:
             world = self.world
             pi_h = ScriptedExpert(world, driver)
-            if preset is None:
+            if human is None:
                 expert = pi_h
+            elif isinstance(human, HumanConfig):
+                expert = SimulatedHuman(pi_h, human, world.dt)
             else:
-                config = preset if isinstance(preset, HumanConfig) else human_preset(preset)
-                expert = SimulatedHuman(pi_h, config, world.dt)
+                raise ConfigError(f"ExpertLabels human must be a HumanConfig or None, got {type(human).__name__}")
         elif not callable(getattr(expert, "act", None)):
             raise ConfigError(f"ExpertLabels expert {type(expert).__name__} has no act(state, layout)")
         self.expert = expert

@@ -131,13 +131,18 @@ class Layout:
     def evaluation_dir(self, method: str) -> Path:
         return self.root / "eval" / method
 
+    # risk and compare live beside eval/, which holds only the methods' folders: compare and the
+    # report read eval/ as one directory (DVC cannot list a folder per configured method)
     @property
     def risk_root(self) -> Path:
-        return self.root / "eval" / "risk"
+        return self.root / "risk"
 
     @property
     def compare_root(self) -> Path:
-        return self.root / "eval" / "compare"
+        return self.root / "compare"
+
+    def fallback_dir(self, method: str) -> Path:
+        return self.root / "fallback" / method
 
     # -- one seed's files ------------------------------------------------------------------
     def dataset(self, method: str | None, epoch: int) -> Path:
@@ -155,6 +160,10 @@ class Layout:
     def evaluation(self, method: str) -> Path:
         """This seed's folder of `method`'s evaluation (curve.json, final.json, drives.npz)."""
         return self._own(self.evaluation_dir(method))
+
+    def fallback(self, method: str) -> Path:
+        """This seed's fallback evaluation of `method`'s final novice (fallback.json)."""
+        return self._own(self.fallback_dir(method)) / "fallback.json"
 
     @property
     def risk_dir(self) -> Path:

@@ -14,6 +14,11 @@ and train stages make D and the next novice in the same root. novice=PATH drives
 N_i instead of root's. A session is one run of the protocol: its files are named by the
 first of protocol.seeds (seed_1 by default). To start a person's epochs from the simulated
 expert's D_BC and N_1, copy outputs/seed/ into root first.
+
+The window marks tau on the doubt bar: expert.session.threshold, or when that is null the
+threshold stage's tau for the seed (root/threshold/, else outputs/threshold/; see
+pipeline.rollout.person_session); expert.session.show_threshold=false hides it. The console
+shows the labels collected and the rollout under way.
 """
 
 from __future__ import annotations

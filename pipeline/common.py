@@ -42,12 +42,12 @@ class StageContext:
     series: list[tuple[str, float, int]] = field(default_factory=list)
 
     @contextmanager
-    def progress(self, total: int, desc: str, unit: str = "label") -> Iterator[Any]:
-        """A progress bar on a terminal only (nothing on a log file or a pipe)."""
+    def progress(self, total: int, desc: str, unit: str = "label", bar_format: str | None = None) -> Iterator[Any]:
+        """A progress bar on a terminal only (nothing on a log file or a pipe); bar_format is tqdm's."""
         from tqdm import tqdm
 
         bar = tqdm(total=total, desc=f"[seed {self.cfg.seed}] {desc}", unit=unit, leave=False, dynamic_ncols=True,
-                   file=sys.stderr, disable=True if not self.show_progress else None)
+                   file=sys.stderr, disable=True if not self.show_progress else None, bar_format=bar_format)
         try:
             yield bar
         finally:

@@ -4,8 +4,9 @@ drives (python -m pipeline.compare).
 Each method's final novice drove the final test episodes (stage evaluate:
 hgd.evaluation.driving.final_episodes, the same layouts, starts and step caps for every
 method and training seed). Two references drive the same episodes: the simulated person of
-the config (its preset, or its explicit human settings; for a person-collected run, that
-preset's simulated person) and the `ideal` preset (no delay, noise or overcorrection). Each
+the config (expert.human; for a person-collected run, the simulated person its config holds) and
+the person of the `ideal` preset (conf/expert/ideal.yaml: no delay, noise or overcorrection), both
+with the config's pi_H (expert.driver). Each
 distribution is a histogram of executed steering angles with eval.steering_bins equal bins
 on [-eval.steering_range, eval.steering_range] (saturated angles clipped into the edge
 bins); D_B = -ln sum sqrt(p q).
@@ -36,12 +37,12 @@ def run(ctx: StageContext) -> dict:
     if not present:
         raise MissingArtifact(f"no test drives for seed {layout.seed} under {layout.root / 'eval'}: run the evaluate stage first")
     setup = dataclasses.replace(C.expert_setup(cfg), kind="simulated", input=None)
-    ideal = dataclasses.replace(setup, preset="ideal", human=None)
+    ideal = dataclasses.replace(setup, human=C.preset_human("ideal"))
     episodes = final_episodes(world, ev)
     with ctx.progress(2 * len(episodes), "compare: expert drives", unit="drive") as bar:
         expert, expert_drives = driving_performance(make_expert(world, setup), world, episodes, ev,
                                                     progress=lambda k: bar.update(1))
-        if ideal.human_config() == setup.human_config():
+        if ideal.human == setup.human:
             ideal_summary, ideal_drives = expert, expert_drives
         else:
             ideal_summary, ideal_drives = driving_performance(make_expert(world, ideal), world, episodes, ev,

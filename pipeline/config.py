@@ -17,18 +17,19 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import MISSING, DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from hgd.algorithms.gates import RobotGateConfig
-from hgd.algorithms.schedules import make_schedule
+from hgd.algorithms.methods import ALL_METHODS
+from hgd.algorithms.schedules import SCHEDULES, make_schedule
 from hgd.errors import ConfigError
 from hgd.evaluation.config import EvalConfig
 from hgd.experts.gate import GateConfig
 from hgd.experts.human import HumanConfig
 from hgd.experts.scripted import ExpertConfig
 from hgd.novice.ensemble import EnsembleConfig
-from hgd.person.config import JoystickConfig, KeyboardConfig, SessionConfig
+from hgd.person.config import PERSON_KINDS, SessionConfig, default_input
 from hgd.protocol import ExpertSetup, MethodSetup, ProtocolConfig
 from hgd.world.config import WorldConfig, from_mapping
 from pipeline.plan import chain
@@ -38,68 +39,84 @@ CONF_DIR = ROOT / "conf"
 PARAMS_FILE = ROOT / "params.yaml"
 
 
-@cache
-def schema_of(cls: type) -> type:
-    """A mutable OmegaConf-friendly twin of a frozen hgd config dataclass (tuples become lists)."""
+def _fields(cls: type, **retype: type | None) -> list[tuple[str, Any, Any]]:
+    """(name, type, field) of each field of a frozen hgd config dataclass, OmegaConf-friendly, with
+    the dataclass's own default: a tuple becomes a list, a config dataclass its twin (schema_of), a
+    field without a default a mandatory value (???); `retype` narrows a field OmegaConf cannot
+    type (a union of config dataclasses) to one of them, or leaves it out (None)."""
     hints = typing.get_type_hints(cls)
     specs = []
     for f in dataclasses.fields(cls):
-        kind = hints[f.name]
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
+        kind = retype[f.name] if f.name in retype else hints[f.name]
+        if kind is None:
+            continue
+        if dataclasses.is_dataclass(kind):
+            specs.append((f.name, Any, _nested(kind)))
+            continue
+        default = f.default if f.default is not dataclasses.MISSING else MISSING
+        if f.default_factory is not dataclasses.MISSING:
+            default = f.default_factory()
         if typing.get_origin(kind) is tuple:
             kind = list[typing.get_args(kind)[0]]  # type: ignore[valid-type]
             specs.append((f.name, kind, dataclasses.field(default_factory=lambda d=default: list(d))))
         else:
             specs.append((f.name, kind, dataclasses.field(default=default)))
-    schema = dataclasses.make_dataclass(f"{cls.__name__}Schema", specs)
+    return specs
+
+
+def _schema(name: str, specs: list[tuple[str, Any, Any]]) -> type:
+    schema = dataclasses.make_dataclass(name, specs)
     schema.__module__ = __name__
     globals()[schema.__name__] = schema  # importable by name, so a config pickles (to a worker process)
     return schema
+
+
+@cache
+def schema_of(cls: type) -> type:
+    """A mutable OmegaConf-friendly twin of a frozen hgd config dataclass (its fields: _fields)."""
+    return _schema(f"{cls.__name__}Schema", _fields(cls))
 
 
 def _nested(cls: type) -> Any:
     return dataclasses.field(default_factory=schema_of(cls))
 
 
-@dataclasses.dataclass
-class ExpertSchema:
-    kind: str = "simulated"  # simulated | keyboard | joystick
-    preset: str = "human"
-    human: Any = _nested(HumanConfig)
-    driver: Any = _nested(ExpertConfig)
-    gate: Any = _nested(GateConfig)
+def _expert_schema(kind: str) -> type:
+    """The expert section of `kind`: ExpertSetup's fields (input: the person's device config; none
+    for the simulated expert), a person's session (SessionConfig), and `preset`, a name that only
+    conf/ sets and the tracking records: the conf/expert preset the simulated person comes from (a
+    person's config keeps HumanConfig's defaults, which are the `human` preset's)."""
+    device = type(default_input(kind)) if kind in PERSON_KINDS else None
+    specs = _fields(ExpertSetup, input=device)
+    after_kind = 1 + [name for name, *_ in specs].index("kind")  # where conf/expert/*.yaml write it
+    specs[after_kind:after_kind] = [("preset", str, dataclasses.field(default="human"))]
+    if device is not None:
+        specs.append(("session", Any, _nested(SessionConfig)))
+    return _schema(f"{kind.title()}ExpertSchema", specs)
 
 
-@dataclasses.dataclass
-class KeyboardExpertSchema(ExpertSchema):
-    kind: str = "keyboard"
-    input: Any = _nested(KeyboardConfig)
-    session: Any = _nested(SessionConfig)
+EXPERT_SCHEMAS = {kind: _expert_schema(kind) for kind in ("simulated", *PERSON_KINDS)}
+# the method section names the method; its schedule and robot settings are sections of their own
+MethodSchema = _schema("MethodSchema", _fields(MethodSetup, schedule=None, robot=None))
+# schedule fields the protocol sets rather than the schedule section: LinearSchedule's epochs
+_FROM_PROTOCOL = ("epochs",)
+# the schedule keys each kind reads: its schedule dataclass's fields (hgd.algorithms.schedules)
+SCHEDULE_FIELDS = {kind: tuple(f.name for f in dataclasses.fields(cls) if f.name not in _FROM_PROTOCOL)
+                   for kind, cls in SCHEDULES.items()}
 
 
-@dataclasses.dataclass
-class JoystickExpertSchema(ExpertSchema):
-    kind: str = "joystick"
-    input: Any = _nested(JoystickConfig)
-    session: Any = _nested(SessionConfig)
+def _schedule_schema() -> type:
+    """The schedule section: kind and the union of the schedules' fields, each with its dataclass
+    default (a field two schedules share, as initial, takes the first's: they agree)."""
+    specs = {"kind": ("kind", str, dataclasses.field(default=MISSING))}
+    for cls in SCHEDULES.values():
+        for spec in _fields(cls):
+            if spec[0] not in _FROM_PROTOCOL:
+                specs.setdefault(spec[0], spec)
+    return _schema("ScheduleSchema", list(specs.values()))
 
 
-# a person's expert config has their device's mapping (input) and their session's settings
-PERSON_SCHEMAS = {"keyboard": (KeyboardExpertSchema, KeyboardConfig), "joystick": (JoystickExpertSchema, JoystickConfig)}
-
-
-@dataclasses.dataclass
-class MethodSchema:
-    name: str = "hgdagger"
-
-
-@dataclasses.dataclass
-class ScheduleSchema:
-    kind: str = "exponential"
-    initial: float = 0.85
-    decay: float = 0.85  # exponential
-    final: float = 0.15  # linear
-    beta: float = 0.5  # constant
+ScheduleSchema = _schedule_schema()
 
 
 @dataclasses.dataclass
@@ -113,10 +130,10 @@ class TrackingSchema:
 class RootSchema:
     seed: Any = None  # the one training seed a stage is running for: set by the pipeline, not a setting
     env: Any = _nested(WorldConfig)
-    expert: ExpertSchema = dataclasses.field(default_factory=ExpertSchema)
+    expert: Any = dataclasses.field(default_factory=EXPERT_SCHEMAS["simulated"])  # validate puts a person's
     novice: Any = _nested(EnsembleConfig)
-    method: MethodSchema = dataclasses.field(default_factory=MethodSchema)
-    schedule: ScheduleSchema = dataclasses.field(default_factory=ScheduleSchema)
+    method: Any = dataclasses.field(default_factory=MethodSchema)
+    schedule: Any = dataclasses.field(default_factory=ScheduleSchema)
     protocol: Any = _nested(ProtocolConfig)
     eval: Any = _nested(EvalConfig)
     tracking: TrackingSchema = dataclasses.field(default_factory=TrackingSchema)
@@ -136,18 +153,21 @@ def validate(cfg: DictConfig | dict) -> DictConfig:
         raise ConfigError(f"config key {getattr(exc, 'full_key', None)!r}: {str(exc).splitlines()[0]}") from None
     plain = {k: v for k, v in plain.items() if k not in DERIVED_KEYS and k != "hydra"}
     expert = plain.get("expert")
-    person = PERSON_SCHEMAS.get(expert.get("kind")) if isinstance(expert, dict) else None
+    kind = expert.get("kind") if isinstance(expert, dict) else None
     try:
         root = OmegaConf.structured(RootSchema)
-        if person is not None:
-            root.expert = OmegaConf.structured(person[0])
+        if kind in PERSON_KINDS:
+            root.expert = OmegaConf.structured(EXPERT_SCHEMAS[kind])
         merged = OmegaConf.merge(root, plain)
     except OmegaConfBaseException as exc:
         key = getattr(exc, "full_key", None)
         raise ConfigError(f"config key {key!r}: {str(exc).splitlines()[0]}") from None
+    unset = sorted(OmegaConf.missing_keys(merged))
+    if unset:
+        raise ConfigError(f"config key(s) {', '.join(unset)} must be set (conf/ sets them; hgd has no default)")
     world(merged), expert_setup(merged), session(merged), ensemble(merged), protocol(merged), evaluation(merged)
     starts_in_world(world(merged), evaluation(merged))
-    for name in ("bc", "dagger", "hgdagger"):
+    for name in ALL_METHODS:
         method_setup(merged, name)
     method_setup(merged)
     return merged
@@ -155,14 +175,13 @@ def validate(cfg: DictConfig | dict) -> DictConfig:
 
 def starts_in_world(w: WorldConfig, ev: EvalConfig) -> None:
     """The set S the evaluation draws its starts from (hgd.evaluation.safety) must hold states a
-    reset accepts: on the road, at most max_speed, heading within [-pi, pi]."""
+    reset accepts: on the road, at most max_speed (EvalConfig's own range keeps the heading within
+    [-pi, pi])."""
     if ev.safety_y_range > w.half_width:
         raise ConfigError(f"eval.safety_y_range {ev.safety_y_range} reaches off the road (its edges are at "
                           f"|y| = {w.half_width:g} m for env.lane_width {w.lane_width})")
     if ev.safety_speed_max > w.max_speed:
         raise ConfigError(f"eval.safety_speed_max {ev.safety_speed_max} exceeds env.max_speed {w.max_speed}")
-    if ev.safety_heading_deg > 180:
-        raise ConfigError(f"eval.safety_heading_deg must be at most 180, got {ev.safety_heading_deg}")
 
 
 def _preset_choice(overrides: list[str]) -> list[str]:
@@ -170,8 +189,22 @@ def _preset_choice(overrides: list[str]) -> list[str]:
     out = []
     for o in overrides:
         key, _, value = o.partition("=")
-        out.append(f"expert={value}" if key.lstrip("+") == "expert.preset" and value in _expert_presets() else o)
+        if key.lstrip("+") == "expert.preset":
+            _check_preset(value)
+            o = f"expert={value}"
+        out.append(o)
     return out
+
+
+def _check_preset(name: str) -> None:
+    if name not in _expert_presets():
+        raise ConfigError(f"unknown expert preset {name!r} (known: {', '.join(_expert_presets())}; conf/expert/)")
+
+
+def preset_human(name: str) -> HumanConfig:
+    """The simulated person of the conf/expert preset `name` (e.g. ideal), composed from conf/."""
+    _check_preset(name)
+    return expert_setup(compose([f"expert={name}"])).human
 
 
 @cache
@@ -235,14 +268,19 @@ def load_params(path: Path = PARAMS_FILE, overrides: list[str] | tuple[str, ...]
     if not isinstance(schedule, DictConfig):
         raise ConfigError(f"{path} lacks methods.dagger.schedule (a mapping): {regenerate}")
     cfg.schedule = schedule  # the schedule's one place in params.yaml
+    robot = {k: v for m in cfg.methods.values() if isinstance(m, DictConfig) and isinstance(m.get("robot"), DictConfig)
+             for k, v in m.robot.items()}
+    if robot:
+        cfg.robot = robot  # each robot-gated method's keys live under its name in params.yaml
     if overrides:
         try:
             cfg = OmegaConf.merge(cfg, dotlist)
         except OmegaConfBaseException as exc:
             raise ConfigError(f"overrides {' '.join(overrides)}: {str(exc).splitlines()[0]}") from None
     checked = validate(cfg)
-    if OmegaConf.to_container(cfg.chain) != chain(checked.protocol.epochs):
-        raise ConfigError(f"{path} is stale: its chain does not match protocol.epochs={checked.protocol.epochs}; "
+    if OmegaConf.to_container(cfg.chain) != chain(checked.protocol.epochs, tuple(checked.protocol.methods)):
+        raise ConfigError(f"{path} is stale: its chain does not match protocol.epochs={checked.protocol.epochs} and "
+                          f"protocol.methods; "
                           f"{regenerate}")
     return checked
 
@@ -277,12 +315,11 @@ def world(cfg: DictConfig) -> WorldConfig:
 def expert_setup(cfg: DictConfig) -> ExpertSetup:
     e = _section(cfg, "expert")
     return ExpertSetup(
-        preset=e["preset"],
+        kind=e["kind"],
         human=from_mapping(HumanConfig, e["human"], "expert.human"),
         driver=from_mapping(ExpertConfig, e["driver"], "expert.driver"),
         gate=from_mapping(GateConfig, e["gate"], "expert.gate"),
-        kind=e["kind"],
-        input=from_mapping(PERSON_SCHEMAS[e["kind"]][1], e["input"], "expert.input") if e["kind"] in PERSON_SCHEMAS else None,
+        input=from_mapping(type(default_input(e["kind"])), e["input"], "expert.input") if e["kind"] in PERSON_KINDS else None,
     )
 
 
@@ -291,15 +328,12 @@ def session(cfg: DictConfig) -> SessionConfig:
     return from_mapping(SessionConfig, _section(cfg, "expert").get("session"), "expert.session")
 
 
-# the schedule keys each kind reads (ScheduleSchema holds the union)
-SCHEDULE_FIELDS = {"exponential": ("initial", "decay"), "linear": ("initial", "final"), "constant": ("beta",)}
-
-
 def schedule(cfg: DictConfig):
     s = _section(cfg, "schedule")
     kind = s.pop("kind")
     params = SCHEDULE_FIELDS.get(kind, ())
-    extra = {"epochs": cfg.protocol.epochs} if kind == "linear" else {}
+    reads = {f.name for f in dataclasses.fields(SCHEDULES[kind])} if kind in SCHEDULES else set()
+    extra = {k: cfg.protocol[k] for k in _FROM_PROTOCOL if k in reads}
     return make_schedule(kind, **{k: s[k] for k in params}, **extra)
 
 

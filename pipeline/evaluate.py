@@ -10,11 +10,15 @@ lane centre) and are the same for every method, training seed and the expert (co
 
 Writes, in the seed's evaluation folder: curve.json (a list of points, one per novice:
 labels and the keys of learning_curve_point), final.json (driving.summarise of the test
-drives), drives.npz (the test drives as Records).
+drives), drives.npz (the test drives as Records), training.json (the method's data-gathering
+rollouts of epochs 1..K: hgd.algorithms.burden.training_summary, for the report's training
+table).
 """
 
 from __future__ import annotations
 
+from hgd.algorithms.burden import training_summary
+from hgd.algorithms.records import Records
 from hgd.evaluation.driving import curve_episodes, driving_performance, final_episodes, learning_curve_point
 from pipeline import config as C
 from pipeline.artifacts import read_novice, read_records, write_bytes, write_json
@@ -45,7 +49,10 @@ def run(ctx: StageContext, method: str) -> dict:
     episodes = final_episodes(world, ev)
     with ctx.progress(len(episodes), f"evaluate {method}: test drives", unit="drive") as bar:
         final, drives = driving_performance(novices[-1], world, episodes, ev, progress=lambda k: bar.update(k - bar.n))
+    rollouts = Records.concatenate([read_records(layout.rollout(method, i), f"rollout (method={method} epoch={i})")
+                                    for i in range(1, epochs + 1)])
     out = layout.evaluation(method)
+    write_json(out / "training.json", training_summary(rollouts, world.dt))
     write_json(out / "curve.json", curve)
     write_json(out / "final.json", final)
     write_bytes(out / "drives.npz", drives.to_bytes())

@@ -11,7 +11,7 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from hgd.algorithms.methods import method as get_method
-from pipeline import aggregate, compare, evaluate, report, risk, rollout, seed, threshold, train
+from pipeline import aggregate, compare, evaluate, fallback, report, risk, rollout, seed, threshold, train
 from pipeline.artifacts import Layout
 from pipeline.common import Stage, run_stages, stage_id
 from pipeline.plan import epochs_of
@@ -34,8 +34,9 @@ def job_stages(cfg: DictConfig, methods: tuple[str, ...] | None = None) -> list[
     if fits_tau:
         stages.append(("threshold", threshold.run, {}))
     stages += [(stage_id("evaluate", m, None), evaluate.run, {"method": m}) for m in methods]
-    if fits_tau:
+    if fits_tau:  # tau's meaning, and the fallback it gates at test time
         stages.append(("risk", risk.run, {}))
+        stages += [(stage_id("fallback", m, None), fallback.run, {"method": m}) for m in methods]
     stages += [("compare", compare.run, {}), ("report", report.run, {})]
     return stages
 

@@ -1,9 +1,11 @@
 """Compose conf/ into params.yaml, the file DVC tracks (python -m pipeline.params [overrides]).
 
 Beyond the composed config it writes what dvc.yaml's templating reads:
-  methods: {bc: {name}, dagger: {name, schedule}, hgdagger: {name}} -- per-method params: the
-           beta schedule lives only under methods.dagger, so changing it (for example
-           `dvc exp run -S methods.dagger.schedule.decay=0.7`) reruns DAgger's stages only;
+  methods: {bc: {name}, dagger: {name, schedule}, hgdagger: {name}, ensembledagger: {name, robot},
+           ...} -- per-method params for the methods of protocol.methods: the beta schedule
+           lives only under methods.dagger and each robot-gated method's settings (the robot:
+           keys its gate reads) only under its name, so changing one (for example
+           `dvc exp run -S methods.dagger.schedule.decay=0.7`) reruns that method's stages only;
   chain:   {bc-1: {method, epoch, novice_in, dataset_in, rollout, dataset, novice}, ...} --
            the static per-epoch chain of the DAG, with every folder from pipeline.plan
            (pipeline.plan).
@@ -17,8 +19,8 @@ from pathlib import Path
 import yaml
 from omegaconf import DictConfig, OmegaConf
 
-from hgd.algorithms.methods import METHOD_NAMES
-from hgd.errors import HgdError
+from hgd.algorithms.methods import PAPER_METHODS, method
+from hgd.errors import ConfigError, HgdError
 from pipeline.artifacts import write_text
 from pipeline.config import PARAMS_FILE, SCHEDULE_FIELDS, compose
 from pipeline.plan import chain
@@ -32,8 +34,16 @@ def params_document(cfg: DictConfig) -> dict:
     schedule = doc.pop("schedule")
     # only the keys the chosen kind reads, so editing an unused one reruns nothing
     schedule = {k: schedule[k] for k in ("kind", *SCHEDULE_FIELDS[schedule["kind"]])}
-    doc["methods"] = {m: {"name": m, **({"schedule": schedule} if m == "dagger" else {})} for m in METHOD_NAMES}
-    doc["chain"] = chain(cfg.protocol.epochs)
+    robot = doc.pop("robot")
+    methods = tuple(cfg.protocol.methods)
+    missing = [m for m in PAPER_METHODS if m not in methods]
+    if missing:
+        raise ConfigError(f"protocol.methods {list(methods)} lacks {', '.join(missing)}: the DAG's threshold, risk and "
+                          "claims stages compare the paper's three (run other sets as a sweep: python -m pipeline.sweep)")
+    doc["methods"] = {m: {"name": m, **({"schedule": schedule} if method(m).reads_schedule else {}),
+                          **({"robot": {k: robot[k] for k in method(m).robot_keys}} if method(m).robot_keys else {})}
+                      for m in methods}
+    doc["chain"] = chain(cfg.protocol.epochs, methods)
     return doc
 
 
@@ -44,6 +54,9 @@ def write_params(overrides: list[str], path: Path = PARAMS_FILE) -> dict:
 
 
 if __name__ == "__main__":
+    if {"-h", "--help"} & set(sys.argv[1:]):
+        print(f"usage: python -m pipeline.params [group=option ...] [key=value ...]\n\n{__doc__}")
+        raise SystemExit(0)
     try:
         write_params(sys.argv[1:])
     except HgdError as exc:

@@ -10,19 +10,18 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from hgd.algorithms.methods import METHOD_NAMES
 from pipeline.artifacts import Layout
 
 EPOCH_STAGES = ("rollout", "aggregate", "train")  # one epoch of Algorithm 1
 
 
-def epochs_of(epochs: int, methods: tuple[str, ...] = METHOD_NAMES) -> list[tuple[str, int]]:
+def epochs_of(epochs: int, methods: tuple[str, ...]) -> list[tuple[str, int]]:
     """(method, epoch) in DAG order."""
     return [(m, i) for m in methods for i in range(1, epochs + 1)]
 
 
-def chain(epochs: int) -> dict[str, dict]:
-    """params.yaml's chain: per (method, epoch) its stage arguments and folders."""
+def chain(epochs: int, methods: tuple[str, ...]) -> dict[str, dict]:
+    """params.yaml's chain: per (method, epoch) of `methods` its stage arguments and folders."""
     layout = Layout(Path("outputs"))
     return {
         f"{m}-{i}": {
@@ -34,5 +33,5 @@ def chain(epochs: int) -> dict[str, dict]:
             "dataset": str(layout.datasets_dir(m, i)),
             "novice": str(layout.novices_dir(m, i)),
         }
-        for m, i in epochs_of(epochs)
+        for m, i in epochs_of(epochs, methods)
     }

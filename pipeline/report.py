@@ -21,6 +21,7 @@ from hgd.evaluation.claims import DECISION_RULE, summary_text
 from hgd.evaluation.config import paper_results
 from hgd.evaluation.plots import (
     classification_figure,
+    fallback_figure,
     learning_curves_figure,
     risk_maps_figure,
     safety_figure,
@@ -31,6 +32,9 @@ from pipeline import config as C
 from pipeline.artifacts import read_json, read_records, read_risk_map, write_bytes, write_json, write_text
 from pipeline.common import StageContext, run_stage
 from pipeline.config import ROOT
+from pipeline.markdown import interval, table
+from pipeline.report_beyond import fallback_section, robot_section
+from pipeline.report_study import study_section
 from pipeline.results import gather
 
 FINAL_COLUMNS = (("collisions", "# collisions"), ("collision_rate", "collisions /m"), ("departures", "# departures"),
@@ -43,6 +47,7 @@ TRAINING_COLUMNS = (("labels", "labels"), ("rows", "steps"), ("expert_share", "e
 SAFETY_ROWS = (("collision_rate", "collisions /m"), ("departure_rate", "departures /m"),
                ("departure_duration_s", "departure duration s"))
 REFERENCE = {"human": "simulated human", "ideal": "ideal expert"}
+TRAJECTORY_LAYOUTS = 2  # Figure 2 draws the first two test layouts: five methods make ten panels
 HEADLINE = ("collision_rate", "departure_rate", "stall_rate", "progress", "bhattacharyya")
 
 
@@ -52,36 +57,6 @@ def git_commit() -> str:
         return out.stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
-
-
-def fmt(value: Any) -> str:
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "n/a"
-    if isinstance(value, bool):
-        return str(value)
-    if isinstance(value, float):
-        if math.isinf(value):
-            return "inf"
-        if value == 0:
-            return "0"
-        if abs(value) >= 100:  # metres, labels, steps
-            return f"{value:,.0f}"
-        return f"{value:.1e}" if abs(value) < 1e-2 else f"{value:.3g}"  # rates: 2 significant digits
-    return str(value)
-
-
-def interval(s: dict | None) -> str:
-    """mean [lo, hi] of a seed summary."""
-    if not s:
-        return "n/a"
-    ci = s.get("ci")
-    return fmt(s.get("mean")) + (f" [{fmt(ci[0])}, {fmt(ci[1])}]" if ci else "")
-
-
-def table(header: list[str], rows: list[list[Any]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(c if isinstance(c, str) else fmt(c) for c in row) + " |" for row in rows]
-    return "\n".join(lines)
 
 
 def run(ctx: StageContext) -> dict:
@@ -106,7 +81,8 @@ def run(ctx: StageContext) -> dict:
     world = C.world(cfg)
     figures["trajectories"] = save(trajectories_figure(
         {m: read_records(first.evaluation(m) / "drives.npz", f"evaluate (method={m})")
-         for m in results["methods"]}, world), "trajectories.png")
+         for m in results["methods"]}, world, expert=read_records(first.expert_drives, "compare"),
+        expert_name=REFERENCE["human"], layouts=TRAJECTORY_LAYOUTS), "trajectories.png")
     if "safety" in results:
         means = {g: {k: math.nan if v["mean"] is None else v["mean"] for k, v in results["safety"][g].items()}
                  for g in ("inside", "outside")}
@@ -118,6 +94,10 @@ def run(ctx: StageContext) -> dict:
         figures["risk"] = save(risk_maps_figure([("3τ", example, 3 * tau), ("τ", example, tau), ("τ/3", example, tau / 3)]),
                                "risk_maps.png")
         figures["classification"] = save(classification_figure(sweep, tau), "classification.png")
+    fallback = {m: {f: d["fallback"][f]["curve"] for f in ("expert", "brake")}
+                for m, d in results["methods"].items() if "fallback" in d}
+    if fallback:
+        figures["fallback"] = save(fallback_figure(fallback), "fallback.png")
     for m, d in results["methods"].items():  # dvc plots: one file (so one colour) per method, named by it
         write_json(out / "curves" / f"{display_name(m)}.json",
                    [{"labels": p["labels"], **{k: p.get(k) for k in ("collision_rate", "departure_rate", "progress")}}
@@ -177,7 +157,7 @@ def render(results: dict, paper: dict, figures: dict[str, str], cfg) -> str:
               "delay, steering noise, wheel lag, over-correction under shared control), test initialisations drawn "
               "at random from its set S, training rollouts from the env's default lane-centre start (its procedure "
               "names no other), and a permitted set that contains the expert's own driving (heading limit "
-              f"{cfg.expert.gate.max_heading} rad: the expert's lane changes reach 0.364 rad).", "",
+              f"{cfg.expert.gate.max_heading} rad: the expert's lane changes reach 0.364 rad).", "", *study_section(),
               "## Driving performance of the final novices (paper Table II)", "",
               "Totals over the first samples of the fixed test layouts, per seed; Bhattacharyya distance of the executed "
               "steering angles to the simulated human's own steering on the same starts and layouts (and to the ideal "
@@ -193,15 +173,18 @@ def render(results: dict, paper: dict, figures: dict[str, str], cfg) -> str:
     lines += ["## Learning curves (paper Figs. 3 and 4)", "",
               f"![Learning curves: mean over {len(seeds)} seeds, bars the 95 % interval]({figures['curves']})", "",
               f"*Figure 1. Collisions and road departures per metre of each method's novices N_1..N_{{K+1}} against "
-              f"the labels they were trained on; mean over {len(seeds)} training seeds, bars the 95 % interval.*", ""]
+              f"the labels they were trained on; mean over {len(seeds)} training seeds, bars the 95 % interval; each "
+              "method's points are shifted a little along the label axis so that none hides another.*", ""]
     lines += [table(["method", "labels", "collisions /m", "± 95 %", "departures /m", "± 95 %", "metres", "progress"],
                     [[display_name(m), p["labels"], p.get("collision_rate"), p.get("collision_rate_ci95"),
                       p.get("departure_rate"), p.get("departure_rate_ci95"), _int(p.get("metres")), p.get("progress")]
                      for m in methods for p in results["methods"][m]["learning_curve"]]), ""]
     lines += ["## Test drives (paper Fig. 6)", "",
               f"![Test drives of seed {seeds[0]}]({figures['trajectories']})", "",
-              f"*Figure 2. The final novices' test drives of training seed {seeds[0]}, one panel per layout, every "
-              "method's path on the same road (x: collision, o: start of a road departure).*", ""]
+              f"*Figure 2. The final novices' test drives of training seed {seeds[0]} on the first "
+              f"{TRAJECTORY_LAYOUTS} test layouts (Table II drives every layout): for each layout one panel "
+              f"per method, its path in colour over the {REFERENCE['human']}'s path from the same start in grey "
+              "(x: collision, o: start of a road departure).*", ""]
     lines += ["## Training-time safety and the expert's burden (all data-gathering rollouts, epochs 1..K)", "",
               "Expert share: the fraction of steps the expert drove; switches /km: changes of who drives per km "
               "driven (the burden ThriftyDAgger and later work report).", "",
@@ -224,9 +207,9 @@ def render(results: dict, paper: dict, figures: dict[str, str], cfg) -> str:
                       "*Figure 3. Table I as bars: means over seeds (ours) beside the paper's (hatched).*", ""]
         if "risk" in figures:
             lines += ["## Risk maps (paper Fig. 7)", "", f"![Risk maps]({figures['risk']})", "",
-                      f"*Figure 4. Training seed {seeds[0]}'s final HG-DAgger novice around one ego pose: blue pixels "
-                      "have doubt ≤ the threshold (P̂), red above (P̂′), grey ones no sampled arc reaches (not "
-                      "classified); the ego is the purple box, obstacles white.*", "",
+                      f"*Figure 4. Training seed {seeds[0]}'s final HG-DAgger novice around one ego pose, at three "
+                      "thresholds: each pixel is in P̂ (doubt ≤ the threshold) or P̂′ (above), or unreached by the "
+                      "sampled arcs; the legend names the colours, the ego car and the obstacles.*", "",
                       f"![Classification against threshold]({figures['classification']})", "",
                       f"*Figure 5. Free vs occupied pixels classified by doubt against the threshold (seed {seeds[0]}); "
                       "dashed: the learned τ; stars: each score's optimum (hollow on the grid's edge).*", ""]
@@ -236,6 +219,7 @@ def render(results: dict, paper: dict, figures: dict[str, str], cfg) -> str:
                           _ratio(r["tau"], r["classification"]["best_threshold_balanced_accuracy"]),
                           "yes" if r["classification"]["on_edge"] else "no"]
                          for seed, r in zip(seeds, results["risk"])]), ""]
+    lines += robot_section(results) + fallback_section(results, figures.get("fallback"))
     return "\n".join(lines)
 
 

@@ -6,6 +6,9 @@ results.json (the contract outside checks rely on):
   methods.<m>.learning_curves         per seed, the learning curve N_1..N_{K+1}
   methods.<m>.learning_curve          mean over seeds, epoch by epoch, with 95 % half-widths
   methods.<m>.training.<metric>       data-gathering rollouts: labels, expert share, takeovers, ...
+  methods.<m>.fallback                the final novice under the test-time fallback (stage fallback):
+                                      tau_multiple, hold_s, <brake|expert>.at_multiple.<metric> and
+                                      .curve (per tau multiple), over seeds
   reference.<human|ideal>.<metric>    the simulated human's and the ideal expert's own test drives
   risk                                per seed: tau, safety inside/outside P-hat, classification optimum
   safety.<inside|outside|ratios>.<k>  over seeds, as final
@@ -21,19 +24,14 @@ from typing import Any
 
 from omegaconf import DictConfig
 
-from hgd.algorithms.burden import burden
-from hgd.algorithms.methods import ALL_METHODS, METHOD_NAMES
-from hgd.algorithms.records import Records
+from hgd.algorithms.methods import ALL_METHODS, PAPER_METHODS
 from hgd.evaluation.claims import claims
 from hgd.evaluation.stats import ratio_summary, seed_summary
-from pipeline import config as C
-from pipeline.artifacts import Layout, MissingArtifact, read_json, read_records
+from pipeline.artifacts import Layout, MissingArtifact, read_json
 
 SAFETY_KEYS = ("collision_rate", "departure_rate", "departure_duration_s")
-TRAINING_KEYS = ("labels", "rows", "expert_share", "takeovers", "collisions", "departures", "metres")
-BURDEN_KEYS = ("interventions", "expert_time_s", "mean_intervention_s", "context_switches_per_km")
-SIGNED = ("bhattacharyya_diff",)
-FRACTIONS = ("progress", "expert_share")  # intervals clipped at 1 as well as 0  # quantities that may be negative (none of the final metrics today)
+SIGNED = ("bhattacharyya_diff",)  # quantities that may be negative (none of the final metrics today)
+FRACTIONS = ("progress", "expert_share", "fallback_share")  # intervals clipped at 1 as well as 0
 
 
 def _number(v: Any) -> bool:
@@ -77,9 +75,7 @@ def mean_curve(curves: list[list[dict]]) -> list[dict]:
 def gather(cfg: DictConfig, layout: Layout) -> dict[str, Any]:
     """Read every seed's artifacts; return results.json's content (claims included)."""
     seeds = [int(s) for s in cfg.protocol.seeds]
-    epochs = cfg.protocol.epochs
     views = [layout.for_seed(s) for s in seeds]
-    world = C.world(cfg)
     methods = [m for m in ALL_METHODS if (views[0].evaluation(m) / "final.json").exists()]
     if not methods:
         raise MissingArtifact(f"no evaluation under {layout.root / 'eval'}: run the evaluate stages first")
@@ -92,15 +88,13 @@ def gather(cfg: DictConfig, layout: Layout) -> dict[str, Any]:
             final = read_json(v.evaluation(m) / "final.json", f"evaluate (method={m})")
             finals.append({**final, **_bhattacharyya(compare, m)})
             curves.append(read_json(v.evaluation(m) / "curve.json", f"evaluate (method={m})"))
-            rollouts = Records.concatenate([read_records(v.rollout(m, i), f"rollout (method={m} epoch={i})")
-                                            for i in range(1, epochs + 1)])
-            summary, load = rollouts.summary(), burden(rollouts, world.dt)
-            training.append({**{k: summary.get(k) for k in TRAINING_KEYS}, **{k: load.get(k) for k in BURDEN_KEYS}})
+            training.append(read_json(v.evaluation(m) / "training.json", f"evaluate (method={m})"))
         out["methods"][m] = {
             "final": over_seeds(finals),
             "learning_curves": curves,
             "learning_curve": mean_curve(curves),
             "training": over_seeds(training),
+            **_fallback(views, m),
         }
         claim_input["methods"][m] = {"curve": curves, "final": finals,
                                      "bhattacharyya": [f.get("bhattacharyya") for f in finals]}
@@ -115,13 +109,35 @@ def gather(cfg: DictConfig, layout: Layout) -> dict[str, Any]:
                                                     [_value(r["safety"]["inside"].get(k)) for r in risk])
                                    for k in SAFETY_KEYS}
         out["tau"] = seed_summary([_value(r["tau"]) for r in risk], nonnegative=True, name="tau")
-    if set(METHOD_NAMES) <= set(methods) and all(r is not None for r in risk):
+    if set(PAPER_METHODS) <= set(methods) and all(r is not None for r in risk):
         claim_input["risk"] = risk
         out["claims"] = claims(claim_input)
     else:
-        why = "a paper method was not evaluated" if not set(METHOD_NAMES) <= set(methods) else "a seed has no risk evaluation"
+        why = "a paper method was not evaluated" if not set(PAPER_METHODS) <= set(methods) else "a seed has no risk evaluation"
         out["claims"] = {k: {"holds": None, "sentence": f"undecidable: {why}"} for k in ("R1", "R2", "R3", "R4", "final")}
     return out
+
+
+FALLBACK_KEYS = ("collision_rate", "departure_rate", "stall_rate", "progress", "fallback_share", "switches_per_km",
+                 "mean_fallback_s")
+
+
+def _fallback(views: list[Layout], method: str) -> dict[str, Any]:
+    """{"fallback": {tau_multiple, hold_s, <brake|expert>: {at_multiple: over seeds, curve: [per multiple:
+    {multiple, <key>: over seeds}]}}} from every seed's fallback.json, or {} where a seed has none."""
+    paths = [v.fallback(method) for v in views]
+    if not all(p.exists() for p in paths):
+        return {}
+    runs = [read_json(p, f"fallback (method={method})") for p in paths]
+    if any(r.get("tau") is None for r in runs):
+        return {}
+    out: dict[str, Any] = {"tau_multiple": runs[0]["tau_multiple"], "hold_s": runs[0]["hold_s"]}
+    for name in runs[0]["curves"]:
+        multiples = [p["multiple"] for p in runs[0]["curves"][name]]
+        out[name] = {"at_multiple": over_seeds([r["at_multiple"][name] for r in runs], list(FALLBACK_KEYS)),
+                     "curve": [{"multiple": x, **over_seeds([r["curves"][name][i] for r in runs], list(FALLBACK_KEYS))}
+                               for i, x in enumerate(multiples)]}
+    return {"fallback": out}
 
 
 def _risk(view: Layout) -> dict | None:

@@ -3,11 +3,13 @@
 pi_i = gate ? expert : N_i; the gate is the method's (bc, dagger with beta_i, hgdagger).
 With expert.kind keyboard or joystick the expert is a real person: the stage opens the
 session window (hgd.person.session) and waits for them, and writes the rollouts completed so
-far after each one, so quitting or a crash keeps every completed rollout.
+far after each one, so quitting or a crash keeps every completed rollout; the doubt bar marks
+the threshold stage's tau when expert.session.threshold does not set one (person_session).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -16,6 +18,7 @@ from hgd.algorithms.methods import method as get_method
 from hgd.algorithms.records import Records
 from hgd.algorithms.rollout import Novice
 from hgd.errors import ConfigError, DataError
+from hgd.person.config import SessionConfig
 from hgd.protocol import (
     ExpertSetup,
     MethodSetup,
@@ -24,8 +27,9 @@ from hgd.protocol import (
     rollout_epoch,
 )
 from pipeline import config as C
-from pipeline.artifacts import read_novice, read_records, write_bytes
+from pipeline.artifacts import Layout, read_novice, read_records, read_tau, write_bytes
 from pipeline.common import StageContext, label_progress, relative, run_stage
+from pipeline.config import ROOT
 
 
 def run(ctx: StageContext, method: str, epoch: int, novice_path: Path | None = None) -> dict:
@@ -62,7 +66,7 @@ def run(ctx: StageContext, method: str, epoch: int, novice_path: Path | None = N
     write_bytes(path, records.to_bytes())
     metrics = {**records.summary(), **burden(records, world.dt)}
     metrics["interventions_per_m"] = interventions_per_metre(records)
-    if method == "dagger":
+    if get_method(method).reads_schedule:
         metrics["beta"] = gate.beta  # type: ignore[attr-defined]
     return {**metrics, **session}
 
@@ -76,16 +80,19 @@ def person_collection(
     from hgd.person.session import collect_with_person
 
     completed: list[Records] = []
-
-    def persist(records: Records) -> None:
-        completed.append(records)
-        write_bytes(path, Records.concatenate(completed).to_bytes())
+    counts = "{desc}: labels {n_fmt}/{total_fmt} · rollout "  # the console: labels and rollouts, no ETA
 
     print(f"{method.name} epoch {epoch}: opening the session window for you ({setup.kind}, {labels} labels to "
           "collect); Esc ends the session and keeps every completed rollout", file=sys.stderr)
-    with ctx.progress(labels, f"{setup.kind} {method.name} epoch {epoch}") as bar:
+    session = person_session(ctx)
+    with ctx.progress(labels, f"{setup.kind} {method.name} epoch {epoch}", bar_format=counts + "1") as bar:
+        def persist(records: Records) -> None:
+            completed.append(records)
+            write_bytes(path, Records.concatenate(completed).to_bytes())
+            bar.bar_format = counts + str(len(completed) + 1)
+
         outcome = collect_with_person(C.world(ctx.cfg), setup, method, novice, epoch, labels=labels, max_steps=max_steps,
-                                      seed=ctx.cfg.seed, session=C.session(ctx.cfg), on_rollout_end=persist,
+                                      seed=ctx.cfg.seed, session=session, on_rollout_end=persist,
                                       progress=label_progress(bar))
     if outcome.rollouts == 0:
         raise DataError(f"the session ended ({outcome.reason}) before a rollout was complete: nothing written to "
@@ -95,6 +102,23 @@ def person_collection(
               f"{outcome.records.n_labels} labels kept in {relative(path)}", file=sys.stderr)
     return outcome.records, {"expert_kind": setup.kind, "session_end": outcome.reason,
                              "late_steps": outcome.late_steps}
+
+
+def person_session(ctx: StageContext, pipeline_root: Path = ROOT / "outputs") -> SessionConfig:
+    """expert.session; with its threshold null (and show_threshold true), tau from the threshold
+    stage's file of this seed, if there is one: under the session's own root first, else the DVC
+    pipeline's (`pipeline_root`). A file whose seed has no tau marks none."""
+    session = C.session(ctx.cfg)
+    if session.threshold is not None or not session.show_threshold:
+        return session
+    for layout in (ctx.layout, Layout(pipeline_root, ctx.layout.seed)):
+        if layout.threshold().exists():
+            tau = read_tau(layout.threshold())
+            print(f"tau on the doubt bar: {'none (this seed has no tau)' if tau is None else f'{tau:.3g}'}, from "
+                  f"{relative(layout.threshold())} (expert.session.threshold=X overrides it, "
+                  "expert.session.show_threshold=false hides it)", file=sys.stderr)
+            return dataclasses.replace(session, threshold=tau)
+    return session
 
 
 if __name__ == "__main__":

@@ -29,17 +29,20 @@ from pathlib import Path
 import yaml
 from omegaconf import DictConfig, OmegaConf
 
-from hgd.algorithms.methods import METHOD_NAMES, method
+from hgd.algorithms.methods import PAPER_METHODS, method
 from hgd.errors import ConfigError, HgdError
+from hgd.evaluation.effects import EFFECT_RULE, best_other_difference, claim_counts, main_effects
 from hgd.evaluation.stats import verdict_word
 from pipeline import config as C
 from pipeline.artifacts import Layout, write_bytes, write_json, write_text
 from pipeline.common import fail, run_stages
 from pipeline.job import job_stages
+from pipeline.report_study import BEST_OTHER, effect_cell
 
 SPEC = C.CONF_DIR / "study" / "default.yaml"
 OUT = C.ROOT / "outputs" / "study"
 CLAIMS = ("R1", "R2", "R3", "R4", "final")
+PAPER = ("hgdagger", "dagger", "bc")
 
 
 def conditions(spec: dict) -> list[dict]:
@@ -61,13 +64,13 @@ def conditions(spec: dict) -> list[dict]:
             continue
         levels = [list(factors[f])[k] for f, k in zip(names, combo)]
         overrides = base + [o for f, lv in zip(names, levels) for o in factors[f][lv]]
-        out.append({"name": "-".join(levels), "overrides": overrides, "methods": list(METHOD_NAMES),
+        out.append({"name": "-".join(levels), "overrides": overrides, "methods": list(PAPER_METHODS),
                     "levels": dict(zip(names, levels))})
     for extra in spec.get("extra") or []:
         if not isinstance(extra, dict) or "name" not in extra:
             raise ConfigError(f"study extra condition {extra!r}: needs a name")
         out.append({"name": str(extra["name"]), "overrides": base + list(extra.get("overrides") or []),
-                    "methods": list(extra.get("methods") or METHOD_NAMES), "levels": {}})
+                    "methods": list(extra.get("methods") or PAPER_METHODS), "levels": {}})
     if not out:
         raise ConfigError("the study has no condition: give factors or extra conditions")
     seen = [c["name"] for c in out]
@@ -112,12 +115,25 @@ def run_condition(cond: dict, cfg: DictConfig, root: Path) -> dict:
     return json.loads((folder / "report" / "results.json").read_text())
 
 
+def finished_results(cond: dict, cfg: DictConfig, root: Path) -> dict:
+    """A finished condition's results.json (its report/ folder, or the committed copy beside done.json)."""
+    folder = root / cond["name"]
+    for path in (folder / "report" / "results.json", folder / "results.json"):
+        if path.exists() and (folder / "done.json").exists():
+            if json.loads((folder / "done.json").read_text()).get("fingerprint") != _fingerprint(cfg, cond):
+                print(f"study: condition {cond['name']} was run under another config than today's", flush=True)
+            return json.loads(path.read_text())
+    raise ConfigError(f"study condition {cond['name']!r} has not finished (no {folder / 'done.json'} and results.json): "
+                      "run the study without summarise=true")
+
+
 def summary_entry(cond: dict, results: dict) -> dict:
     return {
         "name": cond["name"],
         "overrides": cond["overrides"],
         "levels": cond["levels"],
-        "methods": {m: {"final": d["final"], "learning_curve": d["learning_curve"]} for m, d in results["methods"].items()},
+        "methods": {m: {"final": d["final"], "learning_curve": d["learning_curve"], "training": d.get("training")}
+                    for m, d in results["methods"].items()},
         "claims": results.get("claims", {}),
         "safety": results.get("safety"),
         "tau": results.get("tau"),
@@ -128,9 +144,9 @@ def main(argv: list[str] | None = None) -> dict:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = dict(a.split("=", 1) for a in argv if "=" in a)
     try:
-        unknown = sorted(set(args) - {"spec", "only", "jobs", "out"})
-        if unknown or any("=" not in a for a in argv):
-            raise ConfigError(f"pipeline.study takes spec=FILE only=a,b jobs=N out=DIR, got {' '.join(argv)}")
+        unknown = sorted(set(args) - {"spec", "only", "jobs", "out", "summarise"})
+        if unknown or any("=" not in a for a in argv) or args.get("summarise", "false") not in ("true", "false"):
+            raise ConfigError(f"pipeline.study takes spec=FILE only=a,b jobs=N out=DIR summarise=true|false, got {' '.join(argv)}")
         path = Path(args.get("spec", SPEC))
         if not path.exists():
             raise ConfigError(f"study spec {path} not found")
@@ -155,19 +171,73 @@ def main(argv: list[str] | None = None) -> dict:
     root = Path(args.get("out", OUT))
     print(f"study: {len(conds)} conditions x seeds {seeds}, {jobs} at a time, into {root}", flush=True)
     try:
-        if jobs > 1:
+        if args.get("summarise") == "true":  # no training: the summary of the finished conditions
+            results = [finished_results(c, cfg, root) for c, cfg in zip(conds, cfgs)]
+        elif jobs > 1:
             with ProcessPoolExecutor(jobs, mp_context=get_context("fork")) as pool:
                 results = list(pool.map(run_condition, conds, cfgs, [root] * len(conds)))
         else:
             results = [run_condition(c, cfg, root) for c, cfg in zip(conds, cfgs)]
     except HgdError as exc:
         fail(exc)
-    study = {"seeds": seeds, "spec": str(path), "conditions": [summary_entry(c, r) for c, r in zip(conds, results)]}
+    spec_name = str(path.resolve().relative_to(C.ROOT)) if path.resolve().is_relative_to(C.ROOT) else str(path)
+    study = {"seeds": seeds, "spec": spec_name, "conditions": [summary_entry(c, r) for c, r in zip(conds, results)]}
+    study["effects"] = effects(study, {f: list(levels) for f, levels in (spec.get("factors") or {}).items()})
     write_json(root / "study.json", study)
     write_text(root / "study.md", render(study))
     write_bytes(root / "study.png", figure(study))
     print(render(study))
     return study
+
+
+def _per_seed(entry: dict | None, n: int) -> list:
+    return list(entry["per_seed"]) if isinstance(entry, dict) and entry.get("per_seed") else [None] * n
+
+
+def effects(study: dict, factors: dict[str, list[str]]) -> dict:
+    """Main effects (hgd.evaluation.effects) over the factorial conditions: each paper method's final
+    collision rate, departure rate and progress, HG-DAgger's labels gathered, and HG-DAgger − the
+    other method with the lower mean collision rate, paired per seed; claim counts per level."""
+    design = [c for c in study["conditions"] if c.get("levels")]
+    if not design or not factors:
+        return {}
+    n = len(study["seeds"])
+    series: dict[str, list] = {}
+    for m in PAPER:
+        for key in ("collision_rate", "departure_rate", "progress"):
+            series[f"{m}.{key}"] = [_per_seed(c["methods"].get(m, {}).get("final", {}).get(key), n) for c in design]
+    series["hgdagger.labels"] = [_per_seed((c["methods"].get("hgdagger", {}).get("training") or {}).get("labels"), n)
+                                 for c in design]
+    best = [best_other_difference(_per_seed(c["methods"]["hgdagger"]["final"]["collision_rate"], n),
+                                  {m: _per_seed(c["methods"][m]["final"]["collision_rate"], n) for m in PAPER[1:]})
+            for c in design]
+    series[BEST_OTHER] = [d for _, d in best]
+    levels = [c["levels"] for c in design]
+    return {"rule": EFFECT_RULE, "factors": [[f, list(pair)] for f, pair in factors.items()],  # a list: keeps the order
+            "conditions": [c["name"] for c in design],
+            "best_other": {c["name"]: b for c, (b, _) in zip(design, best)},
+            "quantities": {q: main_effects(levels, v, factors) for q, v in series.items()},
+            "claims": claim_counts(levels, [{k: c["claims"].get(k, {}).get("holds") for k in CLAIMS} for c in design],
+                                   factors, CLAIMS)}
+
+
+def render_effects(fx: dict) -> list[str]:
+    """study.md's "Main effects" and "Claims by factor level" tables (nothing without a factorial design)."""
+    if not fx:
+        return []
+    factors = dict(fx["factors"])
+    lines = ["## Main effects", "", f"{fx['rule']} Over the {len(fx['conditions'])} factorial conditions; "
+             "the best other method is the one with the lower mean collision rate in the condition.", "",
+             "| quantity | " + " | ".join(f"{f}: {hi} − {lo}" for f, (lo, hi) in factors.items()) + " |",
+             "|---|" + "---|" * len(factors)]
+    lines += [f"| {q} | " + " | ".join(effect_cell(per[f]) for f in factors) + " |" for q, per in fx["quantities"].items()]
+    lines += ["", "## Claims by factor level", "", "Conditions where the claim holds / fails / is undecided.", "",
+              "| factor = level | " + " | ".join(CLAIMS) + " |", "|---|" + "---|" * len(CLAIMS)]
+    for f, per_level in fx["claims"].items():
+        for lv, counts in per_level.items():
+            lines.append(f"| {f} = {lv} | " + " | ".join(
+                f"{counts[k]['holds']}/{counts[k]['fails']}/{counts[k]['undecided']}" for k in CLAIMS) + " |")
+    return lines + [""]
 
 
 def render(study: dict) -> str:
@@ -182,7 +252,7 @@ def render(study: dict) -> str:
         rates = [_mean(c, m, "collision_rate") for m in ("hgdagger", "dagger", "bc")]
         lines.append(f"| {c['name']} | " + " | ".join(cells) + " | " + " | ".join(rates) + f" | "
                      f"{_mean(c, 'hgdagger', 'progress')} |")
-    lines += ["", "Overrides per condition:", ""]
+    lines += ["", *render_effects(study.get("effects") or {}), "Overrides per condition:", ""]
     lines += [f"- **{c['name']}**: `{' '.join(c['overrides']) or '(main job)'}`" for c in study["conditions"]]
     return "\n".join(lines) + "\n\n![final rates per condition](study.png)\n"
 

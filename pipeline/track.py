@@ -5,8 +5,11 @@ their metric files and the report and logs, under one parent run for this reprod
 (tags git_commit, config_sha256 and, under `dvc exp run`, dvc_exp):
 - a nested run per method and training seed: its learning curve under method-independent
   keys (curve/collision_rate, curve/departure_rate, curve/progress, step = expert labels),
-  so selecting the runs overlays the methods; its final test-drive figures (final/...); its
-  per-epoch training figures (train/val_mse, step = epoch);
+  so selecting the runs overlays the methods; its final test-drive figures (final/...); the
+  expert's burden while gathering labels (training/labels, training/context_switches_per_km,
+  ...); the final novice under the test-time fallback at eval.fallback_tau_multiple
+  (fallback/expert/collision_rate, fallback/brake/progress, ...); its per-epoch training
+  figures (train/val_mse, step = epoch);
 - on the parent: the headline means, the resolved config, report.md and results.json.
 An unreachable store warns once and the stage completes (pipeline.tracking.Tracker).
 """
@@ -70,9 +73,13 @@ def _method_seed_run(tracker: Tracker, parent: str | None, layout: Layout, metho
     for p in (curves[index] if index < len(curves) else []):
         points += [(f"curve/{k}", p[k], int(p["labels"])) for k in ("collision_rate", "departure_rate", "stall_rate",
                                                                     "progress") if _number(p.get(k))]
-    for k, v in data.get("final", {}).items():
-        if isinstance(v, dict) and index < len(v.get("per_seed") or []) and _number(v["per_seed"][index]):
-            points.append((f"final/{k}", v["per_seed"][index], 0))
+    fallback = data.get("fallback") or {}
+    sections = [("final", data.get("final", {})), ("training", data.get("training", {}))]  # training: the burden
+    sections += [(f"fallback/{name}", fallback[name]["at_multiple"]) for name in ("brake", "expert") if name in fallback]
+    for prefix, summaries in sections:
+        for k, v in summaries.items():
+            if isinstance(v, dict) and index < len(v.get("per_seed") or []) and _number(v["per_seed"][index]):
+                points.append((f"{prefix}/{k}", v["per_seed"][index], 0))
     for i in range(0, cfg.protocol.epochs + 1):
         path = layout.metrics(f"train-{method}-{i}" if i else "train-0")
         if path.exists():

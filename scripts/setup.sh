@@ -14,8 +14,8 @@ pip_install() {
   rm -f "$log"
   return "$status"
 }
-if ! .venv/bin/python -c "import hgd, torch, dvc, mlflow, hydra" >/dev/null 2>&1 || [ pyproject.toml -nt .venv/.installed ]; then
+if ! .venv/bin/python -c "import hgd, torch, dvc, mlflow, hydra, ray, submitit" >/dev/null 2>&1 || [ pyproject.toml -nt .venv/.installed ]; then
   pip_install "torch==2.13.0"
-  pip_install -e ".[test]"
+  pip_install -e ".[test,cluster]"  # cluster: the submitit and Ray launchers (tests/test_launchers.py)
   touch .venv/.installed
 fi

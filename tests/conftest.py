@@ -5,11 +5,15 @@ trained once, not once per module. The tiny protocol:
 
   tiny_world           WorldConfig(road_length=300): a road takes ~660 steps
   tiny_seed            21, the training seed
-  tiny_setup           ExpertSetup(): pi_H under the `human` preset, the default gate
+  tiny_setup           ExpertSetup(): pi_H with HumanConfig() (the paper-faithful person, the
+                       `human` preset's values), the default gate
   tiny_ensemble        EnsembleConfig(members=3, hidden=(16,), max_epochs=5): trains in ~0.1 s
   tiny_seed_data       D_BC: 300 expert-only labels (collect_seed_data, epoch 0)
   tiny_novice          N_1: tiny_ensemble fitted on D_BC with the protocol's seed for it
                        (training_seed(tiny_seed, None, 0)), exactly as run_method's first novice
+
+ideal_human is the person of the `ideal` preset, composed from conf/expert/ideal.yaml (its one
+description: hgd has no presets), for the tests that want a person without imperfections.
 
 Shared objects are read-only (the Ensemble is immutable; the seed data's arrays are made
 non-writeable here), so no test can change what another one sees.
@@ -29,6 +33,7 @@ from typing import TYPE_CHECKING
 import pytest
 
 from hgd.algorithms.records import COLUMNS, Records
+from hgd.experts.human import HumanConfig
 from hgd.novice.ensemble import Ensemble, EnsembleConfig
 from hgd.protocol import ExpertSetup, collect_seed_data, train_novice, training_seed
 from hgd.world.config import WorldConfig
@@ -90,6 +95,13 @@ def tiny_seed() -> int:
 @pytest.fixture(scope="session")
 def tiny_setup() -> ExpertSetup:
     return ExpertSetup()
+
+
+@pytest.fixture(scope="session")
+def ideal_human() -> HumanConfig:
+    from pipeline.config import preset_human  # Hydra's compose, only for the tests that ask
+
+    return preset_human("ideal")
 
 
 @pytest.fixture(scope="session")

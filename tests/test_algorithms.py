@@ -31,7 +31,7 @@ from hgd.algorithms import (
 )
 from hgd.errors import ConfigError, DataError
 from hgd.experts.gate import GateConfig
-from hgd.experts.human import SimulatedHuman, human_preset
+from hgd.experts.human import HumanConfig, SimulatedHuman
 from hgd.experts.scripted import ScriptedExpert
 from hgd.novice.ensemble import Ensemble
 from hgd.world.config import WorldConfig
@@ -63,8 +63,8 @@ def make_env() -> WeaveSim:
     return WeaveSim(world=WORLD)
 
 
-def make_expert(preset: str = "human") -> SimulatedHuman:
-    return SimulatedHuman(ScriptedExpert(WORLD), human_preset(preset), WORLD.dt)
+def make_expert() -> SimulatedHuman:
+    return SimulatedHuman(ScriptedExpert(WORLD), HumanConfig(), WORLD.dt)
 
 
 def synthetic_records(n: int, **columns: np.ndarray) -> Records:

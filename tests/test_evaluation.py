@@ -13,7 +13,7 @@ from matplotlib.figure import Figure
 from scipy.spatial import ConvexHull
 
 from hgd.algorithms.rollout import Episode
-from hgd.errors import ConfigError
+from hgd.errors import ConfigError, DataError
 from hgd.evaluation import (
     SCORE_NAMES,
     EvalConfig,
@@ -588,18 +588,32 @@ def test_figures_have_the_expected_axes():
               "collision_rate_se": 1e-4, "departure_rate_se": 2e-4} for i in range(3)]
     fig = plots.learning_curves_figure({"bc": curve, "dagger": curve, "hgdagger": curve}, paper={"hgdagger": curve})
     assert isinstance(rendered(fig), Figure) and len(fig.axes) == 2
+    # the methods' identical points are shifted apart: 1.5 % of the 4,000-label span each, centred
+    assert [c.lines[0].get_xdata()[0] for c in fig.axes[0].containers[:3]] == pytest.approx([9940, 10000, 10060])
+    assert fig.axes[0].containers[3].lines[0].get_xdata()[0] == 10_000  # the paper's curve is not shifted
 
     episodes = fixed_episodes(WORLD, CONFIG, 2, 0, total_samples=200)
     drives = drive_episodes(RecordingExpert(), WORLD, episodes)
     first = split_drives(drives)[0]
-    fig = plots.trajectories_figure({"bc": drives, "dagger": first, "hgdagger": drives}, WORLD)
-    assert isinstance(rendered(fig), Figure) and len(fig.axes) == 2  # one panel per test layout
-    assert [len(ax.get_lines()) for ax in fig.axes][1] < [len(ax.get_lines()) for ax in fig.axes][0]  # dagger has 1
+    fig = plots.trajectories_figure({"bc": drives, "dagger": first, "hgdagger": drives}, WORLD, expert=drives)
+    assert isinstance(rendered(fig), Figure) and len(fig.axes) == 6  # per test layout, one panel per method
+    grey = [[line for line in ax.get_lines() if line.get_color() == plots.EXPERT_COLOUR] for ax in fig.axes]
+    assert [len(g) for g in grey] == [1] * 6  # the expert's path in every panel, on its own layout
+    assert np.array_equal(grey[3][0].get_xdata(), split_drives(drives)[1].state[:, 0])
+    assert [t.get_text() for t in fig.axes[4].texts] == ["no drive on this layout"]  # dagger drove layout 1 only
+    assert "BC" in fig.axes[0].get_ylabel() and "HG-DAgger" in fig.axes[5].get_ylabel()
+    assert [t.get_text() for t in fig.legends[0].get_texts()][3] == "expert, same start"
+    other = drive_episodes(RecordingExpert(), WORLD, fixed_episodes(WORLD, CONFIG, 2, 1, total_samples=200))
+    with pytest.raises(DataError, match="not from the same episodes"):
+        plots.trajectories_figure({"bc": drives}, WORLD, expert=other)
 
     layout = Layout([Obstacle(30.0, 0)], WORLD)
     m = risk_map(FakeNovice(), WORLD, layout, (10.0, -1.5, 0.1, 4.5), SMALL_MAP)
     fig = plots.risk_maps_figure([("3τ", m, 3.0), ("τ", m, 1.0), ("τ/3", m, 1 / 3)])
     assert isinstance(rendered(fig), Figure) and len(fig.axes) == 3
+    legend = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert legend[:2] == ["ego car", "obstacle"] and any(t.startswith("P̂:") for t in legend)
+    assert any(t.startswith("P̂′:") for t in legend) and any("unreached" in t for t in legend)
 
     sweep = classification_sweep(FakeNovice(), WORLD, 2, 0, threshold_grid(1.0, 6), SMALL_MAP)
     fig = plots.classification_figure(sweep, 1.0)

@@ -10,7 +10,6 @@ import pytest
 
 from hgd.errors import ConfigError
 from hgd.experts import (
-    HUMAN_PRESETS,
     ExpertConfig,
     GateConfig,
     HumanConfig,
@@ -18,7 +17,6 @@ from hgd.experts import (
     PermittedSet,
     ScriptedExpert,
     SimulatedHuman,
-    human_preset,
 )
 from hgd.world import Layout, Obstacle, WorldConfig
 from hgd.world.sim import WeaveSim
@@ -55,13 +53,14 @@ def test_scripted_expert_is_safe_on_100_roads(make_sim):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("preset", ["human", "ideal"])
-def test_simulated_human_is_safe_on_100_roads_and_stays_inside_its_permitted_set(make_sim, preset):
+def test_simulated_human_is_safe_on_100_roads_and_stays_inside_its_permitted_set(make_sim, ideal_human, preset):
     """The permitted set P contains the expert's own envelope: driving alone, the expert spends
     < 0.1 % of its steps outside P (with the gate's default settings, which conf/ uses)."""
     from hgd.experts.gate import GateConfig, PermittedSet
 
     env = make_sim(state_only=True)
-    human = SimulatedHuman(ScriptedExpert(env.world), human_preset(preset), env.world.dt)
+    person = {"human": HumanConfig(), "ideal": ideal_human}[preset]
+    human = SimulatedHuman(ScriptedExpert(env.world), person, env.world.dt)
     permitted = PermittedSet(env.world, GateConfig())
     collisions = departures = finished = steps = outside = 0
     for seed in range(100):
@@ -114,10 +113,10 @@ def test_scripted_expert_hand_placed_decisions():
 # --------------------------------------------------------------------------
 
 
-def test_ideal_preset_labels_equal_scripted_expert_exactly(make_sim):
+def test_ideal_preset_labels_equal_scripted_expert_exactly(make_sim, ideal_human):
     env = make_sim(state_only=True)
     expert = ScriptedExpert(env.world)
-    human = SimulatedHuman(expert, human_preset("ideal"), env.world.dt)
+    human = SimulatedHuman(expert, ideal_human, env.world.dt)  # conf/expert/ideal.yaml's person
     rng = np.random.default_rng(0)
     steps = 0
     for seed in range(2):
@@ -135,12 +134,6 @@ def test_ideal_preset_labels_equal_scripted_expert_exactly(make_sim):
             if term or trunc:
                 break
     assert steps > 1000
-
-
-def test_unknown_preset_names_it():
-    assert set(HUMAN_PRESETS) >= {"ideal", "human"}
-    with pytest.raises(ConfigError, match="'expertt'"):
-        human_preset("expertt")
 
 
 def test_reaction_delay_and_overcorrection_by_hand():
@@ -166,7 +159,7 @@ def test_reaction_delay_and_overcorrection_by_hand():
 
 
 def test_authority_is_an_average_of_executed_commands():
-    human = SimulatedHuman(ScriptedExpert(W), human_preset("human"), W.dt)
+    human = SimulatedHuman(ScriptedExpert(W), HumanConfig(), W.dt)
     assert human.authority == 1.0
     human.feedback(False)
     gain = 1 - math.exp(-0.1 / 1.0)
@@ -182,7 +175,7 @@ def test_same_seed_same_human(make_sim):
     env = make_sim(state_only=True)
     env.reset(seed=5)
     expert = ScriptedExpert(W)
-    a, b = (SimulatedHuman(expert, human_preset("human"), W.dt) for _ in range(2))
+    a, b = (SimulatedHuman(expert, HumanConfig(), W.dt) for _ in range(2))
     a.reset(11)
     b.reset(11)
     for _ in range(50):
@@ -211,10 +204,10 @@ def test_unseeded_human_is_reproducible(make_sim):
                 break
         return np.array(actions)
 
-    runs = [drive(SimulatedHuman(expert, human_preset("human"), env.world.dt)) for _ in range(2)]
+    runs = [drive(SimulatedHuman(expert, HumanConfig(), env.world.dt)) for _ in range(2)]
     assert len(runs[0]) > 100
     np.testing.assert_array_equal(runs[0], runs[1])
-    human = SimulatedHuman(expert, human_preset("human"), env.world.dt)
+    human = SimulatedHuman(expert, HumanConfig(), env.world.dt)
     np.testing.assert_array_equal(drive(human, seed=None), runs[0])
     np.testing.assert_array_equal(drive(human, seed=0), runs[0])
     assert not np.array_equal(drive(human, seed=1), runs[0])
@@ -252,14 +245,14 @@ def _shared_control(env: WeaveSim, human: SimulatedHuman, expert: ScriptedExpert
 def test_authority_effect_under_random_switching(make_sim):
     env = make_sim(state_only=True)
     expert = ScriptedExpert(W)
-    human = SimulatedHuman(expert, human_preset("human"), W.dt)
+    human = SimulatedHuman(expert, HumanConfig(), W.dt)
     dev_continuous, auth_continuous = _shared_control(env, human, expert, 1.0, range(3))
     dev_switching, auth_switching = _shared_control(env, human, expert, 0.5, range(3))
     assert auth_continuous == 1.0
     assert 0.4 < auth_switching < 0.6
     assert dev_switching > 1.3 * dev_continuous
     # the effect is the over-correction: without it, the same switching barely changes the labels
-    calm = SimulatedHuman(expert, dataclasses.replace(human_preset("human"), overcorrection=0.0), W.dt)
+    calm = SimulatedHuman(expert, dataclasses.replace(HumanConfig(), overcorrection=0.0), W.dt)
     calm_continuous, _ = _shared_control(env, calm, expert, 1.0, range(3))
     calm_switching, _ = _shared_control(env, calm, expert, 0.5, range(3))
     assert calm_continuous == dev_continuous  # a = 1: overcorrection plays no part
@@ -356,7 +349,7 @@ def test_gate_keeps_a_wandering_novice_safe(make_sim):
     env = make_sim(state_only=True)
     w = env.world
     expert = ScriptedExpert(w)
-    human = SimulatedHuman(expert, human_preset("human"), w.dt)
+    human = SimulatedHuman(expert, HumanConfig(), w.dt)
     gate = HumanGate(w)
     rng = np.random.default_rng(0)
     collisions = departures = takeovers = novice_steps = 0

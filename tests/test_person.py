@@ -12,7 +12,9 @@ import os
 
 os.environ["SDL_VIDEODRIVER"] = "dummy"  # before pygame opens a display
 
+import dataclasses
 import logging
+import re
 from collections.abc import Callable
 
 import numpy as np
@@ -26,7 +28,7 @@ from hgd.person.config import JoystickConfig, KeyboardConfig, SessionConfig
 from hgd.person.devices import JoystickInput, KeyboardInput
 from hgd.person.expert import PersonExpert
 from hgd.person.session import collect_with_person
-from hgd.person.window import NOVICE, PERSON, Session
+from hgd.person.window import NOVICE, PERSON, TEXT, Session
 from hgd.protocol import ExpertSetup, MethodSetup, make_expert
 from hgd.world.config import WorldConfig
 
@@ -95,7 +97,8 @@ Action = pygame.event.Event | Callable[[], None]
 @pytest.fixture
 def script(monkeypatch):
     """script(actions, answer_prompts=False) -> frames: what the person does at each global step,
-    and per step the session's view (step, border colour, message)."""
+    and per step the session's view (step, border colour, message). answer_prompts: the person
+    presses return at each prompt and at the closing panel."""
     frames: list[dict] = []
 
     def install(actions: dict[int, list[Action]], answer_prompts: bool = False) -> list[dict]:
@@ -113,6 +116,10 @@ def script(monkeypatch):
                                "message": self.message, "speed": step.env.state.speed})
 
         monkeypatch.setattr(Session, "on_step", on_step)
+        if answer_prompts:  # ... and the closing panel, which waits for a key
+            finish = Session.finish
+            monkeypatch.setattr(Session, "finish", lambda self: (pygame.event.post(key(pygame.KEYDOWN, "return")),
+                                                                 finish(self))[1])
         return frames
 
     return install
@@ -289,6 +296,129 @@ def test_a_crash_mid_session_keeps_the_completed_rollouts_on_disk(script, tmp_pa
     r = Records.from_bytes(ctx.layout.rollout("bc", 1).read_bytes())
     assert len(r) == 40 and list(np.unique(r.rollout)) == [0, 1]  # rollouts of 20 steps; the 3rd was under way
     assert not [p for p in tmp_path.rglob("*") if p.name.endswith(".tmp")]
+
+
+# -- what the window says between rollouts, and tau on the doubt bar ------------------------
+def _x_in(text: str) -> float:
+    return float(re.search(r"x = (-?[0-9.]+) m", text).group(1))
+
+
+def test_the_panel_after_a_rollout_names_a_collision_and_a_departure_and_waits(monkeypatch):
+    """Rollout 1: the person drives straight into the first car in their lane; rollout 2: they
+    steer left for 3 steps and leave the road; at the prompt of rollout 3 they press Esc."""
+    world = WorldConfig(road_length=300, time_limit=20.0, terminate_on_collision=True, terminate_on_departure=True)
+    panels: list[list[str]] = []
+    on_step, draw = Session.on_step, Session.draw
+
+    def steer(self: Session, step) -> None:
+        if step.rollout == 1 and step.t in (1, 4):
+            pygame.event.post(key(pygame.KEYDOWN if step.t == 1 else pygame.KEYUP, "left"))
+        on_step(self, step)
+
+    def shown(self: Session, step, banner=None) -> None:  # the person reads the panel, then presses a key
+        draw(self, step, banner)
+        if banner:
+            panels.append(list(banner))
+            pygame.event.post(key(pygame.KEYDOWN, "return" if step.rollout < 2 and "close" not in banner[-1] else "escape"))
+
+    monkeypatch.setattr(Session, "on_step", steer)
+    monkeypatch.setattr(Session, "draw", shown)
+    outcome = collect_with_person(world, KEYBOARD, MethodSetup("bc"), None, 0, labels=10**6, max_steps=10**6, seed=1,
+                                  session=SessionConfig(realtime=False))
+    assert (outcome.reason, outcome.rollouts) == ("quit", 2)
+    collision, departure = outcome.endings
+    first, second = (outcome.records.select(outcome.records.rollout == k) for k in (0, 1))
+    # the collision: where the ego's front meets the rear of the first car in its lane
+    from hgd.evaluation.driving import road
+
+    x0, y0 = first.state[0, :2]
+    ahead = min(ob.x for ob in road(world, int(first.seed[0])).obstacles
+                if ob.x > x0 and world.lane_center(ob.lane) == pytest.approx(y0))
+    assert collision.startswith("collision at x = ")
+    assert abs(_x_in(collision) - (ahead - (world.obstacle_length + world.ego_length) / 2)) <= 1.0
+    # the departure: the rollout's last step crossed the road edge
+    assert departure.startswith("left the road at x = ") and abs(second.state[-1, 1]) <= world.half_width
+    assert abs(_x_in(departure) - second.state[-1, 0]) <= 1.0 and second.departure_start[-1]
+    # each prompt shows how the previous rollout ended; the closing panel waits for a key
+    assert panels[0] == ["Rollout 1: press return to start, Esc to finish"]
+    assert panels[1] == [f"Rollout 1 ended: {collision}", "Rollout 2: press return to start, Esc to finish"]
+    assert panels[2] == [f"Rollout 2 ended: {departure}", "Rollout 3: press return to start, Esc to finish"]
+    assert panels[3] == [f"You quit; rollout 3 was not started: 2 completed rollouts, {outcome.records.n_labels} "
+                         "labels kept", "Press any key to close the window"]
+
+
+def test_the_end_of_a_rollout_in_words():
+    from hgd.person.window import describe_end
+
+    world = WorldConfig(road_length=300, time_limit=6.0)
+    rows = 5
+    records = Records(**{**{k: np.zeros(rows) for k in ("doubt", "distance", "epoch", "rollout", "seed")},
+                         "obs": np.zeros((rows, 7)), "state": np.array([[10.0 * i, 0, 0, 4.5] for i in range(rows)]),
+                         **{k: np.full((rows, 2), np.nan) for k in ("expert_action", "novice_action", "executed_action")},
+                         **{k: np.zeros(rows, bool) for k in ("expert_in_control", "labelled", "takeover", "off_road")},
+                         "collision_start": np.array([0, 1, 0, 1, 0], bool),
+                         "departure_start": np.array([0, 0, 1, 0, 0], bool)})
+    assert describe_end(records, "time limit", 44.6, world) == \
+        "time limit (6 s) at x = 45 m (2 collisions at x = 10, 30 m; 1 road departure at x = 20 m before)"
+    assert describe_end(records, "collision", 31.0, world) == \
+        "collision at x = 31 m (1 collision at x = 10 m; 1 road departure at x = 20 m before)"
+    assert describe_end(records, "off road", 60.0, world) == "left the road at x = 20 m (2 collisions at x = 10, 30 m before)"
+    assert describe_end(records, "end of road", 296.0, world).startswith("finished: reached the end of the road")
+    assert describe_end(records, None, 41.0, world, "all 5 labels collected").startswith("all 5 labels collected at x = 41 m")
+
+
+def test_tau_comes_from_the_threshold_file_and_is_drawn_on_the_doubt_bar(tmp_path, monkeypatch):
+    from pipeline.artifacts import write_json
+    from pipeline.rollout import person_session
+
+    common = ["expert=keyboard", "protocol=smoke"]
+    elsewhere = tmp_path / "no_pipeline"  # no DVC pipeline's threshold file to fall back on
+    ctx = stage_context(common, tmp_path)
+    assert person_session(ctx, elsewhere).threshold is None  # no file: no tau
+    write_json(ctx.layout.threshold(), {"tau": 0.1, "interventions": 4, "used": 1, "note": "", "log": [0.1]})
+    session = person_session(ctx, elsewhere)
+    assert session.threshold == 0.1 and session.show_threshold
+    assert person_session(stage_context([*common, "expert.session.threshold=0.02"], tmp_path), elsewhere).threshold == 0.02
+    hidden = person_session(stage_context([*common, "expert.session.show_threshold=false"], tmp_path), elsewhere)
+    assert hidden.threshold is None and not hidden.show_threshold
+    # the pipeline's file when the session's root has none; a seed without tau marks none
+    other = stage_context(common, tmp_path / "person")
+    assert person_session(other, tmp_path).threshold == 0.1
+    write_json(ctx.layout.threshold(), {"tau": None, "interventions": 0, "used": 0, "log": [],
+                                        "note": "HG-DAgger's gate never fired in 2 epochs: no tau"})
+    assert person_session(ctx, elsewhere).threshold is None
+
+    # on the bar (log scale over doubt_range 1e-6..1): tau = 0.1 at 5/6 of its 200 px, from x = 400
+    pixels = []
+    draw = Session.draw
+
+    def drawn(self: Session, step, banner=None) -> None:
+        draw(self, step, banner)
+        pixels.append(tuple(self.screen.get_at((400 + round(200 * 5 / 6), self.size[1] + 8 + 30)))[:3])
+
+    monkeypatch.setattr(Session, "draw", drawn)
+    for config, marked in ((session, True), (hidden, False)):
+        pixels.clear()
+        config = dataclasses.replace(config, realtime=False, wait_for_start=False, threshold=0.1)
+        collect_with_person(WORLD, KEYBOARD, MethodSetup("hgdagger"), DoubtfulNovice(), 1, labels=10**6, max_steps=3,
+                            seed=1, session=config)
+        assert pixels and all((p == TEXT) is marked for p in pixels)
+
+
+def test_a_persons_sessions_are_ignored_by_git_and_dvc():
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    if shutil.which("git") is None or not (root / ".git").exists():
+        pytest.skip("not a git checkout")
+    assert subprocess.run(["git", "check-ignore", "-q", "outputs/person/x"], cwd=root).returncode == 0
+    assert subprocess.run(["git", "check-ignore", "-q", "outputs/report/x"], cwd=root).returncode == 1
+    dvc = Path(sys.executable).parent / "dvc"
+    if dvc.exists():
+        assert subprocess.run([str(dvc), "check-ignore", "-q", "outputs/person/x"], cwd=root).returncode == 0
 
 
 @pytest.mark.slow

@@ -17,6 +17,7 @@ import yaml
 
 from hgd.algorithms.methods import ALL_METHODS
 from hgd.errors import ConfigError, DataError
+from hgd.experts.human import HumanConfig
 from pipeline import config as C
 from pipeline.artifacts import Layout, MissingArtifact, write_bytes
 from pipeline.common import StageContext, seed_config
@@ -51,11 +52,25 @@ def test_every_option_of_every_group_composes_and_validates(group):
 
 @pytest.mark.parametrize("choice", [["expert=ideal"], ["expert.preset=ideal"]])
 def test_the_ideal_preset_is_chosen_by_group_or_by_key(choice):
-    ideal = C.expert_setup(C.compose(choice))
-    assert ideal.preset == "ideal" and ideal.human_config().reaction_delay == 0.0
-    assert ideal.human_config().overcorrection == 0.0 and ideal.human_config().lane_change_spread == 0.0
-    human = C.expert_setup(C.compose(["expert.preset=human"])).human_config()
+    cfg = C.compose(choice)
+    ideal = C.expert_setup(cfg).human
+    assert cfg.expert.preset == "ideal" and ideal == C.preset_human("ideal")
+    # ideal.yaml is a delta on human.yaml: every imperfection off, authority_window inherited
+    assert ideal == HumanConfig(reaction_delay=0.0, steering_noise=0.0, wheel_time_constant=0.0, overcorrection=0.0,
+                                authority_window=1.0, lane_change_spread=0.0)
+    assert "authority_window" not in (C.CONF_DIR / "expert" / "ideal.yaml").read_text()
+    human = C.expert_setup(C.compose(["expert.preset=human"])).human
     assert human.reaction_delay == 0.2 and human.overcorrection == 1.0
+
+
+def test_hgd_defaults_are_the_human_preset_and_unknown_presets_are_refused():
+    assert C.preset_human("human") == HumanConfig()  # the library's defaults: the paper-faithful person
+    for person in ("expert=keyboard", "expert=joystick"):  # a person's config keeps them for its simulated twin
+        assert C.expert_setup(C.compose([person])).human == HumanConfig()
+    with pytest.raises(ConfigError, match=r"unknown expert preset 'robot' \(known: human, ideal; conf/expert/\)"):
+        C.compose(["expert.preset=robot"])
+    with pytest.raises(ConfigError, match="unknown expert preset 'keyboard'"):
+        C.preset_human("keyboard")  # a real person, not a simulated one
 
 
 def test_smoke_configs_state_only_what_differs():
@@ -72,6 +87,11 @@ def test_smoke_configs_state_only_what_differs():
         ("env.lane_width=wide", "env.lane_width"),
         ("env.lane_width=-1", "lane_width"),
         ("schedule.initial=1.5", "schedule.initial"),
+        ("schedule.decay=fast", "'schedule.decay'"),
+        ("+expert.human.patience=1", "'expert.human.patience'"),
+        ("expert.gate.ttc=soon", "'expert.gate.ttc'"),
+        ("+expert.preset.name=x", "'expert.preset'"),
+        ("+method.schedule=linear", "'method.schedule'"),
         ("protocol.labels_per_epoch=-5", "protocol.labels_per_epoch"),
         ("novice.members=0", "members"),
         ("+protocol.epoch=3", "epoch"),
@@ -83,6 +103,25 @@ def test_smoke_configs_state_only_what_differs():
 def test_bad_config_stops_at_start_naming_the_key(override, named):
     with pytest.raises(ConfigError, match=named.replace(".", r"\.")):
         C.compose([override])
+
+
+def test_keys_hgd_gives_no_default_must_be_set_and_a_persons_keys_are_typed():
+    cfg = C.flatten(C.compose())
+    partial = {}
+    for key, value in cfg.items():
+        if key not in ("method.name", "schedule.kind"):
+            section, _, rest = key.partition(".")
+            node = partial.setdefault(section, {})
+            *parents, leaf = rest.split(".")
+            for p in parents:
+                node = node.setdefault(p, {})
+            node[leaf] = value
+    with pytest.raises(ConfigError, match=r"config key\(s\) method\.name, schedule\.kind must be set"):
+        C.validate(partial)
+    with pytest.raises(ConfigError, match="'expert.input.dead_band'"):
+        C.compose(["expert=keyboard", "expert.input.dead_band=wide"])
+    with pytest.raises(ConfigError, match="'expert.input'"):
+        C.compose(["+expert.input.dead_band=0.1"])  # the simulated expert has no device
 
 
 def test_unknown_method_is_refused():
@@ -108,7 +147,24 @@ def test_committed_params_yaml_is_the_composition_of_conf():
     assert committed == params_document(C.compose())
     assert committed["methods"]["dagger"]["schedule"]["kind"] == "exponential"
     assert "schedule" not in committed and "schedule" not in committed["methods"]["bc"]
-    assert list(committed["chain"]) == [f"{m}-{i}" for m in ("bc", "dagger", "hgdagger") for i in range(1, 6)]
+    assert list(committed["chain"]) == [f"{m}-{i}" for m in ALL_METHODS for i in range(1, 6)]
+    # each robot-gated method's settings live under its name, only the keys its gate reads
+    assert "robot" not in committed
+    assert committed["methods"]["ensembledagger"]["robot"] == {"tau_doubt": 0.001, "tau_discrepancy": 0.05}
+    assert set(committed["methods"]["thriftydagger"]["robot"]) == {"alpha", "risk_horizon_s", "agreement_tolerance"}
+
+
+def test_params_compose_the_methods_a_run_compares(tmp_path):
+    doc = params_document(C.compose([*SMOKE, "protocol.methods=[bc,dagger,hgdagger]"]))
+    assert list(doc["methods"]) == ["bc", "dagger", "hgdagger"] and "robot" not in doc
+    assert {c["method"] for c in doc["chain"].values()} == {"bc", "dagger", "hgdagger"}
+    path = tmp_path / "params.yaml"
+    path.write_text(yaml.safe_dump(params_document(C.compose([*SMOKE, "robot.alpha=0.05"]))))
+    assert C.load_params(path).robot.alpha == 0.05  # read back from methods.thriftydagger.robot
+    with pytest.raises(ConfigError, match="protocol.methods .* lacks hgdagger"):
+        params_document(C.compose([*SMOKE, "protocol.methods=[bc,dagger]"]))
+    with pytest.raises(ConfigError, match="protocol.methods: unknown method 'dager'"):
+        C.compose([*SMOKE, "protocol.methods=[bc,dager,hgdagger]"])
 
 
 def test_load_params_reads_overrides_and_refuses_typos(tmp_path):
@@ -170,6 +226,35 @@ def test_results_json_has_the_documented_schema(smoke_job):
     for heading in ("Table II", "Figs. 3 and 4", "Table I"):
         assert heading in report
     assert (root / "report" / "learning_curves.png").exists()
+
+
+def test_the_report_captions_every_figure_and_names_methods_as_the_registry_does(smoke_job):
+    import re
+
+    from hgd.algorithms.methods import display_name
+
+    _, root, _ = smoke_job
+    text = (root / "report" / "report.md").read_text()
+    lines = text.splitlines()
+    images = [i for i, line in enumerate(lines) if line.startswith("![")]
+    assert len(images) >= 4  # learning curves, test drives, safety, risk maps, ...
+    numbers = []
+    for i in images:  # the image, a blank line, its caption "*Figure N. ...*"
+        caption = re.fullmatch(r"\*Figure (\d+)\. .{20,}\*", lines[i + 2])
+        assert lines[i + 1] == "" and caption, lines[i:i + 3]
+        numbers.append(int(caption.group(1)))
+        assert (root / "report" / re.search(r"\]\(([^)]+)\)", lines[i]).group(1)).is_file()
+    assert numbers == list(range(1, len(images) + 1))
+    # every method row of every table is named by the method registry; no other spelling anywhere
+    names = {display_name(m) for m in ALL_METHODS} | {"simulated human (reference)", "ideal expert (reference)"}
+    firsts = [cells[0] for block in re.findall(r"(?:^\|.*\|$\n?)+", text, flags=re.M)
+              for row in block.strip().splitlines()[2:] if (cells := [c.strip() for c in row.strip("|").split("|")])
+              and block.startswith(("| method |", "| paper (vehicle) |"))]
+    assert firsts and set(firsts) <= names, set(firsts) - names
+    assert "HG-DAgger" in firsts
+    assert not [m for m in ALL_METHODS if f"| {m} |" in text]  # no registry key where a name belongs
+    for other in ("behavioral cloning", "behavioural cloning", "hg-dagger"):  # other spellings, any case
+        assert not [w for w in re.findall(other, text, flags=re.I) if w not in names], other
 
 
 def test_same_config_and_seed_give_the_same_datasets_and_metrics(smoke_job, tmp_path):
@@ -276,10 +361,14 @@ def test_tracking_logs_a_parent_run_and_one_run_per_method_and_seed_with_overlay
                     if p == parent]
         tags = dict(con.execute("select key, value from tags where run_uuid = ?", (parent,)))
         steps = [s for (s,) in con.execute("select step from metrics where key = 'curve/collision_rate'")]
+        keys = {k for (k,) in con.execute("select distinct key from metrics")}
         kind = con.execute("select value from experiment_tags where key = 'mlflow.experimentKind'").fetchone()
     assert len(children) == 2 and set(status.values()) == {"FINISHED"}  # hgdagger x seeds 1, 2
     assert {"git_commit", "config_sha256"} <= set(tags)
     assert 300 in steps, "learning curves are logged with step = expert labels"
+    # the expert's burden and the test-time fallback, per method and seed
+    assert {"training/labels", "training/context_switches_per_km", "fallback/expert/collision_rate",
+            "fallback/brake/progress", "final/progress"} <= keys
     assert kind == ("custom_model_development",)
 
 
@@ -303,8 +392,8 @@ def _repo_copy(dest: Path) -> Path:
     files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=ROOT, capture_output=True, text=True,
                            check=True).stdout.split()
     for name in files:
-        if name.startswith("outputs/") and not name.endswith(".gitignore"):
-            continue
+        if name.startswith("outputs/") and not name.endswith(".gitignore") and name != "outputs/study/study.json":
+            continue  # the study's summary is a committed input of the report (its "Where the claims hold")
         src = ROOT / name
         if src.is_file():
             (dest / name).parent.mkdir(parents=True, exist_ok=True)
@@ -325,8 +414,8 @@ def test_dvc_repro_runs_the_smoke_protocol_and_reruns_only_what_changed(tmp_path
 
     first = _dvc(repo, "repro")
     assert first.returncode == 0, first.stdout[-3000:] + first.stderr[-3000:]
-    for name in ("report/report.md", "report/results.json", "threshold/seed_2.json", "eval/risk/seed_1/safety.json",
-                 "metrics/report.json"):
+    for name in ("report/report.md", "report/results.json", "threshold/seed_2.json", "risk/seed_1/safety.json",
+                 "metrics/report.json", "fallback/thriftydagger/seed_2/fallback.json", "eval/ensembledagger/seed_1/training.json"):
         assert (repo / "outputs" / name).exists(), name
     assert "\r" not in first.stdout + first.stderr, "no progress-bar redraws in a log"
     assert not list((repo / "outputs").rglob("*.tmp"))
@@ -343,6 +432,14 @@ def test_dvc_repro_runs_the_smoke_protocol_and_reruns_only_what_changed(tmp_path
     assert {"rollout@dagger-1", "rollout@dagger-2", "train@dagger-2", "evaluate@dagger"} <= ran
     assert not any(s.endswith(("@bc-1", "@bc-2", "@hgdagger-1", "@hgdagger-2")) for s in ran), ran
     assert not ({"seed", "train_initial", "threshold", "risk", "evaluate@bc", "evaluate@hgdagger"} & ran), ran
+    # a robot-gated method's setting lives under its name: changing it reruns that method only
+    params["methods"]["thriftydagger"]["robot"]["alpha"] = 0.05
+    (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    fourth = _dvc(repo, "repro")
+    assert fourth.returncode == 0, fourth.stderr[-3000:]
+    ran = {line.split("'")[1] for line in fourth.stdout.splitlines() if line.startswith("Running stage")}
+    assert {"rollout@thriftydagger-1", "evaluate@thriftydagger", "fallback@thriftydagger"} <= ran
+    assert all("thriftydagger" in s or s in ("compare", "report", "track") for s in ran), ran
     metrics = {p.name: p.read_bytes() for p in (repo / "outputs" / "metrics").glob("*-bc-*.json")}
     assert metrics and all(b"wall_time" not in v for v in metrics.values()), "timings live apart from metrics"
 

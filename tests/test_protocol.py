@@ -11,7 +11,7 @@ import pytest
 
 from hgd.algorithms import COLUMNS, LinearSchedule, Records, ThresholdFit, derive_seed, fit_threshold
 from hgd.errors import ConfigError, DataError
-from hgd.experts.human import HUMAN_PRESETS
+from hgd.experts.human import HumanConfig
 from hgd.novice.ensemble import Ensemble
 from hgd.protocol import (
     Epoch,
@@ -21,6 +21,7 @@ from hgd.protocol import (
     ProtocolConfig,
     aggregate,
     interventions_per_metre,
+    make_expert,
     rollout_epoch,
     run_epoch,
     run_method,
@@ -256,7 +257,7 @@ def test_interventions_per_metre():
 
 
 def test_protocol_config_names_the_bad_field():
-    with pytest.raises(ConfigError, match=r"protocol\.labels_per_epoch must be an integer >= 0, got -1"):
+    with pytest.raises(ConfigError, match=r"protocol\.labels_per_epoch must lie in \[0, 10000000\], got -1"):
         ProtocolConfig(labels_per_epoch=-1)
     with pytest.raises(ConfigError, match=r"protocol\.seed_labels"):
         ProtocolConfig(seed_labels=0)
@@ -274,12 +275,14 @@ def test_method_setup_rejects_unknown_method():
         MethodSetup("dagge")
 
 
-def test_expert_setup_rejects_unknown_preset():
-    with pytest.raises(ConfigError, match=r"unknown expert preset 'robot' \(known: ideal, human\)"):
-        ExpertSetup(preset="robot").human_config()
-    assert ExpertSetup(preset="ideal").human_config() == HUMAN_PRESETS["ideal"]
-    explicit = dataclasses.replace(HUMAN_PRESETS["human"], steering_noise=0.0)
-    assert ExpertSetup(preset="robot", human=explicit).human_config() == explicit  # explicit overrides the preset
+def test_expert_setup_takes_its_person_explicitly(tiny_world):
+    assert ExpertSetup().human == HumanConfig(reaction_delay=0.2, steering_noise=0.01, wheel_time_constant=0.15,
+                                              overcorrection=1.0, authority_window=1.0, lane_change_spread=20.0)
+    explicit = HumanConfig(steering_noise=0.0)
+    expert = make_expert(tiny_world, ExpertSetup(human=explicit))
+    assert expert.config is explicit and expert.delay_steps == 2  # 0.2 s at 10 Hz
+    with pytest.raises(TypeError, match="preset"):
+        ExpertSetup(preset="ideal")  # type: ignore[call-arg]  # presets live in conf/expert/ only
 
 
 # --------------------------------------------------------------------------

@@ -8,6 +8,7 @@ status 2; a refused file operation leaves the earlier artifact as it was.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import json
 import math
 import os
@@ -26,11 +27,16 @@ from omegaconf import OmegaConf
 
 import hgd
 from hgd.errors import ConfigError, DataError, HgdError, StorageError
+from hgd.algorithms.gates import RobotGateConfig
+from hgd.algorithms.schedules import ConstantSchedule, ExponentialSchedule, LinearSchedule
 from hgd.evaluation.config import EvalConfig
 from hgd.experts.gate import GateConfig
 from hgd.experts.human import HumanConfig
+from hgd.experts.scripted import ExpertConfig
 from hgd.novice.ensemble import EnsembleConfig
+from hgd.person.config import JoystickConfig, KeyboardConfig, SessionConfig
 from hgd.protocol import ProtocolConfig
+from hgd.validate import annotated_kinds
 from hgd.world import Layout, Obstacle, WorldConfig
 from hgd.world.config import from_mapping
 from hgd.world.sim import WeaveSim
@@ -63,7 +69,7 @@ def test_every_number_of_the_world_has_a_documented_range():
 
 @pytest.mark.parametrize("f", RANGED, ids=lambda f: f.name)
 def test_a_world_number_outside_its_range_is_refused(f):
-    low, high, low_open = f.metadata["range"]
+    low, high, low_open, _ = f.metadata["range"]
     above = high * 10 if high > 0 else 1.0
     below = low if low_open else low - 1e-3
     for value in (above, below, math.inf, math.nan, True, "3"):
@@ -95,15 +101,177 @@ def test_costs_of_a_reset_a_step_and_an_episode_are_bounded(kwargs, named):
         WorldConfig(**kwargs)
 
 
-def test_params_refuses_a_huge_road_with_exit_2_and_writes_nothing(monkeypatch, capsys):
+@pytest.mark.parametrize(
+    ("overrides", "named"),
+    [  # one per config section: a size far above its bound
+        (["env.road_length=1e300"], "env.road_length must lie in (0, 100000], got 1e+300"),
+        (["eval.safety_samples=1000000"], "eval.safety_samples must lie in [1, 100000], got 1000000"),
+        (["novice.members=65"], "novice.members must lie in [2, 64], got 65"),
+        (["novice.hidden=[32,5000]"], "novice.hidden[1] must lie in [1, 4096], got 5000"),
+        (["protocol.epochs=101"], "protocol.epochs must lie in [1, 100], got 101"),
+        (["protocol.max_seed_steps=100000000"], "protocol.max_seed_steps must lie in [1, 10000000], got 100000000"),
+        (["expert.gate.ttc=1e9"], "expert.gate.ttc must lie in [0, 3600], got 1000000000.0"),
+        (["expert.human.reaction_delay=1e9"], "expert.human.reaction_delay must lie in [0, 60], got 1000000000.0"),
+        (["expert.driver.plan_distance=1e9"], "expert.driver.plan_distance must lie in (0, 100000], got 1000000000.0"),
+        (["robot.risk_horizon_s=1e9"], "robot.risk_horizon_s must lie in (0, 3600], got 1000000000.0"),
+        (["schedule.decay=2"], "schedule.decay must lie in [0, 1], got 2.0"),
+        (["expert=keyboard", "expert.input.steer_rate=1e9"], "expert.input.steer_rate must lie in (0, 1000], got 1000000000.0"),
+        (["expert=joystick", "expert.input.device=5000"], "expert.input.device must lie in [0, 1023], got 5000"),
+        (["expert=keyboard", "expert.session.stop_timeout=1e9"],
+         "expert.session.stop_timeout must lie in (0, 86400], got 1000000000.0"),
+    ],
+)
+def test_params_refuses_a_size_beyond_its_bound_with_exit_2_and_writes_nothing(monkeypatch, capsys, overrides, named):
     written = []
     monkeypatch.setattr(artifacts, "write_text", lambda *a: written.append(a))  # params.yaml is never touched
-    monkeypatch.setattr(sys, "argv", ["pipeline.params", "env.road_length=1e300"])
+    monkeypatch.setattr(sys, "argv", ["pipeline.params", *overrides])
     sys.modules.pop("pipeline.params", None)
+    start = time.perf_counter()
     with pytest.raises(SystemExit) as exit_:
         runpy.run_module("pipeline.params", run_name="__main__")
     assert exit_.value.code == 2 and not written
-    assert "env.road_length must lie in (0, 100000]" in capsys.readouterr().err
+    assert capsys.readouterr().err == f"error: {named}\n"
+    assert time.perf_counter() - start < 10  # refused at composition, before any work
+
+
+# --------------------------------------------------------------------------
+# 1b. every number of every other config section has a documented range (hgd.validate)
+# --------------------------------------------------------------------------
+
+SECTIONS = [  # (config dataclass, its key path)
+    (EvalConfig, "eval"), (EnsembleConfig, "novice"), (ProtocolConfig, "protocol"), (GateConfig, "expert.gate"),
+    (HumanConfig, "expert.human"), (ExpertConfig, "expert.driver"), (RobotGateConfig, "robot"),
+    (ExponentialSchedule, "schedule"), (LinearSchedule, "schedule"), (ConstantSchedule, "schedule"),
+    (KeyboardConfig, "expert.input"), (JoystickConfig, "expert.input"), (SessionConfig, "expert.session"),
+]
+RANGE_TEXT = r"([(\[])[^,()\[\]]*,[^()\[\]]*([)\]])"  # "(0, 100]", "[1, 10,000]", "(0, 1)"
+
+
+@pytest.mark.parametrize(("cls", "section"), SECTIONS, ids=lambda x: x if isinstance(x, str) else x.__name__)
+def test_every_number_of_every_section_has_a_documented_range(cls, section):
+    kinds = annotated_kinds(cls)
+    numbers = [f.name for f in dataclasses.fields(cls) if kinds[f.name] & {int, float} and bool not in kinds[f.name]]
+    ranged = [f.name for f in dataclasses.fields(cls) if "range" in f.metadata]
+    assert numbers and numbers == ranged
+    lines, _ = inspect.getsourcelines(cls)
+    for f in dataclasses.fields(cls):
+        if f.name not in ranged:
+            continue
+        at = next(i for i, line in enumerate(lines) if re.match(rf"\s*{f.name}: [^=]+ = ", line))  # not the docstring
+        above = at
+        while lines[above - 1].strip().startswith("#"):
+            above -= 1
+        comments = " ".join(line.partition("#")[2] for line in lines[above:at + 1])
+        r = f.metadata["range"]
+        brackets = {(m.group(1), m.group(2)) for m in re.finditer(RANGE_TEXT, comments)}
+        assert ("(" if r.low_open else "[", ")" if r.high_open else "]") in brackets, (f.name, comments)
+
+
+# what a bound needs of the other settings to make a valid config (their joint checks), and the value
+# accepted next to an open end where the nearest float inside would break one
+COMPANIONS = {
+    ("EvalConfig", "final_layouts", "high"): {"final_samples": 10_000},
+    ("EvalConfig", "final_samples", "low"): {"final_layouts": 1},
+    ("EvalConfig", "threshold_min", "high"): {"threshold_max": 1_000_000},
+    ("EvalConfig", "threshold_max", "low"): {"threshold_min": 5e-324},
+    ("EvalConfig", "safety_speed_min", "high"): {"safety_speed_max": 100},
+    ("EvalConfig", "safety_speed_max", "low"): {"safety_speed_min": 5e-324},
+    ("GateConfig", "ttc", "high"): {"return_ttc": 3600},
+    ("GateConfig", "return_ttc", "low"): {"ttc": 0},
+    ("GateConfig", "max_heading", "low"): {"return_heading": 0},
+    ("GateConfig", "return_heading", "high"): {"max_heading": math.pi},
+    ("KeyboardConfig", "cruise_speed", "high"): {"speed_range": (0.0, 100.0)},
+    ("JoystickConfig", "cruise_speed", "high"): {"speed_range": (0.0, 100.0)},
+    **{("JoystickConfig", axis, "low"): {"steering_axis": 1} for axis in ("throttle_axis", "brake_axis")},
+    **{("JoystickConfig", button, "low"): {"handback_button": 1}
+       for button in ("faster_button", "slower_button", "takeover_button")},
+    ("JoystickConfig", "pedal_released", "low"): {"pedal_pressed": 1.0},
+    ("JoystickConfig", "pedal_pressed", "high"): {"pedal_released": -1.0},
+}
+INSIDE = {("EvalConfig", "threshold_max", "low"): 1e-323}
+
+
+def _ranged_fields():
+    for cls, section in SECTIONS:
+        kinds = annotated_kinds(cls)
+        for f in dataclasses.fields(cls):
+            if "range" in f.metadata:
+                integer = int in kinds[f.name] and float not in kinds[f.name]
+                yield pytest.param(cls, section, f.name, f.metadata["range"], integer, id=f"{cls.__name__}.{f.name}")
+
+
+@pytest.mark.parametrize(("cls", "section", "name", "r", "integer"), list(_ranged_fields()))
+def test_a_number_beyond_either_end_of_its_range_is_refused_naming_the_key(cls, section, name, r, integer):
+    if integer:
+        bad = [r.low - 1, r.high + 1, 10**12, 2.5, True, "3"]
+    else:
+        bad = [r.low if r.low_open else math.nextafter(r.low, -math.inf),
+               r.high if r.high_open else math.nextafter(r.high, math.inf), 1e300, -1e300, math.nan, math.inf, True, "3"]
+    for value in bad:
+        with pytest.raises(ConfigError, match=rf"^{re.escape(section)}\.{name} must (lie in|be an integer|be a finite)"):
+            cls(**{name: value})
+
+
+@pytest.mark.parametrize(("cls", "section", "name", "r", "integer"), list(_ranged_fields()))
+def test_a_number_at_either_end_of_its_range_is_accepted(cls, section, name, r, integer):
+    for end, bound, is_open, inward in (("low", r.low, r.low_open, math.inf), ("high", r.high, r.high_open, -math.inf)):
+        value = INSIDE.get((cls.__name__, name, end), math.nextafter(bound, inward) if is_open else bound)
+        config = cls(**{name: value}, **COMPANIONS.get((cls.__name__, name, end), {}))
+        assert getattr(config, name) == value
+
+
+@pytest.mark.parametrize(
+    ("make", "named"),
+    [
+        (lambda: EnsembleConfig(hidden=(32, 4097)), r"^novice\.hidden\[1\] must lie in \[1, 4096\], got 4097$"),
+        (lambda: EnsembleConfig(hidden=(0,)), r"^novice\.hidden\[0\] must lie in \[1, 4096\], got 0$"),
+        (lambda: EnsembleConfig(hidden=(32.0,)), r"^novice\.hidden\[0\] must be an integer, got 32\.0$"),
+        (lambda: EnsembleConfig(hidden=(32,) * 33), r"^novice\.hidden must be a tuple of at most 32 layer widths"),
+        (lambda: ProtocolConfig(seeds=tuple(range(1001))),
+         r"^protocol\.seeds must list 1 to 1000 training seed values, got 1001$"),
+        (lambda: ProtocolConfig(seeds=()), r"^protocol\.seeds must list 1 to 1000 training seed values, got 0$"),
+        (lambda: ProtocolConfig(seeds=(1, 2**31)), r"^protocol\.seeds\[1\] must lie in \[0, 2147483647\], got 2147483648$"),
+        (lambda: ProtocolConfig(seeds=(1, -1)), r"^protocol\.seeds\[1\] must lie in \[0, 2147483647\], got -1$"),
+        (lambda: KeyboardConfig(speed_range=(0.0, 101.0)),
+         r"^expert\.input\.speed_range\[1\] must lie in \[0, 100\], got 101\.0$"),
+        (lambda: JoystickConfig(speed_range=(-1.0, 8.0)), r"^expert\.input\.speed_range\[0\] must lie in \[0, 100\]"),
+    ],
+)
+def test_the_entries_and_length_of_a_tuple_setting_are_bounded(make, named):
+    with pytest.raises(ConfigError, match=named):
+        make()
+
+
+def test_a_tuple_setting_at_its_bounds_is_accepted():
+    assert EnsembleConfig(hidden=(4096,) + (1,) * 31).hidden == (4096,) + (1,) * 31
+    assert EnsembleConfig(hidden=()).hidden == ()
+    seeds = (*range(999), 2**31 - 1)
+    assert ProtocolConfig(seeds=seeds).seeds == seeds
+    assert KeyboardConfig(speed_range=(0.0, 100.0)).speed_range == (0.0, 100.0)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "named"),
+    [
+        # (5 + 1000) / 0.05 = 20,100 x 2 (20 + 1.5) / 0.05 = 860 pixels on the widest road
+        ({"map_resolution": 0.05, "map_length": 1000.0}, r"^eval\.map_resolution 0\.05 m .* up to 17286000 pixels per map "
+                                                         r".* at most 10000000 are allowed$"),
+        ({"final_samples": 4}, r"^eval\.final_samples 4 must be at least eval\.final_layouts 5"),
+    ],
+)
+def test_joint_sizes_of_the_evaluation_are_bounded(kwargs, named):
+    with pytest.raises(ConfigError, match=named):
+        EvalConfig(**kwargs)
+    assert EvalConfig(map_resolution=0.05).map_resolution == 0.05  # 900 x 860 pixels
+    assert EvalConfig(final_samples=5).final_samples == 5
+
+
+def test_a_bound_in_a_section_is_named_by_its_full_key_through_compose():
+    for override, named in (("protocol.seeds=[" + ",".join(map(str, range(1001))) + "]", r"^protocol\.seeds must list"),
+                            ("expert.gate.return_heading=4", r"^expert\.gate\.return_heading must lie in \[0, 3\.14159\]"),
+                            ("eval.map_curvatures=1001", r"^eval\.map_curvatures must lie in \[2, 1000\], got 1001$")):
+        with pytest.raises(ConfigError, match=named):
+            C.compose([override])
 
 
 @pytest.mark.parametrize(
@@ -111,7 +279,7 @@ def test_params_refuses_a_huge_road_with_exit_2_and_writes_nothing(monkeypatch, 
     [
         ("eval.safety_y_range=4", "eval.safety_y_range 4.0 reaches off the road"),
         ("eval.safety_speed_max=12", "eval.safety_speed_max 12.0 exceeds env.max_speed"),
-        ("eval.safety_heading_deg=200", "eval.safety_heading_deg must be at most 180"),
+        ("eval.safety_heading_deg=200", r"eval.safety_heading_deg must lie in \(0, 180\], got 200.0"),
     ],
 )
 def test_evaluation_starts_the_world_would_refuse_are_refused_before_any_work(override, named):

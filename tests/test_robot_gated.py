@@ -23,14 +23,14 @@ from hgd.algorithms.gates import (
     discrepancy,
     novelty_threshold,
 )
-from hgd.algorithms.methods import ALL_METHODS, METHOD_NAMES, PAPER_METHODS, REGISTRY, method
+from hgd.algorithms.methods import ALL_METHODS, PAPER_METHODS, REGISTRY, method
 from hgd.algorithms.records import COLUMNS, Records
 from hgd.algorithms.risk import RiskModel, failure_labels
 from hgd.algorithms.rollout import collect
 from hgd.errors import ConfigError, DataError
 from hgd.evaluation.config import EvalConfig
 from hgd.evaluation.driving import fixed_episodes, summarise
-from hgd.experts.human import SimulatedHuman, human_preset
+from hgd.experts.human import HumanConfig, SimulatedHuman
 from hgd.experts.scripted import ScriptedExpert
 from hgd.evaluation.fallback import (
     BrakeController,
@@ -101,14 +101,27 @@ def test_gates_refuse_bad_thresholds_naming_the_key():
 
 
 def test_registry_keeps_the_paper_methods_and_adds_the_robot_gated_ones():
-    assert PAPER_METHODS == METHOD_NAMES == ("bc", "dagger", "hgdagger")
+    assert PAPER_METHODS == ("bc", "dagger", "hgdagger")
     assert ALL_METHODS == ("bc", "dagger", "hgdagger", "ensembledagger", "thriftydagger")
     assert [REGISTRY[m].stream for m in ALL_METHODS] == [1, 2, 3, 4, 5]
     assert not method("ensembledagger").fits_tau and not method("thriftydagger").fits_tau
     assert "novice" in method("ensembledagger").needs
     assert {"novice", "dataset", "history"} <= method("thriftydagger").needs
     for name in PAPER_METHODS:
-        assert method(name).needs == frozenset()
+        assert method(name).needs == frozenset() and method(name).robot_keys == ()
+    # each robot-gated method reads its own robot: keys (params.yaml files them under its name)
+    assert method("ensembledagger").robot_keys == ("tau_doubt", "tau_discrepancy")
+    assert set(method("thriftydagger").robot_keys) == {"alpha", "risk_horizon_s", "agreement_tolerance"}
+    assert [m for m in ALL_METHODS if method(m).reads_schedule] == ["dagger"]
+
+
+def test_protocol_methods_lists_known_methods_once():
+    assert ProtocolConfig().methods == ALL_METHODS  # the main job compares all five
+    assert ProtocolConfig(methods=["hgdagger", "bc"]).methods == ("hgdagger", "bc")
+    for bad, message in (([], "at least one"), (["bc", "bc"], "bc more than once"), (["bcc"], "unknown method 'bcc'"),
+                         ("bc", "at least one")):
+        with pytest.raises(ConfigError, match=f"protocol.methods.*{message}"):
+            ProtocolConfig(methods=bad)
 
 
 def test_robot_gated_gate_without_a_novice_is_refused(tiny_world, tiny_setup, tiny_seed_data, tiny_novice):
@@ -352,11 +365,26 @@ def test_fallback_takes_over_above_multiple_tau_and_hands_back_below_tau():
     assert [x.takeover for x in decisions] == takeover
     assert not any(x.labelled for x in decisions)
     # below 1 x tau: engage and release at the same level
-    low = FallbackPolicy(TableNovice(np.zeros((1, 2))), "expert", tau=0.3, multiple=0.5)
+    low = FallbackPolicy(TableNovice(np.zeros((1, 2))), "expert", tau=0.3, multiple=0.5, person=HumanConfig())
     assert low.engage == low.release == pytest.approx(0.15)
-    inf = FallbackPolicy(TableNovice(np.zeros((1, 2))), "expert", tau=0.3, multiple=math.inf)
+    inf = FallbackPolicy(TableNovice(np.zeros((1, 2))), "expert", tau=0.3, multiple=math.inf, person=HumanConfig())
     g = inf.gate()
     assert not any(step(g, d).expert_in_control for d in (0.0, 10.0, 1e30))
+
+
+def test_fallback_holds_control_for_its_minimum_hold():
+    # engage above 0.6, release below 0.2, but not before 3 steps of fallback control
+    gate = FallbackPolicy(TableNovice(np.zeros((1, 2))), "brake", tau=0.2, multiple=3.0, hold_s=0.3).gate(dt=0.1)
+    assert gate.hold == 3
+    gate.reset(0)
+    doubts = [0.7, 0.0, 0.0, 0.0, 0.0, 0.9, 0.1, 0.5, 0.5, 0.1]
+    control = [True, True, True, False, False, True, True, True, True, False]
+    assert [step(gate, d).expert_in_control for d in doubts] == control
+    # a hold of 0.25 s at 10 Hz rounds up to 3 steps; no hold releases on the next step
+    assert FallbackPolicy(TableNovice(np.zeros((1, 2))), "brake", 0.2, 3.0, hold_s=0.25).gate(0.1).hold == 3
+    assert FallbackPolicy(TableNovice(np.zeros((1, 2))), "brake", 0.2, 3.0).gate(0.1).hold == 0
+    with pytest.raises(ConfigError, match="hold_s"):
+        FallbackPolicy(TableNovice(np.zeros((1, 2))), "brake", 0.2, 3.0, hold_s=-1.0)
 
 
 def test_fallback_refuses_bad_settings_naming_them():
@@ -370,6 +398,8 @@ def test_fallback_refuses_bad_settings_naming_them():
         FallbackPolicy(novice, "stop", 0.1, 1.0)
     with pytest.raises(ConfigError, match="act_and_doubt"):
         FallbackPolicy(object(), "brake", 0.1, 1.0)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="expert fallback needs person, .* got NoneType"):
+        FallbackPolicy(novice, "expert", 0.1, 1.0)  # the library has no preset person to fall back on
     with pytest.raises(ConfigError, match="release"):
         FallbackGate(0.1, 0.2)
 
@@ -393,11 +423,11 @@ class YDoubtNovice:
 
 
 @pytest.mark.parametrize("fallback", ["brake", "expert"])
-def test_fallback_drive_engages_exactly_when_doubt_crosses_the_levels(fallback):
+def test_fallback_drive_engages_exactly_when_doubt_crosses_the_levels(fallback, ideal_human):
     episodes = fixed_episodes(WORLD, EvalConfig(starts="nominal"), 2, seed=3, total_samples=300)
     episodes = [e._replace(start=(e.start[0], WORLD.lane_center(1), 0.0, 4.5)) for e in episodes]  # right lane, y < 0
     tau = 0.5
-    policy = FallbackPolicy(YDoubtNovice(), fallback, tau, 2.0)
+    policy = FallbackPolicy(YDoubtNovice(), fallback, tau, 2.0, person=ideal_human)
     records = policy.drive(WORLD, episodes)
     doubt = np.abs(records.obs[:, 0].astype(np.float64) - YDoubtNovice.CENTRE)
     assert np.allclose(records.doubt, doubt, atol=1e-6)
@@ -443,7 +473,7 @@ def test_fallback_curve_one_summary_per_multiple(tiny_world, tiny_novice):
 def test_collect_shows_robot_gates_the_steps_doubt_and_actions():
     """With the thresholds of the gate, the recorded rows must reproduce its decisions."""
     gate = EnsembleDAggerGate(tau_doubt=0.5, tau_discrepancy=0.2)
-    expert = SimulatedHuman(ScriptedExpert(WORLD), human_preset("human"), WORLD.dt)
+    expert = SimulatedHuman(ScriptedExpert(WORLD), HumanConfig(), WORLD.dt)
     r = collect(WeaveSim(world=WORLD), expert, gate, YDoubtNovice(), labels=200, max_steps=2000, seed=2, epoch=1)
     d = np.linalg.norm(r.novice_action.astype(np.float64) - r.expert_action, axis=1)
     safe = (r.doubt <= 0.5) & (d <= 0.2 + 1e-6)
@@ -493,3 +523,47 @@ def test_thriftydagger_epoch_two_reads_the_first_epochs_outcomes(robot_runs, tin
                        dataset=dataset_after(tiny_seed_data, run.rollouts[:1]), history=run.rollouts[:1])
     assert isinstance(second.risk, RiskModel)  # type: ignore[attr-defined]
     assert second.risk.rows == len(run.rollouts[0])  # type: ignore[attr-defined]
+
+
+# --------------------------------------------------------------------------
+# the report's sections beyond the paper
+# --------------------------------------------------------------------------
+
+
+def _s(*per_seed):
+    from hgd.evaluation.stats import seed_summary
+
+    return seed_summary(list(per_seed), nonnegative=True)
+
+
+def test_report_sets_each_robot_method_against_hg_dagger_with_paired_verdicts():
+    from pipeline.report_beyond import fallback_section, robot_section
+
+    final = lambda c, p: {"collision_rate": _s(*c), "departure_rate": _s(0, 0, 0), "stall_rate": _s(0, 0, 0),  # noqa: E731
+                          "progress": _s(*p)}
+    training = {"labels": _s(10, 20, 30), "expert_share": _s(0.1, 0.2, 0.3), "context_switches_per_km": _s(1, 2, 3)}
+    results = {"methods": {
+        "hgdagger": {"final": final((0.0, 0.0, 0.0), (0.9, 0.91, 0.92)), "training": training},
+        # collisions higher in every seed by 0.01-0.012; progress lower by 0.4-0.42
+        "ensembledagger": {"final": final((0.01, 0.011, 0.012), (0.5, 0.5, 0.5)), "training": training},
+    }}
+    text = "\n".join(robot_section(results))
+    assert "| EnsembleDAgger |" in text and "| HG-DAgger |" in text
+    line = next(x for x in text.splitlines() if x.startswith("- **EnsembleDAgger − HG-DAgger**"))
+    assert "collisions /m higher (0.011 [" in line and "progress lower (-0.41 [" in line
+    assert "departures /m the same in every seed" in line and "labels the same in every seed" in line
+    assert robot_section({"methods": {"hgdagger": results["methods"]["hgdagger"]}}) == []  # no robot method: no section
+    assert fallback_section(results, None) == []  # no fallback evaluated: no section
+
+    point = {"collision_rate": _s(0, 0, 0), "departure_rate": _s(0, 0, 0), "stall_rate": _s(0, 0, 0),
+             "progress": _s(0.9, 0.9, 0.9), "fallback_share": _s(0.1, 0.1, 0.1)}
+    results["methods"]["ensembledagger"]["fallback"] = {
+        "tau_multiple": 1.0, "hold_s": 1.0,
+        "expert": {"at_multiple": point, "curve": [{"multiple": 1.0, **point}]},
+        "brake": {"at_multiple": {**point, "progress": _s(0.1, 0.1, 0.1)}, "curve": [{"multiple": 1.0, **point}]}}
+    text = "\n".join(fallback_section(results, "fallback.png"))
+    assert text.count("| EnsembleDAgger |") == 3  # alone, brake, expert
+    line = next(x for x in text.splitlines() if x.startswith("- **EnsembleDAgger**"))
+    assert "with the expert fallback collisions /m lower (-0.011 [" in line
+    assert "progress higher (0.4 [" in line  # expert fallback: 0.9 against 0.5 alone
+    assert "![Fallback against the tau multiple](fallback.png)" in text and "*Figure 6." in text

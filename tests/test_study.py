@@ -73,3 +73,126 @@ def test_a_two_condition_study_writes_its_files_and_resumes_without_recomputing(
     monkeypatch.setattr(study, "run_stages", must_not_run)
     again = study.main([f"spec={spec(tmp_path)}", f"out={out}", "jobs=1"])
     assert again["conditions"] == result["conditions"]
+
+
+# -- main effects (hgd.evaluation.effects) on a hand-computed 2^(3-1) half fraction -----------------
+HALF = [{"a": "lo", "b": "lo", "c": "lo"}, {"a": "lo", "b": "hi", "c": "hi"},
+        {"a": "hi", "b": "lo", "c": "hi"}, {"a": "hi", "b": "hi", "c": "lo"}]
+PAIRS = {f: ["lo", "hi"] for f in "abc"}
+
+
+def test_main_effects_of_a_half_fraction_by_hand():
+    from hgd.evaluation.effects import main_effects
+
+    # condition means 2, 4, 6, 9; within-condition sums of squares 2, 0, 2, 2 over 2 seeds each
+    fx = main_effects(HALF, [[1, 3], [4, 4], [5, 7], [8, 10]], PAIRS)
+    assert fx["a"]["effect"] == pytest.approx((6 + 9) / 2 - (2 + 4) / 2)  # 4.5
+    assert fx["b"]["effect"] == pytest.approx((4 + 9) / 2 - (2 + 6) / 2)  # 2.5
+    assert fx["c"]["effect"] == pytest.approx((4 + 6) / 2 - (2 + 9) / 2)  # -0.5
+    # pooled s^2 = 6 / 4 = 1.5 on 4 df; SE^2 = 1.5 * (2 * (1/2) / 2^2 + 2 * (1/2) / 2^2) = 0.75; t_{0.975,4} = 2.776445
+    half = 2.776445 * 0.75 ** 0.5
+    assert fx["a"]["df"] == 4 and fx["a"]["ci"] == pytest.approx([4.5 - half, 4.5 + half], abs=1e-5)
+    assert fx["c"]["ci"] == pytest.approx([-0.5 - half, -0.5 + half], abs=1e-5)
+    assert (fx["a"]["mean_low"], fx["a"]["mean_high"], fx["a"]["k_low"]) == (3.0, 7.5, 2)
+
+
+def test_a_missing_seed_counts_for_the_mean_not_the_variance():
+    from hgd.evaluation.effects import main_effect
+
+    e = main_effect(HALF, [[1, 3], [4, None], [5, 7], [8, 10]], "a", ["lo", "hi"])
+    # df = 1 + 0 + 1 + 1 = 3, pooled s^2 = 6 / 3 = 2; SE^2 = 2 * ((1/2 + 1) / 4 + (1/2 + 1/2) / 4) = 1.25
+    half = 3.182446 * 1.25 ** 0.5
+    assert e["effect"] == pytest.approx(4.5) and e["ci"] == pytest.approx([4.5 - half, 4.5 + half], abs=1e-5)
+    one_seed = main_effect(HALF, [[1], [4], [5], [8]], "a", ["lo", "hi"])
+    assert one_seed["effect"] == pytest.approx(4.0) and one_seed["ci"] is None and one_seed["df"] == 0
+    empty = main_effect(HALF, [[None], [None], [5], [8]], "a", ["lo", "hi"])
+    assert empty["effect"] is None and empty["k_low"] == 0
+
+
+def test_effects_refuse_a_level_outside_the_factor():
+    from hgd.errors import DataError
+    from hgd.evaluation.effects import claim_counts, main_effect
+
+    with pytest.raises(DataError, match="'mid'"):
+        main_effect([{"a": "mid"}], [[1.0]], "a", ["lo", "hi"])
+    with pytest.raises(DataError, match="two distinct"):
+        claim_counts([{"a": "lo"}], [{}], {"a": ["lo", "lo"]}, ["R1"])
+
+
+def test_claim_counts_per_level_and_the_best_other_method():
+    from hgd.evaluation.effects import best_other_difference, claim_counts
+
+    verdicts = [{"R1": True}, {"R1": False}, {"R1": None}, {"R1": True}]
+    counts = claim_counts(HALF, verdicts, {"a": ["lo", "hi"]}, ["R1", "final"])
+    assert counts["a"]["lo"]["R1"] == {"holds": 1, "fails": 1, "undecided": 0}
+    assert counts["a"]["hi"]["R1"] == {"holds": 1, "fails": 0, "undecided": 1}
+    assert counts["a"]["hi"]["final"] == {"holds": 0, "fails": 0, "undecided": 2}  # a missing claim is undecided
+    best, diff = best_other_difference([1.0, 2.0, None], {"dagger": [5.0, 5.0, 5.0], "bc": [0.0, 3.0, 1.0]})
+    assert best == "bc" and diff == [1.0, -1.0, None]
+
+
+def _results(coll: dict[str, list[float]], holds: bool | None) -> dict:
+    summary = lambda v: {"mean": sum(v) / len(v), "ci": None, "per_seed": v, "n": len(v)}  # noqa: E731
+    methods = {m: {"final": {k: summary(v) for k in ("collision_rate", "departure_rate", "progress")},
+                   "learning_curve": [], "training": {"labels": summary([100.0 * x for x in v])}}
+               for m, v in coll.items()}
+    return {"methods": methods, "claims": {k: {"holds": holds} for k in ("R1", "R2", "R3", "R4", "final")}}
+
+
+def test_summarise_rebuilds_the_summary_with_effects_from_finished_conditions(tmp_path, capsys):
+    out = tmp_path / "out"
+    values = {"nominal": ({"hgdagger": [1.0, 3.0], "dagger": [4.0, 6.0], "bc": [2.0, 2.0]}, True),
+              "random": ({"hgdagger": [5.0, 7.0], "dagger": [4.0, 4.0], "bc": [9.0, 9.0]}, None)}
+    for name, (coll, holds) in values.items():
+        (out / name).mkdir(parents=True)
+        (out / name / "results.json").write_text(json.dumps(_results(coll, holds)))
+        (out / name / "done.json").write_text(json.dumps({"name": name, "fingerprint": "old"}))
+    result = study.main([f"spec={spec(tmp_path, seeds=[1, 2])}", f"out={out}", "summarise=true"])
+    fx = result["effects"]
+    # hgdagger: random mean 6 - nominal mean 2; pooled s^2 = (2 + 2) / 2 = 2, SE^2 = 2 * (1/2 + 1/2) = 2, t_{0.975,2} = 4.302653
+    e, half = fx["quantities"]["hgdagger.collision_rate"]["eval_starts"], 4.302653 * 2 ** 0.5
+    assert e["effect"] == pytest.approx(4.0) and e["ci"] == pytest.approx([4 - half, 4 + half], abs=1e-5)
+    assert fx["quantities"]["hgdagger.labels"]["eval_starts"]["effect"] == pytest.approx(400.0)
+    # best other: bc (mean 2) in nominal, dagger (mean 4) in random; hgdagger - it: [-1, 1] and [1, 3]
+    assert fx["best_other"] == {"nominal": "bc", "random": "dagger"}
+    assert fx["quantities"][study.BEST_OTHER]["eval_starts"]["effect"] == pytest.approx(2.0 - 0.0)
+    assert fx["claims"]["eval_starts"]["nominal"]["R1"] == {"holds": 1, "fails": 0, "undecided": 0}
+    text = (out / "study.md").read_text()
+    assert "## Main effects" in text and "| hgdagger.collision_rate | +4 [-2.1, +10] |" in text
+    assert "| eval_starts = random | 0/0/1 |" in text
+    assert "run under another config" in capsys.readouterr().out
+    assert json.loads((out / "study.json").read_text())["effects"] == fx
+
+
+def test_summarise_refuses_an_unfinished_condition_naming_it(tmp_path, capsys):
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as exit_:
+        study.main([f"spec={spec(tmp_path)}", f"out={out}", "summarise=true"])
+    assert exit_.value.code == 2 and "study condition 'nominal' has not finished" in capsys.readouterr().err
+    assert not (out / "study.json").exists()
+
+
+def test_the_report_section_renders_the_study_and_says_how_to_produce_it_when_missing(tmp_path):
+    from pipeline.report_study import study_section
+
+    missing = "\n".join(study_section(tmp_path / "study.json"))
+    assert "is missing" in missing and "python -m pipeline.study" in missing
+    (tmp_path / "bad.json").write_text("{")
+    assert "could not be read" in "\n".join(study_section(tmp_path / "bad.json"))
+    progress = lambda p: {"final": {"progress": {"mean": p}}}  # noqa: E731
+    conds = [{"name": f"{e}-{t}", "levels": {"eval_starts": e, "train_starts": t},
+              "methods": {"dagger": progress(p)}, "claims": {"R1": {"holds": h}, "final": {"holds": True}}}
+             for (e, t, p, h) in [("nominal", "nominal", 0.9, True), ("nominal", "random", 0.8, False),
+                                  ("random", "nominal", 0.05, None), ("random", "random", 0.7, None)]]
+    conds.append({"name": "r5", "levels": {}, "methods": {"dagger": progress(0.1)}, "claims": {}})
+    effect = {"effect": -0.45, "ci": [-0.6, -0.3]}
+    doc = {"seeds": [1, 2], "conditions": conds,
+           "effects": {"rule": "RULE.", "factors": [["eval_starts", ["nominal", "random"]]],
+                       "quantities": {"dagger.progress": {"eval_starts": effect}}}}
+    (tmp_path / "study.json").write_text(json.dumps(doc))
+    text = "\n".join(study_section(tmp_path / "study.json"))
+    assert "4 factorial conditions over training seeds 1, 2" in text
+    assert "| R1 | 1 | 1 | 2 |" in text and "| final | 4 | 0 | 0 |" in text
+    assert "| DAgger progress | **-0.45 [-0.6, -0.3]** |" in text
+    # R5: random evaluation with nominal training starts (0.05) against the other three (0.8), the extra 0.10
+    assert "averages 0.05 in the 1 conditions" in text and "against 0.80 in the other 3" in text and "0.10–0.10" in text

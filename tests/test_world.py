@@ -617,3 +617,30 @@ def test_render_without_mode_returns_none(make_env):
     env = make_env()
     env.reset(seed=0)
     assert env.render() is None
+
+
+def test_end_reason_names_what_ends_the_episode():
+    def drive(world: WorldConfig, obstacles, start, action=(0.0, 5.0)) -> tuple[str | None, int]:
+        sim = WeaveSim(world)
+        sim.reset(options={"obstacles": obstacles, "ego": start})
+        assert sim.end_reason() is None
+        for k in range(1, 10_000):
+            _, _, terminated, truncated, _ = sim.step(action)
+            if terminated or truncated:
+                return sim.end_reason(), k
+        raise AssertionError("the episode did not end")
+
+    w = WorldConfig(road_length=100.0, time_limit=60.0)
+    # 5 m/s from x = 40: the end of the road (x >= 100 - ego_length = 96) after 56 m, 112 steps of 0.1 s
+    assert drive(w, [], (40.0, 1.5, 0.0, 5.0)) == ("end of road", 112)
+    assert drive(WorldConfig(road_length=100.0, time_limit=3.0), [], (40.0, 1.5, 0.0, 5.0)) == ("time limit", 30)
+    # a car 14.2 m ahead (centres) in the lane: contact ends the episode only with terminate_on_collision
+    ahead = [(54.2, 0)]
+    assert drive(w, ahead, (40.0, w.lane_center(0), 0.0, 5.0))[0] == "end of road"
+    hit = WorldConfig(road_length=100.0, time_limit=60.0, terminate_on_collision=True)
+    # the boxes meet after 14.2 - (4 + 4) / 2 = 10.2 m: in step 21 at 0.5 m a step
+    assert drive(hit, ahead, (40.0, w.lane_center(0), 0.0, 5.0)) == ("collision", 21)
+    # heading 0.5 rad off the road: beyond the edge, then past offroad_limit
+    assert drive(w, [], (40.0, 1.5, 0.5, 5.0))[0] == "off road"
+    off = WorldConfig(road_length=100.0, time_limit=60.0, terminate_on_departure=True)
+    assert drive(off, [], (40.0, 1.5, 0.5, 5.0))[0] == "departure"

@@ -179,20 +179,21 @@ def test_state_layout_world_are_reachable_through_any_wrapper():
         base.state, base.layout, base.world, base.last_action)
 
 
-def test_expert_choices_and_refusals():
-    pi_h = make_env(preset=None)
+def test_expert_choices_and_refusals(ideal_human):
+    pi_h = make_env(human=None)
     assert isinstance(pi_h.expert, ScriptedExpert)
     _, info = pi_h.reset(seed=2)
     np.testing.assert_allclose(info["expert_action"], pi_h.expert.act(pi_h.state, pi_h.layout), atol=1e-6)
     pi_h.step(info["expert_action"])  # a bare pi_H has no reset or feedback: fine
-    ideal = make_env(preset="ideal")
+    assert make_env().expert.config == HumanConfig()  # by default the paper-faithful person
+    ideal = make_env(human=ideal_human)
     assert isinstance(ideal.expert, SimulatedHuman) and ideal.expert.config.steering_noise == 0
     custom = HumanConfig(steering_noise=0.05)
-    assert make_env(preset=custom).expert.config is custom
+    assert make_env(human=custom).expert.config is custom
     mine = SimulatedHuman(ScriptedExpert(WORLD), custom, WORLD.dt)
     assert make_env(expert=mine).expert is mine
-    with pytest.raises(ConfigError, match="unknown expert preset"):
-        make_env(preset="superhuman")
+    with pytest.raises(ConfigError, match="human must be a HumanConfig or None, got str"):
+        make_env(human="ideal")  # presets live in conf/expert/, not in hgd
     with pytest.raises(ConfigError, match="act"):
         make_env(expert=object())
     with pytest.raises(ConfigError, match="tolerance"):

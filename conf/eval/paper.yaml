@@ -30,3 +30,8 @@ map_unreached: mask  # mask | nearest
 map_headings: gate  # gate (clipped to expert.gate.max_heading) | arc
 steering_bins: 41
 steering_range: 0.5
+# the test-time fallback (stage fallback; the paper's future work): engages above multiple x tau,
+# hands back below min(1, multiple) x tau after fallback_hold_s (the human gate's min_hold)
+fallback_tau_multiple: 1.0  # the headline: the learned tau itself, the edge of the paper's P-hat
+fallback_hold_s: 1.0
+fallback_multiples: [0.33, 0.5, 1.0, 2.0, 3.0, 5.0, 10.0]

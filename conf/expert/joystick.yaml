@@ -32,4 +32,5 @@ session:
   stop_speed: 0.1
   stop_timeout: 15.0
   doubt_range: [1.0e-06, 1.0]  # the doubt bar's ends (log scale)
-  threshold: null  # tau to mark on the doubt bar (outputs/threshold/tau.json)
+  threshold: null  # tau on the doubt bar; null: from the threshold stage's file (root's, else outputs/threshold/seed_<s>.json)
+  show_threshold: true  # false: no tau on the doubt bar

@@ -6,3 +6,5 @@ max_steps_per_epoch: 40000  # the paper's footnote: an epoch may end before its 
 max_seed_steps: 200000
 seeds: [1, 2, 3, 4, 5]  # training seeds: every claim is decided over these
 starts: nominal  # training rollouts (DAgger, HG-DAgger) start at a lane centre, as in the paper | random: in S
+# the methods compared (the DVC DAG): the paper's three, then the robot-gated two beyond it
+methods: [bc, dagger, hgdagger, ensembledagger, thriftydagger]

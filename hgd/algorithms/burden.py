@@ -58,3 +58,14 @@ def burden(records: Records, dt: float) -> dict[str, Any]:
         "context_switches": switches,
         "context_switches_per_km": switches / (metres / 1000.0) if metres > 0 else math.nan,
     }
+
+
+TRAINING_KEYS = ("labels", "rows", "expert_share", "takeovers", "collisions", "departures", "metres")
+BURDEN_KEYS = ("interventions", "expert_time_s", "mean_intervention_s", "context_switches_per_km")
+
+
+def training_summary(records: Records, dt: float) -> dict[str, Any]:
+    """A method's data-gathering rollouts in the report's training table: Records.summary's
+    TRAINING_KEYS and burden's BURDEN_KEYS."""
+    summary, load = records.summary(), burden(records, dt)
+    return {**{k: summary[k] for k in TRAINING_KEYS}, **{k: load[k] for k in BURDEN_KEYS}}

@@ -30,6 +30,7 @@ from hgd.algorithms.records import Records
 from hgd.algorithms.risk import RiskModel, failure_labels
 from hgd.errors import ConfigError
 from hgd.experts.gate import GateConfig, HumanGate
+from hgd.validate import check_ranges, number
 from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout
 
@@ -199,19 +200,16 @@ class RobotGateConfig:
                      D (0.0074 for the pilot's N_1).
     """
 
-    tau_doubt: float = 1e-3
-    tau_discrepancy: float = 0.05
-    alpha: float = 0.01
-    risk_horizon_s: float = 2.5
-    agreement_tolerance: float | None = None
+    # Ranges (hgd.validate): the thresholds are positive, (0, 1e6], far above any doubt or action
+    # gap (doubts of N_1 ~1e-3, actions within rad and m/s of each other); the horizon is at most an hour
+    tau_doubt: float = number(1e-3, 0, 1_000_000, low_open=True)  # (0, 1e6]
+    tau_discrepancy: float = number(0.05, 0, 1_000_000, low_open=True)  # (0, 1e6]
+    alpha: float = number(0.01, 0, 1, low_open=True, high_open=True)  # (0, 1)
+    risk_horizon_s: float = number(2.5, 0, 3600, low_open=True)  # s, (0, 3600]
+    agreement_tolerance: float | None = number(None, 0, 1_000_000, low_open=True)  # (0, 1e6] or None
 
     def __post_init__(self) -> None:
-        for name in ("tau_doubt", "tau_discrepancy", "alpha", "risk_horizon_s", "agreement_tolerance"):
-            value = getattr(self, name)
-            if not (name == "agreement_tolerance" and value is None):
-                _positive(f"robot.{name}", value)
-        if not 0.0 < self.alpha < 1.0:
-            raise ConfigError(f"robot.alpha must lie in (0, 1), got {self.alpha!r}")
+        check_ranges(self, "robot")
 
 
 def discrepancy(novice_action: Sequence[float], expert_action: Sequence[float]) -> float:

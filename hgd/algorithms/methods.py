@@ -11,9 +11,12 @@ facts the protocol and the report need. Adding a method is adding an entry here:
   needs         what else its gate reads, from a GateContext: "novice" (N_i), "dataset" (D, what
                 N_i was trained on), "history" (this method's rollouts of epochs 1 .. i-1)
   context_gate  with needs: the factory GateContext -> Gate (then `gate` is not used)
+  robot_keys    the RobotGateConfig fields its gate reads (the robot-gated methods)
+  reads_schedule  its gate reads DAgger's beta schedule
 
-PAPER_METHODS are the paper's three (the main job's DAG: METHOD_NAMES); ALL_METHODS adds the
-robot-gated ones beyond the paper (ensembledagger, thriftydagger).
+PAPER_METHODS are the paper's three (the claims compare them); ALL_METHODS adds the robot-gated
+ones beyond the paper (ensembledagger, thriftydagger). Which methods a run compares is a setting
+(hgd.protocol.ProtocolConfig.methods, by default ALL_METHODS).
 """
 
 from __future__ import annotations
@@ -71,6 +74,8 @@ class Method:
     needs: frozenset[str] = frozenset()
     context_gate: ContextFactory | None = None
     novice_drives: bool = True  # the novice N_i drives some of the epoch's steps (so a rollout needs it)
+    robot_keys: tuple[str, ...] = ()
+    reads_schedule: bool = False
 
     def make_gate(self, context: GateContext) -> Gate:
         """The epoch's gate from `context`; refuses a context that lacks what the method needs."""
@@ -94,24 +99,25 @@ REGISTRY: dict[str, Method] = {
         Method("bc", "BC", lambda world, gate, schedule, epoch: ExpertOnlyGate(), False, 1,
                "behavioural cloning: the expert drives, every step is labelled", novice_drives=False),
         Method("dagger", "DAgger", lambda world, gate, schedule, epoch: CoinFlipGate(schedule(epoch)), False, 2,
-               "a coin with P(expert) = beta_i picks the executed action; every visited state is labelled"),
+               "a coin with P(expert) = beta_i picks the executed action; every visited state is labelled",
+               reads_schedule=True),
         Method("hgdagger", "HG-DAgger", lambda world, gate, schedule, epoch: HumanGatedGate(world, gate), True, 3,
                "the novice drives until the expert takes over; only the expert's recovery labels are kept"),
         Method("ensembledagger", "EnsembleDAgger", None, False, 4,
                "robot-gated: the expert drives (labelled) while the novice's doubt or its disagreement "
                "with the expert exceeds robot.tau_doubt / robot.tau_discrepancy",
                frozenset({"novice"}),
-               lambda c: EnsembleDAggerGate(c.robot.tau_doubt, c.robot.tau_discrepancy)),
+               lambda c: EnsembleDAggerGate(c.robot.tau_doubt, c.robot.tau_discrepancy),
+               robot_keys=("tau_doubt", "tau_discrepancy")),
         Method("thriftydagger", "ThriftyDAgger", None, False, 5,
                "robot-gated: the novice asks for help on novelty (its doubt quantile on D) or learned "
                "risk; the expert drives (labelled) until their actions agree and risk is low",
-               frozenset(NEEDS), _thrifty),
+               frozenset(NEEDS), _thrifty, robot_keys=("alpha", "risk_horizon_s", "agreement_tolerance")),
     )
 }
 
 PAPER_METHODS: tuple[str, ...] = ("bc", "dagger", "hgdagger")
 ALL_METHODS: tuple[str, ...] = tuple(REGISTRY)
-METHOD_NAMES: tuple[str, ...] = PAPER_METHODS  # the main job's methods (the DVC DAG): the paper's three
 
 
 def method(name: str) -> Method:

@@ -2,27 +2,25 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from hgd.errors import ConfigError
+from hgd.validate import check_ranges, number
 
-
-def _check_unit(name: str, value: float) -> None:
-    if not isinstance(value, (int, float)) or not math.isfinite(value) or not 0.0 <= value <= 1.0:
-        raise ConfigError(f"schedule.{name} must lie in [0, 1], got {value!r}")
+# Ranges (hgd.validate): every beta and factor lies in [0, 1]; LinearSchedule.epochs is
+# protocol.epochs, so it has that bound (hgd.protocol reads it here)
+MAX_EPOCHS = 100
 
 
 @dataclass(frozen=True)
 class ExponentialSchedule:
     """beta_i = initial * decay**(i - 1): the paper's 0.85, x0.85 per epoch."""
 
-    initial: float = 0.85
-    decay: float = 0.85
+    initial: float = number(0.85, 0, 1)  # [0, 1]
+    decay: float = number(0.85, 0, 1)  # [0, 1]
 
     def __post_init__(self) -> None:
-        _check_unit("initial", self.initial)
-        _check_unit("decay", self.decay)
+        check_ranges(self, "schedule")
 
     def __call__(self, epoch: int) -> float:
         return self.initial * self.decay ** (epoch - 1)
@@ -32,15 +30,12 @@ class ExponentialSchedule:
 class LinearSchedule:
     """beta falls linearly from `initial` at epoch 1 to `final` at epoch `epochs`."""
 
-    initial: float = 0.85
-    final: float = 0.15
-    epochs: int = 5
+    initial: float = number(0.85, 0, 1)  # [0, 1]
+    final: float = number(0.15, 0, 1)  # [0, 1]
+    epochs: int = number(5, 1, MAX_EPOCHS)  # [1, 100]
 
     def __post_init__(self) -> None:
-        _check_unit("initial", self.initial)
-        _check_unit("final", self.final)
-        if not isinstance(self.epochs, int) or self.epochs < 1:
-            raise ConfigError(f"schedule.epochs must be a positive integer, got {self.epochs!r}")
+        check_ranges(self, "schedule")
 
     def __call__(self, epoch: int) -> float:
         if self.epochs == 1:
@@ -51,10 +46,10 @@ class LinearSchedule:
 
 @dataclass(frozen=True)
 class ConstantSchedule:
-    beta: float = 0.5
+    beta: float = number(0.5, 0, 1)  # [0, 1]
 
     def __post_init__(self) -> None:
-        _check_unit("beta", self.beta)
+        check_ranges(self, "schedule")
 
     def __call__(self, epoch: int) -> float:
         return self.beta

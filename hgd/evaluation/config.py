@@ -6,82 +6,115 @@ import math
 from dataclasses import dataclass, fields
 
 from hgd.errors import ConfigError
+from hgd.validate import SEED_MAX, Range, check_number, check_ranges, number
+from hgd.world.config import LANES, WorldConfig
 
 #: The settings that are words, and the words each accepts.
 CHOICES: dict[str, tuple[str, ...]] = {"starts": ("random", "nominal"), "map_unreached": ("mask", "nearest"),
                                        "map_headings": ("gate", "arc")}
 
+# A risk map's pixels (each a doubt, an occupancy and an interpolation flag, the doubt interpolated
+# over the fan): at most 10 million, ~0.2 GB, on the widest road the world allows (env.lane_width's
+# bound: 20 m from the median to each edge); the paper's maps are 180 x 36 pixels on our 3 m lanes
+MAX_MAP_PIXELS = 10_000_000
+MAX_HALF_WIDTH = LANES * next(f for f in fields(WorldConfig) if f.name == "lane_width").metadata["range"].high / 2
+
 
 @dataclass(frozen=True)
 class EvalConfig:
+    # Every number has a range (checked in __post_init__, hgd.validate; a bool is not a number).
+    # Counts are bounded where they drive time or memory, far above the paper's values.
     # learning curves (Figs. 3-4): every epoch's novice on the same fixed layouts and starts
-    curve_layouts: int = 8
-    layout_seed: int = 20190520  # fixed layouts, shared by every policy and training seed
+    curve_layouts: int = number(8, 1, 10_000)  # [1, 10,000]: one test drive per layout, epoch and policy
+    # [0, 2**31 - 1]; fixed layouts, shared by every policy and training seed
+    layout_seed: int = number(20190520, 0, SEED_MAX)
     # driving performance (Table II): final novices on fixed layouts, totals over the first samples
-    final_layouts: int = 5
-    final_samples: int = 5000
+    final_layouts: int = number(5, 1, 10_000)  # [1, 10,000], and <= final_samples
+    final_samples: int = number(5000, 1, 10_000_000)  # [1, 10 million] steps in all, per novice
     # where test drives start: "random" = one initialisation in S per layout (hgd.evaluation.driving
     # .random_start, fixed by the layout's road seed), "nominal" = the lane centre at ego_start_x
     starts: str = "random"
-    # random starts are kept only if pi_H recovers from them within this many seconds (0: all of S)
-    start_check_s: float = 10.0
+    # random starts are kept only if pi_H recovers from them within this many seconds (0: all of S);
+    # s, [0, 3600]: pi_H drives that long from each start it checks
+    start_check_s: float = number(10.0, 0, 3600)
     # a stall: speed below stall_speed (m/s) for at least stall_time_s seconds (counted like a collision)
-    stall_speed: float = 0.5
-    stall_time_s: float = 5.0
+    stall_speed: float = number(0.5, 0, 100, low_open=True)  # m/s, (0, 100]: env.max_speed's bound
+    stall_time_s: float = number(5.0, 0, 86_400, low_open=True)  # s, (0, one day]: env.time_limit's bound
     # safety inside / outside the estimated permitted set (Table I)
-    safety_samples: int = 100  # initialisations in each of P-hat and P-hat'
-    safety_horizon_s: float = 20.0  # novice rollout length from each initialisation
-    safety_y_range: float = 2.25  # |y| bound of S (m); the paper's 6 m road is 12 m wide, ours 6 m
-    safety_heading_deg: float = 15.0
-    safety_speed_min: float = 4.0
-    safety_speed_max: float = 5.0
-    safety_obstacle_distance: float = 8.0  # S requires an obstacle this close ahead (see hgd.evaluation.safety)
-    tau_multiple: float = 1.0  # scales tau for the safety evaluation and the maps
-    safety_batch_size: int = 4096  # candidate states drawn per batch by the rejection sampler
-    safety_max_batches: int = 500  # the sampler gives up (reporting a shortfall) after this many batches
-    safety_roads: int = 20  # each group spans >= this many roads: a batch (one road) adds <= ceil(n / roads)
-    # risk maps (Fig. 7) and classification against threshold (Fig. 8)
-    map_length: float = 40.0  # m of road ahead of the ego
-    map_behind: float = 5.0  # m of road behind the ego
-    map_resolution: float = 0.25  # m per pixel
-    map_margin: float = 1.5  # m beyond each road edge (occupied space off the road)
-    map_curvatures: int = 41  # constant-curvature trajectories sampled from the ego pose
-    map_points_per_trajectory: int = 80
-    classification_layouts: int = 40
-    thresholds: int = 60  # log-spaced from threshold_min * tau to threshold_max * tau
-    threshold_min: float = 0.01
-    threshold_max: float = 1000.0
+    safety_samples: int = number(100, 1, 100_000)  # [1, 100,000] initialisations in each of P-hat and P-hat'
+    safety_horizon_s: float = number(20.0, 0, 3600, low_open=True)  # s, (0, 3600]: novice rollout length from each
+    # |y| bound of S (m), (0, 20]: the widest road's half width (and at most this road's, pipeline.config);
+    # the paper's 6 m road is 12 m wide, ours 6 m
+    safety_y_range: float = number(2.25, 0, 20, low_open=True)
+    safety_heading_deg: float = number(15.0, 0, 180, low_open=True)  # deg, (0, 180]: |theta| bound of S
+    safety_speed_min: float = number(4.0, 0, 100, low_open=True)  # m/s, (0, 100], and <= safety_speed_max
+    safety_speed_max: float = number(5.0, 0, 100, low_open=True)  # m/s, (0, 100], and <= env.max_speed
+    # m, (0, 100 km]: S requires an obstacle this close ahead (see hgd.evaluation.safety)
+    safety_obstacle_distance: float = number(8.0, 0, 100_000, low_open=True)
+    # (0, 1e6]; scales tau for the safety evaluation and the maps
+    tau_multiple: float = number(1.0, 0, 1_000_000, low_open=True)
+    # [1, 1 million] candidate states drawn (and held) per batch by the rejection sampler
+    safety_batch_size: int = number(4096, 1, 1_000_000)
+    # [1, 100,000]: the sampler gives up (reporting a shortfall) after this many batches, each a road
+    safety_max_batches: int = number(500, 1, 100_000)
+    # [1, 10,000]: each group spans >= this many roads: a batch (one road) adds <= ceil(n / roads)
+    safety_roads: int = number(20, 1, 10_000)
+    # risk maps (Fig. 7) and classification against threshold (Fig. 8); a map's pixels, at most
+    # MAX_MAP_PIXELS on the widest road, are (map_behind + map_length) x 2 (half width + map_margin) / map_resolution**2
+    map_length: float = number(40.0, 0, 1000, low_open=True)  # m, (0, 1000] of road ahead of the ego
+    map_behind: float = number(5.0, 0, 1000, low_open=True)  # m, (0, 1000] of road behind the ego
+    map_resolution: float = number(0.25, 0.05, 100)  # m per pixel, [0.05, 100]
+    # m, (0, 100] beyond each road edge (occupied space off the road)
+    map_margin: float = number(1.5, 0, 100, low_open=True)
+    # [2, 1000] each: a map interpolates its doubt over a 2-D fan of map_curvatures x map_points_per_trajectory
+    # novice samples (<= 1 million), at least two arcs of two points
+    map_curvatures: int = number(41, 2, 1000)  # constant-curvature trajectories sampled from the ego pose
+    map_points_per_trajectory: int = number(80, 2, 1000)  # [2, 1000] points along each
+    classification_layouts: int = number(40, 1, 10_000)  # [1, 10,000] maps, one per random layout
+    thresholds: int = number(60, 1, 10_000)  # [1, 10,000], log-spaced from threshold_min * tau to threshold_max * tau
+    threshold_min: float = number(0.01, 0, 1_000_000, low_open=True, high_open=True)  # (0, 1e6), below threshold_max
+    threshold_max: float = number(1000.0, 0, 1_000_000, low_open=True)  # (0, 1e6]
     map_unreached: str = "mask"  # pixels outside the fan's reach: "mask" (not classified) | "nearest" sample's doubt
     map_headings: str = "gate"  # fan sample headings: "gate" = clipped to the gate's max_heading | "arc" = along the arc
     # Bhattacharyya distance of steering distributions
-    steering_bins: int = 41
-    steering_range: float = 0.5  # rad; histogram support [-range, range] (the world's max_steering)
+    steering_bins: int = number(41, 1, 10_000)  # [1, 10,000] histogram bins
+    # rad, (0, pi/2]; histogram support [-range, range] (the world's max_steering)
+    steering_range: float = number(0.5, 0, math.pi / 2, low_open=True)
+    # the test-time fallback (stage fallback, hgd.evaluation.fallback): the final novice drives the
+    # test episodes; above multiple x tau a fallback takes over, below min(1, multiple) x tau it hands
+    # back once it has driven fallback_hold_s. The headline multiple is 1 (the learned tau itself, the
+    # boundary of the paper's P-hat); the hold is the human gate's own min_hold (expert.gate.min_hold)
+    fallback_tau_multiple: float = number(1.0, 0, 1000, low_open=True)  # (0, 1000]
+    fallback_hold_s: float = number(1.0, 0, 3600)  # s, [0, 3600]
+    # the fallback curve's multiples (the issue's 0.33 ... 10): 1 to 20 entries, each (0, 1000]
+    fallback_multiples: tuple[float, ...] = (0.33, 0.5, 1.0, 2.0, 3.0, 5.0, 10.0)
 
     def __post_init__(self) -> None:
         for name, allowed in CHOICES.items():
             if getattr(self, name) not in allowed:
                 raise ConfigError(f"eval.{name} must be one of {', '.join(allowed)}, got {getattr(self, name)!r}")
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if f.name in CHOICES:
-                continue
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ConfigError(f"eval.{f.name} must be a finite number, got {value!r}")
-            may_be_zero = f.name in ("layout_seed", "start_check_s")
-            if value < 0 or (value == 0 and not may_be_zero):
-                raise ConfigError(f"eval.{f.name} must be {'non-negative' if may_be_zero else 'positive'}, "
-                                  f"got {value!r}")
+        check_ranges(self, "eval")
         if self.threshold_min >= self.threshold_max:
             raise ConfigError("eval.threshold_min must be below eval.threshold_max")
         if self.safety_speed_min > self.safety_speed_max:
             raise ConfigError("eval.safety_speed_min must not exceed eval.safety_speed_max")
-        for name in ("safety_batch_size", "safety_max_batches", "safety_roads"):
-            if not isinstance(getattr(self, name), int):
-                raise ConfigError(f"eval.{name} must be an integer, got {getattr(self, name)!r}")
-        for name in ("map_curvatures", "map_points_per_trajectory"):
-            # a risk map interpolates over a 2-D fan of samples: at least two arcs of two points
-            if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < 2:
-                raise ConfigError(f"eval.{name} must be an integer >= 2, got {getattr(self, name)!r}")
+        multiples = self.fallback_multiples
+        if not isinstance(multiples, (list, tuple)) or not 1 <= len(multiples) <= 20:
+            raise ConfigError(f"eval.fallback_multiples must list 1 to 20 tau multiples, got {multiples!r}")
+        for value in multiples:
+            check_number("eval.fallback_multiples", value, Range(0, 1000, low_open=True))
+        object.__setattr__(self, "fallback_multiples", tuple(float(v) for v in multiples))
+        if self.final_samples < self.final_layouts:
+            raise ConfigError(f"eval.final_samples {self.final_samples} must be at least eval.final_layouts "
+                              f"{self.final_layouts} (one step per layout)")
+        widest = 2 * (MAX_HALF_WIDTH + self.map_margin) / self.map_resolution
+        pixels = round((self.map_behind + self.map_length) / self.map_resolution) * round(widest)
+        if pixels > MAX_MAP_PIXELS:
+            raise ConfigError(
+                f"eval.map_resolution {self.map_resolution} m over eval.map_behind + eval.map_length "
+                f"{self.map_behind + self.map_length:g} m and eval.map_margin {self.map_margin} m is up to {pixels} "
+                f"pixels per map (on the widest road, {MAX_HALF_WIDTH} m to each edge): at most {MAX_MAP_PIXELS} are allowed"
+            )
 
 
 def paper_results() -> dict:

@@ -3,12 +3,14 @@
 The novice drives; whenever its doubt exceeds multiple x tau (tau: HG-DAgger's learned risk
 threshold) a fallback controller takes over, until the doubt falls below tau again (hysteresis;
 for multiple < 1 the hand-back level is multiple x tau as well, so a lower take-over level is not
-undercut). The novice keeps reading the road and reporting its doubt while the fallback drives.
+undercut) and the fallback has driven at least hold_s seconds (a minimum hold, as the human gate's
+min_hold: without it a level that the doubt hovers around hands control back and forth every
+step). The novice keeps reading the road and reporting its doubt while the fallback drives.
 Fallbacks:
   brake   pure pursuit of the nearest lane's centre line with speed command 0 (a minimal-risk
           stop: trades collisions for stalls);
-  expert  the scripted pi_H (hgd.experts.scripted, through the `ideal` simulated person: no delay,
-          noise or over-correction) as an idealised safety driver.
+  expert  the scripted pi_H (hgd.experts.scripted) through the simulated person `person` (a
+          HumanConfig, given: an idealised safety driver has no delay, noise or over-correction).
 
 Every drive runs through the one rollout loop, hgd.algorithms.rollout.collect, on given episodes,
 with FallbackGate over the novice and the fallback in the expert's seat: in the records
@@ -31,14 +33,13 @@ from hgd.algorithms.rollout import Episode, Expert, Novice, collect
 from hgd.errors import ConfigError, DataError
 from hgd.evaluation.config import EvalConfig
 from hgd.evaluation.driving import summarise
-from hgd.experts.human import SimulatedHuman, human_preset
+from hgd.experts.human import HumanConfig, SimulatedHuman
 from hgd.experts.scripted import ExpertConfig, ScriptedExpert
 from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout
 from hgd.world.sim import WeaveSim
 
 FALLBACKS = ("brake", "expert")
-MULTIPLES = (0.33, 0.5, 1.0, 2.0, 3.0, 5.0, 10.0)  # fallback_curve's default tau multiples
 
 
 def _level(key: str, value: object, *, infinite: bool = False) -> float:
@@ -51,19 +52,24 @@ def _level(key: str, value: object, *, infinite: bool = False) -> float:
 
 class FallbackGate:
     """The fallback engages at a step whose doubt > engage and keeps control until a step whose
-    doubt < release (release <= engage); a NaN doubt engages and never releases."""
+    doubt < release (release <= engage) at least `hold` steps after it engaged (hold 0 or 1: the
+    next step may release); a NaN doubt engages and never releases."""
 
     needs_novice = True
 
-    def __init__(self, engage: float, release: float) -> None:
+    def __init__(self, engage: float, release: float, hold: int = 0) -> None:
         self.engage, self.release = float(engage), float(release)
         if not self.release <= self.engage:
             raise ConfigError(f"fallback: the release level {release!r} must not exceed the engage level {engage!r}")
+        if isinstance(hold, bool) or not isinstance(hold, int) or hold < 0:
+            raise ConfigError(f"fallback: the hold must be a whole number of steps >= 0, got {hold!r}")
+        self.hold = hold
         self.reset(0)
 
     def reset(self, seed: int) -> None:
         self.in_control = False
         self._doubt = math.nan
+        self._held = 0
 
     def observe(self, obs: object, novice_action: object, doubt: float, expert_action: object) -> None:
         self._doubt = doubt
@@ -72,9 +78,11 @@ class FallbackGate:
         doubt = self._doubt
         takeover = not self.in_control and not doubt <= self.engage
         if takeover:
-            self.in_control = True
-        elif self.in_control and doubt < self.release:
-            self.in_control = False
+            self.in_control, self._held = True, 0
+        elif self.in_control:
+            self._held += 1
+            if self._held >= self.hold and doubt < self.release:
+                self.in_control = False
         return Decision(self.in_control, False, takeover, self.in_control)
 
 
@@ -102,17 +110,24 @@ class BrakeController:
 
 class FallbackPolicy:
     """`novice` with a doubt-gated `fallback` ("brake" or "expert"): engages above multiple x tau,
-    hands back below min(1, multiple) x tau. multiple may be math.inf (the novice alone)."""
+    hands back below min(1, multiple) x tau once it has driven hold_s seconds. multiple may be
+    math.inf (the novice alone)."""
 
     def __init__(self, novice: Novice, fallback: str, tau: float, multiple: float, *,
-                 driver: ExpertConfig | None = None) -> None:
+                 driver: ExpertConfig | None = None, person: HumanConfig | None = None, hold_s: float = 0.0) -> None:
         if fallback not in FALLBACKS:
             raise ConfigError(f"fallback: unknown fallback {fallback!r} (known: {', '.join(FALLBACKS)})")
+        if fallback == "expert" and not isinstance(person, HumanConfig):
+            raise ConfigError(f"fallback: the expert fallback needs person, the HumanConfig of the simulated person "
+                              f"around pi_H, got {type(person).__name__}")
         if not callable(getattr(novice, "act_and_doubt", None)):
             raise ConfigError(f"fallback: the novice {type(novice).__name__} has no act_and_doubt(obs)")
-        self.novice, self.fallback, self.driver = novice, fallback, driver or ExpertConfig()
+        self.novice, self.fallback, self.driver, self.person = novice, fallback, driver or ExpertConfig(), person
         self.tau = _level("tau", tau)
         self.multiple = _level("multiple", multiple, infinite=True)
+        if isinstance(hold_s, bool) or not isinstance(hold_s, (int, float)) or not 0 <= hold_s < math.inf:
+            raise ConfigError(f"fallback: hold_s must be a finite number of seconds >= 0, got {hold_s!r}")
+        self.hold_s = float(hold_s)
 
     @property
     def engage(self) -> float:
@@ -122,13 +137,14 @@ class FallbackPolicy:
     def release(self) -> float:
         return min(1.0, self.multiple) * self.tau
 
-    def gate(self) -> FallbackGate:
-        return FallbackGate(self.engage, self.release)
+    def gate(self, dt: float = math.inf) -> FallbackGate:
+        """The gate for steps of dt seconds (the hold in whole steps, rounded up)."""
+        return FallbackGate(self.engage, self.release, math.ceil(self.hold_s / dt - 1e-9) if self.hold_s else 0)
 
     def controller(self, world: WorldConfig) -> Expert:
         if self.fallback == "brake":
             return BrakeController(world, self.driver)
-        return SimulatedHuman(ScriptedExpert(world, self.driver), human_preset("ideal"), world.dt)
+        return SimulatedHuman(ScriptedExpert(world, self.driver), self.person, world.dt)
 
     def drive(self, world: WorldConfig, episodes: Sequence[Episode],
               progress: Callable[[int], None] | None = None) -> Records:
@@ -137,7 +153,7 @@ class FallbackPolicy:
             raise DataError("episodes: need at least one episode to drive")
         drives = itertools.count(1)
         ended = None if progress is None else (lambda _: progress(next(drives)))
-        return collect(WeaveSim(world=world), self.controller(world), self.gate(), self.novice, seed=0, epoch=0,
+        return collect(WeaveSim(world=world), self.controller(world), self.gate(world.dt), self.novice, seed=0, epoch=0,
                        episodes=episodes, on_rollout_end=ended)
 
 
@@ -152,19 +168,22 @@ def fallback_summary(records: Records, world: WorldConfig, cfg: EvalConfig, epis
 
 
 def fallback_curve(novice: Novice, world: WorldConfig, episodes: Sequence[Episode], cfg: EvalConfig, tau: float,
-                   multiples: Sequence[float] = MULTIPLES, fallback: str = "brake", *,
-                   driver: ExpertConfig | None = None, progress: Callable[[int], None] | None = None
-                   ) -> list[dict[str, Any]]:
-    """One fallback_summary per tau multiple (in the order given), each with multiple, engage
-    (= multiple x tau), release and fallback; progress(k) after the k-th multiple."""
+                   multiples: Sequence[float] | None = None, fallback: str = "brake", *,
+                   driver: ExpertConfig | None = None, person: HumanConfig | None = None, hold_s: float | None = None,
+                   progress: Callable[[int], None] | None = None) -> list[dict[str, Any]]:
+    """One fallback_summary per tau multiple (in the order given; default cfg.fallback_multiples),
+    each with multiple, engage (= multiple x tau), release, hold_s (default cfg.fallback_hold_s)
+    and fallback; progress(k) after the k-th multiple."""
+    multiples = cfg.fallback_multiples if multiples is None else multiples
+    hold_s = cfg.fallback_hold_s if hold_s is None else hold_s
     if len(multiples) == 0:
         raise ConfigError("fallback: multiples must list at least one tau multiple")
     out = []
     for k, multiple in enumerate(multiples, start=1):
-        policy = FallbackPolicy(novice, fallback, tau, multiple, driver=driver)
+        policy = FallbackPolicy(novice, fallback, tau, multiple, driver=driver, person=person, hold_s=hold_s)
         records = policy.drive(world, episodes)
         out.append({"multiple": float(multiple), "engage": policy.engage, "release": policy.release,
-                    "fallback": fallback, **fallback_summary(records, world, cfg, episodes)})
+                    "hold_s": policy.hold_s, "fallback": fallback, **fallback_summary(records, world, cfg, episodes)})
         if progress is not None:
             progress(k)
     return out

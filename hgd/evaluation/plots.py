@@ -12,12 +12,14 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
-from matplotlib.patches import Rectangle
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch, Rectangle
 
 from hgd.algorithms.methods import display_name
 from hgd.algorithms.records import Records
 from hgd.evaluation.driving import road, split_drives
 from hgd.evaluation.metrics import SCORE_NAMES
+from hgd.errors import DataError
 from hgd.evaluation.riskmap import OPTIMISED, RiskMap
 from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout
@@ -25,7 +27,8 @@ from hgd.world.layout import Layout
 #: The paper's styling of each method: (legend name, colour, marker).
 METHOD_STYLE: dict[str, tuple[str, str, str]] = {  # legend name (the method registry's), colour, marker
     m: (display_name(m), colour, marker)
-    for m, colour, marker in (("bc", "teal", "^"), ("dagger", "olive", "o"), ("hgdagger", "blue", "s"))
+    for m, colour, marker in (("bc", "teal", "^"), ("dagger", "olive", "o"), ("hgdagger", "blue", "s"),
+                              ("ensembledagger", "darkorange", "v"), ("thriftydagger", "crimson", "P"))
 }
 
 #: Legend names of the classification scores (paper Fig. 8).
@@ -38,6 +41,8 @@ SCORE_LABELS: dict[str, str] = {
 }
 
 SAFE_COLOUR, UNSAFE_COLOUR, EGO_COLOUR, MASKED_COLOUR = "#2b6cb0", "#c53030", "purple", "0.85"
+EXPERT_COLOUR = "0.6"  # the expert's reference path in the test-drive figure
+CURVE_OFFSET = 0.015  # learning curves: each method's points shifted by this fraction of the label axis's span
 
 
 def _style(method: str, index: int) -> tuple[str, str, str]:
@@ -55,15 +60,20 @@ def learning_curves_figure(
     number of expert labels each novice was trained on; one line per method with standard-error
     bars. curves[method] is a list of points {labels, collision_rate, departure_rate,
     collision_rate_se, departure_rate_se}; `paper`, in the same form (SE optional), is drawn
-    dashed without markers for comparison."""
+    dashed without markers for comparison. The methods' points are offset along the label axis
+    by CURVE_OFFSET of its span per method (centred), so that none hides another where they
+    coincide (N_1 is every method's)."""
     fig = Figure(figsize=(11, 4), layout="constrained")
     axes = fig.subplots(1, 2)
+    labels = np.concatenate([_column(points, "labels") for points in curves.values()] or [np.zeros(1)])
+    step = CURVE_OFFSET * float(np.nanmax(labels) - np.nanmin(labels)) if np.isfinite(labels).any() else 0.0
     panels = (("departure_rate", "Mean road departure rate (1/m)", "Road departures"),
               ("collision_rate", "Mean collision rate (1/m)", "Collisions"))
     for ax, (key, ylabel, title) in zip(axes, panels):
         for i, (method, points) in enumerate(curves.items()):
             name, colour, marker = _style(method, i)
-            ax.errorbar(_column(points, "labels"), _column(points, key), yerr=_column(points, f"{key}_se"),
+            shift = (i - (len(curves) - 1) / 2) * step
+            ax.errorbar(_column(points, "labels") + shift, _column(points, key), yerr=_column(points, f"{key}_se"),
                         color=colour, marker=marker, capsize=3, label=name)
         for i, (method, points) in enumerate((paper or {}).items()):
             name, colour, _ = _style(method, i)
@@ -100,37 +110,63 @@ def _departure_starts(drive: Records) -> np.ndarray:
     return off & ~np.concatenate(([False], off[:-1]))
 
 
-def trajectories_figure(drives_by_method: Mapping[str, Records], world: WorldConfig) -> Figure:
-    """Fig. 6: one panel per test layout, with the road (edges, lane line), its obstacles and
-    the ego's path (x, y) of every method's drive on that layout in the method's colour, so the
-    methods are compared on the same road. Collisions are marked with x and the starts of road
-    departures with o. drives_by_method[m] holds a method's test drives (Records, one rollout per
-    layout, its road rebuilt from the records' road seed); drive k of every method is taken to be
-    on layout k (as the evaluation drives the same fixed episodes for every policy)."""
-    methods = [(m, split_drives(drives)) for m, drives in drives_by_method.items()]
+def trajectories_figure(drives_by_method: Mapping[str, Records], world: WorldConfig, expert: Records | None = None,
+                        expert_name: str = "expert", layouts: int | None = None) -> Figure:
+    """Fig. 6: for each test layout, one panel per method (rows) with the road (edges, lane line),
+    its obstacles, the method's path (x, y) in its colour and, in grey, `expert`'s path from the
+    same start (the reference drives, e.g. the simulated human's, named `expert_name` in the
+    legend). Collisions are marked with x and the starts of road departures with o.
+    drives_by_method[m] holds a method's test drives (Records, one rollout per layout, its road
+    rebuilt from the records' road seed); drive k of every method and of `expert` is taken to be
+    on layout k (the evaluation drives the same fixed episodes for every policy): a reference
+    drive on another road is refused (DataError). `layouts` draws only the first that many layouts."""
+    methods = [(m, split_drives(drives)[:layouts]) for m, drives in drives_by_method.items()]
+    reference = (split_drives(expert) if expert is not None else [])[:layouts]
     n = max((len(drives) for _, drives in methods), default=0)
-    fig = Figure(figsize=(14, 1.7 * max(n, 1) + 0.6), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(max(n, 1), 1, squeeze=False)[:, 0])
-    if n == 0:
+    rows = n * len(methods)
+    fig = Figure(figsize=(14, 0.95 * max(rows, 1) + 0.9), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(max(rows, 1), 1, squeeze=False)[:, 0])
+    if rows == 0:
         axes[0].set_title("no test drives")
         return fig
-    for k, ax in enumerate(axes):
+    for k in range(n):
         drives = [(i, m, ds[k]) for i, (m, ds) in enumerate(methods) if k < len(ds)]
-        lo = min(float(d.state[:, 0].min()) for _, _, d in drives)
-        hi = max(float(d.state[:, 0].max()) for _, _, d in drives)
-        _draw_road(ax, road(world, int(drives[0][2].seed[0])), (lo, hi), "0.6")
-        for i, method, d in drives:
-            name, colour, _ = _style(method, i)
-            ax.plot(d.state[:, 0], d.state[:, 1], color=colour, linewidth=1.1, label=name)
-            hits, deps = d.collision_start, _departure_starts(d)
-            ax.plot(d.state[hits, 0], d.state[hits, 1], "x", color="red", markersize=7)
-            ax.plot(d.state[deps, 0], d.state[deps, 1], "o", color="red", markersize=5, fillstyle="none")
-        w = world
-        ax.set_xlim(lo, hi)
-        ax.set_ylim(-w.half_width - 2.0, w.half_width + 2.0)
-        ax.set_ylabel("y (m)")
-        ax.set_title(f"test layout {k + 1}", fontsize="medium")
-    axes[0].legend(fontsize="small", ncol=len(methods), loc="upper right")
+        ref = reference[k] if k < len(reference) else None
+        if ref is not None and int(ref.seed[0]) != int(drives[0][2].seed[0]):
+            raise DataError(f"the {expert_name}'s drive {k + 1} is on road {int(ref.seed[0])}, the methods' on "
+                            f"{int(drives[0][2].seed[0])}: the reference drives are not from the same episodes")
+        xs = [d.state[:, 0] for _, _, d in drives] + ([ref.state[:, 0]] if ref is not None else [])
+        lo, hi = min(float(x.min()) for x in xs), max(float(x.max()) for x in xs)
+        layout = road(world, int(drives[0][2].seed[0]))
+        on_layout = {m: d for _, m, d in drives}
+        for j, (method, _) in enumerate(methods):
+            ax = axes[k * len(methods) + j]
+            name, colour, _ = _style(method, j)
+            _draw_road(ax, layout, (lo, hi), "0.35")
+            if ref is not None:
+                ax.plot(ref.state[:, 0], ref.state[:, 1], color=EXPERT_COLOUR, linewidth=2.4, alpha=0.8, zorder=1.5)
+            d = on_layout.get(method)
+            if d is None:
+                ax.text(0.5, 0.5, "no drive on this layout", transform=ax.transAxes, ha="center", va="center")
+            else:
+                ax.plot(d.state[:, 0], d.state[:, 1], color=colour, linewidth=1.2)
+                hits, deps = d.collision_start, _departure_starts(d)
+                ax.plot(d.state[hits, 0], d.state[hits, 1], "x", color="red", markersize=7)
+                ax.plot(d.state[deps, 0], d.state[deps, 1], "o", color="red", markersize=5, fillstyle="none")
+            ax.set_xlim(lo, hi)
+            ax.set_ylim(-world.half_width - 2.0, world.half_width + 2.0)
+            ax.set_ylabel(f"{name}\ny (m)", fontsize="small")
+            if j == 0:
+                ax.set_title(f"test layout {k + 1}", fontsize="medium", loc="left")
+            if j < len(methods) - 1:
+                ax.tick_params(labelbottom=False)
+    handles = [Line2D([], [], color=_style(m, i)[1], linewidth=1.2, label=_style(m, i)[0]) for i, (m, _) in enumerate(methods)]
+    if reference:
+        handles.append(Line2D([], [], color=EXPERT_COLOUR, linewidth=2.4, alpha=0.8, label=f"{expert_name}, same start"))
+    handles += [Line2D([], [], linestyle="none", marker="x", color="red", label="collision"),
+                Line2D([], [], linestyle="none", marker="o", color="red", fillstyle="none", label="road departure"),
+                Patch(facecolor="0.35", edgecolor="black", label="obstacle")]
+    fig.legend(handles=handles, loc="outside upper center", ncol=len(handles), fontsize="small")
     axes[-1].set_xlabel("x along the road (m)")
     return fig
 
@@ -148,7 +184,8 @@ def risk_maps_figure(maps: Sequence[tuple[str, RiskMap, float]]) -> Figure:
     """Fig. 7: side by side, for each (label, map, threshold), the pixels of the map in P̂
     (doubt <= threshold, safe) in blue and in P̂' in red, masked pixels (the fan of arcs does
     not reach them: not classified) in light grey; the ego as a purple box, obstacles as white
-    boxes, road edges as black lines. Panels are titled "label (threshold)"."""
+    boxes, road edges as black lines, with a legend below the panels saying so. Panels are titled
+    "label (threshold)"."""
     n = max(1, len(maps))
     fig = Figure(figsize=(4.2 * n, 3.2), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, n, squeeze=False)[0])
@@ -166,6 +203,13 @@ def risk_maps_figure(maps: Sequence[tuple[str, RiskMap, float]]) -> Figure:
         ax.set_title(f"{label} (threshold {threshold:.3g})")
         ax.set_xlabel("x along the road (m)")
     axes[0].set_ylabel("y (m)")
+    handles = [Patch(facecolor=EGO_COLOUR, edgecolor="black", label="ego car"),
+               Patch(facecolor="white", edgecolor="black", label="obstacle"),
+               Line2D([], [], color="black", linewidth=1.2, label="road edge"),
+               Patch(facecolor=SAFE_COLOUR, label="P̂: doubt ≤ threshold"),
+               Patch(facecolor=UNSAFE_COLOUR, label="P̂′: doubt > threshold"),
+               Patch(facecolor=MASKED_COLOUR, edgecolor="0.6", label="unreached by the sampled arcs (not classified)")]
+    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize="small")
     return fig
 
 
@@ -232,4 +276,48 @@ def safety_figure(safety: Mapping[str, Mapping[str, float]], paper: Mapping[str,
         ax.set_ylabel(label)
         ax.set_title(label.split(" (")[0])
     fig.suptitle("Novice initialised inside vs. outside the estimated permitted set")
+    return fig
+
+
+def fallback_figure(curves: Mapping[str, Mapping[str, Sequence[Mapping[str, float]]]]) -> Figure:
+    """The test-time fallback against the tau multiple above which it engages: one row per fallback
+    ("expert", "brake"), columns collisions per metre, progress and the fallback's share of the time;
+    one colour and marker per method, each method's points nudged sideways so none hides another.
+    curves[method][fallback] is a list of points {multiple, collision_rate, progress, fallback_share}
+    (each a number or a seed summary {"mean", "ci"}), drawn with their 95 % intervals."""
+    fallbacks = list(dict.fromkeys(f for by in curves.values() for f in by))
+    fig = Figure(figsize=(13, 3.6 * max(len(fallbacks), 1)), layout="constrained")
+    axes = np.atleast_2d(fig.subplots(max(len(fallbacks), 1), 3, squeeze=False))
+    keys = (("collision_rate", "collisions per metre"), ("progress", "progress (fraction of the road)"),
+            ("fallback_share", "fallback's share of the time"))
+
+    def value(p: Mapping, key: str) -> tuple[float, float, float]:
+        v = p.get(key)
+        if isinstance(v, Mapping):
+            mean = math.nan if v.get("mean") is None else float(v["mean"])
+            ci = v.get("ci") or (mean, mean)
+            return mean, mean - float(ci[0]), float(ci[1]) - mean
+        return (math.nan if v is None else float(v)), 0.0, 0.0
+
+    n = len(curves)
+    for index, (method, by_fallback) in enumerate(curves.items()):
+        name, colour, marker = _style(method, index)
+        nudge = 1.06 ** (index - (n - 1) / 2)  # a log axis: a constant factor per method
+        for row, fallback in enumerate(fallbacks):
+            points = by_fallback.get(fallback, ())
+            x = _column(points, "multiple") * nudge
+            for ax, (key, _) in zip(axes[row], keys):
+                mean, lo, hi = np.array([value(p, key) for p in points]).T if points else ([], [], [])
+                ax.errorbar(x, mean, yerr=[lo, hi], color=colour, marker=marker, markersize=4, capsize=2,
+                            elinewidth=0.8, alpha=0.85, label=name)
+    for row, fallback in enumerate(fallbacks):
+        for ax, (key, label) in zip(axes[row], keys):
+            ax.set_xscale("log")
+            ax.set_xlabel("the fallback engages above this multiple of tau")
+            ax.set_ylabel(label)
+            ax.set_title(f"{fallback} fallback", fontsize=9)
+            ax.grid(True, alpha=0.3)
+            if key != "collision_rate":
+                ax.set_ylim(-0.02, 1.05)
+        axes[row][0].legend(fontsize=7)
     return fig

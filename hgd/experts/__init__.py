@@ -2,10 +2,9 @@
 expert is hgd.person.)"""
 
 from hgd.experts.gate import GateConfig, HumanGate, PermittedSet
-from hgd.experts.human import HUMAN_PRESETS, HumanConfig, SimulatedHuman, human_preset
+from hgd.experts.human import HumanConfig, SimulatedHuman
 from hgd.experts.scripted import ExpertConfig, ScriptedExpert
 
 __all__ = [
-    "HUMAN_PRESETS", "ExpertConfig", "GateConfig", "HumanConfig", "HumanGate", "PermittedSet", "ScriptedExpert",
-    "SimulatedHuman", "human_preset",
+    "ExpertConfig", "GateConfig", "HumanConfig", "HumanGate", "PermittedSet", "ScriptedExpert", "SimulatedHuman",
 ]

@@ -18,30 +18,31 @@ import math
 from dataclasses import dataclass
 
 from hgd.errors import ConfigError
+from hgd.validate import check_ranges, number
 from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout
 
 
 @dataclass(frozen=True)
 class GateConfig:
-    edge_margin: float = 0.2  # m between the body and the road edge
-    edge_horizon: float = 1.0  # s
-    # rad (23 deg): P must hold the expert's own lane changes (the human preset reaches |theta| 0.364 rad
+    # Every number has a range (hgd.validate): lengths up to env.lane_width's bound 20 m, angles up to
+    # pi, look-aheads up to an hour (each step scans the obstacles within ttc x speed ahead)
+    edge_margin: float = number(0.2, 0, 20)  # m, [0, 20], between the body and the road edge
+    edge_horizon: float = number(1.0, 0, 3600)  # s, [0, 3600]
+    # rad (23 deg), [0, pi]: P must hold the expert's own lane changes (the human preset reaches |theta| 0.364 rad
     # on 100 roads; 0.35 put 0.44 % of its own steps outside P); the tightest 0.05 step that does
-    max_heading: float = 0.40
-    ttc: float = 2.5  # s
-    lateral_margin: float = 0.2  # m
+    max_heading: float = number(0.40, 0, math.pi)
+    ttc: float = number(2.5, 0, 3600)  # s, [0, 3600]
+    lateral_margin: float = number(0.2, 0, 20)  # m, [0, 20]
     # hand-back: stricter
-    return_ttc: float = 4.0  # s
-    return_edge_margin: float = 0.5  # m
-    return_heading: float = 0.1  # rad
-    return_lane_offset: float = 0.4  # m from a lane centre
-    min_hold: float = 1.0  # s
+    return_ttc: float = number(4.0, 0, 3600)  # s, [0, 3600], and >= ttc
+    return_edge_margin: float = number(0.5, 0, 20)  # m, [0, 20]
+    return_heading: float = number(0.1, 0, math.pi)  # rad, [0, pi], and <= max_heading
+    return_lane_offset: float = number(0.4, 0, 20)  # m from a lane centre, [0, 20]
+    min_hold: float = number(1.0, 0, 86_400)  # s, [0, one day]
 
     def __post_init__(self) -> None:
-        for name, value in vars(self).items():
-            if not math.isfinite(value) or value < 0:
-                raise ConfigError(f"gate.{name} must be non-negative, got {value!r}")
+        check_ranges(self, "expert.gate")
         if self.return_ttc < self.ttc:
             raise ConfigError(f"gate.return_ttc ({self.return_ttc}) must be >= gate.ttc ({self.ttc}): hand-back is stricter")
         if self.return_heading > self.max_heading:

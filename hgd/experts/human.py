@@ -1,6 +1,7 @@
 """A simulated human driver: pi_H seen through a person's reaction, hands and temper.
 
-Assumptions (each a parameter; the `ideal` preset turns them all off):
+Assumptions (each a parameter; HumanConfig's defaults are the paper-faithful person, and with
+all but authority_window at 0 the person labels exactly as pi_H does):
 - reaction delay: the person acts on what pi_H would have done `reaction_delay` s ago;
 - steering noise: Gaussian noise (std `steering_noise` rad) on the intended angle;
 - a steering wheel that moves toward the intended angle with a first-order response
@@ -25,41 +26,24 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hgd.errors import ConfigError
 from hgd.experts.scripted import ScriptedExpert
+from hgd.validate import check_ranges, number
 from hgd.world.layout import Layout
 
 
 @dataclass(frozen=True)
 class HumanConfig:
-    reaction_delay: float = 0.2  # s
-    steering_noise: float = 0.01  # rad, std
-    wheel_time_constant: float = 0.15  # s
-    overcorrection: float = 1.0  # extra gain at zero authority
-    authority_window: float = 1.0  # s
-    lane_change_spread: float = 20.0  # m
+    # Every number has a range (hgd.validate)
+    # s, [0, 60]: the person remembers reaction_delay / env.dt intents (at most 60,000 at env.policy_frequency's 1 kHz bound)
+    reaction_delay: float = number(0.2, 0, 60)
+    steering_noise: float = number(0.01, 0, math.pi)  # rad, std, [0, pi]
+    wheel_time_constant: float = number(0.15, 0, 3600)  # s, [0, 3600]
+    overcorrection: float = number(1.0, 0, 1000)  # [0, 1000]: extra gain at zero authority
+    authority_window: float = number(1.0, 0, 86_400, low_open=True)  # s, (0, one day]
+    lane_change_spread: float = number(20.0, 0, 100_000)  # m, [0, 100 km]: env.road_length's bound
 
     def __post_init__(self) -> None:
-        for name in ("reaction_delay", "steering_noise", "wheel_time_constant", "overcorrection", "lane_change_spread"):
-            value = getattr(self, name)
-            if not math.isfinite(value) or value < 0:
-                raise ConfigError(f"expert.human.{name} must be non-negative, got {value!r}")
-        if not math.isfinite(self.authority_window) or self.authority_window <= 0:
-            raise ConfigError(f"expert.human.authority_window must be positive, got {self.authority_window!r}")
-
-
-HUMAN_PRESETS: dict[str, HumanConfig] = {
-    "ideal": HumanConfig(reaction_delay=0.0, steering_noise=0.0, wheel_time_constant=0.0, overcorrection=0.0,
-                         lane_change_spread=0.0),
-    "human": HumanConfig(),
-}
-
-
-def human_preset(name: str) -> HumanConfig:
-    try:
-        return HUMAN_PRESETS[name]
-    except KeyError:
-        raise ConfigError(f"unknown expert preset {name!r} (known: {', '.join(HUMAN_PRESETS)})") from None
+        check_ranges(self, "expert.human")
 
 
 class SimulatedHuman:

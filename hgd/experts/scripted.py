@@ -6,31 +6,30 @@ import math
 from dataclasses import dataclass
 
 from hgd.errors import ConfigError
+from hgd.validate import check_ranges, number
 from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout
 
 
 @dataclass(frozen=True)
 class ExpertConfig:
-    nominal_speed: float = 4.5  # m/s; the paper's states sit around 4-5 m/s
-    lookahead_time: float = 1.5  # s; pure-pursuit lookahead = max(lookahead_min, time * speed)
-    lookahead_min: float = 6.0  # m
-    plan_distance: float = 45.0  # m; an obstacle farther ahead than this does not yet move us
-    clear_margin: float = 1.0  # m; an obstacle counts as passed once our rear is this far past it
-    max_steering: float = 0.4  # rad
-    brake_gain: float = 0.8  # 1/s; speed command = gain * (gap - standoff) when stuck behind
-    standoff: float = 1.5  # m
-    lateral_margin: float = 0.3  # m of clearance wanted beside an obstacle
+    # Every number has a range (hgd.validate), up to the world's bounds (speed 100 m/s, road 100 km)
+    nominal_speed: float = number(4.5, 0, 100, low_open=True)  # m/s, (0, 100]; the paper's states sit around 4-5 m/s
+    # s, (0, 3600]; pure-pursuit lookahead = max(lookahead_min, time * speed)
+    lookahead_time: float = number(1.5, 0, 3600, low_open=True)
+    lookahead_min: float = number(6.0, 0, 100_000, low_open=True)  # m, (0, 100 km]
+    # m, (0, 100 km]; an obstacle farther ahead than this does not yet move us
+    plan_distance: float = number(45.0, 0, 100_000, low_open=True)
+    # m, [0, 100 km]; an obstacle counts as passed once our rear is this far past it
+    clear_margin: float = number(1.0, 0, 100_000)
+    max_steering: float = number(0.4, 0, math.pi / 2, low_open=True)  # rad, (0, pi/2]
+    # 1/s, (0, 1000]; speed command = gain * (gap - standoff) when stuck behind
+    brake_gain: float = number(0.8, 0, 1000, low_open=True)
+    standoff: float = number(1.5, 0, 1000)  # m, [0, 1000]
+    lateral_margin: float = number(0.3, 0, 20)  # m, [0, 20], of clearance wanted beside an obstacle
 
     def __post_init__(self) -> None:
-        for name in ("nominal_speed", "lookahead_time", "lookahead_min", "plan_distance", "max_steering", "brake_gain"):
-            value = getattr(self, name)
-            if not math.isfinite(value) or value <= 0:
-                raise ConfigError(f"expert.{name} must be positive, got {value!r}")
-        for name in ("clear_margin", "standoff", "lateral_margin"):
-            value = getattr(self, name)
-            if not math.isfinite(value) or value < 0:
-                raise ConfigError(f"expert.{name} must be non-negative, got {value!r}")
+        check_ranges(self, "expert.driver")
 
 
 class ScriptedExpert:

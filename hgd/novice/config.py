@@ -3,13 +3,13 @@ and the checks of the arrays that go in (finite, 2-D, normalisable)."""
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
 from hgd.errors import ConfigError, DataError
+from hgd.validate import SEED_MAX, Range, annotated_kinds, check_number, check_ranges, number
 
 STD_FLOOR = 1e-3
 """Smallest standard deviation used to normalise a feature (in its own units), so a
@@ -18,21 +18,10 @@ feature that is constant in the data does not divide by zero."""
 ACTIVATIONS = ("tanh", "relu")
 
 
-def _check_int(name: str, value: object, minimum: int) -> int:
-    # bool is an int subclass, but `members=True` is surely a mistake.
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise ConfigError(f"novice.{name} must be an integer, got {value!r}")
-    if value < minimum:
-        raise ConfigError(f"novice.{name} must be >= {minimum}, got {value}")
-    return int(value)
-
-
-def _check_float(name: str, value: object) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ConfigError(f"novice.{name} must be a number, got {value!r}")
-    if not math.isfinite(float(value)):
-        raise ConfigError(f"novice.{name} must be finite, got {value!r}")
-    return float(value)
+# Sizes that drive training time and memory (members x layers x width weights, trained each epoch)
+MAX_MEMBERS = 64
+MAX_LAYERS = 32
+WIDTHS = Range(1, 4096)  # units per hidden layer: a 4096 x 4096 layer is 16.8 million weights per member
 
 
 @dataclass(frozen=True)
@@ -52,19 +41,20 @@ class EnsembleConfig:
     patience: epochs without improvement of a member's validation loss after which
         that member stops; each member keeps its best-validation weights.
     seed: seeds the split, the bootstrap, the minibatch order and the initialisation.
+    Every number's range is beside it (checked by hgd.validate, naming novice.<key>).
     """
 
-    members: int = 5
-    hidden: tuple[int, ...] = (32, 32)
+    members: int = number(5, 2, MAX_MEMBERS)  # [2, 64]: each member is trained, and run at every step
+    hidden: tuple[int, ...] = (32, 32)  # at most MAX_LAYERS = 32 layers, each of [1, 4096] units
     activation: str = "tanh"
     bootstrap: bool = True
-    max_epochs: int = 60
-    batch_size: int = 512
-    learning_rate: float = 3e-3
-    weight_decay: float = 0.0
-    validation_fraction: float = 0.1
-    patience: int = 8
-    seed: int = 0
+    max_epochs: int = number(60, 1, 10_000)  # [1, 10,000] passes over the data per member
+    batch_size: int = number(512, 1, 100_000)  # [1, 100,000] rows per minibatch (held with their activations)
+    learning_rate: float = number(3e-3, 0, 1, low_open=True)  # (0, 1]
+    weight_decay: float = number(0.0, 0, 1)  # [0, 1]
+    validation_fraction: float = number(0.1, 0, 1, low_open=True, high_open=True)  # (0, 1)
+    patience: int = number(8, 1, 10_000)  # [1, 10,000] epochs
+    seed: int = number(0, 0, SEED_MAX)  # [0, 2**31 - 1]: hgd.protocol.training_seed draws below 2**31
 
     def __post_init__(self) -> None:
         # Values are checked, then stored as plain Python types (a numpy integer or a
@@ -72,28 +62,22 @@ class EnsembleConfig:
         def store(name: str, value: object) -> None:
             object.__setattr__(self, name, value)
 
-        store("members", _check_int("members", self.members, 2))
-        if isinstance(self.hidden, (str, bytes)) or not isinstance(self.hidden, Sequence):
-            raise ConfigError(f"novice.hidden must be a tuple of layer widths, got {self.hidden!r}")
-        store("hidden", tuple(_check_int(f"hidden[{i}]", w, 1) for i, w in enumerate(self.hidden)))
+        check_ranges(self, "novice")
+        kinds = annotated_kinds(type(self))
+        for f in fields(self):
+            if "range" in f.metadata:
+                value = getattr(self, f.name)
+                store(f.name, int(value) if int in kinds[f.name] else float(value))
+        if isinstance(self.hidden, (str, bytes)) or not isinstance(self.hidden, Sequence) or len(self.hidden) > MAX_LAYERS:
+            raise ConfigError(f"novice.hidden must be a tuple of at most {MAX_LAYERS} layer widths, got {self.hidden!r}")
+        for i, width in enumerate(self.hidden):
+            check_number(f"novice.hidden[{i}]", width, WIDTHS, integer=True)
+        store("hidden", tuple(int(width) for width in self.hidden))
         if self.activation not in ACTIVATIONS:
             raise ConfigError(f"novice.activation must be one of {ACTIVATIONS}, got {self.activation!r}")
         if not isinstance(self.bootstrap, (bool, np.bool_)):
             raise ConfigError(f"novice.bootstrap must be a bool, got {self.bootstrap!r}")
         store("bootstrap", bool(self.bootstrap))
-        store("max_epochs", _check_int("max_epochs", self.max_epochs, 1))
-        store("batch_size", _check_int("batch_size", self.batch_size, 1))
-        store("learning_rate", _check_float("learning_rate", self.learning_rate))
-        if self.learning_rate <= 0:
-            raise ConfigError(f"novice.learning_rate must be > 0, got {self.learning_rate}")
-        store("weight_decay", _check_float("weight_decay", self.weight_decay))
-        if self.weight_decay < 0:
-            raise ConfigError(f"novice.weight_decay must be >= 0, got {self.weight_decay}")
-        store("validation_fraction", _check_float("validation_fraction", self.validation_fraction))
-        if not 0.0 < self.validation_fraction < 1.0:
-            raise ConfigError(f"novice.validation_fraction must be in (0, 1), got {self.validation_fraction}")
-        store("patience", _check_int("patience", self.patience, 1))
-        store("seed", _check_int("seed", self.seed, 0))
 
     def to_dict(self) -> dict[str, object]:
         """Plain JSON-able values (hidden as a list)."""

@@ -11,30 +11,31 @@ from __future__ import annotations
 import math
 import os
 import warnings
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 import pygame
 
 from hgd.errors import ConfigError
+from hgd.validate import Range, check_number, check_ranges, number
 
 PERSON_KINDS = ("keyboard", "joystick")
 
 
+# Ranges (hgd.validate): speeds up to env.max_speed's bound, rates up to 1000 per s, device indices
+# up to 1023 (pygame numbers a device's axes and buttons from 0)
+SPEEDS = Range(0, 100)  # m/s
+MAX_RATE = 1000
+MAX_INDEX = 1023
+
+
 def _check(config: Any, section: str) -> None:
-    """Shared range checks: every float finite, ranges ordered, dead band in [0, 1)."""
-    for f in fields(config):
-        value = getattr(config, f.name)
-        if isinstance(value, float) and not math.isfinite(value):
-            raise ConfigError(f"{section}.{f.name} must be finite, got {value!r}")
-    for name in ("steering_range", "steer_rate", "center_rate", "speed_rate", "stop_rate"):
-        value = getattr(config, name, 1.0)
-        if not isinstance(value, (int, float)) or isinstance(value, bool) or value <= 0:
-            raise ConfigError(f"{section}.{name} must be a positive number, got {value!r}")
-    if not 0.0 <= config.dead_band < 1.0:
-        raise ConfigError(f"{section}.dead_band must lie in [0, 1) (a fraction of steering_range), got {config.dead_band!r}")
+    """Shared checks: every number in its range, speed_range ordered, the cruise speed inside it."""
+    check_ranges(config, section)
     speed_range = tuple(config.speed_range)
+    for i, value in enumerate(speed_range):
+        check_number(f"{section}.speed_range[{i}]", value, SPEEDS)
     if len(speed_range) != 2 or not 0.0 <= speed_range[0] < speed_range[1]:
         raise ConfigError(f"{section}.speed_range must be [low, high] with 0 <= low < high, got {list(speed_range)!r}")
     if not speed_range[0] <= config.cruise_speed <= speed_range[1]:
@@ -66,13 +67,17 @@ class KeyboardConfig:
     takeover: str = "t"  # take control without steering
     handback: str = "space"  # give control back to the novice
     start: str = "return"  # start the next rollout at the prompt
-    steering_range: float = 0.4  # rad at full lock (the world clips to env.max_steering)
-    steer_rate: float = 1.0  # rad/s while a steering key is held
-    center_rate: float = 2.0  # rad/s back to straight when no steering key is held
-    dead_band: float = 0.1  # fraction of steering_range: steering beyond it is a takeover
-    cruise_speed: float = 4.5  # m/s: the speed command at the start of each rollout
-    speed_range: tuple[float, float] = (0.0, 8.0)  # m/s
-    speed_rate: float = 2.0  # m/s per s while a speed key is held
+    # rad at full lock, (0, pi/2] (the world clips to env.max_steering)
+    steering_range: float = number(0.4, 0, math.pi / 2, low_open=True)
+    steer_rate: float = number(1.0, 0, MAX_RATE, low_open=True)  # rad/s, (0, 1000], while a steering key is held
+    # rad/s, (0, 1000], back to straight when no steering key is held
+    center_rate: float = number(2.0, 0, MAX_RATE, low_open=True)
+    # [0, 1), fraction of steering_range: steering beyond it is a takeover
+    dead_band: float = number(0.1, 0, 1, high_open=True)
+    # m/s, [0, 100] and in speed_range: the speed command at the start of each rollout
+    cruise_speed: float = number(4.5, 0, 100)
+    speed_range: tuple[float, float] = (0.0, 8.0)  # m/s, 0 <= low < high <= 100
+    speed_rate: float = number(2.0, 0, MAX_RATE, low_open=True)  # m/s per s, (0, 1000], while a speed key is held
 
     def __post_init__(self) -> None:
         section = "expert.input"
@@ -95,34 +100,35 @@ class KeyboardConfig:
 class JoystickConfig:
     """A joystick, gamepad or steering wheel with pedals: which axis and button does what."""
 
-    device: int = 0  # pygame joystick index
-    steering_axis: int = 0
-    steering_scale: float = 1.0  # axis value x scale, clipped to [-1, 1], is the fraction of steering_range
+    # every index (device, axis, button) lies in [0, 1023]
+    device: int = number(0, 0, MAX_INDEX)  # [0, 1023], pygame joystick index
+    steering_axis: int = number(0, 0, MAX_INDEX)  # [0, 1023]
+    # [-1000, 1000], not 0: axis value x scale, clipped to [-1, 1], is the fraction of steering_range
+    steering_scale: float = number(1.0, -1000, 1000)
     invert_steering: bool = True  # most devices report right as +1; hgd's steering is positive to the left
-    steering_range: float = 0.4  # rad at full deflection
-    dead_band: float = 0.05  # fraction of full deflection: beyond it the person takes over
-    throttle_axis: int | None = None  # a pedal raising the speed command (None: no pedal)
-    brake_axis: int | None = None  # a pedal lowering it
-    pedal_released: float = 1.0  # pedal axis value at rest
-    pedal_pressed: float = -1.0  # pedal axis value fully pressed
-    faster_button: int | None = None
-    slower_button: int | None = None
-    takeover_button: int | None = None  # take control without steering (None: the wheel only)
-    handback_button: int = 0  # give control back to the novice
-    cruise_speed: float = 4.5  # m/s: the speed command at the start of each rollout
-    speed_range: tuple[float, float] = (0.0, 8.0)  # m/s
-    speed_rate: float = 2.0  # m/s per s at full pedal or while a speed button is held
-    stop_rate: float = 2.0  # m/s per s: the speed command's fall to 0 once the device is lost
+    steering_range: float = number(0.4, 0, math.pi / 2, low_open=True)  # rad at full deflection, (0, pi/2]
+    # [0, 1), fraction of full deflection: beyond it the person takes over
+    dead_band: float = number(0.05, 0, 1, high_open=True)
+    throttle_axis: int | None = number(None, 0, MAX_INDEX)  # [0, 1023]: a pedal raising the speed command (None: no pedal)
+    brake_axis: int | None = number(None, 0, MAX_INDEX)  # [0, 1023] or None: a pedal lowering it
+    pedal_released: float = number(1.0, -1, 1)  # pedal axis value at rest, [-1, 1] (pygame's axis range)
+    pedal_pressed: float = number(-1.0, -1, 1)  # pedal axis value fully pressed, [-1, 1]
+    faster_button: int | None = number(None, 0, MAX_INDEX)  # [0, 1023] or None
+    slower_button: int | None = number(None, 0, MAX_INDEX)  # [0, 1023] or None
+    # [0, 1023]: take control without steering (None: the wheel only)
+    takeover_button: int | None = number(None, 0, MAX_INDEX)
+    handback_button: int = number(0, 0, MAX_INDEX)  # [0, 1023]: give control back to the novice
+    # m/s, [0, 100] and in speed_range: the speed command at the start of each rollout
+    cruise_speed: float = number(4.5, 0, 100)
+    speed_range: tuple[float, float] = (0.0, 8.0)  # m/s, 0 <= low < high <= 100
+    # m/s per s, (0, 1000], at full pedal or while a speed button is held
+    speed_rate: float = number(2.0, 0, MAX_RATE, low_open=True)
+    # m/s per s, (0, 1000]: the speed command's fall to 0 once the device is lost
+    stop_rate: float = number(2.0, 0, MAX_RATE, low_open=True)
 
     def __post_init__(self) -> None:
         section = "expert.input"
-        for name in ("device", "steering_axis", "handback_button", "throttle_axis", "brake_axis",
-                     "faster_button", "slower_button", "takeover_button"):
-            value = getattr(self, name)
-            if value is None and name not in ("device", "steering_axis", "handback_button"):
-                continue
-            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
-                raise ConfigError(f"{section}.{name} must be a non-negative integer index, got {value!r}")
+        check_ranges(self, section)  # the indices, before they are compared
         axes = [(n, getattr(self, n)) for n in ("steering_axis", "throttle_axis", "brake_axis") if getattr(self, n) is not None]
         buttons = [(n, getattr(self, n)) for n in ("handback_button", "takeover_button", "faster_button", "slower_button")
                    if getattr(self, n) is not None]
@@ -150,19 +156,21 @@ def default_input(kind: str) -> KeyboardConfig | JoystickConfig:
 @dataclass(frozen=True)
 class SessionConfig:
     realtime: bool = True  # pace at env.policy_frequency; false runs as fast as the machine can (tests)
-    wait_for_start: bool = True  # before each rollout, wait for the start key or a joystick button
-    stop_speed: float = 0.1  # m/s: once the device is lost, the session ends when the car is this slow
-    stop_timeout: float = 15.0  # s (of driving): ... or this long after the loss, whichever comes first
+    wait_for_start: bool = True  # before each rollout (under how the last one ended), wait for the start key or a
+    # joystick button; at the end, wait for any key before closing the window
+    # m/s, (0, 100]: once the device is lost, the session ends when the car is this slow
+    stop_speed: float = number(0.1, 0, 100, low_open=True)
+    # s (of driving), (0, one day]: ... or this long after the loss, whichever comes first
+    stop_timeout: float = number(15.0, 0, 86_400, low_open=True)
     doubt_range: tuple[float, float] = (1e-6, 1.0)  # the doubt bar's ends; log scale (doubts span decades)
-    threshold: float | None = None  # tau, marked on the doubt bar (e.g. a fitted ThresholdFit's tau)
+    # tau, [0, 1e6] or None, marked on the doubt bar (e.g. a fitted ThresholdFit's tau)
+    threshold: float | None = number(None, 0, 1_000_000)
+    show_threshold: bool = True  # false: no tau on the doubt bar, whatever `threshold` says
 
     def __post_init__(self) -> None:
-        for name in ("stop_speed", "stop_timeout"):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value <= 0:
-                raise ConfigError(f"expert.session.{name} must be a positive number, got {value!r}")
+        check_ranges(self, "expert.session")
         low, high = (tuple(self.doubt_range) + (0.0, 0.0))[:2]
         if len(self.doubt_range) != 2 or not 0 < low < high or not math.isfinite(high):
             raise ConfigError(f"expert.session.doubt_range must be [low, high] with 0 < low < high, got {list(self.doubt_range)!r}")
-        if self.threshold is not None and not (math.isfinite(self.threshold) and self.threshold >= 0):
-            raise ConfigError(f"expert.session.threshold must be a non-negative number or null, got {self.threshold!r}")
+        if not isinstance(self.show_threshold, bool):
+            raise ConfigError(f"expert.session.show_threshold must be true or false, got {self.show_threshold!r}")

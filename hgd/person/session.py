@@ -6,8 +6,12 @@ with two hooks:
 
 - on_step (Session.on_step), before each action is executed: draw, pace, read the input;
   Esc, closing the window or a lost device end the session (the completed rollouts kept);
-- on_rollout_end, after each completed rollout: the caller's callback (e.g. to write the
-  completed rollouts so far, atomically, so that a crash loses only the one in progress).
+- on_rollout_end, after each completed rollout: the window puts how it ended into words
+  (Session.rollout_ended, shown before the next rollout), then the caller's callback (e.g. to
+  write the completed rollouts so far, atomically, so that a crash loses only the one in progress).
+
+When the collection is over, the window shows how the session ended and waits for a key
+(Session.finish). progress(labels, steps) is called before every step.
 
 The records are exactly those of a simulated expert's collection (hgd.algorithms.records):
 the person's command is expert_action, labelled/takeover come from the method's gate.
@@ -39,6 +43,7 @@ class SessionOutcome:
     reason: str  # "done" (the label/step budget), "quit" or why the device was lost
     rollouts: int  # completed rollouts
     late_steps: int  # steps that took longer than 1/policy_frequency
+    endings: list[str]  # how each completed rollout ended, in words (hgd.person.window.describe_end)
 
     @property
     def complete(self) -> bool:
@@ -74,13 +79,14 @@ def collect_with_person(
     beta = method.schedule(epoch) if method.name == "dagger" else None
     gate = make_person_gate(method.name, expert, beta)
     env = WeaveEnv(world=world, render_mode="rgb_array")
-    view = Session(expert, config, method=method.name, beta=beta, labels=labels, epoch=epoch)
+    view = Session(expert, config, method=method.name, beta=beta, labels=labels, epoch=epoch, progress=progress)
     completed = 0
 
     def rollout_done(records: Records) -> None:
         nonlocal completed
         completed += 1
-        log.info("rollout %d complete: %d steps, %d labels, %d takeovers", completed, len(records),
+        end = view.rollout_ended(records)
+        log.info("rollout %d complete (%s): %d steps, %d labels, %d takeovers", completed, end, len(records),
                  records.n_labels, int(records.takeover.sum()))
         if on_rollout_end is not None:
             on_rollout_end(records)
@@ -90,7 +96,8 @@ def collect_with_person(
         records = collect(env, expert, gate, novice if gate.needs_novice else None, labels=labels,
                           max_steps=max_steps, seed=seed, epoch=epoch, progress=progress,
                           on_step=view.on_step, on_rollout_end=rollout_done)
+        view.finish()
     finally:
         view.close()
         env.close()
-    return SessionOutcome(records, view.ended or "done", completed, view.late_steps)
+    return SessionOutcome(records, view.ended or "done", completed, view.late_steps, view.endings)

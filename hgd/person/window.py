@@ -9,6 +9,11 @@ policy frequency, then reads pygame's events into the device. Esc or closing the
 ends the session (SessionEnded): the rollout in progress is discarded, every completed
 one kept. A lost device (joystick unplugged) makes the car slow to a stop under a
 message on screen and in the log, then ends the session the same way.
+
+Session.rollout_ended (the session's on_rollout_end) puts how each rollout ended into words
+(describe_end: finished, collision at x = ... m, left the road, time limit, the budget);
+the prompt before the next rollout shows it, and Session.finish shows the last one and how
+the session ended (complete, quit, device lost) until a key is pressed.
 """
 
 from __future__ import annotations
@@ -17,15 +22,18 @@ import logging
 import math
 import os
 import time
+from collections.abc import Callable, Sequence
 
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 import pygame
 
 from hgd.algorithms.methods import display_name
+from hgd.algorithms.records import Records
 from hgd.algorithms.rollout import SessionEnded, Step
 from hgd.person.config import SessionConfig
 from hgd.person.devices import InputDevice
 from hgd.person.expert import PersonExpert
+from hgd.world.config import WorldConfig
 from hgd.world.env import WeaveEnv
 
 log = logging.getLogger(__name__)
@@ -39,11 +47,33 @@ PANEL_BG = (25, 25, 30)
 PANEL_HEIGHT = 100
 
 
+def describe_end(records: Records, reason: str | None, x: float, world: WorldConfig, budget: str = "budget") -> str:
+    """How a completed rollout ended, in words: `reason` is the env's (WeaveSim.end_reason; None: the
+    collection's `budget` ended it), x where the car is now; then the collisions and road
+    departures on the way (x where each began), except the one that ended the rollout."""
+    hits = records.state[records.collision_start, 0].tolist()
+    departures = records.state[records.departure_start, 0].tolist()
+    if reason == "collision":
+        head, hits = f"collision at x = {x:.0f} m", hits[:-1]
+    elif reason in ("off road", "departure"):
+        head = f"left the road at x = {departures[-1] if departures else x:.0f} m"
+        departures = departures[:-1]
+    elif reason == "end of road":
+        head = "finished: reached the end of the road"
+    elif reason == "time limit":
+        head = f"time limit ({world.time_limit:g} s) at x = {x:.0f} m"
+    else:
+        head = f"{budget} at x = {x:.0f} m"
+    events = [f"{len(xs)} {noun}{'s' if len(xs) > 1 else ''} at x = {', '.join(f'{v:.0f}' for v in xs)} m"
+              for xs, noun in ((hits, "collision"), (departures, "road departure")) if xs]
+    return head + (f" ({'; '.join(events)} before)" if events else "")
+
+
 class Session:
     """The window, the overlay, the pacing and the quit handling of one person's session."""
 
     def __init__(self, expert: PersonExpert, config: SessionConfig, *, method: str, beta: float | None = None,
-                 labels: int = 0, epoch: int = 0) -> None:
+                 labels: int = 0, epoch: int = 0, progress: Callable[[int, int], None] | None = None) -> None:
         self.expert = expert
         self.device: InputDevice = expert.device
         self.config = config
@@ -58,9 +88,16 @@ class Session:
         self._late_ms = 0.0
         self._tick_end: float | None = None
         self._lost_at: int | None = None  # the step the device was lost at
+        self.progress = progress  # progress(labels, steps) before each step
+        self.env: WeaveEnv | None = None
+        self.endings: list[str] = []  # how each completed rollout ended (describe_end)
+        self.panel: list[str] = []  # the lines of the latest prompt or closing panel
+        self.kept_labels = 0  # labels of the completed rollouts
+        self._last_step: Step | None = None
 
     # -- window ----------------------------------------------------------------------
     def open(self, env: WeaveEnv) -> None:
+        self.env = env
         pygame.display.init()
         pygame.font.init()
         self.size = (int(env.config["screen_width"]), int(env.config["screen_height"]))
@@ -77,7 +114,10 @@ class Session:
     def on_step(self, step: Step) -> None:
         if self.screen is None:
             self.open(step.env)
+        self._last_step = step
         self.takeovers += step.decision.takeover
+        if self.progress is not None:
+            self.progress(step.labels, step.steps)
         if self.expert.stopping:
             self._stopping(step)
         elif step.t == 0 and self.config.wait_for_start:
@@ -89,7 +129,7 @@ class Session:
 
     def _pace(self, dt: float) -> None:
         now = time.perf_counter()
-        if self._tick_end is not None and now - self._tick_end > dt:
+        if self.config.realtime and self._tick_end is not None and now - self._tick_end > dt:  # late for real time
             self.late_steps += 1
             self._late_ms = 1000 * (now - self._tick_end)
             self._late_until = now + 1.0
@@ -118,9 +158,52 @@ class Session:
         log.info("session ended: %s; the completed rollouts are kept, the one in progress is discarded", why)
         raise SessionEnded(reason)
 
+    # -- between rollouts --------------------------------------------------------------
+    def rollout_ended(self, records: Records) -> str:
+        """For the on_rollout_end hook: how the rollout just completed ended, in words (shown on
+        the next prompt or the closing panel)."""
+        step, env = self._last_step, self.env
+        assert step is not None and env is not None
+        labels = step.labels + step.decision.labelled
+        budget = (f"all {labels} labels collected" if self.labels_target and labels >= self.labels_target
+                  else "the step budget reached")
+        end = describe_end(records, getattr(env, "sim", env).end_reason(), env.state.x, env.world, budget)
+        self.endings.append(end)
+        self.kept_labels += records.n_labels
+        return end
+
+    def _last_end(self) -> list[str]:
+        return [f"Rollout {len(self.endings)} ended: {self.endings[-1]}"] if self.endings else []
+
+    def finish(self) -> None:
+        """The closing panel: how the last rollout and the session ended, until a key is pressed
+        (with wait_for_start; the window closes at once without it, or if it never drew a step)."""
+        step = self._last_step
+        if self.screen is None or step is None:
+            return
+        done = len(self.endings)
+        current = (f"rollout {step.rollout + 1}, in progress, is discarded" if step.t > 0
+                   else f"rollout {step.rollout + 1} was not started")
+        why = ("Session complete" if self.ended is None else
+               f"You quit; {current}" if self.ended == "quit" else f"Session ended ({self.ended}); {current}")
+        self.panel = [*(self._last_end() if self.ended is None else []),
+                      f"{why}: {done} completed rollout{'s' if done != 1 else ''}, {self.kept_labels} labels kept",
+                      "Press any key to close the window"]
+        log.info("%s", "; ".join(self.panel[:-1]))
+        if not self.config.wait_for_start:
+            return
+        while True:
+            for event in pygame.event.get():
+                if event.type in (pygame.QUIT, pygame.KEYDOWN) or self.device.is_start(event):
+                    return
+            self.draw(step, banner=self.panel)
+            pygame.display.flip()
+            self.clock.tick(30)
+
     def _wait_for_start(self, step: Step) -> None:
         prompt = (f"Rollout {step.rollout + 1}: press {getattr(self.device.config, 'start', 'return')}"
                   f"{' or a joystick button' if self.device.kind == 'joystick' else ''} to start, Esc to finish")
+        self.panel = [*self._last_end(), prompt]
         while True:
             for event in pygame.event.get():
                 self._dispatch(event)
@@ -130,7 +213,7 @@ class Session:
                     self.device.reset()
                     self._tick_end = None
                     return
-            self.draw(step, banner=prompt)
+            self.draw(step, banner=self.panel)
             pygame.display.flip()
             self.clock.tick(30)
 
@@ -180,7 +263,7 @@ class Session:
         low, high = (math.log10(v) for v in self.config.doubt_range)
         return min(max((math.log10(max(doubt, 1e-300)) - low) / (high - low), 0.0), 1.0)
 
-    def draw(self, step: Step, banner: str | None = None) -> None:
+    def draw(self, step: Step, banner: str | Sequence[str] | None = None) -> None:
         screen, env, (width, height) = self.screen, step.env, self.size
         assert screen is not None
         label, color = self.control_label(step)
@@ -206,7 +289,7 @@ class Session:
         self._text("novice doubt (log scale)", (x, y), 18, DIM)
         bar = pygame.Rect(x, y + 20, 200, 14)
         pygame.draw.rect(screen, (60, 60, 70), bar)
-        tau = self.config.threshold
+        tau = self.config.threshold if self.config.show_threshold else None
         for decade in range(math.ceil(math.log10(self.config.doubt_range[0])), math.floor(math.log10(self.config.doubt_range[1])) + 1):
             tick = x + round(200 * self._doubt_fraction(10.0**decade))
             pygame.draw.line(screen, (100, 100, 110), (tick, y + 34), (tick, y + 38))
@@ -244,9 +327,11 @@ class Session:
         if time.perf_counter() < self._late_until:
             self._text(f"can't keep up: a step took {self._late_ms:.0f} ms > {1000 * env.world.dt:.0f} ms",
                        (width - 12, 10), 22, WARN, anchor="topright")
-        for text, row in ((self.message, 0), (banner, 1)):
-            if text:
-                rendered = self.fonts[22].render(text, True, TEXT)
-                box = rendered.get_rect(center=(width // 2, height // 2 + 34 * (row - 0.5)))
-                screen.fill(WARN if row == 0 else (20, 20, 20), box.inflate(20, 10))
-                screen.blit(rendered, box)
+        lines = [(self.message, WARN)] if self.message else []
+        lines += [(text, (20, 20, 20)) for text in ([banner] if isinstance(banner, str) else banner or ())]
+        for row, (text, background) in enumerate(lines):
+            rendered = self.fonts[22].render(text, True, TEXT)
+            # stacked at the bottom of the road view, clear of the ego (the viewer centres it)
+            box = rendered.get_rect(center=(width // 2, height - 24 - 34 * (len(lines) - 1 - row)))
+            screen.fill(background, box.inflate(20, 10))
+            screen.blit(rendered, box)

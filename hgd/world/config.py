@@ -12,13 +12,12 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
-import types
-import typing
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from typing import Any, TypeVar
 
 from hgd.errors import ConfigError
+from hgd.validate import annotated_kinds, check_ranges, number
 
 LANES = 2  # the paper's road; the observation (d_l, d_r) is defined for two lanes
 
@@ -31,7 +30,7 @@ MAX_EPISODE_SUBSTEPS = 10_000_000  # physics sub-steps per episode (time_limit *
 
 def _number(default: float, low: float, high: float, *, low_open: bool = True) -> Any:
     """A number field with its range, (low, high] (low_open) or [low, high], checked by WorldConfig."""
-    return field(default=default, metadata={"range": (low, high, low_open)})
+    return number(default, low, high, low_open=low_open)
 
 
 @dataclass(frozen=True)
@@ -79,15 +78,9 @@ class WorldConfig:
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
-            if "range" not in f.metadata:  # the switches
-                if not isinstance(value, bool):
-                    raise ConfigError(f"env.{f.name} must be true or false, got {value!r}")
-                continue
-            low, high, low_open = f.metadata["range"]
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ConfigError(f"env.{f.name} must be a finite number, got {value!r}")
-            if value < low or (low_open and value == low) or value > high:
-                raise ConfigError(f"env.{f.name} must lie in {'(' if low_open else '['}{low:g}, {high:g}], got {value!r}")
+            if "range" not in f.metadata and not isinstance(value, bool):  # the switches
+                raise ConfigError(f"env.{f.name} must be true or false, got {value!r}")
+        check_ranges(self, "env")
         if self.obstacle_spacing - self.obstacle_jitter < self.obstacle_length + self.ego_length:
             raise ConfigError(
                 "env.obstacle_spacing minus env.obstacle_jitter must leave room for a car between "
@@ -188,17 +181,7 @@ def _full_paths(message: str, section: str, names: set[str]) -> str:
 
 def _numeric_fields(cls: type) -> frozenset[str]:
     """The fields of a config dataclass typed as numbers (int or float, possibly optional)."""
-    try:
-        hints = typing.get_type_hints(cls)
-    except (NameError, TypeError):  # an annotation that does not resolve: nothing to check by type
-        return frozenset()
-    out = set()
-    for f in fields(cls):  # type: ignore[arg-type]
-        kind = hints.get(f.name)
-        args = set(typing.get_args(kind)) if typing.get_origin(kind) in (typing.Union, types.UnionType) else {kind}
-        if args & {int, float} and bool not in args:
-            out.add(f.name)
-    return frozenset(out)
+    return frozenset(name for name, kinds in annotated_kinds(cls).items() if kinds & {int, float} and bool not in kinds)
 
 
 def as_dict(config: Any) -> dict[str, Any]:

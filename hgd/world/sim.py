@@ -287,15 +287,24 @@ class WeaveSim:
         _, collision_start, _, departure_start, distance = self._step_events
         return distance - 10.0 * (collision_start + departure_start)
 
-    def _terminated(self) -> bool:
+    def end_reason(self) -> str | None:
+        """Why the episode ends after the latest step, the first that holds: "end of road",
+        "off road" (beyond offroad_limit), "collision" or "departure" (with terminate_on_...),
+        "time limit" (truncated); None while it goes on."""
         w = self.world
         collision, _, off_road, _, _ = self._step_events
-        return (
-            self._x >= w.road_length - w.ego_length
-            or abs(self._y) > w.half_width + w.offroad_limit
-            or (w.terminate_on_collision and collision)
-            or (w.terminate_on_departure and off_road)
-        )
+        if self._x >= w.road_length - w.ego_length:
+            return "end of road"
+        if abs(self._y) > w.half_width + w.offroad_limit:
+            return "off road"
+        if w.terminate_on_collision and collision:
+            return "collision"
+        if w.terminate_on_departure and off_road:
+            return "departure"
+        return "time limit" if self._truncated() else None
+
+    def _terminated(self) -> bool:
+        return self.end_reason() not in (None, "time limit")
 
     def _truncated(self) -> bool:
         return self.time >= self.world.time_limit - 1e-9

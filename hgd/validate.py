@@ -1,0 +1,88 @@
+"""Range checks shared by hgd's config dataclasses.
+
+A number field is declared `number(default, low, high)`: its range travels in the field's
+metadata, and `check_ranges(config, section)` checks every such field, naming the key
+`section.field`. A field annotated `int` must hold an integer (a bool is neither an integer
+nor a number here), one annotated `X | None` may also be None. `check_number` checks one
+value (an entry of a tuple field, say) the same way.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import types
+import typing
+from dataclasses import field, fields
+from functools import cache
+from typing import Any, NamedTuple
+
+from hgd.errors import ConfigError
+
+SEED_MAX = 2**31 - 1  # a seed setting lies in [0, 2**31 - 1]: seeds are drawn and derived below 2**31
+
+
+class Range(NamedTuple):
+    """[low, high], either end open when asked: (low, high], [low, high), (low, high)."""
+
+    low: float
+    high: float
+    low_open: bool = False
+    high_open: bool = False
+
+    def holds(self, value: float) -> bool:
+        above = value > self.low or (value == self.low and not self.low_open)
+        below = value < self.high or (value == self.high and not self.high_open)
+        return above and below
+
+    def __str__(self) -> str:
+        return f"{'(' if self.low_open else '['}{_text(self.low)}, {_text(self.high)}{')' if self.high_open else ']'}"
+
+
+def _text(bound: float) -> str:
+    return f"{bound:g}" if isinstance(bound, float) else str(bound)
+
+
+def number(default: Any, low: float, high: float, *, low_open: bool = False, high_open: bool = False) -> Any:
+    """A number field with its range (closed unless an end is open), checked by check_ranges."""
+    return field(default=default, metadata={"range": Range(low, high, low_open, high_open)})
+
+
+def check_number(key: str, value: object, bounds: Range, *, integer: bool = False) -> None:
+    """ConfigError naming `key` unless `value` is a finite number (an integer if asked) in `bounds`."""
+    if integer:
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+            raise ConfigError(f"{key} must be an integer, got {value!r}")
+    elif isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+        raise ConfigError(f"{key} must be a finite number, got {value!r}")
+    if not bounds.holds(value):  # type: ignore[arg-type]
+        raise ConfigError(f"{key} must lie in {bounds}, got {value!r}")
+
+
+def check_ranges(config: Any, section: str) -> None:
+    """Every `number` field of a config dataclass in its range, else ConfigError naming `section.field`."""
+    kinds = annotated_kinds(type(config))
+    for f in fields(config):
+        bounds = f.metadata.get("range")
+        if bounds is None:
+            continue
+        value = getattr(config, f.name)
+        if value is None and type(None) in kinds[f.name]:
+            continue
+        check_number(f"{section}.{f.name}", value, bounds, integer=int in kinds[f.name] and float not in kinds[f.name])
+
+
+@cache
+def annotated_kinds(cls: type) -> dict[str, frozenset[Any]]:
+    """Each field's annotated types: {int} for `int`, {float, NoneType} for `float | None`
+    (an annotation that does not resolve gives no types)."""
+    try:
+        hints = typing.get_type_hints(cls)
+    except (NameError, TypeError):
+        hints = {}
+    out = {}
+    for f in fields(cls):
+        kind = hints.get(f.name)
+        union = typing.get_origin(kind) in (typing.Union, types.UnionType)
+        out[f.name] = frozenset(typing.get_args(kind) if union else {kind} - {None})
+    return out

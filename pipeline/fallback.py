@@ -1,0 +1,58 @@
+"""Stage `fallback`: the paper's future work at test time (python -m pipeline.fallback method=M).
+
+The method's final novice drives the final test episodes (stage evaluate's, the same for every
+method and seed) under a doubt-gated hierarchical controller (hgd.evaluation.fallback): above
+multiple x tau a fallback takes over, below min(1, multiple) x tau (after eval.fallback_hold_s)
+it hands back. tau is this training seed's learned HG-DAgger threshold (the only learned risk
+threshold, applied to every method's novice). Both fallbacks -- "brake" (a stop in lane) and
+"expert" (the ideal scripted expert as a safety driver) -- over the multiples of
+eval.fallback_multiples and at eval.fallback_tau_multiple. The novice alone is stage evaluate's
+final.json (the same drives: a fallback that never engages changes nothing).
+
+Writes, in the seed's fallback folder of the method: fallback.json {tau, hold_s, tau_multiple,
+curves: {brake: [point per multiple], expert: [...]}, at_multiple: {brake: point, expert: point}},
+each point hgd.evaluation.fallback.fallback_summary with multiple, engage and release; a seed
+without a tau (HG-DAgger's gate never fired) writes {"tau": null, "note"}.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from hgd.evaluation.driving import final_episodes
+from hgd.evaluation.fallback import FALLBACKS, fallback_curve
+from pipeline import config as C
+from pipeline.artifacts import read_novice, read_tau, write_json
+from pipeline.common import StageContext, run_stage
+
+
+def run(ctx: StageContext, method: str) -> dict:
+    cfg, layout = ctx.cfg, ctx.layout
+    world, ev, epochs = C.world(cfg), C.evaluation(cfg), C.protocol(cfg).epochs
+    out = layout.fallback(method)
+    tau = read_tau(layout.threshold(), "threshold")
+    if tau is None:
+        note = f"seed {layout.seed} has no tau (HG-DAgger's intervention log is empty): no fallback evaluation"
+        write_json(out, {"tau": None, "note": note})
+        print(f"warning: fallback: {note}", file=sys.stderr)
+        return {"tau": None}
+    novice = read_novice(layout.novice(method, epochs), f"train (method={method} epoch={epochs})")
+    episodes = final_episodes(world, ev)
+    multiples = sorted({*ev.fallback_multiples, ev.fallback_tau_multiple})
+    ideal = C.preset_human("ideal")  # the expert fallback's safety driver: the `ideal` preset's person
+    curves = {}
+    with ctx.progress(len(FALLBACKS) * len(multiples), f"fallback {method}", unit="multiple") as bar:
+        for fallback in FALLBACKS:
+            curves[fallback] = fallback_curve(novice, world, episodes, ev, tau, multiples, fallback,
+                                              driver=C.expert_setup(cfg).driver, person=ideal,
+                                              hold_s=ev.fallback_hold_s,
+                                              progress=lambda k: bar.update(1))
+    at = {f: next(p for p in curve if p["multiple"] == ev.fallback_tau_multiple) for f, curve in curves.items()}
+    write_json(out, {"tau": tau, "hold_s": ev.fallback_hold_s, "tau_multiple": ev.fallback_tau_multiple,
+                     "curves": curves, "at_multiple": at})
+    return {f"{f}.{k}": p[k] for f, p in at.items()
+            for k in ("collision_rate", "departure_rate", "stall_rate", "progress", "fallback_share")}
+
+
+if __name__ == "__main__":
+    run_stage("fallback", run, takes=("method",))

@@ -1,0 +1,103 @@
+"""The report's "Where the claims hold" tables, drawn from the condition study's outputs/study/study.json.
+
+`study_section(path)` returns markdown lines: claim verdict counts over the factorial conditions,
+the main effects of the key quantities (pipeline.study, hgd.evaluation.effects), and where DAgger's
+instability (R5) appears. A missing or unreadable study file gives a line saying how to produce it.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from hgd.evaluation.stats import verdict_word
+from hgd.novice.config import STD_FLOOR
+from pipeline.config import ROOT
+
+STUDY_JSON = ROOT / "outputs" / "study" / "study.json"
+BEST_OTHER = "hgdagger - best other collision_rate"
+CLAIMS = ("R1", "R2", "R3", "R4", "final")
+KEY = (("hgdagger.collision_rate", "HG-DAgger collisions /m"), ("hgdagger.progress", "HG-DAgger progress"),
+       ("hgdagger.labels", "HG-DAgger labels gathered"), (BEST_OTHER, "HG-DAgger − best other, collisions /m"),
+       ("dagger.progress", "DAgger progress"), ("bc.progress", "BC progress"))
+HOW = ("`python -m pipeline.study` (every condition of conf/study/default.yaml; resumable), or "
+       "`python -m pipeline.study summarise=true` to rebuild the summary from finished conditions")
+
+
+def study_section(path: Path = STUDY_JSON) -> list[str]:
+    """Markdown lines of the study's tables (see the module doc)."""
+    try:
+        study = json.loads(Path(path).read_text())
+        conds = [c for c in study["conditions"] if c.get("levels")]
+    except FileNotFoundError:
+        return [f"*No condition study:* `{_name(path)}` is missing; produce it with {HOW}.", ""]
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        return [f"*The condition study could not be read* (`{_name(path)}`: {exc}); produce it again with {HOW}.", ""]
+    if not conds:
+        return [f"*The condition study in `{_name(path)}` has no factorial condition*; produce it with {HOW}.", ""]
+    lines = [f"From `{_name(path)}`: {len(conds)} factorial conditions over training seeds "
+             f"{', '.join(map(str, study.get('seeds', [])))}.", "",
+             "| claim | holds | fails | undecided |", "|---|---|---|---|"]
+    for k in CLAIMS:
+        words = [verdict_word((c.get("claims") or {}).get(k, {}).get("holds")) for c in conds]
+        lines.append(f"| {k} | " + " | ".join(str(words.count(w)) for w in ("holds", "fails", "undecided")) + " |")
+    fx = study.get("effects") or {}
+    if fx.get("quantities"):
+        factors = dict(fx["factors"])  # [[factor, [low, high]], ...] in the spec's order
+        lines += ["", "Main effects (second level − first, 95 % interval; **bold**: the interval excludes 0). "
+                  + fx.get("rule", ""), "",
+                  "| quantity | " + " | ".join(f"{f}: {hi} − {lo}" for f, (lo, hi) in factors.items()) + " |",
+                  "|---|" + "---|" * len(factors)]
+        lines += [f"| {label} | " + " | ".join(effect_cell(fx["quantities"][q].get(f, {})) for f in factors) + " |"
+                  for q, label in KEY if q in fx["quantities"]]
+    lines += ["", _r5(study), ""]
+    return lines
+
+
+def _r5(study: dict) -> str:
+    """Where DAgger's progress collapses: random evaluation starts with nominal training starts."""
+    def progress(c: dict) -> float | None:
+        return ((c["methods"].get("dagger") or {}).get("final", {}).get("progress") or {}).get("mean")
+
+    split: dict[bool, list[float]] = {True: [], False: []}
+    for c in study["conditions"]:
+        lv, p = c.get("levels") or {}, progress(c)
+        if p is not None and {"eval_starts", "train_starts"} <= set(lv):
+            split[lv["eval_starts"] == "random" and lv["train_starts"] == "nominal"].append(p)
+    extra = [p for c in study["conditions"] if not c.get("levels") and (p := progress(c)) is not None]
+    if not split[True] or not split[False]:
+        return "**R5 (DAgger's instability):** the study has no condition that separates it."
+    text = (f"**R5 (DAgger's instability):** DAgger's final progress averages {_mean(split[True])} in the "
+            f"{len(split[True])} conditions with random evaluation starts and lane-centre training starts, against "
+            f"{_mean(split[False])} in the other {len(split[False])}")
+    if extra:
+        text += f"; under the other β schedules and experts (R5 conditions) it is {min(extra):.2f}–{max(extra):.2f}"
+    return text + (". Mechanism (`python benchmarks/diagnose_dagger.py starts DIR`): lane-centre training rollouts "
+                   "all run at one speed, so the speed feature of D is constant, its normalising std sits at the "
+                   f"floor ({STD_FLOOR:g}) and its first-layer weights are never trained; from a random start in S (4–5 m/s) "
+                   "that input reads up to 0.5 / floor standard deviations and the novice's steering swings with it. "
+                   "Labels under shared control are not degraded (same script, default mode).")
+
+
+def effect_cell(e: dict) -> str:
+    """"effect [lo, hi]" of a main effect, bold when its interval excludes 0."""
+    if e.get("effect") is None:
+        return "–"
+    ci = e.get("ci")
+    text = _num(e["effect"]) + (f" [{_num(ci[0])}, {_num(ci[1])}]" if ci else "")
+    return f"**{text}**" if ci and (ci[0] > 0 or ci[1] < 0) else text
+
+
+def _num(x: float) -> str:
+    return f"{x:+,.0f}" if abs(x) >= 100 else f"{x:+.2g}"
+
+
+def _mean(values: list[float]) -> str:
+    return f"{sum(values) / len(values):.2f}"
+
+
+def _name(path: Path) -> str:
+    try:
+        return str(Path(path).resolve().relative_to(ROOT))
+    except ValueError:
+        return str(path)
