@@ -7,8 +7,9 @@
    one given here, the paper's WorldConfig() by default) or collected here with
    hgd.protocol.collect_seed_data (pi_H under the `human` preset drives alone).
 2. A policy obs -> action: imitation's BC trained on hgd.export.to_transitions(D_BC) if imitation
-   is installed. imitation 1.0.1 (its latest release) pins gymnasium 0.29 and hgd needs
-   gymnasium >= 1.0, so usually it is not: the script says so and uses a stand-in instead, a
+   is installed. imitation 1.0.1 pins gymnasium 0.29 and hgd needs gymnasium >= 1.0, so pip
+   cannot install it with its pins; scripts/setup.sh installs it (and stable-baselines3) with
+   --no-deps. Where it is missing the script says so and uses a stand-in instead, a
    k-nearest-neighbour regressor on the same arrays (hgd.export.transition_arrays).
 3. The evaluation: hgd.wrappers.AsNovice(policy) (doubt 0) drives the learning curve's fixed
    episodes (hgd.evaluation.driving.curve_episodes: the same roads and starts every policy

@@ -4,10 +4,10 @@ to_transitions  imitation's `Transitions` of the labelled rows (for imitation's 
 to_minari       a Minari dataset, one episode per trajectory (for offline RL / IL libraries)
 
 Both need an optional package (`pip install -e '.[peers]'` installs Minari). imitation 1.0.1, its
-latest release, pins gymnasium 0.29 while hgd needs gymnasium >= 1.0, so it is not in the extra
-and cannot be installed beside hgd; `transition_arrays` gives the same arrays with numpy alone,
-to save and load where imitation is installed (to_transitions works once an imitation release
-accepts gymnasium 1.x). Without the package they raise MissingExtraError naming what to install.
+latest release, pins gymnasium 0.29 while hgd needs gymnasium >= 1.0, so it is not in the extra;
+its data types (and its BC, on stable-baselines3 2.9) run on gymnasium 1.x, and scripts/setup.sh
+installs both with --no-deps. `transition_arrays` gives the same arrays with numpy alone.
+Without the package they raise MissingExtraError naming what to install.
 
 Trajectories. Records hold one row per step and no final next observation. A *trajectory* is
 a run of rows of one rollout (same epoch, rollout and seed) in which each row's next row is its
@@ -32,8 +32,8 @@ from hgd.algorithms.records import Records
 from hgd.errors import ConfigError, DataError, HgdError
 
 #: What to install for each exporter.
-EXTRAS = {"imitation": "pip install 'imitation>=1.0' (imitation 1.0.1 pins gymnasium 0.29, which hgd cannot share: "
-                       "save hgd.export.transition_arrays(records) with numpy, build Transitions where imitation is)",
+EXTRAS = {"imitation": "pip install --no-deps imitation==1.0.1 (its pin, gymnasium 0.29, is one hgd cannot share; "
+                       "its data types run on gymnasium 1.x: bash scripts/setup.sh installs it so)",
           "minari": "pip install -e '.[peers]' (or pip install 'minari[arrow]>=0.4')"}
 
 #: The Records columns that go into each transition's infos (and Minari's step infos).

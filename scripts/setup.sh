@@ -14,8 +14,15 @@ pip_install() {
   rm -f "$log"
   return "$status"
 }
-if ! .venv/bin/python -c "import hgd, torch, dvc, mlflow, hydra, ray, submitit" >/dev/null 2>&1 || [ pyproject.toml -nt .venv/.installed ]; then
+if ! .venv/bin/python -c "import hgd, torch, dvc, mlflow, hydra, ray, submitit, minari, imitation" >/dev/null 2>&1 \
+    || [ pyproject.toml -nt .venv/.installed ] || [ scripts/setup.sh -nt .venv/.installed ]; then
   pip_install "torch==2.13.0"
-  pip_install -e ".[test,cluster]"  # cluster: the submitit and Ray launchers (tests/test_launchers.py)
+  # cluster: the submitit and Ray launchers (tests/test_launchers.py); peers: Minari (hgd.export)
+  pip_install -e ".[test,cluster,peers]"
+  # imitation (hgd.export.to_transitions, docs/peer_bc.py) without its pins: imitation 1.0.1 asks
+  # for gymnasium~=0.29 and stable-baselines3~=2.2, hgd for gymnasium>=1.0; the parts used here
+  # (imitation.data.types, imitation.algorithms.bc on stable-baselines3 2.9) run on gymnasium 1.x
+  # with what is installed already (tests/test_wrappers.py checks both)
+  pip_install --no-deps "imitation==1.0.1" "stable-baselines3==2.9.2"
   touch .venv/.installed
 fi
