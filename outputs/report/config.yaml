@@ -93,6 +93,12 @@ protocol:
   - 4
   - 5
   starts: nominal
+  methods:
+  - bc
+  - dagger
+  - hgdagger
+  - ensembledagger
+  - thriftydagger
 eval:
   curve_layouts: 8
   layout_seed: 20190520
@@ -127,6 +133,16 @@ eval:
   map_headings: gate
   steering_bins: 41
   steering_range: 0.5
+  fallback_tau_multiple: 1.0
+  fallback_hold_s: 1.0
+  fallback_multiples:
+  - 0.33
+  - 0.5
+  - 1.0
+  - 2.0
+  - 3.0
+  - 5.0
+  - 10.0
 tracking:
   enabled: true
   uri: sqlite:///outputs/mlflow.db
