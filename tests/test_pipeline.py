@@ -410,12 +410,15 @@ def _dvc(repo: Path, *args: str) -> subprocess.CompletedProcess:
 @pytest.mark.slow
 def test_dvc_repro_runs_the_smoke_protocol_and_reruns_only_what_changed(tmp_path):
     repo = _repo_copy(tmp_path)
-    subprocess.run([sys.executable, "-m", "pipeline.params", *SMOKE], cwd=repo, env=ENV, check=True, capture_output=True)
+    # four of the five methods (EnsembleDAgger's stages are the same functions; its run through the
+    # stages is test_a_robot_gated_method_runs_through_the_pipeline_with_its_burden): a shorter DAG
+    subprocess.run([sys.executable, "-m", "pipeline.params", *SMOKE, "protocol.methods=[bc,dagger,hgdagger,thriftydagger]"],
+                   cwd=repo, env=ENV, check=True, capture_output=True)
 
     first = _dvc(repo, "repro")
     assert first.returncode == 0, first.stdout[-3000:] + first.stderr[-3000:]
     for name in ("report/report.md", "report/results.json", "threshold/seed_2.json", "risk/seed_1/safety.json",
-                 "metrics/report.json", "fallback/thriftydagger/seed_2/fallback.json", "eval/ensembledagger/seed_1/training.json"):
+                 "metrics/report.json", "fallback/thriftydagger/seed_2/fallback.json", "eval/thriftydagger/seed_1/training.json"):
         assert (repo / "outputs" / name).exists(), name
     assert "\r" not in first.stdout + first.stderr, "no progress-bar redraws in a log"
     assert not list((repo / "outputs").rglob("*.tmp"))
