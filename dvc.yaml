@@ -165,7 +165,8 @@ stages:
            outputs/report, outputs/metrics]
 
 # `dvc plots show` (HTML; offline it is blank: the PNG is outputs/report/learning_curves.png):
-# the learning curves, mean over seeds, one colour per method
+# the learning curves, mean over seeds, one colour per method of protocol.methods (a method left out
+# of it leaves its file missing, which `dvc plots show` reports)
 plots:
   - collisions per metre over training:
       x: labels
@@ -173,6 +174,8 @@ plots:
         outputs/report/curves/BC.json: collision_rate
         outputs/report/curves/DAgger.json: collision_rate
         outputs/report/curves/HG-DAgger.json: collision_rate
+        outputs/report/curves/EnsembleDAgger.json: collision_rate
+        outputs/report/curves/ThriftyDAgger.json: collision_rate
       x_label: expert labels
       y_label: collisions per metre (1/m)
   - road departures per metre over training:
@@ -181,5 +184,7 @@ plots:
         outputs/report/curves/BC.json: departure_rate
         outputs/report/curves/DAgger.json: departure_rate
         outputs/report/curves/HG-DAgger.json: departure_rate
+        outputs/report/curves/EnsembleDAgger.json: departure_rate
+        outputs/report/curves/ThriftyDAgger.json: departure_rate
       x_label: expert labels
       y_label: road departures per metre (1/m)
