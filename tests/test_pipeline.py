@@ -159,7 +159,8 @@ def test_params_compose_the_methods_a_run_compares(tmp_path):
     assert list(doc["methods"]) == ["bc", "dagger", "hgdagger"] and "robot" not in doc
     assert {c["method"] for c in doc["chain"].values()} == {"bc", "dagger", "hgdagger"}
     path = tmp_path / "params.yaml"
-    path.write_text(yaml.safe_dump(params_document(C.compose([*SMOKE, "robot.alpha=0.05"]))))
+    path.write_text(yaml.safe_dump(params_document(C.compose([*SMOKE, "robot.alpha=0.05",
+                                                              "protocol.methods=[bc,dagger,hgdagger,thriftydagger]"]))))
     assert C.load_params(path).robot.alpha == 0.05  # read back from methods.thriftydagger.robot
     with pytest.raises(ConfigError, match="protocol.methods .* lacks hgdagger"):
         params_document(C.compose([*SMOKE, "protocol.methods=[bc,dagger]"]))

@@ -8,3 +8,6 @@ labels_per_epoch: 100
 max_steps_per_epoch: 600
 max_seed_steps: 2000
 seeds: [1, 2]
+# the paper's three: a smoke `dvc repro` in well under a minute (the robot-gated two run with
+# protocol.methods=[...] or as a sweep, method=ensembledagger|thriftydagger)
+methods: [bc, dagger, hgdagger]
