@@ -122,7 +122,7 @@ stages:
     desc: "Bhattacharyya distance of each method's steering to the expert's, on matched drives"
     cmd: python -m pipeline.compare
     deps: [pipeline/compare.py, hgd/evaluation, hgd/experts, hgd/world, hgd/algorithms, hgd/protocol.py,
-           pipeline/common.py, pipeline/config.py, pipeline/artifacts.py, outputs/eval,
+           pipeline/common.py, pipeline/config.py, pipeline/artifacts.py, pipeline/results.py, outputs/eval,
            conf/expert/human.yaml, conf/expert/ideal.yaml]  # the `ideal` reference's person (composed from conf/)
     params: [protocol.seeds, env, expert, eval]
     outs: [outputs/compare]
@@ -149,7 +149,8 @@ stages:
     cmd: python -m pipeline.report
     deps: [pipeline/report.py, pipeline/results.py, hgd/evaluation, hgd/algorithms, hgd/world, pipeline/common.py,
            pipeline/config.py, pipeline/artifacts.py, params.yaml, outputs/eval, outputs/threshold, outputs/risk,
-           outputs/compare, outputs/fallback, pipeline/report_study.py,
+           outputs/compare, outputs/fallback, pipeline/report_study.py, pipeline/report_beyond.py, pipeline/markdown.py,
+           hgd/novice,
            outputs/study/study.json]  # params.yaml: the report carries the resolved config and its hash; study.json: its "Where the claims hold" tables
     outs:
       - outputs/report:

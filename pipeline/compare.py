@@ -21,19 +21,19 @@ from __future__ import annotations
 
 import dataclasses
 
-from hgd.algorithms.methods import ALL_METHODS
 from hgd.evaluation.driving import driving_performance, final_episodes, steering_samples
 from hgd.evaluation.metrics import bhattacharyya_distance
 from hgd.protocol import make_expert
 from pipeline import config as C
 from pipeline.artifacts import MissingArtifact, read_records, write_bytes, write_json
 from pipeline.common import StageContext, run_stage
+from pipeline.results import compared_methods
 
 
 def run(ctx: StageContext) -> dict:
     cfg, layout = ctx.cfg, ctx.layout
     world, ev = C.world(cfg), C.evaluation(cfg)
-    present = [m for m in ALL_METHODS if (layout.evaluation(m) / "drives.npz").exists()]
+    present = [m for m in compared_methods(cfg) if (layout.evaluation(m) / "drives.npz").exists()]
     if not present:
         raise MissingArtifact(f"no test drives for seed {layout.seed} under {layout.root / 'eval'}: run the evaluate stage first")
     setup = dataclasses.replace(C.expert_setup(cfg), kind="simulated", input=None)

@@ -31,8 +31,9 @@ def run(ctx: StageContext, method: str) -> dict:
     world, ev, epochs = C.world(cfg), C.evaluation(cfg), C.protocol(cfg).epochs
     out = layout.fallback(method)
     tau = read_tau(layout.threshold(), "threshold")
-    if tau is None:
-        note = f"seed {layout.seed} has no tau (HG-DAgger's intervention log is empty): no fallback evaluation"
+    if tau is None or tau == 0:  # a fallback engaging above 0 x doubt would never hand back: nothing to learn
+        note = (f"seed {layout.seed} has no positive tau (HG-DAgger's intervention log is empty or all zero): "
+                "no fallback evaluation")
         write_json(out, {"tau": None, "note": note})
         print(f"warning: fallback: {note}", file=sys.stderr)
         return {"tau": None}

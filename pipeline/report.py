@@ -102,7 +102,8 @@ def run(ctx: StageContext) -> dict:
         write_json(out / "curves" / f"{display_name(m)}.json",
                    [{"labels": p["labels"], **{k: p.get(k) for k in ("collision_rate", "departure_rate", "progress")}}
                     for p in d["learning_curve"]])
-    write_text(out / "report.md", render(results, paper_results(), figures, cfg))
+    main_job = layout.root.resolve() == (ROOT / "outputs").resolve()  # the DVC main job, not a sweep job or a condition
+    write_text(out / "report.md", render(results, paper_results(), figures, cfg, main_job=main_job))
     write_json(out / "results.json", results)
     write_text(out / "config.yaml", resolved)
     headline = {m: {k: d["final"][k]["mean"] for k in HEADLINE if k in d["final"]} for m, d in results["methods"].items()}
@@ -114,7 +115,9 @@ def run(ctx: StageContext) -> dict:
 run.across_seeds = True  # one report over every seed's artifacts
 
 
-def render(results: dict, paper: dict, figures: dict[str, str], cfg) -> str:
+def render(results: dict, paper: dict, figures: dict[str, str], cfg, *, main_job: bool = True) -> str:
+    """report.md; `main_job`: the DVC main job's report, which also says why its condition is the one
+    chosen and draws the condition study's tables (a sweep job's or a study condition's does not)."""
     methods = list(results["methods"])
     seeds = results["seeds"]
     lines = [
@@ -146,9 +149,16 @@ def render(results: dict, paper: dict, figures: dict[str, str], cfg) -> str:
     ]
     for k, c in results["claims"].items():
         lines += [f"- **{k}** — {c.get('statement', '')} **{_verdict(c.get('holds'))}.** {c.get('sentence', '')}"]
-    lines += ["", DECISION_RULE, "", "## Where the claims hold, and why this condition", "",
-              "The verdicts above are for one condition. `python -m pipeline.study` reruns the protocol (every method, "
-              "seeds 1–3) under a half-factorial design over the assumptions we had to make — evaluation starts, the "
+    dagger_progress = ((results["methods"].get("dagger") or {}).get("final", {}).get("progress") or {}).get("mean")
+    if isinstance(dagger_progress, (int, float)) and dagger_progress < 0.5:
+        lines += ["", f"*Caveat:* DAgger's final novices complete {dagger_progress:.0%} of the road here on average; the "
+                  "condition study traces this collapse to a normalisation artifact of lane-centre training rollouts "
+                  "(the study's R5 finding, `outputs/study/study.md`), so R1's and R4's comparisons with DAgger inherit it."]
+    lines += ["", DECISION_RULE, ""]
+    if main_job:
+        lines += ["## Where the claims hold, and why this condition", "",
+              "The verdicts above are for one condition. `python -m pipeline.study` reruns the protocol (the paper's "
+              "three methods, seeds 1–3) under a half-factorial design over the assumptions we had to make — evaluation starts, the "
               "expert's imperfections, training starts, obstacle spacing, the permitted set's heading limit — and "
               "tabulates the same verdicts per condition in `outputs/study/study.md`. This report's condition is chosen "
               "by a rule, not by which condition favours HG-DAgger: the paper's stated parameters (obstacles every "
@@ -157,8 +167,8 @@ def render(results: dict, paper: dict, figures: dict[str, str], cfg) -> str:
               "delay, steering noise, wheel lag, over-correction under shared control), test initialisations drawn "
               "at random from its set S, training rollouts from the env's default lane-centre start (its procedure "
               "names no other), and a permitted set that contains the expert's own driving (heading limit "
-              f"{cfg.expert.gate.max_heading} rad: the expert's lane changes reach 0.364 rad).", "", *study_section(),
-              "## Driving performance of the final novices (paper Table II)", "",
+              f"{cfg.expert.gate.max_heading} rad: the expert's lane changes reach 0.364 rad).", "", *study_section()]
+    lines += ["## Driving performance of the final novices (paper Table II)", "",
               "Totals over the first samples of the fixed test layouts, per seed; Bhattacharyya distance of the executed "
               "steering angles to the simulated human's own steering on the same starts and layouts (and to the ideal "
               "expert's).", ""]
@@ -219,7 +229,8 @@ def render(results: dict, paper: dict, figures: dict[str, str], cfg) -> str:
                           _ratio(r["tau"], r["classification"]["best_threshold_balanced_accuracy"]),
                           "yes" if r["classification"]["on_edge"] else "no"]
                          for seed, r in zip(seeds, results["risk"])]), ""]
-    lines += robot_section(results) + fallback_section(results, figures.get("fallback"))
+    hold = ", the human gate's own minimum hold" if cfg.eval.fallback_hold_s == cfg.expert.gate.min_hold else ""
+    lines += robot_section(results, cfg) + fallback_section(results, figures.get("fallback"), hold)
     return "\n".join(lines)
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from hgd.algorithms.methods import PAPER_METHODS, display_name
+from hgd.algorithms.methods import PAPER_METHODS, display_name, method
 from hgd.evaluation.stats import paired_verdict
 from pipeline.markdown import fmt, interval, table
 
@@ -34,7 +34,7 @@ def difference(what: str, a: dict | None, b: dict | None, *, side: str = "less")
     return f"{what} {word} ({interval(v['diff'])})"
 
 
-def robot_section(results: dict) -> list[str]:
+def robot_section(results: dict, cfg: Any = None) -> list[str]:
     """Each robot-gated method against HG-DAgger: final rates, progress and the expert's burden."""
     methods = results["methods"]
     robots = [m for m in methods if m not in PAPER_METHODS]
@@ -46,9 +46,12 @@ def robot_section(results: dict) -> list[str]:
              "EnsembleDAgger (the novice drives while its doubt ≤ robot.tau_doubt and its disagreement with the expert "
              "≤ robot.tau_discrepancy) and a ThriftyDAgger-style gate (the novice asks for help on novelty or learned "
              "risk and is handed back on agreement) ran the same protocol on the same training seeds, starts and test "
-             "layouts; they are in every table and figure above. Here each is set against HG-DAgger: the final "
-             "novices' rates and progress (Table II's drives) and the expert's burden while gathering labels "
-             "(epochs 1..K).", "",
+             "layouts; they are in the driving, learning-curve and training tables and in Figures 1, 2 and 6 "
+             f"{_thresholds(cfg)}. Here each is set against HG-DAgger: the final novices' rates and progress "
+             "(Table II's drives) and the expert's burden while gathering labels (epochs 1..K). *Caveat:* their "
+             "training rollouts, like DAgger's, start at the lane centre, the condition in which the study traced "
+             "DAgger's collapse to a normalisation artifact (a constant speed feature in D); the study did not run "
+             "them, so a loss here may share that cause rather than come from the gate.", "",
              table(["method", *(label for _, label in RATES), *(label for _, label in BURDEN)], rows), ""]
     hg = methods.get("hgdagger")
     if hg is None:
@@ -62,23 +65,36 @@ def robot_section(results: dict) -> list[str]:
     return lines + [""]
 
 
-def fallback_section(results: dict, figure: str | None) -> list[str]:
+def _thresholds(cfg: Any) -> str:
+    """'(EnsembleDAgger's tau_d = ..., ...)' from the config's robot section, or '' without one."""
+    robot = None if cfg is None else cfg.get("robot")
+    if not robot:
+        return ""
+    return (f"(robot.tau_doubt = {fmt(float(robot.tau_doubt))}, robot.tau_discrepancy = "
+            f"{fmt(float(robot.tau_discrepancy))}, robot.alpha = {fmt(float(robot.alpha))})")
+
+
+def fallback_section(results: dict, figure: str | None, hold_note: str = "") -> list[str]:
     """Each method's final novice alone and under the brake and expert fallbacks at the headline
     multiple, with paired verdicts, and the curve over the multiples (`figure`)."""
     methods = {m: d for m, d in results["methods"].items() if "fallback" in d}
     if not methods:
+        if any(method(m).fits_tau for m in results["methods"]):  # a tau was to be learned
+            return ["## A doubt-gated fallback at test time (the paper's future work)", "",
+                    "Not evaluated: a training seed has no learned τ (HG-DAgger's gate never fired), or the fallback "
+                    "stage did not run; the fallback needs every seed's τ.", ""]
         return []
     first = next(iter(methods.values()))["fallback"]
     k = first["tau_multiple"]
     lines = ["## A doubt-gated fallback at test time (the paper's future work)", "",
              f"The final novice drives Table II's test episodes; whenever its doubt exceeds {fmt(k)} × τ a fallback "
              f"takes over, and it hands back once the doubt is below min(1, multiple) × τ and it has driven at least "
-             f"{fmt(first['hold_s'])} s (eval.fallback_hold_s, the human gate's own minimum hold). τ is the training "
+             f"{fmt(first['hold_s'])} s (eval.fallback_hold_s{hold_note}). τ is the training "
              "seed's learned HG-DAgger threshold, the only learned risk threshold, applied to every method's novice. "
              "Fallbacks: *brake* (steer to the lane centre and stop: a minimal-risk manoeuvre, which never hands back "
              "where a standstill itself looks unfamiliar to the novice) and *expert* (the ideal scripted expert as a "
-             "safety driver). The headline multiple is 1 (eval.fallback_tau_multiple: the learned τ itself, the edge "
-             "of the paper's P̂); Figure 6 shows the other multiples.", ""]
+             f"safety driver). The headline multiple is {fmt(k)} (eval.fallback_tau_multiple; 1 is the learned τ "
+             "itself, the edge of the paper's P̂); Figure 6 shows the other multiples.", ""]
     rows = []
     for m, d in methods.items():
         rows.append([display_name(m), "none (the novice alone)", *(interval(d["final"].get(key)) for key, _ in RATES), "0"])

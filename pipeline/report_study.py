@@ -10,13 +10,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from hgd.evaluation.claims import CLAIMS
 from hgd.evaluation.stats import verdict_word
 from hgd.novice.config import STD_FLOOR
 from pipeline.config import ROOT
 
 STUDY_JSON = ROOT / "outputs" / "study" / "study.json"
 BEST_OTHER = "hgdagger - best other collision_rate"
-CLAIMS = ("R1", "R2", "R3", "R4", "final")
 KEY = (("hgdagger.collision_rate", "HG-DAgger collisions /m"), ("hgdagger.progress", "HG-DAgger progress"),
        ("hgdagger.labels", "HG-DAgger labels gathered"), (BEST_OTHER, "HG-DAgger − best other, collisions /m"),
        ("dagger.progress", "DAgger progress"), ("bc.progress", "BC progress"))
@@ -74,9 +74,10 @@ def _r5(study: dict) -> str:
         text += f"; under the other β schedules and experts (R5 conditions) it is {min(extra):.2f}–{max(extra):.2f}"
     return text + (". Mechanism (`python benchmarks/diagnose_dagger.py starts DIR`): lane-centre training rollouts "
                    "all run at one speed, so the speed feature of D is constant, its normalising std sits at the "
-                   f"floor ({STD_FLOOR:g}) and its first-layer weights are never trained; from a random start in S (4–5 m/s) "
-                   "that input reads up to 0.5 / floor standard deviations and the novice's steering swings with it. "
-                   "Labels under shared control are not degraded (same script, default mode).")
+                   f"floor ({STD_FLOOR:g}) and its first-layer weights are never trained; from a random start in S, "
+                   "at another speed, that input reads hundreds of standard deviations and the novice's steering "
+                   "swings with it. Label degradation under shared control was ruled out separately (the same "
+                   "script's default mode).")
 
 
 def effect_cell(e: dict) -> str:

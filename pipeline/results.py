@@ -72,11 +72,19 @@ def mean_curve(curves: list[list[dict]]) -> list[dict]:
     return points
 
 
+def compared_methods(cfg: DictConfig) -> tuple[str, ...]:
+    """The methods a run's compare and report read, in registry order: protocol.methods (the DVC
+    DAG's) and the run's own method (a sweep job's, `method=...`); a folder left by any other
+    method is not read."""
+    wanted = {*cfg.protocol.methods, cfg.method.name}
+    return tuple(m for m in ALL_METHODS if m in wanted)
+
+
 def gather(cfg: DictConfig, layout: Layout) -> dict[str, Any]:
     """Read every seed's artifacts; return results.json's content (claims included)."""
     seeds = [int(s) for s in cfg.protocol.seeds]
     views = [layout.for_seed(s) for s in seeds]
-    methods = [m for m in ALL_METHODS if (views[0].evaluation(m) / "final.json").exists()]
+    methods = [m for m in compared_methods(cfg) if (views[0].evaluation(m) / "final.json").exists()]
     if not methods:
         raise MissingArtifact(f"no evaluation under {layout.root / 'eval'}: run the evaluate stages first")
     compares = [read_json(v.compare, "compare") for v in views]

@@ -31,6 +31,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from hgd.algorithms.methods import PAPER_METHODS, method
 from hgd.errors import ConfigError, HgdError
+from hgd.evaluation.claims import CLAIMS
 from hgd.evaluation.effects import EFFECT_RULE, best_other_difference, claim_counts, main_effects
 from hgd.evaluation.stats import verdict_word
 from pipeline import config as C
@@ -41,8 +42,7 @@ from pipeline.report_study import BEST_OTHER, effect_cell
 
 SPEC = C.CONF_DIR / "study" / "default.yaml"
 OUT = C.ROOT / "outputs" / "study"
-CLAIMS = ("R1", "R2", "R3", "R4", "final")
-PAPER = ("hgdagger", "dagger", "bc")
+PAPER = tuple(reversed(PAPER_METHODS))  # HG-DAgger first: it is compared with the best of the others
 
 
 def conditions(spec: dict) -> list[dict]:

@@ -79,7 +79,7 @@ def test_robot_config_refuses_bad_values_naming_the_key(key, value):
 
 def test_robot_config_defaults_are_valid_and_agreement_may_be_learned():
     c = RobotGateConfig()
-    assert (c.tau_doubt, c.tau_discrepancy, c.alpha, c.risk_horizon_s, c.agreement_tolerance) == (1e-3, 0.05, 0.01, 2.5,
+    assert (c.tau_doubt, c.tau_discrepancy, c.alpha, c.risk_horizon_s, c.agreement_tolerance) == (0.02, 0.05, 0.01, 2.5,
                                                                                                    None)
     assert RobotGateConfig(agreement_tolerance=0.02).agreement_tolerance == 0.02
 
@@ -553,7 +553,9 @@ def test_report_sets_each_robot_method_against_hg_dagger_with_paired_verdicts():
     assert "collisions /m higher (0.011 [" in line and "progress lower (-0.41 [" in line
     assert "departures /m the same in every seed" in line and "labels the same in every seed" in line
     assert robot_section({"methods": {"hgdagger": results["methods"]["hgdagger"]}}) == []  # no robot method: no section
-    assert fallback_section(results, None) == []  # no fallback evaluated: no section
+    # no fallback evaluated although HG-DAgger ran: the section says why; without a method that learns tau: none
+    assert "Not evaluated: a training seed has no learned τ" in "\n".join(fallback_section(results, None))
+    assert fallback_section({"methods": {"ensembledagger": results["methods"]["ensembledagger"]}}, None) == []
 
     point = {"collision_rate": _s(0, 0, 0), "departure_rate": _s(0, 0, 0), "stall_rate": _s(0, 0, 0),
              "progress": _s(0.9, 0.9, 0.9), "fallback_share": _s(0.1, 0.1, 0.1)}
