@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from hgd.novice import Ensemble, EnsembleConfig
+from hgd.novice.config import input_scale
 
 OBS_SCALE = np.array([1.5, 0.1, 5.0, 2.0, 2.0, 40.0, 40.0])  # y, theta, speed, l_l, l_r, d_l, d_r
 OBS_SHIFT = np.array([0.0, 0.0, 25.0, 2.0, 2.0, 50.0, 50.0])
@@ -63,10 +64,11 @@ def torch_loop_baseline(ensemble: Ensemble):
                 layers.append(act_fn())
         nets.append(torch.nn.Sequential(*layers).eval())
     norm = {k: torch.from_numpy(v.copy()) for k, v in ensemble.normalisation.items()}
+    obs_scale = torch.from_numpy(input_scale(ensemble.normalisation["obs_std"]).astype(np.float32))
 
     def act_and_doubt(obs: np.ndarray) -> tuple[np.ndarray, float]:
         with torch.inference_mode():
-            x = (torch.as_tensor(obs, dtype=torch.float32) - norm["obs_mean"]) / norm["obs_std"]
+            x = (torch.as_tensor(obs, dtype=torch.float32) - norm["obs_mean"]) * obs_scale
             out = torch.stack([net(x) for net in nets]) * norm["act_std"] + norm["act_mean"]
             return out.mean(0).numpy(), float(torch.linalg.vector_norm(out.var(0)))
 

@@ -7,8 +7,8 @@ outputs/study/<condition>/ with the same stages, report and claims as the main j
 run `jobs` at a time (default 2, one per core; each runs its seeds one after another).
 
 Resumable: a finished condition leaves outputs/study/<condition>/done.json (its overrides and
-config hash) and is not recomputed; an interrupted one (same config hash, fingerprint.json)
-resumes after its last finished stage. Every condition is
+the hash of its config and of the hgd sources) and is not recomputed; an interrupted one (same
+hash, fingerprint.json) resumes after its last finished stage. Every condition is
 composed before any work, so a bad key or an empty list stops the study naming the condition.
 At the end outputs/study/study.json (per condition: overrides, per-method final figures with
 intervals and per-seed values, learning curves, claims), study.md (conditions x claims) and
@@ -90,8 +90,16 @@ def compose_condition(cond: dict, seeds: list[int]) -> DictConfig:
         raise ConfigError(f"study condition {cond['name']!r}: {exc}") from None
 
 
+def _library_digest() -> str:
+    """sha256 of the hgd library's sources: a condition computed by other code is not finished."""
+    digest = hashlib.sha256()
+    for path in sorted((C.ROOT / "hgd").rglob("*.py")):
+        digest.update(path.relative_to(C.ROOT).as_posix().encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()
+
+
 def _fingerprint(cfg: DictConfig, cond: dict) -> str:
-    text = OmegaConf.to_yaml(cfg, resolve=True) + json.dumps(cond["methods"])
+    text = OmegaConf.to_yaml(cfg, resolve=True) + json.dumps(cond["methods"]) + _library_digest()
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -121,7 +129,7 @@ def finished_results(cond: dict, cfg: DictConfig, root: Path) -> dict:
     for path in (folder / "report" / "results.json", folder / "results.json"):
         if path.exists() and (folder / "done.json").exists():
             if json.loads((folder / "done.json").read_text()).get("fingerprint") != _fingerprint(cfg, cond):
-                print(f"study: condition {cond['name']} was run under another config than today's", flush=True)
+                print(f"study: condition {cond['name']} was run under another config or library version than today's", flush=True)
             return json.loads(path.read_text())
     raise ConfigError(f"study condition {cond['name']!r} has not finished (no {folder / 'done.json'} and results.json): "
                       "run the study without summarise=true")

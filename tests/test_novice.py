@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from hgd.errors import CheckpointError, ConfigError, DataError
 from hgd.novice import CHECKPOINT_FORMAT, Ensemble, EnsembleConfig, TrainingReport
 from hgd.novice.checkpoint import _digest
+from hgd.novice.config import STD_FLOOR, input_scale
 
 OBS_DIM, ACT_DIM = 7, 2
 # Small and quick, but enough epochs to fit the synthetic target well.
@@ -210,12 +211,28 @@ def test_other_architectures(activation, hidden):
     ]
 
 
-def test_constant_feature_is_floored_not_divided_by_zero():
+def test_constant_feature_is_floored_and_not_read():
     obs = box(300, seed=12)
     obs[:, 4] = 2.5
     ensemble, report = Ensemble.fit(obs, target(obs), EnsembleConfig(members=2, max_epochs=2))
     assert np.isfinite(report.best_val_loss).all()
-    assert ensemble.normalisation["obs_std"][4] > 0
+    assert ensemble.normalisation["obs_std"][4] == np.float32(STD_FLOOR)
+    # the feature never varied in training, so another value of it changes neither action nor doubt
+    # (with 1 / STD_FLOOR it would read 1,000 standard deviations per unit)
+    moved = obs[:10].copy()
+    moved[:, 4] = 7.5
+    np.testing.assert_array_equal(ensemble.act(moved), ensemble.act(obs[:10]))
+    np.testing.assert_array_equal(ensemble.doubt(moved), ensemble.doubt(obs[:10]))
+    assert ensemble.act(moved[0]) == pytest.approx(ensemble.act(obs[0]), abs=1e-12)
+    # a feature that varies is read
+    other = obs[:10].copy()
+    other[:, 3] += 1.0
+    assert not np.array_equal(ensemble.act(other), ensemble.act(obs[:10]))
+
+
+def test_input_scale_is_inverse_std_and_zero_at_the_floor():
+    std = np.array([2.0, STD_FLOOR, 0.5, 1.5 * STD_FLOOR], dtype=np.float32)
+    np.testing.assert_allclose(input_scale(std), [0.5, 0.0, 2.0, 1 / (1.5 * STD_FLOOR)], rtol=1e-6)
 
 
 # --------------------------------------------------------------------------

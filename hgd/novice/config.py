@@ -12,8 +12,8 @@ from hgd.errors import ConfigError, DataError
 from hgd.validate import SEED_MAX, Range, annotated_kinds, check_number, check_ranges, number
 
 STD_FLOOR = 1e-3
-"""Smallest standard deviation used to normalise a feature (in its own units), so a
-feature that is constant in the data does not divide by zero."""
+"""Smallest standard deviation stored for a feature (in its own units). An observation
+feature at the floor is constant in the training data and is not read (input_scale)."""
 
 ACTIVATIONS = ("tanh", "relu")
 
@@ -129,6 +129,16 @@ def check_finite(name: str, array: np.ndarray) -> None:
     if not finite.all():
         row = int(np.flatnonzero(~finite.all(axis=1))[0])
         raise DataError(f"{name} has a non-finite value (NaN or inf) in row {row}: {array[row].tolist()}")
+
+
+def input_scale(obs_std: np.ndarray) -> np.ndarray:
+    """Float64 factor the centred observation is multiplied by: 1 / std, and 0 for a feature
+    whose std is at STD_FLOOR (constant in the training data). A network cannot learn what a
+    feature that never varied means, so it does not read it: lane-centre training rollouts run
+    at one speed, and a test start at another speed would otherwise read hundreds of floor-sized
+    standard deviations through untrained first-layer weights."""
+    std = np.asarray(obs_std, dtype=np.float32)
+    return np.where(std > np.float32(STD_FLOOR), 1.0 / std.astype(np.float64), 0.0)
 
 
 def normaliser(name: str, array: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -20,8 +20,6 @@ hgd.novice.config.EnsembleConfig; the checkpoint bytes are hgd.novice.checkpoint
 
 from __future__ import annotations
 
-from __future__ import annotations
-
 import math
 from collections.abc import Callable, Sequence
 
@@ -29,7 +27,7 @@ import numpy as np
 
 from hgd.errors import CheckpointError, ConfigError, DataError
 from hgd.novice import checkpoint
-from hgd.novice.config import EnsembleConfig, TrainingReport, check_finite
+from hgd.novice.config import EnsembleConfig, TrainingReport, check_finite, input_scale
 
 __all__ = ["Ensemble", "EnsembleConfig", "TrainingReport"]
 
@@ -146,7 +144,7 @@ class Ensemble:
             (np.ascontiguousarray(w.transpose(0, 2, 1)), np.ascontiguousarray(b[:, :, None]))
             for w, b in zip(self._weights[1:], self._biases[1:])
         ]
-        self._inv_obs_std = (1.0 / self._obs_std).astype(np.float32)
+        self._inv_obs_std = input_scale(self._obs_std).astype(np.float32)
         self._act_std_col = self._act_std[:, None]
         self._act_mean_col = self._act_mean[:, None]
         # Variance scales with std^2 when de-normalising (the mean shift cancels).
@@ -155,7 +153,7 @@ class Ensemble:
         # --- single-observation mirror, float64
         f64 = [w.astype(np.float64) for w in self._weights]
         b64 = [b.astype(np.float64) for b in self._biases]
-        inv_std = 1.0 / self._obs_std.astype(np.float64)
+        inv_std = input_scale(self._obs_std)
         shift = self._obs_mean.astype(np.float64) * inv_std
         # ((x - mu) / std) W + b = x (W / std) + (b - (mu / std) W)
         first_w = (f64[0] * inv_std[None, :, None]).transpose(0, 2, 1).reshape(-1, self.obs_dim)
@@ -211,7 +209,8 @@ class Ensemble:
     @property
     def normalisation(self) -> dict[str, np.ndarray]:
         """Read-only float32 obs_mean, obs_std, act_mean, act_std. The network sees
-        (obs - obs_mean) / obs_std and its outputs are scaled by act_std, shifted by act_mean."""
+        (obs - obs_mean) / obs_std, with 0 for a feature at STD_FLOOR (config.input_scale),
+        and its outputs are scaled by act_std, shifted by act_mean."""
         return {
             "obs_mean": self._obs_mean,
             "obs_std": self._obs_std,

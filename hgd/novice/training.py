@@ -13,7 +13,7 @@ import numpy as np
 import torch
 
 from hgd.errors import ConfigError, DataError
-from hgd.novice.config import EnsembleConfig, TrainingReport, as_2d_float, normaliser
+from hgd.novice.config import EnsembleConfig, TrainingReport, as_2d_float, input_scale, normaliser
 
 # Rows per validation chunk during training, to bound memory on large datasets.
 _VAL_CHUNK = 65536
@@ -111,13 +111,14 @@ def fit_arrays(
     obs_mean, obs_std = normaliser("observations", obs[train_rows])
     act_mean, act_std = normaliser("actions", act[train_rows])
 
-    def normalised(a: np.ndarray, mean: np.ndarray, std: np.ndarray) -> torch.Tensor:
-        return torch.from_numpy(((a - mean) / std).astype(np.float32))
+    def normalised(a: np.ndarray, mean: np.ndarray, scale: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(((a - mean) * scale).astype(np.float32))
 
-    x_train = normalised(obs[train_rows], obs_mean, obs_std)
-    y_train = normalised(act[train_rows], act_mean, act_std)
-    x_val = normalised(obs[val_rows], obs_mean, obs_std)
-    y_val = normalised(act[val_rows], act_mean, act_std)
+    obs_scale, act_scale = input_scale(obs_std), 1.0 / act_std.astype(np.float64)
+    x_train = normalised(obs[train_rows], obs_mean, obs_scale)
+    y_train = normalised(act[train_rows], act_mean, act_scale)
+    x_val = normalised(obs[val_rows], obs_mean, obs_scale)
+    y_val = normalised(act[val_rows], act_mean, act_scale)
 
     m = config.members
     if config.bootstrap:
