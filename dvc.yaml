@@ -1,13 +1,14 @@
 # The paper protocol (Algorithm 1) as a static DAG, every stage over every training seed of
 # protocol.seeds (each stage's output is one folder with a file per seed). Parameters come
 # from params.yaml, composed from conf/ by `python -m pipeline.params [overrides]`; `chain`
-# there lists the per-epoch stages with their folders (pipeline.plan).
+# there lists the per-epoch stages with their folders (pipeline.plan). A stage's code deps are
+# its pipeline modules and the whole hgd library, which every stage imports (through
+# pipeline.config); tests/test_pipeline.py checks that they cover what each stage imports.
 stages:
   seed:
     desc: "D_BC: the expert drives alone"
     cmd: python -m pipeline.seed
-    deps: [pipeline/seed.py, hgd/errors.py, hgd/world, hgd/experts, hgd/algorithms, hgd/protocol.py,
-           pipeline/common.py, pipeline/config.py, pipeline/artifacts.py, pipeline/plan.py]
+    deps: [pipeline/seed.py, pipeline/common.py, pipeline/config.py, pipeline/artifacts.py, pipeline/plan.py, hgd]
     params: [protocol.seeds, env, expert, protocol.seed_labels, protocol.max_seed_steps]
     outs: [outputs/seed/datasets]
     metrics:
@@ -17,8 +18,7 @@ stages:
   train_initial:
     desc: "N_1 <- ensemble fit on D_BC (shared by every method)"
     cmd: python -m pipeline.train epoch=0
-    deps: [pipeline/train.py, hgd/novice, hgd/algorithms/records.py, hgd/protocol.py, pipeline/common.py,
-           pipeline/config.py, pipeline/artifacts.py, outputs/seed/datasets]
+    deps: [pipeline/train.py, pipeline/common.py, pipeline/config.py, pipeline/artifacts.py, pipeline/plan.py, hgd, outputs/seed/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/seed/novices]
     metrics:
@@ -32,9 +32,7 @@ stages:
       cmd: python -m pipeline.rollout method=${item.method} epoch=${item.epoch}
       # N_i and the D it was trained on (robot-gated gates read both; ThriftyDAgger also reads the
       # method's earlier rollouts, which N_i depends on through D)
-      deps: [pipeline/rollout.py, hgd/errors.py, hgd/world, hgd/experts, hgd/algorithms, hgd/novice, hgd/protocol.py,
-             hgd/evaluation, hgd/person, pipeline/common.py, pipeline/config.py, pipeline/artifacts.py,
-             "${item.novice_in}", "${item.dataset_in}"]
+      deps: [pipeline/rollout.py, pipeline/common.py, pipeline/config.py, pipeline/artifacts.py, pipeline/plan.py, hgd, "${item.novice_in}", "${item.dataset_in}"]
       params:
         - protocol.seeds
         - env
@@ -62,8 +60,7 @@ stages:
     do:
       desc: "D <- D u D_i"
       cmd: python -m pipeline.aggregate method=${item.method} epoch=${item.epoch}
-      deps: [pipeline/aggregate.py, hgd/algorithms/records.py, pipeline/common.py, pipeline/config.py,
-             pipeline/artifacts.py, "${item.dataset_in}", "${item.rollout}"]
+      deps: [pipeline/aggregate.py, pipeline/common.py, pipeline/config.py, pipeline/artifacts.py, pipeline/plan.py, hgd, "${item.dataset_in}", "${item.rollout}"]
       params: [protocol.seeds]
       outs: ["${item.dataset}"]
       metrics:
@@ -75,8 +72,7 @@ stages:
     do:
       desc: "N_{i+1} <- ensemble fit on D"
       cmd: python -m pipeline.train method=${item.method} epoch=${item.epoch}
-      deps: [pipeline/train.py, hgd/novice, hgd/algorithms/records.py, hgd/protocol.py, pipeline/common.py,
-             pipeline/config.py, pipeline/artifacts.py, "${item.dataset}"]
+      deps: [pipeline/train.py, pipeline/common.py, pipeline/config.py, pipeline/artifacts.py, pipeline/plan.py, hgd, "${item.dataset}"]
       params: [protocol.seeds, novice]
       outs: ["${item.novice}"]
       metrics:
@@ -86,8 +82,7 @@ stages:
   threshold:
     desc: "tau <- mean of the final 25 % of HG-DAgger's intervention log"
     cmd: python -m pipeline.threshold
-    deps: [pipeline/threshold.py, hgd/algorithms, hgd/protocol.py, pipeline/common.py, pipeline/config.py,
-           pipeline/artifacts.py, outputs/hgdagger]
+    deps: [pipeline/threshold.py, pipeline/common.py, pipeline/config.py, pipeline/artifacts.py, pipeline/plan.py, hgd, outputs/hgdagger]
     params: [protocol.seeds, protocol.epochs]
     outs: [outputs/threshold]
     metrics:
@@ -99,8 +94,7 @@ stages:
     do:
       desc: "learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden"
       cmd: python -m pipeline.evaluate method=${item}
-      deps: [pipeline/evaluate.py, hgd/world, hgd/evaluation, hgd/experts, hgd/novice, hgd/algorithms, pipeline/common.py,
-             pipeline/config.py, pipeline/artifacts.py, outputs/seed, "outputs/${item}"]
+      deps: [pipeline/evaluate.py, pipeline/common.py, pipeline/config.py, pipeline/artifacts.py, pipeline/plan.py, hgd, outputs/seed, "outputs/${item}"]
       params: [protocol.seeds, env, protocol.epochs, eval]
       outs: ["outputs/eval/${item}"]
       metrics:
@@ -110,8 +104,7 @@ stages:
   risk:
     desc: "tau's meaning: safety inside/outside P-hat, risk maps, classification against threshold"
     cmd: python -m pipeline.risk
-    deps: [pipeline/risk.py, hgd/world, hgd/evaluation, hgd/experts, hgd/novice, pipeline/common.py, pipeline/config.py,
-           pipeline/artifacts.py, outputs/hgdagger, outputs/threshold]
+    deps: [pipeline/risk.py, pipeline/common.py, pipeline/config.py, pipeline/artifacts.py, pipeline/plan.py, hgd, outputs/hgdagger, outputs/threshold]
     params: [protocol.seeds, env, expert.gate, protocol.epochs, eval]
     outs: [outputs/risk]
     metrics:
@@ -121,8 +114,7 @@ stages:
   compare:
     desc: "Bhattacharyya distance of each method's steering to the expert's, on matched drives"
     cmd: python -m pipeline.compare
-    deps: [pipeline/compare.py, hgd/evaluation, hgd/experts, hgd/world, hgd/algorithms, hgd/protocol.py,
-           pipeline/common.py, pipeline/config.py, pipeline/artifacts.py, pipeline/results.py, outputs/eval,
+    deps: [pipeline/compare.py, pipeline/results.py, pipeline/common.py, pipeline/config.py, pipeline/artifacts.py, pipeline/plan.py, hgd, outputs/eval,
            conf/expert/human.yaml, conf/expert/ideal.yaml]  # the `ideal` reference's person (composed from conf/)
     params: [protocol.seeds, env, expert, eval]
     outs: [outputs/compare]
@@ -135,8 +127,7 @@ stages:
     do:
       desc: "the future work at test time: the final novice under a doubt-gated fallback (brake, expert)"
       cmd: python -m pipeline.fallback method=${item}
-      deps: [pipeline/fallback.py, hgd/world, hgd/evaluation, hgd/experts, hgd/novice, hgd/algorithms,
-             pipeline/common.py, pipeline/config.py, pipeline/artifacts.py, outputs/threshold, "outputs/${item}",
+      deps: [pipeline/fallback.py, pipeline/common.py, pipeline/config.py, pipeline/artifacts.py, pipeline/plan.py, hgd, outputs/threshold, "outputs/${item}",
              conf/expert/human.yaml, conf/expert/ideal.yaml]  # the expert fallback's person (the `ideal` preset's)
       params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
       outs: ["outputs/fallback/${item}"]
@@ -147,11 +138,10 @@ stages:
   report:
     desc: "report.md, results.json and figures over seeds, beside the paper's numbers, with a verdict per claim"
     cmd: python -m pipeline.report
-    deps: [pipeline/report.py, pipeline/results.py, hgd/evaluation, hgd/algorithms, hgd/world, pipeline/common.py,
-           pipeline/config.py, pipeline/artifacts.py, params.yaml, outputs/eval, outputs/threshold, outputs/risk,
-           outputs/compare, outputs/fallback, pipeline/report_study.py, pipeline/report_beyond.py, pipeline/markdown.py,
-           hgd/novice,
-           outputs/study/study.json]  # params.yaml: the report carries the resolved config and its hash; study.json: its "Where the claims hold" tables
+    # params.yaml: the report carries the resolved config and its hash; study.json: its "Where the claims hold" tables
+    deps: [pipeline/report.py, pipeline/results.py, pipeline/report_study.py, pipeline/report_beyond.py,
+           pipeline/markdown.py, pipeline/common.py, pipeline/config.py, pipeline/artifacts.py, pipeline/plan.py, hgd, params.yaml, outputs/eval, outputs/threshold, outputs/risk,
+           outputs/compare, outputs/fallback, outputs/study/study.json]  # params.yaml: the report carries the resolved config and its hash; study.json: its "Where the claims hold" tables
     outs:
       - outputs/report:
           cache: false
@@ -162,8 +152,8 @@ stages:
   track:
     desc: "MLflow: one parent run for this reproduction, a run per method and seed with its curves"
     cmd: python -m pipeline.track
-    deps: [pipeline/track.py, pipeline/tracking.py, pipeline/config.py, pipeline/artifacts.py, params.yaml,
-           outputs/report, outputs/metrics]
+    deps: [pipeline/track.py, pipeline/tracking.py, pipeline/config.py, pipeline/artifacts.py, pipeline/plan.py, hgd,
+           params.yaml, outputs/report, outputs/metrics]
 
 # `dvc plots show` (HTML; offline it is blank: the PNG is outputs/report/learning_curves.png):
 # the learning curves, mean over seeds, one colour per method of protocol.methods (a method left out

@@ -35,7 +35,7 @@ from hgd.experts.gate import GateConfig
 from hgd.experts.human import HumanConfig, SimulatedHuman
 from hgd.experts.scripted import ExpertConfig, ScriptedExpert
 from hgd.novice.ensemble import Ensemble, EnsembleConfig, TrainingReport
-from hgd.person.config import PERSON_KINDS, JoystickConfig, KeyboardConfig, default_input
+from hgd.person.config import PERSON_KINDS, JoystickConfig, KeyboardConfig, default_input, input_type
 from hgd.validate import SEED_MAX, Range, check_number, check_ranges, number
 from hgd.world.config import WorldConfig
 from hgd.world.sim import WeaveSim
@@ -63,8 +63,8 @@ class ExpertSetup:
         if self.kind in PERSON_KINDS:
             if self.input is None:
                 object.__setattr__(self, "input", default_input(self.kind))
-            elif type(self.input) is not type(default_input(self.kind)):
-                raise ConfigError(f"expert.kind {self.kind!r} needs a {type(default_input(self.kind)).__name__} "
+            elif type(self.input) is not input_type(self.kind):
+                raise ConfigError(f"expert.kind {self.kind!r} needs a {input_type(self.kind).__name__} "
                                   f"as expert.input, got {type(self.input).__name__}")
 
 

@@ -18,6 +18,7 @@ from typing import Any
 
 import yaml
 from omegaconf import MISSING, DictConfig, OmegaConf
+from omegaconf._utils import get_yaml_loader
 from omegaconf.errors import OmegaConfBaseException
 
 from hgd.algorithms.gates import RobotGateConfig
@@ -29,7 +30,7 @@ from hgd.experts.gate import GateConfig
 from hgd.experts.human import HumanConfig
 from hgd.experts.scripted import ExpertConfig
 from hgd.novice.ensemble import EnsembleConfig
-from hgd.person.config import PERSON_KINDS, SessionConfig, default_input
+from hgd.person.config import PERSON_KINDS, SessionConfig, input_type
 from hgd.protocol import ExpertSetup, MethodSetup, ProtocolConfig
 from hgd.world.config import WorldConfig, from_mapping
 from pipeline.plan import chain
@@ -86,7 +87,7 @@ def _expert_schema(kind: str) -> type:
     for the simulated expert), a person's session (SessionConfig), and `preset`, a name that only
     conf/ sets and the tracking records: the conf/expert preset the simulated person comes from (a
     person's config keeps HumanConfig's defaults, which are the `human` preset's)."""
-    device = type(default_input(kind)) if kind in PERSON_KINDS else None
+    device = input_type(kind) if kind in PERSON_KINDS else None
     specs = _fields(ExpertSetup, input=device)
     after_kind = 1 + [name for name, *_ in specs].index("kind")  # where conf/expert/*.yaml write it
     specs[after_kind:after_kind] = [("preset", str, dataclasses.field(default="human"))]
@@ -243,6 +244,31 @@ def hydra_message(exc: BaseException) -> str:
     return message
 
 
+@cache
+def _yaml_loader() -> type:
+    """OmegaConf.load's YAML rules (its float resolver, no timestamps, a duplicate key refused) on
+    libyaml's parser, which reads params.yaml about 30 times faster than the pure-Python one."""
+    rules = get_yaml_loader()
+    if not hasattr(yaml, "CSafeLoader"):  # PyYAML built without libyaml
+        return rules
+
+    class Loader(yaml.CSafeLoader):
+        yaml_implicit_resolvers = rules.yaml_implicit_resolvers
+        yaml_constructors = rules.yaml_constructors
+
+        def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+            seen: set[str] = set()
+            for key, _ in node.value:
+                if key.tag == yaml.resolver.BaseResolver.DEFAULT_SCALAR_TAG:
+                    if key.value in seen:
+                        raise yaml.constructor.ConstructorError("while constructing a mapping", node.start_mark,
+                                                                f"found duplicate key {key.value}", key.start_mark)
+                    seen.add(key.value)
+            return super().construct_mapping(node, deep=deep)
+
+    return Loader
+
+
 def load_params(path: Path = PARAMS_FILE, overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
     """params.yaml (as DVC sees it) with optional `key=value` overrides, validated."""
     bad = [o for o in overrides if "=" not in o]
@@ -257,7 +283,7 @@ def load_params(path: Path = PARAMS_FILE, overrides: list[str] | tuple[str, ...]
         raise ConfigError(f"{path} not found: run `python -m pipeline.params` to compose it from conf/")
     regenerate = "regenerate it with `python -m pipeline.params [overrides]`"
     try:
-        cfg = OmegaConf.load(path)
+        cfg = OmegaConf.create(yaml.load(path.read_bytes(), Loader=_yaml_loader()))
     except (OSError, UnicodeDecodeError, yaml.YAMLError, OmegaConfBaseException) as exc:
         raise ConfigError(f"{path} is not readable YAML ({' '.join(str(exc).split())}): {regenerate}") from None
     if not isinstance(cfg, DictConfig):
@@ -319,7 +345,7 @@ def expert_setup(cfg: DictConfig) -> ExpertSetup:
         human=from_mapping(HumanConfig, e["human"], "expert.human"),
         driver=from_mapping(ExpertConfig, e["driver"], "expert.driver"),
         gate=from_mapping(GateConfig, e["gate"], "expert.gate"),
-        input=from_mapping(type(default_input(e["kind"])), e["input"], "expert.input") if e["kind"] in PERSON_KINDS else None,
+        input=from_mapping(input_type(e["kind"]), e["input"], "expert.input") if e["kind"] in PERSON_KINDS else None,
     )
 
 

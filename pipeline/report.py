@@ -151,9 +151,10 @@ def render(results: dict, paper: dict, figures: dict[str, str], cfg, *, main_job
         lines += [f"- **{k}** — {c.get('statement', '')} **{_verdict(c.get('holds'))}.** {c.get('sentence', '')}"]
     dagger_progress = ((results["methods"].get("dagger") or {}).get("final", {}).get("progress") or {}).get("mean")
     if isinstance(dagger_progress, (int, float)) and dagger_progress < 0.5:
-        lines += ["", f"*Caveat:* DAgger's final novices complete {dagger_progress:.0%} of the road here on average; the "
-                  "condition study traces this collapse to a normalisation artifact of lane-centre training rollouts "
-                  "(the study's R5 finding, `outputs/study/study.md`), so R1's and R4's comparisons with DAgger inherit it."]
+        lines += ["", f"*Caveat:* DAgger's final novices complete {dagger_progress:.0%} of the road here on average, "
+                  "so R1's and R4's comparisons with DAgger set HG-DAgger against a novice that rarely finishes; "
+                  "what the condition study found of DAgger's instability is its R5 finding (below and "
+                  "`outputs/study/study.md`)."]
     lines += ["", DECISION_RULE, ""]
     if main_job:
         lines += ["## Where the claims hold, and why this condition", "",

@@ -48,10 +48,8 @@ def robot_section(results: dict, cfg: Any = None) -> list[str]:
              "risk and is handed back on agreement) ran the same protocol on the same training seeds, starts and test "
              "layouts; they are in the driving, learning-curve and training tables and in Figures 1, 2 and 6 "
              f"{_thresholds(cfg)}. Here each is set against HG-DAgger: the final novices' rates and progress "
-             "(Table II's drives) and the expert's burden while gathering labels (epochs 1..K). *Caveat:* their "
-             "training rollouts, like DAgger's, start at the lane centre, the condition in which the study traced "
-             "DAgger's collapse to a normalisation artifact (a constant speed feature in D); the study did not run "
-             "them, so a loss here may share that cause rather than come from the gate.", "",
+             "(Table II's drives) and the expert's burden while gathering labels (epochs 1..K). Their training "
+             "rollouts, like DAgger's, start at the lane centre; the condition study did not run them.", "",
              table(["method", *(label for _, label in RATES), *(label for _, label in BURDEN)], rows), ""]
     hg = methods.get("hgdagger")
     if hg is None:

@@ -20,6 +20,9 @@ BEST_OTHER = "hgdagger - best other collision_rate"
 KEY = (("hgdagger.collision_rate", "HG-DAgger collisions /m"), ("hgdagger.progress", "HG-DAgger progress"),
        ("hgdagger.labels", "HG-DAgger labels gathered"), (BEST_OTHER, "HG-DAgger − best other, collisions /m"),
        ("dagger.progress", "DAgger progress"), ("bc.progress", "BC progress"))
+# DAgger's final progress in the committed study at this commit, before input_scale (when a feature
+# constant in D was divided by STD_FLOOR): outputs/study/study.json there, read by _r5 below
+BEFORE_FIX = {"commit": "bd11c5d", "split": (0.35, 0.89), "r5": (0.02, 0.19)}
 HOW = ("`python -m pipeline.study` (every condition of conf/study/default.yaml; resumable), or "
        "`python -m pipeline.study summarise=true` to rebuild the summary from finished conditions")
 
@@ -72,12 +75,18 @@ def _r5(study: dict) -> str:
             f"{_mean(split[False])} in the other {len(split[False])}")
     if extra:
         text += f"; under the other β schedules and experts (R5 conditions) it is {min(extra):.2f}–{max(extra):.2f}"
-    return text + (". Mechanism (`python benchmarks/diagnose_dagger.py starts DIR`): lane-centre training rollouts "
-                   "all run at one speed, so the speed feature of D is constant, its normalising std sits at the "
-                   f"floor ({STD_FLOOR:g}) and its first-layer weights are never trained; from a random start in S, "
-                   "at another speed, that input reads hundreds of standard deviations and the novice's steering "
-                   "swings with it. Label degradation under shared control was ruled out separately (the same "
-                   "script's default mode).")
+    before = BEFORE_FIX
+    return text + (f". Mechanism, found with `python benchmarks/diagnose_dagger.py starts DIR` on the study at "
+                   f"commit {before['commit']}: lane-centre training rollouts all run at one speed, so the speed "
+                   "feature of D was constant; the novice divided it by the std floor "
+                   f"({STD_FLOOR:g}) and, from a random start in S at another speed, read hundreds of standard "
+                   "deviations through first-layer weights that were never trained, and its steering swung with "
+                   "it. That was a defect of our novice, not of DAgger: a feature constant in D is no longer read "
+                   "(`hgd.novice.config.input_scale`). Before that fix the same split was "
+                   f"{before['split'][0]:.2f} against {before['split'][1]:.2f}, and "
+                   f"{before['r5'][0]:.2f}–{before['r5'][1]:.2f} in the R5 conditions; the main effects above give "
+                   "DAgger's progress by factor with intervals today. Label degradation under shared control was "
+                   "ruled out separately (the same script's default mode).")
 
 
 def effect_cell(e: dict) -> str:

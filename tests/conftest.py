@@ -43,6 +43,13 @@ if TYPE_CHECKING:  # highway-env is imported by the env's first gym.make, not by
     from hgd.world.env import WeaveEnv
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The slow end-to-end tests first. Under `-n 2 --maxschedchunk 1` (scripts/test.sh) a worker
+    takes the next test when it finishes one, so the long runs start at once, one per core, and
+    the many short tests fill in around them instead of leaving one long run to the end."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)  # stable: file order otherwise
+
+
 def _world(world: WorldConfig | None, fields: dict) -> WorldConfig:
     base = WorldConfig() if world is None else world
     return dataclasses.replace(base, **fields) if fields else base

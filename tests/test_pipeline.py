@@ -373,6 +373,30 @@ def test_tracking_logs_a_parent_run_and_one_run_per_method_and_seed_with_overlay
     assert kind == ("custom_model_development",)
 
 
+def test_every_stage_depends_on_the_code_it_imports():
+    """A code change reruns every stage whose output it can change: each stage's deps in dvc.yaml
+    cover the hgd and pipeline files its command imports (each checked in a fresh interpreter)."""
+    stages = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
+    probe = ("import runpy, sys; sys.argv = ['x', '--help']\n"
+             "try: runpy.run_module(sys.argv.pop(), run_name='probe')\nexcept SystemExit: pass\n"
+             "print('\\n'.join(m.__file__ for m in list(sys.modules.values()) if getattr(m, '__file__', None)))")
+    checked = set()
+    for name, stage in stages.items():
+        body = stage.get("do", stage)
+        module = body["cmd"].split()[2]
+        if module in checked:
+            continue
+        checked.add(module)
+        out = subprocess.run([sys.executable, "-c", probe.replace("sys.argv.pop()", repr(module))], cwd=ROOT,
+                             env=ENV, capture_output=True, text=True, check=True).stdout
+        files = [Path(f).resolve() for f in out.split()]
+        imported = {f.relative_to(ROOT).as_posix() for f in files if f.stat().st_size  # pipeline/__init__.py is empty
+                    and (f.is_relative_to(ROOT / "hgd") or f.is_relative_to(ROOT / "pipeline"))}
+        deps = [d for d in body["deps"] if not d.startswith(("outputs", "$"))]
+        uncovered = sorted(f for f in imported if not any(f == d or f.startswith(d.rstrip("/") + "/") for d in deps))
+        assert not uncovered, f"stage {name} ({module}) imports files its deps leave out: {uncovered}"
+
+
 # -- command lines -----------------------------------------------------------------------
 def test_stage_command_line_reports_bad_input_clearly():
     run = subprocess.run([sys.executable, "-m", "pipeline.rollout", "method=bc"], cwd=ROOT, env=ENV,

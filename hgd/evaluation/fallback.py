@@ -37,6 +37,7 @@ from hgd.experts.human import HumanConfig, SimulatedHuman
 from hgd.experts.scripted import ExpertConfig, ScriptedExpert
 from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout
+from hgd.validate import Range, check_number
 from hgd.world.sim import WeaveSim
 
 FALLBACKS = ("brake", "expert")
@@ -125,8 +126,7 @@ class FallbackPolicy:
         self.novice, self.fallback, self.driver, self.person = novice, fallback, driver or ExpertConfig(), person
         self.tau = _level("tau", tau)
         self.multiple = _level("multiple", multiple, infinite=True)
-        if isinstance(hold_s, bool) or not isinstance(hold_s, (int, float)) or not 0 <= hold_s < math.inf:
-            raise ConfigError(f"fallback: hold_s must be a finite number of seconds >= 0, got {hold_s!r}")
+        check_number("fallback: hold_s (seconds)", hold_s, Range(0, math.inf, high_open=True))
         self.hold_s = float(hold_s)
 
     @property

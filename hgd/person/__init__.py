@@ -6,16 +6,12 @@
   window    Session: the session window, its overlay, pacing and quit handling
   session   collect_with_person: a person's collection around hgd.algorithms.rollout.collect
 
-HG-DAgger's gate for a person is hgd.algorithms.gates.PersonGate. The window and the
-session (which import highway-env for its viewer) are imported from their modules.
+HG-DAgger's gate for a person is hgd.algorithms.gates.PersonGate. Only the settings are
+imported here: devices, expert, window and session import pygame (and the window
+highway-env's viewer), so they are imported from their modules and a pipeline stage that
+reads the settings loads neither.
 """
 
 from hgd.person.config import PERSON_KINDS, JoystickConfig, KeyboardConfig, SessionConfig, default_input
-from hgd.person.devices import Command, InputDevice, InputLost, JoystickInput, KeyboardInput, make_input
-from hgd.person.expert import FailSafeGate, PersonExpert, make_person_gate
 
-__all__ = [
-    "PERSON_KINDS", "Command", "FailSafeGate", "InputDevice", "InputLost", "JoystickConfig", "JoystickInput",
-    "KeyboardConfig", "KeyboardInput", "PersonExpert", "SessionConfig", "default_input", "make_input",
-    "make_person_gate",
-]
+__all__ = ["PERSON_KINDS", "JoystickConfig", "KeyboardConfig", "SessionConfig", "default_input"]

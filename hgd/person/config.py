@@ -14,9 +14,6 @@ import warnings
 from dataclasses import dataclass
 from typing import Any
 
-os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
-import pygame
-
 from hgd.errors import ConfigError
 from hgd.validate import Range, check_number, check_ranges, number
 
@@ -42,13 +39,21 @@ def _check(config: Any, section: str) -> None:
         raise ConfigError(f"{section}.cruise_speed {config.cruise_speed!r} lies outside speed_range {list(speed_range)!r}")
 
 
+def _pygame() -> Any:
+    """pygame, imported when a key name is checked (a stage without a person never loads it)."""
+    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+    import pygame
+
+    return pygame
+
+
 def _key_code(name: Any, field: str) -> int:
     if not isinstance(name, str) or not name:
         raise ConfigError(f"{field} must be a pygame key name such as 'left' or 'space', got {name!r}")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # key_code works before pygame.init() but warns
         try:
-            return pygame.key.key_code(name)
+            return _pygame().key.key_code(name)
         except ValueError:
             raise ConfigError(f"{field}: unknown key name {name!r} (pygame key names: 'left', 'a', 'space', "
                               "'return', 'left shift', ...)") from None
@@ -86,7 +91,7 @@ class KeyboardConfig:
         for name, code in codes.items():
             if code in seen:
                 raise ConfigError(f"{section}.{name} and {section}.{seen[code]} are the same key {getattr(self, name)!r}")
-            if code == pygame.K_ESCAPE:
+            if code == _pygame().K_ESCAPE:
                 raise ConfigError(f"{section}.{name}: 'escape' is reserved for quitting the session")
             seen[code] = name
         _check(self, section)
@@ -145,12 +150,17 @@ class JoystickConfig:
         _check(self, section)
 
 
-def default_input(kind: str) -> KeyboardConfig | JoystickConfig:
+def input_type(kind: str) -> type[KeyboardConfig] | type[JoystickConfig]:
+    """The settings class of a person's device kind (without building one: that checks key names)."""
     if kind == "keyboard":
-        return KeyboardConfig()
+        return KeyboardConfig
     if kind == "joystick":
-        return JoystickConfig()
+        return JoystickConfig
     raise ConfigError(f"expert.kind {kind!r} is not a person's device (known: {', '.join(PERSON_KINDS)})")
+
+
+def default_input(kind: str) -> KeyboardConfig | JoystickConfig:
+    return input_type(kind)()
 
 
 @dataclass(frozen=True)
