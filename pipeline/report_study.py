@@ -38,8 +38,10 @@ def study_section(path: Path = STUDY_JSON) -> list[str]:
         return [f"*The condition study could not be read* (`{_name(path)}`: {exc}); produce it again with {HOW}.", ""]
     if not conds:
         return [f"*The condition study in `{_name(path)}` has no factorial condition*; produce it with {HOW}.", ""]
+    commits = sorted({str(c["git_commit"])[:7] for c in study["conditions"] if c.get("git_commit")})
+    computed = f", computed at commit {', '.join(commits)}" if commits else ""
     lines = [f"From `{_name(path)}`: {len(conds)} factorial conditions over training seeds "
-             f"{', '.join(map(str, study.get('seeds', [])))}.", "",
+             f"{', '.join(map(str, study.get('seeds', [])))}{computed}.", "",
              "| claim | holds | fails | undecided |", "|---|---|---|---|"]
     for k in CLAIMS:
         words = [verdict_word((c.get("claims") or {}).get(k, {}).get("holds")) for c in conds]

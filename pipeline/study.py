@@ -145,6 +145,7 @@ def summary_entry(cond: dict, results: dict) -> dict:
         "claims": results.get("claims", {}),
         "safety": results.get("safety"),
         "tau": results.get("tau"),
+        "git_commit": results.get("git_commit"),  # the code that computed it (its report stage's HEAD)
     }
 
 
