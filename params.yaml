@@ -155,7 +155,7 @@ methods:
   ensembledagger:
     name: ensembledagger
     robot:
-      tau_doubt: 0.02
+      tau_doubt: 0.01
       tau_discrepancy: 0.05
   thriftydagger:
     name: thriftydagger

@@ -16,7 +16,7 @@ defaults:
 # protocol.methods; params.yaml files each key under the method that reads it): why each default
 # is what it is: hgd.algorithms.gates.RobotGateConfig.
 robot:
-  tau_doubt: 0.02  # EnsembleDAgger's doubt threshold (the committed five-seed run's mean learned tau, 0.021, rounded)
+  tau_doubt: 0.01  # EnsembleDAgger's doubt threshold (the committed five-seed run's mean learned tau, 0.0147, rounded)
   tau_discrepancy: 0.05  # EnsembleDAgger's action-discrepancy threshold (0.2 m drift in 1 s at 4.5 m/s)
   alpha: 0.01  # ThriftyDAgger's target intervention rate (Hoque et al.'s default)
   risk_horizon_s: 2.5  # ThriftyDAgger's risk horizon (the human gate's ttc)

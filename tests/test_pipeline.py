@@ -150,7 +150,7 @@ def test_committed_params_yaml_is_the_composition_of_conf():
     assert list(committed["chain"]) == [f"{m}-{i}" for m in ALL_METHODS for i in range(1, 6)]
     # each robot-gated method's settings live under its name, only the keys its gate reads
     assert "robot" not in committed
-    assert committed["methods"]["ensembledagger"]["robot"] == {"tau_doubt": 0.02, "tau_discrepancy": 0.05}
+    assert committed["methods"]["ensembledagger"]["robot"] == {"tau_doubt": 0.01, "tau_discrepancy": 0.05}
     assert set(committed["methods"]["thriftydagger"]["robot"]) == {"alpha", "risk_horizon_s", "agreement_tolerance"}
 
 

@@ -79,7 +79,7 @@ def test_robot_config_refuses_bad_values_naming_the_key(key, value):
 
 def test_robot_config_defaults_are_valid_and_agreement_may_be_learned():
     c = RobotGateConfig()
-    assert (c.tau_doubt, c.tau_discrepancy, c.alpha, c.risk_horizon_s, c.agreement_tolerance) == (0.02, 0.05, 0.01, 2.5,
+    assert (c.tau_doubt, c.tau_discrepancy, c.alpha, c.risk_horizon_s, c.agreement_tolerance) == (0.01, 0.05, 0.01, 2.5,
                                                                                                    None)
     assert RobotGateConfig(agreement_tolerance=0.02).agreement_tolerance == 0.02
 

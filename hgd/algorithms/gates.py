@@ -180,10 +180,10 @@ class RobotGateConfig:
     tau_doubt        EnsembleDAgger's doubt threshold tau_d. HG-DAgger's learned tau is the natural
                      value but exists only after HG-DAgger's run; the rule is a fixed number, the
                      mean learned tau of the committed five-seed paper run rounded to one significant
-                     digit, so ensembledagger does not wait on hgdagger: 0.02 (the run with the
-                     envelope-respecting permitted set: mean 0.021, 0.0014 .. 0.079 over seeds; the
-                     earlier run with max_heading 0.35 had 0.79e-3, the previous default 1e-3).
-                     Pass a seed's own tau to tie the two.
+                     digit, so ensembledagger does not wait on hgdagger: 0.01 (the run after the
+                     novice stopped reading features constant in D: mean 0.0147, 0.0008 .. 0.024 over
+                     seeds; before it, with the envelope-respecting permitted set, mean 0.021 gave
+                     0.02; with max_heading 0.35, 0.79e-3 gave 1e-3). Pass a seed's own tau to tie the two.
     tau_discrepancy  EnsembleDAgger's tau_c on ||pi_N(o) - pi_H(o)||_2 (rad and m/s; the speed
                      commands agree to < 1e-5 m/s on D_BC, so it is the steering's): the steering
                      disagreement that, held for 1 s at the expert's 4.5 m/s with the 2.65 m wheelbase,
@@ -203,7 +203,7 @@ class RobotGateConfig:
 
     # Ranges (hgd.validate): the thresholds are positive, (0, 1e6], far above any doubt or action
     # gap (doubts of N_1 ~1e-3, actions within rad and m/s of each other); the horizon is at most an hour
-    tau_doubt: float = number(0.02, 0, 1_000_000, low_open=True)  # (0, 1e6]
+    tau_doubt: float = number(0.01, 0, 1_000_000, low_open=True)  # (0, 1e6]
     tau_discrepancy: float = number(0.05, 0, 1_000_000, low_open=True)  # (0, 1e6]
     alpha: float = number(0.01, 0, 1, low_open=True, high_open=True)  # (0, 1)
     risk_horizon_s: float = number(2.5, 0, 3600, low_open=True)  # s, (0, 3600]
