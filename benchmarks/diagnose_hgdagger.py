@@ -14,6 +14,8 @@ For each training seed of a finished job (a study condition's folder, or outputs
              steering on the recovery label against the neighbours' label: N = a label + (1 - a)
              neighbours (1: the recovery is learnt; 0.5: an average; 0: lane keeping wins)
   error      median |N_{i+1} - recovery label| and |N_i - recovery label| (rad)
+  spill      median |N - D_BC's label| at those D_BC neighbours, for N_{i+1} and N_i (rad): does
+             learning the recovery change the lane keeping next to it?
   collisions N_{i+1}'s learning-curve collision rate (collisions /m; eval/hgdagger/seed_s/curve.json)
 
     python benchmarks/diagnose_hgdagger.py DIR [DIR ...] [epochs=1,2]
@@ -63,9 +65,13 @@ def epoch_row(root: Path, seed: int, epoch: int) -> dict | None:
     d = label - neighbours
     far = np.abs(d) > OPPOSITE  # where the two sources disagree: which one does N_{i+1} follow?
     a = float(np.dot((steer_after - neighbours)[far], d[far]) / np.dot(d[far], d[far])) if far.any() else float("nan")
+    near = np.unique(idx)  # D_BC's lane-keeping states next to the recovery labels: does the recovery spill over?
+    bc_label = bc.expert_action[near, 0]
     return {"labels": len(new), "conflict": float(conflict.mean()), "gap": float(np.median(np.abs(d))), "a": a,
             "error_after": float(np.median(np.abs(steer_after - label))),
-            "error_before": float(np.median(np.abs(steer_before - label)))}
+            "error_before": float(np.median(np.abs(steer_before - label))),
+            "bc_after": float(np.median(np.abs(after.act(bc.obs[near])[:, 0] - bc_label))),
+            "bc_before": float(np.median(np.abs(before.act(bc.obs[near])[:, 0] - bc_label)))}
 
 
 def curve_collisions(root: Path, seed: int, novice_index: int) -> float | None:
@@ -84,8 +90,8 @@ def main(argv: list[str]) -> None:
         raise SystemExit(__doc__)
     epochs = [int(e) for e in args.get("epochs", "1,2").split(",")]
     print("| job | seed | epoch i | labels | conflict | gap (rad) | a | |N_{i+1} − label| | |N_i − label| "
-          "| N_{i+1} collisions /m |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "| spill N_{i+1} | spill N_i | N_{i+1} collisions /m |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     summary: dict[int, list[dict]] = {e: [] for e in epochs}
     for root in roots:
         seeds = sorted(int(p.stem.split("_")[1]) for p in (root / "seed" / "datasets").glob("seed_*.npz"))
@@ -97,7 +103,8 @@ def main(argv: list[str]) -> None:
                 coll = curve_collisions(root, seed, epoch + 1)
                 summary[epoch].append(row)
                 print(f"| {root.name} | {seed} | {epoch} | {row['labels']:,} | {row['conflict']:.0%} | {row['gap']:.3f} "
-                      f"| {row['a']:.2f} | {row['error_after']:.3f} | {row['error_before']:.3f} | "
+                      f"| {row['a']:.2f} | {row['error_after']:.3f} | {row['error_before']:.3f} | {row['bc_after']:.3f} "
+                      f"| {row['bc_before']:.3f} | "
                       f"{'–' if coll is None else f'{coll:.4f}'} |")
     for epoch, rows in summary.items():
         if rows:

@@ -283,7 +283,8 @@ def load_params(path: Path = PARAMS_FILE, overrides: list[str] | tuple[str, ...]
         raise ConfigError(f"{path} not found: run `python -m pipeline.params` to compose it from conf/")
     regenerate = "regenerate it with `python -m pipeline.params [overrides]`"
     try:
-        cfg = OmegaConf.create(yaml.load(path.read_bytes(), Loader=_yaml_loader()))
+        data = yaml.load(path.read_bytes(), Loader=_yaml_loader())
+        cfg = OmegaConf.create({} if data is None else data)  # an empty file, as OmegaConf.load reads it
     except (OSError, UnicodeDecodeError, yaml.YAMLError, OmegaConfBaseException) as exc:
         raise ConfigError(f"{path} is not readable YAML ({' '.join(str(exc).split())}): {regenerate}") from None
     if not isinstance(cfg, DictConfig):

@@ -44,10 +44,15 @@ if TYPE_CHECKING:  # highway-env is imported by the env's first gym.make, not by
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """The slow end-to-end tests first. Under `-n 2 --maxschedchunk 1` (scripts/test.sh) a worker
-    takes the next test when it finishes one, so the long runs start at once, one per core, and
-    the many short tests fill in around them instead of leaving one long run to the end."""
-    items.sort(key=lambda item: item.get_closest_marker("slow") is None)  # stable: file order otherwise
+    """The slow end-to-end tests first, the longest (`slow(seconds=...)`, a rough figure) at the
+    head. Under `-n 2 --maxschedchunk 1` (scripts/test.sh) a worker takes the next test when it
+    finishes one, so the long runs start at once, one per core, and the many short tests fill in
+    around them instead of leaving one long run to the end."""
+    def order(item: pytest.Item) -> tuple[bool, float]:
+        slow = item.get_closest_marker("slow")
+        return slow is None, -(slow.kwargs.get("seconds", 0) if slow else 0)
+
+    items.sort(key=order)  # stable: file order otherwise
 
 
 def _world(world: WorldConfig | None, fields: dict) -> WorldConfig:

@@ -432,7 +432,7 @@ def _dvc(repo: Path, *args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "dvc", *args], cwd=repo, env=ENV, capture_output=True, text=True)
 
 
-@pytest.mark.slow
+@pytest.mark.slow(seconds=150)  # the suite's longest test: it starts first (tests/conftest.py)
 def test_dvc_repro_runs_the_smoke_protocol_and_reruns_only_what_changed(tmp_path):
     repo = _repo_copy(tmp_path)
     # four of the five methods (EnsembleDAgger's stages are the same functions; its run through the
