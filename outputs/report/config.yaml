@@ -148,7 +148,7 @@ tracking:
   uri: sqlite:///outputs/mlflow.db
   experiment: hgd
 robot:
-  tau_doubt: 0.02
+  tau_doubt: 0.01
   tau_discrepancy: 0.05
   alpha: 0.01
   risk_horizon_s: 2.5
