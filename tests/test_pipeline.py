@@ -158,6 +158,12 @@ def test_params_compose_the_methods_a_run_compares(tmp_path):
     doc = params_document(C.compose([*SMOKE, "protocol.methods=[bc,dagger,hgdagger]"]))
     assert list(doc["methods"]) == ["bc", "dagger", "hgdagger"] and "robot" not in doc
     assert {c["method"] for c in doc["chain"].values()} == {"bc", "dagger", "hgdagger"}
+    # the DAG's wiring across epochs (the DVC end-to-end test runs one epoch): epoch 2 reads epoch 1's
+    # D and N_2, epoch 1 the shared D_BC and N_1
+    first, second = doc["chain"]["dagger-1"], doc["chain"]["dagger-2"]
+    assert (second["dataset_in"], second["novice_in"]) == (first["dataset"], first["novice"])
+    assert (first["dataset_in"], first["novice_in"]) == ("outputs/seed/datasets", "outputs/seed/novices")
+    assert first["dataset"] == "outputs/dagger/epoch_1/datasets" != doc["chain"]["bc-1"]["dataset"]
     path = tmp_path / "params.yaml"
     path.write_text(yaml.safe_dump(params_document(C.compose([*SMOKE, "robot.alpha=0.05",
                                                               "protocol.methods=[bc,dagger,hgdagger,thriftydagger]"]))))
@@ -437,8 +443,9 @@ def test_dvc_repro_runs_the_smoke_protocol_and_reruns_only_what_changed(tmp_path
     repo = _repo_copy(tmp_path)
     # four of the five methods (EnsembleDAgger's stages are the same functions; its run through the
     # stages is test_a_robot_gated_method_runs_through_the_pipeline_with_its_burden): a shorter DAG
-    subprocess.run([sys.executable, "-m", "pipeline.params", *SMOKE, "protocol.methods=[bc,dagger,hgdagger,thriftydagger]"],
-                   cwd=repo, env=ENV, check=True, capture_output=True)
+    # and one epoch: 27 stages (the per-epoch stages of the smoke protocol's two epochs are the same commands)
+    subprocess.run([sys.executable, "-m", "pipeline.params", *SMOKE, "protocol.methods=[bc,dagger,hgdagger,thriftydagger]",
+                    "protocol.epochs=1"], cwd=repo, env=ENV, check=True, capture_output=True)
 
     first = _dvc(repo, "repro")
     assert first.returncode == 0, first.stdout[-3000:] + first.stderr[-3000:]
@@ -451,23 +458,27 @@ def test_dvc_repro_runs_the_smoke_protocol_and_reruns_only_what_changed(tmp_path
     second = _dvc(repo, "repro")
     assert second.returncode == 0 and "Running stage" not in second.stdout
 
+    # a setting reruns the stages that read it (dvc status: the stages whose own params changed)
+    # and those after them; DAgger's schedule and a robot-gated method's keys live under the method
+    def changed_by(edit) -> set[str]:
+        edit(params)
+        (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+        status = _dvc(repo, "status", "--json")
+        assert status.returncode == 0, status.stderr[-3000:]
+        return set(json.loads(status.stdout)) - {"report", "track"}  # these two read params.yaml whole
+
     params = yaml.safe_load((repo / "params.yaml").read_text())
-    params["methods"]["dagger"]["schedule"]["decay"] = 0.5
-    (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    schedule = changed_by(lambda p: p["methods"]["dagger"]["schedule"].update(initial=0.5))  # beta_1: epoch 1 changes
+    assert schedule == {"rollout@dagger-1"}, schedule
+    robot = changed_by(lambda p: p["methods"]["thriftydagger"]["robot"].update(alpha=0.05)) - schedule
+    assert robot == {"rollout@thriftydagger-1"}, robot
     third = _dvc(repo, "repro")
     assert third.returncode == 0, third.stderr[-3000:]
     ran = {line.split("'")[1] for line in third.stdout.splitlines() if line.startswith("Running stage")}
-    assert {"rollout@dagger-1", "rollout@dagger-2", "train@dagger-2", "evaluate@dagger"} <= ran
-    assert not any(s.endswith(("@bc-1", "@bc-2", "@hgdagger-1", "@hgdagger-2")) for s in ran), ran
-    assert not ({"seed", "train_initial", "threshold", "risk", "evaluate@bc", "evaluate@hgdagger"} & ran), ran
-    # a robot-gated method's setting lives under its name: changing it reruns that method only
-    params["methods"]["thriftydagger"]["robot"]["alpha"] = 0.05
-    (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    fourth = _dvc(repo, "repro")
-    assert fourth.returncode == 0, fourth.stderr[-3000:]
-    ran = {line.split("'")[1] for line in fourth.stdout.splitlines() if line.startswith("Running stage")}
-    assert {"rollout@thriftydagger-1", "evaluate@thriftydagger", "fallback@thriftydagger"} <= ran
-    assert all("thriftydagger" in s or s in ("compare", "report", "track") for s in ran), ran
+    assert {"rollout@dagger-1", "train@dagger-1", "evaluate@dagger", "evaluate@thriftydagger",
+            "fallback@thriftydagger"} <= ran
+    assert all(s.endswith(("dagger-1", "@dagger", "@thriftydagger")) and "hgdagger" not in s
+               or s in ("compare", "report", "track") for s in ran), ran
     metrics = {p.name: p.read_bytes() for p in (repo / "outputs" / "metrics").glob("*-bc-*.json")}
     assert metrics and all(b"wall_time" not in v for v in metrics.values()), "timings live apart from metrics"
 
