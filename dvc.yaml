@@ -3,7 +3,8 @@
 # from params.yaml, composed from conf/ by `python -m pipeline.params [overrides]`; `chain`
 # there lists the per-epoch stages with their folders (pipeline.plan). A stage's code deps are
 # its pipeline modules and the whole hgd library, which every stage imports (through
-# pipeline.config); tests/test_pipeline.py checks that they cover what each stage imports.
+# pipeline.config); tests/test_pipeline.py checks that they cover what each stage's module imports
+# at load time (an import inside a function is not seen by that check).
 stages:
   seed:
     desc: "D_BC: the expert drives alone"
@@ -140,8 +141,9 @@ stages:
     cmd: python -m pipeline.report
     # params.yaml: the report carries the resolved config and its hash; study.json: its "Where the claims hold" tables
     deps: [pipeline/report.py, pipeline/results.py, pipeline/report_study.py, pipeline/report_beyond.py,
-           pipeline/markdown.py, pipeline/common.py, pipeline/config.py, pipeline/artifacts.py, pipeline/plan.py, hgd, params.yaml, outputs/eval, outputs/threshold, outputs/risk,
-           outputs/compare, outputs/fallback, outputs/study/study.json]  # params.yaml: the report carries the resolved config and its hash; study.json: its "Where the claims hold" tables
+           pipeline/markdown.py, pipeline/common.py, pipeline/config.py, pipeline/artifacts.py, pipeline/plan.py, hgd,
+           params.yaml, outputs/eval, outputs/threshold, outputs/risk, outputs/compare, outputs/fallback,
+           outputs/study/study.json]
     outs:
       - outputs/report:
           cache: false

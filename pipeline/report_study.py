@@ -60,7 +60,8 @@ def study_section(path: Path = STUDY_JSON) -> list[str]:
 
 
 def _r5(study: dict) -> str:
-    """Where DAgger's progress collapses: random evaluation starts with nominal training starts."""
+    """DAgger's progress with random evaluation starts and lane-centre training starts against the
+    other conditions, and what is known of why it was lower there."""
     def progress(c: dict) -> float | None:
         return ((c["methods"].get("dagger") or {}).get("final", {}).get("progress") or {}).get("mean")
 
@@ -87,7 +88,7 @@ def _r5(study: dict) -> str:
                    "(`hgd.novice.config.input_scale`). Before that fix the same split was "
                    f"{before['split'][0]:.2f} against {before['split'][1]:.2f}, and "
                    f"{before['r5'][0]:.2f}–{before['r5'][1]:.2f} in the R5 conditions; the main effects above give "
-                   "DAgger's progress by factor with intervals today. Label degradation under shared control was "
+                   "DAgger's progress by factor with intervals today; what remains of the gap is not diagnosed. Label degradation under shared control was "
                    "ruled out separately (the same script's default mode).")
 
 

@@ -91,7 +91,8 @@ def compose_condition(cond: dict, seeds: list[int]) -> DictConfig:
 
 
 def _library_digest() -> str:
-    """sha256 of the hgd library's sources: a condition computed by other code is not finished."""
+    """sha256 of the hgd library's sources: a condition computed by another version of the library
+    is not finished (the pipeline/ glue that writes its files is not part of it)."""
     digest = hashlib.sha256()
     for path in sorted((C.ROOT / "hgd").rglob("*.py")):
         digest.update(path.relative_to(C.ROOT).as_posix().encode() + b"\0" + path.read_bytes())

@@ -45,9 +45,11 @@ if TYPE_CHECKING:  # highway-env is imported by the env's first gym.make, not by
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """The slow end-to-end tests first, the longest (`slow(seconds=...)`, a rough figure) at the
-    head. Under `-n 2 --maxschedchunk 1` (scripts/test.sh) a worker takes the next test when it
-    finishes one, so the long runs start at once, one per core, and the many short tests fill in
-    around them instead of leaving one long run to the end."""
+    head. Under `-n 2 --maxschedchunk 1` (scripts/test.sh) xdist gives each worker two tests to
+    start with and tops its queue up to two, one test at a time, as it finishes them: so the
+    longest run starts at once on one core (with one short test queued behind it), the other slow
+    runs go to the other core, and the many short tests fill in around them instead of leaving
+    one long run to the end."""
     def order(item: pytest.Item) -> tuple[bool, float]:
         slow = item.get_closest_marker("slow")
         return slow is None, -(slow.kwargs.get("seconds", 0) if slow else 0)

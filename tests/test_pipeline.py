@@ -381,10 +381,10 @@ def test_tracking_logs_a_parent_run_and_one_run_per_method_and_seed_with_overlay
 
 def test_every_stage_depends_on_the_code_it_imports():
     """A code change reruns every stage whose output it can change: each stage's deps in dvc.yaml
-    cover the hgd and pipeline files its command imports (each checked in a fresh interpreter)."""
+    cover the hgd and pipeline files its command's module imports when it loads (each checked in
+    a fresh interpreter; an import inside a function is not seen here)."""
     stages = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
-    probe = ("import runpy, sys; sys.argv = ['x', '--help']\n"
-             "try: runpy.run_module(sys.argv.pop(), run_name='probe')\nexcept SystemExit: pass\n"
+    probe = ("import importlib, sys; importlib.import_module(sys.argv[1])\n"
              "print('\\n'.join(m.__file__ for m in list(sys.modules.values()) if getattr(m, '__file__', None)))")
     checked = set()
     for name, stage in stages.items():
@@ -393,7 +393,7 @@ def test_every_stage_depends_on_the_code_it_imports():
         if module in checked:
             continue
         checked.add(module)
-        out = subprocess.run([sys.executable, "-c", probe.replace("sys.argv.pop()", repr(module))], cwd=ROOT,
+        out = subprocess.run([sys.executable, "-c", probe, module], cwd=ROOT,
                              env=ENV, capture_output=True, text=True, check=True).stdout
         files = [Path(f).resolve() for f in out.split()]
         imported = {f.relative_to(ROOT).as_posix() for f in files if f.stat().st_size  # pipeline/__init__.py is empty
@@ -458,27 +458,38 @@ def test_dvc_repro_runs_the_smoke_protocol_and_reruns_only_what_changed(tmp_path
     second = _dvc(repo, "repro")
     assert second.returncode == 0 and "Running stage" not in second.stdout
 
-    # a setting reruns the stages that read it (dvc status: the stages whose own params changed)
-    # and those after them; DAgger's schedule and a robot-gated method's keys live under the method
-    def changed_by(edit) -> set[str]:
-        edit(params)
+    # a setting reruns the stages that read it and those after them, and nothing else: DAgger's
+    # schedule and a robot-gated method's keys live under the method. Each edit alone is checked
+    # with a dry run (--force-downstream: what a real change of the outputs would reach), then
+    # both together with one real run.
+    def reached(edit) -> set[str]:
+        edited = yaml.safe_load((repo / "params.yaml").read_text())
+        edit(edited)
+        (repo / "params.yaml").write_text(yaml.safe_dump(edited, sort_keys=False))
+        dry = _dvc(repo, "repro", "--dry", "--force-downstream")
+        assert dry.returncode == 0, dry.stderr[-3000:]
         (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-        status = _dvc(repo, "status", "--json")
-        assert status.returncode == 0, status.stderr[-3000:]
-        return set(json.loads(status.stdout)) - {"report", "track"}  # these two read params.yaml whole
+        return {line.split("'")[1] for line in dry.stdout.splitlines() if line.startswith("Running stage")}
+
+    def schedule(p: dict) -> None:
+        p["methods"]["dagger"]["schedule"]["initial"] = 0.5  # beta_1: epoch 1 changes
+
+    def robot(p: dict) -> None:
+        p["methods"]["thriftydagger"]["robot"]["alpha"] = 0.05
 
     params = yaml.safe_load((repo / "params.yaml").read_text())
-    schedule = changed_by(lambda p: p["methods"]["dagger"]["schedule"].update(initial=0.5))  # beta_1: epoch 1 changes
-    assert schedule == {"rollout@dagger-1"}, schedule
-    robot = changed_by(lambda p: p["methods"]["thriftydagger"]["robot"].update(alpha=0.05)) - schedule
-    assert robot == {"rollout@thriftydagger-1"}, robot
+    after = {"compare", "report", "track"}
+    for edit, m in ((schedule, "dagger"), (robot, "thriftydagger")):
+        expected = {f"{s}@{m}-1" for s in ("rollout", "aggregate", "train")} | {f"evaluate@{m}", f"fallback@{m}"}
+        assert reached(edit) == expected | after, m
+    schedule(params)
+    robot(params)
+    (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     third = _dvc(repo, "repro")
     assert third.returncode == 0, third.stderr[-3000:]
     ran = {line.split("'")[1] for line in third.stdout.splitlines() if line.startswith("Running stage")}
-    assert {"rollout@dagger-1", "train@dagger-1", "evaluate@dagger", "evaluate@thriftydagger",
-            "fallback@thriftydagger"} <= ran
-    assert all(s.endswith(("dagger-1", "@dagger", "@thriftydagger")) and "hgdagger" not in s
-               or s in ("compare", "report", "track") for s in ran), ran
+    assert ran == {f"{s}@{m}" for s in ("rollout", "aggregate", "train") for m in ("dagger-1", "thriftydagger-1")} | {
+        f"{s}@{m}" for s in ("evaluate", "fallback") for m in ("dagger", "thriftydagger")} | after, ran
     metrics = {p.name: p.read_bytes() for p in (repo / "outputs" / "metrics").glob("*-bc-*.json")}
     assert metrics and all(b"wall_time" not in v for v in metrics.values()), "timings live apart from metrics"
 

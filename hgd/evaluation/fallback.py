@@ -35,9 +35,9 @@ from hgd.evaluation.config import EvalConfig
 from hgd.evaluation.driving import summarise
 from hgd.experts.human import HumanConfig, SimulatedHuman
 from hgd.experts.scripted import ExpertConfig, ScriptedExpert
+from hgd.validate import Range, check_number
 from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout
-from hgd.validate import Range, check_number
 from hgd.world.sim import WeaveSim
 
 FALLBACKS = ("brake", "expert")

@@ -133,8 +133,9 @@ def check_finite(name: str, array: np.ndarray) -> None:
 
 def input_scale(obs_std: np.ndarray) -> np.ndarray:
     """Float64 factor the centred observation is multiplied by: 1 / std, and 0 for a feature
-    whose std is at STD_FLOOR (constant in the training data). A network cannot learn what a
-    feature that never varied means, so it does not read it: lane-centre training rollouts run
+    whose std is at STD_FLOOR (1e-3 in its own units: constant in the training data to a
+    millimetre, a milliradian or a mm/s). A network cannot learn what a feature that did not
+    vary means, so it does not read it: lane-centre training rollouts run
     at one speed, and a test start at another speed would otherwise read hundreds of floor-sized
     standard deviations through untrained first-layer weights."""
     std = np.asarray(obs_std, dtype=np.float32)

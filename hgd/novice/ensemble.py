@@ -239,7 +239,8 @@ class Ensemble:
         observations: (N, obs_dim), actions: (N, act_dim), finite numbers; obs_dim and
         act_dim are taken from them. A random validation_fraction of the rows is held
         out (shared by all members); observations and actions are normalised by the
-        mean and std of the training rows. Every member is initialised differently
+        mean and std of the training rows, and an observation feature whose std is at the
+        STD_FLOOR (1e-3, in its own units) is not read (config.input_scale). Every member is initialised differently
         and, with config.bootstrap, trains on its own bootstrap resample; all are
         stepped together by Adam on the sum over members of each member's MSE in
         normalised action units. After each epoch `progress(epoch, mean validation
