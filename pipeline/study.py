@@ -23,6 +23,7 @@ import itertools
 import json
 import sys
 from concurrent.futures import ProcessPoolExecutor
+from functools import cache
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -90,9 +91,11 @@ def compose_condition(cond: dict, seeds: list[int]) -> DictConfig:
         raise ConfigError(f"study condition {cond['name']!r}: {exc}") from None
 
 
+@cache
 def _library_digest() -> str:
     """sha256 of the hgd library's sources: a condition computed by another version of the library
-    is not finished (the pipeline/ glue that writes its files is not part of it)."""
+    is not finished (the pipeline/ glue that writes its files is not part of it). Read once per
+    process: the sources do not change during a study."""
     digest = hashlib.sha256()
     for path in sorted((C.ROOT / "hgd").rglob("*.py")):
         digest.update(path.relative_to(C.ROOT).as_posix().encode() + b"\0" + path.read_bytes())
