@@ -4,16 +4,14 @@ from __future__ import annotations
 
 from hgd.errors import ConfigError
 from hgd.protocol import aggregate
-from pipeline.artifacts import read_records, write_bytes
+from pipeline.artifacts import write_bytes
 from pipeline.common import StageContext, run_stage
 
 
 def run(ctx: StageContext, method: str, epoch: int) -> dict:
     if epoch < 1:
         raise ConfigError(f"pipeline.aggregate: epochs start at 1 (epoch 0 is the seed stage), got epoch={epoch}")
-    previous = read_records(ctx.layout.dataset(method if epoch > 1 else None, epoch - 1),
-                            "seed" if epoch == 1 else f"aggregate (method={method} epoch={epoch - 1})")
-    new = read_records(ctx.layout.rollout(method, epoch), f"rollout (method={method} epoch={epoch})")
+    previous, new = ctx.dataset(method if epoch > 1 else None, epoch - 1), ctx.rollout(method, epoch)
     dataset = aggregate([previous, new])
     write_bytes(ctx.layout.dataset(method, epoch), dataset.to_bytes())
     return {"labels": dataset.n_labels, "added": new.n_labels}

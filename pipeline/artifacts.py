@@ -190,6 +190,11 @@ class Layout:
         """A stage's wall times (not a DVC output: they differ on every run)."""
         return self.root / "timings" / f"{stage}.json"
 
+    @property
+    def tracking_record(self) -> Path:
+        """The track stage's record of the MLflow run it logged (not in git: every clone logs its own)."""
+        return self.root / "tracking" / "run.json"
+
 
 def read_records(path: Path, made_by: str) -> Records:
     _require(path, made_by)

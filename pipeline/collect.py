@@ -33,7 +33,7 @@ from pipeline import config as C
 from pipeline.artifacts import Layout, write_bytes
 from pipeline.common import StageContext, relative, run_guarded
 from pipeline.config import ROOT
-from pipeline.job import epoch_stages
+from pipeline.stages import epoch_stages
 
 ARGS = ("method", "epoch", "novice", "root", "train")
 
@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None, *, show_progress: bool = True) -> dict[s
     if epoch == 0:
         stages = [("seed", seed, {}), ("train-0", train.run, {"epoch": 0})]
     else:
-        stages = epoch_stages(method, epoch)
+        stages = epoch_stages(method, epoch, cfg.protocol.epochs)
         stages[0] = (stages[0][0], stages[0][1], {**stages[0][2], "novice_path": novice})
     if not train_after:
         stages = stages[:1]

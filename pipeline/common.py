@@ -23,11 +23,15 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+import yaml
 from omegaconf import DictConfig, OmegaConf
 
-from hgd.errors import HgdError
-from pipeline.artifacts import Layout, write_json
-from pipeline.config import ROOT, load_params
+from hgd.algorithms.records import Records
+from hgd.errors import ConfigError, HgdError
+from hgd.novice.ensemble import Ensemble
+from pipeline.artifacts import Layout, read_novice, read_records, read_tau, write_json
+from pipeline.config import DVC_FILE, ROOT, load_params
+from pipeline.stages import made_by, plan
 
 StageFn = Callable[..., dict]
 Stage = tuple[str, StageFn, dict]  # (stage id, function, its arguments)
@@ -52,6 +56,27 @@ class StageContext:
             yield bar
         finally:
             bar.close()
+
+    # -- this seed's upstream artifacts: a missing one names the stage that makes it (pipeline.stages)
+    def dataset(self, method: str | None, epoch: int) -> Records:
+        """D after `epoch` epochs of `method` (epoch 0: D_BC)."""
+        return read_records(self.layout.dataset(method, epoch), made_by("datasets", method, epoch))
+
+    def novice(self, method: str | None, epoch: int) -> Ensemble:
+        """N_{epoch+1} of `method` (epoch 0: N_1)."""
+        return read_novice(self.layout.novice(method, epoch), made_by("novices", method, epoch))
+
+    def rollout(self, method: str, epoch: int) -> Records:
+        """D_i and I_i: every step of `method`'s rollouts in `epoch`."""
+        return read_records(self.layout.rollout(method, epoch), made_by("rollouts", method, epoch))
+
+    def tau(self) -> float | None:
+        """This seed's learned threshold (None where HG-DAgger's gate never fired)."""
+        return read_tau(self.layout.threshold(), made_by("threshold"))
+
+    def test_drives(self, method: str) -> Records:
+        """The final novice's test drives of `method` (stage evaluate)."""
+        return read_records(self.layout.evaluation(method) / "drives.npz", made_by("evaluation", method))
 
     def log_series(self, key: str, value: float, step: int) -> None:
         """A point of a curve (e.g. a learning curve with step = expert labels), tracked with the stage."""
@@ -149,6 +174,7 @@ def run_stage(
         stage_args, overrides = parse_stage_args(name, argv, takes, optional)
         cfg = load_params(overrides=overrides)
         check_stage_args(cfg, stage_args)
+        check_dag(cfg)
     except HgdError as exc:
         fail(exc)
     sid = stage_id(name, stage_args.get("method"), stage_args.get("epoch"))
@@ -180,6 +206,24 @@ def check_stage_args(cfg: DictConfig, stage_args: dict[str, Any]) -> None:
     epoch = stage_args.get("epoch")
     if epoch is not None and epoch > cfg.protocol.epochs:
         raise HgdError(f"epoch={epoch} lies outside the protocol: protocol.epochs is {cfg.protocol.epochs}")
+
+
+def check_dag(cfg: DictConfig, path: Path = DVC_FILE) -> None:
+    """dvc.yaml must hold the stage table's stages for the config's methods and epochs: a params.yaml
+    edited by hand (or an override) to another structure is refused, naming the regeneration."""
+    if not path.exists():
+        return
+    try:
+        names = set((yaml.load(path.read_bytes(), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader)) or {})
+                    .get("stages") or {})
+    except (OSError, yaml.YAMLError, AttributeError) as exc:
+        raise ConfigError(f"{path} is not a readable DAG ({' '.join(str(exc).split())}): regenerate it with "
+                          "`python -m pipeline.params [overrides]`") from None
+    wanted = {stage.stage_id(item) for stage, item in plan(tuple(cfg.protocol.methods), cfg.protocol.epochs)}
+    if names != wanted:
+        raise ConfigError(f"{path} is stale: its stages are not those of protocol.epochs={cfg.protocol.epochs} and "
+                          f"protocol.methods={list(cfg.protocol.methods)}; regenerate it with "
+                          "`python -m pipeline.params [overrides]`")
 
 
 def run_guarded(stages: list[Stage], cfg: DictConfig, layout: Layout, *, show_progress: bool = True) -> dict[str, dict]:

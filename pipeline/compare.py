@@ -25,7 +25,7 @@ from hgd.evaluation.driving import driving_performance, final_episodes, steering
 from hgd.evaluation.metrics import bhattacharyya_distance
 from hgd.protocol import make_expert
 from pipeline import config as C
-from pipeline.artifacts import MissingArtifact, read_records, write_bytes, write_json
+from pipeline.artifacts import MissingArtifact, write_bytes, write_json
 from pipeline.common import StageContext, run_stage
 from pipeline.results import compared_methods
 
@@ -51,7 +51,7 @@ def run(ctx: StageContext) -> dict:
     references = {"bhattacharyya": steering_samples(expert_drives), "bhattacharyya_ideal": steering_samples(ideal_drives)}
     methods = {}
     for method in present:
-        steering = steering_samples(read_records(layout.evaluation(method) / "drives.npz", f"evaluate (method={method})"))
+        steering = steering_samples(ctx.test_drives(method))
         methods[method] = {key: bhattacharyya_distance(steering, reference, bins=ev.steering_bins, range=span, clip=True)
                            for key, reference in references.items()}
     result: dict = {**methods, "expert": expert, "ideal": ideal_summary}

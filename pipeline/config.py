@@ -33,11 +33,11 @@ from hgd.novice.ensemble import EnsembleConfig
 from hgd.person.config import PERSON_KINDS, SessionConfig, input_type
 from hgd.protocol import ExpertSetup, MethodSetup, ProtocolConfig
 from hgd.world.config import WorldConfig, from_mapping
-from pipeline.plan import chain
 
 ROOT = Path(__file__).resolve().parent.parent
 CONF_DIR = ROOT / "conf"
 PARAMS_FILE = ROOT / "params.yaml"
+DVC_FILE = ROOT / "dvc.yaml"
 
 
 def _fields(cls: type, **retype: type | None) -> list[tuple[str, Any, Any]]:
@@ -141,8 +141,8 @@ class RootSchema:
     robot: Any = _nested(RobotGateConfig)  # the robot-gated methods' settings (ensembledagger, thriftydagger)
 
 
-# keys params.yaml carries beyond the schema: what dvc.yaml's matrix and per-method params read
-DERIVED_KEYS = ("methods", "chain")
+# keys params.yaml carries beyond the schema: the per-method params (each method's stages read its own)
+DERIVED_KEYS = ("methods",)
 
 
 def validate(cfg: DictConfig | dict) -> DictConfig:
@@ -289,8 +289,8 @@ def load_params(path: Path = PARAMS_FILE, overrides: list[str] | tuple[str, ...]
         raise ConfigError(f"{path} is not readable YAML ({' '.join(str(exc).split())}): {regenerate}") from None
     if not isinstance(cfg, DictConfig):
         raise ConfigError(f"{path} holds a {type(cfg).__name__}, not a mapping of settings: {regenerate}")
-    if not isinstance(cfg.get("methods"), DictConfig) or not isinstance(cfg.get("chain"), DictConfig):
-        raise ConfigError(f"{path} lacks methods/chain: {regenerate}")
+    if not isinstance(cfg.get("methods"), DictConfig):
+        raise ConfigError(f"{path} lacks methods: {regenerate}")
     schedule = OmegaConf.select(cfg, "methods.dagger.schedule", default=None)
     if not isinstance(schedule, DictConfig):
         raise ConfigError(f"{path} lacks methods.dagger.schedule (a mapping): {regenerate}")
@@ -304,12 +304,7 @@ def load_params(path: Path = PARAMS_FILE, overrides: list[str] | tuple[str, ...]
             cfg = OmegaConf.merge(cfg, dotlist)
         except OmegaConfBaseException as exc:
             raise ConfigError(f"overrides {' '.join(overrides)}: {str(exc).splitlines()[0]}") from None
-    checked = validate(cfg)
-    if OmegaConf.to_container(cfg.chain) != chain(checked.protocol.epochs, tuple(checked.protocol.methods)):
-        raise ConfigError(f"{path} is stale: its chain does not match protocol.epochs={checked.protocol.epochs} and "
-                          f"protocol.methods; "
-                          f"{regenerate}")
-    return checked
+    return validate(cfg)
 
 
 @cache

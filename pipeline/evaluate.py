@@ -21,7 +21,7 @@ from hgd.algorithms.burden import training_summary
 from hgd.algorithms.records import Records
 from hgd.evaluation.driving import curve_episodes, driving_performance, final_episodes, learning_curve_point
 from pipeline import config as C
-from pipeline.artifacts import read_novice, read_records, write_bytes, write_json
+from pipeline.artifacts import write_bytes, write_json
 from pipeline.common import StageContext, run_stage
 
 SERIES = ("collision_rate", "departure_rate", "stall_rate", "progress")  # logged per point, step = labels
@@ -31,10 +31,8 @@ def run(ctx: StageContext, method: str) -> dict:
     cfg, layout = ctx.cfg, ctx.layout
     world, ev, epochs = C.world(cfg), C.evaluation(cfg), C.protocol(cfg).epochs
     owners = [(None, 0)] + [(method, i) for i in range(1, epochs + 1)]
-    made_by = lambda i: "train (epoch=0)" if i == 0 else f"train (method={method} epoch={i})"  # noqa: E731
-    novices = [read_novice(layout.novice(m, i), made_by(i)) for m, i in owners]
-    labels = [read_records(layout.dataset(m, i), "seed" if i == 0 else f"aggregate (method={method} epoch={i})").n_labels
-              for m, i in owners]
+    novices = [ctx.novice(m, i) for m, i in owners]
+    labels = [ctx.dataset(m, i).n_labels for m, i in owners]
 
     episodes = curve_episodes(world, ev)
     curve = []
@@ -49,8 +47,7 @@ def run(ctx: StageContext, method: str) -> dict:
     episodes = final_episodes(world, ev)
     with ctx.progress(len(episodes), f"evaluate {method}: test drives", unit="drive") as bar:
         final, drives = driving_performance(novices[-1], world, episodes, ev, progress=lambda k: bar.update(k - bar.n))
-    rollouts = Records.concatenate([read_records(layout.rollout(method, i), f"rollout (method={method} epoch={i})")
-                                    for i in range(1, epochs + 1)])
+    rollouts = Records.concatenate([ctx.rollout(method, i) for i in range(1, epochs + 1)])
     out = layout.evaluation(method)
     write_json(out / "training.json", training_summary(rollouts, world.dt))
     write_json(out / "curve.json", curve)

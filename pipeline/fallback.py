@@ -22,7 +22,7 @@ import sys
 from hgd.evaluation.driving import final_episodes
 from hgd.evaluation.fallback import FALLBACKS, fallback_curve
 from pipeline import config as C
-from pipeline.artifacts import read_novice, read_tau, write_json
+from pipeline.artifacts import write_json
 from pipeline.common import StageContext, run_stage
 
 
@@ -30,14 +30,14 @@ def run(ctx: StageContext, method: str) -> dict:
     cfg, layout = ctx.cfg, ctx.layout
     world, ev, epochs = C.world(cfg), C.evaluation(cfg), C.protocol(cfg).epochs
     out = layout.fallback(method)
-    tau = read_tau(layout.threshold(), "threshold")
+    tau = ctx.tau()
     if tau is None or tau == 0:  # a fallback engaging above 0 x doubt would never hand back: nothing to learn
         note = (f"seed {layout.seed} has no positive tau (HG-DAgger's intervention log is empty or all zero): "
                 "no fallback evaluation")
         write_json(out, {"tau": None, "note": note})
         print(f"warning: fallback: {note}", file=sys.stderr)
         return {"tau": None}
-    novice = read_novice(layout.novice(method, epochs), f"train (method={method} epoch={epochs})")
+    novice = ctx.novice(method, epochs)
     episodes = final_episodes(world, ev)
     multiples = sorted({*ev.fallback_multiples, ev.fallback_tau_multiple})
     ideal = C.preset_human("ideal")  # the expert fallback's safety driver: the `ideal` preset's person

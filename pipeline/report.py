@@ -29,13 +29,21 @@ from hgd.evaluation.plots import (
 )
 from hgd.evaluation.stats import verdict_word
 from pipeline import config as C
-from pipeline.artifacts import read_json, read_records, read_risk_map, write_bytes, write_json, write_text
+from pipeline.artifacts import (
+    read_json,
+    read_records,
+    read_risk_map,
+    write_bytes,
+    write_json,
+    write_text,
+)
 from pipeline.common import StageContext, run_stage
 from pipeline.config import ROOT
 from pipeline.markdown import interval, table
 from pipeline.report_beyond import fallback_section, robot_section
 from pipeline.report_study import study_section
 from pipeline.results import gather
+from pipeline.stages import made_by
 
 FINAL_COLUMNS = (("collisions", "# collisions"), ("collision_rate", "collisions /m"), ("departures", "# departures"),
                  ("departure_rate", "departures /m"), ("stalls", "# stalls"), ("metres", "metres"),
@@ -80,17 +88,17 @@ def run(ctx: StageContext) -> dict:
     first = layout.for_seed(results["seeds"][0])  # per-seed figures show the first training seed
     world = C.world(cfg)
     figures["trajectories"] = save(trajectories_figure(
-        {m: read_records(first.evaluation(m) / "drives.npz", f"evaluate (method={m})")
-         for m in results["methods"]}, world, expert=read_records(first.expert_drives, "compare"),
+        {m: read_records(first.evaluation(m) / "drives.npz", made_by("evaluation", m))
+         for m in results["methods"]}, world, expert=read_records(first.expert_drives, made_by("compare")),
         expert_name=REFERENCE["human"], layouts=TRAJECTORY_LAYOUTS), "trajectories.png")
     if "safety" in results:
         means = {g: {k: math.nan if v["mean"] is None else v["mean"] for k, v in results["safety"][g].items()}
                  for g in ("inside", "outside")}
         figures["safety"] = save(safety_figure(means, paper_results()["safety"]), "safety.png")
     if (first.risk_dir / "riskmap.npz").exists():
-        sweep = read_json(first.risk_dir / "classification.json", "risk", keys=("tau",))
+        sweep = read_json(first.risk_dir / "classification.json", made_by("risk"), keys=("tau",))
         tau = sweep["tau"]
-        example = read_risk_map(first.risk_dir / "riskmap.npz", world, "risk")
+        example = read_risk_map(first.risk_dir / "riskmap.npz", world, made_by("risk"))
         figures["risk"] = save(risk_maps_figure([("3τ", example, 3 * tau), ("τ", example, tau), ("τ/3", example, tau / 3)]),
                                "risk_maps.png")
         figures["classification"] = save(classification_figure(sweep, tau), "classification.png")

@@ -28,6 +28,7 @@ from hgd.algorithms.methods import ALL_METHODS, PAPER_METHODS
 from hgd.evaluation.claims import claims
 from hgd.evaluation.stats import ratio_summary, seed_summary
 from pipeline.artifacts import Layout, MissingArtifact, read_json
+from pipeline.stages import made_by
 
 SAFETY_KEYS = ("collision_rate", "departure_rate", "departure_duration_s")
 SIGNED = ("bhattacharyya_diff",)  # quantities that may be negative (none of the final metrics today)
@@ -87,16 +88,16 @@ def gather(cfg: DictConfig, layout: Layout) -> dict[str, Any]:
     methods = [m for m in compared_methods(cfg) if (views[0].evaluation(m) / "final.json").exists()]
     if not methods:
         raise MissingArtifact(f"no evaluation under {layout.root / 'eval'}: run the evaluate stages first")
-    compares = [read_json(v.compare, "compare") for v in views]
+    compares = [read_json(v.compare, made_by("compare")) for v in views]
     out: dict[str, Any] = {"seeds": seeds, "methods": {}}
     claim_input: dict[str, Any] = {"seeds": seeds, "methods": {}}
     for m in methods:
         finals, curves, training = [], [], []
         for v, compare in zip(views, compares):
-            final = read_json(v.evaluation(m) / "final.json", f"evaluate (method={m})")
+            final = read_json(v.evaluation(m) / "final.json", made_by("evaluation", m))
             finals.append({**final, **_bhattacharyya(compare, m)})
-            curves.append(read_json(v.evaluation(m) / "curve.json", f"evaluate (method={m})"))
-            training.append(read_json(v.evaluation(m) / "training.json", f"evaluate (method={m})"))
+            curves.append(read_json(v.evaluation(m) / "curve.json", made_by("evaluation", m)))
+            training.append(read_json(v.evaluation(m) / "training.json", made_by("evaluation", m)))
         out["methods"][m] = {
             "final": over_seeds(finals),
             "learning_curves": curves,
@@ -136,7 +137,7 @@ def _fallback(views: list[Layout], method: str) -> dict[str, Any]:
     paths = [v.fallback(method) for v in views]
     if not all(p.exists() for p in paths):
         return {}
-    runs = [read_json(p, f"fallback (method={method})") for p in paths]
+    runs = [read_json(p, made_by("fallback", method)) for p in paths]
     if any(r.get("tau") is None for r in runs):
         return {}
     out: dict[str, Any] = {"tau_multiple": runs[0]["tau_multiple"], "hold_s": runs[0]["hold_s"]}
@@ -152,8 +153,8 @@ def _risk(view: Layout) -> dict | None:
     """One seed's risk results in the claims module's shape, or None where the seed has none (no tau)."""
     if not (view.risk_dir / "safety.json").exists():
         return None
-    safety = read_json(view.risk_dir / "safety.json", "risk", keys=("inside", "outside"))
-    sweep = read_json(view.risk_dir / "classification.json", "risk", keys=("tau",))
+    safety = read_json(view.risk_dir / "safety.json", made_by("risk"), keys=("inside", "outside"))
+    sweep = read_json(view.risk_dir / "classification.json", made_by("risk"), keys=("tau",))
     best = sweep.get("best_threshold_balanced_accuracy", sweep.get("best_threshold"))
     return {
         "tau": sweep["tau"],

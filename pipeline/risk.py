@@ -22,15 +22,15 @@ import sys
 from hgd.evaluation.riskmap import classification_sweep, map_poses, risk_map, threshold_grid
 from hgd.evaluation.safety import safety_evaluation, sample_initialisations
 from pipeline import config as C
-from pipeline.artifacts import read_novice, read_tau, risk_map_to_bytes, write_bytes, write_json
+from pipeline.artifacts import risk_map_to_bytes, write_bytes, write_json
 from pipeline.common import StageContext, run_stage
 
 
 def run(ctx: StageContext) -> dict:
     cfg, layout = ctx.cfg, ctx.layout
     world, ev, epochs = C.world(cfg), C.evaluation(cfg), C.protocol(cfg).epochs
-    novice = read_novice(layout.novice("hgdagger", epochs), f"train (method=hgdagger epoch={epochs})")
-    learned = read_tau(layout.threshold(), "threshold")
+    novice = ctx.novice("hgdagger", epochs)
+    learned = ctx.tau()
     if learned is None:  # HG-DAgger's gate never fired for this seed: there is no tau to evaluate
         note = f"seed {layout.seed} has no tau (empty intervention log): no risk evaluation"
         write_json(layout.risk_dir / "none.json", {"tau": None, "note": note})

@@ -27,7 +27,7 @@ from hgd.protocol import (
     rollout_epoch,
 )
 from pipeline import config as C
-from pipeline.artifacts import Layout, read_novice, read_records, read_tau, write_bytes
+from pipeline.artifacts import Layout, read_novice, read_tau, write_bytes
 from pipeline.common import StageContext, label_progress, relative, run_stage
 from pipeline.config import ROOT
 
@@ -44,14 +44,11 @@ def run(ctx: StageContext, method: str, epoch: int, novice_path: Path | None = N
     history: list[Records] = []
     previous = method if epoch > 1 else None
     if entry.novice_drives or "novice" in needs:
-        made_by = "train (epoch=0)" if epoch == 1 else f"train (method={method} epoch={epoch - 1})"
-        novice = read_novice(novice_path or ctx.layout.novice(previous, epoch - 1), made_by)
+        novice = read_novice(novice_path, "train") if novice_path else ctx.novice(previous, epoch - 1)
     if "dataset" in needs:  # D that N_i was trained on
-        dataset = read_records(ctx.layout.dataset(previous, epoch - 1),
-                               "seed" if epoch == 1 else f"aggregate (method={method} epoch={epoch - 1})")
+        dataset = ctx.dataset(previous, epoch - 1)
     if "history" in needs:  # this method's rollouts of the earlier epochs
-        history = [read_records(ctx.layout.rollout(method, i), f"rollout (method={method} epoch={i})")
-                   for i in range(1, epoch)]
+        history = [ctx.rollout(method, i) for i in range(1, epoch)]
     gate = make_gate(world, setup_method, epoch, setup, novice=novice, dataset=dataset, history=history)
     path = ctx.layout.rollout(method, epoch)
     session: dict = {}

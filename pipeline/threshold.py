@@ -4,14 +4,13 @@ from __future__ import annotations
 
 from hgd.protocol import MethodSetup, threshold_of
 from pipeline import config as C
-from pipeline.artifacts import read_records, write_json
+from pipeline.artifacts import write_json
 from pipeline.common import StageContext, run_stage
 
 
 def run(ctx: StageContext) -> dict:
     epochs = C.protocol(ctx.cfg).epochs
-    rollouts = [read_records(ctx.layout.rollout("hgdagger", i), f"rollout (method=hgdagger epoch={i})")
-                for i in range(1, epochs + 1)]
+    rollouts = [ctx.rollout("hgdagger", i) for i in range(1, epochs + 1)]
     fit = threshold_of(MethodSetup("hgdagger"), rollouts)
     if fit is None:  # the gate never fired: no tau for this seed; the risk evaluation says so
         result = {"tau": None, "interventions": 0, "used": 0, "note": f"HG-DAgger's gate never fired in {epochs} epochs: "

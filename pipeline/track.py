@@ -24,7 +24,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from hgd.errors import HgdError
-from pipeline.artifacts import Layout, read_json
+from pipeline.artifacts import Layout, read_json, write_json
 from pipeline.config import ROOT, flatten, load_params
 from pipeline.tracking import Tracker
 
@@ -100,6 +100,9 @@ def main(argv: list[str] | None = None) -> None:
         if results_path.exists():
             commit = str(json.loads(results_path.read_text()).get("git_commit", ""))[:8]
         run = track(cfg, layout, tracker, name=f"dvc repro {commit}".strip(), tags={"pipeline": "dvc"})
+        # the stage's DVC output: which run it logged where (a fresh clone has none, so it logs there too)
+        write_json(layout.tracking_record, {"run_id": run, "uri": cfg.tracking.uri, "experiment": cfg.tracking.experiment,
+                                            "enabled": bool(cfg.tracking.enabled)})
     except HgdError as exc:
         print(f"error: {exc}", file=sys.stderr)
         raise SystemExit(2) from None

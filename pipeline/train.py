@@ -10,7 +10,7 @@ import dataclasses
 from hgd.errors import ConfigError
 from hgd.protocol import train_novice, training_seed
 from pipeline import config as C
-from pipeline.artifacts import read_records, write_bytes
+from pipeline.artifacts import write_bytes
 from pipeline.common import StageContext, run_stage
 
 
@@ -18,8 +18,7 @@ def run(ctx: StageContext, epoch: int, method: str | None = None) -> dict:
     if epoch > 0 and method is None:
         raise ConfigError(f"pipeline.train epoch={epoch} needs method=...")
     owner = None if epoch == 0 else method
-    made_by = "seed" if epoch == 0 else f"aggregate (method={method} epoch={epoch})"
-    dataset = read_records(ctx.layout.dataset(owner, epoch), made_by)
+    dataset = ctx.dataset(owner, epoch)
     config = dataclasses.replace(C.ensemble(ctx.cfg), seed=training_seed(ctx.cfg.seed, owner, epoch))
     with ctx.progress(config.max_epochs, f"train N_{epoch + 1}", unit="epoch") as bar:
         def progress(done: int, val_loss: float) -> None:

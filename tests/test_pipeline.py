@@ -20,9 +20,10 @@ from hgd.errors import ConfigError, DataError
 from hgd.experts.human import HumanConfig
 from pipeline import config as C
 from pipeline.artifacts import Layout, MissingArtifact, write_bytes
-from pipeline.common import StageContext, seed_config
+from pipeline.common import StageContext, check_dag, seed_config
 from pipeline.job import run_job
-from pipeline.params import params_document
+from pipeline.params import dvc_text, params_document, write_params
+from pipeline.stages import dvc_document, job_stages, readme_table
 from pipeline.track import track
 from pipeline.tracking import Tracker
 
@@ -142,28 +143,48 @@ def _with(cfg, key, value):
     return OmegaConf.create(cfg)
 
 
-def test_committed_params_yaml_is_the_composition_of_conf():
+def test_committed_params_yaml_and_dvc_yaml_are_the_composition_of_conf_and_the_stage_table():
     committed = yaml.safe_load((ROOT / "params.yaml").read_text())
-    assert committed == params_document(C.compose())
+    cfg = C.compose()
+    assert committed == params_document(cfg)
+    assert (ROOT / "dvc.yaml").read_text() == dvc_text(cfg), "dvc.yaml is stale: run python -m pipeline.params"
     assert committed["methods"]["dagger"]["schedule"]["kind"] == "exponential"
     assert "schedule" not in committed and "schedule" not in committed["methods"]["bc"]
-    assert list(committed["chain"]) == [f"{m}-{i}" for m in ALL_METHODS for i in range(1, 6)]
+    assert "chain" not in committed, "params.yaml holds parameters, not the DAG's plumbing"
     # each robot-gated method's settings live under its name, only the keys its gate reads
     assert "robot" not in committed
     assert committed["methods"]["ensembledagger"]["robot"] == {"tau_doubt": 0.01, "tau_discrepancy": 0.05}
     assert set(committed["methods"]["thriftydagger"]["robot"]) == {"alpha", "risk_horizon_s", "agreement_tolerance"}
 
 
+def test_the_dag_wires_each_epoch_to_the_one_before_and_names_stages_by_id():
+    stages = dvc_document(("bc", "dagger", "hgdagger", "thriftydagger"), 2)["stages"]
+    # epoch 2 reads epoch 1's D and N_2, epoch 1 the shared D_BC and N_1 (the DVC end-to-end test runs one epoch)
+    assert stages["rollout-dagger-2"]["deps"][-2:] == ["outputs/dagger/epoch_1/novices", "outputs/dagger/epoch_1/datasets"]
+    assert stages["rollout-dagger-1"]["deps"][-2:] == ["outputs/seed/novices", "outputs/seed/datasets"]
+    assert stages["aggregate-dagger-2"]["outs"] == ["outputs/dagger/epoch_2/datasets"]
+    # ThriftyDAgger's gate reads the method's earlier rollouts: they are deps of its later rollouts
+    assert "outputs/thriftydagger/epoch_1/rollouts" in stages["rollout-thriftydagger-2"]["deps"]
+    assert "outputs/dagger/epoch_1/rollouts" not in stages["rollout-dagger-2"]["deps"]
+    # each stage's name is its id: its command's stage, method and epoch, and its metrics file
+    assert stages["train-0"]["cmd"] == "python -m pipeline.train epoch=0"
+    assert stages["train-bc-2"]["metrics"] == [{"outputs/metrics/train-bc-2.json": {"cache": False}}]
+    assert stages["evaluate-hgdagger"]["cmd"] == "python -m pipeline.evaluate method=hgdagger"
+    assert "methods.dagger" in stages["rollout-dagger-1"]["params"]
+    # the order a job runs them in: epoch i of a method is its rollout, aggregate and train
+    ids = [sid for sid, _, _ in job_stages(("dagger",), 2)]
+    assert ids == ["seed", "train-0", "rollout-dagger-1", "aggregate-dagger-1", "train-dagger-1",
+                   "rollout-dagger-2", "aggregate-dagger-2", "train-dagger-2", "evaluate-dagger", "compare", "report"]
+    assert "threshold" in [sid for sid, _, _ in job_stages(("hgdagger",), 1)]
+
+
+def test_the_readme_stage_table_is_the_stage_tables():
+    assert readme_table() in (ROOT / "README.md").read_text(), "README's stage table is stale: python -m pipeline.stages"
+
+
 def test_params_compose_the_methods_a_run_compares(tmp_path):
     doc = params_document(C.compose([*SMOKE, "protocol.methods=[bc,dagger,hgdagger]"]))
     assert list(doc["methods"]) == ["bc", "dagger", "hgdagger"] and "robot" not in doc
-    assert {c["method"] for c in doc["chain"].values()} == {"bc", "dagger", "hgdagger"}
-    # the DAG's wiring across epochs (the DVC end-to-end test runs one epoch): epoch 2 reads epoch 1's
-    # D and N_2, epoch 1 the shared D_BC and N_1
-    first, second = doc["chain"]["dagger-1"], doc["chain"]["dagger-2"]
-    assert (second["dataset_in"], second["novice_in"]) == (first["dataset"], first["novice"])
-    assert (first["dataset_in"], first["novice_in"]) == ("outputs/seed/datasets", "outputs/seed/novices")
-    assert first["dataset"] == "outputs/dagger/epoch_1/datasets" != doc["chain"]["bc-1"]["dataset"]
     path = tmp_path / "params.yaml"
     path.write_text(yaml.safe_dump(params_document(C.compose([*SMOKE, "robot.alpha=0.05",
                                                               "protocol.methods=[bc,dagger,hgdagger,thriftydagger]"]))))
@@ -176,14 +197,16 @@ def test_params_compose_the_methods_a_run_compares(tmp_path):
 
 def test_load_params_reads_overrides_and_refuses_typos(tmp_path):
     path = tmp_path / "params.yaml"
-    path.write_text(yaml.safe_dump(params_document(C.compose(SMOKE))))
+    write_params(SMOKE, path)
     assert C.load_params(path, ["protocol.labels_per_epoch=7"]).protocol.labels_per_epoch == 7
     with pytest.raises(ConfigError, match="sede"):
         C.load_params(path, ["sede=7"])
     with pytest.raises(ConfigError, match="not found"):
         C.load_params(tmp_path / "missing.yaml")
+    # a structure dvc.yaml does not hold is refused before a stage runs
+    check_dag(C.load_params(path), tmp_path / "dvc.yaml")
     with pytest.raises(ConfigError, match="stale"):
-        C.load_params(path, ["protocol.epochs=3"])
+        check_dag(C.load_params(path, ["protocol.epochs=3"]), tmp_path / "dvc.yaml")
 
 
 # -- stages on tiny data ---------------------------------------------------------------

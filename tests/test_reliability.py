@@ -470,14 +470,14 @@ def _params_file(tmp_path: Path) -> Path:
     ("content", "named"),
     [
         ("methods: [\n", "is not readable YAML .*while parsing"),
-        ("env: {lane_width: 3\nchain: {}\n", "is not readable YAML"),
+        ("env: {lane_width: 3\n", "is not readable YAML"),
         (b"\xff\xfe\x00params", "is not readable YAML"),
         ("- 1\n- 2\n", "holds a ListConfig, not a mapping"),
-        ("", "lacks methods/chain"),
-        ("methods: 3\nchain: {}\n", "lacks methods/chain"),
-        ("methods: {bc: {name: bc}}\nchain: {}\n", r"lacks methods\.dagger\.schedule"),
-        ("methods: {dagger: {schedule: 3}}\nchain: {}\n", r"lacks methods\.dagger\.schedule"),
-        ("methods: {dagger: {schedule: {kind: linear}}}\nchain: {}\nenv: ${nowhere}\n", "config key"),
+        ("", "lacks methods"),
+        ("methods: 3\n", "lacks methods"),
+        ("methods: {bc: {name: bc}}\n", r"lacks methods\.dagger\.schedule"),
+        ("methods: {dagger: {schedule: 3}}\n", r"lacks methods\.dagger\.schedule"),
+        ("methods: {dagger: {schedule: {kind: linear}}}\nenv: ${nowhere}\n", "config key"),
     ],
 )
 def test_load_params_refuses_a_bad_file_naming_it_and_leaves_it(tmp_path, content, named):

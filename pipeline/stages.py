@@ -1,0 +1,316 @@
+"""The stage table: the one description of the pipeline's DAG (paper Algorithm 1 and its evaluation).
+
+Each entry names a stage: the module whose `run(ctx, **args)` it calls, what it runs over (once,
+each method of protocol.methods, or each (method, epoch)), the artifacts it reads and writes (as
+folders of pipeline.artifacts.Layout, one file per training seed inside), the params it reads,
+and whether it writes a metrics file. Everything else is derived from it:
+
+- dvc.yaml (`dvc_document`, written by `python -m pipeline.params` beside params.yaml): one DVC
+  stage per entry and item, named by its stage id (`rollout-dagger-2`), with its code deps (the
+  stage module and the pipeline modules it imports, found by reading their imports, and the
+  whole hgd library, which every stage imports through pipeline.config);
+- the in-process runs: a sweep job, a study condition (`job_stages`) and a person's epoch
+  (`epoch_stages`) run the same functions in the table's order;
+- the message of a missing input (`made_by`): which stage makes it and its command;
+- the README's stage table (`python -m pipeline.stages` prints it; a test keeps the README's copy current).
+
+Adding a stage is an entry here plus its module; adding a method is its registry entry
+(hgd.algorithms.methods) plus its conf/method file.
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from enum import Enum
+from pathlib import Path
+
+from hgd.algorithms.methods import method as get_method
+from pipeline.artifacts import Layout
+
+ROOT = Path(__file__).resolve().parent.parent
+OUTPUTS = Layout(Path("outputs"))  # the DVC main job's tree, relative to the repository (dvc.yaml's paths)
+PERSON_PRESETS = ("conf/expert/human.yaml", "conf/expert/ideal.yaml")  # stages that compose the `ideal` person
+
+
+class Over(Enum):
+    """What a stage runs over: each item is one DVC stage (and one run in a job)."""
+
+    ONCE = "once"
+    METHOD = "method"  # each method of protocol.methods
+    EPOCH = "epoch"  # each (method, epoch) of protocol.methods x 1..protocol.epochs
+
+
+@dataclass(frozen=True)
+class Item:
+    """One instance of a stage: its method and epoch where it runs over them (the run's epoch count K
+    and methods for the stages that read them all)."""
+
+    method: str | None
+    epoch: int | None
+    epochs: int
+    methods: tuple[str, ...]
+
+    @property
+    def previous(self) -> tuple[str | None, int]:
+        """(method, epoch) of what epoch i reads: epoch i-1 of the method, for i = 1 the shared D_BC and N_1."""
+        assert self.epoch is not None
+        return (self.method if self.epoch > 1 else None), self.epoch - 1
+
+
+Paths = Callable[[Layout, Item], Sequence[Path]]
+
+
+def _none(layout: Layout, item: Item) -> Sequence[Path]:
+    return ()
+
+
+@dataclass(frozen=True)
+class Stage:
+    name: str  # the stage's module under pipeline/ and the first part of its id
+    desc: str
+    reads: Paths = _none  # artifact folders (and files) it reads
+    writes: Paths = _none  # artifact folders it writes (DVC outs)
+    params: tuple[str, ...] = ()  # params.yaml keys it reads; "{method}" stands for the item's method
+    over: Over = Over.ONCE
+    args: dict = field(default_factory=dict)  # fixed arguments of its run (train-0: epoch=0)
+    fits_tau: bool = False  # runs only where a method of the run learns tau (the threshold and what reads it)
+    metrics: bool = True  # writes outputs/metrics/<id>.json
+    cached: bool = True  # DVC caches its outs (the report's live in git)
+    files: tuple[str, ...] = ()  # files outside outputs/ it reads (params.yaml, conf presets)
+    shows: str = ""  # the README table's line: what it makes
+
+    @property
+    def module(self) -> str:
+        return f"pipeline.{self.name}"
+
+    def stage_id(self, item: Item) -> str:
+        """The stage's id: its DVC stage name, its metrics file's name and its key in a job's results."""
+        epoch = item.epoch if item.epoch is not None else self.args.get("epoch")
+        return "-".join(str(p) for p in (self.name, item.method, epoch) if p is not None)
+
+    def arguments(self, item: Item) -> dict:
+        extra = {"method": item.method} if item.method is not None else {}
+        return {**extra, **({"epoch": item.epoch} if item.epoch is not None else {}), **self.args}
+
+    def command(self, item: Item) -> str:
+        return " ".join(["python -m", self.module, *(f"{k}={v}" for k, v in self.arguments(item).items())])
+
+
+# -- what each stage reads and writes, as Layout folders --------------------------------------
+def _epochs(item: Item) -> range:
+    return range(1, item.epochs + 1)
+
+
+def _history(layout: Layout, item: Item) -> list[Path]:
+    """The method's rollouts of epochs 1..i-1, for a gate that reads them (hgd.algorithms.methods: needs)."""
+    if "history" not in get_method(item.method).needs:
+        return []
+    return [layout.rollouts_dir(item.method, j) for j in range(1, item.epoch)]
+
+
+def _trained(layout: Layout, item: Item) -> list[Path]:
+    """Every novice of the method and the data each was trained on: N_1 .. N_{K+1}, D_BC .. D."""
+    owners = [(None, 0), *((item.method, i) for i in _epochs(item))]
+    return [p for m, i in owners for p in (layout.novices_dir(m, i), layout.datasets_dir(m, i))]
+
+
+ROLLOUT_PARAMS = ("protocol.seeds", "env", "expert",
+                  "protocol.epochs",  # the linear beta schedule spans the epochs
+                  "protocol.labels_per_epoch", "protocol.max_steps_per_epoch",
+                  "protocol.starts",  # random: S's settings below draw the starts
+                  "eval.safety_y_range", "eval.safety_heading_deg", "eval.safety_speed_min", "eval.safety_speed_max",
+                  "eval.safety_obstacle_distance", "eval.start_check_s", "eval.stall_speed", "eval.stall_time_s",
+                  "methods.{method}")
+
+TABLE: tuple[Stage, ...] = (
+    Stage("seed", "D_BC: the expert drives alone",
+          writes=lambda lay, it: [lay.datasets_dir(None, 0)],
+          params=("protocol.seeds", "env", "expert", "protocol.seed_labels", "protocol.max_seed_steps"),
+          shows="expert drives alone -> D_BC"),
+    Stage("train", "N_1 <- ensemble fit on D_BC (shared by every method)", args={"epoch": 0},
+          reads=lambda lay, it: [lay.datasets_dir(None, 0)], writes=lambda lay, it: [lay.novices_dir(None, 0)],
+          params=("protocol.seeds", "novice"), shows="N_1 <- fit on D_BC"),
+    Stage("rollout", "D_i, I_i: one epoch of the method's gated rollouts with N_i", over=Over.EPOCH,
+          # N_i and the D it was trained on (robot-gated gates read both), and for a gate that reads
+          # them (ThriftyDAgger's risk model) the method's earlier rollouts
+          reads=lambda lay, it: [lay.novices_dir(*it.previous), lay.datasets_dir(*it.previous), *_history(lay, it)],
+          writes=lambda lay, it: [lay.rollouts_dir(it.method, it.epoch)],
+          params=ROLLOUT_PARAMS, shows="pi_i = gate ? expert : N_i -> D_i, I_i"),
+    Stage("aggregate", "D <- D u D_i", over=Over.EPOCH,
+          reads=lambda lay, it: [lay.datasets_dir(*it.previous), lay.rollouts_dir(it.method, it.epoch)],
+          writes=lambda lay, it: [lay.datasets_dir(it.method, it.epoch)],
+          params=("protocol.seeds",), shows="D <- D u D_i"),
+    Stage("train", "N_{i+1} <- ensemble fit on D", over=Over.EPOCH,
+          reads=lambda lay, it: [lay.datasets_dir(it.method, it.epoch)],
+          writes=lambda lay, it: [lay.novices_dir(it.method, it.epoch)],
+          params=("protocol.seeds", "novice"), shows="N_{i+1} <- fit on D"),
+    Stage("threshold", "tau <- mean of the final 25 % of HG-DAgger's intervention log", fits_tau=True,
+          reads=lambda lay, it: [lay.rollouts_dir("hgdagger", i) for i in _epochs(it)],
+          writes=lambda lay, it: [lay.threshold_dir],
+          params=("protocol.seeds", "protocol.epochs"), shows="tau <- mean of the last 25 % of I"),
+    Stage("evaluate", "learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden",
+          over=Over.METHOD,
+          reads=lambda lay, it: [*_trained(lay, it), *(lay.rollouts_dir(it.method, i) for i in _epochs(it))],
+          writes=lambda lay, it: [lay.evaluation_dir(it.method)],
+          params=("protocol.seeds", "env", "protocol.epochs", "eval"),
+          shows="learning curve, test drives, burden"),
+    Stage("risk", "tau's meaning: safety inside/outside P-hat, risk maps, classification against threshold",
+          fits_tau=True, reads=lambda lay, it: [lay.novices_dir("hgdagger", it.epochs), lay.threshold_dir],
+          writes=lambda lay, it: [lay.risk_root],
+          params=("protocol.seeds", "env", "expert.gate", "protocol.epochs", "eval"),
+          shows="Table I, risk maps, Fig. 8"),
+    Stage("fallback", "the future work at test time: the final novice under a doubt-gated fallback (brake, expert)",
+          over=Over.METHOD, fits_tau=True,
+          reads=lambda lay, it: [lay.threshold_dir, lay.novices_dir(it.method, it.epochs)],
+          writes=lambda lay, it: [lay.fallback_dir(it.method)], files=PERSON_PRESETS,  # the expert fallback's person
+          params=("protocol.seeds", "env", "expert.driver", "protocol.epochs", "eval"),
+          shows="final novice + doubt-gated fallback"),
+    Stage("compare", "Bhattacharyya distance of each method's steering to the expert's, on matched drives",
+          reads=lambda lay, it: [lay.evaluation_dir(m) for m in it.methods],
+          writes=lambda lay, it: [lay.compare_root], files=PERSON_PRESETS,  # the `ideal` reference's person
+          params=("protocol.seeds", "env", "expert", "eval"), shows="Bhattacharyya vs the expert"),
+    Stage("report", "report.md, results.json and figures over seeds, beside the paper's numbers, with a verdict per claim",
+          # params.yaml: the report carries the resolved config and its hash; study.json: its
+          # "Where the claims hold" tables
+          reads=lambda lay, it: [*(lay.evaluation_dir(m) for m in it.methods), lay.threshold_dir, lay.risk_root,
+                                 lay.compare_root, *(lay.fallback_dir(m) for m in it.methods),
+                                 lay.root / "study" / "study.json"],
+          writes=lambda lay, it: [lay.report_dir], cached=False, files=("params.yaml",),
+          shows="over seeds: report.md, results.json"),
+    Stage("track", "MLflow: one parent run for this reproduction, a run per method and seed with its curves",
+          reads=lambda lay, it: [lay.report_dir, lay.root / "metrics"], files=("params.yaml",),
+          # its record of the run it logged (not in git): a fresh clone has none, so `dvc repro` logs there too
+          writes=lambda lay, it: [lay.tracking_record], cached=False, metrics=False,
+          shows="everything above into MLflow"),
+)
+
+
+# -- expansion ------------------------------------------------------------------------------
+def items(stage: Stage, methods: Sequence[str], epochs: int) -> list[Item]:
+    methods = tuple(methods)
+    if stage.over is Over.ONCE:
+        return [Item(None, None, epochs, methods)]
+    if stage.over is Over.METHOD:
+        return [Item(m, None, epochs, methods) for m in methods]
+    return [Item(m, i, epochs, methods) for m in methods for i in range(1, epochs + 1)]
+
+
+def plan(methods: Sequence[str], epochs: int) -> list[tuple[Stage, Item]]:
+    """Every (stage, item) of a run of `methods` over `epochs` epochs, in the order a job runs them:
+    the table's order, with a run of consecutive per-epoch stages repeated per (method, epoch) (epoch i
+    of a method is its rollout, aggregate and train) and the stages that read tau only where a method
+    learns one."""
+    learns_tau = any(get_method(m).fits_tau for m in methods)
+    table = [s for s in TABLE if learns_tau or not s.fits_tau]
+    out: list[tuple[Stage, Item]] = []
+    k = 0
+    while k < len(table):
+        group = [table[k]]
+        while table[k].over is Over.EPOCH and k + 1 < len(table) and table[k + 1].over is Over.EPOCH:
+            k += 1
+            group.append(table[k])
+        for item in items(group[0], methods, epochs):
+            out += [(s, item) for s in group]
+        k += 1
+    return out
+
+
+def job_stages(methods: Sequence[str], epochs: int, *, skip: tuple[str, ...] = ("track",)) -> list[tuple[str, Callable, dict]]:
+    """(stage id, run function, arguments) of a job in process, in plan order (a job logs to MLflow itself)."""
+    return [(s.stage_id(it), _function(s), s.arguments(it)) for s, it in plan(methods, epochs) if s.name not in skip]
+
+
+def epoch_stages(method: str, epoch: int, epochs: int) -> list[tuple[str, Callable, dict]]:
+    """Epoch `epoch` of `method` in process: its rollout, aggregate and train stages."""
+    item = Item(method, epoch, epochs, (method,))
+    return [(s.stage_id(item), _function(s), s.arguments(item)) for s in TABLE if s.over is Over.EPOCH]
+
+
+def _function(stage: Stage) -> Callable:
+    return importlib.import_module(stage.module).run
+
+
+def made_by(kind: str, method: str | None = None, epoch: int | None = None) -> str:
+    """The stage that writes an artifact of `kind` (a Layout folder: "datasets", "novices", "rollouts",
+    "threshold", "evaluation", "compare", "risk", "fallback") for `method` and `epoch`, with its command."""
+    probe = Layout(Path("outputs"))
+    wanted = {"datasets": lambda: probe.datasets_dir(method, epoch), "novices": lambda: probe.novices_dir(method, epoch),
+              "rollouts": lambda: probe.rollouts_dir(method, epoch), "threshold": lambda: probe.threshold_dir,
+              "evaluation": lambda: probe.evaluation_dir(method), "compare": lambda: probe.compare_root,
+              "risk": lambda: probe.risk_root, "fallback": lambda: probe.fallback_dir(method)}[kind]()
+    methods = tuple(dict.fromkeys([m for m in (method, "hgdagger") if m]))  # hgdagger: the stages that read tau
+    for stage, item in plan(methods, max(epoch or 1, 1)):
+        if wanted in stage.writes(probe, item):
+            return f"{stage.stage_id(item)} ({stage.command(item)})"
+    raise KeyError(f"no stage writes {wanted}")
+
+
+# -- dvc.yaml -------------------------------------------------------------------------------
+HEADER = ("# Generated by `python -m pipeline.params` from the stage table (pipeline/stages.py) and conf/:\n"
+          "# edit those and regenerate. One stage per table entry and item, named by its stage id; every\n"
+          "# stage runs each training seed of protocol.seeds (each output is a folder with a file per seed).\n")
+
+
+def code_deps(module: str) -> list[str]:
+    """The pipeline files `module` imports when it loads, itself included, transitively (read from
+    their import statements), and `hgd`: every stage imports the library through pipeline.config."""
+    seen: list[str] = []
+    todo = [module]
+    while todo:
+        name = todo.pop()
+        path = ROOT / Path(*name.split(".")).with_suffix(".py")
+        rel = path.relative_to(ROOT).as_posix()
+        if rel in seen or not path.exists():
+            continue
+        seen.append(rel)
+        for node in ast.parse(path.read_text()).body:  # load-time imports: the module's top level
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] == "pipeline":
+                todo += [node.module] if node.module != "pipeline" else [f"pipeline.{a.name}" for a in node.names]
+            elif isinstance(node, ast.Import):
+                todo += [a.name for a in node.names if a.name.split(".")[0] == "pipeline"]
+    return [seen[0], *sorted(seen[1:]), "hgd"]
+
+
+def dvc_stage(stage: Stage, item: Item) -> dict:
+    body: dict = {"desc": stage.desc, "cmd": stage.command(item)}
+    body["deps"] = [*code_deps(stage.module), *stage.files, *(str(p) for p in stage.reads(OUTPUTS, item))]
+    params = [p.format(method=item.method) for p in stage.params]
+    if params:
+        body["params"] = params
+    outs = [str(p) for p in stage.writes(OUTPUTS, item)]
+    body["outs"] = outs if stage.cached else [{p: {"cache": False}} for p in outs]
+    if stage.metrics:
+        body["metrics"] = [{str(OUTPUTS.metrics(stage.stage_id(item))): {"cache": False}}]
+    return body
+
+
+def dvc_document(methods: Sequence[str], epochs: int) -> dict:
+    """dvc.yaml for a run of `methods` over `epochs` epochs, with `dvc plots` of the learning curves."""
+    from hgd.algorithms.methods import display_name
+
+    stages = {stage.stage_id(item): dvc_stage(stage, item) for stage, item in plan(methods, epochs)}
+    curves = {f"{OUTPUTS.report_dir}/curves/{display_name(m)}.json": None for m in methods}
+    plots = [{title: {"x": "labels", "y": {path: key for path in curves}, "x_label": "expert labels", "y_label": label}}
+             for title, key, label in (
+                 ("collisions per metre over training", "collision_rate", "collisions per metre (1/m)"),
+                 ("road departures per metre over training", "departure_rate", "road departures per metre (1/m)"))]
+    return {"stages": stages, "plots": plots}
+
+
+def readme_table() -> str:
+    """The README's stage table: each entry, what it makes and where."""
+    item = Item("M", 1, 1, ("M",))
+    rows = []
+    for stage in TABLE:
+        name = {Over.ONCE: stage.stage_id(Item(None, None, 1, ())), Over.METHOD: f"{stage.name}-M",
+                Over.EPOCH: f"{stage.name}-M-i"}[stage.over]
+        where = ", ".join(str(p).replace("epoch_1", "epoch_i") for p in stage.writes(OUTPUTS, item))
+        rows.append(f"{name:<14}{stage.shows:<40}-> {where}")
+    return "\n".join(rows)
+
+
+if __name__ == "__main__":
+    print(readme_table())
