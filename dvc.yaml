@@ -5,7 +5,8 @@ stages:
   seed:
     desc: 'D_BC: the expert drives alone'
     cmd: python -m pipeline.seed
-    deps: [pipeline/seed.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd]
+    deps: [pipeline/seed.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd]
     params: [protocol.seeds, env, expert, protocol.seed_labels, protocol.max_seed_steps]
     outs: [outputs/seed/datasets]
     metrics:
@@ -13,7 +14,8 @@ stages:
   train-0:
     desc: N_1 <- ensemble fit on D_BC (shared by every method)
     cmd: python -m pipeline.train epoch=0
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/seed/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/seed/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/seed/novices]
     metrics:
@@ -21,8 +23,8 @@ stages:
   rollout-bc-1:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=bc epoch=1
-    deps: [pipeline/rollout.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/seed/novices,
-      outputs/seed/datasets]
+    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
+      pipeline/readers.py, pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
@@ -32,8 +34,8 @@ stages:
   aggregate-bc-1:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=bc epoch=1
-    deps: [pipeline/aggregate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/seed/datasets, outputs/bc/epoch_1/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/seed/datasets, outputs/bc/epoch_1/rollouts]
     params: [protocol.seeds]
     outs: [outputs/bc/epoch_1/datasets]
     metrics:
@@ -41,7 +43,8 @@ stages:
   train-bc-1:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=bc epoch=1
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/bc/epoch_1/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/bc/epoch_1/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/bc/epoch_1/novices]
     metrics:
@@ -49,8 +52,8 @@ stages:
   rollout-bc-2:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=bc epoch=2
-    deps: [pipeline/rollout.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/bc/epoch_1/novices,
-      outputs/bc/epoch_1/datasets]
+    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
+      pipeline/readers.py, pipeline/stages.py, hgd, outputs/bc/epoch_1/novices, outputs/bc/epoch_1/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
@@ -60,8 +63,8 @@ stages:
   aggregate-bc-2:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=bc epoch=2
-    deps: [pipeline/aggregate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/bc/epoch_1/datasets, outputs/bc/epoch_2/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/bc/epoch_1/datasets, outputs/bc/epoch_2/rollouts]
     params: [protocol.seeds]
     outs: [outputs/bc/epoch_2/datasets]
     metrics:
@@ -69,7 +72,8 @@ stages:
   train-bc-2:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=bc epoch=2
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/bc/epoch_2/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/bc/epoch_2/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/bc/epoch_2/novices]
     metrics:
@@ -77,8 +81,8 @@ stages:
   rollout-bc-3:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=bc epoch=3
-    deps: [pipeline/rollout.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/bc/epoch_2/novices,
-      outputs/bc/epoch_2/datasets]
+    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
+      pipeline/readers.py, pipeline/stages.py, hgd, outputs/bc/epoch_2/novices, outputs/bc/epoch_2/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
@@ -88,8 +92,8 @@ stages:
   aggregate-bc-3:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=bc epoch=3
-    deps: [pipeline/aggregate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/bc/epoch_2/datasets, outputs/bc/epoch_3/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/bc/epoch_2/datasets, outputs/bc/epoch_3/rollouts]
     params: [protocol.seeds]
     outs: [outputs/bc/epoch_3/datasets]
     metrics:
@@ -97,7 +101,8 @@ stages:
   train-bc-3:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=bc epoch=3
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/bc/epoch_3/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/bc/epoch_3/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/bc/epoch_3/novices]
     metrics:
@@ -105,8 +110,8 @@ stages:
   rollout-bc-4:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=bc epoch=4
-    deps: [pipeline/rollout.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/bc/epoch_3/novices,
-      outputs/bc/epoch_3/datasets]
+    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
+      pipeline/readers.py, pipeline/stages.py, hgd, outputs/bc/epoch_3/novices, outputs/bc/epoch_3/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
@@ -116,8 +121,8 @@ stages:
   aggregate-bc-4:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=bc epoch=4
-    deps: [pipeline/aggregate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/bc/epoch_3/datasets, outputs/bc/epoch_4/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/bc/epoch_3/datasets, outputs/bc/epoch_4/rollouts]
     params: [protocol.seeds]
     outs: [outputs/bc/epoch_4/datasets]
     metrics:
@@ -125,7 +130,8 @@ stages:
   train-bc-4:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=bc epoch=4
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/bc/epoch_4/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/bc/epoch_4/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/bc/epoch_4/novices]
     metrics:
@@ -133,8 +139,8 @@ stages:
   rollout-bc-5:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=bc epoch=5
-    deps: [pipeline/rollout.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/bc/epoch_4/novices,
-      outputs/bc/epoch_4/datasets]
+    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
+      pipeline/readers.py, pipeline/stages.py, hgd, outputs/bc/epoch_4/novices, outputs/bc/epoch_4/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
@@ -144,8 +150,8 @@ stages:
   aggregate-bc-5:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=bc epoch=5
-    deps: [pipeline/aggregate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/bc/epoch_4/datasets, outputs/bc/epoch_5/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/bc/epoch_4/datasets, outputs/bc/epoch_5/rollouts]
     params: [protocol.seeds]
     outs: [outputs/bc/epoch_5/datasets]
     metrics:
@@ -153,7 +159,8 @@ stages:
   train-bc-5:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=bc epoch=5
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/bc/epoch_5/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/bc/epoch_5/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/bc/epoch_5/novices]
     metrics:
@@ -161,8 +168,8 @@ stages:
   rollout-dagger-1:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=dagger epoch=1
-    deps: [pipeline/rollout.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/seed/novices,
-      outputs/seed/datasets]
+    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
+      pipeline/readers.py, pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.dagger]
@@ -172,8 +179,8 @@ stages:
   aggregate-dagger-1:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=dagger epoch=1
-    deps: [pipeline/aggregate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/seed/datasets, outputs/dagger/epoch_1/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/seed/datasets, outputs/dagger/epoch_1/rollouts]
     params: [protocol.seeds]
     outs: [outputs/dagger/epoch_1/datasets]
     metrics:
@@ -181,7 +188,8 @@ stages:
   train-dagger-1:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=dagger epoch=1
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/dagger/epoch_1/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/dagger/epoch_1/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/dagger/epoch_1/novices]
     metrics:
@@ -189,8 +197,8 @@ stages:
   rollout-dagger-2:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=dagger epoch=2
-    deps: [pipeline/rollout.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/dagger/epoch_1/novices,
-      outputs/dagger/epoch_1/datasets]
+    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
+      pipeline/readers.py, pipeline/stages.py, hgd, outputs/dagger/epoch_1/novices, outputs/dagger/epoch_1/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.dagger]
@@ -200,8 +208,8 @@ stages:
   aggregate-dagger-2:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=dagger epoch=2
-    deps: [pipeline/aggregate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/dagger/epoch_1/datasets, outputs/dagger/epoch_2/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/dagger/epoch_1/datasets, outputs/dagger/epoch_2/rollouts]
     params: [protocol.seeds]
     outs: [outputs/dagger/epoch_2/datasets]
     metrics:
@@ -209,7 +217,8 @@ stages:
   train-dagger-2:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=dagger epoch=2
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/dagger/epoch_2/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/dagger/epoch_2/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/dagger/epoch_2/novices]
     metrics:
@@ -217,8 +226,8 @@ stages:
   rollout-dagger-3:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=dagger epoch=3
-    deps: [pipeline/rollout.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/dagger/epoch_2/novices,
-      outputs/dagger/epoch_2/datasets]
+    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
+      pipeline/readers.py, pipeline/stages.py, hgd, outputs/dagger/epoch_2/novices, outputs/dagger/epoch_2/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.dagger]
@@ -228,8 +237,8 @@ stages:
   aggregate-dagger-3:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=dagger epoch=3
-    deps: [pipeline/aggregate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/dagger/epoch_2/datasets, outputs/dagger/epoch_3/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/dagger/epoch_2/datasets, outputs/dagger/epoch_3/rollouts]
     params: [protocol.seeds]
     outs: [outputs/dagger/epoch_3/datasets]
     metrics:
@@ -237,7 +246,8 @@ stages:
   train-dagger-3:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=dagger epoch=3
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/dagger/epoch_3/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/dagger/epoch_3/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/dagger/epoch_3/novices]
     metrics:
@@ -245,8 +255,8 @@ stages:
   rollout-dagger-4:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=dagger epoch=4
-    deps: [pipeline/rollout.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/dagger/epoch_3/novices,
-      outputs/dagger/epoch_3/datasets]
+    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
+      pipeline/readers.py, pipeline/stages.py, hgd, outputs/dagger/epoch_3/novices, outputs/dagger/epoch_3/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.dagger]
@@ -256,8 +266,8 @@ stages:
   aggregate-dagger-4:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=dagger epoch=4
-    deps: [pipeline/aggregate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/dagger/epoch_3/datasets, outputs/dagger/epoch_4/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/dagger/epoch_3/datasets, outputs/dagger/epoch_4/rollouts]
     params: [protocol.seeds]
     outs: [outputs/dagger/epoch_4/datasets]
     metrics:
@@ -265,7 +275,8 @@ stages:
   train-dagger-4:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=dagger epoch=4
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/dagger/epoch_4/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/dagger/epoch_4/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/dagger/epoch_4/novices]
     metrics:
@@ -273,8 +284,8 @@ stages:
   rollout-dagger-5:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=dagger epoch=5
-    deps: [pipeline/rollout.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/dagger/epoch_4/novices,
-      outputs/dagger/epoch_4/datasets]
+    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
+      pipeline/readers.py, pipeline/stages.py, hgd, outputs/dagger/epoch_4/novices, outputs/dagger/epoch_4/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.dagger]
@@ -284,8 +295,8 @@ stages:
   aggregate-dagger-5:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=dagger epoch=5
-    deps: [pipeline/aggregate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/dagger/epoch_4/datasets, outputs/dagger/epoch_5/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/dagger/epoch_4/datasets, outputs/dagger/epoch_5/rollouts]
     params: [protocol.seeds]
     outs: [outputs/dagger/epoch_5/datasets]
     metrics:
@@ -293,7 +304,8 @@ stages:
   train-dagger-5:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=dagger epoch=5
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/dagger/epoch_5/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/dagger/epoch_5/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/dagger/epoch_5/novices]
     metrics:
@@ -301,8 +313,8 @@ stages:
   rollout-hgdagger-1:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=hgdagger epoch=1
-    deps: [pipeline/rollout.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/seed/novices,
-      outputs/seed/datasets]
+    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
+      pipeline/readers.py, pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.hgdagger]
@@ -312,8 +324,8 @@ stages:
   aggregate-hgdagger-1:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=hgdagger epoch=1
-    deps: [pipeline/aggregate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/seed/datasets, outputs/hgdagger/epoch_1/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/seed/datasets, outputs/hgdagger/epoch_1/rollouts]
     params: [protocol.seeds]
     outs: [outputs/hgdagger/epoch_1/datasets]
     metrics:
@@ -321,7 +333,8 @@ stages:
   train-hgdagger-1:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=hgdagger epoch=1
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/hgdagger/epoch_1/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/hgdagger/epoch_1/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/hgdagger/epoch_1/novices]
     metrics:
@@ -329,8 +342,8 @@ stages:
   rollout-hgdagger-2:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=hgdagger epoch=2
-    deps: [pipeline/rollout.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/hgdagger/epoch_1/novices,
-      outputs/hgdagger/epoch_1/datasets]
+    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
+      pipeline/readers.py, pipeline/stages.py, hgd, outputs/hgdagger/epoch_1/novices, outputs/hgdagger/epoch_1/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.hgdagger]
@@ -340,8 +353,8 @@ stages:
   aggregate-hgdagger-2:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=hgdagger epoch=2
-    deps: [pipeline/aggregate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/hgdagger/epoch_1/datasets, outputs/hgdagger/epoch_2/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/hgdagger/epoch_1/datasets, outputs/hgdagger/epoch_2/rollouts]
     params: [protocol.seeds]
     outs: [outputs/hgdagger/epoch_2/datasets]
     metrics:
@@ -349,7 +362,8 @@ stages:
   train-hgdagger-2:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=hgdagger epoch=2
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/hgdagger/epoch_2/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/hgdagger/epoch_2/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/hgdagger/epoch_2/novices]
     metrics:
@@ -357,8 +371,8 @@ stages:
   rollout-hgdagger-3:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=hgdagger epoch=3
-    deps: [pipeline/rollout.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/hgdagger/epoch_2/novices,
-      outputs/hgdagger/epoch_2/datasets]
+    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
+      pipeline/readers.py, pipeline/stages.py, hgd, outputs/hgdagger/epoch_2/novices, outputs/hgdagger/epoch_2/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.hgdagger]
@@ -368,8 +382,8 @@ stages:
   aggregate-hgdagger-3:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=hgdagger epoch=3
-    deps: [pipeline/aggregate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/hgdagger/epoch_2/datasets, outputs/hgdagger/epoch_3/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/hgdagger/epoch_2/datasets, outputs/hgdagger/epoch_3/rollouts]
     params: [protocol.seeds]
     outs: [outputs/hgdagger/epoch_3/datasets]
     metrics:
@@ -377,7 +391,8 @@ stages:
   train-hgdagger-3:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=hgdagger epoch=3
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/hgdagger/epoch_3/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/hgdagger/epoch_3/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/hgdagger/epoch_3/novices]
     metrics:
@@ -385,8 +400,8 @@ stages:
   rollout-hgdagger-4:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=hgdagger epoch=4
-    deps: [pipeline/rollout.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/hgdagger/epoch_3/novices,
-      outputs/hgdagger/epoch_3/datasets]
+    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
+      pipeline/readers.py, pipeline/stages.py, hgd, outputs/hgdagger/epoch_3/novices, outputs/hgdagger/epoch_3/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.hgdagger]
@@ -396,8 +411,8 @@ stages:
   aggregate-hgdagger-4:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=hgdagger epoch=4
-    deps: [pipeline/aggregate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/hgdagger/epoch_3/datasets, outputs/hgdagger/epoch_4/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/hgdagger/epoch_3/datasets, outputs/hgdagger/epoch_4/rollouts]
     params: [protocol.seeds]
     outs: [outputs/hgdagger/epoch_4/datasets]
     metrics:
@@ -405,7 +420,8 @@ stages:
   train-hgdagger-4:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=hgdagger epoch=4
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/hgdagger/epoch_4/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/hgdagger/epoch_4/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/hgdagger/epoch_4/novices]
     metrics:
@@ -413,8 +429,8 @@ stages:
   rollout-hgdagger-5:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=hgdagger epoch=5
-    deps: [pipeline/rollout.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/hgdagger/epoch_4/novices,
-      outputs/hgdagger/epoch_4/datasets]
+    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
+      pipeline/readers.py, pipeline/stages.py, hgd, outputs/hgdagger/epoch_4/novices, outputs/hgdagger/epoch_4/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.hgdagger]
@@ -424,8 +440,8 @@ stages:
   aggregate-hgdagger-5:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=hgdagger epoch=5
-    deps: [pipeline/aggregate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/hgdagger/epoch_4/datasets, outputs/hgdagger/epoch_5/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/hgdagger/epoch_4/datasets, outputs/hgdagger/epoch_5/rollouts]
     params: [protocol.seeds]
     outs: [outputs/hgdagger/epoch_5/datasets]
     metrics:
@@ -433,7 +449,8 @@ stages:
   train-hgdagger-5:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=hgdagger epoch=5
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/hgdagger/epoch_5/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/hgdagger/epoch_5/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/hgdagger/epoch_5/novices]
     metrics:
@@ -441,8 +458,8 @@ stages:
   rollout-ensembledagger-1:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=ensembledagger epoch=1
-    deps: [pipeline/rollout.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/seed/novices,
-      outputs/seed/datasets]
+    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
+      pipeline/readers.py, pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -452,8 +469,8 @@ stages:
   aggregate-ensembledagger-1:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=ensembledagger epoch=1
-    deps: [pipeline/aggregate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/seed/datasets, outputs/ensembledagger/epoch_1/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/seed/datasets, outputs/ensembledagger/epoch_1/rollouts]
     params: [protocol.seeds]
     outs: [outputs/ensembledagger/epoch_1/datasets]
     metrics:
@@ -461,7 +478,8 @@ stages:
   train-ensembledagger-1:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=ensembledagger epoch=1
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_1/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/ensembledagger/epoch_1/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/ensembledagger/epoch_1/novices]
     metrics:
@@ -469,8 +487,8 @@ stages:
   rollout-ensembledagger-2:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=ensembledagger epoch=2
-    deps: [pipeline/rollout.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_1/novices,
-      outputs/ensembledagger/epoch_1/datasets]
+    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
+      pipeline/readers.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_1/novices, outputs/ensembledagger/epoch_1/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -480,8 +498,8 @@ stages:
   aggregate-ensembledagger-2:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=ensembledagger epoch=2
-    deps: [pipeline/aggregate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/ensembledagger/epoch_1/datasets, outputs/ensembledagger/epoch_2/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/ensembledagger/epoch_1/datasets, outputs/ensembledagger/epoch_2/rollouts]
     params: [protocol.seeds]
     outs: [outputs/ensembledagger/epoch_2/datasets]
     metrics:
@@ -489,7 +507,8 @@ stages:
   train-ensembledagger-2:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=ensembledagger epoch=2
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_2/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/ensembledagger/epoch_2/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/ensembledagger/epoch_2/novices]
     metrics:
@@ -497,8 +516,8 @@ stages:
   rollout-ensembledagger-3:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=ensembledagger epoch=3
-    deps: [pipeline/rollout.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_2/novices,
-      outputs/ensembledagger/epoch_2/datasets]
+    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
+      pipeline/readers.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_2/novices, outputs/ensembledagger/epoch_2/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -508,8 +527,8 @@ stages:
   aggregate-ensembledagger-3:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=ensembledagger epoch=3
-    deps: [pipeline/aggregate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/ensembledagger/epoch_2/datasets, outputs/ensembledagger/epoch_3/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/ensembledagger/epoch_2/datasets, outputs/ensembledagger/epoch_3/rollouts]
     params: [protocol.seeds]
     outs: [outputs/ensembledagger/epoch_3/datasets]
     metrics:
@@ -517,7 +536,8 @@ stages:
   train-ensembledagger-3:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=ensembledagger epoch=3
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_3/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/ensembledagger/epoch_3/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/ensembledagger/epoch_3/novices]
     metrics:
@@ -525,8 +545,8 @@ stages:
   rollout-ensembledagger-4:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=ensembledagger epoch=4
-    deps: [pipeline/rollout.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_3/novices,
-      outputs/ensembledagger/epoch_3/datasets]
+    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
+      pipeline/readers.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_3/novices, outputs/ensembledagger/epoch_3/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -536,8 +556,8 @@ stages:
   aggregate-ensembledagger-4:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=ensembledagger epoch=4
-    deps: [pipeline/aggregate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/ensembledagger/epoch_3/datasets, outputs/ensembledagger/epoch_4/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/ensembledagger/epoch_3/datasets, outputs/ensembledagger/epoch_4/rollouts]
     params: [protocol.seeds]
     outs: [outputs/ensembledagger/epoch_4/datasets]
     metrics:
@@ -545,7 +565,8 @@ stages:
   train-ensembledagger-4:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=ensembledagger epoch=4
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_4/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/ensembledagger/epoch_4/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/ensembledagger/epoch_4/novices]
     metrics:
@@ -553,8 +574,8 @@ stages:
   rollout-ensembledagger-5:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=ensembledagger epoch=5
-    deps: [pipeline/rollout.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_4/novices,
-      outputs/ensembledagger/epoch_4/datasets]
+    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
+      pipeline/readers.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_4/novices, outputs/ensembledagger/epoch_4/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -564,8 +585,8 @@ stages:
   aggregate-ensembledagger-5:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=ensembledagger epoch=5
-    deps: [pipeline/aggregate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/ensembledagger/epoch_4/datasets, outputs/ensembledagger/epoch_5/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/ensembledagger/epoch_4/datasets, outputs/ensembledagger/epoch_5/rollouts]
     params: [protocol.seeds]
     outs: [outputs/ensembledagger/epoch_5/datasets]
     metrics:
@@ -573,7 +594,8 @@ stages:
   train-ensembledagger-5:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=ensembledagger epoch=5
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_5/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/ensembledagger/epoch_5/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/ensembledagger/epoch_5/novices]
     metrics:
@@ -581,8 +603,8 @@ stages:
   rollout-thriftydagger-1:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=1
-    deps: [pipeline/rollout.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/seed/novices,
-      outputs/seed/datasets]
+    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
+      pipeline/readers.py, pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -592,8 +614,8 @@ stages:
   aggregate-thriftydagger-1:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=1
-    deps: [pipeline/aggregate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts]
     params: [protocol.seeds]
     outs: [outputs/thriftydagger/epoch_1/datasets]
     metrics:
@@ -601,7 +623,8 @@ stages:
   train-thriftydagger-1:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=1
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_1/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/thriftydagger/epoch_1/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/thriftydagger/epoch_1/novices]
     metrics:
@@ -609,8 +632,9 @@ stages:
   rollout-thriftydagger-2:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=2
-    deps: [pipeline/rollout.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_1/novices,
-      outputs/thriftydagger/epoch_1/datasets, outputs/thriftydagger/epoch_1/rollouts]
+    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
+      pipeline/readers.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_1/novices, outputs/thriftydagger/epoch_1/datasets,
+      outputs/thriftydagger/epoch_1/rollouts]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -620,8 +644,8 @@ stages:
   aggregate-thriftydagger-2:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=2
-    deps: [pipeline/aggregate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/thriftydagger/epoch_1/datasets, outputs/thriftydagger/epoch_2/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/thriftydagger/epoch_1/datasets, outputs/thriftydagger/epoch_2/rollouts]
     params: [protocol.seeds]
     outs: [outputs/thriftydagger/epoch_2/datasets]
     metrics:
@@ -629,7 +653,8 @@ stages:
   train-thriftydagger-2:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=2
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_2/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/thriftydagger/epoch_2/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/thriftydagger/epoch_2/novices]
     metrics:
@@ -637,8 +662,9 @@ stages:
   rollout-thriftydagger-3:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=3
-    deps: [pipeline/rollout.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_2/novices,
-      outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts]
+    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
+      pipeline/readers.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_2/novices, outputs/thriftydagger/epoch_2/datasets,
+      outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -648,8 +674,8 @@ stages:
   aggregate-thriftydagger-3:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=3
-    deps: [pipeline/aggregate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_3/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_3/rollouts]
     params: [protocol.seeds]
     outs: [outputs/thriftydagger/epoch_3/datasets]
     metrics:
@@ -657,7 +683,8 @@ stages:
   train-thriftydagger-3:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=3
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_3/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/thriftydagger/epoch_3/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/thriftydagger/epoch_3/novices]
     metrics:
@@ -665,9 +692,9 @@ stages:
   rollout-thriftydagger-4:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=4
-    deps: [pipeline/rollout.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_3/novices,
-      outputs/thriftydagger/epoch_3/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts,
-      outputs/thriftydagger/epoch_3/rollouts]
+    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
+      pipeline/readers.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_3/novices, outputs/thriftydagger/epoch_3/datasets,
+      outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -677,8 +704,8 @@ stages:
   aggregate-thriftydagger-4:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=4
-    deps: [pipeline/aggregate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/thriftydagger/epoch_3/datasets, outputs/thriftydagger/epoch_4/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/thriftydagger/epoch_3/datasets, outputs/thriftydagger/epoch_4/rollouts]
     params: [protocol.seeds]
     outs: [outputs/thriftydagger/epoch_4/datasets]
     metrics:
@@ -686,7 +713,8 @@ stages:
   train-thriftydagger-4:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=4
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_4/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/thriftydagger/epoch_4/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/thriftydagger/epoch_4/novices]
     metrics:
@@ -694,9 +722,10 @@ stages:
   rollout-thriftydagger-5:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=5
-    deps: [pipeline/rollout.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_4/novices,
-      outputs/thriftydagger/epoch_4/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts,
-      outputs/thriftydagger/epoch_3/rollouts, outputs/thriftydagger/epoch_4/rollouts]
+    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
+      pipeline/readers.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_4/novices, outputs/thriftydagger/epoch_4/datasets,
+      outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts,
+      outputs/thriftydagger/epoch_4/rollouts]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -706,8 +735,8 @@ stages:
   aggregate-thriftydagger-5:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=5
-    deps: [pipeline/aggregate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/thriftydagger/epoch_4/datasets, outputs/thriftydagger/epoch_5/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/thriftydagger/epoch_4/datasets, outputs/thriftydagger/epoch_5/rollouts]
     params: [protocol.seeds]
     outs: [outputs/thriftydagger/epoch_5/datasets]
     metrics:
@@ -715,7 +744,8 @@ stages:
   train-thriftydagger-5:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=5
-    deps: [pipeline/train.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_5/datasets]
+    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/thriftydagger/epoch_5/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/thriftydagger/epoch_5/novices]
     metrics:
@@ -723,9 +753,9 @@ stages:
   threshold:
     desc: tau <- mean of the final 25 % of HG-DAgger's intervention log
     cmd: python -m pipeline.threshold
-    deps: [pipeline/threshold.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd,
-      outputs/hgdagger/epoch_1/rollouts, outputs/hgdagger/epoch_2/rollouts, outputs/hgdagger/epoch_3/rollouts, outputs/hgdagger/epoch_4/rollouts,
-      outputs/hgdagger/epoch_5/rollouts]
+    deps: [pipeline/threshold.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/hgdagger/epoch_1/rollouts, outputs/hgdagger/epoch_2/rollouts, outputs/hgdagger/epoch_3/rollouts,
+      outputs/hgdagger/epoch_4/rollouts, outputs/hgdagger/epoch_5/rollouts]
     params: [protocol.seeds, protocol.epochs]
     outs: [outputs/threshold]
     metrics:
@@ -733,11 +763,11 @@ stages:
   evaluate-bc:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
     cmd: python -m pipeline.evaluate method=bc
-    deps: [pipeline/evaluate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/seed/novices,
-      outputs/seed/datasets, outputs/bc/epoch_1/novices, outputs/bc/epoch_1/datasets, outputs/bc/epoch_2/novices, outputs/bc/epoch_2/datasets,
-      outputs/bc/epoch_3/novices, outputs/bc/epoch_3/datasets, outputs/bc/epoch_4/novices, outputs/bc/epoch_4/datasets, outputs/bc/epoch_5/novices,
-      outputs/bc/epoch_5/datasets, outputs/bc/epoch_1/rollouts, outputs/bc/epoch_2/rollouts, outputs/bc/epoch_3/rollouts,
-      outputs/bc/epoch_4/rollouts, outputs/bc/epoch_5/rollouts]
+    deps: [pipeline/evaluate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets, outputs/bc/epoch_1/novices, outputs/bc/epoch_1/datasets,
+      outputs/bc/epoch_2/novices, outputs/bc/epoch_2/datasets, outputs/bc/epoch_3/novices, outputs/bc/epoch_3/datasets, outputs/bc/epoch_4/novices,
+      outputs/bc/epoch_4/datasets, outputs/bc/epoch_5/novices, outputs/bc/epoch_5/datasets, outputs/bc/epoch_1/rollouts, outputs/bc/epoch_2/rollouts,
+      outputs/bc/epoch_3/rollouts, outputs/bc/epoch_4/rollouts, outputs/bc/epoch_5/rollouts]
     params: [protocol.seeds, env, protocol.epochs, eval]
     outs: [outputs/eval/bc]
     metrics:
@@ -745,11 +775,12 @@ stages:
   evaluate-dagger:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
     cmd: python -m pipeline.evaluate method=dagger
-    deps: [pipeline/evaluate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/seed/novices,
-      outputs/seed/datasets, outputs/dagger/epoch_1/novices, outputs/dagger/epoch_1/datasets, outputs/dagger/epoch_2/novices,
-      outputs/dagger/epoch_2/datasets, outputs/dagger/epoch_3/novices, outputs/dagger/epoch_3/datasets, outputs/dagger/epoch_4/novices,
-      outputs/dagger/epoch_4/datasets, outputs/dagger/epoch_5/novices, outputs/dagger/epoch_5/datasets, outputs/dagger/epoch_1/rollouts,
-      outputs/dagger/epoch_2/rollouts, outputs/dagger/epoch_3/rollouts, outputs/dagger/epoch_4/rollouts, outputs/dagger/epoch_5/rollouts]
+    deps: [pipeline/evaluate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets, outputs/dagger/epoch_1/novices, outputs/dagger/epoch_1/datasets,
+      outputs/dagger/epoch_2/novices, outputs/dagger/epoch_2/datasets, outputs/dagger/epoch_3/novices, outputs/dagger/epoch_3/datasets,
+      outputs/dagger/epoch_4/novices, outputs/dagger/epoch_4/datasets, outputs/dagger/epoch_5/novices, outputs/dagger/epoch_5/datasets,
+      outputs/dagger/epoch_1/rollouts, outputs/dagger/epoch_2/rollouts, outputs/dagger/epoch_3/rollouts, outputs/dagger/epoch_4/rollouts,
+      outputs/dagger/epoch_5/rollouts]
     params: [protocol.seeds, env, protocol.epochs, eval]
     outs: [outputs/eval/dagger]
     metrics:
@@ -757,11 +788,12 @@ stages:
   evaluate-hgdagger:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
     cmd: python -m pipeline.evaluate method=hgdagger
-    deps: [pipeline/evaluate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/seed/novices,
-      outputs/seed/datasets, outputs/hgdagger/epoch_1/novices, outputs/hgdagger/epoch_1/datasets, outputs/hgdagger/epoch_2/novices,
-      outputs/hgdagger/epoch_2/datasets, outputs/hgdagger/epoch_3/novices, outputs/hgdagger/epoch_3/datasets, outputs/hgdagger/epoch_4/novices,
-      outputs/hgdagger/epoch_4/datasets, outputs/hgdagger/epoch_5/novices, outputs/hgdagger/epoch_5/datasets, outputs/hgdagger/epoch_1/rollouts,
-      outputs/hgdagger/epoch_2/rollouts, outputs/hgdagger/epoch_3/rollouts, outputs/hgdagger/epoch_4/rollouts, outputs/hgdagger/epoch_5/rollouts]
+    deps: [pipeline/evaluate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets, outputs/hgdagger/epoch_1/novices, outputs/hgdagger/epoch_1/datasets,
+      outputs/hgdagger/epoch_2/novices, outputs/hgdagger/epoch_2/datasets, outputs/hgdagger/epoch_3/novices, outputs/hgdagger/epoch_3/datasets,
+      outputs/hgdagger/epoch_4/novices, outputs/hgdagger/epoch_4/datasets, outputs/hgdagger/epoch_5/novices, outputs/hgdagger/epoch_5/datasets,
+      outputs/hgdagger/epoch_1/rollouts, outputs/hgdagger/epoch_2/rollouts, outputs/hgdagger/epoch_3/rollouts, outputs/hgdagger/epoch_4/rollouts,
+      outputs/hgdagger/epoch_5/rollouts]
     params: [protocol.seeds, env, protocol.epochs, eval]
     outs: [outputs/eval/hgdagger]
     metrics:
@@ -769,12 +801,13 @@ stages:
   evaluate-ensembledagger:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
     cmd: python -m pipeline.evaluate method=ensembledagger
-    deps: [pipeline/evaluate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/seed/novices,
-      outputs/seed/datasets, outputs/ensembledagger/epoch_1/novices, outputs/ensembledagger/epoch_1/datasets, outputs/ensembledagger/epoch_2/novices,
-      outputs/ensembledagger/epoch_2/datasets, outputs/ensembledagger/epoch_3/novices, outputs/ensembledagger/epoch_3/datasets,
-      outputs/ensembledagger/epoch_4/novices, outputs/ensembledagger/epoch_4/datasets, outputs/ensembledagger/epoch_5/novices,
-      outputs/ensembledagger/epoch_5/datasets, outputs/ensembledagger/epoch_1/rollouts, outputs/ensembledagger/epoch_2/rollouts,
-      outputs/ensembledagger/epoch_3/rollouts, outputs/ensembledagger/epoch_4/rollouts, outputs/ensembledagger/epoch_5/rollouts]
+    deps: [pipeline/evaluate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets, outputs/ensembledagger/epoch_1/novices, outputs/ensembledagger/epoch_1/datasets,
+      outputs/ensembledagger/epoch_2/novices, outputs/ensembledagger/epoch_2/datasets, outputs/ensembledagger/epoch_3/novices,
+      outputs/ensembledagger/epoch_3/datasets, outputs/ensembledagger/epoch_4/novices, outputs/ensembledagger/epoch_4/datasets,
+      outputs/ensembledagger/epoch_5/novices, outputs/ensembledagger/epoch_5/datasets, outputs/ensembledagger/epoch_1/rollouts,
+      outputs/ensembledagger/epoch_2/rollouts, outputs/ensembledagger/epoch_3/rollouts, outputs/ensembledagger/epoch_4/rollouts,
+      outputs/ensembledagger/epoch_5/rollouts]
     params: [protocol.seeds, env, protocol.epochs, eval]
     outs: [outputs/eval/ensembledagger]
     metrics:
@@ -782,12 +815,13 @@ stages:
   evaluate-thriftydagger:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
     cmd: python -m pipeline.evaluate method=thriftydagger
-    deps: [pipeline/evaluate.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/seed/novices,
-      outputs/seed/datasets, outputs/thriftydagger/epoch_1/novices, outputs/thriftydagger/epoch_1/datasets, outputs/thriftydagger/epoch_2/novices,
-      outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_3/novices, outputs/thriftydagger/epoch_3/datasets,
-      outputs/thriftydagger/epoch_4/novices, outputs/thriftydagger/epoch_4/datasets, outputs/thriftydagger/epoch_5/novices,
-      outputs/thriftydagger/epoch_5/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts,
-      outputs/thriftydagger/epoch_3/rollouts, outputs/thriftydagger/epoch_4/rollouts, outputs/thriftydagger/epoch_5/rollouts]
+    deps: [pipeline/evaluate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_1/novices, outputs/thriftydagger/epoch_1/datasets,
+      outputs/thriftydagger/epoch_2/novices, outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_3/novices,
+      outputs/thriftydagger/epoch_3/datasets, outputs/thriftydagger/epoch_4/novices, outputs/thriftydagger/epoch_4/datasets,
+      outputs/thriftydagger/epoch_5/novices, outputs/thriftydagger/epoch_5/datasets, outputs/thriftydagger/epoch_1/rollouts,
+      outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts, outputs/thriftydagger/epoch_4/rollouts,
+      outputs/thriftydagger/epoch_5/rollouts]
     params: [protocol.seeds, env, protocol.epochs, eval]
     outs: [outputs/eval/thriftydagger]
     metrics:
@@ -795,8 +829,8 @@ stages:
   risk:
     desc: 'tau''s meaning: safety inside/outside P-hat, risk maps, classification against threshold'
     cmd: python -m pipeline.risk
-    deps: [pipeline/risk.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, outputs/hgdagger/epoch_5/novices,
-      outputs/threshold]
+    deps: [pipeline/risk.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/riskmaps.py, pipeline/stages.py, hgd, outputs/hgdagger/epoch_5/novices, outputs/threshold]
     params: [protocol.seeds, env, expert.gate, protocol.epochs, eval]
     outs: [outputs/risk]
     metrics:
@@ -804,8 +838,8 @@ stages:
   fallback-bc:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
     cmd: python -m pipeline.fallback method=bc
-    deps: [pipeline/fallback.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, conf/expert/human.yaml,
-      conf/expert/ideal.yaml, outputs/threshold, outputs/bc/epoch_5/novices]
+    deps: [pipeline/fallback.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml, outputs/threshold, outputs/bc/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
     outs: [outputs/fallback/bc]
     metrics:
@@ -813,8 +847,8 @@ stages:
   fallback-dagger:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
     cmd: python -m pipeline.fallback method=dagger
-    deps: [pipeline/fallback.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, conf/expert/human.yaml,
-      conf/expert/ideal.yaml, outputs/threshold, outputs/dagger/epoch_5/novices]
+    deps: [pipeline/fallback.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml, outputs/threshold, outputs/dagger/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
     outs: [outputs/fallback/dagger]
     metrics:
@@ -822,8 +856,8 @@ stages:
   fallback-hgdagger:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
     cmd: python -m pipeline.fallback method=hgdagger
-    deps: [pipeline/fallback.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, conf/expert/human.yaml,
-      conf/expert/ideal.yaml, outputs/threshold, outputs/hgdagger/epoch_5/novices]
+    deps: [pipeline/fallback.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml, outputs/threshold, outputs/hgdagger/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
     outs: [outputs/fallback/hgdagger]
     metrics:
@@ -831,8 +865,8 @@ stages:
   fallback-ensembledagger:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
     cmd: python -m pipeline.fallback method=ensembledagger
-    deps: [pipeline/fallback.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, conf/expert/human.yaml,
-      conf/expert/ideal.yaml, outputs/threshold, outputs/ensembledagger/epoch_5/novices]
+    deps: [pipeline/fallback.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml, outputs/threshold, outputs/ensembledagger/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
     outs: [outputs/fallback/ensembledagger]
     metrics:
@@ -840,8 +874,8 @@ stages:
   fallback-thriftydagger:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
     cmd: python -m pipeline.fallback method=thriftydagger
-    deps: [pipeline/fallback.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/stages.py, hgd, conf/expert/human.yaml,
-      conf/expert/ideal.yaml, outputs/threshold, outputs/thriftydagger/epoch_5/novices]
+    deps: [pipeline/fallback.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml, outputs/threshold, outputs/thriftydagger/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
     outs: [outputs/fallback/thriftydagger]
     metrics:
@@ -849,9 +883,9 @@ stages:
   compare:
     desc: Bhattacharyya distance of each method's steering to the expert's, on matched drives
     cmd: python -m pipeline.compare
-    deps: [pipeline/compare.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/results.py, pipeline/stages.py,
-      hgd, conf/expert/human.yaml, conf/expert/ideal.yaml, outputs/eval/bc, outputs/eval/dagger, outputs/eval/hgdagger, outputs/eval/ensembledagger,
-      outputs/eval/thriftydagger]
+    deps: [pipeline/compare.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/results.py, pipeline/stages.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml, outputs/eval/bc, outputs/eval/dagger,
+      outputs/eval/hgdagger, outputs/eval/ensembledagger, outputs/eval/thriftydagger]
     params: [protocol.seeds, env, expert, eval]
     outs: [outputs/compare]
     metrics:
@@ -859,11 +893,11 @@ stages:
   report:
     desc: report.md, results.json and figures over seeds, beside the paper's numbers, with a verdict per claim
     cmd: python -m pipeline.report
-    deps: [pipeline/report.py, pipeline/artifacts.py, pipeline/common.py, pipeline/config.py, pipeline/markdown.py, pipeline/report_beyond.py,
-      pipeline/report_study.py, pipeline/results.py, pipeline/stages.py, hgd, params.yaml, outputs/eval/bc, outputs/eval/dagger,
-      outputs/eval/hgdagger, outputs/eval/ensembledagger, outputs/eval/thriftydagger, outputs/threshold, outputs/risk, outputs/compare,
-      outputs/fallback/bc, outputs/fallback/dagger, outputs/fallback/hgdagger, outputs/fallback/ensembledagger, outputs/fallback/thriftydagger,
-      outputs/study/study.json]
+    deps: [pipeline/report.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/markdown.py,
+      pipeline/readers.py, pipeline/report_beyond.py, pipeline/report_study.py, pipeline/results.py, pipeline/riskmaps.py,
+      pipeline/stages.py, hgd, params.yaml, outputs/eval/bc, outputs/eval/dagger, outputs/eval/hgdagger, outputs/eval/ensembledagger,
+      outputs/eval/thriftydagger, outputs/threshold, outputs/risk, outputs/compare, outputs/fallback/bc, outputs/fallback/dagger,
+      outputs/fallback/hgdagger, outputs/fallback/ensembledagger, outputs/fallback/thriftydagger, outputs/study/study.json]
     outs:
     - outputs/report: {cache: false}
     metrics:
@@ -871,8 +905,8 @@ stages:
   track:
     desc: 'MLflow: one parent run for this reproduction, a run per method and seed with its curves'
     cmd: python -m pipeline.track
-    deps: [pipeline/track.py, pipeline/artifacts.py, pipeline/config.py, pipeline/tracking.py, hgd, params.yaml, outputs/report,
-      outputs/metrics]
+    deps: [pipeline/track.py, pipeline/atomic.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py, pipeline/tracking.py,
+      hgd, params.yaml, outputs/report, outputs/metrics]
     outs:
     - outputs/tracking/run.json: {cache: false}
 plots:

@@ -67,6 +67,11 @@ class ExpertSetup:
                 raise ConfigError(f"expert.kind {self.kind!r} needs a {input_type(self.kind).__name__} "
                                   f"as expert.input, got {type(self.input).__name__}")
 
+    @property
+    def is_person(self) -> bool:
+        """A real person at a device (keyboard, joystick) labels, not the simulated expert."""
+        return self.kind in PERSON_KINDS
+
 
 @dataclass(frozen=True)
 class MethodSetup:
@@ -122,7 +127,7 @@ class ProtocolConfig:
 
 
 def make_expert(world: WorldConfig, setup: ExpertSetup) -> SimulatedHuman:
-    if setup.kind != "simulated":
+    if setup.is_person:
         raise ConfigError(f"expert kind {setup.kind!r} is a real person: their labels come from a real-time "
                           "session with their input device, not from a simulated expert")
     return SimulatedHuman(ScriptedExpert(world, setup.driver), setup.human, world.dt)
@@ -150,7 +155,7 @@ def rollout_epoch(
     world: WorldConfig, setup: ExpertSetup, method: MethodSetup, novice: Novice | None, epoch: int, *,
     labels: int, max_steps: int, seed: int, progress: Progress | None = None,
     starts: str = "nominal", start_set: EvalConfig | None = None,
-    dataset: Records | None = None, history: Sequence[Records] = (),
+    dataset: Records | None = None, history: Sequence[Records] = (), gate: Gate | None = None,
 ) -> Records:
     """One epoch of data gathering with pi_i = gate ? expert : N_i. Returns every step taken
     (labelled rows are D_i, the doubts at takeover rows are I_i).
@@ -161,11 +166,13 @@ def rollout_epoch(
     settings from start_set); BC's expert-only epochs keep the nominal starts.
 
     dataset (D, what N_i was trained on) and history (this method's rollouts of epochs 1..i-1)
-    are read by the robot-gated methods' gates only (hgd.algorithms.methods: needs)."""
+    are read by the robot-gated methods' gates only (hgd.algorithms.methods: needs); `gate`, the
+    epoch's gate already built by make_gate (a caller that reads it too), replaces building it here."""
     if epoch < 1:
         raise ConfigError(f"rollout epochs start at 1, got {epoch}")
     env = WeaveSim(world=world)
-    gate = make_gate(world, method, epoch, setup, novice=novice, dataset=dataset, history=history)
+    if gate is None:
+        gate = make_gate(world, method, epoch, setup, novice=novice, dataset=dataset, history=history)
     episodes = None
     if starts == "random" and gate.needs_novice:
         episodes = RandomStarts(world, start_set or EvalConfig(), seed, epoch)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from hgd.errors import ConfigError
 from hgd.protocol import aggregate
-from pipeline.artifacts import write_bytes
+from pipeline.atomic import write_bytes
 from pipeline.common import StageContext, run_stage
 
 

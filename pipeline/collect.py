@@ -17,7 +17,7 @@ expert's D_BC and N_1, copy outputs/seed/ into root first.
 
 The window marks tau on the doubt bar: expert.session.threshold, or when that is null the
 threshold stage's tau for the seed (root/threshold/, else outputs/threshold/; see
-pipeline.rollout.person_session); expert.session.show_threshold=false hides it. The console
+pipeline.person.person_session); expert.session.show_threshold=false hides it. The console
 shows the labels collected and the rollout under way.
 """
 
@@ -28,11 +28,12 @@ from pathlib import Path
 
 from hgd.errors import HgdError
 from hgd.protocol import MethodSetup
-from pipeline import rollout, train
 from pipeline import config as C
-from pipeline.artifacts import Layout, write_bytes
+from pipeline import person, train
+from pipeline.atomic import write_bytes
 from pipeline.common import StageContext, relative, run_guarded
 from pipeline.config import ROOT
+from pipeline.layout import Layout
 from pipeline.stages import epoch_stages
 
 ARGS = ("method", "epoch", "novice", "root", "train")
@@ -42,7 +43,7 @@ def seed(ctx: StageContext) -> dict:
     """The seed stage with a person: D_BC from their driving alone (BC mode, epoch 0)."""
     protocol = C.protocol(ctx.cfg)
     path = ctx.layout.dataset(None, 0)
-    records, session = rollout.person_collection(
+    records, session = person.person_collection(
         ctx, C.expert_setup(ctx.cfg), MethodSetup("bc"), None, 0, labels=protocol.seed_labels,
         max_steps=protocol.max_seed_steps, path=path)
     write_bytes(path, records.to_bytes())
@@ -64,8 +65,7 @@ def main(argv: list[str] | None = None, *, show_progress: bool = True) -> dict[s
         cfg = C.compose([*overrides, *([f"method={method}"] if method else [])])
         if len(cfg.protocol.seeds) != 1:  # a person's session is one run: the first training seed names it
             cfg = C.compose([*overrides, *([f"method={method}"] if method else []), f"protocol.seeds=[{cfg.protocol.seeds[0]}]"])
-        kind = C.expert_setup(cfg).kind
-        if kind == "simulated":
+        if not C.expert_setup(cfg).is_person:
             raise HgdError("pipeline.collect is for a person: add expert=keyboard or expert=joystick "
                            "(the simulated expert's data comes from `dvc repro`)")
         train_after = args.get("train", "true").lower() in ("1", "true", "yes")

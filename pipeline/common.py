@@ -29,8 +29,10 @@ from omegaconf import DictConfig, OmegaConf
 from hgd.algorithms.records import Records
 from hgd.errors import ConfigError, HgdError
 from hgd.novice.ensemble import Ensemble
-from pipeline.artifacts import Layout, read_novice, read_records, read_tau, write_json
+from pipeline.atomic import write_json
 from pipeline.config import DVC_FILE, ROOT, load_params
+from pipeline.layout import Layout
+from pipeline.readers import read_novice, read_records, read_tau
 from pipeline.stages import made_by, plan
 
 StageFn = Callable[..., dict]

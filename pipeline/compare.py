@@ -25,8 +25,9 @@ from hgd.evaluation.driving import driving_performance, final_episodes, steering
 from hgd.evaluation.metrics import bhattacharyya_distance
 from hgd.protocol import make_expert
 from pipeline import config as C
-from pipeline.artifacts import MissingArtifact, write_bytes, write_json
+from pipeline.atomic import write_bytes, write_json
 from pipeline.common import StageContext, run_stage
+from pipeline.readers import MissingArtifact
 from pipeline.results import compared_methods
 
 

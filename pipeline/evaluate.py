@@ -19,9 +19,14 @@ from __future__ import annotations
 
 from hgd.algorithms.burden import training_summary
 from hgd.algorithms.records import Records
-from hgd.evaluation.driving import curve_episodes, driving_performance, final_episodes, learning_curve_point
+from hgd.evaluation.driving import (
+    curve_episodes,
+    driving_performance,
+    final_episodes,
+    learning_curve_point,
+)
 from pipeline import config as C
-from pipeline.artifacts import write_bytes, write_json
+from pipeline.atomic import write_bytes, write_json
 from pipeline.common import StageContext, run_stage
 
 SERIES = ("collision_rate", "departure_rate", "stall_rate", "progress")  # logged per point, step = labels

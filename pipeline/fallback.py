@@ -22,7 +22,7 @@ import sys
 from hgd.evaluation.driving import final_episodes
 from hgd.evaluation.fallback import FALLBACKS, fallback_curve
 from pipeline import config as C
-from pipeline.artifacts import write_json
+from pipeline.atomic import write_json
 from pipeline.common import StageContext, run_stage
 
 

@@ -10,8 +10,8 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from pipeline.artifacts import Layout
 from pipeline.common import Stage, run_stages
+from pipeline.layout import Layout
 from pipeline.stages import job_stages as planned
 
 

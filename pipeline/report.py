@@ -29,20 +29,15 @@ from hgd.evaluation.plots import (
 )
 from hgd.evaluation.stats import verdict_word
 from pipeline import config as C
-from pipeline.artifacts import (
-    read_json,
-    read_records,
-    read_risk_map,
-    write_bytes,
-    write_json,
-    write_text,
-)
+from pipeline.atomic import write_bytes, write_json, write_text
 from pipeline.common import StageContext, run_stage
 from pipeline.config import ROOT
 from pipeline.markdown import interval, table
+from pipeline.readers import read_json, read_records
 from pipeline.report_beyond import fallback_section, robot_section
 from pipeline.report_study import study_section
 from pipeline.results import gather
+from pipeline.riskmaps import read_risk_map
 from pipeline.stages import made_by
 
 FINAL_COLUMNS = (("collisions", "# collisions"), ("collision_rate", "collisions /m"), ("departures", "# departures"),

@@ -27,7 +27,8 @@ from omegaconf import DictConfig
 from hgd.algorithms.methods import ALL_METHODS, PAPER_METHODS
 from hgd.evaluation.claims import claims
 from hgd.evaluation.stats import ratio_summary, seed_summary
-from pipeline.artifacts import Layout, MissingArtifact, read_json
+from pipeline.layout import Layout
+from pipeline.readers import MissingArtifact, read_json
 from pipeline.stages import made_by
 
 SAFETY_KEYS = ("collision_rate", "departure_rate", "departure_duration_s")

@@ -19,11 +19,17 @@ from __future__ import annotations
 
 import sys
 
-from hgd.evaluation.riskmap import classification_sweep, map_poses, risk_map, threshold_grid
+from hgd.evaluation.riskmap import (
+    classification_sweep,
+    map_poses,
+    risk_map,
+    threshold_grid,
+)
 from hgd.evaluation.safety import safety_evaluation, sample_initialisations
 from pipeline import config as C
-from pipeline.artifacts import risk_map_to_bytes, write_bytes, write_json
+from pipeline.atomic import write_bytes, write_json
 from pipeline.common import StageContext, run_stage
+from pipeline.riskmaps import risk_map_to_bytes
 
 
 def run(ctx: StageContext) -> dict:

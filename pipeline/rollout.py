@@ -1,35 +1,29 @@
 """Stage `rollout`: D_i and I_i for one method and epoch (python -m pipeline.rollout method=M epoch=I).
 
-pi_i = gate ? expert : N_i; the gate is the method's (bc, dagger with beta_i, hgdagger).
-With expert.kind keyboard or joystick the expert is a real person: the stage opens the
-session window (hgd.person.session) and waits for them, and writes the rollouts completed so
-far after each one, so quitting or a crash keeps every completed rollout; the doubt bar marks
-the threshold stage's tau when expert.session.threshold does not set one (person_session).
+pi_i = gate ? expert : N_i; the gate is the method's (hgd.algorithms.methods), built once here.
+With expert.kind keyboard or joystick the expert is a real person: the stage runs their session
+(pipeline.person), which writes the rollouts completed so far after each one.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import sys
 from pathlib import Path
 
 from hgd.algorithms.burden import burden
+from hgd.algorithms.methods import Need
 from hgd.algorithms.methods import method as get_method
 from hgd.algorithms.records import Records
-from hgd.algorithms.rollout import Novice
-from hgd.errors import ConfigError, DataError
-from hgd.person.config import SessionConfig
+from hgd.errors import ConfigError
 from hgd.protocol import (
-    ExpertSetup,
-    MethodSetup,
     interventions_per_metre,
     make_gate,
     rollout_epoch,
 )
 from pipeline import config as C
-from pipeline.artifacts import Layout, read_novice, read_tau, write_bytes
-from pipeline.common import StageContext, label_progress, relative, run_stage
-from pipeline.config import ROOT
+from pipeline.atomic import write_bytes
+from pipeline.common import StageContext, label_progress, run_stage
+from pipeline.person import person_collection
+from pipeline.readers import read_novice
 
 
 def run(ctx: StageContext, method: str, epoch: int, novice_path: Path | None = None) -> dict:
@@ -43,79 +37,29 @@ def run(ctx: StageContext, method: str, epoch: int, novice_path: Path | None = N
     novice = dataset = None
     history: list[Records] = []
     previous = method if epoch > 1 else None
-    if entry.novice_drives or "novice" in needs:
+    if entry.novice_drives or Need.NOVICE in needs:
         novice = read_novice(novice_path, "train") if novice_path else ctx.novice(previous, epoch - 1)
-    if "dataset" in needs:  # D that N_i was trained on
+    if Need.DATASET in needs:  # D that N_i was trained on
         dataset = ctx.dataset(previous, epoch - 1)
-    if "history" in needs:  # this method's rollouts of the earlier epochs
+    if Need.HISTORY in needs:  # this method's rollouts of the earlier epochs
         history = [ctx.rollout(method, i) for i in range(1, epoch)]
-    gate = make_gate(world, setup_method, epoch, setup, novice=novice, dataset=dataset, history=history)
     path = ctx.layout.rollout(method, epoch)
     session: dict = {}
-    if setup.kind == "simulated":
+    if not setup.is_person:
+        gate = make_gate(world, setup_method, epoch, setup, novice=novice, dataset=dataset, history=history)
         with ctx.progress(protocol.labels_per_epoch, f"rollout {method} epoch {epoch}") as bar:
             records = rollout_epoch(world, setup, setup_method, novice, epoch, labels=protocol.labels_per_epoch,
                                     max_steps=protocol.max_steps_per_epoch, seed=cfg.seed, progress=label_progress(bar),
-                                    starts=protocol.starts, start_set=C.evaluation(cfg), dataset=dataset, history=history)
+                                    starts=protocol.starts, start_set=C.evaluation(cfg), gate=gate)
     else:
         records, session = person_collection(ctx, setup, setup_method, novice, epoch, labels=protocol.labels_per_epoch,
                                              max_steps=protocol.max_steps_per_epoch, path=path)
     write_bytes(path, records.to_bytes())
     metrics = {**records.summary(), **burden(records, world.dt)}
     metrics["interventions_per_m"] = interventions_per_metre(records)
-    if get_method(method).reads_schedule:
-        metrics["beta"] = gate.beta  # type: ignore[attr-defined]
+    if entry.reads_schedule:
+        metrics["beta"] = setup_method.schedule(epoch)
     return {**metrics, **session}
-
-
-def person_collection(
-    ctx: StageContext, setup: ExpertSetup, method: MethodSetup, novice: Novice | None, epoch: int, *,
-    labels: int, max_steps: int, path: Path,
-) -> tuple[Records, dict]:
-    """A person's session: after each completed rollout, every rollout completed so far is
-    written to `path` (atomically). Returns the records and the session's metrics."""
-    from hgd.person.session import collect_with_person
-
-    completed: list[Records] = []
-    counts = "{desc}: labels {n_fmt}/{total_fmt} · rollout "  # the console: labels and rollouts, no ETA
-
-    print(f"{method.name} epoch {epoch}: opening the session window for you ({setup.kind}, {labels} labels to "
-          "collect); Esc ends the session and keeps every completed rollout", file=sys.stderr)
-    session = person_session(ctx)
-    with ctx.progress(labels, f"{setup.kind} {method.name} epoch {epoch}", bar_format=counts + "1") as bar:
-        def persist(records: Records) -> None:
-            completed.append(records)
-            write_bytes(path, Records.concatenate(completed).to_bytes())
-            bar.bar_format = counts + str(len(completed) + 1)
-
-        outcome = collect_with_person(C.world(ctx.cfg), setup, method, novice, epoch, labels=labels, max_steps=max_steps,
-                                      seed=ctx.cfg.seed, session=session, on_rollout_end=persist,
-                                      progress=label_progress(bar))
-    if outcome.rollouts == 0:
-        raise DataError(f"the session ended ({outcome.reason}) before a rollout was complete: nothing written to "
-                        f"{relative(path)}")
-    if not outcome.complete:
-        print(f"session ended early ({outcome.reason}): {outcome.rollouts} completed rollout(s), "
-              f"{outcome.records.n_labels} labels kept in {relative(path)}", file=sys.stderr)
-    return outcome.records, {"expert_kind": setup.kind, "session_end": outcome.reason,
-                             "late_steps": outcome.late_steps}
-
-
-def person_session(ctx: StageContext, pipeline_root: Path = ROOT / "outputs") -> SessionConfig:
-    """expert.session; with its threshold null (and show_threshold true), tau from the threshold
-    stage's file of this seed, if there is one: under the session's own root first, else the DVC
-    pipeline's (`pipeline_root`). A file whose seed has no tau marks none."""
-    session = C.session(ctx.cfg)
-    if session.threshold is not None or not session.show_threshold:
-        return session
-    for layout in (ctx.layout, Layout(pipeline_root, ctx.layout.seed)):
-        if layout.threshold().exists():
-            tau = read_tau(layout.threshold())
-            print(f"tau on the doubt bar: {'none (this seed has no tau)' if tau is None else f'{tau:.3g}'}, from "
-                  f"{relative(layout.threshold())} (expert.session.threshold=X overrides it, "
-                  "expert.session.show_threshold=false hides it)", file=sys.stderr)
-            return dataclasses.replace(session, threshold=tau)
-    return session
 
 
 if __name__ == "__main__":

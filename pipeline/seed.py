@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from hgd.protocol import collect_seed_data
 from pipeline import config as C
-from pipeline.artifacts import write_bytes
+from pipeline.atomic import write_bytes
 from pipeline.common import StageContext, label_progress, run_stage
 
 

@@ -2,7 +2,7 @@
 
 Each entry names a stage: the module whose `run(ctx, **args)` it calls, what it runs over (once,
 each method of protocol.methods, or each (method, epoch)), the artifacts it reads and writes (as
-folders of pipeline.artifacts.Layout, one file per training seed inside), the params it reads,
+folders of pipeline.layout.Layout, one file per training seed inside), the params it reads,
 and whether it writes a metrics file. Everything else is derived from it:
 
 - dvc.yaml (`dvc_document`, written by `python -m pipeline.params` beside params.yaml): one DVC
@@ -27,8 +27,9 @@ from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
 
+from hgd.algorithms.methods import Need
 from hgd.algorithms.methods import method as get_method
-from pipeline.artifacts import Layout
+from pipeline.layout import Layout
 
 ROOT = Path(__file__).resolve().parent.parent
 OUTPUTS = Layout(Path("outputs"))  # the DVC main job's tree, relative to the repository (dvc.yaml's paths)
@@ -106,7 +107,7 @@ def _epochs(item: Item) -> range:
 
 def _history(layout: Layout, item: Item) -> list[Path]:
     """The method's rollouts of epochs 1..i-1, for a gate that reads them (hgd.algorithms.methods: needs)."""
-    if "history" not in get_method(item.method).needs:
+    if Need.HISTORY not in get_method(item.method).needs:
         return []
     return [layout.rollouts_dir(item.method, j) for j in range(1, item.epoch)]
 

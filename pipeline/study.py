@@ -33,12 +33,18 @@ from omegaconf import DictConfig, OmegaConf
 from hgd.algorithms.methods import PAPER_METHODS, method
 from hgd.errors import ConfigError, HgdError
 from hgd.evaluation.claims import CLAIMS
-from hgd.evaluation.effects import EFFECT_RULE, best_other_difference, claim_counts, main_effects
+from hgd.evaluation.effects import (
+    EFFECT_RULE,
+    best_other_difference,
+    claim_counts,
+    main_effects,
+)
 from hgd.evaluation.stats import verdict_word
 from pipeline import config as C
-from pipeline.artifacts import Layout, write_bytes, write_json, write_text
+from pipeline.atomic import write_bytes, write_json, write_text
 from pipeline.common import fail, run_stages
 from pipeline.job import job_stages
+from pipeline.layout import Layout
 from pipeline.report_study import BEST_OTHER, effect_cell
 
 SPEC = C.CONF_DIR / "study" / "default.yaml"

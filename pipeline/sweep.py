@@ -28,9 +28,10 @@ from omegaconf import DictConfig
 
 from hgd.errors import HgdError
 from hgd.evaluation.plots import learning_curves_figure
-from pipeline.artifacts import Layout, write_bytes, write_json, write_text
+from pipeline.atomic import write_bytes, write_json, write_text
 from pipeline.config import validate
 from pipeline.job import run_job
+from pipeline.layout import Layout
 from pipeline.track import track
 from pipeline.tracking import Tracker
 

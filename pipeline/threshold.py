@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from hgd.protocol import MethodSetup, threshold_of
 from pipeline import config as C
-from pipeline.artifacts import write_json
+from pipeline.atomic import write_json
 from pipeline.common import StageContext, run_stage
 
 

@@ -24,8 +24,10 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from hgd.errors import HgdError
-from pipeline.artifacts import Layout, read_json, write_json
+from pipeline.atomic import write_json
 from pipeline.config import ROOT, flatten, load_params
+from pipeline.layout import Layout
+from pipeline.readers import read_json
 from pipeline.tracking import Tracker
 
 NUMBER = (int, float)

@@ -10,7 +10,7 @@ import dataclasses
 from hgd.errors import ConfigError
 from hgd.protocol import train_novice, training_seed
 from pipeline import config as C
-from pipeline.artifacts import write_bytes
+from pipeline.atomic import write_bytes
 from pipeline.common import StageContext, run_stage
 
 

@@ -113,7 +113,9 @@ def tiny_setup() -> ExpertSetup:
 
 @pytest.fixture(scope="session")
 def ideal_human() -> HumanConfig:
-    from pipeline.config import preset_human  # Hydra's compose, only for the tests that ask
+    from pipeline.config import (
+        preset_human,  # Hydra's compose, only for the tests that ask
+    )
 
     return preset_human("ideal")
 

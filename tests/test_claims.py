@@ -8,7 +8,13 @@ import math
 import pytest
 
 from hgd.errors import DataError
-from hgd.evaluation.claims import CLAIMS, DECISION_RULE, claims, curve_window_means, summary_text
+from hgd.evaluation.claims import (
+    CLAIMS,
+    DECISION_RULE,
+    claims,
+    curve_window_means,
+    summary_text,
+)
 from hgd.evaluation.stats import paired_verdict, ratio_summary, seed_summary
 
 T975_DF1 = 12.706204736174707  # scipy.stats.t.ppf(0.975, 1)

@@ -132,8 +132,8 @@ def person_rows(records: Records) -> np.ndarray:
 def stage_context(overrides: list[str], root):
     """A pipeline stage's context for the first training seed of the composed config, under root."""
     from pipeline import config as C
-    from pipeline.artifacts import Layout
     from pipeline.common import StageContext, seed_config
+    from pipeline.layout import Layout
 
     cfg = C.compose(overrides)
     seed = int(cfg.protocol.seeds[0])
@@ -227,7 +227,7 @@ def test_an_unplugged_joystick_slows_the_car_to_a_stop_and_keeps_every_completed
     kept: list[Records] = []
 
     def persist(records: Records) -> None:
-        from pipeline.artifacts import write_bytes
+        from pipeline.atomic import write_bytes
 
         kept.append(records)
         write_bytes(tmp_path / "rollout.npz", Records.concatenate(kept).to_bytes())
@@ -368,8 +368,8 @@ def test_the_end_of_a_rollout_in_words():
 
 
 def test_tau_comes_from_the_threshold_file_and_is_drawn_on_the_doubt_bar(tmp_path, monkeypatch):
-    from pipeline.artifacts import write_json
-    from pipeline.rollout import person_session
+    from pipeline.atomic import write_json
+    from pipeline.person import person_session
 
     common = ["expert=keyboard", "protocol=smoke"]
     elsewhere = tmp_path / "no_pipeline"  # no DVC pipeline's threshold file to fall back on
@@ -424,7 +424,7 @@ def test_a_persons_sessions_are_ignored_by_git_and_dvc():
 @pytest.mark.slow
 def test_collect_command_gathers_a_persons_data_and_trains_on_it(script, tmp_path):
     from pipeline import collect
-    from pipeline.artifacts import Layout
+    from pipeline.layout import Layout
 
     script({10: [key(pygame.KEYDOWN, "left")], 12: [key(pygame.KEYUP, "left")]})
     common = [f"root={tmp_path}", "expert=keyboard", "protocol=smoke", "env.time_limit=3",

@@ -19,10 +19,12 @@ from hgd.algorithms.methods import ALL_METHODS
 from hgd.errors import ConfigError, DataError
 from hgd.experts.human import HumanConfig
 from pipeline import config as C
-from pipeline.artifacts import Layout, MissingArtifact, write_bytes
+from pipeline.atomic import write_bytes
 from pipeline.common import StageContext, check_dag, seed_config
 from pipeline.job import run_job
+from pipeline.layout import Layout
 from pipeline.params import dvc_text, params_document, write_params
+from pipeline.readers import MissingArtifact
 from pipeline.stages import dvc_document, job_stages, readme_table
 from pipeline.track import track
 from pipeline.tracking import Tracker
@@ -329,7 +331,7 @@ def test_truncated_or_foreign_json_and_npz_artifacts_are_refused_by_name(smoke_j
         write_bytes(layout.threshold(), broken)
         with pytest.raises(DataError, match="seed_1.json"):
             risk.run(_ctx(tmp_path))
-    from pipeline.artifacts import read_records
+    from pipeline.readers import read_records
 
     data = (Layout(root).for_seed(1).evaluation("hgdagger") / "drives.npz").read_bytes()
     write_bytes(tmp_path / "drives.npz", data[: len(data) // 2])
@@ -503,7 +505,7 @@ def test_dvc_repro_runs_the_smoke_protocol_and_reruns_only_what_changed(tmp_path
     params = yaml.safe_load((repo / "params.yaml").read_text())
     after = {"compare", "report", "track"}
     for edit, m in ((schedule, "dagger"), (robot, "thriftydagger")):
-        expected = {f"{s}@{m}-1" for s in ("rollout", "aggregate", "train")} | {f"evaluate@{m}", f"fallback@{m}"}
+        expected = {f"{s}-{m}-1" for s in ("rollout", "aggregate", "train")} | {f"evaluate-{m}", f"fallback-{m}"}
         assert reached(edit) == expected | after, m
     schedule(params)
     robot(params)
@@ -511,8 +513,8 @@ def test_dvc_repro_runs_the_smoke_protocol_and_reruns_only_what_changed(tmp_path
     third = _dvc(repo, "repro")
     assert third.returncode == 0, third.stderr[-3000:]
     ran = {line.split("'")[1] for line in third.stdout.splitlines() if line.startswith("Running stage")}
-    assert ran == {f"{s}@{m}" for s in ("rollout", "aggregate", "train") for m in ("dagger-1", "thriftydagger-1")} | {
-        f"{s}@{m}" for s in ("evaluate", "fallback") for m in ("dagger", "thriftydagger")} | after, ran
+    assert ran == {f"{s}-{m}" for s in ("rollout", "aggregate", "train") for m in ("dagger-1", "thriftydagger-1")} | {
+        f"{s}-{m}" for s in ("evaluate", "fallback") for m in ("dagger", "thriftydagger")} | after, ran
     metrics = {p.name: p.read_bytes() for p in (repo / "outputs" / "metrics").glob("*-bc-*.json")}
     assert metrics and all(b"wall_time" not in v for v in metrics.values()), "timings live apart from metrics"
 

@@ -9,7 +9,14 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hgd.algorithms import COLUMNS, LinearSchedule, Records, ThresholdFit, derive_seed, fit_threshold
+from hgd.algorithms import (
+    COLUMNS,
+    LinearSchedule,
+    Records,
+    ThresholdFit,
+    derive_seed,
+    fit_threshold,
+)
 from hgd.errors import ConfigError, DataError
 from hgd.experts.human import HumanConfig
 from hgd.novice.ensemble import Ensemble

@@ -26,9 +26,13 @@ import pytest
 from omegaconf import OmegaConf
 
 import hgd
-from hgd.errors import ConfigError, DataError, HgdError, StorageError
 from hgd.algorithms.gates import RobotGateConfig
-from hgd.algorithms.schedules import ConstantSchedule, ExponentialSchedule, LinearSchedule
+from hgd.algorithms.schedules import (
+    ConstantSchedule,
+    ExponentialSchedule,
+    LinearSchedule,
+)
+from hgd.errors import ConfigError, DataError, HgdError, StorageError
 from hgd.evaluation.config import EvalConfig
 from hgd.experts.gate import GateConfig
 from hgd.experts.human import HumanConfig
@@ -40,9 +44,12 @@ from hgd.validate import annotated_kinds
 from hgd.world import Layout, Obstacle, WorldConfig
 from hgd.world.config import from_mapping
 from hgd.world.sim import WeaveSim
-from pipeline import artifacts
+from pipeline import atomic
 from pipeline import config as C
-from pipeline.artifacts import MissingArtifact, read_json, read_tau, write_bytes, write_json
+from pipeline.atomic import write_bytes, write_json
+from pipeline.common import StageContext
+from pipeline.layout import Layout as Artifacts
+from pipeline.readers import MissingArtifact, read_json, read_tau
 
 W = WorldConfig()
 
@@ -123,7 +130,7 @@ def test_costs_of_a_reset_a_step_and_an_episode_are_bounded(kwargs, named):
 )
 def test_params_refuses_a_size_beyond_its_bound_with_exit_2_and_writes_nothing(monkeypatch, capsys, overrides, named):
     written = []
-    monkeypatch.setattr(artifacts, "write_text", lambda *a: written.append(a))  # params.yaml is never touched
+    monkeypatch.setattr(atomic, "write_text", lambda *a: written.append(a))  # params.yaml is never touched
     monkeypatch.setattr(sys, "argv", ["pipeline.params", *overrides])
     sys.modules.pop("pipeline.params", None)
     start = time.perf_counter()
@@ -557,8 +564,8 @@ def test_read_tau_refuses_a_bad_threshold_file_naming_it(tmp_path, content, name
 def test_read_tau_reads_what_the_threshold_stage_writes(tmp_path, monkeypatch):
     from pipeline import threshold
 
-    ctx = SimpleNamespace(cfg=OmegaConf.create({"protocol": {"epochs": 2}}), layout=artifacts.Layout(tmp_path).for_seed(1))
-    monkeypatch.setattr(threshold, "read_records", lambda path, made_by: None)
+    ctx = StageContext(OmegaConf.create({"protocol": {"epochs": 2}}), Artifacts(tmp_path).for_seed(1), show_progress=False)
+    monkeypatch.setattr(StageContext, "rollout", lambda self, method, epoch: None)
     monkeypatch.setattr(threshold, "threshold_of", lambda setup, rollouts: None)  # the gate never fired
     threshold.run(ctx)
     assert json.loads(ctx.layout.threshold().read_text())["tau"] is None
@@ -661,7 +668,7 @@ def test_a_stage_that_cannot_write_ends_with_exit_2(tmp_path, monkeypatch, capsy
     monkeypatch.setenv("HGD_JOBS", "1")
     cfg = OmegaConf.create({"protocol": {"seeds": [1]}})
     with pytest.raises(SystemExit) as exit_:
-        run_guarded([("seed", lambda ctx: {"n": 1}, {})], cfg, artifacts.Layout(tmp_path), show_progress=False)
+        run_guarded([("seed", lambda ctx: {"n": 1}, {})], cfg, Artifacts(tmp_path), show_progress=False)
     assert exit_.value.code == 2
     assert f"error: cannot write {tmp_path / 'metrics' / 'seed.json'}" in capsys.readouterr().err
     assert issubclass(StorageError, HgdError)

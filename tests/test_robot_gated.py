@@ -23,15 +23,13 @@ from hgd.algorithms.gates import (
     discrepancy,
     novelty_threshold,
 )
-from hgd.algorithms.methods import ALL_METHODS, PAPER_METHODS, REGISTRY, method
+from hgd.algorithms.methods import ALL_METHODS, PAPER_METHODS, REGISTRY, Need, method
 from hgd.algorithms.records import COLUMNS, Records
 from hgd.algorithms.risk import RiskModel, failure_labels
 from hgd.algorithms.rollout import collect
 from hgd.errors import ConfigError, DataError
 from hgd.evaluation.config import EvalConfig
 from hgd.evaluation.driving import fixed_episodes, summarise
-from hgd.experts.human import HumanConfig, SimulatedHuman
-from hgd.experts.scripted import ScriptedExpert
 from hgd.evaluation.fallback import (
     BrakeController,
     FallbackGate,
@@ -39,7 +37,16 @@ from hgd.evaluation.fallback import (
     fallback_curve,
     fallback_summary,
 )
-from hgd.protocol import MethodSetup, ProtocolConfig, aggregate, make_gate, rollout_epoch, run_method
+from hgd.experts.human import HumanConfig, SimulatedHuman
+from hgd.experts.scripted import ScriptedExpert
+from hgd.protocol import (
+    MethodSetup,
+    ProtocolConfig,
+    aggregate,
+    make_gate,
+    rollout_epoch,
+    run_method,
+)
 from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout
 from hgd.world.sim import WeaveSim
@@ -105,8 +112,8 @@ def test_registry_keeps_the_paper_methods_and_adds_the_robot_gated_ones():
     assert ALL_METHODS == ("bc", "dagger", "hgdagger", "ensembledagger", "thriftydagger")
     assert [REGISTRY[m].stream for m in ALL_METHODS] == [1, 2, 3, 4, 5]
     assert not method("ensembledagger").fits_tau and not method("thriftydagger").fits_tau
-    assert "novice" in method("ensembledagger").needs
-    assert {"novice", "dataset", "history"} <= method("thriftydagger").needs
+    assert Need.NOVICE in method("ensembledagger").needs
+    assert {Need.NOVICE, Need.DATASET, Need.HISTORY} <= method("thriftydagger").needs
     for name in PAPER_METHODS:
         assert method(name).needs == frozenset() and method(name).robot_keys == ()
     # each robot-gated method reads its own robot: keys (params.yaml files them under its name)

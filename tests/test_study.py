@@ -7,7 +7,6 @@ import json
 import pytest
 import yaml
 
-from hgd.errors import ConfigError
 from pipeline import study
 
 

@@ -19,8 +19,8 @@ from hgd.errors import ConfigError
 from hgd.world import Layout, Obstacle, WorldConfig, observe, random_layout
 from hgd.world.config import from_mapping
 from hgd.world.env import WeaveEnv
-from hgd.world.sim import WeaveSim
 from hgd.world.geometry import ego_box_overlaps
+from hgd.world.sim import WeaveSim
 
 W = WorldConfig()
 H = W.dt / W.substeps  # 0.05 s substep

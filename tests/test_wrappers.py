@@ -25,8 +25,14 @@ from hgd.evaluation.config import EvalConfig
 from hgd.evaluation.driving import curve_episodes, drive_episodes, summarise
 from hgd.experts.human import HumanConfig, SimulatedHuman
 from hgd.experts.scripted import ScriptedExpert
-from hgd.export import (MissingExtraError, minari_episodes, to_minari, to_transitions, trajectory_ends,
-                        transition_arrays)
+from hgd.export import (
+    MissingExtraError,
+    minari_episodes,
+    to_minari,
+    to_transitions,
+    trajectory_ends,
+    transition_arrays,
+)
 from hgd.protocol import ExpertSetup, collect_seed_data, make_expert
 from hgd.world.config import WorldConfig
 from hgd.world.sim import WeaveSim

@@ -46,6 +46,11 @@ class Decision(NamedTuple):
     attending: bool  # the expert is producing commands (it learns whether they were executed)
 
 
+# the two decisions most gates make: the expert drives and is labelled; the novice drives alone
+EXPERT_DRIVES = Decision(expert_in_control=True, labelled=True, takeover=False, attending=True)
+NOVICE_DRIVES = Decision(expert_in_control=False, labelled=False, takeover=False, attending=False)
+
+
 class Gate(Protocol):
     """Who is in control at each step. Optional: needs_expert (False: collect may run without an
     expert) and observe(obs, novice_action, doubt, expert_action), which collect calls before
@@ -67,7 +72,7 @@ class ExpertOnlyGate:
         pass
 
     def decide(self, state: tuple[float, float, float, float], layout: Layout) -> Decision:
-        return Decision(True, True, False, True)
+        return EXPERT_DRIVES
 
 
 class NoviceOnlyGate:
@@ -81,7 +86,7 @@ class NoviceOnlyGate:
         pass
 
     def decide(self, state: tuple[float, float, float, float], layout: Layout) -> Decision:
-        return Decision(False, False, False, False)
+        return NOVICE_DRIVES
 
 
 class CoinFlipGate:
@@ -99,7 +104,8 @@ class CoinFlipGate:
         self.rng = np.random.default_rng(seed)
 
     def decide(self, state: tuple[float, float, float, float], layout: Layout) -> Decision:
-        return Decision(bool(self.rng.random() < self.beta), True, False, True)
+        expert = bool(self.rng.random() < self.beta)
+        return Decision(expert_in_control=expert, labelled=True, takeover=False, attending=True)
 
 
 class HumanGatedGate:
@@ -115,7 +121,7 @@ class HumanGatedGate:
 
     def decide(self, state: tuple[float, float, float, float], layout: Layout) -> Decision:
         in_control, taking_over = self.human_gate.update(state, layout)
-        return Decision(in_control, in_control, taking_over, in_control)
+        return Decision(expert_in_control=in_control, labelled=in_control, takeover=taking_over, attending=in_control)
 
 
 class PersonIntent(Protocol):
@@ -157,7 +163,8 @@ class PersonGate:
             self.in_control = True
         elif self.in_control and command.handback:
             self.in_control = False
-        return Decision(self.in_control, self.in_control, takeover, self.in_control)
+        return Decision(expert_in_control=self.in_control, labelled=self.in_control, takeover=takeover,
+                        attending=self.in_control)
 
 
 # --------------------------------------------------------------------------------------------
@@ -252,7 +259,7 @@ class EnsembleDAggerGate:
         self._novice_ok = None
         takeover = expert and not self.in_control
         self.in_control = expert
-        return Decision(expert, expert, takeover, True)
+        return Decision(expert_in_control=expert, labelled=expert, takeover=takeover, attending=True)
 
 
 def novelty_threshold(doubts: np.ndarray, alpha: float) -> float:
@@ -333,11 +340,11 @@ class ThriftyDAggerGate:
         familiar = doubt <= self.novelty_threshold  # False for a NaN doubt
         if not self.in_control:
             if familiar and not self.risk_of(obs) > self.risk_takeover:
-                return Decision(False, False, False, False)
+                return NOVICE_DRIVES
             self.in_control = True
-            return Decision(True, True, True, True)
+            return Decision(expert_in_control=True, labelled=True, takeover=True, attending=True)
         if (familiar and discrepancy(novice_action, expert_action) <= self.agreement_tolerance
                 and self.risk_of(obs) <= self.risk_handback):
             self.in_control = False
-            return Decision(False, False, False, False)
-        return Decision(True, True, False, True)
+            return NOVICE_DRIVES
+        return EXPERT_DRIVES

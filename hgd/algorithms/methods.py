@@ -8,8 +8,8 @@ facts the protocol and the report need. Adding a method is adding an entry here:
   gate          make_gate(world, gate_config, schedule, epoch) -> the epoch's Gate
   fits_tau      its intervention log I yields the risk threshold tau (HG-DAgger)
   stream        its key in seed derivation (ensemble seeds); never reuse or renumber
-  needs         what else its gate reads, from a GateContext: "novice" (N_i), "dataset" (D, what
-                N_i was trained on), "history" (this method's rollouts of epochs 1 .. i-1)
+  needs         what else its gate reads (Need), from a GateContext: NOVICE (N_i), DATASET (D, what
+                N_i was trained on), HISTORY (this method's rollouts of epochs 1 .. i-1)
   context_gate  with needs: the factory GateContext -> Gate (then `gate` is not used)
   robot_keys    the RobotGateConfig fields its gate reads (the robot-gated methods)
   reads_schedule  its gate reads DAgger's beta schedule
@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from enum import Enum
 
 from hgd.algorithms.gates import (
     CoinFlipGate,
@@ -60,7 +61,14 @@ class GateContext:
 
 
 ContextFactory = Callable[[GateContext], Gate]
-NEEDS = ("novice", "dataset", "history")
+
+
+class Need(Enum):
+    """What a robot-gated method's gate reads beyond the state (the GateContext field of that name)."""
+
+    NOVICE = "novice"  # N_i
+    DATASET = "dataset"  # D, what N_i was trained on
+    HISTORY = "history"  # this method's rollouts of epochs 1 .. i-1
 
 
 @dataclass(frozen=True)
@@ -71,7 +79,7 @@ class Method:
     fits_tau: bool
     stream: int
     description: str
-    needs: frozenset[str] = frozenset()
+    needs: frozenset[Need] = frozenset()
     context_gate: ContextFactory | None = None
     novice_drives: bool = True  # the novice N_i drives some of the epoch's steps (so a rollout needs it)
     robot_keys: tuple[str, ...] = ()
@@ -79,9 +87,9 @@ class Method:
 
     def make_gate(self, context: GateContext) -> Gate:
         """The epoch's gate from `context`; refuses a context that lacks what the method needs."""
-        for need, what in (("novice", "the epoch's novice N_i"), ("dataset", "the dataset D N_i was trained on")):
-            if need in self.needs and getattr(context, need) is None:
-                raise ConfigError(f"method {self.name!r} is robot-gated: its gate needs {what} ({need}=...)")
+        for need, what in ((Need.NOVICE, "the epoch's novice N_i"), (Need.DATASET, "the dataset D N_i was trained on")):
+            if need in self.needs and getattr(context, need.value) is None:
+                raise ConfigError(f"method {self.name!r} is robot-gated: its gate needs {what} ({need.value}=...)")
         if self.context_gate is not None:
             return self.context_gate(context)
         assert self.gate is not None, f"method {self.name!r} has no gate factory"
@@ -106,13 +114,13 @@ REGISTRY: dict[str, Method] = {
         Method("ensembledagger", "EnsembleDAgger", None, False, 4,
                "robot-gated: the expert drives (labelled) while the novice's doubt or its disagreement "
                "with the expert exceeds robot.tau_doubt / robot.tau_discrepancy",
-               frozenset({"novice"}),
+               frozenset({Need.NOVICE}),
                lambda c: EnsembleDAggerGate(c.robot.tau_doubt, c.robot.tau_discrepancy),
                robot_keys=("tau_doubt", "tau_discrepancy")),
         Method("thriftydagger", "ThriftyDAgger", None, False, 5,
                "robot-gated: the novice asks for help on novelty (its doubt quantile on D) or learned "
                "risk; the expert drives (labelled) until their actions agree and risk is low",
-               frozenset(NEEDS), _thrifty, robot_keys=("alpha", "risk_horizon_s", "agreement_tolerance")),
+               frozenset(Need), _thrifty, robot_keys=("alpha", "risk_horizon_s", "agreement_tolerance")),
     )
 }
 

@@ -84,7 +84,8 @@ class FallbackGate:
             self._held += 1
             if self._held >= self.hold and doubt < self.release:
                 self.in_control = False
-        return Decision(self.in_control, False, takeover, self.in_control)
+        return Decision(expert_in_control=self.in_control, labelled=False, takeover=takeover,
+                        attending=self.in_control)
 
 
 class BrakeController:

@@ -60,7 +60,7 @@ class FailSafeGate:
     def decide(self, state: tuple[float, float, float, float], layout: Layout) -> Decision:
         decision = self.inner.decide(state, layout)
         if self.expert.stopping:
-            return Decision(True, False, False, True)
+            return Decision(expert_in_control=True, labelled=False, takeover=False, attending=True)
         return decision
 
 

@@ -69,7 +69,7 @@ def collect_with_person(
     P(person) = beta_epoch picks the executed action; hgdagger: they take over and hand
     back). Same roads, records and budgets as hgd.protocol.rollout_epoch; epoch 0 with bc
     is the seed data D_BC. `device` replaces the one setup.input names (tests)."""
-    if setup.kind == "simulated" and device is None:
+    if not setup.is_person and device is None:
         raise ConfigError("collect_with_person needs a person's device: an ExpertSetup of kind keyboard or "
                           "joystick, or an InputDevice as `device`")
     config = session or SessionConfig()

@@ -1,0 +1,125 @@
+"""Reading the pipeline's artifacts: each reader refuses a missing, truncated, foreign or hand-edited
+file by name, saying which stage makes it (a MissingArtifact or DataError, exit 2 from a command)."""
+
+from __future__ import annotations
+
+import json
+import math
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hgd.algorithms.records import Records
+from hgd.errors import DataError, HgdError
+from hgd.novice.ensemble import Ensemble
+from hgd.world.geometry import OBS_DIM
+
+
+class MissingArtifact(HgdError):
+    """An upstream artifact is absent: the message says which stage makes it."""
+
+
+
+def read_records(path: Path, made_by: str) -> Records:
+    _require(path, made_by)
+    return Records.from_bytes(path.read_bytes(), source=str(path))
+
+
+def read_novice(path: Path, made_by: str) -> Ensemble:
+    _require(path, made_by)
+    try:
+        return Ensemble.from_bytes(path.read_bytes(), expected_obs_dim=OBS_DIM)
+    except HgdError as exc:
+        raise type(exc)(f"{path}: {exc}") from None
+
+
+def _require(path: Path, made_by: str) -> None:
+    if not path.exists():
+        raise MissingArtifact(f"{path} is missing: run the {made_by} stage first")
+
+
+JsonType = type | tuple[type, ...]
+_JSON_NAMES = {dict: "an object", list: "a list", str: "a string", bool: "true or false", int: "a whole number",
+               float: "a finite number", type(None): "null"}
+
+
+def _json_is(value: Any, kind: type) -> bool:
+    """JSON's types as Python reads them: a bool is no number, float is any finite number."""
+    if kind is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if kind is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    return isinstance(value, kind)
+
+
+def read_json(path: Path, made_by: str, keys: tuple[str, ...] = (), types: dict[str, JsonType] | None = None,
+              check: Callable[[dict], str | None] | None = None) -> Any:
+    """A JSON artifact, refused by name (a DataError saying to rerun `made_by`) where it is truncated,
+    foreign or hand-edited: it must be an object holding `keys` and the keys of `types`, each of
+    those of its type(s) there (dict, list, str, bool; int: a whole number; float: any finite
+    number; type(None): null; a bool is neither number), and `check(data)`, where given, returns
+    what else is wrong with it (None: nothing)."""
+    _require(path, made_by)
+    rerun = f"rerun the {made_by} stage"
+    try:
+        data = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise DataError(f"{path}: not valid JSON ({exc}); {rerun}") from None
+    except OSError as exc:
+        raise DataError(f"{path}: unreadable ({exc.strerror or exc}); {rerun}") from None
+    types = types or {}
+    required = (*keys, *(k for k in types if k not in keys))
+    if required and not isinstance(data, dict):
+        raise DataError(f"{path}: holds {_JSON_NAMES.get(type(data), type(data).__name__)}, not an object; {rerun}")
+    missing = [k for k in required if k not in data]
+    if missing:
+        raise DataError(f"{path}: lacks {', '.join(missing)}; {rerun}")
+    for key, kinds in types.items():
+        kinds = kinds if isinstance(kinds, tuple) else (kinds,)
+        if not any(_json_is(data[key], kind) for kind in kinds):
+            wanted = " or ".join(_JSON_NAMES.get(kind, kind.__name__) for kind in kinds)
+            raise DataError(f"{path}: {key} must be {wanted}, got {data[key]!r}; {rerun}")
+    problem = None if check is None else check(data)
+    if problem:
+        raise DataError(f"{path}: {problem}; {rerun}")
+    return data
+
+
+def read_tau(path: Path, made_by: str = "threshold") -> float | None:
+    """The learned threshold tau of a threshold file (pipeline/threshold.py writes it): a finite
+    number >= 0, or None where the file says this seed has none -- `"tau": null` with
+    `"interventions": 0` and a note (HG-DAgger's gate never fired, so there is no log to average).
+    Anything else (null without that, a string, a negative or non-finite number, a broken file)
+    is a DataError naming the file."""
+
+    def check(data: dict) -> str | None:
+        tau = data["tau"]
+        if tau is None:
+            fired = data.get("interventions")
+            never_fired = _json_is(fired, int) and fired == 0
+            if not never_fired or not isinstance(data.get("note"), str) or not data["note"].strip():
+                return ("tau is null, but the file does not say why (a seed has no tau only when the gate never "
+                        "fired: interventions 0 and a note)")
+            return None
+        if tau < 0:
+            return f"tau must be >= 0 (a mean of ensemble doubts), got {tau!r}"
+        return None
+
+    data = read_json(path, made_by, types={"tau": (float, type(None))}, check=check)
+    return None if data["tau"] is None else float(data["tau"])
+
+
+def read_npz(path: Path, made_by: str, build: Callable[[Any], Any]) -> Any:
+    """Parse an .npz artifact with `build(npz)`, naming the file if it is truncated or foreign."""
+    _require(path, made_by)
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            return build(npz)
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        raise DataError(f"{path}: unreadable ({type(exc).__name__}: {exc}); rerun the {made_by} stage") from None
+
+
+# -- evaluation arrays: risk maps (test drives are Records: read_records) -------------
