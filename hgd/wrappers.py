@@ -6,7 +6,8 @@ ExpertLabels    puts the expert's label for the current state in info["expert_ac
                 caller passed was its own, as in hgd.algorithms.rollout.collect.
 SeededEpisodes  makes unseeded resets (a VecEnv's auto-resets) draw the roads of a given seed:
                 reset k uses derive_seed(seed, epoch, k), the road collect(seed=seed, epoch=epoch)
-                drives in its rollout k.
+                drives in its rollout k; an explicit reset(seed=s) restarts that sequence from s
+                (so a vector env's per-sub-env seeds s + i give each sub-env its own roads).
 
 `ExpertLabels(SeededEpisodes(env, seed=S))` reproduces collect_seed_data(seed=S)'s roads, the
 expert's randomness and (driven with the labels) its observations and labels, step for step:
@@ -67,12 +68,16 @@ class _SimAttributes:
 
 
 class SeededEpisodes(_SimAttributes, gym.Wrapper, gym.utils.RecordConstructorArgs):
-    """Reset k (k = 0, 1, ... counting every reset) without a seed draws road derive_seed(seed, epoch, k).
+    """Reset k (k = 0, 1, ...) without a seed draws road derive_seed(seed, epoch, k).
 
-    An explicit reset(seed=s) passes through unchanged (and still counts as a reset). info on
+    An explicit reset(seed=s) passes through unchanged and restarts the sequence from s: the
+    j-th unseeded reset after it draws derive_seed(s, epoch, j), j = 1, 2, ... So reset(seed=s)
+    then reset() always gives the same two roads (gymnasium's reset determinism, which
+    check_env tests), and the sub-envs of a vector env reset with seeds s + i (gymnasium's and
+    stable-baselines3's vector envs do so) drive distinct roads on every auto-reset too. info on
     reset gains "episode_seed" (the road's seed: s or the derived one) and, for a derived road,
-    "expert_seed" = derive_seed(seed, epoch, k, 1), the seed collect gives the expert in that
-    rollout (an ExpertLabels above reads it). `resets` counts the resets so far.
+    "expert_seed" = derive_seed(base, epoch, k, 1), the seed collect gives the expert in that
+    rollout (an ExpertLabels above reads it). `resets` counts all resets so far.
     """
 
     def __init__(self, env: gym.Env, seed: int, epoch: int = 0) -> None:
@@ -83,15 +88,22 @@ class SeededEpisodes(_SimAttributes, gym.Wrapper, gym.utils.RecordConstructorArg
         gym.Wrapper.__init__(self, env)
         self.base_seed, self.epoch = int(seed), int(epoch)
         self.resets = 0
+        self._sequence = (self.base_seed, 0)  # (the seed unseeded resets derive from, the next k)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict]:
-        k = self.resets
         expert_seed = None
         if seed is None:
-            seed = derive_seed(self.base_seed, self.epoch, k)
-            expert_seed = derive_seed(self.base_seed, self.epoch, k, 1)
+            base, k = self._sequence
+            seed = derive_seed(base, self.epoch, k)
+            expert_seed = derive_seed(base, self.epoch, k, 1)
+            sequence = (base, k + 1)
+        else:
+            if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+                raise ConfigError(f"reset seed must be a non-negative integer or None, got {seed!r}")
+            sequence = (int(seed), 1)
         obs, info = self.env.reset(seed=seed, options=options)
-        self.resets = k + 1
+        self.resets += 1
+        self._sequence = sequence
         info = {**info, EPISODE_SEED: int(seed)}
         if expert_seed is not None:
             info[EXPERT_SEED] = expert_seed
@@ -110,11 +122,13 @@ class ExpertLabels(_SimAttributes, gym.Wrapper, gym.utils.RecordConstructorArgs)
     n}) (taken out of the options before they reach the env), info["expert_seed"] from a
     SeededEpisodes below (collect's expert seed for that road), the explicit reset seed (as the
     evaluation's test drives do), or for an unseeded reset without either, derive_seed(last
-    explicit seed or 0, resets since it) (so successive episodes do not repeat the person's noise).
+    explicit seed, resets since it) (so successive episodes do not repeat the person's noise), the
+    base before any explicit seed being the env's own np_random_seed (gymnasium's entropy for an
+    unseeded env: the sub-envs of an unseeded vector env do not share one person's noise).
 
-    step(action): the expert is told executed = whether `action` (clipped to the action space)
-    equals its last label within `tolerance` (absolute, per component), then the env steps,
-    then the expert labels the new state. So passing the label back every step keeps the
+    step(action): the env steps (refusing a bad action before the expert hears of it), the
+    expert is told executed = whether `action` (clipped to the action space) equals its last
+    label within `tolerance` (absolute, per component), then it labels the new state. So passing the label back every step keeps the
     expert's authority at 1, as under BC; passing other actions (a novice's) lowers it and the
     simulated person over-corrects, as in DAgger (hgd.experts.human). info["expert_in_control"]
     says what the expert was told this step. `expert_label` is the current label as the
@@ -142,7 +156,8 @@ class ExpertLabels(_SimAttributes, gym.Wrapper, gym.utils.RecordConstructorArgs)
         self.expert = expert
         self.tolerance = float(tolerance)
         self._label: tuple[float, float] | None = None
-        self._base_seed, self._unseeded = 0, 0
+        self._base_seed: int | None = None  # the last explicit seed (None: none yet)
+        self._unseeded = 0
 
     @property
     def expert_label(self) -> tuple[float, float]:
@@ -172,14 +187,24 @@ class ExpertLabels(_SimAttributes, gym.Wrapper, gym.utils.RecordConstructorArgs)
             if seed is not None:
                 chosen = seed
             else:
+                if self._base_seed is None:
+                    self._base_seed = self._env_seed()
                 self._unseeded += 1
                 chosen = derive_seed(self._base_seed, self._unseeded)
         if callable(getattr(self.expert, "reset", None)):
             self.expert.reset(int(chosen))
         return obs, self._labelled(info)
 
+    def _env_seed(self) -> int:
+        """The seed of the env's generator (gymnasium's np_random_seed), 0 where it is unknown."""
+        seed = getattr(self.env.unwrapped, "np_random_seed", None)
+        return int(seed) if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and seed >= 0 else 0
+
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
         label = self.expert_label
+        # the env first: it refuses a bad action (or a step after the episode's end) before the
+        # expert hears of it; the feedback only sets what the expert does at its next label
+        obs, reward, terminated, truncated, info = self.env.step(action)
         space = self.action_space
         given = np.asarray(action, dtype=np.float64).reshape(np.shape(label))
         if isinstance(space, gym.spaces.Box):
@@ -187,7 +212,6 @@ class ExpertLabels(_SimAttributes, gym.Wrapper, gym.utils.RecordConstructorArgs)
         executed = bool(np.all(np.abs(given - np.asarray(label)) <= self.tolerance))
         if callable(getattr(self.expert, "feedback", None)):
             self.expert.feedback(executed)
-        obs, reward, terminated, truncated, info = self.env.step(action)
         return obs, reward, terminated, truncated, {**self._labelled(info), "expert_in_control": executed}
 
 

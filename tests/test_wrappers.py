@@ -78,6 +78,68 @@ def test_check_env_passes_on_the_wrapped_env(seeded):
     assert info["expert_action"].dtype == np.float32 and info["expert_in_control"] is True
 
 
+@pytest.mark.parametrize("seed", range(10))
+def test_check_env_passes_for_every_seed(seed):
+    """README's example: reset(seed=123) then reset() must give the same roads whatever came before
+    (the unseeded reset once drew road derive_seed(seed, 0, k) with k counting every reset)."""
+    env = ExpertLabels(SeededEpisodes(gym.make("hgd/Weave-v0"), seed=seed))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        check_env(env, skip_render_check=True)
+        check_env(SeededEpisodes(gym.make("hgd/Weave-v0"), seed=seed), skip_render_check=True)
+    env.reset()
+    env.reset()
+    env.reset(seed=123)
+    _, info = env.reset()  # after however many resets: the sequence restarts from 123
+    assert info["episode_seed"] == derive_seed(123, 0, 1)
+    fresh = SeededEpisodes(gym.make("hgd/Weave-v0"), seed=seed + 1)
+    fresh.reset(seed=123)
+    fresh.reset()
+    np.testing.assert_array_equal(env.layout.xs, fresh.layout.xs)
+
+
+def layouts(venv) -> list[tuple[float, ...]]:
+    return [tuple(sub.get_wrapper_attr("layout").xs) for sub in venv.envs]
+
+
+def test_sub_envs_of_a_vector_env_drive_distinct_roads():
+    """gymnasium's vector envs seed sub-env i with seed + i: with SeededEpisodes each sub-env's
+    auto-resets then follow its own seed (once all followed the wrapper's one seed)."""
+    plain = gym.make_vec("hgd/Weave-v0", num_envs=3, vectorization_mode="sync", world=WORLD)
+    for seed in (None, 7):
+        plain.reset(seed=seed)
+        assert len(set(layouts(plain))) == 3
+    venv = gym.make_vec("hgd/Weave-v0", num_envs=3, vectorization_mode="sync", world=WORLD,
+                        wrappers=[lambda env: SeededEpisodes(env, seed=SEED), ExpertLabels])
+    _, infos = venv.reset(seed=7)
+    assert list(infos["episode_seed"]) == [7, 8, 9]
+    seen = {i: [layouts(venv)[i]] for i in range(3)}
+    while min(sub.get_wrapper_attr("resets") for sub in venv.envs) < 3:
+        _, _, _, _, infos = venv.step(infos["expert_action"])
+        for i, sub in enumerate(venv.envs):
+            if sub.get_wrapper_attr("resets") > len(seen[i]):
+                seen[i].append(layouts(venv)[i])
+    for i in range(3):  # road j of sub-env i: derive_seed(7 + i, 0, j)
+        for j in (1, 2):
+            sim = WeaveSim(world=WORLD)
+            sim.reset(seed=derive_seed(7 + i, 0, j))
+            assert seen[i][j] == tuple(sim.layout.xs)
+    assert len({road for roads in seen.values() for road in roads[:3]}) == 9
+    persons = gym.make_vec("hgd/Weave-v0", num_envs=3, vectorization_mode="sync", world=WORLD, wrappers=[ExpertLabels])
+    persons.reset()  # unseeded: each person's noise follows its own env's entropy, not one shared seed
+    assert len({sub.get_wrapper_attr("expert").rng.random() for sub in persons.envs}) == 3
+
+
+def test_sub_envs_of_stable_baselines3s_make_vec_env_drive_distinct_roads():
+    env_util = pytest.importorskip("stable_baselines3.common.env_util")
+    venv = env_util.make_vec_env("hgd/Weave-v0", n_envs=3, seed=5, env_kwargs={"world": WORLD},
+                                 wrapper_class=SeededEpisodes, wrapper_kwargs={"seed": SEED})
+    venv.reset()  # SB3 seeds sub-env i with 5 + i
+    for sub in venv.envs:
+        sub.reset()  # what its auto-reset does: unseeded
+    assert len(set(layouts(venv))) == 3
+
+
 def test_labels_equal_collect_seed_data_on_the_same_roads(seed_data):
     """Driven with its own labels, ExpertLabels(SeededEpisodes(env, S)) is collect_seed_data(S), row for row."""
     assert len(np.unique(seed_data.rollout)) == 3
@@ -158,11 +220,17 @@ def test_seeded_episodes_passes_explicit_seeds_through_and_reports_the_seeds():
     obs, info = env.reset(seed=11)
     assert info["episode_seed"] == 11 and "expert_seed" not in info
     np.testing.assert_array_equal(obs, WeaveSim(world=WORLD).reset(seed=11)[0])
-    _, info = env.reset()  # the third reset: k = 2
-    assert info["episode_seed"] == derive_seed(SEED, 0, 2) and env.resets == 3
+    _, info = env.reset()  # the first unseeded reset after seed 11 restarts the sequence from 11
+    assert info["episode_seed"] == derive_seed(11, 0, 1) and info["expert_seed"] == derive_seed(11, 0, 1, 1)
+    _, info = env.reset()
+    assert info["episode_seed"] == derive_seed(11, 0, 2) and env.resets == 4
     for bad in (-1, 1.5, True, None):
         with pytest.raises(ConfigError, match="seed"):
             SeededEpisodes(gym.make("hgd/Weave-v0", world=WORLD), seed=bad)
+    for bad in (-1, 1.5, True, "3"):
+        with pytest.raises(ConfigError, match="reset seed"):
+            env.reset(seed=bad)
+    assert env.resets == 4  # a refused reset is no reset
 
 
 def test_state_layout_world_are_reachable_through_any_wrapper():
