@@ -124,6 +124,8 @@ def test_same_seed_same_layout_and_trajectory_bit_for_bit(make_env):
         for a in actions:
             obs, reward, term, trunc, info = env.step(a)
             trace.append((obs, env.state, reward, term, trunc, info))
+            if term or trunc:  # an ended episode refuses further steps
+                break
         return env.layout.as_array(), trace
 
     layout_a, trace_a = rollout()

@@ -19,10 +19,11 @@ from highway_env.envs.common.abstract import AbstractEnv
 from highway_env.envs.common.action import ActionType
 from highway_env.envs.common.observation import ObservationType
 
+from hgd.errors import ConfigError
 from hgd.world.config import WorldConfig
 from hgd.world.geometry import OBS_DIM
 from hgd.world.layout import Layout
-from hgd.world.sim import EgoState, WeaveSim
+from hgd.world.sim import EgoState, WeaveSim, checked_seed
 
 
 class WeaveObservation(ObservationType):
@@ -82,6 +83,10 @@ class WeaveEnv(AbstractEnv):
     episode only if the world says so (terminate_on_collision / terminate_on_departure).
 
     state, layout and last_action are the sim's (`self.sim`, a WeaveSim; its counters too).
+    The sim's refusals hold here too: a reset seed that is not a non-negative integer
+    (ConfigError), an action that is not two finite numbers (ActionError), a step before the
+    first reset or after the episode ended (EpisodeError); render_mode must be None, "human"
+    or "rgb_array" (ConfigError).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
@@ -92,11 +97,16 @@ class WeaveEnv(AbstractEnv):
         render_mode: str | None = None,
         world: WorldConfig | Mapping[str, Any] | None = None,
     ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ConfigError(f"render_mode must be None or one of {', '.join(self.metadata['render_modes'])}, "
+                              f"got {render_mode!r}")
         config = dict(config or {})
         self.sim = WeaveSim(world if world is not None else config.pop("world", None))
         self.world: WorldConfig = self.sim.world
         self._scene_ready = False
+        self._constructing = True
         super().__init__(config, render_mode)
+        self._constructing = False
         self.metadata = {**self.metadata, "render_fps": self.world.policy_frequency}
         self.define_spaces()
 
@@ -137,9 +147,11 @@ class WeaveEnv(AbstractEnv):
 
     # -- episode --------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        if self._constructing:  # AbstractEnv.__init__ resets once: the first episode is the caller's
+            return np.zeros(OBS_DIM, dtype=np.float32), {}
         # gymnasium.Env.reset seeds self.np_random (AbstractEnv.reset would rebuild spaces twice);
         # the sim draws from that generator, so gymnasium's seeding is the one in use
-        super(AbstractEnv, self).reset(seed=seed)
+        super(AbstractEnv, self).reset(seed=checked_seed(seed))  # gymnasium takes seed=True for 1
         self.sim.np_random = self.np_random
         obs, info = self.sim.reset(options=options)
         self.time, self.steps, self.done = self.sim.time, self.sim.steps, False

@@ -17,7 +17,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from hgd.errors import ConfigError
+from hgd.errors import ActionError, ConfigError, EpisodeError
 from hgd.world.config import LANES, WorldConfig, from_mapping
 from hgd.world.geometry import ACT_DIM, bicycle_step
 from hgd.world.layout import Layout, Obstacle, random_layout, refuse_overlaps
@@ -43,12 +43,30 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
 
 
+def _two_numbers(action: Any) -> np.ndarray:
+    """`action` as an array of ACT_DIM real numbers (any shape holding two), else ActionError."""
+    refused = isinstance(action, (str, bytes)) or (
+        isinstance(action, (tuple, list)) and any(isinstance(a, (bool, np.bool_, str, bytes)) for a in action))
+    try:
+        values = None if refused else np.asarray(action)
+    except (TypeError, ValueError):  # a ragged sequence
+        values = None
+    if values is None or values.dtype.kind not in "iuf" or values.size != ACT_DIM:
+        raise ActionError(f"action must be (steering, speed_command) as two real numbers, got {action!r:.80}")
+    return values.reshape(ACT_DIM)
+
+
 def seeded_generator(seed: int | None) -> np.random.Generator:
     """The generator gymnasium's Env.reset(seed=...) makes (gymnasium.utils.seeding.np_random):
     PCG64 over SeedSequence(seed); None draws fresh entropy from the operating system."""
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
-        raise ConfigError(f"seed must be a non-negative integer or None, got {seed!r}")
-    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(None if seed is None else int(seed))))
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(checked_seed(seed))))
+
+
+def checked_seed(seed: Any) -> int | None:
+    """A reset seed as an int (None stays None); a bool, a non-integer or a negative one: ConfigError."""
+    if seed is not None and (isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0):
+        raise ConfigError(f"reset seed must be a non-negative integer or None, got {seed!r}")
+    return None if seed is None else int(seed)
 
 
 class WeaveSim:
@@ -70,7 +88,9 @@ class WeaveSim:
     most max_speed.
 
     step(action) executes (steering rad, speed command m/s), clipped to the world's bounds
-    (see `clip`), for one policy step of `world.substeps` physics sub-steps.
+    (see `clip`), for one policy step of `world.substeps` physics sub-steps. A step before the
+    first reset, or after one that ended the episode (terminated or truncated), is refused
+    (EpisodeError): an ended episode stays ended until reset.
 
     info holds this step's events: collision (ego box overlaps an obstacle; contact with the
     same obstacle resumed within collision_separation seconds is the same collision), off_road
@@ -95,6 +115,7 @@ class WeaveSim:
         self.off_road = False  # the centre of mass is beyond the road edge now
         self._last_touch = (-1, 0.0)  # (obstacle, time) of the latest contact
         self._step_events = (False, False, False, False, 0.0)
+        self._refusal: str | None = "step: call reset() before the first step"  # None: steps allowed
 
     # -- state ----------------------------------------------------------------------
     @property
@@ -108,14 +129,18 @@ class WeaveSim:
     def clip(self, action: Any) -> tuple[float, float]:
         """(steering, speed command) clipped to [-max_steering, max_steering] x [0, max_speed].
 
-        A NaN or infinite action, or one that is not two numbers, is a bug upstream: ValueError.
+        A NaN or infinite action, or one that is not two real numbers (bools and strings are not
+        numbers), is a bug upstream: ActionError (a ValueError).
         """
-        try:
-            steering, speed = (float(a) for a in np.asarray(action, dtype=np.float64).reshape(ACT_DIM))
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"action must be (steering, speed_command), got {action!r}") from exc
+        if type(action) in (tuple, list) and len(action) == ACT_DIM:  # the common case: no array built
+            steering, speed = action
+            if not (_is_number(steering) and _is_number(speed)):
+                steering, speed = _two_numbers(action)
+        else:
+            steering, speed = _two_numbers(action)
+        steering, speed = float(steering), float(speed)
         if not (math.isfinite(steering) and math.isfinite(speed)):
-            raise ValueError(f"action must be finite, got steering={steering}, speed_command={speed}")
+            raise ActionError(f"action must be finite, got steering={steering}, speed_command={speed}")
         w = self.world
         return min(max(steering, -w.max_steering), w.max_steering), min(max(speed, 0.0), w.max_speed)
 
@@ -141,6 +166,7 @@ class WeaveSim:
         self._last_touch = (contact, 0.0)
         self.off_road = abs(self._y) > w.half_width
         self._step_events = (self.in_collision, False, self.off_road, False, 0.0)
+        self._refusal = None
         return self.observe(), self._info()
 
     # -- reset options: every entry checked, the offending one named ----------------------
@@ -242,11 +268,17 @@ class WeaveSim:
         return x, y, theta, speed
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        if self._refusal is not None:
+            raise EpisodeError(self._refusal)
         self.last_action = self.clip(action)
         self._simulate(self.last_action)
         self.time += self.world.dt
         self.steps += 1
-        return self.observe(), self._reward(), self._terminated(), self._truncated(), self._info()
+        reason = self.end_reason()
+        terminated, truncated = reason is not None and reason != "time limit", self._truncated()
+        if reason is not None:
+            self._refusal = f"step: the episode has ended ({reason}); call reset() before the next step"
+        return self.observe(), self._reward(), terminated, truncated, self._info()
 
     def _simulate(self, action: tuple[float, float]) -> None:
         w = self.world
@@ -302,9 +334,6 @@ class WeaveSim:
         if w.terminate_on_departure and off_road:
             return "departure"
         return "time limit" if self._truncated() else None
-
-    def _terminated(self) -> bool:
-        return self.end_reason() not in (None, "time limit")
 
     def _truncated(self) -> bool:
         return self.time >= self.world.time_limit - 1e-9
