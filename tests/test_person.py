@@ -28,7 +28,7 @@ from hgd.person.config import JoystickConfig, KeyboardConfig, SessionConfig
 from hgd.person.devices import JoystickInput, KeyboardInput
 from hgd.person.expert import PersonExpert
 from hgd.person.session import collect_with_person
-from hgd.person.window import NOVICE, PERSON, TEXT, Session
+from hgd.person.window import BANNER_MARGIN, NOVICE, PERSON, TEXT, WARN, Session, wrap_text
 from hgd.protocol import ExpertSetup, MethodSetup, make_expert
 from hgd.world.config import WorldConfig
 
@@ -403,6 +403,33 @@ def test_tau_comes_from_the_threshold_file_and_is_drawn_on_the_doubt_bar(tmp_pat
         collect_with_person(WORLD, KEYBOARD, MethodSetup("hgdagger"), DoubtfulNovice(), 1, labels=10**6, max_steps=3,
                             seed=1, session=config)
         assert pixels and all((p == TEXT) is marked for p in pixels)
+
+
+def test_a_long_message_is_wrapped_inside_the_window(monkeypatch, tmp_path):
+    """A message three windows long: every line it is drawn in fits the window's width, its words
+    all shown in order; the banner's box leaves the window's edges clear."""
+    long = ("Rollout 12 ended: collision at x = 987 m (3 collisions at x = 40, 80, 120 m; "
+            "4 road departures at x = 55, 66, 77, 88 m before) ") * 4 + "x" * 200  # and one word too long for a line
+    seen = []
+    draw = Session.draw
+
+    def drawn(self: Session, step, banner=None) -> None:
+        self.message = long
+        draw(self, step, banner)
+        width, height = self.size
+        font = self.fonts[22]
+        lines = wrap_text(long, font, width - 2 * BANNER_MARGIN)
+        seen.append(lines)
+        assert all(font.size(line)[0] <= width - 2 * BANNER_MARGIN for line in lines)
+        assert "".join(" ".join(lines).split()) == "".join(long.split())  # nothing lost, nothing added
+        for y in range(height - 24 - 34 * (len(lines) - 1), height - 23, 34):  # each line's row
+            assert WARN not in [tuple(self.screen.get_at((x, y)))[:3] for x in (*range(8), *range(width - 8, width))]
+            assert tuple(self.screen.get_at((width // 2 - 200, y - 9)))[:3] == WARN  # the box is there
+        pygame.image.save(self.screen, str(tmp_path / "long_message.png"))
+
+    monkeypatch.setattr(Session, "draw", drawn)
+    collect_with_person(WORLD, KEYBOARD, MethodSetup("bc"), None, 1, labels=10**6, max_steps=2, seed=1, session=FAST)
+    assert seen and len(seen[0]) >= 4
 
 
 def test_a_persons_sessions_are_ignored_by_git_and_dvc():

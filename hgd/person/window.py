@@ -45,6 +45,24 @@ TEXT = (235, 235, 235)
 DIM = (150, 150, 150)
 PANEL_BG = (25, 25, 30)
 PANEL_HEIGHT = 100
+BANNER_MARGIN = 20  # px between a banner's text and each side of the window (its box takes half)
+
+
+def wrap_text(text: str, font: pygame.font.Font, width: int) -> list[str]:
+    """`text` in lines that `font` renders at most `width` px wide: broken between words, and a
+    word wider than the line on its own broken between characters."""
+    lines: list[str] = []
+    for word in text.split():
+        candidate = f"{lines[-1]} {word}" if lines else word
+        if lines and font.size(candidate)[0] <= width:
+            lines[-1] = candidate
+            continue
+        while font.size(word)[0] > width and len(word) > 1:  # too long for any line: cut it
+            cut = max(k for k in range(1, len(word) + 1) if k == 1 or font.size(word[:k])[0] <= width)
+            lines.append(word[:cut])
+            word = word[cut:]
+        lines.append(word)
+    return lines or [""]
 
 
 def describe_end(records: Records, reason: str | None, x: float, world: WorldConfig, budget: str = "budget") -> str:
@@ -327,10 +345,13 @@ class Session:
         if time.perf_counter() < self._late_until:
             self._text(f"can't keep up: a step took {self._late_ms:.0f} ms > {1000 * env.world.dt:.0f} ms",
                        (width - 12, 10), 22, WARN, anchor="topright")
-        lines = [(self.message, WARN)] if self.message else []
-        lines += [(text, (20, 20, 20)) for text in ([banner] if isinstance(banner, str) else banner or ())]
+        messages = [(self.message, WARN)] if self.message else []
+        messages += [(text, (20, 20, 20)) for text in ([banner] if isinstance(banner, str) else banner or ())]
+        font = self.fonts[22]  # each message wrapped to the window's width
+        lines = [(line, background) for text, background in messages
+                 for line in wrap_text(text, font, width - 2 * BANNER_MARGIN)]
         for row, (text, background) in enumerate(lines):
-            rendered = self.fonts[22].render(text, True, TEXT)
+            rendered = font.render(text, True, TEXT)
             # stacked at the bottom of the road view, clear of the ego (the viewer centres it)
             box = rendered.get_rect(center=(width // 2, height - 24 - 34 * (len(lines) - 1 - row)))
             screen.fill(background, box.inflate(20, 10))
