@@ -118,15 +118,24 @@ def test_curve_window_means_by_hand():
     # Two points at 15,000 labels are averaged (3.0); a NaN point is dropped.
     b = _pts([(10_000, 0.0), (14_000, 2.0), (15_000, 2.0), (15_000, 4.0), (13_000, float("nan"))])
     means, windows = curve_window_means({"a": [a], "b": [b]}, "collision_rate")
-    assert windows == [[12_000.0, 15_000.0]]  # common window: no extrapolation past b's end
+    assert windows == [[10_000.0, 15_000.0]]  # the range both cover: no extrapolation past b's end
+    # a: 1 -> 2 over 2k (area 3000), 2 -> 3.5 over 3k (8250); over the 5k width
+    assert means["a"] == pytest.approx([(3000 + 8250) / 5000])
+    assert means["b"] == pytest.approx([(4000 + 2500) / 5000])  # 0 -> 2 over 4k, 2 -> 3 over 1k
+    # with the optional floor at 12,000 labels (the paper's "from 12,000 on")
+    means, windows = curve_window_means({"a": [a], "b": [b]}, "collision_rate", from_labels=12_000)
+    assert windows == [[12_000.0, 15_000.0]]
     assert means["a"] == pytest.approx([2.75])  # line from 2 to 3.5
     assert means["b"] == pytest.approx([(3000 + 2500) / 3000])  # 1 -> 2 over 2k, 2 -> 3 over 1k
 
 
 def test_curve_window_empty_or_single_point():
     short = _pts([(10_000, 1.0), (11_000, 2.0)])
-    means, windows = curve_window_means({"a": [short], "b": [short]}, "departure_rate")
+    means, windows = curve_window_means({"a": [short], "b": [short]}, "departure_rate", from_labels=12_000)
     assert windows == [None] and math.isnan(means["a"][0])
+    later = _pts([(12_000, 1.0), (13_000, 2.0)])  # curves that do not overlap have no common range
+    means, windows = curve_window_means({"a": [short], "b": [later]}, "departure_rate")
+    assert windows == [None] and math.isnan(means["b"][0])
     means, windows = curve_window_means({"a": [_pts([(10_000, 1.0), (14_000, 3.0)])]}, "collision_rate",
                                         from_labels=14_000)
     assert windows == [[14_000.0, 14_000.0]] and means["a"] == [3.0]
@@ -185,6 +194,8 @@ def test_every_claim_verdict(kind, expected):
     for key in CLAIMS:
         c = out[key]
         assert c["holds"] is expected, (key, c["sentence"])
+        assert c["verdict"] == {True: "holds", False: "fails", None: "undecided"}[expected]
+        assert ("seeds_needed" in c) is (expected is None)
         assert c["statement"] and c["sentence"].endswith(".") and "\n" not in c["sentence"]
     json.dumps(out, allow_nan=False)  # plain JSON: NaN never leaks out
 
@@ -192,7 +203,7 @@ def test_every_claim_verdict(kind, expected):
 def test_hold_numbers_and_sentences():
     out = claims(_results("hold"))
     r1 = out["R1"]["numbers"]["collision_rate"]
-    assert r1["windows"] == [[12_000.0, 19_000.0]] * 5  # HG-DAgger's curve ends first
+    assert r1["windows"] == [[10_000.0, 19_000.0]] * 5  # HG-DAgger's curve ends first
     assert r1["hgdagger-dagger"]["diff"]["mean"] == pytest.approx(-2e-3)
     assert out["R2"]["numbers"]["collision_rate"]["ratio"]["mean"] == pytest.approx(12.0)
     assert out["R3"]["numbers"]["abs_log2_ratio"]["mean"] == pytest.approx(math.log2(1.2))

@@ -3,10 +3,18 @@
 Statistics (hgd.evaluation.stats): every interval is the two-sided 95 % Student-t interval
 over training seeds of the per-seed values (clipped at 0 for non-negative quantities;
 None/NaN/inf seeds left out, ``n`` counts the rest; None with fewer than 2). A paired claim
-"a < b" judges the per-seed differences a_s - b_s: it holds when their interval lies entirely
-on the claim's side, fails when it lies entirely on the other side, and is undecided (None)
-otherwise or with n < 2. An interval of exactly [0, 0] makes a "≤" claim hold and a "<" claim
-fail.
+"a < b" judges the per-seed differences a_s - b_s (hgd.evaluation.verdicts.compare): it holds
+when their interval lies entirely on the claim's side, fails when it lies entirely on the other
+side, is equivalent when otherwise its 90 % interval lies within ±δ (the quantity's margin,
+``margins``), and is undecided otherwise or with n < 2, saying in ``seeds_needed`` how many
+seeds would decide it. An interval of exactly [0, 0] makes a "≤" claim hold and a "<" claim
+fail. Each comparison also carries ``p_improvement``, the share of seeds on the claim's side.
+
+Each claim: ``verdict`` (holds / fails / equivalent / undecided), ``holds`` (True / False /
+None: None when equivalent or undecided) and, when undecided, ``seeds_needed`` (None: unknown,
+or beyond the cap with ``seeds_needed_more_than``). A claim of several comparisons combines
+them by hgd.evaluation.verdicts.combine: fails if any fails, holds if all hold, equivalent if
+all are equivalent, else undecided with the largest of its comparisons' seeds_needed.
 
 Input ``results`` (a plain dict; one entry per training seed in every per-seed list)::
 
@@ -28,29 +36,28 @@ are ignored.
 
 Rules, one per claim:
 
-* R1 — per seed, each method's curve (points with a finite rate; points sharing a label count
-  averaged) is read as the piecewise-linear function of labels through its points, and
-  summarised by its mean height over the common window [max(12,000, the latest first label
-  count of the three methods), the earliest last label count of the three] (its integral over
-  the window divided by the width; its value at the point when the window is one point; NaN
-  when the window is empty). The same window for all three methods and no extrapolation, so
-  neither a longer nor a shorter curve is favoured. Paired "≤" verdicts HG-DAgger vs DAgger
-  and vs BC, for collision and departure rate; R1 holds if all four hold, fails if any fails,
-  else undecided.
+* R1 — per seed, each method's curve is summarised by its mean height over the label range
+  every method's curve covers in that seed, [the latest first label count, the earliest last
+  label count] (hgd.evaluation.curves: piecewise linear, no extrapolation; every seed whose
+  curves overlap has a value, a seed whose method gathered fewer labels included). Paired "≤"
+  comparisons HG-DAgger vs DAgger and vs BC, for collision and departure rate, combined.
 * R2 — per seed, outside − inside P̂ for collision rate, departure rate and mean departure
   duration, each a strict "greater" verdict; a seed whose inside or outside value is missing
   (no metres driven, or no departure for the duration) is left out of that quantity only.
-  Holds if all three hold, fails if any fails, else undecided. Ratios outside/inside are
+  The three combined. Ratios outside/inside are
   reported (inf when inside is 0 < outside, counted and left out of the ratio's interval).
 * R3 — per seed |log2(τ / optimum)|, the optimum being the balanced-accuracy-best threshold;
   holds if the interval's upper end ≤ 1 (within a factor 2), fails if its lower end > 1,
   undecided otherwise, with n < 2, or when the optimum lies on the threshold grid's edge in
-  any seed (the true optimum may lie beyond the grid). A non-positive τ or optimum is left out.
+  any seed (the true optimum may lie beyond the grid; seeds_needed None: a wider grid, not more
+  seeds, decides it). A non-positive τ or optimum is left out. It is a bound, never equivalent;
+  seeds_needed: the seeds at which the 95 % interval would exclude 1.
 * R4 — strict paired verdicts on the Bhattacharyya distance: HG-DAgger < DAgger and
-  DAgger < BC; holds if both hold, fails if either fails, else undecided.
+  DAgger < BC, combined.
 * final — per seed, collisions + departures of HG-DAgger's final novice on the test drives;
   holds when every counted seed has 0 (and n ≥ 2), fails when the interval of the per-seed
-  events lies above 0, undecided otherwise. DAgger's and BC's counts are reported beside it.
+  events lies above 0, undecided otherwise (seeds_needed: the seeds at which that interval would
+  lie above 0). Never equivalent. DAgger's and BC's counts are reported beside it.
 """
 
 from __future__ import annotations
@@ -63,9 +70,12 @@ import numpy as np
 
 from hgd.algorithms.methods import PAPER_METHODS, display_name
 from hgd.errors import DataError
-from hgd.evaluation.stats import floats, paired_verdict, ratio_summary, seed_summary, verdict_word
+from hgd.evaluation.config import equivalence_margins
+from hgd.evaluation.curves import curve_window_means
+from hgd.evaluation.stats import floats, ratio_summary, seed_summary, verdict_word
+from hgd.evaluation.verdicts import EQUIVALENCE_RULE, combine, compare, needed_fields, needed_text
 
-__all__ = ["METHODS", "CLAIMS", "DECISION_RULE", "curve_window_means", "claims", "summary_text"]
+__all__ = ["METHODS", "CLAIMS", "DECISION_RULE", "curve_window_means", "claims", "margins_text", "summary_text"]
 
 METHODS = PAPER_METHODS  # the claims compare the paper's three
 CLAIMS = ("R1", "R2", "R3", "R4", "final")
@@ -77,17 +87,28 @@ _TOPIC = {"R1": "learning curves", "R2": "safety outside P̂", "R3": "τ near-op
 
 DECISION_RULE = (
     "Decision rule: each claim is judged on per-seed values of the same training seeds (paired: "
-    "same seed, same layouts and starts) with 95 % Student-t intervals over seeds; it holds when the "
-    "interval lies entirely on the claim's side, fails when it lies entirely on the other side, and "
-    "is undecided otherwise or with fewer than two seeds (R3: the interval of |log2(τ/optimum)| "
-    "against 1; final: every seed at 0 events, against an interval of events above 0)."
+    "same seed, same layouts and starts) with 95 % Student-t intervals over seeds; a comparison holds when the "
+    "interval lies entirely on the claim's side, fails when it lies entirely on the other side, is equivalent "
+    "when otherwise its 90 % interval lies within ±δ, and is undecided otherwise or with fewer than two seeds "
+    "(R3: the interval of |log2(τ/optimum)| against 1; final: every seed at 0 events, against an interval of "
+    "events above 0). An undecided one says how many seeds, at the observed mean difference and spread, would "
+    "decide it (capped at 10,000). A claim of several comparisons fails if any fails, holds if all hold, is "
+    "equivalent if all are, else is undecided. P(better): the share of seeds on the claim's side (ties 1/2), "
+    "with a 95 % bootstrap interval. R1 averages each curve over the label range every method's curve covers "
+    "in that seed. " + EQUIVALENCE_RULE
 )
+_MARGIN_LABELS = {"collision_rate": "collisions /m", "departure_rate": "departures /m",
+                  "bhattacharyya": "Bhattacharyya", "safety.collision_rate": "P̂′ − P̂ collisions /m",
+                  "safety.departure_rate": "P̂′ − P̂ departures /m",
+                  "safety.departure_duration_s": "P̂′ − P̂ departure duration s"}
 
 
-def _statements(from_labels: float) -> dict[str, str]:
+def _statements(from_labels: float | None) -> dict[str, str]:
+    tested = ("tested over the label range all three curves cover" if from_labels is None
+              else f"tested from {from_labels:,.0f} labels on")
     return {
-        "R1": f"HG-DAgger's learning curves lie at or below DAgger's and BC's from {from_labels:,.0f} "
-        "expert labels on, in both collision rate and road-departure rate.",
+        "R1": "HG-DAgger's learning curves lie at or below DAgger's and BC's (the paper: from 12,000 expert labels "
+        f"on; {tested}), in both collision rate and road-departure rate.",
         "R2": "The novice initialised outside the estimated permitted set P̂ (doubt > τ) is less safe "
         "than inside it: larger collision rate, road-departure rate and departure duration.",
         "R3": "The doubt threshold τ learned by HG-DAgger is near-optimal for classifying free vs "
@@ -130,59 +151,6 @@ def _column(rows: list, path: tuple[str, ...], where: str) -> list:
 
 
 # --------------------------------------------------------------------------
-# R1: learning curves
-# --------------------------------------------------------------------------
-
-
-def _curve_points(curve: Any, rate: str, where: str) -> tuple[np.ndarray, np.ndarray]:
-    if not isinstance(curve, (list, tuple)):
-        raise DataError(f"{where}: expected a list of curve points, got {type(curve).__name__}")
-    lab = floats(f"{where} labels", _column(list(curve), ("labels",), where)) if curve else np.empty(0)
-    val = floats(f"{where} {rate}", _column(list(curve), (rate,), where)) if curve else np.empty(0)
-    if not np.all(np.isfinite(lab)):
-        raise DataError(f"{where}: non-finite 'labels'")
-    keep = np.isfinite(val)
-    x, inv = np.unique(lab[keep], return_inverse=True)
-    y = np.bincount(inv, weights=val[keep], minlength=x.size) / np.maximum(np.bincount(inv), 1)
-    return x, y
-
-
-def _window_mean(x: np.ndarray, y: np.ndarray, lo: float, hi: float) -> float:
-    if hi == lo:
-        return float(np.interp(lo, x, y))
-    knots = np.unique(np.concatenate(([lo, hi], x[(x > lo) & (x < hi)])))
-    v = np.interp(knots, x, y)
-    return float(np.sum((v[1:] + v[:-1]) * np.diff(knots)) / 2.0 / (hi - lo))
-
-
-def curve_window_means(
-    curves: Mapping[str, list], rate: str, from_labels: float = 12_000
-) -> tuple[dict[str, list[float]], list[list[float] | None]]:
-    """R1's per-seed curve summary: ``({method: [mean rate in the window, per seed]}, windows)``.
-
-    ``curves`` maps each method to its per-seed curves (lists of points with "labels" and
-    ``rate``); ``windows`` holds each seed's common label window [lo, hi] (None when empty, and
-    the means are NaN). The rule is in the module doc (R1).
-    """
-    n = {len(c) for c in curves.values()}
-    if len(n) != 1:
-        raise DataError(f"curves: methods have different numbers of seeds {sorted(n)}")
-    means: dict[str, list[float]] = {m: [] for m in curves}
-    windows: list[list[float] | None] = []
-    for s in range(n.pop()):
-        pts = {m: _curve_points(curves[m][s], rate, f"{m} curve[{s}]") for m in curves}
-        if any(x.size == 0 for x, _ in pts.values()):
-            lo, hi = math.inf, -math.inf
-        else:
-            lo = max([float(from_labels)] + [float(x[0]) for x, _ in pts.values()])
-            hi = min(float(x[-1]) for x, _ in pts.values())
-        windows.append([lo, hi] if lo <= hi else None)
-        for m, (x, y) in pts.items():
-            means[m].append(_window_mean(x, y, lo, hi) if lo <= hi else math.nan)
-    return means, windows
-
-
-# --------------------------------------------------------------------------
 # Sentences
 # --------------------------------------------------------------------------
 
@@ -198,28 +166,35 @@ def _iv(s: Mapping[str, Any]) -> str:
     return f"{_f(s['mean'])} [{_f(ci[0])}, {_f(ci[1])}]" if ci else f"{_f(s['mean'])} (interval n/a)"
 
 
-def _all(verdicts: list[bool | None]) -> bool | None:
-    if any(v is False for v in verdicts):
-        return False
-    return True if all(v is True for v in verdicts) else None
+def _pi(t: Mapping[str, Any], unit: str = "") -> str:
+    """A comparison's difference and its P(better): "d [lo, hi] <unit> (P(better) p [lo, hi])"."""
+    return f"{_iv(t['diff'])}{' ' + unit if unit else ''} (P(better) {_iv(t['p_improvement'])})"
 
 
 def _outcome(tests: Mapping[str, Mapping[str, Any]], ok: str) -> str:
-    """"; <ok>" when all hold, else which tests fail and which are undecided (no final period)."""
-    fail = [k for k, t in tests.items() if t["holds"] is False]
-    open_ = [k for k, t in tests.items() if t["holds"] is None]
-    if not fail and not open_:
+    """"; <ok>" when all hold, else which tests fail, are equivalent and are undecided (no final period)."""
+    by = {w: [k for k, t in tests.items() if t["verdict"] == w] for w in ("fails", "equivalent", "undecided")}
+    if not any(by.values()):
         return f"; {ok}"
-    parts = ([f"it fails for {', '.join(fail)}"] if fail else []) + (
-        [f"undecided for {', '.join(open_)}"] if open_ else []
-    )
-    return "; " + " and ".join(parts)
+    parts = ([f"it fails for {', '.join(by['fails'])}"] if by["fails"] else []) + (
+        [f"equivalent (within ±δ) for {', '.join(by['equivalent'])}"] if by["equivalent"] else []) + (
+        ["undecided for " + ", ".join(f"{k} ({needed_text(tests[k])} would decide it)" for k in by["undecided"])]
+        if by["undecided"] else [])
+    return "; " + "; ".join(parts)
 
 
 def _joint(tests: Mapping[str, Mapping[str, Any]], numbers: dict, head: str, ok: str) -> dict[str, Any]:
-    """A claim made of several tests: holds if all hold, fails if any fails; sentence = head + outcome."""
-    holds = _all([t["holds"] for t in tests.values()])
-    return {"holds": holds, "numbers": numbers, "sentence": head + _outcome(tests, ok) + "."}
+    """A claim made of several comparisons (verdicts.combine); sentence = head + outcome."""
+    return {**combine(tests.values()), "numbers": numbers, "sentence": head + _outcome(tests, ok) + "."}
+
+
+def _single(holds: bool | None, values: Any, null: float, decidable: bool = True) -> dict[str, Any]:
+    """A one-test claim's verdict fields: holds / fails, or undecided with the seeds that would move
+    ``values``' 95 % interval off ``null`` (None when ``decidable`` is False: more seeds would not)."""
+    if holds is not None:
+        return {"verdict": verdict_word(holds), "holds": holds}
+    return {"verdict": "undecided", "holds": None,
+            **(needed_fields(values, null=null) if decidable else {"seeds_needed": None})}
 
 
 def _n(tests: Mapping[str, Mapping[str, Any]]) -> int:
@@ -231,7 +206,7 @@ def _n(tests: Mapping[str, Mapping[str, Any]]) -> int:
 # --------------------------------------------------------------------------
 
 
-def _r1(methods: Mapping, from_labels: float) -> dict[str, Any]:
+def _r1(methods: Mapping, from_labels: float | None, margins: Mapping[str, float]) -> dict[str, Any]:
     numbers: dict[str, Any] = {"from_labels": from_labels}
     tests: dict[str, Any] = {}
     for rate, word in _RATES.items():
@@ -239,24 +214,27 @@ def _r1(methods: Mapping, from_labels: float) -> dict[str, Any]:
         numbers[rate] = {m: seed_summary(means[m], nonnegative=True, name=f"{m} {rate}") for m in METHODS}
         numbers[rate]["windows"] = windows
         for base in ("dagger", "bc"):
-            t = paired_verdict(means["hgdagger"], means[base], "less", strict=False)
+            t = compare(means["hgdagger"], means[base], "less", strict=False, margin=margins[rate])
             numbers[rate][f"hgdagger-{base}"] = tests[f"{word} vs {_NAME[base]}"] = t
-    d = [numbers[r][f"hgdagger-{b}"]["diff"] for b in ("dagger", "bc") for r in _RATES]
-    if all(x["n"] == 0 for x in d):
-        return {"holds": None, "numbers": numbers, "sentence": "No seed has learning curves of all three methods "
-                f"reaching {from_labels:,.0f} labels, so R1 could not be measured."}
-    head = (f"Averaged over each seed's common label window from {from_labels:,.0f} labels on ({_n(tests)} seeds), "
-            f"HG-DAgger − DAgger was {_iv(d[0])} collisions/m and {_iv(d[1])} departures/m, and HG-DAgger − BC "
-            f"{_iv(d[2])} and {_iv(d[3])}")
+    d = [numbers[r][f"hgdagger-{b}"] for b in ("dagger", "bc") for r in _RATES]
+    floor = "" if from_labels is None else f" from {from_labels:,.0f} labels on"
+    if all(x["diff"]["n"] == 0 for x in d):
+        return {"verdict": "undecided", "holds": None, "seeds_needed": None, "numbers": numbers,
+                "sentence": f"No seed has overlapping learning curves of all three methods{floor}, so R1 could not "
+                "be measured."}
+    head = (f"Averaged over each seed's common label window (the label range all three curves cover{floor}; "
+            f"{_n(tests)} seeds), HG-DAgger − DAgger was {_pi(d[0], 'collisions/m')} and "
+            f"{_pi(d[1], 'departures/m')}, and HG-DAgger − BC {_pi(d[2], 'collisions/m')} and "
+            f"{_pi(d[3], 'departures/m')}")
     return _joint(tests, numbers, head, "so HG-DAgger's curves lie at or below both baselines")
 
 
-def _r2(risk: list) -> dict[str, Any]:
+def _r2(risk: list, margins: Mapping[str, float]) -> dict[str, Any]:
     numbers: dict[str, Any] = {}
     tests: dict[str, Any] = {}
     for key, word in _SAFETY.items():
         g = {side: _column(risk, ("safety", side, key), "risk") for side in ("inside", "outside")}
-        t = tests[word] = paired_verdict(g["outside"], g["inside"], "greater", strict=True)
+        t = tests[word] = compare(g["outside"], g["inside"], "greater", strict=True, margin=margins[f"safety.{key}"])
         numbers[key] = {
             "inside": seed_summary(g["inside"], nonnegative=True, name=f"inside {key}"),
             "outside": seed_summary(g["outside"], nonnegative=True, name=f"outside {key}"),
@@ -285,15 +263,16 @@ def _r3(risk: list, seeds: list) -> dict[str, Any]:
     s = seed_summary(logf, nonnegative=True, name="|log2(tau/optimum)|")
     edge_seeds = [seed for seed, e in zip(seeds, edge) if bool(e)]
     if edge_seeds:
-        holds, tail = None, (f"but the optimum lies on the edge of the threshold grid in seed(s) "
-                             f"{', '.join(map(str, edge_seeds))}, so the true optimum may lie beyond it "
-                             "and R3 is undecided")
+        verdict = _single(None, logf, 1.0, decidable=False)
+        tail = (f"but the optimum lies on the edge of the threshold grid in seed(s) {', '.join(map(str, edge_seeds))}, "
+                "so the true optimum may lie beyond it and R3 is undecided (a wider grid, not more seeds, would decide)")
     else:
         ci = s["ci"]
-        holds = None if ci is None else (True if ci[1] <= 1 else (False if ci[0] > 1 else None))
+        verdict = _single(None if ci is None else (True if ci[1] <= 1 else (False if ci[0] > 1 else None)), logf, 1.0)
         tail = {True: "so τ is within a factor 2 of the optimum",
                 False: "so τ is more than a factor 2 away from the optimum",
-                None: "so whether τ is within a factor 2 of the optimum is undecided"}[holds]
+                None: "so whether τ is within a factor 2 of the optimum is undecided "
+                f"({needed_text(verdict)} would decide it)"}[verdict["holds"]]
     numbers = {
         "tau": seed_summary(tau, nonnegative=True, name="tau"),
         "optimum": seed_summary(opt, nonnegative=True, name="optimum"),
@@ -302,15 +281,15 @@ def _r3(risk: list, seeds: list) -> dict[str, Any]:
     }
     sentence = (f"Over {s['n']} seeds τ was {_iv(numbers['tau'])} and the balanced-accuracy optimum "
                 f"{_iv(numbers['optimum'])}; |log2(τ/optimum)| was {_iv(s)} (≤ 1 is within a factor 2), {tail}.")
-    return {"holds": holds, "numbers": numbers, "sentence": sentence}
+    return {**verdict, "numbers": numbers, "sentence": sentence}
 
 
-def _r4(methods: Mapping) -> dict[str, Any]:
+def _r4(methods: Mapping, margins: Mapping[str, float]) -> dict[str, Any]:
     b = {m: _get(methods[m], "bhattacharyya", f"methods[{m!r}]") for m in METHODS}
     numbers: dict[str, Any] = {m: seed_summary(b[m], nonnegative=True, name=f"{m} bhattacharyya") for m in METHODS}
     tests = {
-        "HG-DAgger < DAgger": paired_verdict(b["hgdagger"], b["dagger"], "less", strict=True),
-        "DAgger < BC": paired_verdict(b["dagger"], b["bc"], "less", strict=True),
+        "HG-DAgger < DAgger": compare(b["hgdagger"], b["dagger"], "less", margin=margins["bhattacharyya"]),
+        "DAgger < BC": compare(b["dagger"], b["bc"], "less", margin=margins["bhattacharyya"]),
     }
     numbers["hgdagger-dagger"], numbers["dagger-bc"] = tests.values()
     hg, dg = floats("hgdagger bhattacharyya", b["hgdagger"]), floats("dagger bhattacharyya", b["dagger"])
@@ -318,8 +297,8 @@ def _r4(methods: Mapping) -> dict[str, Any]:
         numbers["closer_than_dagger"] = seed_summary(np.where(dg > 0, 1.0 - hg / dg, math.nan), nonnegative=False)
     head = (f"The Bhattacharyya distance of steering to the simulated human was {_iv(numbers['hgdagger'])} for "
             f"HG-DAgger, {_iv(numbers['dagger'])} for DAgger and {_iv(numbers['bc'])} for BC over {_n(tests)} seeds "
-            f"(paired HG-DAgger − DAgger {_iv(tests['HG-DAgger < DAgger']['diff'])}, DAgger − BC "
-            f"{_iv(tests['DAgger < BC']['diff'])})")
+            f"(paired HG-DAgger − DAgger {_pi(tests['HG-DAgger < DAgger'])}, DAgger − BC "
+            f"{_pi(tests['DAgger < BC'])})")
     return _joint(tests, numbers, head, "so the order HG-DAgger < DAgger < BC holds")
 
 
@@ -336,11 +315,12 @@ def _final(methods: Mapping, n: int) -> dict[str, Any]:
     ev = numbers["hgdagger"]["events"]
     zero = sum(1 for v in ev["per_seed"] if v == 0)
     ci = ev["ci"]
-    holds = None if ci is None else (True if zero == ev["n"] else (False if ci[0] > 0 else None))
+    verdict = _single(None if ci is None else (True if zero == ev["n"] else (False if ci[0] > 0 else None)),
+                      ev["per_seed"], 0.0)
     numbers["zero_seeds"] = zero
     tail = {True: "so the claim holds in every seed",
             False: "so HG-DAgger's final novice does collide or leave the road",
-            None: "so the claim is undecided"}[holds]
+            None: f"so the claim is undecided ({needed_text(verdict)} would decide it)"}[verdict["holds"]]
     dg, bc = numbers["dagger"], numbers["bc"]
     sentence = (
         f"HG-DAgger's final novice had no collision and no departure in {zero} of {ev['n']} seeds "
@@ -348,15 +328,20 @@ def _final(methods: Mapping, n: int) -> dict[str, Any]:
         f"{_f(dg['collisions']['mean'])} and {_f(dg['departures']['mean'])} for DAgger and "
         f"{_f(bc['collisions']['mean'])} and {_f(bc['departures']['mean'])} for BC (means per seed); {tail}."
     )
-    return {"holds": holds, "numbers": numbers, "sentence": sentence}
+    return {**verdict, "numbers": numbers, "sentence": sentence}
 
 
-def claims(results: Mapping[str, Any], *, from_labels: float = 12_000) -> dict[str, dict[str, Any]]:
-    """Verdicts ``{R1, R2, R3, R4, final: {"holds", "statement", "numbers", "sentence"}}``.
+def claims(results: Mapping[str, Any], *, from_labels: float | None = None,
+           margins: Mapping[str, float] | None = None) -> dict[str, dict[str, Any]]:
+    """Verdicts ``{R1, R2, R3, R4, final: {"verdict", "holds", ["seeds_needed"], "statement", "numbers",
+    "sentence"}}``.
 
-    ``results`` has the structure of the module doc; ``from_labels`` is R1's label threshold
-    (the paper's 12,000). Bad or mismatched input raises DataError naming the entry.
+    ``results`` has the structure of the module doc; ``from_labels`` optionally floors R1's window
+    (None: the label range all curves cover); ``margins`` are the equivalence margins δ
+    (hgd.evaluation.config.equivalence_margins; its defaults without). Bad or mismatched input
+    raises DataError naming the entry.
     """
+    margins = {**equivalence_margins(), **(margins or {})}
     seeds = _get(results, "seeds", "results")
     if not isinstance(seeds, (list, tuple)) or not seeds:
         raise DataError("results['seeds']: expected a non-empty list of training seeds")
@@ -368,21 +353,29 @@ def claims(results: Mapping[str, Any], *, from_labels: float = 12_000) -> dict[s
             _per_seed(entry, key, f"results['methods'][{m!r}]", n)
     risk = _per_seed(results, "risk", "results", n)
     out = {
-        "R1": _r1(methods, from_labels),
-        "R2": _r2(risk),
+        "R1": _r1(methods, from_labels, margins),
+        "R2": _r2(risk, margins),
         "R3": _r3(risk, list(seeds)),
-        "R4": _r4(methods),
+        "R4": _r4(methods, margins),
         "final": _final(methods, n),
     }
     statements = _statements(from_labels)
-    return {k: {"holds": v["holds"], "statement": statements[k], "numbers": v["numbers"],
+    keep = ("verdict", "holds", "seeds_needed", "seeds_needed_more_than")
+    return {k: {**{f: v[f] for f in keep if f in v}, "statement": statements[k], "numbers": v["numbers"],
                 "sentence": v["sentence"]} for k, v in out.items()}
 
 
-def summary_text(claims_dict: Mapping[str, Mapping[str, Any]]) -> str:
-    """A short markdown paragraph: each claim's verdict and sentence, then the decision rule."""
+def margins_text(margins: Mapping[str, float] | None = None) -> str:
+    """"Margins used: δ = ... for each quantity" (the defaults without ``margins``)."""
+    m = {**equivalence_margins(), **(margins or {})}
+    return "Margins used: " + "; ".join(f"{_MARGIN_LABELS.get(k, k)} δ = {v:.4g}" for k, v in m.items()) + "."
+
+
+def summary_text(claims_dict: Mapping[str, Mapping[str, Any]], margins: Mapping[str, float] | None = None) -> str:
+    """A short markdown paragraph: each claim's verdict and sentence, then the decision rule and the margins."""
     parts = []
     for k in CLAIMS:
         c = _get(claims_dict, k, "claims")
-        parts.append(f"**{k} ({_TOPIC[k]}) {verdict_word(c['holds'])}:** {c['sentence']}")
-    return "**The paper's claims, as measured here.** " + " ".join(parts) + "\n\n" + DECISION_RULE + "\n"
+        parts.append(f"**{k} ({_TOPIC[k]}) {verdict_word(c)}:** {c['sentence']}")
+    return ("**The paper's claims, as measured here.** " + " ".join(parts) + "\n\n" + DECISION_RULE + " "
+            + margins_text(margins) + "\n")

@@ -88,6 +88,18 @@ class EvalConfig:
     fallback_hold_s: float = number(1.0, 0, 3600)  # s, [0, 3600]
     # the fallback curve's multiples (the issue's 0.33 ... 10): 1 to 20 entries, each (0, 1000]
     fallback_multiples: tuple[float, ...] = (0.33, 0.5, 1.0, 2.0, 3.0, 5.0, 10.0)
+    # equivalence margins delta of the claims' paired comparisons (hgd.evaluation.verdicts), one rule
+    # fixed before any result: half the smallest difference the paper reports between the groups a
+    # claim compares for that quantity (paper_results.json). Methods (R1, R4; Table II):
+    # collisions /m min(|0 - 1.020e-3|, |0 - 0.973e-3|) / 2; departures /m min(1.020e-3, 5.837e-3) / 2;
+    # Bhattacharyya min(0.1057 - 0.0834, 0.1173 - 0.1057) / 2. Outside vs inside P-hat (R2; Table I):
+    # (7.533e-3 - 0.607e-3) / 2 /m, (12.092e-3 - 0.607e-3) / 2 /m, (3.740 - 1.630) / 2 s
+    equivalence_collision_rate: float = number(0.4865e-3, 0, 1, low_open=True)  # /m, (0, 1]
+    equivalence_departure_rate: float = number(0.510e-3, 0, 1, low_open=True)  # /m, (0, 1]
+    equivalence_bhattacharyya: float = number(0.0058, 0, 10, low_open=True)  # (0, 10]
+    equivalence_safety_collision_rate: float = number(3.463e-3, 0, 1, low_open=True)  # /m, (0, 1]
+    equivalence_safety_departure_rate: float = number(5.7425e-3, 0, 1, low_open=True)  # /m, (0, 1]
+    equivalence_safety_departure_duration_s: float = number(1.055, 0, 3600, low_open=True)  # s, (0, 3600]
 
     def __post_init__(self) -> None:
         for name, allowed in CHOICES.items():
@@ -115,6 +127,16 @@ class EvalConfig:
                 f"{self.map_behind + self.map_length:g} m and eval.map_margin {self.map_margin} m is up to {pixels} "
                 f"pixels per map (on the widest road, {MAX_HALF_WIDTH} m to each edge): at most {MAX_MAP_PIXELS} are allowed"
             )
+
+
+def equivalence_margins(ev: EvalConfig | None = None) -> dict[str, float]:
+    """The claims' equivalence margins δ (hgd.evaluation.claims.claims' ``margins``), from ``ev``
+    (the defaults without one): ``{"collision_rate", "departure_rate", "bhattacharyya"}`` for the
+    methods' comparisons and ``"safety.<quantity>"`` for outside vs inside P̂."""
+    ev = ev or EvalConfig()
+    prefix = "equivalence_"
+    return {f.name[len(prefix):].replace("safety_", "safety.", 1): float(getattr(ev, f.name))
+            for f in fields(ev) if f.name.startswith(prefix)}
 
 
 def paper_results() -> dict:

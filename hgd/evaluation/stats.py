@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -142,6 +143,15 @@ def ratio_summary(num: Any, den: Any) -> dict[str, Any]:
     return out
 
 
-def verdict_word(holds: bool | None) -> str:
-    """"holds", "fails" or "undecided"."""
-    return {True: "holds", False: "fails", None: "undecided"}[holds]
+def verdict_word(verdict: Any) -> str:
+    """"holds", "fails", "equivalent" or "undecided": the one word for a verdict.
+
+    ``verdict`` is a claim or comparison dict (its ``"verdict"`` word, else its ``"holds"``:
+    files written before the four-word verdicts), a word, or holds itself (True / False /
+    None). Anything else (a missing claim, say ``{}``) is "undecided".
+    """
+    if isinstance(verdict, Mapping):
+        verdict = verdict.get("verdict", verdict.get("holds"))
+    if isinstance(verdict, str) and verdict in ("holds", "fails", "equivalent", "undecided"):
+        return verdict
+    return {True: "holds", False: "fails"}.get(verdict, "undecided") if isinstance(verdict, bool) else "undecided"
