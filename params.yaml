@@ -137,6 +137,12 @@ eval:
   - 3.0
   - 5.0
   - 10.0
+  equivalence_collision_rate: 0.0004865
+  equivalence_departure_rate: 0.00051
+  equivalence_bhattacharyya: 0.0058
+  equivalence_safety_collision_rate: 0.003463
+  equivalence_safety_departure_rate: 0.0057425
+  equivalence_safety_departure_duration_s: 1.055
 tracking:
   enabled: true
   uri: sqlite:///outputs/mlflow.db

@@ -28,7 +28,7 @@ def main() -> None:
         print("".join(c.ljust(w) for c, w in zip(r, widths)))
     print()
     for k, c in results.get("claims", {}).items():
-        print(f"{k:<6}{verdict_word(c.get('holds')):<10} {c.get('sentence', '')}")
+        print(f"{k:<6}{verdict_word(c):<11} {c.get('sentence', '')}")
 
 
 if __name__ == "__main__":

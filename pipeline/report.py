@@ -17,7 +17,7 @@ from typing import Any
 from omegaconf import OmegaConf
 
 from hgd.algorithms.methods import display_name
-from hgd.evaluation.claims import DECISION_RULE, summary_text
+from hgd.evaluation.claims import DECISION_RULE, margins_text, summary_text
 from hgd.evaluation.config import paper_results
 from hgd.evaluation.plots import (
     classification_figure,
@@ -123,7 +123,8 @@ def render(results: dict, paper: dict, figures: dict[str, str], cfg, *, main_job
     lines = [
         "# HG-DAgger reproduction report",
         "",
-        summary_text(results["claims"]) if all("statement" in c for c in results["claims"].values())
+        summary_text(results["claims"], (results.get("equivalence") or {}).get("margins"))
+        if all("statement" in c for c in results["claims"].values())
         else "**No verdicts:** " + "; ".join(f"{k}: {c['sentence']}" for k, c in results["claims"].items()),
         "",
         f"Training seeds {', '.join(map(str, seeds))} (each reruns the whole protocol: expert data, training, "
@@ -148,14 +149,14 @@ def render(results: dict, paper: dict, figures: dict[str, str], cfg, *, main_job
         "",
     ]
     for k, c in results["claims"].items():
-        lines += [f"- **{k}** — {c.get('statement', '')} **{_verdict(c.get('holds'))}.** {c.get('sentence', '')}"]
+        lines += [f"- **{k}** — {c.get('statement', '')} **{_verdict(c)}.** {c.get('sentence', '')}"]
     dagger_progress = ((results["methods"].get("dagger") or {}).get("final", {}).get("progress") or {}).get("mean")
     if isinstance(dagger_progress, (int, float)) and dagger_progress < 0.5:
         lines += ["", f"*Caveat:* DAgger's final novices complete {dagger_progress:.0%} of the road here on average, "
                   "so R1's and R4's comparisons with DAgger set HG-DAgger against a novice that rarely finishes; "
                   "what the condition study found of DAgger's instability is its R5 finding (below and "
                   "`outputs/study/study.md`)."]
-    lines += ["", DECISION_RULE, ""]
+    lines += ["", DECISION_RULE + " " + margins_text((results.get("equivalence") or {}).get("margins")), ""]
     if main_job:
         lines += ["## Where the claims hold, and why this condition", "",
               "The verdicts above are for one condition. `python -m pipeline.study` reruns the protocol (the paper's "
@@ -239,8 +240,8 @@ def _int(v: Any) -> Any:
     return int(round(v)) if isinstance(v, float) and math.isfinite(v) else v
 
 
-def _verdict(holds: bool | None) -> str:
-    return verdict_word(holds).capitalize()
+def _verdict(claim: dict) -> str:
+    return verdict_word(claim).capitalize()
 
 
 def _ratio(a: Any, b: Any) -> float | None:

@@ -11,7 +11,7 @@ import json
 from pathlib import Path
 
 from hgd.evaluation.claims import CLAIMS
-from hgd.evaluation.stats import verdict_word
+from hgd.evaluation.stats import VERDICTS, verdict_word
 from hgd.novice.config import STD_FLOOR
 from pipeline.config import ROOT
 
@@ -42,10 +42,10 @@ def study_section(path: Path = STUDY_JSON) -> list[str]:
     computed = f", computed at commit {', '.join(commits)}" if commits else ""
     lines = [f"From `{_name(path)}`: {len(conds)} factorial conditions over training seeds "
              f"{', '.join(map(str, study.get('seeds', [])))}{computed}.", "",
-             "| claim | holds | fails | undecided |", "|---|---|---|---|"]
+             "| claim | " + " | ".join(VERDICTS) + " |", "|---|" + "---|" * len(VERDICTS)]
     for k in CLAIMS:
-        words = [verdict_word((c.get("claims") or {}).get(k, {}).get("holds")) for c in conds]
-        lines.append(f"| {k} | " + " | ".join(str(words.count(w)) for w in ("holds", "fails", "undecided")) + " |")
+        words = [verdict_word((c.get("claims") or {}).get(k, {})) for c in conds]
+        lines.append(f"| {k} | " + " | ".join(str(words.count(w)) for w in VERDICTS) + " |")
     fx = study.get("effects") or {}
     if fx.get("quantities"):
         factors = dict(fx["factors"])  # [[factor, [low, high]], ...] in the spec's order

@@ -12,7 +12,12 @@ results.json (the contract outside checks rely on):
   reference.<human|ideal>.<metric>    the simulated human's and the ideal expert's own test drives
   risk                                per seed: tau, safety inside/outside P-hat, classification optimum
   safety.<inside|outside|ratios>.<k>  over seeds, as final
-  claims.<R1|R2|R3|R4|final>          holds (true/false/null), statement, numbers, sentence
+  claims.<R1|R2|R3|R4|final>          verdict (holds/fails/equivalent/undecided), holds (true/false/null:
+                                      null when equivalent or undecided), seeds_needed (undecided only; null:
+                                      unknown, or beyond the cap with seeds_needed_more_than), statement,
+                                      numbers (each paired comparison with its verdict, diff, ci90, margin,
+                                      p_improvement {mean, ci} and seeds_needed when undecided), sentence
+  equivalence                         {rule, margins}: the equivalence margins δ the claims used (eval.equivalence_*)
 Intervals: hgd.evaluation.stats (95 % Student-t over seeds, clipped at 0 for non-negative
 quantities, null with fewer than two seeds).
 """
@@ -25,8 +30,11 @@ from typing import Any
 from omegaconf import DictConfig
 
 from hgd.algorithms.methods import ALL_METHODS, PAPER_METHODS
-from hgd.evaluation.claims import claims
+from hgd.evaluation.claims import CLAIMS, claims
+from hgd.evaluation.config import equivalence_margins
 from hgd.evaluation.stats import ratio_summary, seed_summary
+from hgd.evaluation.verdicts import EQUIVALENCE_RULE
+from pipeline import config as C
 from pipeline.artifacts import Layout, MissingArtifact, read_json
 
 SAFETY_KEYS = ("collision_rate", "departure_rate", "departure_duration_s")
@@ -117,12 +125,15 @@ def gather(cfg: DictConfig, layout: Layout) -> dict[str, Any]:
                                                     [_value(r["safety"]["inside"].get(k)) for r in risk])
                                    for k in SAFETY_KEYS}
         out["tau"] = seed_summary([_value(r["tau"]) for r in risk], nonnegative=True, name="tau")
+    margins = equivalence_margins(C.evaluation(cfg))
+    out["equivalence"] = {"rule": EQUIVALENCE_RULE, "margins": margins}
     if set(PAPER_METHODS) <= set(methods) and all(r is not None for r in risk):
         claim_input["risk"] = risk
-        out["claims"] = claims(claim_input)
+        out["claims"] = claims(claim_input, margins=margins)
     else:
         why = "a paper method was not evaluated" if not set(PAPER_METHODS) <= set(methods) else "a seed has no risk evaluation"
-        out["claims"] = {k: {"holds": None, "sentence": f"undecidable: {why}"} for k in ("R1", "R2", "R3", "R4", "final")}
+        out["claims"] = {k: {"verdict": "undecided", "holds": None, "seeds_needed": None,
+                             "sentence": f"undecidable: {why}"} for k in CLAIMS}
     return out
 
 

@@ -34,7 +34,7 @@ from hgd.algorithms.methods import PAPER_METHODS, method
 from hgd.errors import ConfigError, HgdError
 from hgd.evaluation.claims import CLAIMS
 from hgd.evaluation.effects import EFFECT_RULE, best_other_difference, claim_counts, main_effects
-from hgd.evaluation.stats import verdict_word
+from hgd.evaluation.stats import VERDICTS, verdict_word
 from pipeline import config as C
 from pipeline.artifacts import Layout, write_bytes, write_json, write_text
 from pipeline.common import fail, run_stages
@@ -230,7 +230,7 @@ def effects(study: dict, factors: dict[str, list[str]]) -> dict:
             "conditions": [c["name"] for c in design],
             "best_other": {c["name"]: b for c, (b, _) in zip(design, best)},
             "quantities": {q: main_effects(levels, v, factors) for q, v in series.items()},
-            "claims": claim_counts(levels, [{k: c["claims"].get(k, {}).get("holds") for k in CLAIMS} for c in design],
+            "claims": claim_counts(levels, [{k: c["claims"].get(k, {}) for k in CLAIMS} for c in design],
                                    factors, CLAIMS)}
 
 
@@ -244,12 +244,13 @@ def render_effects(fx: dict) -> list[str]:
              "| quantity | " + " | ".join(f"{f}: {hi} − {lo}" for f, (lo, hi) in factors.items()) + " |",
              "|---|" + "---|" * len(factors)]
     lines += [f"| {q} | " + " | ".join(effect_cell(per[f]) for f in factors) + " |" for q, per in fx["quantities"].items()]
-    lines += ["", "## Claims by factor level", "", "Conditions where the claim holds / fails / is undecided.", "",
+    lines += ["", "## Claims by factor level", "", "Conditions where the claim holds / fails / is equivalent / is "
+              "undecided.", "",
               "| factor = level | " + " | ".join(CLAIMS) + " |", "|---|" + "---|" * len(CLAIMS)]
     for f, per_level in fx["claims"].items():
         for lv, counts in per_level.items():
             lines.append(f"| {f} = {lv} | " + " | ".join(
-                f"{counts[k]['holds']}/{counts[k]['fails']}/{counts[k]['undecided']}" for k in CLAIMS) + " |")
+                "/".join(str(counts[k].get(w, 0)) for w in VERDICTS) for k in CLAIMS) + " |")
     return lines + [""]
 
 
@@ -261,7 +262,7 @@ def render(study: dict) -> str:
              "| condition | " + " | ".join(CLAIMS) + " | HG-DAgger coll./m | DAgger coll./m | BC coll./m | "
              "HG-DAgger progress |", "|---|" + "---|" * (len(CLAIMS) + 4)]
     for c in study["conditions"]:
-        cells = [verdict_word(c["claims"].get(k, {}).get("holds")) for k in CLAIMS]
+        cells = [verdict_word(c["claims"].get(k, {})) for k in CLAIMS]
         rates = [_mean(c, m, "collision_rate") for m in ("hgdagger", "dagger", "bc")]
         lines.append(f"| {c['name']} | " + " | ".join(cells) + " | " + " | ".join(rates) + f" | "
                      f"{_mean(c, 'hgdagger', 'progress')} |")

@@ -24,6 +24,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from hgd.errors import HgdError
+from hgd.evaluation.stats import verdict_word
 from pipeline.artifacts import Layout, read_json
 from pipeline.config import ROOT, flatten, load_params
 from pipeline.tracking import Tracker
@@ -51,7 +52,7 @@ def track(cfg: DictConfig, layout: Layout, tracker: Tracker, *, name: str, tags:
                     for k, v in data.get("final", {}).items() if isinstance(v, dict) and _number(v.get("mean"))}
         tracker.log_metrics(parent, headline)
         for claim, verdict in results.get("claims", {}).items():
-            tracker.set_tags(parent, {f"claim.{claim}": str(verdict.get("holds"))})
+            tracker.set_tags(parent, {f"claim.{claim}": verdict_word(verdict)})
         for f in ("report.md", "results.json"):
             tracker.log_artifact(parent, layout.report_dir / f, "report")
         for m, data in results["methods"].items():

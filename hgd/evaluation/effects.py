@@ -30,7 +30,7 @@ import numpy as np
 from scipy import stats as sps
 
 from hgd.errors import DataError
-from hgd.evaluation.stats import CI_LEVEL, floats, verdict_word
+from hgd.evaluation.stats import CI_LEVEL, VERDICTS, floats, verdict_word
 
 __all__ = ["EFFECT_RULE", "best_other_difference", "claim_counts", "main_effect", "main_effects"]
 
@@ -90,18 +90,19 @@ def main_effects(levels: Sequence[Mapping[str, str]], values: Sequence[Any],
     return {f: main_effect(levels, values, f, pair) for f, pair in factors.items()}
 
 
-def claim_counts(levels: Sequence[Mapping[str, str]], verdicts: Sequence[Mapping[str, bool | None]],
+def claim_counts(levels: Sequence[Mapping[str, str]], verdicts: Sequence[Mapping[str, Any]],
                  factors: Mapping[str, Sequence[str]], claims: Sequence[str]) -> dict[str, dict[str, dict[str, dict[str, int]]]]:
-    """``{factor: {level: {claim: {"holds": n, "fails": n, "undecided": n}}}}`` over the conditions.
+    """``{factor: {level: {claim: {"holds": n, "fails": n, "equivalent": n, "undecided": n}}}}`` over the conditions.
 
-    ``verdicts[c]`` maps claim -> True / False / None (a claim missing from it counts as undecided).
+    ``verdicts[c]`` maps claim -> anything stats.verdict_word reads (the claim's dict, its word, or
+    True / False / None); a claim missing from it counts as undecided.
     """
     if len(levels) != len(verdicts):
         raise DataError(f"verdicts: {len(verdicts)} conditions do not match levels' {len(levels)}")
     out: dict[str, dict[str, dict[str, dict[str, int]]]] = {}
     for f, pair in factors.items():
         low, high = _levels(f, pair)
-        out[f] = {lv: {k: {"holds": 0, "fails": 0, "undecided": 0} for k in claims} for lv in (low, high)}
+        out[f] = {lv: {k: dict.fromkeys(VERDICTS, 0) for k in claims} for lv in (low, high)}
         for c, (lv, v) in enumerate(zip(levels, verdicts)):
             if lv.get(f) not in out[f]:
                 raise DataError(f"condition {c}: level {lv.get(f)!r} of {f!r} is neither {low!r} nor {high!r}")

@@ -31,10 +31,12 @@ from scipy import stats as sps
 
 from hgd.errors import DataError
 
-__all__ = ["CI_LEVEL", "floats", "seed_summary", "paired_verdict", "ratio_summary", "verdict_word"]
+__all__ = ["CI_LEVEL", "VERDICTS", "floats", "seed_summary", "paired_verdict", "ratio_summary", "verdict_word"]
 
 #: Confidence level of every interval over seeds.
 CI_LEVEL = 0.95
+#: The words of a verdict (hgd.evaluation.verdicts), in the order tables list them.
+VERDICTS = ("holds", "fails", "equivalent", "undecided")
 
 
 def floats(name: str, values: Any) -> np.ndarray:
@@ -152,6 +154,6 @@ def verdict_word(verdict: Any) -> str:
     """
     if isinstance(verdict, Mapping):
         verdict = verdict.get("verdict", verdict.get("holds"))
-    if isinstance(verdict, str) and verdict in ("holds", "fails", "equivalent", "undecided"):
+    if isinstance(verdict, str) and verdict in VERDICTS:
         return verdict
     return {True: "holds", False: "fails"}.get(verdict, "undecided") if isinstance(verdict, bool) else "undecided"

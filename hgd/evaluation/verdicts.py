@@ -42,10 +42,10 @@ import numpy as np
 from scipy import stats as sps
 
 from hgd.errors import DataError
-from hgd.evaluation.stats import CI_LEVEL, floats, paired_verdict
+from hgd.evaluation.stats import CI_LEVEL, VERDICTS, floats, paired_verdict
 
-__all__ = ["EQUIVALENCE_LEVEL", "EQUIVALENCE_RULE", "SEEDS_CAP", "VERDICTS", "compare", "combine",
-           "seeds_needed", "p_improvement", "needed_text"]
+__all__ = ["EQUIVALENCE_LEVEL", "EQUIVALENCE_RULE", "SEEDS_CAP", "compare", "combine", "seeds_needed",
+           "needed_fields", "needed_text", "p_improvement"]
 
 #: Confidence level of the interval that must lie within ±δ (TOST at 5 % on each side).
 EQUIVALENCE_LEVEL = 0.90
@@ -53,7 +53,6 @@ EQUIVALENCE_LEVEL = 0.90
 SEEDS_CAP = 10_000
 BOOTSTRAP_RESAMPLES = 9999
 BOOTSTRAP_SEED = 20190520
-VERDICTS = ("holds", "fails", "equivalent", "undecided")
 _HOLDS = {"holds": True, "fails": False, "equivalent": None, "undecided": None}
 
 EQUIVALENCE_RULE = (
