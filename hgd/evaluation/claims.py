@@ -14,7 +14,8 @@ Each claim: ``verdict`` (holds / fails / equivalent / undecided), ``holds`` (Tru
 None: None when equivalent or undecided) and, when undecided, ``seeds_needed`` (None: unknown,
 or beyond the cap with ``seeds_needed_more_than``). A claim of several comparisons combines
 them by hgd.evaluation.verdicts.combine: fails if any fails, holds if all hold, equivalent if
-all are equivalent, else undecided with the largest of its comparisons' seeds_needed.
+all are equivalent, else undecided with the largest of its comparisons' seeds_needed (None when
+its comparisons are all decided but mix holds and equivalent: more seeds would not change them).
 
 Input ``results`` (a plain dict; one entry per training seed in every per-seed list)::
 
@@ -41,11 +42,12 @@ Rules, one per claim:
   label count] (hgd.evaluation.curves: piecewise linear, no extrapolation; every seed whose
   curves overlap has a value, a seed whose method gathered fewer labels included). Paired "≤"
   comparisons HG-DAgger vs DAgger and vs BC, for collision and departure rate, combined.
+  ``from_labels`` (optional) floors the window's start, e.g. at the paper's 12,000.
 * R2 — per seed, outside − inside P̂ for collision rate, departure rate and mean departure
   duration, each a strict "greater" verdict; a seed whose inside or outside value is missing
   (no metres driven, or no departure for the duration) is left out of that quantity only.
-  The three combined. Ratios outside/inside are
-  reported (inf when inside is 0 < outside, counted and left out of the ratio's interval).
+  The three combined. Ratios outside/inside are reported (inf when inside is 0 < outside,
+  counted and left out of the ratio's interval).
 * R3 — per seed |log2(τ / optimum)|, the optimum being the balanced-accuracy-best threshold;
   holds if the interval's upper end ≤ 1 (within a factor 2), fails if its lower end > 1,
   undecided otherwise, with n < 2, or when the optimum lies on the threshold grid's edge in
