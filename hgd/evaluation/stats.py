@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -30,10 +31,12 @@ from scipy import stats as sps
 
 from hgd.errors import DataError
 
-__all__ = ["CI_LEVEL", "floats", "seed_summary", "paired_verdict", "ratio_summary", "verdict_word"]
+__all__ = ["CI_LEVEL", "VERDICTS", "floats", "seed_summary", "paired_verdict", "ratio_summary", "verdict_word"]
 
 #: Confidence level of every interval over seeds.
 CI_LEVEL = 0.95
+#: The words of a verdict (hgd.evaluation.verdicts), in the order tables list them.
+VERDICTS = ("holds", "fails", "equivalent", "undecided")
 
 
 def floats(name: str, values: Any) -> np.ndarray:
@@ -142,6 +145,15 @@ def ratio_summary(num: Any, den: Any) -> dict[str, Any]:
     return out
 
 
-def verdict_word(holds: bool | None) -> str:
-    """"holds", "fails" or "undecided"."""
-    return {True: "holds", False: "fails", None: "undecided"}[holds]
+def verdict_word(verdict: Any) -> str:
+    """"holds", "fails", "equivalent" or "undecided": the one word for a verdict.
+
+    ``verdict`` is a claim or comparison dict (its ``"verdict"`` word, else its ``"holds"``:
+    files written before the four-word verdicts), a word, or holds itself (True / False /
+    None). Anything else (a missing claim, say ``{}``) is "undecided".
+    """
+    if isinstance(verdict, Mapping):
+        verdict = verdict.get("verdict", verdict.get("holds"))
+    if isinstance(verdict, str) and verdict in VERDICTS:
+        return verdict
+    return {True: "holds", False: "fails"}.get(verdict, "undecided") if isinstance(verdict, bool) else "undecided"
