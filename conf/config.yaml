@@ -1,5 +1,15 @@
 # hgd: the root config. Choose a group with `group=option`, set a key with `group.key=value`.
+# Each section starts from its typed schema, hgd's dataclass defaults (pipeline.config,
+# schema/*): the group files state only what differs from them.
 defaults:
+  - schema/env@env
+  - schema/novice@novice
+  - schema/method@method
+  - schema/schedule@schedule
+  - schema/protocol@protocol
+  - schema/eval@eval
+  - schema/tracking@tracking
+  - schema/robot@robot
   - env: default
   - expert: human
   - novice: default
@@ -11,16 +21,6 @@ defaults:
   - override hydra/launcher: local
   - _self_
 
-
-# The robot-gated methods' settings (ensembledagger, thriftydagger: in the main job through
-# protocol.methods; params.yaml files each key under the method that reads it): why each default
-# is what it is: hgd.algorithms.gates.RobotGateConfig.
-robot:
-  tau_doubt: 0.01  # EnsembleDAgger's doubt threshold (the committed five-seed run's mean learned tau, 0.0147, rounded)
-  tau_discrepancy: 0.05  # EnsembleDAgger's action-discrepancy threshold (0.2 m drift in 1 s at 4.5 m/s)
-  alpha: 0.01  # ThriftyDAgger's target intervention rate (Hoque et al.'s default)
-  risk_horizon_s: 2.5  # ThriftyDAgger's risk horizon (the human gate's ttc)
-  agreement_tolerance: null  # ThriftyDAgger's hand-back agreement; null: refit each epoch on D
 
 # Hydra's own run folders live apart from DVC's outputs (outputs/seed, outputs/<method>, ...).
 hydra:

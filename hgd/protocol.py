@@ -85,7 +85,8 @@ class ProtocolConfig:
     seed_labels: int = number(10_000, 1, MAX_STEPS)  # |D_BC|, [1, 10 million]
     epochs: int = number(5, 1, MAX_EPOCHS)  # K, [1, 100]: one rollout, aggregate and training stage per method each
     labels_per_epoch: int = number(2_000, 0, MAX_STEPS)  # [0, 10 million]
-    # [1, 10 million]: bounds HG-DAgger epochs whose novice rarely needs help
+    # [1, 10 million]: bounds HG-DAgger epochs whose novice rarely needs help (the paper's footnote: an epoch
+    # may end before its labels)
     max_steps_per_epoch: int = number(40_000, 1, MAX_STEPS)
     max_seed_steps: int = number(200_000, 1, MAX_STEPS)  # [1, 10 million]
     # training seeds: the whole protocol runs once for each; 1 to MAX_SEEDS = 1,000 of them, each in [0, 2**31 - 1]

@@ -122,8 +122,10 @@ ScheduleSchema = _schedule_schema()
 
 @dataclasses.dataclass
 class TrackingSchema:
+    """MLflow's store (conf/tracking/local.yaml: these defaults; server.yaml: a shared server's uri)."""
+
     enabled: bool = True
-    uri: str = "sqlite:///outputs/mlflow.db"
+    uri: str = "sqlite:///outputs/mlflow.db"  # a local SQLite store: MLflow >= 3.13 refuses the plain file store
     experiment: str = "hgd"
 
 
@@ -140,6 +142,22 @@ class RootSchema:
     tracking: TrackingSchema = dataclasses.field(default_factory=TrackingSchema)
     robot: Any = _nested(RobotGateConfig)  # the robot-gated methods' settings (ensembledagger, thriftydagger)
 
+
+def _store_schemas() -> None:
+    """Hydra composes conf/ onto these schemas (conf/config.yaml's defaults list names them,
+    conf/expert/*.yaml their kind's), so conf/ states only what differs from hgd's defaults and
+    every key exists for an override (`env.lane_width=3.5`, in a sweep too)."""
+    from hydra.core.config_store import ConfigStore
+
+    store = ConfigStore.instance()
+    for name, field in ((f.name, f) for f in dataclasses.fields(RootSchema)):
+        if name not in ("seed", "expert"):
+            store.store(group="schema", name=name, node=field.default_factory())
+    for kind, schema in EXPERT_SCHEMAS.items():
+        store.store(group="schema", name=f"expert_{kind}", node=schema)
+
+
+_store_schemas()
 
 # keys params.yaml carries beyond the schema: what dvc.yaml's matrix and per-method params read
 DERIVED_KEYS = ("methods", "chain")
@@ -210,7 +228,11 @@ def preset_human(name: str) -> HumanConfig:
 
 @cache
 def _expert_presets() -> tuple[str, ...]:
-    return tuple(sorted(p.stem for p in (CONF_DIR / "expert").glob("*.yaml") if "preset:" in p.read_text()))
+    """The simulated persons of conf/expert/: its files that name no person's device (kind)."""
+    def kind(path: Path) -> str:
+        return (yaml.safe_load(path.read_text()) or {}).get("kind", "simulated")
+
+    return tuple(sorted(p.stem for p in (CONF_DIR / "expert").glob("*.yaml") if kind(p) not in PERSON_KINDS))
 
 
 def compose(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
@@ -233,14 +255,17 @@ def compose(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
 
 def hydra_message(exc: BaseException) -> str:
     """Hydra's message on one line: the override at fault and, where it lists them, the available
-    options ("... Available options in 'schedule': constant, exponential, linear"); its config
-    search path is left out."""
+    options ("... Available options in 'schedule': constant, exponential, linear"), or the key the
+    schema refuses its value for; its config search path is left out."""
     text = str(exc).split("\nConfig search path:")[0]
     head, _, rest = text.partition("\n\n")
     message = " ".join(head.split())
     lines = [line.strip() for line in rest.splitlines() if line.strip()]
     if lines:
         message += f". {lines[0]} {', '.join(lines[1:])}".rstrip()
+    cause = exc.__cause__  # an override the schema refuses (a wrong type): the key at fault and why
+    if isinstance(cause, OmegaConfBaseException) and getattr(cause, "full_key", None):
+        message += f": config key {cause.full_key!r}: {str(cause).splitlines()[0]}"
     return message
 
 

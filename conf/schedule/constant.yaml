@@ -1,3 +1,2 @@
-# beta_i = beta for every epoch
+# beta_i = beta for every epoch (hgd.algorithms.schedules.ConstantSchedule: beta 0.5)
 kind: constant
-beta: 0.5

@@ -1,4 +1,2 @@
-# beta_i = initial * decay^(i-1): the paper's 0.85, x0.85 per epoch
+# beta_i = initial * decay^(i-1): the paper's 0.85, x0.85 per epoch (hgd.algorithms.schedules.ExponentialSchedule)
 kind: exponential
-initial: 0.85
-decay: 0.85

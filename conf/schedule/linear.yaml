@@ -1,4 +1,3 @@
-# beta falls linearly from initial (epoch 1) to final (last epoch)
+# beta falls linearly from initial (epoch 1) to final (last epoch): 0.85 to 0.15
+# (hgd.algorithms.schedules.LinearSchedule)
 kind: linear
-initial: 0.85
-final: 0.15

@@ -1,4 +1,2 @@
-# MLflow in a local SQLite store (MLflow >= 3.13 refuses the plain file store).
-enabled: true
-uri: sqlite:///outputs/mlflow.db
-experiment: hgd
+# MLflow in a local SQLite store, sqlite:///outputs/mlflow.db (MLflow >= 3.13 refuses the plain
+# file store): pipeline.config.TrackingSchema's defaults.

@@ -1,4 +1,2 @@
 # A shared MLflow tracking server for a team: set uri to its address.
-enabled: true
 uri: ${oc.env:MLFLOW_TRACKING_URI,http://127.0.0.1:5000}
-experiment: hgd
