@@ -201,13 +201,14 @@ def test_coin_flip_gate_extremes_and_invalid_beta():
 
 
 def test_human_gated_gate_labels_expert_control_and_flags_only_first_step():
-    gate = HumanGatedGate(WORLD)  # default GateConfig: max_heading 0.35, min_hold 1 s = 10 steps
+    gate = HumanGatedGate(WORLD)  # default GateConfig: max_heading 0.40, return_heading 0.1, min_hold 1 s = 10 steps
+    assert (GateConfig().max_heading, GateConfig().return_heading, GateConfig().min_hold) == (0.40, 0.1, 1.0)
     assert gate.needs_novice
     gate.reset(0)
     lane = WORLD.lane_center(0)
     safe = (20.0, lane, 0.0, 4.5)  # on the lane centre, aligned: inside the strict return set too
-    unsafe = (20.0, lane, 0.5, 4.5)  # heading 0.5 rad > 0.35
-    loose = (20.0, lane, 0.2, 4.5)  # permitted (0.2 < 0.35) but not strict (> 0.1): no hand-back
+    unsafe = (20.0, lane, 0.5, 4.5)  # heading 0.5 rad > 0.40
+    loose = (20.0, lane, 0.2, 4.5)  # permitted (0.2 < 0.40) but not strict (> 0.1): no hand-back
     states = [safe, safe, unsafe] + [safe] * 9 + [safe, safe] + [unsafe, unsafe] + [loose] * 9 + [loose, safe, safe]
     control = [False, False, True] + [True] * 9 + [False, False] + [True, True] + [True] * 9 + [True, False, False]
     takeover = [False, False, True] + [False] * 9 + [False, False] + [True, False] + [False] * 9 + [False] * 3
