@@ -122,8 +122,6 @@ ScheduleSchema = _schedule_schema()
 
 @dataclasses.dataclass
 class TrackingSchema:
-    """MLflow's store (conf/tracking/local.yaml: these defaults; server.yaml: a shared server's uri)."""
-
     enabled: bool = True
     uri: str = "sqlite:///outputs/mlflow.db"  # a local SQLite store: MLflow >= 3.13 refuses the plain file store
     experiment: str = "hgd"
@@ -149,12 +147,9 @@ def _store_schemas() -> None:
     every key exists for an override (`env.lane_width=3.5`, in a sweep too)."""
     from hydra.core.config_store import ConfigStore
 
-    store = ConfigStore.instance()
-    for name, field in ((f.name, f) for f in dataclasses.fields(RootSchema)):
-        if name not in ("seed", "expert"):
-            store.store(group="schema", name=name, node=field.default_factory())
-    for kind, schema in EXPERT_SCHEMAS.items():
-        store.store(group="schema", name=f"expert_{kind}", node=schema)
+    nodes = {f.name: f.default_factory for f in dataclasses.fields(RootSchema) if f.name not in ("seed", "expert")}
+    for name, node in {**nodes, **{f"expert_{kind}": schema for kind, schema in EXPERT_SCHEMAS.items()}}.items():
+        ConfigStore.instance().store(group="schema", name=name, node=node)
 
 
 _store_schemas()

@@ -18,6 +18,8 @@ description: hgd has no presets), for the tests that want a person without imper
 Shared objects are read-only (the Ensemble is immutable; the seed data's arrays are made
 non-writeable here), so no test can change what another one sees.
 
+synthetic_records(n, **columns) builds n labelled rows of zeros with some columns given.
+
 make_sim(world=None, **fields) and make_env(world=None, **fields) build a bare WeaveSim or
 the gymnasium env `hgd/Weave-v0` (unwrapped: a WeaveEnv) on `world` (default: the paper's
 WorldConfig()) with `fields` replaced; make_sim(state_only=True) skips the observation, for
@@ -30,6 +32,7 @@ import dataclasses
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+import numpy as np
 import pytest
 
 from hgd.algorithms.records import COLUMNS, Records
@@ -55,6 +58,15 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         return slow is None, -(slow.kwargs.get("seconds", 0) if slow else 0)
 
     items.sort(key=order)  # stable: file order otherwise
+
+
+def synthetic_records(n: int, **columns: np.ndarray) -> Records:
+    """n rows of zeros, labelled (labelled=True), with the given columns replaced (a plain function, for
+    module helpers too: `from conftest import synthetic_records`)."""
+    values = {name: np.zeros((n, *shape), dtype) for name, (dtype, shape) in COLUMNS.items()}
+    values["labelled"] = np.ones(n, bool)
+    values.update(columns)
+    return Records(**values)
 
 
 def _world(world: WorldConfig | None, fields: dict) -> WorldConfig:
@@ -113,7 +125,9 @@ def tiny_setup() -> ExpertSetup:
 
 @pytest.fixture(scope="session")
 def ideal_human() -> HumanConfig:
-    from pipeline.config import preset_human  # Hydra's compose, only for the tests that ask
+    from pipeline.config import (
+        preset_human,  # Hydra's compose, only for the tests that ask
+    )
 
     return preset_human("ideal")
 

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import synthetic_records
 
 from hgd.algorithms import (
     COLUMNS,
@@ -36,7 +37,6 @@ from hgd.experts.scripted import ScriptedExpert
 from hgd.novice.ensemble import Ensemble
 from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout
-from hgd.world.sim import WeaveSim
 
 WORLD = WorldConfig(road_length=300)
 
@@ -59,20 +59,8 @@ class HardLeftNovice:
         return np.asarray(obs, dtype=np.float64)[..., 0]
 
 
-def make_env() -> WeaveSim:
-    return WeaveSim(world=WORLD)
-
-
 def make_expert() -> SimulatedHuman:
     return SimulatedHuman(ScriptedExpert(WORLD), HumanConfig(), WORLD.dt)
-
-
-def synthetic_records(n: int, **columns: np.ndarray) -> Records:
-    """n rows of zeros (labelled), with the given columns replaced."""
-    values = {name: np.zeros((n, *shape), dtype) for name, (dtype, shape) in COLUMNS.items()}
-    values["labelled"] = np.ones(n, bool)
-    values.update(columns)
-    return Records(**values)
 
 
 def assert_records_equal(a: Records, b: Records) -> None:
@@ -261,8 +249,8 @@ def test_collect_bc_rows(bc_records: Records, tiny_seed: int):
     np.testing.assert_allclose(step, r.distance[:-1], rtol=1e-3)
 
 
-def test_collect_dagger_executes_the_coin_flips_choice():
-    r = collect(make_env(), make_expert(), CoinFlipGate(0.5), HardLeftNovice(), labels=400, max_steps=10**6, seed=4, epoch=2)
+def test_collect_dagger_executes_the_coin_flips_choice(make_sim):
+    r = collect(make_sim(WORLD), make_expert(), CoinFlipGate(0.5), HardLeftNovice(), labels=400, max_steps=10**6, seed=4, epoch=2)
     assert len(r) == 400 and r.labelled.all() and not r.takeover.any()
     expert = r.expert_in_control
     assert 0.4 < expert.mean() < 0.6  # sd 0.025
@@ -293,9 +281,9 @@ def check_hgdagger_records(r: Records) -> None:
     assert np.array_equal(r.interventions(), r.doubt[r.takeover])
 
 
-def test_collect_hgdagger_with_a_bad_novice():
+def test_collect_hgdagger_with_a_bad_novice(make_sim):
     novice = HardLeftNovice()
-    r = collect(make_env(), make_expert(), HumanGatedGate(WORLD), novice, labels=300, max_steps=10**6, seed=5, epoch=1)
+    r = collect(make_sim(WORLD), make_expert(), HumanGatedGate(WORLD), novice, labels=300, max_steps=10**6, seed=5, epoch=1)
     check_hgdagger_records(r)
     assert r.n_labels == 300 and r.takeover.sum() >= 5
     log = r.interventions()
@@ -305,33 +293,33 @@ def test_collect_hgdagger_with_a_bad_novice():
     np.testing.assert_allclose(log, r.state[r.takeover, 1], atol=1e-6)
 
 
-def test_collect_hgdagger_with_a_trained_ensemble(tiny_novice: Ensemble):
-    r = collect(make_env(), make_expert(), HumanGatedGate(WORLD), tiny_novice, labels=150, max_steps=5000, seed=6, epoch=1)
+def test_collect_hgdagger_with_a_trained_ensemble(make_sim, tiny_novice: Ensemble):
+    r = collect(make_sim(WORLD), make_expert(), HumanGatedGate(WORLD), tiny_novice, labels=150, max_steps=5000, seed=6, epoch=1)
     check_hgdagger_records(r)
     takeover_obs = r.obs[r.takeover]
     np.testing.assert_allclose(r.interventions(), tiny_novice.doubt(takeover_obs), rtol=1e-5, atol=1e-7)
     np.testing.assert_allclose(r.novice_action, tiny_novice.act(r.obs), rtol=1e-5, atol=1e-6)
 
 
-def test_collect_label_budget_is_exact():
+def test_collect_label_budget_is_exact(make_sim):
     for gate, novice in ((ExpertOnlyGate(), None), (HumanGatedGate(WORLD), HardLeftNovice()), (CoinFlipGate(0.2), HardLeftNovice())):
-        r = collect(make_env(), make_expert(), gate, novice, labels=137, max_steps=10**6, seed=8, epoch=1)
+        r = collect(make_sim(WORLD), make_expert(), gate, novice, labels=137, max_steps=10**6, seed=8, epoch=1)
         assert r.n_labels == 137, type(gate).__name__
         assert r.labelled[-1]  # stops on the step that gave the last label
 
 
-def test_collect_spans_several_roads_until_the_budget_is_met():
+def test_collect_spans_several_roads_until_the_budget_is_met(make_sim):
     # a 300 m road takes about 300 / 4.5 / 0.1 = 660 steps: 1500 labels need three roads
-    r = collect(make_env(), make_expert(), ExpertOnlyGate(), None, labels=1500, max_steps=10**6, seed=9, epoch=1)
+    r = collect(make_sim(WORLD), make_expert(), ExpertOnlyGate(), None, labels=1500, max_steps=10**6, seed=9, epoch=1)
     assert r.n_labels == 1500
     assert list(np.unique(r.rollout)) == [0, 1, 2]
     for j in range(3):
         assert set(r.seed[r.rollout == j]) == {derive_seed(9, 1, j)}
 
 
-def test_collect_step_bound_stops_early_and_reports_labels_gathered():
+def test_collect_step_bound_stops_early_and_reports_labels_gathered(make_sim):
     calls: list[tuple[int, int]] = []
-    r = collect(make_env(), make_expert(), HumanGatedGate(WORLD), HardLeftNovice(), labels=10**6, max_steps=250,
+    r = collect(make_sim(WORLD), make_expert(), HumanGatedGate(WORLD), HardLeftNovice(), labels=10**6, max_steps=250,
                 seed=10, epoch=1, progress=lambda labels, steps: calls.append((labels, steps)))
     assert len(r) == 250
     assert 0 < r.n_labels < 250
@@ -339,22 +327,22 @@ def test_collect_step_bound_stops_early_and_reports_labels_gathered():
     assert calls[0] == (int(r.labelled[:200].sum()), 200)  # every 200 steps
     assert calls[-1] == (r.n_labels, 250)  # and at the end
 
-    bc = collect(make_env(), make_expert(), ExpertOnlyGate(), None, labels=137, max_steps=50, seed=10, epoch=1)
+    bc = collect(make_sim(WORLD), make_expert(), ExpertOnlyGate(), None, labels=137, max_steps=50, seed=10, epoch=1)
     assert len(bc) == 50 and bc.n_labels == 50
 
 
-def test_collect_zero_budget_and_bad_arguments():
-    assert len(collect(make_env(), make_expert(), ExpertOnlyGate(), None, labels=0, max_steps=100, seed=0, epoch=0)) == 0
-    assert len(collect(make_env(), make_expert(), ExpertOnlyGate(), None, labels=10, max_steps=0, seed=0, epoch=0)) == 0
+def test_collect_zero_budget_and_bad_arguments(make_sim):
+    assert len(collect(make_sim(WORLD), make_expert(), ExpertOnlyGate(), None, labels=0, max_steps=100, seed=0, epoch=0)) == 0
+    assert len(collect(make_sim(WORLD), make_expert(), ExpertOnlyGate(), None, labels=10, max_steps=0, seed=0, epoch=0)) == 0
     with pytest.raises(ConfigError, match="labels"):
-        collect(make_env(), make_expert(), ExpertOnlyGate(), None, labels=-1, max_steps=100, seed=0, epoch=0)
+        collect(make_sim(WORLD), make_expert(), ExpertOnlyGate(), None, labels=-1, max_steps=100, seed=0, epoch=0)
     with pytest.raises(ConfigError, match="novice is required"):
-        collect(make_env(), make_expert(), HumanGatedGate(WORLD), None, labels=10, max_steps=100, seed=0, epoch=1)
+        collect(make_sim(WORLD), make_expert(), HumanGatedGate(WORLD), None, labels=10, max_steps=100, seed=0, epoch=1)
 
 
-def test_collect_is_deterministic_by_seed():
+def test_collect_is_deterministic_by_seed(make_sim):
     def run(seed: int) -> Records:
-        return collect(make_env(), make_expert(), CoinFlipGate(0.6), HardLeftNovice(), labels=300, max_steps=10**6,
+        return collect(make_sim(WORLD), make_expert(), CoinFlipGate(0.6), HardLeftNovice(), labels=300, max_steps=10**6,
                        seed=seed, epoch=1)
 
     a, b, c = run(11), run(11), run(12)
@@ -364,10 +352,10 @@ def test_collect_is_deterministic_by_seed():
     assert a.seed[0] != c.seed[0]
 
 
-def test_every_method_sees_the_same_roads_in_an_epoch():
+def test_every_method_sees_the_same_roads_in_an_epoch(make_sim):
     kw = dict(labels=50, max_steps=10**6, seed=13, epoch=2)
-    bc = collect(make_env(), make_expert(), ExpertOnlyGate(), None, **kw)
-    hg = collect(make_env(), make_expert(), HumanGatedGate(WORLD), HardLeftNovice(), **kw)
+    bc = collect(make_sim(WORLD), make_expert(), ExpertOnlyGate(), None, **kw)
+    hg = collect(make_sim(WORLD), make_expert(), HumanGatedGate(WORLD), HardLeftNovice(), **kw)
     assert bc.seed[0] == hg.seed[0] == derive_seed(13, 2, 0)
     # the first observation (start lane, obstacles ahead) is the same road's
     assert np.array_equal(bc.obs[0], hg.obs[0])
@@ -384,9 +372,9 @@ def test_derive_seed_is_stable_and_63_bit():
 # --------------------------------------------------------------------------
 
 
-def test_records_round_trip(bc_records: Records):
+def test_records_round_trip(make_sim, bc_records: Records):
     assert_records_equal(Records.from_bytes(bc_records.to_bytes()), bc_records)
-    hg = collect(make_env(), make_expert(), HumanGatedGate(WORLD), HardLeftNovice(), labels=50, max_steps=10**6, seed=14, epoch=3)
+    hg = collect(make_sim(WORLD), make_expert(), HumanGatedGate(WORLD), HardLeftNovice(), labels=50, max_steps=10**6, seed=14, epoch=3)
     back = Records.from_bytes(hg.to_bytes())
     assert_records_equal(back, hg)
     assert np.array_equal(back.interventions(), hg.interventions())

@@ -552,25 +552,26 @@ def test_an_optimum_on_the_grids_edge_is_flagged():
 
 
 @pytest.fixture(scope="module")
-def tiny_novice():
+def short_road_novice():
+    """Trained on WORLD's 200 m roads (seed 1): not conftest's tiny_novice (N_1 of the tiny protocol)."""
     data = collect_seed_data(WORLD, ExpertSetup(), 300, 1)
     novice, _ = train_novice(data, EnsembleConfig(members=3, hidden=(16,), max_epochs=5))
     return novice
 
 
-def test_a_trained_ensemble_goes_through_every_evaluation(tiny_novice):
+def test_a_trained_ensemble_goes_through_every_evaluation(short_road_novice):
     episode = fixed_episodes(WORLD, CONFIG, 1, 0, total_samples=100)
-    d = drive_episodes(tiny_novice, WORLD, episode)
+    d = drive_episodes(short_road_novice, WORLD, episode)
     assert 0 < len(d) <= 100 and np.all(np.isfinite(d.doubt)) and np.all(d.doubt >= 0)  # capped; may leave the road
-    m = risk_map(tiny_novice, WORLD, road(WORLD, 3), (50.0, 1.5, 0.0, 4.5), SMALL_MAP)
+    m = risk_map(short_road_novice, WORLD, road(WORLD, 3), (50.0, 1.5, 0.0, 4.5), SMALL_MAP)
     tau = float(np.median(m.sample_doubts))
-    sample = sample_initialisations(tiny_novice, WORLD, tau, 3, seed=0)
+    sample = sample_initialisations(short_road_novice, WORLD, tau, 3, seed=0)
     assert np.all(sample.inside.doubts <= tau) and np.all(sample.outside.doubts > tau)
     for group in (sample.inside, sample.outside):
-        recomputed = [tiny_novice.doubt(observe(s[None], road(WORLD, int(k))))[0]
+        recomputed = [short_road_novice.doubt(observe(s[None], road(WORLD, int(k))))[0]
                       for s, k in zip(group.states, group.road_seeds)]
         np.testing.assert_allclose(recomputed, group.doubts, rtol=1e-6)
-    result = safety_evaluation(tiny_novice, WORLD, sample, 1.0)
+    result = safety_evaluation(short_road_novice, WORLD, sample, 1.0)
     assert result["inside"]["n"] == len(sample.inside)
 
 

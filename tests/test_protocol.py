@@ -8,8 +8,16 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import synthetic_records
 
-from hgd.algorithms import COLUMNS, LinearSchedule, Records, ThresholdFit, derive_seed, fit_threshold
+from hgd.algorithms import (
+    COLUMNS,
+    LinearSchedule,
+    Records,
+    ThresholdFit,
+    derive_seed,
+    fit_threshold,
+)
 from hgd.errors import ConfigError, DataError
 from hgd.experts.human import HumanConfig
 from hgd.novice.ensemble import Ensemble
@@ -34,13 +42,6 @@ PROTOCOL = ProtocolConfig(seed_labels=300, epochs=2, labels_per_epoch=100, max_s
 # dagger's beta: 0.9 in epoch 1, 0.1 in epoch 2 (far apart, so 100 coin flips each tell them apart)
 DAGGER = MethodSetup("dagger", LinearSchedule(initial=0.9, final=0.1, epochs=2))
 METHODS = {"bc": MethodSetup("bc"), "dagger": DAGGER, "hgdagger": MethodSetup("hgdagger")}
-
-
-def synthetic_records(n: int, **columns: np.ndarray) -> Records:
-    values = {name: np.zeros((n, *shape), dtype) for name, (dtype, shape) in COLUMNS.items()}
-    values["labelled"] = np.ones(n, bool)
-    values.update(columns)
-    return Records(**values)
 
 
 def assert_same_rows(a: Records, b: Records) -> None:

@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import synthetic_records
 
 from hgd.algorithms.burden import burden
 from hgd.algorithms.gates import (
@@ -24,14 +25,12 @@ from hgd.algorithms.gates import (
     novelty_threshold,
 )
 from hgd.algorithms.methods import ALL_METHODS, PAPER_METHODS, REGISTRY, method
-from hgd.algorithms.records import COLUMNS, Records
+from hgd.algorithms.records import Records
 from hgd.algorithms.risk import RiskModel, failure_labels
 from hgd.algorithms.rollout import collect
 from hgd.errors import ConfigError, DataError
 from hgd.evaluation.config import EvalConfig
 from hgd.evaluation.driving import fixed_episodes, summarise
-from hgd.experts.human import HumanConfig, SimulatedHuman
-from hgd.experts.scripted import ScriptedExpert
 from hgd.evaluation.fallback import (
     BrakeController,
     FallbackGate,
@@ -39,7 +38,16 @@ from hgd.evaluation.fallback import (
     fallback_curve,
     fallback_summary,
 )
-from hgd.protocol import MethodSetup, ProtocolConfig, aggregate, make_gate, rollout_epoch, run_method
+from hgd.experts.human import HumanConfig, SimulatedHuman
+from hgd.experts.scripted import ScriptedExpert
+from hgd.protocol import (
+    MethodSetup,
+    ProtocolConfig,
+    aggregate,
+    make_gate,
+    rollout_epoch,
+    run_method,
+)
 from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout
 from hgd.world.sim import WeaveSim
@@ -49,12 +57,6 @@ EMPTY = Layout([], WORLD)
 STATE = (20.0, 1.5, 0.0, 4.5)
 PROTOCOL = ProtocolConfig(seed_labels=300, epochs=2, labels_per_epoch=100, max_steps_per_epoch=3000)
 EXPERT = (0.0, 4.5)
-
-
-def synthetic_records(n: int, **columns: np.ndarray) -> Records:
-    values = {name: np.zeros((n, *shape), dtype) for name, (dtype, shape) in COLUMNS.items()}
-    values.update(columns)
-    return Records(**values)
 
 
 def step(gate, doubt: float, novice=(0.0, 4.5), expert=EXPERT, obs=None) -> Decision:
@@ -275,7 +277,8 @@ def risky_history(n: int = 400, seed: int = 0) -> Records:
     obs = rng.normal(size=(n, 7)).astype(np.float32)
     obs[:, 5] = rng.uniform(0, 30, n)
     collision = obs[:, 5] < 3.0
-    return synthetic_records(n, obs=obs, collision_start=collision, expert_in_control=np.arange(n) % 5 == 0,
+    return synthetic_records(n, labelled=np.zeros(n, bool), obs=obs, collision_start=collision,
+                             expert_in_control=np.arange(n) % 5 == 0,
                              distance=np.full(n, 0.45, np.float32))
 
 
@@ -291,7 +294,7 @@ def test_failure_labels_look_ahead_within_the_rollout_only():
     off = np.zeros(n, bool)
     off[9] = True
     rollout = np.array([0] * 6 + [1] * 4, np.int32)
-    r = synthetic_records(n, collision_start=collision, off_road=off, rollout=rollout)
+    r = synthetic_records(n, labelled=np.zeros(n, bool), collision_start=collision, off_road=off, rollout=rollout)
     assert failure_labels(r, 1).tolist() == [False, False, False, True, False, False, False, False, False, True]
     assert failure_labels(r, 3).tolist() == [False, True, True, True, False, False, False, True, True, True]
     # a failure in rollout 1 does not reach back into rollout 0
@@ -341,7 +344,8 @@ def test_burden_without_steps_or_expert_and_bad_dt():
     b = burden(Records.empty(), 0.1)
     assert b["steps"] == 0 and b["context_switches"] == 0 and math.isnan(b["expert_share"])
     assert math.isnan(b["mean_intervention_s"]) and math.isnan(b["context_switches_per_km"])
-    bc = burden(synthetic_records(4, expert_in_control=np.ones(4, bool), distance=np.ones(4, np.float32)), 0.1)
+    bc = burden(synthetic_records(4, labelled=np.zeros(4, bool), expert_in_control=np.ones(4, bool),
+                                  distance=np.ones(4, np.float32)), 0.1)
     assert bc["context_switches"] == 0 and bc["interventions"] == 1 and bc["expert_share"] == 1.0
     with pytest.raises(ConfigError, match="dt"):
         burden(Records.empty(), 0.0)

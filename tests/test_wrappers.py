@@ -37,7 +37,7 @@ SEED = 3
 LABELS = 700  # two whole roads and part of a third
 
 
-def make_env(seed: int | None = SEED, **kwargs) -> ExpertLabels:
+def make_labels_env(seed: int | None = SEED, **kwargs) -> ExpertLabels:
     env = gym.make("hgd/Weave-v0", world=WORLD)
     return ExpertLabels(env if seed is None else SeededEpisodes(env, seed=seed), **kwargs)
 
@@ -67,7 +67,7 @@ def drive(env: ExpertLabels, rows: int, choose, resets=None) -> tuple[np.ndarray
 # -- the wrappers -----------------------------------------------------------------------------
 @pytest.mark.parametrize("seeded", [True, False])
 def test_check_env_passes_on_the_wrapped_env(seeded):
-    env = make_env(SEED if seeded else None)
+    env = make_labels_env(SEED if seeded else None)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # gymnasium's advice on the base env's unbounded/asymmetric boxes
         check_env(env, skip_render_check=True)
@@ -81,7 +81,7 @@ def test_check_env_passes_on_the_wrapped_env(seeded):
 def test_labels_equal_collect_seed_data_on_the_same_roads(seed_data):
     """Driven with its own labels, ExpertLabels(SeededEpisodes(env, S)) is collect_seed_data(S), row for row."""
     assert len(np.unique(seed_data.rollout)) == 3
-    obs, labels, executed = drive(make_env(), len(seed_data), lambda i, env, info: env.expert_label)
+    obs, labels, executed = drive(make_labels_env(), len(seed_data), lambda i, env, info: env.expert_label)
     np.testing.assert_array_equal(obs, seed_data.obs)
     np.testing.assert_array_equal(labels, seed_data.expert_action)
     assert all(executed)
@@ -89,7 +89,7 @@ def test_labels_equal_collect_seed_data_on_the_same_roads(seed_data):
 
 def test_float32_labels_from_info_count_as_the_experts_own(seed_data):
     """A peer library sees only info's float32 label: passing it keeps authority 1 (within tolerance)."""
-    env = make_env()
+    env = make_labels_env()
     obs, labels, executed = drive(env, len(seed_data), lambda i, env, info: info["expert_action"])
     assert all(executed) and env.expert.authority == 1.0
     np.testing.assert_allclose(labels, seed_data.expert_action, atol=1e-4)
@@ -100,7 +100,7 @@ def test_explicit_seeds_and_the_expert_seed_option_give_the_same_labels(seed_dat
     def resets(k):
         return {"seed": derive_seed(SEED, 0, k), "options": {"expert_seed": derive_seed(SEED, 0, k, 1)}}
 
-    obs, labels, _ = drive(make_env(None), len(seed_data), lambda i, env, info: env.expert_label, resets)
+    obs, labels, _ = drive(make_labels_env(None), len(seed_data), lambda i, env, info: env.expert_label, resets)
     np.testing.assert_array_equal(obs, seed_data.obs)
     np.testing.assert_array_equal(labels, seed_data.expert_action)
 
@@ -127,13 +127,13 @@ def test_the_authority_effect_matches_collect_under_shared_control():
     np.testing.assert_array_equal(executed, mixed[:-1])
     assert env.expert.authority < 1.0
     # with full authority the labels differ: the effect is real
-    bc_labels = drive(make_env(seed=SEED), 100, lambda i, env, info: env.expert_label)[1]
+    bc_labels = drive(make_labels_env(seed=SEED), 100, lambda i, env, info: env.expert_label)[1]
     assert not np.array_equal(bc_labels, labels[:100])
 
 
 def test_auto_resets_of_a_vector_env_draw_the_roads_of_the_seed():
     """SyncVectorEnv resets without a seed: episode k's road is derive_seed(seed, 0, k)'s, as collect drives it."""
-    venv = gym.vector.SyncVectorEnv([lambda: make_env()])
+    venv = gym.vector.SyncVectorEnv([lambda: make_labels_env()])
     inner = venv.envs[0]
     obs, infos = venv.reset()
     starts, layouts, seen = [obs[0]], [inner.get_wrapper_attr("layout").xs.copy()], 1
@@ -166,7 +166,7 @@ def test_seeded_episodes_passes_explicit_seeds_through_and_reports_the_seeds():
 
 
 def test_state_layout_world_are_reachable_through_any_wrapper():
-    env = gym.wrappers.TimeLimit(make_env(), max_episode_steps=50)
+    env = gym.wrappers.TimeLimit(make_labels_env(), max_episode_steps=50)
     env.reset(seed=4)
     env.step(env.get_wrapper_attr("expert_label"))
     base = env.unwrapped
@@ -180,25 +180,25 @@ def test_state_layout_world_are_reachable_through_any_wrapper():
 
 
 def test_expert_choices_and_refusals(ideal_human):
-    pi_h = make_env(human=None)
+    pi_h = make_labels_env(human=None)
     assert isinstance(pi_h.expert, ScriptedExpert)
     _, info = pi_h.reset(seed=2)
     np.testing.assert_allclose(info["expert_action"], pi_h.expert.act(pi_h.state, pi_h.layout), atol=1e-6)
     pi_h.step(info["expert_action"])  # a bare pi_H has no reset or feedback: fine
-    assert make_env().expert.config == HumanConfig()  # by default the paper-faithful person
-    ideal = make_env(human=ideal_human)
+    assert make_labels_env().expert.config == HumanConfig()  # by default the paper-faithful person
+    ideal = make_labels_env(human=ideal_human)
     assert isinstance(ideal.expert, SimulatedHuman) and ideal.expert.config.steering_noise == 0
     custom = HumanConfig(steering_noise=0.05)
-    assert make_env(human=custom).expert.config is custom
+    assert make_labels_env(human=custom).expert.config is custom
     mine = SimulatedHuman(ScriptedExpert(WORLD), custom, WORLD.dt)
-    assert make_env(expert=mine).expert is mine
+    assert make_labels_env(expert=mine).expert is mine
     with pytest.raises(ConfigError, match="human must be a HumanConfig or None, got str"):
-        make_env(human="ideal")  # presets live in conf/expert/, not in hgd
+        make_labels_env(human="ideal")  # presets live in conf/expert/, not in hgd
     with pytest.raises(ConfigError, match="act"):
-        make_env(expert=object())
+        make_labels_env(expert=object())
     with pytest.raises(ConfigError, match="tolerance"):
-        make_env(tolerance=-1.0)
-    env = make_env()
+        make_labels_env(tolerance=-1.0)
+    env = make_labels_env()
     with pytest.raises(gym.error.ResetNeeded):
         env.expert_label
     with pytest.raises(ConfigError, match="expert_seed"):
@@ -206,7 +206,7 @@ def test_expert_choices_and_refusals(ideal_human):
 
 
 def test_unseeded_resets_give_the_person_fresh_randomness():
-    env = make_env(None)
+    env = make_labels_env(None)
     env.reset(seed=8)
     first = env.expert.rng.random()
     env.reset(seed=8)
