@@ -29,7 +29,7 @@ from omegaconf import DictConfig
 from hgd.errors import HgdError
 from hgd.evaluation.plots import learning_curves_figure
 from pipeline.atomic import write_bytes, write_json, write_text
-from pipeline.config import validate
+from pipeline.config import store_schemas, validate
 from pipeline.job import run_job
 from pipeline.layout import Layout
 from pipeline.track import track
@@ -119,6 +119,8 @@ def _cell(s: dict | None) -> str:
         return "n/a"
     ci = s.get("ci")
     return f"{s['mean']:.4g}" + (f" [{ci[0]:.4g}, {ci[1]:.4g}]" if ci else "")
+
+store_schemas()  # before @hydra.main composes conf/ (and in a launcher's worker, which imports this module)
 
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
