@@ -556,3 +556,31 @@ def test_a_robot_gated_method_runs_through_the_pipeline_with_its_burden(tmp_path
     report = json.loads((tmp_path / "report" / "results.json").read_text())
     assert set(report["methods"]) == {method}
     assert "context_switches_per_km" in report["methods"][method]["training"]
+
+
+@pytest.mark.slow(seconds=60)
+def test_a_method_added_to_the_registry_runs_through_a_smoke_job(tmp_path):
+    """Adding a method is its registry entry plus its conf/method file: in a scratch copy of the
+    repository, a new method (a fair coin picks who drives) gets its DVC stages from the stage table
+    and runs through every stage of a smoke job, report included."""
+    repo = _repo_copy(tmp_path)
+    methods = repo / "hgd" / "algorithms" / "methods.py"
+    text = methods.read_text()
+    entry = ('REGISTRY["faircoin"] = Method("faircoin", "Fair coin", lambda world, gate, schedule, epoch: '
+             'CoinFlipGate(0.5), False, 99, "a fair coin picks who drives; every step is labelled")\n\n')
+    methods.write_text(text.replace("PAPER_METHODS: tuple[str, ...] =", entry + "PAPER_METHODS: tuple[str, ...] =", 1))
+    (repo / "conf" / "method" / "faircoin.yaml").write_text("# a fair coin picks who drives\nname: faircoin\n")
+    run = subprocess.run([sys.executable, "-m", "pipeline.params", *SMOKE, "protocol.epochs=1",
+                          "protocol.methods=[bc,dagger,hgdagger,faircoin]"], cwd=repo, env=ENV, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    stages = yaml.safe_load((repo / "dvc.yaml").read_text())["stages"]
+    assert {"rollout-faircoin-1", "aggregate-faircoin-1", "train-faircoin-1", "evaluate-faircoin", "fallback-faircoin"} <= set(stages)
+    job = ("from pipeline import config as C; from pipeline.job import run_job; from pathlib import Path; "
+           "cfg = C.compose(['protocol=smoke', 'eval=smoke', 'tracking.enabled=false', 'protocol.epochs=1', "
+           "'method=faircoin']); run_job(cfg, Path('job'), show_progress=False)")
+    run = subprocess.run([sys.executable, "-c", job], cwd=repo, env=ENV, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr[-3000:]
+    results = json.loads((repo / "job" / "report" / "results.json").read_text())
+    assert list(results["methods"]) == ["faircoin"] and results["methods"]["faircoin"]["final"]["collision_rate"]
+    rollout = json.loads((repo / "job" / "metrics" / "rollout-faircoin-1.json").read_text())
+    assert 0 < rollout["seed_1"]["expert_share"] < 1  # the coin let both drive

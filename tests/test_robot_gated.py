@@ -25,7 +25,7 @@ from hgd.algorithms.gates import (
     novelty_threshold,
 )
 from hgd.algorithms.methods import ALL_METHODS, PAPER_METHODS, REGISTRY, Need, method
-from hgd.algorithms.records import COLUMNS, Records
+from hgd.algorithms.records import Records
 from hgd.algorithms.risk import RiskModel, failure_labels
 from hgd.algorithms.rollout import collect
 from hgd.errors import ConfigError, DataError
