@@ -1,22 +1,10 @@
 """Rollout records: one row per environment step, and the datasets made of them.
 
 One format serves every method, the seed data, the aggregate D and person-collected
-data. Columns (T rows):
-
-  obs              float32 (T, 7)  the novice's observation o_t
-  expert_action    float32 (T, 2)  the expert's (simulated or real person's) command: the label
-  novice_action    float32 (T, 2)  the novice's command (NaN when no novice was driving)
-  executed_action  float32 (T, 2)  what the car executed (after the env's clip)
-  expert_in_control bool   (T,)    the expert's action was executed
-  labelled         bool    (T,)    (obs, expert_action) belongs to D
-  takeover         bool    (T,)    the expert took control at this step (HG-DAgger)
-  doubt            float32 (T,)    the novice's doubt d_N(o_t) (NaN without a novice)
-  state            float64 (T, 4)  full state x_t = (x, y, theta, speed)
-  collision_start, departure_start, off_road  bool (T,)  events of the step taken from x_t
-  distance         float32 (T,)    metres driven in that step
-  epoch            int32   (T,)    0 for the BC seed data, i for epoch i
-  rollout          int32   (T,)    rollout index within its collection
-  seed             int64   (T,)    the road's seed
+data. The columns (T rows each) are declared once, as the fields of Records below, each with its
+dtype, the shape of one row and what it holds; COLUMNS ({name: (dtype, row shape)}) is derived
+from them, and every writer (hgd.algorithms.rollout.collect through RecordsBuilder) and reader
+goes through them.
 
 On disk (`to_bytes`/`from_bytes`) it is an uncompressed .npz with a JSON header
 holding the schema version and a SHA-256 of every column, so a truncated or
@@ -29,7 +17,7 @@ import hashlib
 import io
 import json
 import zipfile
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -39,44 +27,30 @@ from hgd.world.geometry import ACT_DIM, OBS_DIM
 
 SCHEMA_VERSION = 1
 
-COLUMNS: dict[str, tuple[np.dtype, tuple[int, ...]]] = {
-    "obs": (np.dtype(np.float32), (OBS_DIM,)),
-    "expert_action": (np.dtype(np.float32), (ACT_DIM,)),
-    "novice_action": (np.dtype(np.float32), (ACT_DIM,)),
-    "executed_action": (np.dtype(np.float32), (ACT_DIM,)),
-    "expert_in_control": (np.dtype(bool), ()),
-    "labelled": (np.dtype(bool), ()),
-    "takeover": (np.dtype(bool), ()),
-    "doubt": (np.dtype(np.float32), ()),
-    "state": (np.dtype(np.float64), (4,)),
-    "collision_start": (np.dtype(bool), ()),
-    "departure_start": (np.dtype(bool), ()),
-    "off_road": (np.dtype(bool), ()),
-    "distance": (np.dtype(np.float32), ()),
-    "epoch": (np.dtype(np.int32), ()),
-    "rollout": (np.dtype(np.int32), ()),
-    "seed": (np.dtype(np.int64), ()),
-}
+
+def column(dtype: type, shape: tuple[int, ...], doc: str) -> Any:
+    """A Records field: its dtype, the shape of one row, and what it holds."""
+    return field(metadata={"dtype": np.dtype(dtype), "shape": shape, "doc": doc})
 
 
 @dataclass(frozen=True)
 class Records:
-    obs: np.ndarray
-    expert_action: np.ndarray
-    novice_action: np.ndarray
-    executed_action: np.ndarray
-    expert_in_control: np.ndarray
-    labelled: np.ndarray
-    takeover: np.ndarray
-    doubt: np.ndarray
-    state: np.ndarray
-    collision_start: np.ndarray
-    departure_start: np.ndarray
-    off_road: np.ndarray
-    distance: np.ndarray
-    epoch: np.ndarray
-    rollout: np.ndarray
-    seed: np.ndarray
+    obs: np.ndarray = column(np.float32, (OBS_DIM,), "the novice's observation o_t")
+    expert_action: np.ndarray = column(np.float32, (ACT_DIM,), "the expert's (simulated or real person's) command: the label")
+    novice_action: np.ndarray = column(np.float32, (ACT_DIM,), "the novice's command (NaN when no novice was driving)")
+    executed_action: np.ndarray = column(np.float32, (ACT_DIM,), "what the car executed (after the env's clip)")
+    expert_in_control: np.ndarray = column(bool, (), "the expert's action was executed")
+    labelled: np.ndarray = column(bool, (), "(obs, expert_action) belongs to D")
+    takeover: np.ndarray = column(bool, (), "the expert took control at this step")
+    doubt: np.ndarray = column(np.float32, (), "the novice's doubt d_N(o_t) (NaN without a novice)")
+    state: np.ndarray = column(np.float64, (4,), "the full state x_t = (x, y, theta, speed)")
+    collision_start: np.ndarray = column(bool, (), "a collision began in the step taken from x_t")
+    departure_start: np.ndarray = column(bool, (), "a road departure began in that step")
+    off_road: np.ndarray = column(bool, (), "off the road at the end of that step")
+    distance: np.ndarray = column(np.float32, (), "metres driven in that step")
+    epoch: np.ndarray = column(np.int32, (), "0 for the BC seed data, i for epoch i")
+    rollout: np.ndarray = column(np.int32, (), "rollout index within its collection")
+    seed: np.ndarray = column(np.int64, (), "the road's seed")
 
     def __post_init__(self) -> None:
         n = None
@@ -182,4 +156,36 @@ class Records:
         return records
 
 
-assert [f.name for f in fields(Records)] == list(COLUMNS), "Records fields and COLUMNS must agree"
+COLUMNS: dict[str, tuple[np.dtype, tuple[int, ...]]] = {f.name: (f.metadata["dtype"], f.metadata["shape"])
+                                                         for f in fields(Records)}
+
+
+class RecordsBuilder:
+    """Rows appended one step at a time (every column of COLUMNS, by name), Records at the end:
+    collect's buffer."""
+
+    def __init__(self) -> None:
+        self._columns: dict[str, list] = {name: [] for name in COLUMNS}
+
+    def __len__(self) -> int:
+        return len(self._columns["obs"])
+
+    def append(self, **row: Any) -> None:
+        if row.keys() != self._columns.keys():
+            raise DataError(f"a records row needs exactly the columns {', '.join(COLUMNS)}; got {', '.join(row)}")
+        for name, value in row.items():
+            self._columns[name].append(value)
+
+    def truncate(self, rows: int) -> None:
+        """Drop every row from `rows` on (a rollout that did not complete)."""
+        for values in self._columns.values():
+            del values[rows:]
+
+    def labels(self) -> int:
+        return int(sum(self._columns["labelled"]))
+
+    def records(self, start: int = 0, stop: int | None = None) -> Records:
+        stop = len(self) if stop is None else stop
+        if stop <= start:
+            return Records.empty()
+        return Records(**{name: np.asarray(values[start:stop]) for name, values in self._columns.items()})

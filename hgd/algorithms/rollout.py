@@ -19,7 +19,7 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 
 from hgd.algorithms.gates import Decision, Gate
-from hgd.algorithms.records import Records
+from hgd.algorithms.records import Records, RecordsBuilder
 from hgd.errors import ConfigError
 from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout
@@ -129,43 +129,16 @@ def collect(
     completed ones are returned. on_rollout_end(records) receives each completed rollout
     (ended by the env or by the label/step budget) as soon as it is complete.
     """
-    if episodes is None and (labels is None or max_steps is None):
-        raise ConfigError("collect on random roads needs both budgets, labels and max_steps")
-    if (labels is not None and labels < 0) or (max_steps is not None and max_steps < 0):
-        raise ConfigError(f"labels and max_steps must be non-negative, got labels={labels}, max_steps={max_steps}")
-    if gate.needs_novice and novice is None:
-        raise ConfigError("this method lets the novice drive: a novice is required")
-    if expert is None and getattr(gate, "needs_expert", True):
-        raise ConfigError("this gate lets the expert drive or label: an expert is required")
-    for e in episodes if isinstance(episodes, (list, tuple)) else ():  # a lazy sequence is checked as drawn
-        if e.max_steps is not None and (isinstance(e.max_steps, bool) or int(e.max_steps) != e.max_steps
-                                        or e.max_steps < 1):
-            raise ConfigError(f"an episode's max_steps must be a positive integer or None, got {e.max_steps!r}")
+    _check_collect(gate, novice, expert, labels, max_steps, episodes)
     observe = getattr(gate, "observe", None)  # a gate that reads the step's doubt and actions (Gate)
     label_budget = math.inf if labels is None else labels
     step_budget = math.inf if max_steps is None else max_steps
-    columns: dict[str, list] = {name: [] for name in (
-        "obs expert_action novice_action executed_action expert_in_control labelled takeover doubt "
-        "state collision_start departure_start off_road distance epoch rollout seed").split()}
+    rows = RecordsBuilder()
     n_labels = n_steps = rollout = 0
     kept = 0  # rows of the completed rollouts
     ended = False
     while n_labels < label_budget and n_steps < step_budget and (episodes is None or rollout < len(episodes)):
-        if episodes is None:
-            road_seed = derive_seed(seed, epoch, rollout)
-            obs, _ = env.reset(seed=road_seed)
-            expert_seed, cap = derive_seed(seed, epoch, rollout, 1), math.inf
-        else:
-            episode = episodes[rollout]
-            road_seed = int(episode.seed)
-            options = {"obstacles": episode.layout, "ego": tuple(float(v) for v in episode.start)}
-            if episode.allow_off_road:
-                options["allow_off_road"] = True
-            obs, _ = env.reset(seed=road_seed, options=options)
-            expert_seed, cap = road_seed, math.inf if episode.max_steps is None else int(episode.max_steps)
-        if expert is not None:
-            expert.reset(expert_seed)
-        gate.reset(derive_seed(seed, epoch, rollout, 2))
+        obs, road_seed, cap = _start_rollout(env, expert, gate, episodes, seed, epoch, rollout)
         done = False
         t = 0
         while not done and n_labels < label_budget and n_steps < step_budget and t < cap:
@@ -186,26 +159,14 @@ def collect(
                 except SessionEnded:
                     ended = True
                     break
-            chosen = expert_action if decision.expert_in_control else novice_action
-            next_obs, _, terminated, truncated, info = env.step(chosen)
-
-            columns["obs"].append(obs)
-            columns["expert_action"].append(expert_action)
-            columns["novice_action"].append(novice_action)
-            columns["executed_action"].append(env.last_action)
-            columns["expert_in_control"].append(decision.expert_in_control)
-            columns["labelled"].append(decision.labelled)
-            columns["takeover"].append(decision.takeover)
-            columns["doubt"].append(doubt)
-            columns["state"].append(state)
-            columns["collision_start"].append(info["collision_start"])
-            columns["departure_start"].append(info["departure_start"])
-            columns["off_road"].append(info["off_road"])
-            columns["distance"].append(info["distance"])
-            columns["epoch"].append(epoch)
-            columns["rollout"].append(rollout)
-            columns["seed"].append(road_seed)
-
+            next_obs, _, terminated, truncated, info = env.step(expert_action if decision.expert_in_control
+                                                                else novice_action)
+            rows.append(obs=obs, expert_action=expert_action, novice_action=novice_action,
+                        executed_action=env.last_action, expert_in_control=decision.expert_in_control,
+                        labelled=decision.labelled, takeover=decision.takeover, doubt=doubt, state=state,
+                        collision_start=info["collision_start"], departure_start=info["departure_start"],
+                        off_road=info["off_road"], distance=info["distance"], epoch=epoch, rollout=rollout,
+                        seed=road_seed)
             n_labels += decision.labelled
             n_steps += 1
             t += 1
@@ -213,20 +174,52 @@ def collect(
             if progress is not None and n_steps % 200 == 0:
                 progress(n_labels, n_steps)
         if ended:  # the rollout in progress is incomplete: discard it
-            for values in columns.values():
-                del values[kept:]
-            n_labels, n_steps = int(sum(columns["labelled"])), kept
+            rows.truncate(kept)
+            n_labels, n_steps = rows.labels(), kept
             break
-        start, kept = kept, len(columns["obs"])
+        start, kept = kept, len(rows)
         if on_rollout_end is not None:
-            on_rollout_end(_records(columns, start, kept))
+            on_rollout_end(rows.records(start, kept))
         rollout += 1
     if progress is not None:
         progress(n_labels, n_steps)
-    return _records(columns, 0, len(columns["obs"]))
+    return rows.records()
 
 
-def _records(columns: dict[str, list], start: int, stop: int) -> Records:
-    if stop <= start:
-        return Records.empty()
-    return Records(**{name: np.asarray(values[start:stop]) for name, values in columns.items()})
+def _check_collect(gate: Gate, novice: Novice | None, expert: Expert | None, labels: int | None,
+                   max_steps: int | None, episodes: Sequence[Episode] | None) -> None:
+    """collect's arguments, refused before any step."""
+    if episodes is None and (labels is None or max_steps is None):
+        raise ConfigError("collect on random roads needs both budgets, labels and max_steps")
+    if (labels is not None and labels < 0) or (max_steps is not None and max_steps < 0):
+        raise ConfigError(f"labels and max_steps must be non-negative, got labels={labels}, max_steps={max_steps}")
+    if gate.needs_novice and novice is None:
+        raise ConfigError("this method lets the novice drive: a novice is required")
+    if expert is None and getattr(gate, "needs_expert", True):
+        raise ConfigError("this gate lets the expert drive or label: an expert is required")
+    for e in episodes if isinstance(episodes, (list, tuple)) else ():  # a lazy sequence is checked as drawn
+        if e.max_steps is not None and (isinstance(e.max_steps, bool) or int(e.max_steps) != e.max_steps
+                                        or e.max_steps < 1):
+            raise ConfigError(f"an episode's max_steps must be a positive integer or None, got {e.max_steps!r}")
+
+
+def _start_rollout(env: Simulator, expert: Expert | None, gate: Gate, episodes: Sequence[Episode] | None,
+                   seed: int, epoch: int, rollout: int) -> tuple[np.ndarray, int, float]:
+    """Reset env, expert and gate for rollout `rollout`: on road derive_seed(seed, epoch, rollout), or
+    on episodes[rollout]. Returns the first observation, the road's seed and the rollout's step cap."""
+    if episodes is None:
+        road_seed = derive_seed(seed, epoch, rollout)
+        obs, _ = env.reset(seed=road_seed)
+        expert_seed, cap = derive_seed(seed, epoch, rollout, 1), math.inf
+    else:
+        episode = episodes[rollout]
+        road_seed = int(episode.seed)
+        options = {"obstacles": episode.layout, "ego": tuple(float(v) for v in episode.start)}
+        if episode.allow_off_road:
+            options["allow_off_road"] = True
+        obs, _ = env.reset(seed=road_seed, options=options)
+        expert_seed, cap = road_seed, math.inf if episode.max_steps is None else int(episode.max_steps)
+    if expert is not None:
+        expert.reset(expert_seed)
+    gate.reset(derive_seed(seed, epoch, rollout, 2))
+    return obs, road_seed, cap
