@@ -20,7 +20,6 @@ hgd.novice.config.EnsembleConfig; the checkpoint bytes are hgd.novice.checkpoint
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -28,20 +27,13 @@ import numpy as np
 from hgd.errors import CheckpointError, ConfigError, DataError
 from hgd.novice import checkpoint
 from hgd.novice.config import EnsembleConfig, TrainingReport, check_finite, input_scale
+from hgd.novice.folded import Folded
 
 __all__ = ["Ensemble", "EnsembleConfig", "TrainingReport"]
 
 # Rows per chunk at inference: large enough to amortise numpy call overhead, small
 # enough that the (M*H, chunk) float32 hidden activations stay in cache (measured).
 _CHUNK = 8192
-
-
-def _block_diagonal(blocks: np.ndarray) -> np.ndarray:
-    """(M, r, c) -> the (M*r, M*c) block-diagonal matrix with blocks[m] as block m."""
-    m, r, c = blocks.shape
-    out = np.zeros((m, r, m, c), dtype=blocks.dtype)
-    out[np.arange(m), :, np.arange(m), :] = blocks
-    return out.reshape(m * r, m * c)
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -128,12 +120,10 @@ class Ensemble:
 
         One observation (float64: observations arrive as float64, so nothing is
         cast): numpy's per-call overhead (~0.5-1 us) dominates, so calls are cut by
-        folding (a) the input normalisation into the first layer and (b) the last
-        layer, the ensemble mean, its de-normalisation and the deviations from it
-        into one matrix G, so that y = G h + g holds [mean action; M*A deviations in
-        normalised units]; the variances are then S (dev * dev).
+        folding the weights (hgd.novice.folded.Folded, which also evaluates many rows
+        bit for bit as it evaluates each one: `act_and_doubt_rows`).
         """
-        m, a = self.members, self.act_dim
+        m = self.members
         relu = self._config.activation == "relu"
         self._activate = (lambda h: np.maximum(h, 0.0, out=h)) if relu else (lambda h: np.tanh(h, out=h))
 
@@ -150,33 +140,8 @@ class Ensemble:
         # Variance scales with std^2 when de-normalising (the mean shift cancels).
         self._act_var_col = (self._act_std.astype(np.float64) ** 2).astype(np.float32)[:, None]
 
-        # --- single-observation mirror, float64
-        f64 = [w.astype(np.float64) for w in self._weights]
-        b64 = [b.astype(np.float64) for b in self._biases]
-        inv_std = input_scale(self._obs_std)
-        shift = self._obs_mean.astype(np.float64) * inv_std
-        # ((x - mu) / std) W + b = x (W / std) + (b - (mu / std) W)
-        first_w = (f64[0] * inv_std[None, :, None]).transpose(0, 2, 1).reshape(-1, self.obs_dim)
-        first_b = (b64[0] - np.einsum("i,mio->mo", shift, f64[0])).reshape(-1)
-        if len(f64) == 1:  # no hidden layer: the first layer is the last one
-            self._s_first = None
-            last_w, last_b = first_w, first_b
-        else:
-            self._s_first = (np.ascontiguousarray(first_w), first_b)
-            last_w = _block_diagonal(f64[-1].transpose(0, 2, 1))  # (M*A, M*H_last)
-            last_b = b64[-1].reshape(-1)
-        self._s_middle = [
-            (np.ascontiguousarray(w.transpose(0, 2, 1)), b[:, :, None]) for w, b in zip(f64[1:-1], b64[1:-1])
-        ]
-        act_std = self._act_std.astype(np.float64)
-        eye_a = np.eye(a)
-        mean_rows = np.tile(eye_a, (1, m)) / m  # (A, M*A): member mean per output
-        centre = np.eye(m * a) - np.tile(mean_rows, (m, 1))  # (M*A, M*A): a_m - mean
-        t = np.vstack([mean_rows * act_std[:, None], centre])
-        self._s_g = np.ascontiguousarray(t @ last_w)
-        self._s_gb = t @ last_b
-        self._s_gb[:a] += self._act_mean.astype(np.float64)
-        self._s_var = np.tile(eye_a * (act_std**2 / (m - 1))[:, None], (1, m))  # (A, M*A)
+        self._folded = Folded(self._weights, self._biases, self._obs_mean, self._obs_std, self._act_mean,
+                              self._act_std, self._activate)
 
     # ------------------------------------------------------------------ accessors
 
@@ -287,37 +252,10 @@ class Ensemble:
             h += bias
         return h.reshape(self._members, self._act_dim, b)
 
-    def _single(self, x: np.ndarray, want_doubt: bool) -> tuple[np.ndarray, float | None]:
-        """One float64 observation (obs_dim,) -> (mean action, doubt) via the folded mirror."""
-        # x @ x is non-finite iff some entry is (barring overflow past 1e154): one
-        # cheap call instead of isfinite + all.
-        if not math.isfinite(x @ x):
-            check_finite("obs", x[None, :])
-        if self._s_first is None:
-            h = x
-        else:
-            w, b = self._s_first
-            h = w @ x
-            h += b
-            self._activate(h)
-            for w, b in self._s_middle:
-                h = w @ h.reshape(self._members, -1, 1)
-                h += b
-                self._activate(h)
-            h = h.reshape(-1)
-        y = self._s_g @ h
-        y += self._s_gb
-        a = self._act_dim
-        if not want_doubt:
-            return y[:a], None
-        dev = y[a:]
-        var = self._s_var @ (dev * dev)
-        return y[:a], math.sqrt(var @ var)
-
     def _evaluate(self, obs: object, want_doubt: bool) -> tuple[np.ndarray, np.ndarray | float | None]:
         x = self._as_obs(obs)
         if x.shape == (self._obs_dim,):
-            return self._single(x, want_doubt)
+            return self._folded.one(x, want_doubt)
         x = self._batch(x)
         n = x.shape[0]
         actions = np.empty((n, self._act_dim), dtype=np.float64)
@@ -356,6 +294,15 @@ class Ensemble:
         8192 rows); the two agree to float32 precision, not bit for bit.
         """
         return self._evaluate(obs, want_doubt=True)
+
+    def act_and_doubt_rows(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(B, obs_dim) -> (actions (B, act_dim), doubts (B,)), float64: row i is bit for bit
+        `act_and_doubt(obs[i])` (the one-observation float64 path, hgd.novice.folded), for
+        drives stepped together; slower per row than the float32 batch path."""
+        x = self._as_obs(obs)
+        if x.ndim != 2 or x.shape[1] != self.obs_dim:
+            raise DataError(f"obs must have shape (batch, {self.obs_dim}), got {x.shape}")
+        return self._folded.rows(x)
 
     def member_actions(self, obs: np.ndarray) -> np.ndarray:
         """Every member's action in original units (float32 arithmetic):
