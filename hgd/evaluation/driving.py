@@ -31,11 +31,12 @@ import numpy as np
 
 from hgd.algorithms.gates import ExpertOnlyGate, NoviceOnlyGate
 from hgd.algorithms.records import Records
-from hgd.algorithms.rollout import Episode, collect
+from hgd.algorithms.rollout import NAN_ACTION, Episode, collect
 from hgd.errors import ConfigError, DataError
 from hgd.evaluation.config import EvalConfig
 from hgd.evaluation.metrics import EventSummary, event_summary, mean_and_se
 from hgd.evaluation.starts import random_start
+from hgd.world.batch import BatchSim
 from hgd.world.config import LANES, WorldConfig
 from hgd.world.layout import Layout, random_layout
 from hgd.world.sim import WeaveSim
@@ -107,16 +108,23 @@ def final_episodes(world: WorldConfig, config: EvalConfig) -> list[Episode]:
     return fixed_episodes(world, config, config.final_layouts, config.layout_seed + 1, config.final_samples)
 
 
-def drive_episodes(policy: Any, world: WorldConfig, episodes: Sequence[Episode], progress: Progress | None = None
-                   ) -> Records:
-    """`policy` drives each episode alone (collect on the episodes); returns every step.
+def drive_episodes(policy: Any, world: WorldConfig, episodes: Sequence[Episode], progress: Progress | None = None,
+                   *, together: bool = True) -> Records:
+    """`policy` drives each episode alone; returns every step (rollout j drove episodes[j]).
 
-    policy: a novice (has act_and_doubt(obs) -> (action, doubt)), or an expert (reset(seed),
-    act(state, layout), feedback(executed): reset with the episode's road seed, told True after
-    every action, as a SimulatedHuman driving with full authority). progress(k) after episode k.
+    policy: a novice (has act_and_doubt(obs) -> (action, doubt)), driven by `drive_together`
+    (or, with together=False, by collect on the episodes: the same Records, byte for byte), or an
+    expert (reset(seed), act(state, layout), feedback(executed): reset with the episode's road
+    seed, told True after every action, as a SimulatedHuman driving with full authority; always
+    by collect). progress(k) after the k-th drive to end.
     """
     if not episodes:
         raise DataError("episodes: need at least one episode to drive")
+    is_novice = callable(getattr(policy, "act_and_doubt", None))
+    if not is_novice and not callable(getattr(policy, "act", None)):
+        raise ConfigError(f"policy {type(policy).__name__} has neither act_and_doubt(obs) nor act(state, layout)")
+    if is_novice and together:
+        return drive_together(policy, world, episodes, progress)
     done = [0]
 
     def ended(_: Records) -> None:
@@ -125,11 +133,68 @@ def drive_episodes(policy: Any, world: WorldConfig, episodes: Sequence[Episode],
             progress(done[0])
 
     sim = WeaveSim(world=world)
-    if callable(getattr(policy, "act_and_doubt", None)):
+    if is_novice:
         return collect(sim, None, NoviceOnlyGate(), policy, seed=0, epoch=0, episodes=episodes, on_rollout_end=ended)
-    if not callable(getattr(policy, "act", None)):
-        raise ConfigError(f"policy {type(policy).__name__} has neither act_and_doubt(obs) nor act(state, layout)")
     return collect(sim, policy, ExpertOnlyGate(), None, seed=0, epoch=0, episodes=episodes, on_rollout_end=ended)
+
+
+def _rows_of(novice: Any) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """The novice's act_and_doubt for a batch, row i as act_and_doubt(obs[i]): its own
+    act_and_doubt_rows (hgd.novice.Ensemble's, bit for bit), else one call per row."""
+    rows = getattr(novice, "act_and_doubt_rows", None)
+    if callable(rows):
+        return rows
+
+    def each(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        pairs = [novice.act_and_doubt(o) for o in obs]
+        return (np.array([np.asarray(a, dtype=np.float64).reshape(-1) for a, _ in pairs]).reshape(len(obs), -1),
+                np.array([float(d) for _, d in pairs]))
+
+    return each
+
+
+def drive_together(novice: Any, world: WorldConfig, episodes: Sequence[Episode], progress: Progress | None = None
+                   ) -> Records:
+    """The novice drives every episode alone, all stepped at once (hgd.world.batch.BatchSim): the
+    Records collect(WeaveSim, None, NoviceOnlyGate(), novice, seed=0, epoch=0, episodes=episodes)
+    returns, byte for byte (tests/test_batch.py). progress(k) after the k-th drive to end."""
+    caps = np.array([math.inf if e.max_steps is None else _cap(e.max_steps) for e in episodes])
+    sim = BatchSim(world)
+    sim.reset([e.layout for e in episodes], [tuple(float(v) for v in e.start) for e in episodes],
+              [bool(e.allow_off_road) for e in episodes])
+    infer = _rows_of(novice)
+    parts: list[tuple[np.ndarray, ...]] = []
+    t = ended = 0
+    while (index := sim.running()).size:
+        state = sim.states()
+        obs = sim.observe(state)
+        action, doubt = infer(obs)
+        step = sim.step(action)
+        parts.append((index, obs, action, doubt, step.executed, state, step.collision_start, step.departure_start,
+                      step.off_road, step.distance))
+        t += 1
+        sim.stop(index[t >= caps[index]])
+        if progress is not None:
+            for _ in range(int((~sim.active[index]).sum())):
+                ended += 1
+                progress(ended)
+    names = ("rollout", "obs", "novice_action", "doubt", "executed_action", "state", "collision_start",
+             "departure_start", "off_road", "distance")
+    columns = {name: np.concatenate([p[c] for p in parts]) for c, name in enumerate(names)}
+    order = np.argsort(columns["rollout"], kind="stable")  # episode by episode, each in step order
+    columns = {name: value[order] for name, value in columns.items()}
+    n = len(order)
+    no = np.zeros(n, dtype=bool)
+    return Records(**columns, expert_action=np.full((n, 2), NAN_ACTION), expert_in_control=no, labelled=no,
+                   takeover=no, epoch=np.zeros(n, dtype=np.int32),
+                   seed=np.array([int(e.seed) for e in episodes], dtype=np.int64)[columns["rollout"]])
+
+
+def _cap(max_steps: Any) -> int:
+    """An episode's step cap, refused as collect refuses it."""
+    if isinstance(max_steps, bool) or int(max_steps) != max_steps or max_steps < 1:
+        raise ConfigError(f"an episode's max_steps must be a positive integer or None, got {max_steps!r}")
+    return int(max_steps)
 
 
 def split_drives(records: Records) -> list[Records]:

@@ -6,6 +6,9 @@ The observation itself, which reads the obstacle layout, is hgd.world.observatio
 from __future__ import annotations
 
 import math
+from typing import Any
+
+import numpy as np
 
 from hgd.world.config import WorldConfig
 
@@ -16,20 +19,30 @@ ACT_NAMES = ("steering", "speed_command")
 STATE_NAMES = ("x", "y", "theta", "speed")
 
 
+def slip_angle(steering: float, config: WorldConfig) -> float:
+    """beta, the slip angle of the centre of mass: atan(l_r tan(delta) / (l_f + l_r)). With math's
+    tan and atan always (numpy's vectorised float64 tan and arctan may differ in the last bit)."""
+    return math.atan(config.rear_axle * math.tan(steering) / config.wheelbase)
+
+
+def bicycle_motion(x: Any, y: Any, theta: Any, speed: Any, beta: Any, dt: float, rear_axle: float, trig: Any = math
+                   ) -> tuple[Any, Any, Any]:
+    """(x, y, theta) after one Euler step of the kinematic bicycle model at slip angle beta: floats
+    with trig=math, or numpy arrays with trig=numpy (whose float64 sin and cos give math's values
+    bit for bit, checked by tests/test_batch.py), term for term the same arithmetic."""
+    x = x + speed * trig.cos(theta + beta) * dt
+    y = y + speed * trig.sin(theta + beta) * dt
+    theta = theta + speed * trig.sin(beta) / rear_axle * dt
+    return x, y, theta
+
+
 def bicycle_step(
     x: float, y: float, theta: float, speed: float, steering: float, acceleration: float, dt: float, config: WorldConfig
 ) -> tuple[float, float, float, float]:
-    """One Euler step of the kinematic bicycle model about the centre of mass.
-
-    beta, the slip angle of the centre of mass, follows from the axle distances:
-    beta = atan(l_r tan(delta) / (l_f + l_r)).
-    """
-    beta = math.atan(config.rear_axle * math.tan(steering) / config.wheelbase)
-    x += speed * math.cos(theta + beta) * dt
-    y += speed * math.sin(theta + beta) * dt
-    theta += speed * math.sin(beta) / config.rear_axle * dt
-    speed = max(0.0, speed + acceleration * dt)
-    return x, y, theta, speed
+    """One Euler step of the kinematic bicycle model about the centre of mass (`bicycle_motion` at
+    the `slip_angle` of the steering), the speed changed by acceleration * dt and kept >= 0."""
+    x, y, theta = bicycle_motion(x, y, theta, speed, slip_angle(steering, config), dt, config.rear_axle)
+    return x, y, theta, max(0.0, speed + acceleration * dt)
 
 
 def ego_box_overlaps(x: float, y: float, theta: float, ox: float, oy: float, config: WorldConfig) -> bool:
@@ -44,3 +57,16 @@ def ego_box_overlaps(x: float, y: float, theta: float, ox: float, oy: float, con
     if abs(dx * ct + dy * st) >= hl + c * ohl + s * ohw:
         return False
     return abs(-dx * st + dy * ct) < hw + s * ohl + c * ohw
+
+
+def ego_boxes_overlap(x: np.ndarray, y: np.ndarray, theta: np.ndarray, ox: np.ndarray, oy: np.ndarray,
+                      config: WorldConfig) -> np.ndarray:
+    """`ego_box_overlaps` for arrays of (ego, obstacle) pairs, term for term the same arithmetic
+    (for finite inputs the same answer: tests/test_batch.py)."""
+    c, s = np.abs(np.cos(theta)), np.abs(np.sin(theta))
+    hl, hw = config.ego_length / 2, config.ego_width / 2
+    ohl, ohw = config.obstacle_length / 2, config.obstacle_width / 2
+    dx, dy = ox - x, oy - y
+    ct, st = np.cos(theta), np.sin(theta)
+    return ((np.abs(dx) < c * hl + s * hw + ohl) & (np.abs(dy) < s * hl + c * hw + ohw)
+            & (np.abs(dx * ct + dy * st) < hl + c * ohl + s * ohw) & (np.abs(-dx * st + dy * ct) < hw + s * ohl + c * ohw))

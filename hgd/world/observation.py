@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
+from hgd.world.config import WorldConfig
 from hgd.world.geometry import OBS_DIM
 from hgd.world.layout import Layout
 
@@ -27,6 +30,35 @@ def observe(states: np.ndarray, layout: Layout) -> np.ndarray:
     """
     states = np.asarray(states, dtype=np.float64).reshape(-1, 4)
     config = layout.config
+    out, key, front = _pose_features(states, config)
+    for lane, xs in enumerate(layout.lane_x_arrays):
+        if xs.size == 0:
+            out[:, 5 + lane] = config.sensor_range
+            continue
+        idx = np.searchsorted(xs, key, side="right")
+        out[:, 5 + lane] = _gap(xs[np.minimum(idx, xs.size - 1)], idx < xs.size, front, config)
+    return out
+
+
+def observe_each(states: np.ndarray, lanes: Sequence[tuple[np.ndarray, np.ndarray]], config: WorldConfig) -> np.ndarray:
+    """`observe` of state i on its own road, for states (B, 4) on B roads at once -> (B, 7) float32.
+
+    lanes[k] = (xs, sizes): xs (B, K) row i holds the obstacle centres of road i's lane k in
+    increasing order, padded on the right with +inf to K columns (K >= 1), sizes (B,) how many
+    of them are real. Row i equals observe(states[i:i + 1], layout_i) bit for bit."""
+    states = np.asarray(states, dtype=np.float64).reshape(-1, 4)
+    out, key, front = _pose_features(states, config)
+    rows = np.arange(states.shape[0])
+    for lane, (xs, sizes) in enumerate(lanes):
+        idx = (xs <= key[:, None]).sum(axis=1)  # searchsorted(xs_i, key_i, side="right") for each row
+        ahead = xs[rows, np.minimum(idx, np.maximum(sizes - 1, 0))]
+        out[:, 5 + lane] = _gap(ahead, idx < sizes, front, config)  # sensor_range where a lane is empty
+    return out
+
+
+def _pose_features(states: np.ndarray, config: WorldConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(observations with y, theta, speed, l_left and l_right filled, the x an obstacle's centre
+    must exceed to lead, the ego's front bumper x)."""
     x, y = states[:, 0], states[:, 1]
     out = np.empty((states.shape[0], OBS_DIM), dtype=np.float32)
     out[:, 0] = y
@@ -37,13 +69,10 @@ def observe(states: np.ndarray, layout: Layout) -> np.ndarray:
     out[:, 4] = y - np.where(left_lane, 0.0, -config.half_width)
     rear = x - config.ego_length / 2
     front = x + config.ego_length / 2
-    half_obstacle = config.obstacle_length / 2
-    for lane, xs in enumerate(layout.lane_x_arrays):
-        if xs.size == 0:
-            out[:, 5 + lane] = config.sensor_range
-            continue
-        idx = np.searchsorted(xs, rear - half_obstacle, side="right")
-        ahead = xs[np.minimum(idx, xs.size - 1)]
-        gap = np.where(idx < xs.size, ahead - half_obstacle - front, np.inf)
-        out[:, 5 + lane] = np.minimum(gap, config.sensor_range)
-    return out
+    return out, rear - config.obstacle_length / 2, front
+
+
+def _gap(ahead: np.ndarray, leading: np.ndarray, front: np.ndarray, config: WorldConfig) -> np.ndarray:
+    """The gap reading to the leading obstacle at centre `ahead` (where `leading`, else none)."""
+    gap = np.where(leading, ahead - config.obstacle_length / 2 - front, np.inf)
+    return np.minimum(gap, config.sensor_range)
