@@ -14,6 +14,7 @@ from hgd.algorithms.records import COLUMNS, Records
 from hgd.algorithms.rollout import Episode
 from hgd.errors import ConfigError, DataError
 from hgd.evaluation import EvalConfig, drive_episodes, fixed_episodes, learning_curve_point, summarise
+from hgd.evaluation.driving import drive_together
 from hgd.novice.ensemble import Ensemble, EnsembleConfig
 from hgd.world import Layout, Obstacle, WorldConfig
 from hgd.world.batch import BatchSim
@@ -33,8 +34,13 @@ def assert_same(together: Records, alone: Records) -> None:
 
 
 def both(policy, world: WorldConfig, episodes: list[Episode]) -> Records:
-    together = drive_episodes(policy, world, episodes, together=True)
-    assert_same(together, drive_episodes(policy, world, episodes, together=False))
+    """The drives stepped together to the end, with the last ones handed over to WeaveSims (at 3
+    and at 1 running), and one at a time (collect): all the same bytes."""
+    together = drive_together(policy, world, episodes, alone_below=0)
+    alone = drive_episodes(policy, world, episodes, together=False)
+    assert_same(together, alone)
+    assert_same(drive_episodes(policy, world, episodes), alone)
+    assert_same(drive_together(policy, world, episodes, alone_below=1), alone)
     return together
 
 
@@ -99,6 +105,24 @@ def test_rows_refuse_bad_observations(tiny_novice):
     bad[1, 2] = np.nan
     with pytest.raises(DataError, match="row 1"):
         tiny_novice.act_and_doubt_rows(bad)
+
+
+def test_batch_and_weavesims_agree_step_for_step(make_sim):
+    """Every episode's full state (WeaveSim.snapshot) and observation after every step."""
+    layout = Layout([Obstacle(30.0, 1), Obstacle(45.0, 0)], WORLD)
+    starts = [(5.0, 1.5, 0.0, 2.0), (5.0, -1.5, 0.1, 4.0), (20.0, 0.0, -0.2, 6.0), (150.0, 1.5, 0.0, 9.0)]
+    batch, sims = BatchSim(WORLD), [make_sim(WORLD) for _ in starts]
+    batch.reset([layout] * len(starts), starts)
+    obs = [sim.reset(options={"obstacles": layout, "ego": start})[0] for sim, start in zip(sims, starts)]
+    rng = np.random.default_rng(5)
+    while (running := batch.running()).size:
+        assert batch.observe().tobytes() == np.array([obs[j] for j in running]).tobytes()
+        actions = [graze(obs[j]) if j == 0 else (rng.uniform(-0.6, 0.6), rng.uniform(-1, 11)) for j in running]
+        step = batch.step(actions)
+        for j, action, ended in zip(running, actions, step.ended):
+            obs[j], _, terminated, truncated, _ = sims[j].step(action)
+            assert batch.snapshot(j) == sims[j].snapshot() and ended == (terminated or truncated)
+    assert batch.collisions.sum() > 0 and batch.departures.sum() > 0
 
 
 # -- drives: each event rule ----------------------------------------------------------------
@@ -171,7 +195,8 @@ def test_a_mix_ending_at_different_steps_with_the_trained_novice(tiny_novice, ti
 @pytest.mark.parametrize("activation", ["relu", "tanh"])
 def test_random_novices_on_random_roads(activation):
     novice = random_ensemble(activation, (32, 32), 5, seed=4)
-    records = both(novice, WORLD, fixed_episodes(WORLD, EvalConfig(), 6, 5))
+    world = dataclasses.replace(WORLD, time_limit=40.0)  # a novice that stops ends at 400 steps
+    records = both(novice, world, fixed_episodes(world, EvalConfig(), 6, 5))
     assert len(set(np.bincount(records.rollout).tolist())) > 1
 
 
@@ -199,3 +224,19 @@ def test_bad_batches_are_refused():
         sim.step([0.0, 1.0])
     with pytest.raises(ConfigError, match="max_steps"):
         drive_episodes(steer(0.0, 1.0), WORLD, [Episode(Layout([], WORLD), (5.0, 0.0, 0.0, 1.0), 1, 0)])
+
+
+def test_a_resumed_weavesim_steps_as_the_original(make_sim):
+    layout = Layout([Obstacle(30.0, 1)], WORLD)
+    original, copy = make_sim(WORLD), make_sim(WORLD)
+    obs, _ = original.reset(options={"obstacles": layout, "ego": (5.0, 1.5, 0.0, 2.0)})
+    for _ in range(120):  # into the grazing contact
+        obs, *_ = original.step(graze(obs))
+    copy.resume(layout, original.snapshot())
+    assert copy.snapshot() == original.snapshot()
+    for _ in range(60):
+        a, b = original.step(graze(obs)), copy.step(graze(obs))
+        assert a[0].tobytes() == b[0].tobytes() and a[1:] == b[1:]
+        obs = a[0]
+    with pytest.raises(ConfigError, match="another world"):
+        copy.resume(Layout([], dataclasses.replace(WORLD, ego_length=3.0)), original.snapshot())

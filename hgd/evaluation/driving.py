@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from hgd.algorithms.gates import ExpertOnlyGate, NoviceOnlyGate
-from hgd.algorithms.records import Records
+from hgd.algorithms.records import COLUMNS, Records
 from hgd.algorithms.rollout import NAN_ACTION, Episode, collect
 from hgd.errors import ConfigError, DataError
 from hgd.evaluation.config import EvalConfig
@@ -153,9 +153,18 @@ def _rows_of(novice: Any) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray
     return each
 
 
-def drive_together(novice: Any, world: WorldConfig, episodes: Sequence[Episode], progress: Progress | None = None
-                   ) -> Records:
-    """The novice drives every episode alone, all stepped at once (hgd.world.batch.BatchSim): the
+# Running drives at or below which the rest go on alone (WeaveSim.resume): a batch step costs about
+# what four single steps cost (benchmarks/bench_batch.py), so a few long drives left are faster alone.
+ALONE_BELOW = 3
+# the columns drive_together gathers, in its parts' order
+_PART = ("rollout", "obs", "novice_action", "doubt", "executed_action", "state", "collision_start", "departure_start",
+         "off_road", "distance")
+
+
+def drive_together(novice: Any, world: WorldConfig, episodes: Sequence[Episode], progress: Progress | None = None,
+                   alone_below: int = ALONE_BELOW) -> Records:
+    """The novice drives every episode alone, all stepped at once (hgd.world.batch.BatchSim) while
+    more than `alone_below` run, the last few then each on a WeaveSim resumed where it stands: the
     Records collect(WeaveSim, None, NoviceOnlyGate(), novice, seed=0, epoch=0, episodes=episodes)
     returns, byte for byte (tests/test_batch.py). progress(k) after the k-th drive to end."""
     caps = np.array([math.inf if e.max_steps is None else _cap(e.max_steps) for e in episodes])
@@ -164,23 +173,29 @@ def drive_together(novice: Any, world: WorldConfig, episodes: Sequence[Episode],
               [bool(e.allow_off_road) for e in episodes])
     infer = _rows_of(novice)
     parts: list[tuple[np.ndarray, ...]] = []
-    t = ended = 0
-    while (index := sim.running()).size:
+    ended = [0]
+
+    def report(k: int) -> None:
+        for _ in range(k):
+            ended[0] += 1
+            if progress is not None:
+                progress(ended[0])
+
+    while (index := sim.running()).size > alone_below:
         state = sim.states()
         obs = sim.observe(state)
         action, doubt = infer(obs)
         step = sim.step(action)
         parts.append((index, obs, action, doubt, step.executed, state, step.collision_start, step.departure_start,
                       step.off_road, step.distance))
-        t += 1
-        sim.stop(index[t >= caps[index]])
-        if progress is not None:
-            for _ in range(int((~sim.active[index]).sum())):
-                ended += 1
-                progress(ended)
-    names = ("rollout", "obs", "novice_action", "doubt", "executed_action", "state", "collision_start",
-             "departure_start", "off_road", "distance")
-    columns = {name: np.concatenate([p[c] for p in parts]) for c, name in enumerate(names)}
+        sim.stop(index[sim.steps >= caps[index]])
+        report(int((~sim.active[index]).sum()))
+    for j in sim.running():
+        alone = WeaveSim(world=world)
+        alone.resume(sim.layouts[j], sim.snapshot(j))
+        parts.append(_drive_alone(novice, alone, j, caps[j]))
+        report(1)
+    columns = {name: np.concatenate([p[c] for p in parts]) for c, name in enumerate(_PART)}
     order = np.argsort(columns["rollout"], kind="stable")  # episode by episode, each in step order
     columns = {name: value[order] for name, value in columns.items()}
     n = len(order)
@@ -188,6 +203,21 @@ def drive_together(novice: Any, world: WorldConfig, episodes: Sequence[Episode],
     return Records(**columns, expert_action=np.full((n, 2), NAN_ACTION), expert_in_control=no, labelled=no,
                    takeover=no, epoch=np.zeros(n, dtype=np.int32),
                    seed=np.array([int(e.seed) for e in episodes], dtype=np.int64)[columns["rollout"]])
+
+
+def _drive_alone(novice: Any, sim: WeaveSim, rollout: int, cap: float) -> tuple[np.ndarray, ...]:
+    """The rest of a drive on its own simulator, as collect's loop drives it: a part in _PART's order."""
+    rows = []
+    obs, done = sim.observe(), False
+    while not done and sim.steps < cap:
+        state = sim.state
+        action, doubt = novice.act_and_doubt(obs)
+        next_obs, _, terminated, truncated, info = sim.step(action)
+        rows.append((rollout, obs, np.asarray(action, dtype=np.float64), float(doubt), sim.last_action, state,
+                     info["collision_start"], info["departure_start"], info["off_road"], info["distance"]))
+        obs, done = next_obs, terminated or truncated
+    empty = [np.empty((0, *COLUMNS[name][1])) for name in _PART]
+    return tuple(np.asarray(column) for column in zip(*rows)) if rows else tuple(empty)
 
 
 def _cap(max_steps: Any) -> int:

@@ -28,7 +28,7 @@ from hgd.world.config import LANES, WorldConfig, from_mapping
 from hgd.world.geometry import ACT_DIM, bicycle_motion, ego_boxes_overlap, slip_angle
 from hgd.world.layout import Layout
 from hgd.world.observation import observe_each
-from hgd.world.sim import WeaveSim
+from hgd.world.sim import EgoState, Snapshot, WeaveSim
 
 
 class BatchStep(NamedTuple):
@@ -110,6 +110,9 @@ class BatchSim:
         self.in_collision = contact >= 0
         self._last_obstacle, self._last_time = contact, np.zeros(n)
         self.off_road = np.abs(self.y) > w.half_width
+        # the latest step's (collision, collision_start, off_road, departure_start, distance), as WeaveSim's
+        self._events = (self.in_collision.copy(), np.zeros(n, dtype=bool), self.off_road.copy(), np.zeros(n, dtype=bool),
+                        np.zeros(n))
 
     # -- the running episodes -----------------------------------------------------------
     def running(self) -> np.ndarray:
@@ -119,6 +122,15 @@ class BatchSim:
     def stop(self, index: np.ndarray) -> None:
         """Stop these episodes (they take no further step)."""
         self.active[index] = False
+
+    def snapshot(self, j: int) -> Snapshot:
+        """Episode j's state now, for WeaveSim.resume (on self.layouts[j]) to continue it alone."""
+        events = tuple(e[j].item() for e in self._events)
+        return Snapshot(EgoState(*(float(v[j]) for v in (self.x, self.y, self.theta, self.speed))),
+                        (float(self.last_action[j, 0]), float(self.last_action[j, 1])), self.time, self.steps,
+                        int(self.collisions[j]), int(self.departures[j]), float(self.departure_time[j]),
+                        float(self.travelled[j]), bool(self.in_collision[j]), bool(self.off_road[j]),
+                        (int(self._last_obstacle[j]), float(self._last_time[j])), events)  # type: ignore[arg-type]
 
     def states(self) -> np.ndarray:
         """(n, 4) float64 (x, y, theta, speed) of the running episodes."""
@@ -171,6 +183,8 @@ class BatchSim:
         events = self._simulate(i, steering, command)
         self.time += self.world.dt
         self.steps += 1
+        for stored, value in zip(self._events, events):
+            stored[i] = value
         ended = self._ended(i, events[0], events[2])
         self.active[i[ended]] = False
         return BatchStep(i, self.last_action[i], *events, ended)

@@ -38,6 +38,24 @@ class EgoState(NamedTuple):
     speed: float
 
 
+class Snapshot(NamedTuple):
+    """What a WeaveSim carries from one step to the next, its layout aside (WeaveSim.snapshot, resume)."""
+
+    state: EgoState
+    last_action: tuple[float, float]
+    time: float
+    steps: int
+    collisions: int
+    departures: int
+    departure_time: float
+    travelled: float
+    in_collision: bool
+    off_road: bool
+    last_touch: tuple[int, float]  # (obstacle, time) of the latest contact
+    step_events: tuple[bool, bool, bool, bool, float]  # the latest step's (collision, collision_start,
+    # off_road, departure_start, distance)
+
+
 def _is_number(value: Any) -> bool:
     """A real number (a bool is not one)."""
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
@@ -168,6 +186,27 @@ class WeaveSim:
         self._step_events = (self.in_collision, False, self.off_road, False, 0.0)
         self._refusal = None
         return self.observe(), self._info()
+
+    def snapshot(self) -> Snapshot:
+        """The episode's state now: `resume` continues it exactly (on the same layout)."""
+        return Snapshot(self.state, self.last_action, self.time, self.steps, self.collisions, self.departures,
+                        self.departure_time, self.travelled, self.in_collision, self.off_road, self._last_touch,
+                        self._step_events)
+
+    def resume(self, layout: Layout, snapshot: Snapshot) -> None:
+        """Continue an episode from `snapshot` on `layout` (a Layout of this world): the next step is
+        the one the episode's simulator would take (e.g. a drive begun by hgd.world.batch.BatchSim)."""
+        for name in LAYOUT_GEOMETRY:
+            if getattr(layout.config, name) != getattr(self.world, name):
+                raise ConfigError(f"resume: the layout is of another world: its {name} is "
+                                  f"{getattr(layout.config, name)}, this world's {getattr(self.world, name)}")
+        self.layout = layout
+        self._x, self._y, self._theta, self._speed = (float(v) for v in snapshot.state)
+        self.last_action, self.time, self.steps = snapshot.last_action, snapshot.time, snapshot.steps
+        self.collisions, self.departures = snapshot.collisions, snapshot.departures
+        self.departure_time, self.travelled = snapshot.departure_time, snapshot.travelled
+        self.in_collision, self.off_road = snapshot.in_collision, snapshot.off_road
+        self._last_touch, self._step_events = snapshot.last_touch, snapshot.step_events
 
     # -- reset options: every entry checked, the offending one named ----------------------
     def _read_options(self, options: Any) -> tuple[Layout | None, tuple[float, float, float, float] | None, int | None]:
