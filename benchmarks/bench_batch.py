@@ -40,6 +40,12 @@ def main() -> None:
     data = collect_seed_data(world, ExpertSetup(), 2000, 1)
     novice, _ = train_novice(data, EnsembleConfig(seed=1))
     print(f"novice: {novice!r}, world: road_length {world.road_length:g} m, repeats: {args.repeats}")
+    obs = data.obs[:100]
+    for name, fn in (("act_and_doubt one row at a time (float64)", lambda: [novice.act_and_doubt(o) for o in obs]),
+                     ("act_and_doubt_rows (float64, the same bits)", lambda: novice.act_and_doubt_rows(obs)),
+                     ("act_and_doubt on the batch (float32)", lambda: novice.act_and_doubt(obs))):
+        _, t = median_time(lambda: [fn() for _ in range(20)], args.repeats)
+        print(f"novice, 100 observations: {name:44s} {t / 20 / 100 * 1e6:6.2f} us/row")
     for n in args.episodes:
         episodes = fixed_episodes(world, EvalConfig(), n, seed=0)
         alone, t_alone = median_time(lambda: drive_episodes(novice, world, episodes, together=False), args.repeats)

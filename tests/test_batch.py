@@ -18,7 +18,7 @@ from hgd.evaluation.driving import drive_together
 from hgd.novice.ensemble import Ensemble, EnsembleConfig
 from hgd.world import Layout, Obstacle, WorldConfig
 from hgd.world.batch import BatchSim
-from hgd.world.geometry import ego_box_overlaps, ego_boxes_overlap
+from hgd.world.geometry import ego_box_overlaps, ego_boxes_overlap, slip_angle, slip_angles
 from hgd.wrappers import AsNovice
 
 WORLD = WorldConfig(road_length=200)
@@ -79,6 +79,8 @@ def test_vectorised_box_overlap_is_the_scalar_test():
     got = ego_boxes_overlap(x, y, theta, ox, oy, WORLD)
     want = [ego_box_overlaps(*v, WORLD) for v in zip(x, y, theta, ox, oy)]
     assert got.tolist() == want and 0 < got.sum() < n
+    steering = rng.uniform(-0.5, 0.5, 1000)
+    assert slip_angles(steering, WORLD).tobytes() == np.array([slip_angle(v, WORLD) for v in steering]).tobytes()
 
 
 @pytest.mark.parametrize("activation, hidden, members", [("relu", (16,), 3), ("tanh", (64, 64), 5), ("relu", (), 4)])

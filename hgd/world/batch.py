@@ -25,7 +25,7 @@ import numpy as np
 
 from hgd.errors import ConfigError
 from hgd.world.config import LANES, WorldConfig, from_mapping
-from hgd.world.geometry import ACT_DIM, bicycle_motion, ego_boxes_overlap, slip_angle
+from hgd.world.geometry import ACT_DIM, bicycle_motion, ego_boxes_overlap, slip_angles
 from hgd.world.layout import Layout
 from hgd.world.observation import observe_each
 from hgd.world.sim import EgoState, Snapshot, WeaveSim
@@ -193,7 +193,7 @@ class BatchSim:
         """WeaveSim._simulate for the episodes i: (collision, collision_start, off_road, departure_start, distance)."""
         w = self.world
         h = w.dt / w.substeps
-        beta = np.array([slip_angle(s, w) for s in steering.tolist()])
+        beta = slip_angles(steering, w)
         x, y, theta, speed = self.x[i], self.y[i], self.theta[i], self.speed[i]
         in_collision, off_road = self.in_collision[i], self.off_road[i]
         last, when, departure_time = self._last_obstacle[i], self._last_time[i], self.departure_time[i]

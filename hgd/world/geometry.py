@@ -25,6 +25,12 @@ def slip_angle(steering: float, config: WorldConfig) -> float:
     return math.atan(config.rear_axle * math.tan(steering) / config.wheelbase)
 
 
+def slip_angles(steering: np.ndarray, config: WorldConfig) -> np.ndarray:
+    """`slip_angle` of each steering angle (math's tan and atan, one element at a time)."""
+    rear, wheelbase, tan, atan = config.rear_axle, config.wheelbase, math.tan, math.atan
+    return np.array([atan(rear * tan(delta) / wheelbase) for delta in steering.tolist()])
+
+
 def bicycle_motion(x: Any, y: Any, theta: Any, speed: Any, beta: Any, dt: float, rear_axle: float, trig: Any = math
                    ) -> tuple[Any, Any, Any]:
     """(x, y, theta) after one Euler step of the kinematic bicycle model at slip angle beta: floats
@@ -62,11 +68,16 @@ def ego_box_overlaps(x: float, y: float, theta: float, ox: float, oy: float, con
 def ego_boxes_overlap(x: np.ndarray, y: np.ndarray, theta: np.ndarray, ox: np.ndarray, oy: np.ndarray,
                       config: WorldConfig) -> np.ndarray:
     """`ego_box_overlaps` for arrays of (ego, obstacle) pairs, term for term the same arithmetic
-    (for finite inputs the same answer: tests/test_batch.py)."""
+    (for finite inputs the same answer: tests/test_batch.py); the rotated axes are tested only
+    for the pairs whose bounding boxes overlap, as the scalar test returns early."""
     c, s = np.abs(np.cos(theta)), np.abs(np.sin(theta))
     hl, hw = config.ego_length / 2, config.ego_width / 2
     ohl, ohw = config.obstacle_length / 2, config.obstacle_width / 2
     dx, dy = ox - x, oy - y
-    ct, st = np.cos(theta), np.sin(theta)
-    return ((np.abs(dx) < c * hl + s * hw + ohl) & (np.abs(dy) < s * hl + c * hw + ohw)
-            & (np.abs(dx * ct + dy * st) < hl + c * ohl + s * ohw) & (np.abs(-dx * st + dy * ct) < hw + s * ohl + c * ohw))
+    out = (np.abs(dx) < c * hl + s * hw + ohl) & (np.abs(dy) < s * hl + c * hw + ohw)
+    k = np.flatnonzero(out)
+    if k.size:
+        c, s, dx, dy, theta = c[k], s[k], dx[k], dy[k], theta[k]
+        ct, st = np.cos(theta), np.sin(theta)
+        out[k] = (np.abs(dx * ct + dy * st) < hl + c * ohl + s * ohw) & (np.abs(-dx * st + dy * ct) < hw + s * ohl + c * ohw)
+    return out
