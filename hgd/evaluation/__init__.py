@@ -23,6 +23,7 @@ _EXPORTS = {
     "classification_sweep": "riskmap",
     "curve_episodes": "driving",
     "drive_episodes": "driving",
+    "drive_together": "driving",
     "driving_performance": "driving",
     "empty_summary": "driving",
     "event_summary": "metrics",
