@@ -6,7 +6,9 @@ Every drive is a rollout of the one loop, hgd.algorithms.rollout.collect, on giv
 episodes (road, start, step cap): a novice drives alone (NoviceOnlyGate: nothing labelled,
 no takeover, no expert), an expert (pi_H, a SimulatedHuman) alone (ExpertOnlyGate, reset
 with the road seed and told after every action that it drives). Drives come back as
-Records, rollout j being episode j.
+Records, rollout j being episode j. A novice's drives are stepped together
+(`drive_together`, on hgd.world.batch.BatchSim), which gives collect's Records byte for
+byte in a fraction of the time once there are tens of them (benchmarks/bench_batch.py).
 
 A *fixed layout* is a pair (road_seed, start_lane): the road is `road(world, road_seed)`
 (the road WeaveSim.reset(seed=road_seed) draws). Its start is, by eval.starts,
