@@ -12,7 +12,7 @@ import pytest
 
 from hgd.algorithms.records import COLUMNS, Records
 from hgd.algorithms.rollout import Episode
-from hgd.errors import ConfigError, DataError
+from hgd.errors import ActionError, ConfigError, DataError, EpisodeError
 from hgd.evaluation import EvalConfig, drive_episodes, fixed_episodes, learning_curve_point, summarise
 from hgd.evaluation.driving import drive_together
 from hgd.novice.ensemble import Ensemble, EnsembleConfig
@@ -220,10 +220,14 @@ def test_bad_batches_are_refused():
     with pytest.raises(ConfigError, match="episode 1: reset option ego.x"):
         sim.reset([Layout([], WORLD)] * 2, [(5.0, 0.0, 0.0, 1.0), (-5.0, 0.0, 0.0, 1.0)])
     sim.reset([Layout([], WORLD)] * 2, [(5.0, 0.0, 0.0, 1.0)] * 2)
-    with pytest.raises(ValueError, match="finite"):
+    with pytest.raises(ActionError, match="finite"):
         sim.step([[0.0, 1.0], [np.nan, 1.0]])
-    with pytest.raises(ValueError, match="pairs"):
+    with pytest.raises(ActionError, match="pairs"):
         sim.step([0.0, 1.0])
+    with pytest.raises(ActionError, match="real numbers"):
+        sim.step(np.ones((2, 2), dtype=bool))
+    with pytest.raises(EpisodeError, match="no episode is running"):
+        BatchSim(WORLD).step([])
     with pytest.raises(ConfigError, match="max_steps"):
         drive_episodes(steer(0.0, 1.0), WORLD, [Episode(Layout([], WORLD), (5.0, 0.0, 0.0, 1.0), 1, 0)])
 

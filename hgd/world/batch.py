@@ -23,7 +23,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from hgd.errors import ConfigError
+from hgd.errors import ActionError, ConfigError, EpisodeError
 from hgd.world.config import LANES, WorldConfig, from_mapping
 from hgd.world.geometry import ACT_DIM, bicycle_motion, ego_boxes_overlap, slip_angles
 from hgd.world.layout import Layout
@@ -147,12 +147,16 @@ class BatchSim:
     def clip(self, actions: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
         """(steering, speed command) arrays of n actions, clipped as WeaveSim.clip clips one."""
         try:
-            a = np.asarray(actions, dtype=np.float64).reshape(n, ACT_DIM)
+            a = np.asarray(actions)
+            if a.dtype.kind not in "iuf":  # bools and strings are not numbers (WeaveSim.clip)
+                raise TypeError(f"dtype {a.dtype}")
+            a = a.astype(np.float64).reshape(n, ACT_DIM)
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"actions must be {n} pairs (steering, speed_command), got {actions!r:.80}") from exc
+            raise ActionError(f"actions must be {n} pairs (steering, speed_command) of real numbers, got "
+                              f"{actions!r:.80}") from exc
         if not np.isfinite(a).all():
             row = int(np.flatnonzero(~np.isfinite(a).all(axis=1))[0])
-            raise ValueError(f"action must be finite, got steering={a[row, 0]}, speed_command={a[row, 1]} "
+            raise ActionError(f"action must be finite, got steering={a[row, 0]}, speed_command={a[row, 1]} "
                              f"(running episode {row})")
         w = self.world
         return _min(_max(a[:, 0], -w.max_steering), w.max_steering), _min(_max(a[:, 1], 0.0), w.max_speed)
@@ -177,7 +181,7 @@ class BatchSim:
         sub-steps each, as WeaveSim.step; the episodes that end stop."""
         i = self.running()
         if i.size == 0:
-            raise ConfigError("BatchSim.step: no episode is running (reset first)")
+            raise EpisodeError("BatchSim.step: no episode is running (every one has ended, or none was reset)")
         steering, command = self.clip(actions, i.size)
         self.last_action[i, 0], self.last_action[i, 1] = steering, command
         events = self._simulate(i, steering, command)

@@ -207,6 +207,7 @@ class WeaveSim:
         self.departure_time, self.travelled = snapshot.departure_time, snapshot.travelled
         self.in_collision, self.off_road = snapshot.in_collision, snapshot.off_road
         self._last_touch, self._step_events = snapshot.last_touch, snapshot.step_events
+        self._refusal = None  # a snapshot is of an episode still running
 
     # -- reset options: every entry checked, the offending one named ----------------------
     def _read_options(self, options: Any) -> tuple[Layout | None, tuple[float, float, float, float] | None, int | None]:
