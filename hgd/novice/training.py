@@ -8,6 +8,7 @@ import math
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
@@ -103,90 +104,108 @@ def fit_arrays(
     the arrays in the shapes and with the keys of the Ensemble constructor's arguments."""
     start = time.perf_counter()
     obs, act, n_val = _checked_training_data(observations, actions, config, progress)
-    n = obs.shape[0]
-    n_train = n - n_val
-
     # One seed sequence feeds both generators, so nothing depends on global RNG state.
     numpy_seq, torch_seq = np.random.SeedSequence(config.seed).spawn(2)
     rng = np.random.default_rng(numpy_seq)
     generator = torch.Generator().manual_seed(int(torch_seq.generate_state(1, np.uint64)[0] >> 1))
-
-    perm = rng.permutation(n)
-    val_rows, train_rows = perm[:n_val], perm[n_val:]
-    # Normalisers come from the training split only, so validation stays held out.
-    obs_mean, obs_std = normaliser("observations", obs[train_rows])
-    act_mean, act_std = normaliser("actions", act[train_rows])
-
-    def normalised(a: np.ndarray, mean: np.ndarray, scale: np.ndarray) -> torch.Tensor:
-        return torch.from_numpy(((a - mean) * scale).astype(np.float32))
-
-    obs_scale, act_scale = input_scale(obs_std), 1.0 / act_std.astype(np.float64)
-    x_train = normalised(obs[train_rows], obs_mean, obs_scale)
-    y_train = normalised(act[train_rows], act_mean, act_scale)
-    x_val = normalised(obs[val_rows], obs_mean, obs_scale)
-    y_val = normalised(act[val_rows], act_mean, act_scale)
-
-    m = config.members
+    data = _Split(obs, act, n_val, rng)
     if config.bootstrap:
-        member_rows = rng.integers(0, n_train, size=(m, n_train))
+        member_rows = rng.integers(0, data.n_train, size=(config.members, data.n_train))
     else:
-        member_rows = np.broadcast_to(np.arange(n_train), (m, n_train))
-
+        member_rows = np.broadcast_to(np.arange(data.n_train), (config.members, data.n_train))
     with _torch_threads(_TRAIN_THREADS):
         sizes = (obs.shape[1], *config.hidden, act.shape[1])
-        layers = _init_layers(sizes, m, generator)
-        params = [p for layer in layers for p in layer]
-        # fused: one kernel per step instead of ~10 small ops per tensor (~15% faster here).
-        optimiser = torch.optim.Adam(params, lr=config.learning_rate, weight_decay=config.weight_decay, fused=True)
-        best_params = [p.detach().clone() for p in params]
-        best_val = np.full(m, np.inf)
-        best_epoch = np.zeros(m, dtype=np.int64)
-        train_at_best = np.full(m, np.nan)
-        since_best = np.zeros(m, dtype=np.int64)
-        active = np.ones(m, dtype=bool)
-        history: list[float] = []
-        epoch = 0
-        for epoch in range(1, config.max_epochs + 1):
-            # Each member walks its own resample in its own order.
-            order = torch.from_numpy(rng.permuted(member_rows, axis=1))
-            train_loss = _train_epoch(layers, optimiser, x_train, y_train, order, config)
-            with torch.no_grad():
-                val_loss = _validation_loss(layers, x_val, y_val, config.activation)
-                improved = active & (val_loss < best_val)
-                if improved.any():
-                    mask = torch.from_numpy(improved)
-                    for p, best in zip(params, best_params):
-                        best[mask] = p.detach()[mask]
-            best_val[improved] = val_loss[improved]
-            best_epoch[improved] = epoch
-            train_at_best[improved] = train_loss[improved]
-            since_best[improved] = 0
-            since_best[active & ~improved] += 1
-            # A member out of patience keeps stepping with the rest (cheaper than
-            # splitting the stacked weights), but its kept weights no longer change.
-            active &= since_best < config.patience
-
-            history.append(float(val_loss.mean()))
-            if progress is not None:
-                progress(epoch, history[-1])
-            if not active.any():
-                break
-
-    weights = [best_params[2 * i].numpy() for i in range(len(layers))]
-    biases = [best_params[2 * i + 1].numpy()[:, 0, :] for i in range(len(layers))]
-    normalisation = {"obs_mean": obs_mean, "obs_std": obs_std, "act_mean": act_mean, "act_std": act_std}
+        layers = _init_layers(sizes, config.members, generator)
+        fit = _early_stopped_fit(layers, data, member_rows, rng, config, progress)
+    weights = [fit.best_params[2 * i].numpy() for i in range(len(layers))]
+    biases = [fit.best_params[2 * i + 1].numpy()[:, 0, :] for i in range(len(layers))]
     report = TrainingReport(
-        epochs_run=epoch,
-        stopped_early=not active.any() and epoch < config.max_epochs,
-        best_epoch=tuple(int(e) for e in best_epoch),
-        best_val_loss=tuple(float(v) for v in best_val),
-        train_loss=tuple(float(v) for v in train_at_best),
+        epochs_run=fit.epoch,
+        stopped_early=not fit.active.any() and fit.epoch < config.max_epochs,
+        best_epoch=tuple(int(e) for e in fit.best_epoch),
+        best_val_loss=tuple(float(v) for v in fit.best_val),
+        train_loss=tuple(float(v) for v in fit.train_at_best),
         wall_time_s=time.perf_counter() - start,
-        n_train=n_train,
+        n_train=data.n_train,
         n_val=n_val,
-        val_loss_history=tuple(history),
+        val_loss_history=tuple(fit.history),
     )
-    return weights, biases, normalisation, report
+    return weights, biases, data.normalisation, report
+
+
+class _Split:
+    """The training and validation rows, normalised by the training split's statistics only (so
+    validation stays held out), as float32 tensors."""
+
+    def __init__(self, obs: np.ndarray, act: np.ndarray, n_val: int, rng: np.random.Generator) -> None:
+        perm = rng.permutation(obs.shape[0])
+        val_rows, train_rows = perm[:n_val], perm[n_val:]
+        obs_mean, obs_std = normaliser("observations", obs[train_rows])
+        act_mean, act_std = normaliser("actions", act[train_rows])
+        obs_scale, act_scale = input_scale(obs_std), 1.0 / act_std.astype(np.float64)
+
+        def normalised(a: np.ndarray, mean: np.ndarray, scale: np.ndarray) -> torch.Tensor:
+            return torch.from_numpy(((a - mean) * scale).astype(np.float32))
+
+        self.n_train = len(train_rows)
+        self.x_train = normalised(obs[train_rows], obs_mean, obs_scale)
+        self.y_train = normalised(act[train_rows], act_mean, act_scale)
+        self.x_val = normalised(obs[val_rows], obs_mean, obs_scale)
+        self.y_val = normalised(act[val_rows], act_mean, act_scale)
+        self.normalisation = {"obs_mean": obs_mean, "obs_std": obs_std, "act_mean": act_mean, "act_std": act_std}
+
+
+@dataclass
+class _Fit:
+    """What the early-stopped fit keeps: each member's best weights and when and how well it got them."""
+
+    best_params: list[torch.Tensor]
+    best_val: np.ndarray
+    best_epoch: np.ndarray
+    train_at_best: np.ndarray
+    active: np.ndarray
+    history: list[float] = field(default_factory=list)
+    epoch: int = 0
+
+
+def _early_stopped_fit(layers: list[tuple[torch.Tensor, torch.Tensor]], data: _Split, member_rows: np.ndarray,
+                       rng: np.random.Generator, config: EnsembleConfig,
+                       progress: Callable[[int, float], None] | None) -> _Fit:
+    """Adam over minibatches, every member in the same step, each keeping its weights of its best
+    validation loss and stopping after `patience` epochs without improvement."""
+    m = config.members
+    params = [p for layer in layers for p in layer]
+    # fused: one kernel per step instead of ~10 small ops per tensor (~15% faster here).
+    optimiser = torch.optim.Adam(params, lr=config.learning_rate, weight_decay=config.weight_decay, fused=True)
+    fit = _Fit([p.detach().clone() for p in params], np.full(m, np.inf), np.zeros(m, dtype=np.int64),
+               np.full(m, np.nan), np.ones(m, dtype=bool))
+    since_best = np.zeros(m, dtype=np.int64)
+    for epoch in range(1, config.max_epochs + 1):
+        fit.epoch = epoch
+        # Each member walks its own resample in its own order.
+        order = torch.from_numpy(rng.permuted(member_rows, axis=1))
+        train_loss = _train_epoch(layers, optimiser, data.x_train, data.y_train, order, config)
+        with torch.no_grad():
+            val_loss = _validation_loss(layers, data.x_val, data.y_val, config.activation)
+            improved = fit.active & (val_loss < fit.best_val)
+            if improved.any():
+                mask = torch.from_numpy(improved)
+                for p, best in zip(params, fit.best_params):
+                    best[mask] = p.detach()[mask]
+        fit.best_val[improved] = val_loss[improved]
+        fit.best_epoch[improved] = epoch
+        fit.train_at_best[improved] = train_loss[improved]
+        since_best[improved] = 0
+        since_best[fit.active & ~improved] += 1
+        # A member out of patience keeps stepping with the rest (cheaper than
+        # splitting the stacked weights), but its kept weights no longer change.
+        fit.active &= since_best < config.patience
+        fit.history.append(float(val_loss.mean()))
+        if progress is not None:
+            progress(epoch, fit.history[-1])
+        if not fit.active.any():
+            break
+    return fit
 
 
 def _train_epoch(

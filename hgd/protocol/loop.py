@@ -1,0 +1,89 @@
+"""One method's epochs in process, as a loop over run_epoch (library users, the benchmark and the
+tests run Algorithm 1 this way; the pipeline runs the same steps as stages)."""
+
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from hgd.algorithms.records import Records
+from hgd.algorithms.threshold import ThresholdFit
+from hgd.evaluation.config import EvalConfig
+from hgd.novice.ensemble import Ensemble, EnsembleConfig, TrainingReport
+from hgd.protocol.config import ExpertSetup, MethodSetup, ProtocolConfig
+from hgd.protocol.steps import (
+    Progress,
+    aggregate,
+    rollout_epoch,
+    threshold_of,
+    train_novice,
+    training_seed,
+)
+from hgd.world.config import WorldConfig
+
+
+@dataclass
+class Epoch:
+    """What epoch i of a method leaves: D_i and I_i (every step taken), D after it, N_{i+1}."""
+
+    rollout: Records
+    dataset: Records
+    novice: Ensemble
+    report: TrainingReport
+
+
+def run_epoch(
+    world: WorldConfig, setup: ExpertSetup, method: MethodSetup, protocol: ProtocolConfig, ensemble: EnsembleConfig,
+    novice: Ensemble, dataset: Records, epoch: int, seed: int, *, rollout: Records | None = None,
+    progress: Progress | None = None, history: Sequence[Records] = (), start_set: EvalConfig | None = None,
+) -> Epoch:
+    """Epoch i of Algorithm 1: roll out pi_i = gate ? expert : N_i (or take `rollout`, a person's
+    session's records), D <- D u D_i, N_{i+1} <- fit on D with the epoch's ensemble seed.
+    history: this method's rollouts of epochs 1..i-1 (read by thriftydagger's risk model only);
+    start_set: S's settings for protocol.starts = random (the evaluation config's)."""
+    if rollout is None:
+        rollout = rollout_epoch(world, setup, method, novice, epoch, labels=protocol.labels_per_epoch, starts=protocol.starts,
+                                max_steps=protocol.max_steps_per_epoch, seed=seed, progress=progress,
+                                dataset=dataset, history=history, start_set=start_set)
+    dataset = aggregate([dataset, rollout])
+    config = dataclasses.replace(ensemble, seed=training_seed(seed, method.name, epoch))
+    trained, report = train_novice(dataset, config)
+    return Epoch(rollout, dataset, trained, report)
+
+
+@dataclass
+class MethodRun:
+    method: str
+    novices: list[Ensemble]  # N_1 .. N_{K+1}
+    label_counts: list[int]  # |D| each novice was trained on
+    rollouts: list[Records]  # every step of epochs 1..K
+    threshold: ThresholdFit | None
+    timings: dict[str, float]
+
+
+def run_method(
+    world: WorldConfig, setup: ExpertSetup, method: MethodSetup, protocol: ProtocolConfig, ensemble: EnsembleConfig,
+    seed_data: Records, first_novice: Ensemble, seed: int,
+    on_epoch: Callable[[int, Epoch], None] | None = None, start_set: EvalConfig | None = None,
+) -> MethodRun:
+    """Algorithm 1 for one method: epochs 1..K from the shared N_1 (trained on D_BC), as a loop
+    over run_epoch; on_epoch(i, epoch) sees each epoch's result (to persist it); start_set: S's
+    settings for protocol.starts = random."""
+    timings = {"epoch_s": 0.0}
+    novices, rollouts, counts = [first_novice], [], [seed_data.n_labels]
+    dataset = seed_data
+    for i in range(1, protocol.epochs + 1):
+        t0 = time.perf_counter()
+        result = run_epoch(world, setup, method, protocol, ensemble, novices[-1], dataset, i, seed,
+                           history=tuple(rollouts), start_set=start_set)
+        timings["epoch_s"] += time.perf_counter() - t0
+        dataset = result.dataset
+        rollouts.append(result.rollout)
+        novices.append(result.novice)
+        counts.append(dataset.n_labels)
+        if on_epoch is not None:
+            on_epoch(i, result)
+    return MethodRun(method.name, novices, counts, rollouts, threshold_of(method, rollouts), timings)
