@@ -77,9 +77,8 @@ def run(ctx: StageContext) -> dict:
         write_bytes(out / name, buffer.getvalue())
         return name
 
-    curves = {m: [{**p, **{f"{k}_se": p.get(f"{k}_ci95", 0.0) for k in ("collision_rate", "departure_rate")}}
-                                for p in d["learning_curve"]] for m, d in results["methods"].items()}
-    figures = {"curves": save(learning_curves_figure(curves), "learning_curves.png")}
+    curves = {m: d["learning_curve"] for m, d in results["methods"].items()}
+    figures = {"curves": save(learning_curves_figure(curves, error="ci95"), "learning_curves.png")}
     first = layout.for_seed(results["seeds"][0])  # per-seed figures show the first training seed
     world = C.world(cfg)
     figures["trajectories"] = save(trajectories_figure(

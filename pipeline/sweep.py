@@ -61,11 +61,9 @@ class SweepTracking(Callback):
         table, summary, curves = summarise(sweep_dir)
         write_text(sweep_dir / "summary.md", table + "\n![learning curves](learning_curves.png)\n")
         write_json(sweep_dir / "summary.json", {"final": summary, "learning_curves": curves})
-        # error bars: 95 % CI half-widths across seeds, in the figure's error-bar slots
-        # a group that is just a method is drawn in that method's style
+        # error bars: 95 % CI half-widths across seeds; a group that is just a method is drawn in that method's style
         label = {g: g.removeprefix("method=") if g.startswith("method=") and " " not in g else g for g in curves}
-        figure = learning_curves_figure({label[g]: [{**p, **{f"{k}_se": p.get(f"{k}_ci95", 0.0) for k in ("collision_rate", "departure_rate")}}
-                                                    for p in points] for g, points in curves.items()})
+        figure = learning_curves_figure({label[g]: points for g, points in curves.items()}, error="ci95")
         buffer = io.BytesIO()
         figure.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
         write_bytes(sweep_dir / "learning_curves.png", buffer.getvalue())

@@ -54,12 +54,15 @@ def _column(points: Sequence[Mapping[str, float]], key: str) -> np.ndarray:
 
 
 def learning_curves_figure(
-    curves: Mapping[str, Sequence[Mapping[str, float]]], paper: Mapping[str, Sequence[Mapping[str, float]]] | None = None
+    curves: Mapping[str, Sequence[Mapping[str, float]]], paper: Mapping[str, Sequence[Mapping[str, float]]] | None = None,
+    error: str = "se",
 ) -> Figure:
     """Figs. 3-4: road-departure rate (left) and collision rate (right), per metre, against the
-    number of expert labels each novice was trained on; one line per method with standard-error
-    bars. curves[method] is a list of points {labels, collision_rate, departure_rate,
-    collision_rate_se, departure_rate_se}; `paper`, in the same form (SE optional), is drawn
+    number of expert labels each novice was trained on; one line per method with error bars, the
+    points' `<rate>_<error>` values: "se" (a standard error, as evaluation points carry) or "ci95"
+    (a 95 % interval's half-width, as results.json's curves over seeds carry). curves[method] is a
+    list of points {labels, collision_rate, departure_rate, collision_rate_<error>,
+    departure_rate_<error>}; `paper`, in the same form (error bars optional), is drawn
     dashed without markers for comparison. The methods' points are offset along the label axis
     by CURVE_OFFSET of its span per method (centred), so that none hides another where they
     coincide (N_1 is every method's)."""
@@ -73,11 +76,11 @@ def learning_curves_figure(
         for i, (method, points) in enumerate(curves.items()):
             name, colour, marker = _style(method, i)
             shift = (i - (len(curves) - 1) / 2) * step
-            ax.errorbar(_column(points, "labels") + shift, _column(points, key), yerr=_column(points, f"{key}_se"),
+            ax.errorbar(_column(points, "labels") + shift, _column(points, key), yerr=_column(points, f"{key}_{error}"),
                         color=colour, marker=marker, capsize=3, label=name)
         for i, (method, points) in enumerate((paper or {}).items()):
             name, colour, _ = _style(method, i)
-            se = _column(points, f"{key}_se")
+            se = _column(points, f"{key}_{error}")
             ax.errorbar(_column(points, "labels"), _column(points, key), yerr=None if np.all(np.isnan(se)) else se,
                         color=colour, linestyle="--", alpha=0.6, capsize=2, label=f"{name} (paper)")
         ax.set_xlabel("Expert labels")
