@@ -64,7 +64,7 @@ def main() -> None:
           f"(target <= 60 s); best threshold {sweep['best_threshold']:.4g} "
           f"(micro F1 {max(sweep['micro_f1']):.3f})")
 
-    layouts = fixed_layouts(world, config.curve_layouts, config.layout_seed)
+    layouts = fixed_layouts(world, config.curve_starts, config.layout_seed)
     point, t = timed(lambda: learning_curve_point(novice, world, layouts))
     print(f"learning_curve_point, {len(layouts)} layouts x {world.road_length:.0f} m: {t:.2f} s "
           f"({point['metres']:.0f} m, {point['collisions']} collisions, {point['departures']} departures)")

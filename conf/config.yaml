@@ -5,10 +5,11 @@ defaults:
   - schema/env@env
   - schema/novice@novice
   - schema/method@method
-  - schema/methods@methods
+  - schema/schedule@schedule
   - schema/protocol@protocol
   - schema/eval@eval
   - schema/tracking@tracking
+  - schema/robot@robot
   - env: default
   - expert: human
   - novice: default

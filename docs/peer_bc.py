@@ -88,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     world = dataclasses.replace(WorldConfig(), road_length=args.road_length)
-    config = dataclasses.replace(EvalConfig(), curve_layouts=args.layouts)
+    config = dataclasses.replace(EvalConfig(), curve_starts=args.layouts)
     if args.dataset is not None:
         d_bc = Records.from_bytes(args.dataset.read_bytes(), source=str(args.dataset)).labelled_only()
     else:

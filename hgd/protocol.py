@@ -35,13 +35,7 @@ from hgd.experts.gate import GateConfig
 from hgd.experts.human import HumanConfig, SimulatedHuman
 from hgd.experts.scripted import ExpertConfig, ScriptedExpert
 from hgd.novice.ensemble import Ensemble, EnsembleConfig, TrainingReport
-from hgd.person.config import (
-    PERSON_KINDS,
-    JoystickConfig,
-    KeyboardConfig,
-    default_input,
-    input_type,
-)
+from hgd.person.config import PERSON_KINDS, JoystickConfig, KeyboardConfig, default_input, input_type
 from hgd.validate import SEED_MAX, Range, check_number, check_ranges, number
 from hgd.world.config import WorldConfig
 from hgd.world.sim import WeaveSim

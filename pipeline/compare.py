@@ -1,9 +1,10 @@
 """Stage `compare`: Bhattacharyya distance of each method's steering to the expert's, on matched
 drives (python -m pipeline.compare).
 
-Each method's final novice drove the final test episodes (stage evaluate:
-hgd.evaluation.driving.final_episodes, the same layouts, starts and step caps for every
-method and training seed). Two references drive the same episodes: the simulated person of
+Each method's final novice drove the paper drive's test episodes (stage evaluate's drives.npz:
+hgd.evaluation.episodes.final_episodes, the same layouts, starts and step caps for every
+method and training seed; the paper's Bhattacharyya metric is on its 5,000-sample drive, so
+ours is on that drive, not on the eval.final_starts test starts, whose steering is not kept). Two references drive the same episodes: the simulated person of
 the config (expert.human; for a person-collected run, the simulated person its config holds) and
 the person of the `ideal` preset (conf/expert/ideal.yaml: no delay, noise or overcorrection), both
 with the config's pi_H (expert.driver). Each

@@ -1,18 +1,22 @@
 """Stage `evaluate`: learning curve and driving performance of one method (python -m pipeline.evaluate method=M).
 
 Learning curve (paper Figs. 3-4): every novice N_1 .. N_{K+1} of the method drives the
-same fixed episodes (hgd.evaluation.driving.curve_episodes) without intervention; rates
-per metre against the labels it was trained on. Driving performance (Table II): the final
-novice on other fixed episodes (final_episodes), totals over the first eval.final_samples
-samples; its drives (Records) are kept for the trajectory plots and the steering
-comparison. The episodes start where eval.starts says (random: in the set S, nominal: the
-lane centre) and are the same for every method, training seed and the expert (compare).
+same eval.curve_starts test starts (hgd.evaluation.episodes.curve_episodes, each drive capped at
+eval.drive_s) without intervention; rates per metre against the labels it was trained on.
+Driving performance: the final novice from eval.final_starts test starts (start_episodes; the
+curves' are their first), the table and the verdicts; and the paper's own drive (final_episodes:
+eval.final_layouts layouts, totals over the first eval.final_samples samples), a paper-comparable
+row whose drives (Records) are kept for the trajectory plots and the steering comparison (the
+paper's Bhattacharyya is on that drive). The episodes start where eval.starts says (random: in
+the set S, nominal: the lane centre) and are the same for every method, training seed and the
+expert (compare).
 
 Writes, in the seed's evaluation folder: curve.json (a list of points, one per novice:
-labels and the keys of learning_curve_point), final.json (driving.summarise of the test
-drives), drives.npz (the test drives as Records), training.json (the method's data-gathering
-rollouts of epochs 1..K: hgd.algorithms.burden.training_summary, for the report's training
-table).
+labels and the keys of learning_curve_point), final.json (driving.summarise of the drives from
+the test starts, with "per_start": driving.per_start of them, and "paper_drive": summarise of the
+paper's drive), drives.npz (the paper drive as Records), training.json (the method's
+data-gathering rollouts of epochs 1..K: hgd.algorithms.burden.training_summary, for the report's
+training table).
 """
 
 from __future__ import annotations
@@ -24,6 +28,8 @@ from hgd.evaluation.driving import (
     driving_performance,
     final_episodes,
     learning_curve_point,
+    per_start,
+    start_episodes,
 )
 from pipeline import config as C
 from pipeline.atomic import write_bytes, write_json
@@ -49,16 +55,18 @@ def run(ctx: StageContext, method: str) -> dict:
             for key in SERIES:
                 ctx.log_series(f"curve.{method}.{key}", point[key], step=n_labels)
 
-    episodes = final_episodes(world, ev)
-    with ctx.progress(len(episodes), f"evaluate {method}: test drives", unit="drive") as bar:
-        final, drives = driving_performance(novices[-1], world, episodes, ev, progress=lambda k: bar.update(k - bar.n))
+    starts, paper = start_episodes(world, ev), final_episodes(world, ev)
+    with ctx.progress(len(starts) + len(paper), f"evaluate {method}: test drives", unit="drive") as bar:
+        final, tests = driving_performance(novices[-1], world, starts, ev, progress=lambda k: bar.update(1))
+        paper_drive, drives = driving_performance(novices[-1], world, paper, ev, progress=lambda k: bar.update(1))
+    final = {**final, "per_start": per_start(tests, world, ev, starts), "paper_drive": paper_drive}
     rollouts = Records.concatenate([ctx.rollout(method, i) for i in range(1, epochs + 1)])
     out = layout.evaluation(method)
     write_json(out / "training.json", training_summary(rollouts, world.dt))
     write_json(out / "curve.json", curve)
     write_json(out / "final.json", final)
     write_bytes(out / "drives.npz", drives.to_bytes())
-    return {"final": final, "learning_curve_last": curve[-1], "labels_final": labels[-1]}
+    return {"final": {k: v for k, v in final.items() if k != "per_start"}, "learning_curve_last": curve[-1], "labels_final": labels[-1]}
 
 
 if __name__ == "__main__":

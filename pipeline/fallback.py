@@ -1,13 +1,14 @@
 """Stage `fallback`: the paper's future work at test time (python -m pipeline.fallback method=M).
 
-The method's final novice drives the final test episodes (stage evaluate's, the same for every
-method and seed) under a doubt-gated hierarchical controller (hgd.evaluation.fallback): above
+The method's final novice drives the paper drive's test episodes (hgd.evaluation.episodes
+.final_episodes: eval.final_layouts layouts, eval.final_samples samples in all, the same for every
+method and seed; kept small, as the expert fallback's drives are not batched) under a doubt-gated hierarchical controller (hgd.evaluation.fallback): above
 multiple x tau a fallback takes over, below min(1, multiple) x tau (after eval.fallback_hold_s)
 it hands back. tau is this training seed's learned HG-DAgger threshold (the only learned risk
 threshold, applied to every method's novice). Both fallbacks -- "brake" (a stop in lane) and
 "expert" (the ideal scripted expert as a safety driver) -- over the multiples of
 eval.fallback_multiples and at eval.fallback_tau_multiple. The novice alone is stage evaluate's
-final.json (the same drives: a fallback that never engages changes nothing).
+final.json paper_drive (the same drives: a fallback that never engages changes nothing).
 
 Writes, in the seed's fallback folder of the method: fallback.json {tau, hold_s, tau_multiple,
 curves: {brake: [point per multiple], expert: [...]}, at_multiple: {brake: point, expert: point}},

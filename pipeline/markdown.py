@@ -30,6 +30,13 @@ def interval(s: dict | None) -> str:
     return fmt(s.get("mean")) + (f" [{fmt(ci[0])}, {fmt(ci[1])}]" if ci else "")
 
 
+def intervals(s: dict | None) -> str:
+    """mean [lo, hi] {lo, hi}: a seed summary's Student-t interval over seeds and, where it has
+    one, its two-level bootstrap over seeds and starts (``ci_starts``) in braces."""
+    boot = (s or {}).get("ci_starts")
+    return interval(s) + (f" {{{fmt(boot[0])}, {fmt(boot[1])}}}" if boot else "")
+
+
 def table(header: list[str], rows: list[list[Any]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(c if isinstance(c, str) else fmt(c) for c in row) + " |" for row in rows]

@@ -32,7 +32,7 @@ from pipeline import config as C
 from pipeline.atomic import write_bytes, write_json, write_text
 from pipeline.common import StageContext, run_stage
 from pipeline.config import ROOT
-from pipeline.markdown import interval, table
+from pipeline.markdown import interval, intervals, table
 from pipeline.readers import read_json, read_records
 from pipeline.report_beyond import fallback_section, robot_section
 from pipeline.report_study import study_section
@@ -132,8 +132,10 @@ def render(results: dict, paper: dict, figures: dict[str, str], cfg, *, main_job
         "",
         f"Training seeds {', '.join(map(str, seeds))} (each reruns the whole protocol: expert data, training, "
         f"evaluation); evaluation layouts and starts from eval.layout_seed {results['layout_seed']}, the same for every "
-        f"method and seed. Every figure is the mean over seeds with its 95 % Student-t interval in brackets "
-        f"(clipped at 0 for non-negative quantities; n/a with one seed). Config sha256 `{results['config_sha256'][:16]}`, "
+        f"method and seed. Every figure is the mean over seeds with its 95 % Student-t interval over the seeds in "
+        f"brackets, the test starts held fixed (clipped at 0 for non-negative quantities; n/a with one seed); in the "
+        f"final novices' table the braces beside it hold the 95 % two-level bootstrap over the seeds and, within each, "
+        f"over its test starts, which adds the error of having drawn the starts from S. Config sha256 `{results['config_sha256'][:16]}`, "
         f"git commit `{results['git_commit'][:12]}`. Paper figures are from Kelly et al. (ICRA 2019); its Table II "
         "was measured on a test vehicle, ours in simulation.",
         "",
@@ -173,13 +175,27 @@ def render(results: dict, paper: dict, figures: dict[str, str], cfg, *, main_job
               "at random from its set S, training rollouts from the env's default lane-centre start (its procedure "
               "names no other), and a permitted set that contains the expert's own driving (heading limit "
               f"{cfg.expert.gate.max_heading} rad: the expert's lane changes reach 0.364 rad).", "", *study_section()]
+    ev = cfg.eval
+    starts = next((e.get("starts") for d in results["methods"].values() for e in d["final"].values()
+                   if e.get("starts") is not None), None)
     lines += ["## Driving performance of the final novices (paper Table II)", "",
-              "Totals over the first samples of the fixed test layouts, per seed; Bhattacharyya distance of the executed "
-              "steering angles to the simulated human's own steering on the same starts and layouts (and to the ideal "
-              "expert's).", ""]
-    lines += [table(["method", *(label for _, label in FINAL_COLUMNS)],
-                    [[display_name(m), *(interval(results["methods"][m]["final"].get(k)) for k, _ in FINAL_COLUMNS)]
-                     for m in methods]
+              f"Each seed's final novice from {starts} test starts (eval.final_starts), each on its own fixed layout "
+              f"and drawn from S, each drive capped at eval.drive_s = {ev.drive_s:g} s; totals and rates over all of "
+              "its drives. The verdicts rest on these drives. [brackets]: 95 % Student-t over training seeds, the "
+              "starts held fixed; {braces}: 95 % two-level bootstrap over the seeds and, within each, over its starts. "
+              "The Bhattacharyya distances are the paper drive's (below).", ""]
+    lines += [table(["method", *(label for k, label in FINAL_COLUMNS if not k.startswith("bhattacharyya"))],
+                    [[display_name(m), *(intervals(results["methods"][m]["final"].get(k))
+                                         for k, _ in FINAL_COLUMNS if not k.startswith("bhattacharyya"))]
+                     for m in methods]), ""]
+    lines += [f"The paper's drive, as its own row: totals over the first {ev.final_samples:,} samples of "
+              f"{ev.final_layouts} fixed test layouts per seed (eval.final_samples, eval.final_layouts), the drive the "
+              "paper's Table II reports; Bhattacharyya distance of the executed steering angles to the simulated "
+              "human's own steering on the same starts and layouts (and to the ideal expert's). [brackets]: 95 % "
+              f"Student-t over training seeds, the {ev.final_layouts} starts held fixed.", ""]
+    paper_rows = [[display_name(m), *(interval((results["methods"][m].get("paper_drive") or {}).get(k))
+                                      for k, _ in FINAL_COLUMNS)] for m in methods]
+    lines += [table(["method", *(label for _, label in FINAL_COLUMNS)], paper_rows
                     + [[f"{REFERENCE[r]} (reference)", *(interval(row.get(k)) if k in row else "–" for k, _ in FINAL_COLUMNS)]
                        for r, row in results.get("reference", {}).items()]), ""]
     lines += [table(["paper (vehicle)", "collisions /m", "departures /m", "Bhattacharyya"],

@@ -64,11 +64,12 @@ def robot_section(results: dict, cfg: Any = None) -> list[str]:
 
 
 def _thresholds(cfg: Any) -> str:
-    """'(EnsembleDAgger's tau_d = ..., ...)' from the robot-gated methods' settings, or '' without them."""
-    methods = {} if cfg is None else (cfg.get("methods") or {})
-    keys = [(m, k) for m, k in (("ensembledagger", "tau_doubt"), ("ensembledagger", "tau_discrepancy"),
-                                ("thriftydagger", "alpha")) if (methods.get(m) or {}).get("robot")]
-    return "(" + ", ".join(f"methods.{m}.robot.{k} = {fmt(float(methods[m]['robot'][k]))}" for m, k in keys) + ")" if keys else ""
+    """'(EnsembleDAgger's tau_d = ..., ...)' from the config's robot section, or '' without one."""
+    robot = None if cfg is None else cfg.get("robot")
+    if not robot:
+        return ""
+    return (f"(robot.tau_doubt = {fmt(float(robot.tau_doubt))}, robot.tau_discrepancy = "
+            f"{fmt(float(robot.tau_discrepancy))}, robot.alpha = {fmt(float(robot.alpha))})")
 
 
 def fallback_section(results: dict, figure: str | None, hold_note: str = "") -> list[str]:
@@ -84,7 +85,8 @@ def fallback_section(results: dict, figure: str | None, hold_note: str = "") -> 
     first = next(iter(methods.values()))["fallback"]
     k = first["tau_multiple"]
     lines = ["## A doubt-gated fallback at test time (the paper's future work)", "",
-             f"The final novice drives Table II's test episodes; whenever its doubt exceeds {fmt(k)} × τ a fallback "
+             f"The final novice drives the paper drive's test episodes (its own paper-comparable row of the driving "
+             f"table, a small set: the fallback's expert drives are not batched); whenever its doubt exceeds {fmt(k)} × τ a fallback "
              f"takes over, and it hands back once the doubt is below min(1, multiple) × τ and it has driven at least "
              f"{fmt(first['hold_s'])} s (eval.fallback_hold_s{hold_note}). τ is the training "
              "seed's learned HG-DAgger threshold, the only learned risk threshold, applied to every method's novice. "
@@ -93,8 +95,9 @@ def fallback_section(results: dict, figure: str | None, hold_note: str = "") -> 
              f"safety driver). The headline multiple is {fmt(k)} (eval.fallback_tau_multiple; 1 is the learned τ "
              "itself, the edge of the paper's P̂); Figure 6 shows the other multiples.", ""]
     rows = []
+    alone = {m: d.get("paper_drive", d["final"]) for m, d in methods.items()}  # the same episodes' drive
     for m, d in methods.items():
-        rows.append([display_name(m), "none (the novice alone)", *(interval(d["final"].get(key)) for key, _ in RATES), "0"])
+        rows.append([display_name(m), "none (the novice alone)", *(interval(alone[m].get(key)) for key, _ in RATES), "0"])
         for name in ("brake", "expert"):
             at = d["fallback"][name]["at_multiple"]
             rows.append([display_name(m), name, *(interval(at.get(key)) for key, _ in RATES),
@@ -105,7 +108,7 @@ def fallback_section(results: dict, figure: str | None, hold_note: str = "") -> 
         for name in ("expert", "brake"):
             at = d["fallback"][name]["at_multiple"]
             parts.append(f"with the {name} fallback " + ", ".join(
-                difference(label, at.get(key), d["final"].get(key), side="greater" if key == "progress" else "less")
+                difference(label, at.get(key), alone[m].get(key), side="greater" if key == "progress" else "less")
                 for key, label in RATES))
         lines.append(f"- **{display_name(m)}** (fallback − alone, paired over seeds): " + "; ".join(parts) + ".")
     lines.append("")

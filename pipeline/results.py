@@ -2,7 +2,14 @@
 
 results.json (the contract outside checks rely on):
   seeds                               the training seeds, in order
-  methods.<m>.final.<metric>          {"mean", "ci": [lo, hi] | null, "per_seed": [...], "n"}
+  methods.<m>.final.<metric>          {"mean", "ci": [lo, hi] | null, "per_seed": [...], "n", "starts",
+                                      "ci_starts"}: the final novice from eval.final_starts test starts per
+                                      seed (hgd.evaluation.episodes.start_episodes; the Bhattacharyya
+                                      distances: the paper drive's); starts: test starts per seed;
+                                      ci_starts (counts, metres, rates, progress): the two-level bootstrap
+  methods.<m>.paper_drive.<metric>    the same keys for the paper's drive (final_episodes: eval.final_layouts
+                                      layouts, totals over the first eval.final_samples samples), the
+                                      row to set beside the paper's Table II
   methods.<m>.learning_curves         per seed, the learning curve N_1..N_{K+1}
   methods.<m>.learning_curve          mean over seeds, epoch by epoch, with 95 % half-widths
   methods.<m>.training.<metric>       data-gathering rollouts: labels, expert share, takeovers, ...
@@ -18,8 +25,11 @@ results.json (the contract outside checks rely on):
                                       numbers (each paired comparison with its verdict, diff, ci90, margin,
                                       p_improvement {mean, ci} and seeds_needed when undecided), sentence
   equivalence                         {rule, margins}: the equivalence margins δ the claims used (eval.equivalence_*)
-Intervals: hgd.evaluation.stats (95 % Student-t over seeds, clipped at 0 for non-negative
-quantities, null with fewer than two seeds).
+  intervals                           {ci, ci_starts, bootstrap}: what each interval covers, in words
+Intervals: hgd.evaluation.stats -- ci: 95 % Student-t over training seeds with the test starts held
+fixed (clipped at 0 for non-negative quantities, null with fewer than two seeds); ci_starts: the
+95 % two-level percentile bootstrap over the seeds and, within each, over its starts
+(stats.nested_bootstrap), which adds the error of drawing the starts from S.
 """
 
 from __future__ import annotations
@@ -32,7 +42,7 @@ from omegaconf import DictConfig
 from hgd.algorithms.methods import ALL_METHODS, PAPER_METHODS
 from hgd.evaluation.claims import CLAIMS, claims
 from hgd.evaluation.config import equivalence_margins
-from hgd.evaluation.stats import ratio_summary, seed_summary
+from hgd.evaluation.stats import BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, nested_bootstrap, ratio_summary, seed_summary
 from hgd.evaluation.verdicts import EQUIVALENCE_RULE
 from pipeline import config as C
 from pipeline.layout import Layout
@@ -42,6 +52,20 @@ from pipeline.stages import made_by
 SAFETY_KEYS = ("collision_rate", "departure_rate", "departure_duration_s")
 SIGNED = ("bhattacharyya_diff",)  # quantities that may be negative (none of the final metrics today)
 FRACTIONS = ("progress", "expert_share", "fallback_share")  # intervals clipped at 1 as well as 0
+# a final metric's per-seed value from its per-start values (driving.per_start): (numerator,
+# denominator or None for a sum, the denominator's floor: summarise's stall_rate floors metres at 1 m)
+FROM_STARTS = {"collisions": ("collisions", None, 0.0), "departures": ("departures", None, 0.0),
+               "stalls": ("stalls", None, 0.0), "metres": ("metres", None, 0.0), "samples": ("samples", None, 0.0),
+               "collision_rate": ("collisions", "metres", 0.0), "departure_rate": ("departures", "metres", 0.0),
+               "stall_rate": ("stalls", "metres", 1.0), "progress": ("covered", "nominal", 0.0)}
+BHATTACHARYYA = ("bhattacharyya", "bhattacharyya_ideal")  # compare.json's, on the paper drive
+INTERVALS = {
+    "ci": "95 % Student-t interval of the mean over training seeds, each seed's value on its fixed test "
+          "starts (the starts held fixed: it leaves out the error of drawing them)",
+    "ci_starts": "95 % two-level percentile bootstrap of the mean over training seeds: the seeds resampled, and "
+                 "within each seed drawn its test starts resampled (the seed spread and the start-sampling error)",
+    "bootstrap": {"resamples": BOOTSTRAP_RESAMPLES, "seed": BOOTSTRAP_SEED},
+}
 
 
 def _number(v: Any) -> bool:
@@ -65,6 +89,31 @@ def _bhattacharyya(compare: dict, method: str) -> dict[str, float | None]:
     if isinstance(entry, dict):
         return {k: _value(entry.get(k)) for k in ("bhattacharyya", "bhattacharyya_ideal")}
     return {"bhattacharyya": _value(entry), "bhattacharyya_ideal": None}
+
+
+def final_summaries(finals: list[dict], paper_starts: int) -> dict[str, dict]:
+    """over_seeds of the final novices' per-seed summaries (final.json with the Bhattacharyya
+    distances), each with ``starts`` (test starts per seed: the fewest of any seed; the paper drive's
+    eval.final_layouts for the Bhattacharyya distances) and, where per-start values make it,
+    ``ci_starts`` (stats.nested_bootstrap over seeds and starts)."""
+    out = over_seeds(finals)
+    per = [f.get("per_start") for f in finals]
+    counts = [len(p.get("metres", [])) for p in per if isinstance(p, dict)]
+    starts = min(counts) if len(counts) == len(finals) else None
+    for key, entry in out.items():
+        entry["starts"] = paper_starts if key in BHATTACHARYYA else starts
+        if key in FROM_STARTS and starts is not None:
+            num, den, floor = FROM_STARTS[key]
+            entry["ci_starts"] = nested_bootstrap([p[num] for p in per], None if den is None else [p[den] for p in per],
+                                                  floor=floor)
+    return out
+
+
+def paper_summaries(finals: list[dict], paper_starts: int) -> dict[str, dict]:
+    """over_seeds of the paper drive's per-seed summaries (final.json's paper_drive, with the
+    Bhattacharyya distances, which are on it), each with ``starts``: eval.final_layouts."""
+    rows = [{**f["paper_drive"], **{k: f.get(k) for k in BHATTACHARYYA if k in f}} for f in finals]
+    return {k: {**v, "starts": paper_starts} for k, v in over_seeds(rows).items()}
 
 
 def mean_curve(curves: list[list[dict]]) -> list[dict]:
@@ -98,7 +147,8 @@ def gather(cfg: DictConfig, layout: Layout) -> dict[str, Any]:
     if not methods:
         raise MissingArtifact(f"no evaluation under {layout.root / 'eval'}: run the evaluate stages first")
     compares = [read_json(v.compare, made_by("compare")) for v in views]
-    out: dict[str, Any] = {"seeds": seeds, "methods": {}}
+    out: dict[str, Any] = {"seeds": seeds, "methods": {}, "intervals": INTERVALS}
+    paper_starts = int(C.evaluation(cfg).final_layouts)
     claim_input: dict[str, Any] = {"seeds": seeds, "methods": {}}
     for m in methods:
         finals, curves, training = [], [], []
@@ -108,7 +158,8 @@ def gather(cfg: DictConfig, layout: Layout) -> dict[str, Any]:
             curves.append(read_json(v.evaluation(m) / "curve.json", made_by("evaluation", m)))
             training.append(read_json(v.evaluation(m) / "training.json", made_by("evaluation", m)))
         out["methods"][m] = {
-            "final": over_seeds(finals),
+            "final": final_summaries(finals, paper_starts),
+            **({"paper_drive": paper_summaries(finals, paper_starts)} if all("paper_drive" in f for f in finals) else {}),
             "learning_curves": curves,
             "learning_curve": mean_curve(curves),
             "training": over_seeds(training),

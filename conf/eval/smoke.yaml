@@ -2,7 +2,8 @@
 defaults:
   - paper
   - _self_
-curve_layouts: 2
+curve_starts: 2
+final_starts: 4
 final_layouts: 2
 final_samples: 300
 safety_samples: 4

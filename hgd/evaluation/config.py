@@ -24,11 +24,24 @@ MAX_HALF_WIDTH = LANES * next(f for f in fields(WorldConfig) if f.name == "lane_
 class EvalConfig:
     # Every number has a range (checked in __post_init__, hgd.validate; a bool is not a number).
     # Counts are bounded where they drive time or memory, far above the paper's values.
-    # learning curves (Figs. 3-4): every epoch's novice on the same fixed layouts and starts
-    curve_layouts: int = number(8, 1, 10_000)  # [1, 10,000]: one test drive per layout, epoch and policy
+    # test starts (issue 21: five starts misstate the rates 2-3x): the learning curves and the final
+    # novices' table (and the verdicts) drive N starts, each on its own fixed layout of layout_seed,
+    # the same for every method, training seed and the expert (hgd.evaluation.episodes); the curves'
+    # starts are the first curve_starts of the table's
+    curve_starts: int = number(40, 1, 10_000)  # [1, 10,000]: one test drive per start, epoch and policy
+    final_starts: int = number(100, 1, 10_000)  # [1, 10,000] test drives of each final novice
+    # s, (0, 3600]: each of those drives is capped at this long. Rule: long enough to pass several
+    # obstacles at the nominal speed: 30 s at env.initial_speed 4.5 m/s is 135 m, 4-5 obstacles at
+    # 30 m spacing (a start lies before the second). Cost: 300 steps a drive, so 30,000 steps per
+    # final novice and at most 40 x 300 x (K + 1) = 72,000 per method's curve (K = 5), against ~2,200 a
+    # drive to the road's end: measured, one evaluate stage's drives and starts take ~9 s (before: ~16 s
+    # for 8 full-road curve drives), a third of it drawing the 105 starts' recovery checks
+    drive_s: float = number(30.0, 0, 3600, low_open=True)
     # [0, 2**31 - 1]; fixed layouts, shared by every policy and training seed
     layout_seed: int = number(20190520, 0, SEED_MAX)
-    # driving performance (Table II): final novices on fixed layouts, totals over the first samples
+    # the paper's drive (Table II), kept as its own paper-comparable row: the final novices on
+    # final_layouts fixed layouts of layout_seed + 1, totals over the first final_samples samples;
+    # also the drives of the Bhattacharyya comparison (the paper's is on them) and of the fallback
     final_layouts: int = number(5, 1, 10_000)  # [1, 10,000], and <= final_samples
     final_samples: int = number(5000, 1, 10_000_000)  # [1, 10 million] steps in all, per novice
     # where test drives start: "random" = one initialisation in S per layout (hgd.evaluation.driving

@@ -10,14 +10,8 @@ Records, rollout j being episode j. A novice's drives are stepped together
 (`drive_together`, on hgd.world.batch.BatchSim), which gives collect's Records byte for
 byte in a fraction of the time once there are tens of them (benchmarks/bench_batch.py).
 
-A *fixed layout* is a pair (road_seed, start_lane): the road is `road(world, road_seed)`
-(the road WeaveSim.reset(seed=road_seed) draws). Its start is, by eval.starts,
-  nominal: `lane_start` -- (ego_start_x, the lane's centre, heading 0, initial_speed);
-  random:  `random_start` -- an initialisation in the paper's set S (hgd.evaluation.starts.in_s)
-           near the start of that road that the expert recovers from, drawn from the road seed alone.
-Either way the episodes depend on (world, eval settings) only, so every policy, every
-training seed and the expert's reference drives meet "the same eight randomly selected
-obstacle configurations and initializations" (paper Sec. IV-A).
+The episodes (which roads, starts and step caps) are hgd.evaluation.episodes' (re-exported here):
+the same for every policy, training seed and the expert's reference drives.
 
 Summaries (`summarise`) pool a set of drives: counts, per-metre rates, stalls, metres,
 mean speed and progress (see `summarise` for the definitions).
@@ -36,78 +30,22 @@ from hgd.algorithms.records import COLUMNS, Records
 from hgd.algorithms.rollout import NAN_ACTION, Episode, collect
 from hgd.errors import ConfigError, DataError
 from hgd.evaluation.config import EvalConfig
+from hgd.evaluation.episodes import (  # noqa: F401  (re-exported: the drives' episodes)
+    curve_episodes,
+    drive_steps,
+    final_episodes,
+    fixed_episodes,
+    fixed_layouts,
+    lane_start,
+    road,
+    start_episodes,
+)
 from hgd.evaluation.metrics import EventSummary, event_summary, mean_and_se
-from hgd.evaluation.starts import random_start
 from hgd.world.batch import BatchSim
-from hgd.world.config import LANES, WorldConfig
-from hgd.world.layout import Layout, random_layout
+from hgd.world.config import WorldConfig
 from hgd.world.sim import WeaveSim
 
 Progress = Callable[[int], None]
-Pose = tuple[float, float, float, float]
-
-
-def road(world: WorldConfig, road_seed: int) -> Layout:
-    """The random road of `road_seed`: the same layout `WeaveSim.reset(seed=road_seed)` draws."""
-    return random_layout(world, np.random.default_rng(int(road_seed)))
-
-
-def lane_start(world: WorldConfig, lane: int) -> Pose:
-    """The default start in `lane`: (ego_start_x, lane centre, 0, initial_speed)."""
-    if lane not in range(LANES):
-        raise ConfigError(f"start lane must be 0 (left) or 1 (right), got {lane!r}")
-    return (world.ego_start_x, world.lane_center(lane), 0.0, world.initial_speed)
-
-
-def fixed_layouts(world: WorldConfig, n: int, seed: int) -> list[tuple[int, int]]:
-    """n fixed test layouts (road_seed, start_lane), a pure function of (n, seed).
-
-    Pair i is drawn by np.random.default_rng(SeedSequence(seed).spawn(n)[i]): a road seed
-    uniform in [0, 2**31), then a start lane uniform in {0, 1}; child i does not depend on
-    n, so fixed_layouts(world, k, seed) is a prefix of fixed_layouts(world, n, seed) for k <= n.
-    The pairs do not depend on `world`; `world` only realises them (see `road`, `lane_start`).
-    """
-    if isinstance(n, bool) or int(n) != n or n < 1:
-        raise ConfigError(f"number of layouts must be a positive integer, got {n!r}")
-    pairs = []
-    for child in np.random.SeedSequence(int(seed)).spawn(int(n)):
-        rng = np.random.default_rng(child)
-        pairs.append((int(rng.integers(2**31)), int(rng.integers(LANES))))
-    return pairs
-
-
-def fixed_episodes(world: WorldConfig, config: EvalConfig, n: int, seed: int, total_samples: int | None = None
-                  ) -> list[Episode]:
-    """The episodes of `fixed_layouts(world, n, seed)` with config.starts starts (module docstring).
-
-    Without total_samples each drive runs until the env ends it (the end of the road, the
-    time limit, the car gone off the road). With total_samples (Table II: totals over the
-    first samples) layout j is capped at total_samples // n steps, the first total_samples % n
-    layouts one step more, so the caps sum to total_samples.
-    """
-    pairs = fixed_layouts(world, n, seed)
-    caps: list[int | None] = [None] * len(pairs)
-    if total_samples is not None:
-        if isinstance(total_samples, bool) or int(total_samples) != total_samples or total_samples < n:
-            raise ConfigError(f"total_samples must be an integer >= the number of layouts ({n}), got {total_samples!r}")
-        share, extra = divmod(int(total_samples), int(n))
-        caps = [share + (j < extra) for j in range(len(pairs))]
-    out = []
-    for (road_seed, lane), cap in zip(pairs, caps):
-        layout = road(world, road_seed)
-        start = random_start(world, layout, road_seed, config) if config.starts == "random" else lane_start(world, lane)
-        out.append(Episode(layout, start, road_seed, cap))
-    return out
-
-
-def curve_episodes(world: WorldConfig, config: EvalConfig) -> list[Episode]:
-    """The learning curves' episodes: eval.curve_layouts layouts of eval.layout_seed, to the end."""
-    return fixed_episodes(world, config, config.curve_layouts, config.layout_seed)
-
-
-def final_episodes(world: WorldConfig, config: EvalConfig) -> list[Episode]:
-    """Table II's episodes: eval.final_layouts layouts of eval.layout_seed + 1, eval.final_samples in all."""
-    return fixed_episodes(world, config, config.final_layouts, config.layout_seed + 1, config.final_samples)
 
 
 def drive_episodes(policy: Any, world: WorldConfig, episodes: Sequence[Episode], progress: Progress | None = None,
@@ -289,6 +227,27 @@ def summarise(records: Records, world: WorldConfig, config: EvalConfig, episodes
         "mean_speed": s.metres / s.duration_s if s.duration_s > 0 else math.nan,
         "progress": covered / nominal if nominal > 0 else math.nan,
     }
+
+
+#: per_start's keys: per test start, the counts and metres `summarise` pools
+PER_START = ("collisions", "departures", "stalls", "metres", "samples", "covered", "nominal")
+
+
+def per_start(records: Records, world: WorldConfig, config: EvalConfig, episodes: Sequence[Episode]
+              ) -> dict[str, list]:
+    """Per test start (episode j, in order): {key: [value of start j]} for each key of PER_START --
+    its collisions, departures, stalls (`events` of its drive alone), metres, samples (steps), and
+    covered and nominal metres (`_progress`). Summed over the starts, they give `summarise`'s counts,
+    metres and samples (a stall is a drive's own, so the sum is the pooled count), and its rates
+    as sums' ratios; the bootstrap over starts (hgd.evaluation.stats.nested_bootstrap) resamples them."""
+    out: dict[str, list] = {k: [] for k in PER_START}
+    for drive in split_drives(records):
+        s = events(drive, world, config)
+        covered, nominal = _progress(drive, episodes[int(drive.rollout[0])], world)
+        for key, value in zip(PER_START, (int(s.collisions), int(s.departures), int(s.stalls), float(s.metres),
+                                          int(s.steps), covered, nominal)):
+            out[key].append(value)
+    return out
 
 
 def empty_summary() -> dict[str, Any]:

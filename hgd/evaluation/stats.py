@@ -17,6 +17,11 @@ claim's side is open for a strict claim ("<": d < 0) and closed for a non-strict
 ("≤": d ≤ 0). So an interval of exactly [0, 0] (every seed's difference 0, e.g. both
 methods perfect) makes a "≤" claim hold (equal is "at or below") and a strict "<" claim fail
 (no seed shows a difference, which contradicts "smaller").
+
+The Student-t interval holds the test starts fixed: it covers the spread between training seeds
+on those starts, not the error of having drawn them from S. ``nested_bootstrap`` gives the
+interval that covers both: a two-level percentile bootstrap, over the seeds and, within each
+seed drawn, over its starts (deterministic: a fixed generator seed).
 """
 
 from __future__ import annotations
@@ -31,7 +36,7 @@ from scipy import stats as sps
 
 from hgd.errors import DataError
 
-__all__ = ["CI_LEVEL", "VERDICTS", "floats", "seed_summary", "paired_verdict", "ratio_summary", "verdict_word"]
+__all__ = ["CI_LEVEL", "VERDICTS", "floats", "nested_bootstrap", "paired_verdict", "ratio_summary", "seed_summary", "verdict_word"]
 
 #: Confidence level of every interval over seeds.
 CI_LEVEL = 0.95
@@ -89,6 +94,55 @@ def seed_summary(values: Any, *, nonnegative: bool, name: str = "values", upper:
         "per_seed": [None if math.isnan(v) else float(v) for v in x],
         "n": int(good.size),
     }
+
+
+#: nested_bootstrap's resamples and generator seed (fixed: the same data give the same interval)
+BOOTSTRAP_RESAMPLES = 2000
+BOOTSTRAP_SEED = 20190520
+
+
+def nested_bootstrap(num: Any, den: Any = None, *, floor: float = 0.0, resamples: int = BOOTSTRAP_RESAMPLES,
+                     seed: int = BOOTSTRAP_SEED) -> list[float] | None:
+    """The 95 % two-level percentile bootstrap interval ``[lo, hi]`` of the mean over training
+    seeds of a per-seed statistic of its test starts, or None when no seed has a start.
+
+    ``num[s]`` (and ``den[s]``) are seed s's per-start values; the statistic of a seed's starts
+    is ``sum(num)`` (a count, metres) or, with ``den``, ``sum(num) / max(sum(den), floor)`` (a rate:
+    events per metre, covered over nominal metres; undefined at a zero denominator, and such a
+    seed is left out of that resample's mean, as seed_summary leaves out a NaN). Each of the
+    ``resamples`` draws the seeds with replacement, then, for every seed drawn (each draw afresh),
+    its starts with replacement; the interval is the 2.5 and 97.5 percentiles of the draws'
+    means. One generator, ``np.random.default_rng(seed)``, draws everything in a fixed order.
+    """
+    nums = [np.asarray(floats(f"num[{s}]", v) if len(v) else [], dtype=np.float64) for s, v in enumerate(num)]
+    dens = None if den is None else [np.asarray(floats(f"den[{s}]", v) if len(v) else [], dtype=np.float64)
+                                     for s, v in enumerate(den)]
+    if dens is not None and [d.size for d in dens] != [n.size for n in nums]:
+        raise DataError("den: per-start values must match num's, seed by seed")
+    seeds = [s for s, n in enumerate(nums) if n.size]
+    if not seeds:
+        return None
+    rng = np.random.default_rng(seed)
+    pick = rng.integers(len(seeds), size=(resamples, len(seeds)))  # slot (b, j) draws seed seeds[pick[b, j]]
+    stat = np.full(pick.shape, math.nan)
+    for k, s in enumerate(seeds):
+        slots = np.flatnonzero(pick.ravel() == k)
+        starts = rng.integers(nums[s].size, size=(slots.size, nums[s].size))
+        top = nums[s][starts].sum(axis=1)
+        if dens is None:
+            stat.ravel()[slots] = top
+        else:
+            bottom = np.maximum(dens[s][starts].sum(axis=1), floor)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                stat.ravel()[slots] = np.where(bottom > 0, top / np.where(bottom > 0, bottom, 1.0), math.nan)
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(stat)
+        means = np.where(ok.any(axis=1), np.where(ok, stat, 0.0).sum(axis=1) / np.maximum(ok.sum(axis=1), 1), math.nan)
+    means = means[np.isfinite(means)]
+    if not means.size:
+        return None
+    lo, hi = np.percentile(means, [50 * (1 - CI_LEVEL), 50 * (1 + CI_LEVEL)])
+    return [float(lo), float(hi)]
 
 
 def _decide(ci: list[float] | None, side: str, strict: bool) -> bool | None:
