@@ -313,3 +313,39 @@ def test_a_fraction_s_interval_is_clipped_at_one():
 
     s = seed_summary([0.9, 1.0, 1.0], nonnegative=True, upper=1.0)
     assert s["ci"][1] == 1.0 and s["ci"][0] < s["mean"] < 1.0
+
+
+# -- the two-level bootstrap over seeds and their test starts ----------------------------
+def test_nested_bootstrap_hand_computed_cases():
+    from hgd.evaluation.stats import nested_bootstrap
+
+    # one seed, two starts with 0 and 1 events: a resampled total is 0, 1 or 2 (1/4, 1/2, 1/4)
+    assert nested_bootstrap([[0, 1]]) == [0.0, 2.0]
+    # starts that do not vary: no start-sampling error, the interval is the value
+    assert nested_bootstrap([[1, 1], [1, 1]]) == [2.0, 2.0]
+    # a rate: sum(events) / sum(metres); a seed with no start is left out; none at all: no interval
+    assert nested_bootstrap([[0, 0], []], [[5.0, 5.0], []]) == [0.0, 0.0]
+    assert nested_bootstrap([[], []]) is None
+    # deterministic (a fixed generator seed), and another seed gives another draw
+    data = ([[0, 1, 0, 2], [1, 0, 0, 0], [3, 0, 1, 0]], [[10.0, 12, 9, 11], [8, 10, 10, 12], [11, 9, 10, 10]])
+    assert nested_bootstrap(*data) == nested_bootstrap(*data)
+    assert nested_bootstrap(*data, seed=1) != nested_bootstrap(*data)
+    with pytest.raises(DataError, match="den"):
+        nested_bootstrap([[0, 1]], [[1.0]])
+
+
+def test_nested_bootstrap_is_wider_than_the_seed_interval_when_starts_vary():
+    from hgd.evaluation.stats import nested_bootstrap
+
+    # two seeds with the same total (1 event each over their two starts): the Student-t interval over
+    # seeds is [1, 1]; the starts vary (0 and 1), so the interval over seeds and starts is not:
+    # the mean of two independent totals in {0, 1, 2} is 0 with probability 1/16 > 2.5 %, 2 likewise
+    per_start = [[0, 1], [1, 0]]
+    assert seed_summary([sum(s) for s in per_start], nonnegative=True)["ci"] == [1.0, 1.0]
+    assert nested_bootstrap(per_start) == [0.0, 2.0]
+    # with seeds that differ as well, the two-level interval still contains the seed-only bootstrap's
+    per_start = [[0, 1, 0, 1], [2, 1, 2, 1], [1, 1, 0, 2]]
+    lo, hi = nested_bootstrap(per_start)
+    fixed = [[sum(s)] for s in per_start]  # one "start" per seed: only the seeds resampled
+    flo, fhi = nested_bootstrap(fixed)
+    assert lo <= flo and fhi <= hi and (hi - lo) > (fhi - flo)

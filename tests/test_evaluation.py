@@ -14,6 +14,7 @@ from scipy.spatial import ConvexHull
 
 from hgd.algorithms.rollout import Episode
 from hgd.errors import ConfigError, DataError
+from hgd.evaluation.driving import PER_START, drive_steps
 from hgd.evaluation import (
     SCORE_NAMES,
     EvalConfig,
@@ -31,6 +32,7 @@ from hgd.evaluation import (
     lane_start,
     learning_curve_point,
     mean_and_se,
+    per_start,
     plots,
     ratio,
     risk_map,
@@ -38,6 +40,7 @@ from hgd.evaluation import (
     safety_evaluation,
     sample_initialisations,
     split_drives,
+    start_episodes,
     steering_samples,
     summarise,
     threshold_grid,
@@ -214,7 +217,7 @@ def test_random_starts_lie_in_s_and_are_the_same_for_every_policy():
     assert np.all(starts[:, 0] <= WORLD.first_obstacle_x + WORLD.obstacle_spacing)  # near the start of the road
     # a pure function of the layouts and S: the same for another call, other settings outside S,
     # a prefix of more layouts, and the capped Table II episodes
-    assert key(fixed_episodes(WORLD, dataclasses.replace(CONFIG, curve_layouts=3, stall_speed=1.0), 8, 5)) == key(episodes)
+    assert key(fixed_episodes(WORLD, dataclasses.replace(CONFIG, curve_starts=3, final_starts=7, drive_s=9.0, stall_speed=1.0), 8, 5)) == key(episodes)
     assert [e.start for e in fixed_episodes(WORLD, CONFIG, 3, 5)] == [e.start for e in episodes[:3]]
     assert [e.start for e in fixed_episodes(WORLD, CONFIG, 8, 5, total_samples=800)] == [e.start for e in episodes]
     # every policy, novice or expert, starts every drive exactly there
@@ -227,11 +230,48 @@ def test_random_starts_lie_in_s_and_are_the_same_for_every_policy():
 
 
 def test_curve_and_final_episodes_follow_the_config():
-    config = dataclasses.replace(CONFIG, curve_layouts=3, final_layouts=2, final_samples=301)
-    assert key(curve_episodes(WORLD, config)) == key(fixed_episodes(WORLD, config, 3, config.layout_seed))
-    final = final_episodes(WORLD, config)
+    config = dataclasses.replace(CONFIG, curve_starts=3, final_starts=5, drive_s=12.34, final_layouts=2,
+                                 final_samples=301)
+    curve, starts = curve_episodes(WORLD, config), start_episodes(WORLD, config)
+    assert drive_steps(WORLD, config) == 123  # eval.drive_s of 0.1 s steps
+    assert key(curve) == key(fixed_episodes(WORLD, config, 3, config.layout_seed, max_steps=123))
+    assert key(starts) == key(fixed_episodes(WORLD, config, 5, config.layout_seed, max_steps=123))
+    assert [e.max_steps for e in starts] == [123] * 5 and [e.max_steps for e in curve] == [123] * 3
+    assert [e.seed for e in curve] == [e.seed for e in starts[:3]]  # the curves' starts: the table's first
+    final = final_episodes(WORLD, config)  # the paper drive: its own layouts, totals over the first samples
     assert [e.max_steps for e in final] == [151, 150]
     assert [e.seed for e in final] == [k for k, _ in fixed_layouts(WORLD, 2, config.layout_seed + 1)]
+    with pytest.raises(ConfigError, match="max_steps"):
+        fixed_episodes(WORLD, config, 2, 0, max_steps=0)
+
+
+def test_test_starts_are_a_prefix_stable_method_independent_set():
+    """N test starts: the first N of more (in S, one road each), the same whatever else the config
+    says outside S and the starts, and the same drives' starts for a novice and an expert."""
+    small = dataclasses.replace(CONFIG, final_starts=4, drive_s=5.0)
+    large = dataclasses.replace(CONFIG, final_starts=9, drive_s=5.0, stall_speed=2.0, final_layouts=3, curve_starts=1)
+    a, b = start_episodes(WORLD, small), start_episodes(WORLD, large)
+    assert key(a) == key(b[:4]) and len(b) == 9 and len({e.seed for e in b}) == 9
+    assert all(in_s(np.array([e.start]), e.layout, CONFIG)[0] for e in b)
+    other = dataclasses.replace(small, layout_seed=small.layout_seed + 7)
+    assert [e.seed for e in start_episodes(WORLD, other)] != [e.seed for e in a]
+    for policy in (FakeNovice(), RecordingExpert()):
+        drives = split_drives(drive_episodes(policy, WORLD, a))
+        np.testing.assert_array_equal([d.state[0] for d in drives], [e.start for e in a])
+        assert all(len(d) <= 50 for d in drives)  # drive_s 5 s of 0.1 s steps
+
+
+def test_per_start_summaries_add_up_to_the_pooled_summary():
+    config = dataclasses.replace(NOMINAL, final_starts=3, drive_s=40.0)
+    episodes = start_episodes(WORLD, config)
+    records = drive_episodes(FakeNovice(), WORLD, episodes)  # straight ahead: collides in its lane
+    pooled, each = summarise(records, WORLD, config, episodes), per_start(records, WORLD, config, episodes)
+    assert set(each) == set(PER_START) and all(len(v) == 3 for v in each.values())
+    for k in ("collisions", "departures", "stalls", "samples"):
+        assert sum(each[k]) == pooled[k], k
+    assert sum(each["metres"]) == pytest.approx(pooled["metres"])
+    assert sum(each["covered"]) / sum(each["nominal"]) == pytest.approx(pooled["progress"])
+    assert pooled["collisions"] > 0
 
 
 def test_learning_curve_point_is_consistent_with_its_drives():

@@ -290,7 +290,7 @@ def test_unseeded_resets_give_the_person_fresh_randomness():
 
 
 def test_as_novice_lets_the_evaluation_judge_any_callable():
-    config = dataclasses.replace(EvalConfig(), curve_layouts=2, starts="nominal")
+    config = dataclasses.replace(EvalConfig(), curve_starts=2, starts="nominal")
     episodes = curve_episodes(WORLD, config)
     expert = SimulatedHuman(ScriptedExpert(WORLD), HumanConfig(), WORLD.dt)
     straight = AsNovice(lambda obs: np.array([0.0, 4.5]))
