@@ -74,6 +74,28 @@ novice:
   seed: 0
 method:
   name: hgdagger
+methods:
+  bc:
+    name: bc
+  dagger:
+    name: dagger
+    schedule:
+      kind: exponential
+      initial: 0.85
+      decay: 0.85
+  hgdagger:
+    name: hgdagger
+  ensembledagger:
+    name: ensembledagger
+    robot:
+      tau_doubt: 0.01
+      tau_discrepancy: 0.05
+  thriftydagger:
+    name: thriftydagger
+    robot:
+      alpha: 0.01
+      risk_horizon_s: 2.5
+      agreement_tolerance: null
 protocol:
   seed_labels: 10000
   epochs: 5
@@ -149,25 +171,3 @@ tracking:
   enabled: true
   uri: sqlite:///outputs/mlflow.db
   experiment: hgd
-methods:
-  bc:
-    name: bc
-  dagger:
-    name: dagger
-    schedule:
-      kind: exponential
-      initial: 0.85
-      decay: 0.85
-  hgdagger:
-    name: hgdagger
-  ensembledagger:
-    name: ensembledagger
-    robot:
-      tau_doubt: 0.01
-      tau_discrepancy: 0.05
-  thriftydagger:
-    name: thriftydagger
-    robot:
-      alpha: 0.01
-      risk_horizon_s: 2.5
-      agreement_tolerance: null

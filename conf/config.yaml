@@ -5,11 +5,10 @@ defaults:
   - schema/env@env
   - schema/novice@novice
   - schema/method@method
-  - schema/schedule@schedule
+  - schema/methods@methods
   - schema/protocol@protocol
   - schema/eval@eval
   - schema/tracking@tracking
-  - schema/robot@robot
   - env: default
   - expert: human
   - novice: default

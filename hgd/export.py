@@ -195,7 +195,8 @@ def to_minari(records: Records, dataset_id: str, *, world: Any = None, actions: 
     import gymnasium as gym
 
     import hgd  # noqa: F401  (registers hgd/Weave-v0)
-    from hgd.world.config import WorldConfig, from_mapping
+    from hgd.validate import from_mapping
+    from hgd.world.config import WorldConfig
     from hgd.world.env import WeaveEnv
 
     if len(records) == 0:

@@ -11,11 +11,13 @@ from __future__ import annotations
 
 import math
 import numbers
+import re
 import types
 import typing
+from collections.abc import Mapping
 from dataclasses import field, fields
 from functools import cache
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, TypeVar
 
 from hgd.errors import ConfigError
 
@@ -86,3 +88,41 @@ def annotated_kinds(cls: type) -> dict[str, frozenset[Any]]:
         union = typing.get_origin(kind) in (typing.Union, types.UnionType)
         out[f.name] = frozenset(typing.get_args(kind) if union else {kind} - {None})
     return out
+
+
+T = TypeVar("T")
+
+
+def from_mapping(cls: type[T], values: Mapping[str, Any] | T | None, section: str) -> T:
+    """Build a config dataclass from a mapping, naming any unknown key (typos stop here)."""
+    if values is None:
+        return cls()
+    if isinstance(values, cls):
+        return values
+    if not isinstance(values, Mapping):
+        raise ConfigError(f"{section} must be a mapping or {cls.__name__}, got {type(values).__name__}")
+    known = {f.name for f in fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(values) - known)
+    if unknown:
+        raise ConfigError(f"unknown {section} setting(s): {', '.join(unknown)} (known: {', '.join(sorted(known))})")
+    numeric = numeric_fields(cls)
+    for k, v in values.items():
+        if k in numeric and isinstance(v, bool):  # bool is an int to Python, not a number to a setting
+            raise ConfigError(f"{section}.{k} must be a number, got {v!r}")
+    converted = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+    try:
+        return cls(**converted)
+    except ConfigError as exc:  # the dataclass names its field; the caller knows the section it sits in
+        raise ConfigError(full_paths(str(exc), section, known)) from None
+
+
+def full_paths(message: str, section: str, names: set[str]) -> str:
+    """`message` with every mention of a field (bare, or after a short prefix such as `gate.`)
+    written as its full key path `section.field`."""
+    pattern = r"(?<![\w.])(?:[a-z_]+\.)*(" + "|".join(sorted(map(re.escape, names), key=len, reverse=True)) + r")\b"
+    return re.sub(pattern, lambda m: f"{section}.{m.group(1)}", message)
+
+
+def numeric_fields(cls: type) -> frozenset[str]:
+    """The fields of a config dataclass typed as numbers (int or float, possibly optional)."""
+    return frozenset(name for name, kinds in annotated_kinds(cls).items() if kinds & {int, float} and bool not in kinds)

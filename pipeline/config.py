@@ -22,7 +22,7 @@ from omegaconf._utils import get_yaml_loader
 from omegaconf.errors import OmegaConfBaseException
 
 from hgd.algorithms.gates import RobotGateConfig
-from hgd.algorithms.methods import ALL_METHODS
+from hgd.algorithms.methods import ALL_METHODS, REGISTRY
 from hgd.algorithms.schedules import SCHEDULES, make_schedule
 from hgd.errors import ConfigError
 from hgd.evaluation.config import EvalConfig
@@ -32,7 +32,8 @@ from hgd.experts.scripted import ExpertConfig
 from hgd.novice.ensemble import EnsembleConfig
 from hgd.person.config import PERSON_KINDS, SessionConfig, input_type
 from hgd.protocol import ExpertSetup, MethodSetup, ProtocolConfig
-from hgd.world.config import WorldConfig, from_mapping
+from hgd.validate import from_mapping, full_paths
+from hgd.world.config import WorldConfig
 
 ROOT = Path(__file__).resolve().parent.parent
 CONF_DIR = ROOT / "conf"
@@ -99,6 +100,7 @@ def _expert_schema(kind: str) -> type:
 EXPERT_SCHEMAS = {kind: _expert_schema(kind) for kind in ("simulated", *PERSON_KINDS)}
 # the method section names the method; its schedule and robot settings are sections of their own
 MethodSchema = _schema("MethodSchema", _fields(MethodSetup, schedule=None, robot=None))
+SCHEDULE_KEY = "methods.dagger.schedule"  # where the `schedule` group's files put DAgger's beta schedule
 # schedule fields the protocol sets rather than the schedule section: LinearSchedule's epochs
 _FROM_PROTOCOL = ("epochs",)
 # the schedule keys each kind reads: its schedule dataclass's fields (hgd.algorithms.schedules)
@@ -127,18 +129,34 @@ class TrackingSchema:
     experiment: str = "hgd"
 
 
+def _methods_schema() -> type:
+    """methods.<m> for every registered method: its name and the settings its gate reads, each set
+    once, where that method's stages read it: DAgger's beta schedule (methods.dagger.schedule, the
+    `schedule` group's files), a robot-gated method's keys of RobotGateConfig (methods.<m>.robot)."""
+    robot_fields = {spec[0]: spec for spec in _fields(RobotGateConfig)}
+    sections = []
+    for name, entry in REGISTRY.items():
+        specs = [("name", str, dataclasses.field(default=name))]
+        if entry.reads_schedule:
+            specs.append(("schedule", Any, dataclasses.field(default_factory=ScheduleSchema)))
+        if entry.robot_keys:
+            robot = _schema(f"{name.title()}RobotSchema", [robot_fields[k] for k in entry.robot_keys])
+            specs.append(("robot", Any, dataclasses.field(default_factory=robot)))
+        sections.append((name, Any, dataclasses.field(default_factory=_schema(f"{name.title()}SectionSchema", specs))))
+    return _schema("MethodsSchema", sections)
+
+
 @dataclasses.dataclass
 class RootSchema:
     seed: Any = None  # the one training seed a stage is running for: set by the pipeline, not a setting
     env: Any = _nested(WorldConfig)
     expert: Any = dataclasses.field(default_factory=EXPERT_SCHEMAS["simulated"])  # validate puts a person's
     novice: Any = _nested(EnsembleConfig)
-    method: Any = dataclasses.field(default_factory=MethodSchema)
-    schedule: Any = dataclasses.field(default_factory=ScheduleSchema)
+    method: Any = dataclasses.field(default_factory=MethodSchema)  # the method a stage, job or sweep runs
+    methods: Any = dataclasses.field(default_factory=_methods_schema())  # every method's own settings
     protocol: Any = _nested(ProtocolConfig)
     eval: Any = _nested(EvalConfig)
     tracking: TrackingSchema = dataclasses.field(default_factory=TrackingSchema)
-    robot: Any = _nested(RobotGateConfig)  # the robot-gated methods' settings (ensembledagger, thriftydagger)
 
 
 @cache
@@ -154,10 +172,6 @@ def store_schemas() -> None:
         ConfigStore.instance().store(group="schema", name=name, node=node)
 
 
-# keys params.yaml carries beyond the schema: the per-method params (each method's stages read its own)
-DERIVED_KEYS = ("methods",)
-
-
 def validate(cfg: DictConfig | dict) -> DictConfig:
     """Merge onto the typed schema (naming any unknown key or bad type), then build the hgd
     dataclasses once so their range checks run before any work."""
@@ -165,7 +179,7 @@ def validate(cfg: DictConfig | dict) -> DictConfig:
         plain = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
     except OmegaConfBaseException as exc:  # e.g. an interpolation naming no key
         raise ConfigError(f"config key {getattr(exc, 'full_key', None)!r}: {str(exc).splitlines()[0]}") from None
-    plain = {k: v for k, v in plain.items() if k not in DERIVED_KEYS and k != "hydra"}
+    plain = {k: v for k, v in plain.items() if k != "hydra"}
     expert = plain.get("expert")
     kind = expert.get("kind") if isinstance(expert, dict) else None
     try:
@@ -311,14 +325,9 @@ def load_params(path: Path = PARAMS_FILE, overrides: list[str] | tuple[str, ...]
         raise ConfigError(f"{path} holds a {type(cfg).__name__}, not a mapping of settings: {regenerate}")
     if not isinstance(cfg.get("methods"), DictConfig):
         raise ConfigError(f"{path} lacks methods: {regenerate}")
-    schedule = OmegaConf.select(cfg, "methods.dagger.schedule", default=None)
+    schedule = OmegaConf.select(cfg, SCHEDULE_KEY, default=None)
     if not isinstance(schedule, DictConfig):
-        raise ConfigError(f"{path} lacks methods.dagger.schedule (a mapping): {regenerate}")
-    cfg.schedule = schedule  # the schedule's one place in params.yaml
-    robot = {k: v for m in cfg.methods.values() if isinstance(m, DictConfig) and isinstance(m.get("robot"), DictConfig)
-             for k, v in m.robot.items()}
-    if robot:
-        cfg.robot = robot  # each robot-gated method's keys live under its name in params.yaml
+        raise ConfigError(f"{path} lacks {SCHEDULE_KEY} (a mapping): {regenerate}")
     if overrides:
         try:
             cfg = OmegaConf.merge(cfg, dotlist)
@@ -371,16 +380,24 @@ def session(cfg: DictConfig) -> SessionConfig:
 
 
 def schedule(cfg: DictConfig):
-    s = _section(cfg, "schedule")
+    """DAgger's beta schedule, from methods.dagger.schedule (the `schedule` group's files)."""
+    s = OmegaConf.to_container(OmegaConf.select(cfg, SCHEDULE_KEY), resolve=True)
     kind = s.pop("kind")
     params = SCHEDULE_FIELDS.get(kind, ())
     reads = {f.name for f in dataclasses.fields(SCHEDULES[kind])} if kind in SCHEDULES else set()
     extra = {k: cfg.protocol[k] for k in _FROM_PROTOCOL if k in reads}
-    return make_schedule(kind, **{k: s[k] for k in params}, **extra)
+    try:
+        return make_schedule(kind, **{k: s[k] for k in params}, **extra)
+    except ConfigError as exc:  # hgd names a schedule's keys schedule.<key>; the config holds them here
+        raise ConfigError(full_paths(str(exc), SCHEDULE_KEY, {"kind", *reads})) from None
 
 
 def method_setup(cfg: DictConfig, name: str | None = None) -> MethodSetup:
-    return MethodSetup(name or cfg.method.name, schedule(cfg), robot=from_mapping(RobotGateConfig, _section(cfg, "robot"), "robot"))
+    """The method `name` (default: the config's method) with its own settings from methods.<name>."""
+    name = name or cfg.method.name
+    section = OmegaConf.select(cfg, f"methods.{name}.robot", default=None)
+    robot = {} if section is None else OmegaConf.to_container(section, resolve=True)
+    return MethodSetup(name, schedule(cfg), robot=from_mapping(RobotGateConfig, robot, f"methods.{name}.robot"))
 
 
 def ensemble(cfg: DictConfig) -> EnsembleConfig:

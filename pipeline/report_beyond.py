@@ -64,12 +64,11 @@ def robot_section(results: dict, cfg: Any = None) -> list[str]:
 
 
 def _thresholds(cfg: Any) -> str:
-    """'(EnsembleDAgger's tau_d = ..., ...)' from the config's robot section, or '' without one."""
-    robot = None if cfg is None else cfg.get("robot")
-    if not robot:
-        return ""
-    return (f"(robot.tau_doubt = {fmt(float(robot.tau_doubt))}, robot.tau_discrepancy = "
-            f"{fmt(float(robot.tau_discrepancy))}, robot.alpha = {fmt(float(robot.alpha))})")
+    """'(EnsembleDAgger's tau_d = ..., ...)' from the robot-gated methods' settings, or '' without them."""
+    methods = {} if cfg is None else (cfg.get("methods") or {})
+    keys = [(m, k) for m, k in (("ensembledagger", "tau_doubt"), ("ensembledagger", "tau_discrepancy"),
+                                ("thriftydagger", "alpha")) if (methods.get(m) or {}).get("robot")]
+    return "(" + ", ".join(f"methods.{m}.robot.{k} = {fmt(float(methods[m]['robot'][k]))}" for m, k in keys) + ")" if keys else ""
 
 
 def fallback_section(results: dict, figure: str | None, hold_note: str = "") -> list[str]:

@@ -33,7 +33,12 @@ from omegaconf import DictConfig, OmegaConf
 from hgd.algorithms.methods import PAPER_METHODS, method
 from hgd.errors import ConfigError, HgdError
 from hgd.evaluation.claims import CLAIMS
-from hgd.evaluation.effects import EFFECT_RULE, best_other_difference, claim_counts, main_effects
+from hgd.evaluation.effects import (
+    EFFECT_RULE,
+    best_other_difference,
+    claim_counts,
+    main_effects,
+)
 from hgd.evaluation.stats import VERDICTS, verdict_word
 from pipeline import config as C
 from pipeline.atomic import write_bytes, write_json, write_text

@@ -13,12 +13,23 @@ import pytest
 from hgd.algorithms.records import COLUMNS, Records
 from hgd.algorithms.rollout import Episode
 from hgd.errors import ActionError, ConfigError, DataError, EpisodeError
-from hgd.evaluation import EvalConfig, drive_episodes, fixed_episodes, learning_curve_point, summarise
+from hgd.evaluation import (
+    EvalConfig,
+    drive_episodes,
+    fixed_episodes,
+    learning_curve_point,
+    summarise,
+)
 from hgd.evaluation.driving import drive_together
 from hgd.novice.ensemble import Ensemble, EnsembleConfig
 from hgd.world import Layout, Obstacle, WorldConfig
 from hgd.world.batch import BatchSim
-from hgd.world.geometry import ego_box_overlaps, ego_boxes_overlap, slip_angle, slip_angles
+from hgd.world.geometry import (
+    ego_box_overlaps,
+    ego_boxes_overlap,
+    slip_angle,
+    slip_angles,
+)
 from hgd.wrappers import AsNovice
 
 WORLD = WorldConfig(road_length=200)

@@ -43,7 +43,10 @@ def _schema_defaults(group: str, path: Path) -> dict:
     if group == "expert":
         kind = _inherited(path).get("kind", "simulated")
         return OmegaConf.to_container(OmegaConf.structured(C.EXPERT_SCHEMAS[kind]))  # type: ignore[return-value]
-    return OmegaConf.to_container(OmegaConf.structured(C.RootSchema))[group]  # type: ignore[index]
+    schema = OmegaConf.to_container(OmegaConf.structured(C.RootSchema))
+    if group == "schedule":  # its files are packaged at methods.dagger.schedule
+        return schema["methods"]["dagger"]["schedule"]  # type: ignore[index]
+    return schema[group]  # type: ignore[index]
 
 
 def _restated(data: dict, base: dict, prefix: str) -> list[str]:
@@ -85,10 +88,10 @@ def test_the_root_config_holds_no_section_of_settings():
 
 def test_every_schema_key_takes_an_override_though_no_yaml_states_it():
     """The schema under each section makes a key no YAML names exist for Hydra (no `+` needed)."""
-    cfg = C.compose(["env.lane_width=3.5", "eval.tau_multiple=3", "robot.alpha=0.05", "tracking.enabled=false",
-                     "novice.members=3", "schedule.decay=0.7", "expert.gate.max_heading=0.35"])
-    assert (cfg.env.lane_width, cfg.eval.tau_multiple, cfg.robot.alpha) == (3.5, 3.0, 0.05)
-    assert (cfg.tracking.enabled, cfg.novice.members, cfg.schedule.decay) == (False, 3, 0.7)
+    cfg = C.compose(["env.lane_width=3.5", "eval.tau_multiple=3", "methods.thriftydagger.robot.alpha=0.05", "tracking.enabled=false",
+                     "novice.members=3", "methods.dagger.schedule.decay=0.7", "expert.gate.max_heading=0.35"])
+    assert (cfg.env.lane_width, cfg.eval.tau_multiple, cfg.methods.thriftydagger.robot.alpha) == (3.5, 3.0, 0.05)
+    assert (cfg.tracking.enabled, cfg.novice.members, cfg.methods.dagger.schedule.decay) == (False, 3, 0.7)
     assert cfg.expert.gate.max_heading == 0.35
     keyboard = C.compose(["expert=keyboard", "expert.input.dead_band=0.2", "expert.session.realtime=false"])
     assert keyboard.expert.input.dead_band == 0.2 and keyboard.expert.session.realtime is False

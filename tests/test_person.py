@@ -28,7 +28,15 @@ from hgd.person.config import JoystickConfig, KeyboardConfig, SessionConfig
 from hgd.person.devices import JoystickInput, KeyboardInput
 from hgd.person.expert import PersonExpert
 from hgd.person.session import collect_with_person
-from hgd.person.window import BANNER_MARGIN, NOVICE, PERSON, TEXT, WARN, Session, wrap_text
+from hgd.person.window import (
+    BANNER_MARGIN,
+    NOVICE,
+    PERSON,
+    TEXT,
+    WARN,
+    Session,
+    wrap_text,
+)
 from hgd.protocol import ExpertSetup, MethodSetup, make_expert
 from hgd.world.config import WorldConfig
 

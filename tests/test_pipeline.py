@@ -89,8 +89,8 @@ def test_smoke_configs_state_only_what_differs():
         ("+env.lane_widht=3", "lane_widht"),
         ("env.lane_width=wide", "env.lane_width"),
         ("env.lane_width=-1", "lane_width"),
-        ("schedule.initial=1.5", "schedule.initial"),
-        ("schedule.decay=fast", "'schedule.decay'"),
+        ("methods.dagger.schedule.initial=1.5", "methods.dagger.schedule.initial"),
+        ("methods.dagger.schedule.decay=fast", "'methods.dagger.schedule.decay'"),
         ("+expert.human.patience=1", "'expert.human.patience'"),
         ("expert.gate.ttc=soon", "'expert.gate.ttc'"),
         ("+expert.preset.name=x", "'expert.preset'"),
@@ -112,14 +112,14 @@ def test_keys_hgd_gives_no_default_must_be_set_and_a_persons_keys_are_typed():
     cfg = C.flatten(C.compose())
     partial = {}
     for key, value in cfg.items():
-        if key not in ("method.name", "schedule.kind"):
+        if key not in ("method.name", "methods.dagger.schedule.kind"):
             section, _, rest = key.partition(".")
             node = partial.setdefault(section, {})
             *parents, leaf = rest.split(".")
             for p in parents:
                 node = node.setdefault(p, {})
             node[leaf] = value
-    with pytest.raises(ConfigError, match=r"config key\(s\) method\.name, schedule\.kind must be set"):
+    with pytest.raises(ConfigError, match=r"config key\(s\) method\.name, methods\.dagger\.schedule\.kind must be set"):
         C.validate(partial)
     with pytest.raises(ConfigError, match="'expert.input.dead_band'"):
         C.compose(["expert=keyboard", "expert.input.dead_band=wide"])
@@ -188,9 +188,9 @@ def test_params_compose_the_methods_a_run_compares(tmp_path):
     doc = params_document(C.compose([*SMOKE, "protocol.methods=[bc,dagger,hgdagger]"]))
     assert list(doc["methods"]) == ["bc", "dagger", "hgdagger"] and "robot" not in doc
     path = tmp_path / "params.yaml"
-    path.write_text(yaml.safe_dump(params_document(C.compose([*SMOKE, "robot.alpha=0.05",
+    path.write_text(yaml.safe_dump(params_document(C.compose([*SMOKE, "methods.thriftydagger.robot.alpha=0.05",
                                                               "protocol.methods=[bc,dagger,hgdagger,thriftydagger]"]))))
-    assert C.load_params(path).robot.alpha == 0.05  # read back from methods.thriftydagger.robot
+    assert C.method_setup(C.load_params(path), "thriftydagger").robot.alpha == 0.05
     with pytest.raises(ConfigError, match="protocol.methods .* lacks hgdagger"):
         params_document(C.compose([*SMOKE, "protocol.methods=[bc,dagger]"]))
     with pytest.raises(ConfigError, match="protocol.methods: unknown method 'dager'"):
@@ -449,9 +449,9 @@ def test_stage_command_line_reports_bad_input_clearly():
     run = subprocess.run([sys.executable, "-m", "pipeline.rollout", "method=bc"], cwd=ROOT, env=ENV,
                          capture_output=True, text=True)
     assert run.returncode == 2 and "needs epoch=..." in run.stderr
-    run = subprocess.run([sys.executable, "-m", "pipeline.params", "protocol=smoke", "schedule.decay=2"], cwd=ROOT,
+    run = subprocess.run([sys.executable, "-m", "pipeline.params", "protocol=smoke", "methods.dagger.schedule.decay=2"], cwd=ROOT,
                          env=ENV, capture_output=True, text=True)
-    assert run.returncode == 2 and "schedule.decay" in run.stderr
+    assert run.returncode == 2 and "methods.dagger.schedule.decay" in run.stderr
     for args, named in ((["method=bc", "epoch=x"], "epoch must be"), (["method=bc", "epoch=0"], "epochs start at 1"),
                         (["method=bc", "epoch=9"], "outside the protocol"),
                         (["method=bc", "epoch=1", "protocol.seeds=[]"], "protocol.seeds")):

@@ -40,9 +40,8 @@ from hgd.experts.scripted import ExpertConfig
 from hgd.novice.ensemble import EnsembleConfig
 from hgd.person.config import JoystickConfig, KeyboardConfig, SessionConfig
 from hgd.protocol import ProtocolConfig
-from hgd.validate import annotated_kinds
+from hgd.validate import annotated_kinds, from_mapping
 from hgd.world import Layout, Obstacle, WorldConfig
-from hgd.world.config import from_mapping
 from hgd.world.sim import WeaveSim
 from pipeline import atomic
 from pipeline import config as C
@@ -120,8 +119,8 @@ def test_costs_of_a_reset_a_step_and_an_episode_are_bounded(kwargs, named):
         (["expert.gate.ttc=1e9"], "expert.gate.ttc must lie in [0, 3600], got 1000000000.0"),
         (["expert.human.reaction_delay=1e9"], "expert.human.reaction_delay must lie in [0, 60], got 1000000000.0"),
         (["expert.driver.plan_distance=1e9"], "expert.driver.plan_distance must lie in (0, 100000], got 1000000000.0"),
-        (["robot.risk_horizon_s=1e9"], "robot.risk_horizon_s must lie in (0, 3600], got 1000000000.0"),
-        (["schedule.decay=2"], "schedule.decay must lie in [0, 1], got 2.0"),
+        (["methods.thriftydagger.robot.risk_horizon_s=1e9"], "methods.thriftydagger.robot.risk_horizon_s must lie in (0, 3600], got 1000000000.0"),
+        (["methods.dagger.schedule.decay=2"], "methods.dagger.schedule.decay must lie in [0, 1], got 2.0"),
         (["expert=keyboard", "expert.input.steer_rate=1e9"], "expert.input.steer_rate must lie in (0, 1000], got 1000000000.0"),
         (["expert=joystick", "expert.input.device=5000"], "expert.input.device must lie in [0, 1023], got 5000"),
         (["expert=keyboard", "expert.session.stop_timeout=1e9"],
@@ -709,8 +708,8 @@ def test_a_stage_given_a_group_choice_ends_with_exit_2(capsys):
 
 def test_a_mapping_for_a_group_still_merges_as_keys(tmp_path):
     path = _params_file(tmp_path)
-    cfg = C.load_params(path, ["env={lane_width: 3.5}", "schedule.decay=0.7"])
-    assert cfg.env.lane_width == 3.5 and cfg.schedule.decay == 0.7 and cfg.env.road_length == W.road_length
+    cfg = C.load_params(path, ["env={lane_width: 3.5}", "methods.dagger.schedule.decay=0.7"])
+    assert cfg.env.lane_width == 3.5 and cfg.methods.dagger.schedule.decay == 0.7 and cfg.env.road_length == W.road_length
 
 
 @pytest.mark.parametrize(

@@ -6,13 +6,20 @@ import json
 import math
 
 import pytest
+from test_claims import NOISE, _results
 
 from hgd.errors import ConfigError, DataError
 from hgd.evaluation.claims import claims, summary_text
 from hgd.evaluation.config import EvalConfig, equivalence_margins, paper_results
 from hgd.evaluation.stats import verdict_word
-from hgd.evaluation.verdicts import SEEDS_CAP, combine, compare, needed_text, p_improvement, seeds_needed
-from test_claims import NOISE, _results
+from hgd.evaluation.verdicts import (
+    SEEDS_CAP,
+    combine,
+    compare,
+    needed_text,
+    p_improvement,
+    seeds_needed,
+)
 
 T95_DF2 = 2.919985580355516  # scipy.stats.t.ppf(0.95, 2)
 

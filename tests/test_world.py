@@ -16,8 +16,8 @@ from gymnasium.utils.env_checker import check_env
 
 import hgd
 from hgd.errors import ConfigError
+from hgd.validate import from_mapping
 from hgd.world import Layout, Obstacle, WorldConfig, observe, random_layout
-from hgd.world.config import from_mapping
 from hgd.world.env import WeaveEnv
 from hgd.world.geometry import ego_box_overlaps
 from hgd.world.sim import WeaveSim

@@ -75,7 +75,13 @@ from hgd.errors import DataError
 from hgd.evaluation.config import equivalence_margins
 from hgd.evaluation.curves import curve_window_means
 from hgd.evaluation.stats import floats, ratio_summary, seed_summary, verdict_word
-from hgd.evaluation.verdicts import EQUIVALENCE_RULE, combine, compare, needed_fields, needed_text
+from hgd.evaluation.verdicts import (
+    EQUIVALENCE_RULE,
+    combine,
+    compare,
+    needed_fields,
+    needed_text,
+)
 
 __all__ = ["METHODS", "CLAIMS", "DECISION_RULE", "curve_window_means", "claims", "margins_text", "summary_text"]
 

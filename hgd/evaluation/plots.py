@@ -17,9 +17,9 @@ from matplotlib.patches import Patch, Rectangle
 
 from hgd.algorithms.methods import display_name
 from hgd.algorithms.records import Records
+from hgd.errors import DataError
 from hgd.evaluation.driving import road, split_drives
 from hgd.evaluation.metrics import SCORE_NAMES
-from hgd.errors import DataError
 from hgd.evaluation.riskmap import OPTIMISED, RiskMap
 from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout

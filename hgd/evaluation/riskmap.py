@@ -23,8 +23,8 @@ from hgd.evaluation.config import EvalConfig
 from hgd.evaluation.driving import road
 from hgd.evaluation.metrics import SCORE_NAMES, optimum, threshold_sweep
 from hgd.world.config import LANES, WorldConfig
-from hgd.world.observation import observe
 from hgd.world.layout import Layout
+from hgd.world.observation import observe
 
 Progress = Callable[[int], None]
 Pose = tuple[float, float, float, float]

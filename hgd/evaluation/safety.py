@@ -35,8 +35,8 @@ from hgd.evaluation.config import EvalConfig
 from hgd.evaluation.driving import drive_episodes, empty_summary, road, summarise
 from hgd.evaluation.starts import in_s
 from hgd.world.config import WorldConfig
-from hgd.world.observation import observe
 from hgd.world.layout import Layout
+from hgd.world.observation import observe
 
 Progress = Callable[[int], None]
 GROUPS = ("inside", "outside")

@@ -9,7 +9,14 @@ from dataclasses import asdict, dataclass, field, fields
 import numpy as np
 
 from hgd.errors import ConfigError, DataError
-from hgd.validate import SEED_MAX, Range, annotated_kinds, check_number, check_ranges, number
+from hgd.validate import (
+    SEED_MAX,
+    Range,
+    annotated_kinds,
+    check_number,
+    check_ranges,
+    number,
+)
 
 STD_FLOOR = 1e-3
 """Smallest standard deviation stored for a feature (in its own units). An observation

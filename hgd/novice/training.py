@@ -14,7 +14,13 @@ import numpy as np
 import torch
 
 from hgd.errors import ConfigError, DataError
-from hgd.novice.config import EnsembleConfig, TrainingReport, as_2d_float, input_scale, normaliser
+from hgd.novice.config import (
+    EnsembleConfig,
+    TrainingReport,
+    as_2d_float,
+    input_scale,
+    normaliser,
+)
 
 # Rows per validation chunk during training, to bound memory on large datasets.
 _VAL_CHUNK = 65536

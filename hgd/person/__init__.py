@@ -12,6 +12,12 @@ highway-env's viewer), so they are imported from their modules and a pipeline st
 reads the settings loads neither.
 """
 
-from hgd.person.config import PERSON_KINDS, JoystickConfig, KeyboardConfig, SessionConfig, default_input
+from hgd.person.config import (
+    PERSON_KINDS,
+    JoystickConfig,
+    KeyboardConfig,
+    SessionConfig,
+    default_input,
+)
 
 __all__ = ["PERSON_KINDS", "JoystickConfig", "KeyboardConfig", "SessionConfig", "default_input"]

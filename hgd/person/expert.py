@@ -8,7 +8,13 @@ command once their device is lost.
 
 from __future__ import annotations
 
-from hgd.algorithms.gates import CoinFlipGate, Decision, ExpertOnlyGate, Gate, PersonGate
+from hgd.algorithms.gates import (
+    CoinFlipGate,
+    Decision,
+    ExpertOnlyGate,
+    Gate,
+    PersonGate,
+)
 from hgd.errors import ConfigError
 from hgd.person.devices import Command, InputDevice
 from hgd.world.layout import Layout

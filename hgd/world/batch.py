@@ -24,7 +24,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from hgd.errors import ActionError, ConfigError, EpisodeError
-from hgd.world.config import LANES, WorldConfig, from_mapping
+from hgd.validate import from_mapping
+from hgd.world.config import LANES, WorldConfig
 from hgd.world.geometry import ACT_DIM, bicycle_motion, ego_boxes_overlap, slip_angles
 from hgd.world.layout import Layout
 from hgd.world.observation import observe_each

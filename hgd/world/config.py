@@ -11,13 +11,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import re
-from collections.abc import Mapping
 from dataclasses import dataclass, fields
-from typing import Any, TypeVar
+from typing import Any
 
 from hgd.errors import ConfigError
-from hgd.validate import annotated_kinds, check_ranges, number
+from hgd.validate import check_ranges, number
 
 LANES = 2  # the paper's road; the observation (d_l, d_r) is defined for two lanes
 
@@ -146,42 +144,6 @@ class WorldConfig:
         return self.lane_width / 2 if lane == 0 else -self.lane_width / 2
 
 
-T = TypeVar("T")
-
-
-def from_mapping(cls: type[T], values: Mapping[str, Any] | T | None, section: str) -> T:
-    """Build a config dataclass from a mapping, naming any unknown key (typos stop here)."""
-    if values is None:
-        return cls()
-    if isinstance(values, cls):
-        return values
-    if not isinstance(values, Mapping):
-        raise ConfigError(f"{section} must be a mapping or {cls.__name__}, got {type(values).__name__}")
-    known = {f.name for f in fields(cls)}  # type: ignore[arg-type]
-    unknown = sorted(set(values) - known)
-    if unknown:
-        raise ConfigError(f"unknown {section} setting(s): {', '.join(unknown)} (known: {', '.join(sorted(known))})")
-    numeric = _numeric_fields(cls)
-    for k, v in values.items():
-        if k in numeric and isinstance(v, bool):  # bool is an int to Python, not a number to a setting
-            raise ConfigError(f"{section}.{k} must be a number, got {v!r}")
-    converted = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
-    try:
-        return cls(**converted)
-    except ConfigError as exc:  # the dataclass names its field; the caller knows the section it sits in
-        raise ConfigError(_full_paths(str(exc), section, known)) from None
-
-
-def _full_paths(message: str, section: str, names: set[str]) -> str:
-    """`message` with every mention of a field (bare, or after a short prefix such as `gate.`)
-    written as its full key path `section.field`."""
-    pattern = r"(?<![\w.])(?:[a-z_]+\.)*(" + "|".join(sorted(map(re.escape, names), key=len, reverse=True)) + r")\b"
-    return re.sub(pattern, lambda m: f"{section}.{m.group(1)}", message)
-
-
-def _numeric_fields(cls: type) -> frozenset[str]:
-    """The fields of a config dataclass typed as numbers (int or float, possibly optional)."""
-    return frozenset(name for name, kinds in annotated_kinds(cls).items() if kinds & {int, float} and bool not in kinds)
 
 
 def as_dict(config: Any) -> dict[str, Any]:

@@ -18,7 +18,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from hgd.errors import ActionError, ConfigError, EpisodeError
-from hgd.world.config import LANES, WorldConfig, from_mapping
+from hgd.validate import from_mapping
+from hgd.world.config import LANES, WorldConfig
 from hgd.world.geometry import ACT_DIM, bicycle_step
 from hgd.world.layout import Layout, Obstacle, random_layout, refuse_overlaps
 from hgd.world.observation import observe
