@@ -8,7 +8,7 @@ import sys
 from hgd.algorithms.methods import display_name
 from hgd.evaluation.stats import verdict_word
 from pipeline.config import ROOT
-from pipeline.report import interval
+from pipeline.markdown import interval
 
 COLUMNS = (("collision_rate", "collisions /m"), ("departure_rate", "departures /m"), ("stall_rate", "stalls /m"),
            ("progress", "progress"), ("bhattacharyya", "Bhattacharyya"))

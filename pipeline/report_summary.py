@@ -53,7 +53,7 @@ def measured_line(claim: str, numbers: Mapping) -> str:
                 f"{_diff(numbers, 'departure_rate', 'outside-inside')}")
     if claim == "R3":
         return (f"τ {interval(numbers.get('tau'))}, optimum {interval(numbers.get('optimum'))}, "
-                f"|log2 τ/optimum| {interval(numbers.get('abs_log2_ratio'))}")
+                f"abs log2(τ/optimum) {interval(numbers.get('abs_log2_ratio'))}")
     if claim == "R4":
         return ", ".join(f"{display_name(m)} {interval(numbers.get(m))}" for m in ("hgdagger", "dagger", "bc"))
     return "collisions + departures per seed: " + ", ".join(
@@ -87,12 +87,17 @@ def best_sentence(results: Mapping) -> str:
 
 
 def first_screen(results: Mapping, paper: Mapping, curves_figure: str | None) -> list[str]:
-    """The table of claims, the best-method sentence and the learning-curve figure."""
+    """The table of claims, the best-method sentence and the learning-curve figure (a run without the
+    paper's three methods has no verdicts, and says why instead of the table)."""
     claims = results.get("claims", {})
-    rows = [[f"**{k}**", paper_line(k, paper), measured_line(k, c.get("numbers") or {}), f"**{verdict_word(c)}**"]
-            for k, c in claims.items()]
-    lines = [table(["claim", "what the paper reported", "what we measured (mean [95 % interval over seeds])", "verdict"],
-                   rows), "", best_sentence(results), ""]
+    if claims and all("statement" in c for c in claims.values()):
+        rows = [[f"**{k}**", paper_line(k, paper), measured_line(k, c.get("numbers") or {}), f"**{verdict_word(c)}**"]
+                for k, c in claims.items()]
+        lines = [table(["claim", "what the paper reported", "what we measured (mean [95 % interval over seeds])",
+                        "verdict"], rows), ""]
+    else:
+        lines = ["**No verdicts:** " + " ".join(sorted({str(c.get("sentence", "")) for c in claims.values()})), ""]
+    lines += [best_sentence(results), ""]
     if curves_figure:
         lines += [f"![Learning curves: mean over seeds, bars the 95 % interval]({curves_figure})", ""]
     return lines

@@ -42,7 +42,13 @@ from omegaconf import DictConfig
 from hgd.algorithms.methods import ALL_METHODS, PAPER_METHODS
 from hgd.evaluation.claims import CLAIMS, claims
 from hgd.evaluation.config import equivalence_margins
-from hgd.evaluation.stats import BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, nested_bootstrap, ratio_summary, seed_summary
+from hgd.evaluation.stats import (
+    BOOTSTRAP_RESAMPLES,
+    BOOTSTRAP_SEED,
+    nested_bootstrap,
+    ratio_summary,
+    seed_summary,
+)
 from hgd.evaluation.verdicts import EQUIVALENCE_RULE
 from pipeline import config as C
 from pipeline.layout import Layout

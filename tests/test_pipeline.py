@@ -600,3 +600,45 @@ def test_a_method_added_to_the_registry_runs_through_a_smoke_job(tmp_path):
     assert list(results["methods"]) == ["faircoin"] and results["methods"]["faircoin"]["final"]["collision_rate"]
     rollout = json.loads((repo / "job" / "metrics" / "rollout-faircoin-1.json").read_text())
     assert 0 < rollout["seed_1"]["expert_share"] < 1  # the coin let both drive
+
+
+def test_the_reports_first_screen_says_who_wins_on_what(smoke_job):
+    """The first 40 lines hold the claims' table (paper | measured | verdict), the best-method sentence
+    and the learning curves; each claim's long wording comes once, below; the decision rule once. A
+    job of one method has no verdicts: its first screen says why, once."""
+    from hgd.evaluation.config import paper_results
+    from pipeline.report_summary import first_screen
+
+    diff = {"diff": {"mean": -0.002, "ci": [-0.003, -0.001], "n": 5}}
+    claims = {k: {"statement": f"claim {k}", "sentence": f"measured {k}", "verdict": v, "holds": v == "holds",
+                  "numbers": {"collision_rate": {"hgdagger-dagger": diff, "hgdagger-bc": diff}}}
+              for k, v in zip(("R1", "R2", "R3", "R4", "final"), ("holds", "fails", "equivalent", "undecided", "holds"))}
+    methods = {m: {"final": {"collision_rate": {"mean": rate, "starts": 100}}}
+               for m, rate in (("bc", 0.004), ("dagger", 0.002), ("hgdagger", 0.001))}
+    screen = "\n".join(first_screen({"seeds": [1, 2, 3], "claims": claims, "methods": methods}, paper_results(),
+                                     "learning_curves.png"))
+    assert screen.splitlines()[0] == "| claim | what the paper reported | what we measured (mean [95 % interval over seeds]) | verdict |"
+    assert "| **R1** | HG-DAgger's learning curves at or below DAgger's and BC's (Figs. 3–4) | collisions /m HG-DAgger " \
+           "− DAgger -2.0e-03 [-3.0e-03, -1.0e-03], − BC -2.0e-03 [-3.0e-03, -1.0e-03] | **holds** |" in screen
+    assert "| **R3** |" in screen and "**equivalent** |" in screen and "**undecided** |" in screen
+    assert "collisions /m: HG-DAgger (1.0e-03) (next DAgger, 2.0e-03)" in screen and "learning_curves.png" in screen
+    cfg, root, _ = smoke_job
+    text = (root / "report" / "report.md").read_text()
+    first = "\n".join(text.splitlines()[:40])
+    assert "**No verdicts:**" in first and "learning_curves.png" in first
+    sentences = {c["sentence"] for c in json.loads((root / "report" / "results.json").read_text())["claims"].values()}
+    assert all(text.count(sentence) == 1 for sentence in sentences)
+
+
+def test_the_best_method_sentence_names_the_lowest_mean_and_the_runner_up():
+    from pipeline.report_summary import best_sentence
+
+    results = {"seeds": [1, 2], "methods": {
+        "bc": {"final": {"collision_rate": {"mean": 0.004, "starts": 100}, "departure_rate": {"mean": 0.0}}},
+        "dagger": {"final": {"collision_rate": {"mean": 0.002}, "departure_rate": {"mean": 0.001}}},
+        "hgdagger": {"final": {"collision_rate": {"mean": 0.001}, "departure_rate": {"mean": 0.0}}}}}
+    sentence = best_sentence(results)
+    assert "100 test starts per seed, mean over 2 seeds" in sentence
+    assert "collisions /m: HG-DAgger (1.0e-03) (next DAgger, 2.0e-03)" in sentence
+    assert "departures /m: BC and HG-DAgger (0) (next DAgger, 1.0e-03)" in sentence
+    assert "Bhattacharyya" not in sentence  # no method has it: no claim made
