@@ -108,6 +108,11 @@ protocol:
   - 3
   - 4
   - 5
+  - 6
+  - 7
+  - 8
+  - 9
+  - 10
   starts: nominal
   methods:
   - bc

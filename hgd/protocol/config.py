@@ -76,7 +76,7 @@ class ProtocolConfig:
     max_steps_per_epoch: int = number(40_000, 1, MAX_STEPS)
     max_seed_steps: int = number(200_000, 1, MAX_STEPS)  # [1, 10 million]
     # training seeds: the whole protocol runs once for each; 1 to MAX_SEEDS = 1,000 of them, each in [0, 2**31 - 1]
-    seeds: tuple[int, ...] = (1, 2, 3, 4, 5)
+    seeds: tuple[int, ...] = tuple(range(1, 11))  # ten: enough for the verdicts to decide (issue 21; 5 before)
     starts: str = "nominal"  # training rollouts of DAgger and HG-DAgger: nominal (lane centre) | random (in S)
     # the methods a pipeline run compares (its DAG): the paper's three and the robot-gated two beyond it
     methods: tuple[str, ...] = ALL_METHODS
