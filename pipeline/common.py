@@ -16,10 +16,9 @@ import os
 import sys
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from multiprocessing import get_context
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -29,11 +28,12 @@ from omegaconf import DictConfig, OmegaConf
 from hgd.algorithms.records import Records
 from hgd.errors import ConfigError, HgdError
 from hgd.novice.ensemble import Ensemble
-from pipeline.atomic import write_json
+from pipeline.atomic import commit, staged, write_json
 from pipeline.config import DVC_FILE, ROOT, load_params
 from pipeline.layout import Layout
 from pipeline.readers import read_novice, read_records, read_tau
 from pipeline.stages import made_by, plan
+from pipeline.workers import run_all
 
 StageFn = Callable[..., dict]
 Stage = tuple[str, StageFn, dict]  # (stage id, function, its arguments)
@@ -112,7 +112,7 @@ def _jobs(n: int) -> int:
     return max(1, min(n, wanted or os.cpu_count() or 1))
 
 
-def _one_seed(fn: StageFn, cfg: DictConfig, layout: Layout, seed: int, kwargs: dict, show_progress: bool) -> dict:
+def _one_seed(fn: StageFn, cfg: DictConfig, layout: Layout, kwargs: dict, show_progress: bool, seed: int) -> dict:
     ctx = StageContext(seed_config(cfg, seed), layout.for_seed(seed), show_progress=show_progress)
     start = time.perf_counter()
     metrics = fn(ctx, **kwargs)
@@ -121,15 +121,13 @@ def _one_seed(fn: StageFn, cfg: DictConfig, layout: Layout, seed: int, kwargs: d
 
 def run_seeds(fn: StageFn, cfg: DictConfig, layout: Layout, kwargs: dict, *, show_progress: bool = True,
               jobs: int | None = None) -> dict[int, dict]:
-    """fn for every seed of cfg.protocol.seeds; {seed: {"metrics", "series", "wall_time_s"}} in seed order."""
+    """fn for every seed of cfg.protocol.seeds; {seed: {"metrics", "series", "wall_time_s"}} in seed order.
+    Every seed's artifacts land together once all succeeded; a failed seed leaves all as they were
+    (pipeline.workers)."""
     seeds = [int(s) for s in cfg.protocol.seeds]
     jobs = _jobs(len(seeds)) if jobs is None else max(1, min(jobs, len(seeds)))
-    if jobs == 1:
-        return {s: _one_seed(fn, cfg, layout, s, kwargs, show_progress) for s in seeds}
-    # forked workers share the parent's imports; a bar per worker would interleave, so none
-    with ProcessPoolExecutor(jobs, mp_context=get_context("fork")) as pool:
-        futures = {s: pool.submit(_one_seed, fn, cfg, layout, s, kwargs, False) for s in seeds}
-        return {s: f.result() for s, f in futures.items()}
+    # a bar per worker would interleave, so none where seeds run in parallel
+    return run_all(partial(_one_seed, fn, cfg, layout, kwargs, show_progress and jobs == 1), seeds, jobs)
 
 
 def run_stages(
@@ -143,7 +141,9 @@ def run_stages(
         start = time.perf_counter()
         if getattr(fn, "across_seeds", False):  # one run over every seed's artifacts (the report)
             ctx = StageContext(cfg, layout, show_progress=show_progress)
-            metrics = fn(ctx, **kwargs)
+            with staged() as pairs:  # its files land together, or none where it fails
+                metrics = fn(ctx, **kwargs)
+            commit(pairs)
             write_json(layout.metrics(sid), metrics)
             write_json(layout.timings(sid), {"wall_time_s": round(time.perf_counter() - start, 3)})
             results[sid] = metrics

@@ -42,7 +42,7 @@ def person_collection(
     with ctx.progress(labels, f"{setup.kind} {method.name} epoch {epoch}", bar_format=counts + "1") as bar:
         def persist(records: Records) -> None:
             completed.append(records)
-            write_bytes(path, Records.concatenate(completed).to_bytes())
+            write_bytes(path, Records.concatenate(completed).to_bytes(), now=True)  # kept if the session fails later
             bar.bar_format = counts + str(len(completed) + 1)
 
         outcome = collect_with_person(C.world(ctx.cfg), setup, method, novice, epoch, labels=labels, max_steps=max_steps,
