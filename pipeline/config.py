@@ -33,6 +33,7 @@ from hgd.novice.ensemble import EnsembleConfig
 from hgd.person.config import PERSON_KINDS, SessionConfig, input_type
 from hgd.protocol import ExpertSetup, MethodSetup, ProtocolConfig
 from hgd.world.config import WorldConfig, from_mapping
+from pipeline.yaml_bounds import check_yaml_size
 
 ROOT = Path(__file__).resolve().parent.parent
 CONF_DIR = ROOT / "conf"
@@ -267,14 +268,24 @@ def hydra_message(exc: BaseException) -> str:
 @cache
 def _yaml_loader() -> type:
     """OmegaConf.load's YAML rules (its float resolver, no timestamps, a duplicate key refused) on
-    libyaml's parser, which reads params.yaml about 30 times faster than the pure-Python one."""
+    libyaml's parser, which reads params.yaml about 30 times faster than the pure-Python one; a
+    document beyond the size bounds (check_yaml_size) is refused before it is built."""
     rules = get_yaml_loader()
     if not hasattr(yaml, "CSafeLoader"):  # PyYAML built without libyaml
-        return rules
+        class Bounded(rules):
+            def __init__(self, stream) -> None:
+                check_yaml_size(stream)
+                super().__init__(stream)
+
+        return Bounded
 
     class Loader(yaml.CSafeLoader):
         yaml_implicit_resolvers = rules.yaml_implicit_resolvers
         yaml_constructors = rules.yaml_constructors
+
+        def __init__(self, stream) -> None:
+            check_yaml_size(stream)
+            super().__init__(stream)
 
         def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
             seen: set[str] = set()

@@ -36,6 +36,7 @@ from hgd.evaluation.claims import CLAIMS
 from hgd.evaluation.effects import EFFECT_RULE, best_other_difference, claim_counts, main_effects
 from hgd.evaluation.stats import VERDICTS, verdict_word
 from pipeline import config as C
+from pipeline.yaml_bounds import check_yaml_size
 from pipeline.atomic import write_bytes, write_json, write_text
 from pipeline.common import fail, run_stages
 from pipeline.job import job_stages
@@ -165,8 +166,10 @@ def main(argv: list[str] | None = None) -> dict:
         if not path.exists():
             raise ConfigError(f"study spec {path} not found")
         try:
-            spec = yaml.safe_load(path.read_text())
-        except yaml.YAMLError as exc:
+            text = path.read_text()
+            check_yaml_size(text)  # an alias bomb or a huge file is refused before it is built
+            spec = yaml.safe_load(text)
+        except (yaml.YAMLError, UnicodeDecodeError) as exc:
             raise ConfigError(f"study spec {path}: not valid YAML ({exc})") from None
         seeds = list((spec or {}).get("seeds") or [])
         if not seeds:
