@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-import json
 import sys
 
 from hgd.algorithms.methods import display_name
+from hgd.errors import HgdError
 from hgd.evaluation.stats import verdict_word
+from pipeline.common import fail
 from pipeline.config import ROOT
+from pipeline.json_readers import read_results
 from pipeline.report import interval
 
 COLUMNS = (("collision_rate", "collisions /m"), ("departure_rate", "departures /m"), ("stall_rate", "stalls /m"),
@@ -19,10 +21,13 @@ def main() -> None:
     if not path.exists():
         print(f"{path} not found: run `dvc repro` first", file=sys.stderr)
         raise SystemExit(2)
-    results = json.loads(path.read_text())
+    try:
+        results = read_results(path)
+    except HgdError as exc:
+        fail(exc)
     print(f"mean [95 % interval] over training seeds {', '.join(map(str, results['seeds']))}")
     rows = [["method", *(label for _, label in COLUMNS)]]
-    rows += [[display_name(m), *(interval(d["final"].get(k)) for k, _ in COLUMNS)] for m, d in results["methods"].items()]
+    rows += [[display_name(m), *(interval(d.get("final", {}).get(k)) for k, _ in COLUMNS)] for m, d in results["methods"].items()]
     widths = [max(len(r[i]) for r in rows) + 2 for i in range(len(rows[0]))]
     for r in rows:
         print("".join(c.ljust(w) for c, w in zip(r, widths)))

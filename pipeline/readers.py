@@ -66,8 +66,10 @@ def read_json(path: Path, made_by: str, keys: tuple[str, ...] = (), types: dict[
     rerun = f"rerun the {made_by} stage"
     try:
         data = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+    except (ValueError, UnicodeDecodeError) as exc:  # JSONDecodeError is a ValueError, as is a 5000-digit number
         raise DataError(f"{path}: not valid JSON ({exc}); {rerun}") from None
+    except RecursionError:
+        raise DataError(f"{path}: nested too deeply to be an artifact; {rerun}") from None
     except OSError as exc:
         raise DataError(f"{path}: unreadable ({exc.strerror or exc}); {rerun}") from None
     types = types or {}

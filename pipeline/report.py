@@ -91,7 +91,7 @@ def run(ctx: StageContext) -> dict:
                  for g in ("inside", "outside")}
         figures["safety"] = save(safety_figure(means, paper_results()["safety"]), "safety.png")
     if (first.risk_dir / "riskmap.npz").exists():
-        sweep = read_json(first.risk_dir / "classification.json", made_by("risk"), keys=("tau",))
+        sweep = read_json(first.risk_dir / "classification.json", made_by("risk"), types={"tau": float})
         tau = sweep["tau"]
         example = read_risk_map(first.risk_dir / "riskmap.npz", world, made_by("risk"))
         figures["risk"] = save(risk_maps_figure([("3τ", example, 3 * tau), ("τ", example, tau), ("τ/3", example, tau / 3)]),

@@ -36,6 +36,7 @@ from hgd.evaluation.stats import ratio_summary, seed_summary
 from hgd.evaluation.verdicts import EQUIVALENCE_RULE
 from pipeline import config as C
 from pipeline.layout import Layout
+from pipeline.json_readers import read_compare, read_curve, read_fallback, read_final, read_training
 from pipeline.readers import MissingArtifact, read_json
 from pipeline.stages import made_by
 
@@ -97,16 +98,16 @@ def gather(cfg: DictConfig, layout: Layout) -> dict[str, Any]:
     methods = [m for m in compared_methods(cfg) if (views[0].evaluation(m) / "final.json").exists()]
     if not methods:
         raise MissingArtifact(f"no evaluation under {layout.root / 'eval'}: run the evaluate stages first")
-    compares = [read_json(v.compare, made_by("compare")) for v in views]
+    compares = [read_compare(v.compare, made_by("compare")) for v in views]
     out: dict[str, Any] = {"seeds": seeds, "methods": {}}
     claim_input: dict[str, Any] = {"seeds": seeds, "methods": {}}
     for m in methods:
         finals, curves, training = [], [], []
         for v, compare in zip(views, compares):
-            final = read_json(v.evaluation(m) / "final.json", made_by("evaluation", m))
+            final = read_final(v.evaluation(m) / "final.json", made_by("evaluation", m))
             finals.append({**final, **_bhattacharyya(compare, m)})
-            curves.append(read_json(v.evaluation(m) / "curve.json", made_by("evaluation", m)))
-            training.append(read_json(v.evaluation(m) / "training.json", made_by("evaluation", m)))
+            curves.append(read_curve(v.evaluation(m) / "curve.json", made_by("evaluation", m)))
+            training.append(read_training(v.evaluation(m) / "training.json", made_by("evaluation", m)))
         out["methods"][m] = {
             "final": over_seeds(finals),
             "learning_curves": curves,
@@ -149,7 +150,7 @@ def _fallback(views: list[Layout], method: str) -> dict[str, Any]:
     paths = [v.fallback(method) for v in views]
     if not all(p.exists() for p in paths):
         return {}
-    runs = [read_json(p, made_by("fallback", method)) for p in paths]
+    runs = [read_fallback(p, made_by("fallback", method)) for p in paths]
     if any(r.get("tau") is None for r in runs):
         return {}
     out: dict[str, Any] = {"tau_multiple": runs[0]["tau_multiple"], "hold_s": runs[0]["hold_s"]}
@@ -165,8 +166,8 @@ def _risk(view: Layout) -> dict | None:
     """One seed's risk results in the claims module's shape, or None where the seed has none (no tau)."""
     if not (view.risk_dir / "safety.json").exists():
         return None
-    safety = read_json(view.risk_dir / "safety.json", made_by("risk"), keys=("inside", "outside"))
-    sweep = read_json(view.risk_dir / "classification.json", made_by("risk"), keys=("tau",))
+    safety = read_json(view.risk_dir / "safety.json", made_by("risk"), types={"inside": dict, "outside": dict})
+    sweep = read_json(view.risk_dir / "classification.json", made_by("risk"), types={"tau": float})
     best = sweep.get("best_threshold_balanced_accuracy", sweep.get("best_threshold"))
     return {
         "tau": sweep["tau"],

@@ -1,0 +1,147 @@
+"""The JSON artifacts the report, track and headline stages read, each checked for the shape,
+types and finiteness its readers rely on: a truncated, list-shaped, hand-edited or NaN-only file
+is a DataError naming it and the stage that makes it (exit 2 from a command), never a
+TypeError, KeyError or a seed silently left out.
+
+A figure is a finite number or null (pipeline.atomic writes NaN and infinity as null; a NaN
+or Infinity token in a file is refused where a figure is read)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from pipeline.readers import _json_is, read_json
+
+COUNTS = ("collisions", "departures", "stalls", "samples", "labels", "rows", "takeovers", "interventions", "n")
+
+
+def _figure(v: Any) -> bool:
+    return v is None or _json_is(v, float)
+
+
+def _figures(data: Any, where: str = "") -> str | None:
+    """What is wrong with a mapping of figures (None: nothing)."""
+    if not isinstance(data, dict):
+        return f"{where or 'it'} must be an object of figures, got {type(data).__name__}"
+    bad = [k for k, v in data.items() if not _figure(v)]
+    return f"{where}{'.' if where else ''}{bad[0]} must be a finite number or null, got {data[bad[0]]!r}" if bad else None
+
+
+def _figures_list(data: Any, where: str, needs: str | None = None) -> str | None:
+    if not isinstance(data, list) or not data:
+        return f"{where} must be a non-empty list of points"
+    for i, point in enumerate(data):
+        problem = _figures(point, f"{where}[{i}]")
+        if problem is None and needs is not None and not _json_is(point.get(needs), float):
+            problem = f"{where}[{i}] lacks a finite {needs}"
+        if problem:
+            return problem
+    return None
+
+
+def read_final(path: Path, made_by: str) -> dict:
+    """A method's final test-drive figures (final.json): every one null is refused, not dropped."""
+    def check(data: dict) -> str | None:
+        return _figures(data) or (None if any(v is not None for k, v in data.items() if k not in COUNTS) else
+                                  "holds no finite figure (every rate is NaN): this seed's evaluation is empty")
+    return read_json(path, made_by, check=check)
+
+
+def read_training(path: Path, made_by: str) -> dict:
+    return read_json(path, made_by, check=_figures)
+
+
+def read_curve(path: Path, made_by: str) -> list:
+    """A learning curve (curve.json): a list of points, each with its labels."""
+    return read_json(path, made_by, check=lambda data: _figures_list(data, "the curve", needs="labels"))
+
+
+def read_compare(path: Path, made_by: str) -> dict:
+    """compare.json: per method a distance (or {bhattacharyya, bhattacharyya_ideal}); expert and ideal summaries."""
+    def check(data: dict) -> str | None:
+        for key, value in data.items():
+            problem = _figures(value, key) if isinstance(value, dict) or key in ("expert", "ideal") else (
+                None if _figure(value) else f"{key} must be a finite number, null or an object, got {value!r}")
+            if problem:
+                return problem
+        return None
+    return read_json(path, made_by, types={"expert": dict}, check=check)
+
+
+def read_fallback(path: Path, made_by: str) -> dict:
+    """A fallback evaluation (fallback.json): tau null with a note, or its curves and figures at the multiple."""
+    def check(data: dict) -> str | None:
+        if data["tau"] is None:
+            return None
+        for key in ("tau_multiple", "hold_s"):
+            if not _json_is(data.get(key), float):
+                return f"{key} must be a finite number, got {data.get(key)!r}"
+        curves, at = data.get("curves"), data.get("at_multiple")
+        if not isinstance(curves, dict) or not curves or not isinstance(at, dict):
+            return "curves and at_multiple must be objects"
+        for name, curve in curves.items():
+            problem = (_figures_list(curve, f"curves.{name}", needs="multiple") or _figures(at.get(name), f"at_multiple.{name}"))
+            if problem is None and len(curve) != len(next(iter(curves.values()))):
+                problem = f"curves.{name} has {len(curve)} points, not those of the other curves"
+            if problem:
+                return problem
+        return None
+    return read_json(path, made_by, types={"tau": (float, type(None))}, check=check)
+
+
+def read_stage_metrics(path: Path, made_by: str) -> dict:
+    """A stage's metrics file (outputs/metrics/<stage>.json): {"seed_<s>": {figure...}, ...}."""
+    def check(data: dict) -> str | None:
+        for key, value in data.items():
+            if key.startswith("seed_") and not isinstance(value, dict):
+                return f"{key} must be an object, got {type(value).__name__}"
+            odd = [k for k, v in (value.items() if key.startswith("seed_") else ()) if isinstance(v, float) and not _figure(v)]
+            if odd:
+                return f"{key}.{odd[0]} must be a finite number or null, got {value[odd[0]]!r}"
+        return None
+    return read_json(path, made_by, check=lambda d: check(d) if isinstance(d, dict) else "holds no object")
+
+
+def read_results(path: Path) -> dict:
+    """results.json as track and headline read it: seeds, per method its final, training, curves and
+    fallback summaries; claims."""
+    def summary(value: Any, where: str) -> str | None:
+        if not isinstance(value, dict):
+            return f"{where} must be an object"
+        for k, v in value.items():
+            if not isinstance(v, dict) or not _figure(v.get("mean")) or not isinstance(v.get("per_seed", []), list):
+                return f"{where}.{k} must be a summary (mean, per_seed)"
+            if v.get("ci") is not None and not (isinstance(v["ci"], list) and len(v["ci"]) == 2 and all(map(_figure, v["ci"]))):
+                return f"{where}.{k}.ci must be [lo, hi] or null"
+            if not all(map(_figure, v.get("per_seed", []))):
+                return f"{where}.{k}.per_seed must hold finite numbers or nulls"
+        return None
+
+    def check(data: dict) -> str | None:
+        if not all(_json_is(s, int) for s in data["seeds"]) or not data["seeds"]:
+            return "seeds must list whole numbers"
+        for m, d in data["methods"].items():
+            if not isinstance(d, dict):
+                return f"methods.{m} must be an object"
+            problem = summary(d.get("final", {}), f"methods.{m}.final") or summary(d.get("training", {}), f"methods.{m}.training")
+            fallback = d.get("fallback") or {}
+            if problem is None and not isinstance(fallback, dict):
+                problem = f"methods.{m}.fallback must be an object"
+            for name in ("brake", "expert"):
+                if problem is None and name in fallback:
+                    fb = fallback[name]
+                    problem = (summary(fb.get("at_multiple"), f"methods.{m}.fallback.{name}.at_multiple")
+                               if isinstance(fb, dict) else f"methods.{m}.fallback.{name} must be an object")
+            curves = d.get("learning_curves", [])
+            if problem is None and not isinstance(curves, list):
+                problem = f"methods.{m}.learning_curves must be a list of curves"
+            for i, curve in enumerate(curves if problem is None else []):
+                problem = problem or _figures_list(curve, f"methods.{m}.learning_curves[{i}]", needs="labels")
+            if problem:
+                return problem
+        claims = data.get("claims", {})
+        if not isinstance(claims, dict) or not all(isinstance(c, dict) for c in claims.values()):
+            return "claims must be an object of verdicts"
+        return None
+    return read_json(path, "report", types={"seeds": list, "methods": dict}, check=check)
