@@ -16,8 +16,8 @@ An unreachable store warns once and the stage completes (pipeline.tracking.Track
 
 from __future__ import annotations
 
-import json
 import os
+import signal
 import sys
 from typing import Any
 
@@ -28,7 +28,8 @@ from hgd.evaluation.stats import verdict_word
 from pipeline.atomic import write_json
 from pipeline.config import ROOT, flatten, load_params
 from pipeline.layout import Layout
-from pipeline.readers import read_json
+from pipeline.json_readers import read_results, read_stage_metrics
+from pipeline.stages import made_by
 from pipeline.tracking import Tracker
 
 NUMBER = (int, float)
@@ -41,7 +42,7 @@ def _number(v: Any) -> bool:
 def track(cfg: DictConfig, layout: Layout, tracker: Tracker, *, name: str, tags: dict[str, str],
           parent_run_id: str | None = None) -> str | None:
     """Log one reproduction (its report's results.json and stage metrics under `layout`); returns the parent run id."""
-    results = read_json(layout.report_dir / "results.json", "report", keys=("methods", "seeds"))
+    results = read_results(layout.report_dir / "results.json")
     tags = {**tags, "git_commit": str(results.get("git_commit", "unknown")),
             "config_sha256": str(results.get("config_sha256", "")), "seeds": ",".join(map(str, results["seeds"]))}
     if os.environ.get("DVC_EXP_NAME"):
@@ -62,15 +63,37 @@ def track(cfg: DictConfig, layout: Layout, tracker: Tracker, *, name: str, tags:
                 _method_seed_run(tracker, parent, layout, m, int(seed), i, data, cfg)
     except BaseException as exc:
         tracker.set_tags(parent, {"error": f"{type(exc).__name__}: {exc}"})
-        tracker.end_run(parent, "FAILED")
+        tracker.end_run(parent, ending(exc))
         raise
     tracker.end_run(parent)
     return parent
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised so that every open run ends (KILLED) before the process does."""
+
+
+def ending(exc: BaseException) -> str:
+    """The MLflow status of a run that `exc` ended: KILLED for an interrupt or a SIGTERM, else FAILED."""
+    return "KILLED" if isinstance(exc, (KeyboardInterrupt, Terminated)) else "FAILED"
+
+
+def _terminate(signum: int, frame: Any) -> None:
+    raise Terminated(f"signal {signum}")
+
+
 def _method_seed_run(tracker: Tracker, parent: str | None, layout: Layout, method: str, seed: int, index: int,
                      data: dict, cfg: DictConfig) -> None:
     run = tracker.start_run(f"{method} seed {seed}", tags={"method": method, "seed": str(seed)}, parent_run_id=parent)
+    try:
+        tracker.log_metric_series(run, _seed_points(layout, method, seed, index, data, cfg))
+    except BaseException as exc:  # a run never stays RUNNING
+        tracker.end_run(run, ending(exc))
+        raise
+    tracker.end_run(run)
+
+
+def _seed_points(layout: Layout, method: str, seed: int, index: int, data: dict, cfg: DictConfig) -> list[tuple]:
     points = []
     curves = data.get("learning_curves") or []
     for p in (curves[index] if index < len(curves) else []):
@@ -86,10 +109,9 @@ def _method_seed_run(tracker: Tracker, parent: str | None, layout: Layout, metho
     for i in range(0, cfg.protocol.epochs + 1):
         path = layout.metrics(f"train-{method}-{i}" if i else "train-0")
         if path.exists():
-            m = json.loads(path.read_text()).get(f"seed_{seed}", {})
+            m = read_stage_metrics(path, made_by("novices", method if i else None, i)).get(f"seed_{seed}", {})
             points += [(f"train/{k}", m[k], i) for k in ("val_mse", "epochs_run", "labels") if _number(m.get(k))]
-    tracker.log_metric_series(run, points)
-    tracker.end_run(run)
+    return points
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -101,7 +123,8 @@ def main(argv: list[str] | None = None) -> None:
         commit = ""
         results_path = layout.report_dir / "results.json"
         if results_path.exists():
-            commit = str(json.loads(results_path.read_text()).get("git_commit", ""))[:8]
+            commit = str(read_results(results_path).get("git_commit", ""))[:8]
+        signal.signal(signal.SIGTERM, _terminate)
         run = track(cfg, layout, tracker, name=f"dvc repro {commit}".strip(), tags={"pipeline": "dvc"})
         # the stage's DVC output: which run it logged where (a fresh clone has none, so it logs there too)
         write_json(layout.tracking_record, {"run_id": run, "uri": cfg.tracking.uri, "experiment": cfg.tracking.experiment,
