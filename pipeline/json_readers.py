@@ -20,19 +20,19 @@ def _figure(v: Any) -> bool:
     return v is None or _json_is(v, float)
 
 
-def _figures(data: Any, where: str = "") -> str | None:
-    """What is wrong with a mapping of figures (None: nothing)."""
+def _figures(data: Any, where: str = "", words: tuple[str, ...] = ()) -> str | None:
+    """What is wrong with a mapping of figures, `words` its keys that name things (None: nothing)."""
     if not isinstance(data, dict):
         return f"{where or 'it'} must be an object of figures, got {type(data).__name__}"
-    bad = [k for k, v in data.items() if not _figure(v)]
+    bad = [k for k, v in data.items() if not (_figure(v) or (k in words and isinstance(v, str)))]
     return f"{where}{'.' if where else ''}{bad[0]} must be a finite number or null, got {data[bad[0]]!r}" if bad else None
 
 
-def _figures_list(data: Any, where: str, needs: str | None = None) -> str | None:
+def _figures_list(data: Any, where: str, needs: str | None = None, words: tuple[str, ...] = ()) -> str | None:
     if not isinstance(data, list) or not data:
         return f"{where} must be a non-empty list of points"
     for i, point in enumerate(data):
-        problem = _figures(point, f"{where}[{i}]")
+        problem = _figures(point, f"{where}[{i}]", words)
         if problem is None and needs is not None and not _json_is(point.get(needs), float):
             problem = f"{where}[{i}] lacks a finite {needs}"
         if problem:
@@ -81,7 +81,8 @@ def read_fallback(path: Path, made_by: str) -> dict:
         if not isinstance(curves, dict) or not curves or not isinstance(at, dict):
             return "curves and at_multiple must be objects"
         for name, curve in curves.items():
-            problem = (_figures_list(curve, f"curves.{name}", needs="multiple") or _figures(at.get(name), f"at_multiple.{name}"))
+            problem = (_figures_list(curve, f"curves.{name}", needs="multiple", words=("fallback",))
+                       or _figures(at.get(name), f"at_multiple.{name}", ("fallback",)))
             if problem is None and len(curve) != len(next(iter(curves.values()))):
                 problem = f"curves.{name} has {len(curve)} points, not those of the other curves"
             if problem:
