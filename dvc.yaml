@@ -6,7 +6,7 @@ stages:
     desc: 'D_BC: the expert drives alone'
     cmd: python -m pipeline.seed
     deps: [pipeline/seed.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd]
     params: [protocol.seeds, env, expert, protocol.seed_labels, protocol.max_seed_steps]
     outs: [outputs/seed/datasets]
     metrics:
@@ -15,7 +15,7 @@ stages:
     desc: N_1 <- ensemble fit on D_BC (shared by every method)
     cmd: python -m pipeline.train epoch=0
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/seed/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/seed/novices]
     metrics:
@@ -24,7 +24,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=bc epoch=1
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
@@ -35,7 +35,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=bc epoch=1
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/seed/datasets, outputs/bc/epoch_1/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets, outputs/bc/epoch_1/rollouts]
     params: [protocol.seeds]
     outs: [outputs/bc/epoch_1/datasets]
     metrics:
@@ -44,7 +44,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=bc epoch=1
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/bc/epoch_1/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_1/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/bc/epoch_1/novices]
     metrics:
@@ -53,7 +53,8 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=bc epoch=2
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, hgd, outputs/bc/epoch_1/novices, outputs/bc/epoch_1/datasets]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_1/novices,
+      outputs/bc/epoch_1/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
@@ -64,7 +65,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=bc epoch=2
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/bc/epoch_1/datasets, outputs/bc/epoch_2/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_1/datasets, outputs/bc/epoch_2/rollouts]
     params: [protocol.seeds]
     outs: [outputs/bc/epoch_2/datasets]
     metrics:
@@ -73,7 +74,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=bc epoch=2
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/bc/epoch_2/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_2/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/bc/epoch_2/novices]
     metrics:
@@ -82,7 +83,8 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=bc epoch=3
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, hgd, outputs/bc/epoch_2/novices, outputs/bc/epoch_2/datasets]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_2/novices,
+      outputs/bc/epoch_2/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
@@ -93,7 +95,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=bc epoch=3
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/bc/epoch_2/datasets, outputs/bc/epoch_3/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_2/datasets, outputs/bc/epoch_3/rollouts]
     params: [protocol.seeds]
     outs: [outputs/bc/epoch_3/datasets]
     metrics:
@@ -102,7 +104,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=bc epoch=3
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/bc/epoch_3/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_3/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/bc/epoch_3/novices]
     metrics:
@@ -111,7 +113,8 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=bc epoch=4
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, hgd, outputs/bc/epoch_3/novices, outputs/bc/epoch_3/datasets]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_3/novices,
+      outputs/bc/epoch_3/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
@@ -122,7 +125,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=bc epoch=4
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/bc/epoch_3/datasets, outputs/bc/epoch_4/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_3/datasets, outputs/bc/epoch_4/rollouts]
     params: [protocol.seeds]
     outs: [outputs/bc/epoch_4/datasets]
     metrics:
@@ -131,7 +134,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=bc epoch=4
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/bc/epoch_4/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_4/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/bc/epoch_4/novices]
     metrics:
@@ -140,7 +143,8 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=bc epoch=5
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, hgd, outputs/bc/epoch_4/novices, outputs/bc/epoch_4/datasets]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_4/novices,
+      outputs/bc/epoch_4/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
@@ -151,7 +155,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=bc epoch=5
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/bc/epoch_4/datasets, outputs/bc/epoch_5/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_4/datasets, outputs/bc/epoch_5/rollouts]
     params: [protocol.seeds]
     outs: [outputs/bc/epoch_5/datasets]
     metrics:
@@ -160,7 +164,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=bc epoch=5
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/bc/epoch_5/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_5/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/bc/epoch_5/novices]
     metrics:
@@ -169,7 +173,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=dagger epoch=1
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.dagger]
@@ -180,7 +184,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=dagger epoch=1
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/seed/datasets, outputs/dagger/epoch_1/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets, outputs/dagger/epoch_1/rollouts]
     params: [protocol.seeds]
     outs: [outputs/dagger/epoch_1/datasets]
     metrics:
@@ -189,7 +193,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=dagger epoch=1
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/dagger/epoch_1/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_1/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/dagger/epoch_1/novices]
     metrics:
@@ -198,7 +202,8 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=dagger epoch=2
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, hgd, outputs/dagger/epoch_1/novices, outputs/dagger/epoch_1/datasets]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_1/novices,
+      outputs/dagger/epoch_1/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.dagger]
@@ -209,7 +214,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=dagger epoch=2
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/dagger/epoch_1/datasets, outputs/dagger/epoch_2/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_1/datasets, outputs/dagger/epoch_2/rollouts]
     params: [protocol.seeds]
     outs: [outputs/dagger/epoch_2/datasets]
     metrics:
@@ -218,7 +223,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=dagger epoch=2
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/dagger/epoch_2/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_2/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/dagger/epoch_2/novices]
     metrics:
@@ -227,7 +232,8 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=dagger epoch=3
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, hgd, outputs/dagger/epoch_2/novices, outputs/dagger/epoch_2/datasets]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_2/novices,
+      outputs/dagger/epoch_2/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.dagger]
@@ -238,7 +244,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=dagger epoch=3
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/dagger/epoch_2/datasets, outputs/dagger/epoch_3/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_2/datasets, outputs/dagger/epoch_3/rollouts]
     params: [protocol.seeds]
     outs: [outputs/dagger/epoch_3/datasets]
     metrics:
@@ -247,7 +253,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=dagger epoch=3
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/dagger/epoch_3/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_3/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/dagger/epoch_3/novices]
     metrics:
@@ -256,7 +262,8 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=dagger epoch=4
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, hgd, outputs/dagger/epoch_3/novices, outputs/dagger/epoch_3/datasets]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_3/novices,
+      outputs/dagger/epoch_3/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.dagger]
@@ -267,7 +274,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=dagger epoch=4
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/dagger/epoch_3/datasets, outputs/dagger/epoch_4/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_3/datasets, outputs/dagger/epoch_4/rollouts]
     params: [protocol.seeds]
     outs: [outputs/dagger/epoch_4/datasets]
     metrics:
@@ -276,7 +283,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=dagger epoch=4
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/dagger/epoch_4/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_4/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/dagger/epoch_4/novices]
     metrics:
@@ -285,7 +292,8 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=dagger epoch=5
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, hgd, outputs/dagger/epoch_4/novices, outputs/dagger/epoch_4/datasets]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_4/novices,
+      outputs/dagger/epoch_4/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.dagger]
@@ -296,7 +304,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=dagger epoch=5
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/dagger/epoch_4/datasets, outputs/dagger/epoch_5/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_4/datasets, outputs/dagger/epoch_5/rollouts]
     params: [protocol.seeds]
     outs: [outputs/dagger/epoch_5/datasets]
     metrics:
@@ -305,7 +313,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=dagger epoch=5
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/dagger/epoch_5/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_5/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/dagger/epoch_5/novices]
     metrics:
@@ -314,7 +322,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=hgdagger epoch=1
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.hgdagger]
@@ -325,7 +333,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=hgdagger epoch=1
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/seed/datasets, outputs/hgdagger/epoch_1/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets, outputs/hgdagger/epoch_1/rollouts]
     params: [protocol.seeds]
     outs: [outputs/hgdagger/epoch_1/datasets]
     metrics:
@@ -334,7 +342,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=hgdagger epoch=1
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/hgdagger/epoch_1/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_1/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/hgdagger/epoch_1/novices]
     metrics:
@@ -343,7 +351,8 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=hgdagger epoch=2
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, hgd, outputs/hgdagger/epoch_1/novices, outputs/hgdagger/epoch_1/datasets]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_1/novices,
+      outputs/hgdagger/epoch_1/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.hgdagger]
@@ -354,7 +363,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=hgdagger epoch=2
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/hgdagger/epoch_1/datasets, outputs/hgdagger/epoch_2/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_1/datasets, outputs/hgdagger/epoch_2/rollouts]
     params: [protocol.seeds]
     outs: [outputs/hgdagger/epoch_2/datasets]
     metrics:
@@ -363,7 +372,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=hgdagger epoch=2
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/hgdagger/epoch_2/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_2/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/hgdagger/epoch_2/novices]
     metrics:
@@ -372,7 +381,8 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=hgdagger epoch=3
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, hgd, outputs/hgdagger/epoch_2/novices, outputs/hgdagger/epoch_2/datasets]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_2/novices,
+      outputs/hgdagger/epoch_2/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.hgdagger]
@@ -383,7 +393,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=hgdagger epoch=3
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/hgdagger/epoch_2/datasets, outputs/hgdagger/epoch_3/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_2/datasets, outputs/hgdagger/epoch_3/rollouts]
     params: [protocol.seeds]
     outs: [outputs/hgdagger/epoch_3/datasets]
     metrics:
@@ -392,7 +402,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=hgdagger epoch=3
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/hgdagger/epoch_3/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_3/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/hgdagger/epoch_3/novices]
     metrics:
@@ -401,7 +411,8 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=hgdagger epoch=4
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, hgd, outputs/hgdagger/epoch_3/novices, outputs/hgdagger/epoch_3/datasets]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_3/novices,
+      outputs/hgdagger/epoch_3/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.hgdagger]
@@ -412,7 +423,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=hgdagger epoch=4
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/hgdagger/epoch_3/datasets, outputs/hgdagger/epoch_4/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_3/datasets, outputs/hgdagger/epoch_4/rollouts]
     params: [protocol.seeds]
     outs: [outputs/hgdagger/epoch_4/datasets]
     metrics:
@@ -421,7 +432,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=hgdagger epoch=4
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/hgdagger/epoch_4/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_4/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/hgdagger/epoch_4/novices]
     metrics:
@@ -430,7 +441,8 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=hgdagger epoch=5
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, hgd, outputs/hgdagger/epoch_4/novices, outputs/hgdagger/epoch_4/datasets]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_4/novices,
+      outputs/hgdagger/epoch_4/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.hgdagger]
@@ -441,7 +453,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=hgdagger epoch=5
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/hgdagger/epoch_4/datasets, outputs/hgdagger/epoch_5/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_4/datasets, outputs/hgdagger/epoch_5/rollouts]
     params: [protocol.seeds]
     outs: [outputs/hgdagger/epoch_5/datasets]
     metrics:
@@ -450,7 +462,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=hgdagger epoch=5
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/hgdagger/epoch_5/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_5/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/hgdagger/epoch_5/novices]
     metrics:
@@ -459,7 +471,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=ensembledagger epoch=1
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -470,7 +482,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=ensembledagger epoch=1
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/seed/datasets, outputs/ensembledagger/epoch_1/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets, outputs/ensembledagger/epoch_1/rollouts]
     params: [protocol.seeds]
     outs: [outputs/ensembledagger/epoch_1/datasets]
     metrics:
@@ -479,7 +491,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=ensembledagger epoch=1
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/ensembledagger/epoch_1/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_1/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/ensembledagger/epoch_1/novices]
     metrics:
@@ -488,7 +500,8 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=ensembledagger epoch=2
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_1/novices, outputs/ensembledagger/epoch_1/datasets]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_1/novices,
+      outputs/ensembledagger/epoch_1/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -499,7 +512,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=ensembledagger epoch=2
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/ensembledagger/epoch_1/datasets, outputs/ensembledagger/epoch_2/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_1/datasets, outputs/ensembledagger/epoch_2/rollouts]
     params: [protocol.seeds]
     outs: [outputs/ensembledagger/epoch_2/datasets]
     metrics:
@@ -508,7 +521,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=ensembledagger epoch=2
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/ensembledagger/epoch_2/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_2/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/ensembledagger/epoch_2/novices]
     metrics:
@@ -517,7 +530,8 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=ensembledagger epoch=3
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_2/novices, outputs/ensembledagger/epoch_2/datasets]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_2/novices,
+      outputs/ensembledagger/epoch_2/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -528,7 +542,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=ensembledagger epoch=3
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/ensembledagger/epoch_2/datasets, outputs/ensembledagger/epoch_3/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_2/datasets, outputs/ensembledagger/epoch_3/rollouts]
     params: [protocol.seeds]
     outs: [outputs/ensembledagger/epoch_3/datasets]
     metrics:
@@ -537,7 +551,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=ensembledagger epoch=3
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/ensembledagger/epoch_3/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_3/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/ensembledagger/epoch_3/novices]
     metrics:
@@ -546,7 +560,8 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=ensembledagger epoch=4
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_3/novices, outputs/ensembledagger/epoch_3/datasets]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_3/novices,
+      outputs/ensembledagger/epoch_3/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -557,7 +572,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=ensembledagger epoch=4
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/ensembledagger/epoch_3/datasets, outputs/ensembledagger/epoch_4/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_3/datasets, outputs/ensembledagger/epoch_4/rollouts]
     params: [protocol.seeds]
     outs: [outputs/ensembledagger/epoch_4/datasets]
     metrics:
@@ -566,7 +581,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=ensembledagger epoch=4
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/ensembledagger/epoch_4/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_4/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/ensembledagger/epoch_4/novices]
     metrics:
@@ -575,7 +590,8 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=ensembledagger epoch=5
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_4/novices, outputs/ensembledagger/epoch_4/datasets]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_4/novices,
+      outputs/ensembledagger/epoch_4/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -586,7 +602,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=ensembledagger epoch=5
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/ensembledagger/epoch_4/datasets, outputs/ensembledagger/epoch_5/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_4/datasets, outputs/ensembledagger/epoch_5/rollouts]
     params: [protocol.seeds]
     outs: [outputs/ensembledagger/epoch_5/datasets]
     metrics:
@@ -595,7 +611,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=ensembledagger epoch=5
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/ensembledagger/epoch_5/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_5/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/ensembledagger/epoch_5/novices]
     metrics:
@@ -604,7 +620,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=1
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -615,7 +631,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=1
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts]
     params: [protocol.seeds]
     outs: [outputs/thriftydagger/epoch_1/datasets]
     metrics:
@@ -624,7 +640,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=1
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/thriftydagger/epoch_1/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_1/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/thriftydagger/epoch_1/novices]
     metrics:
@@ -633,8 +649,8 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=2
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_1/novices, outputs/thriftydagger/epoch_1/datasets,
-      outputs/thriftydagger/epoch_1/rollouts]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_1/novices,
+      outputs/thriftydagger/epoch_1/datasets, outputs/thriftydagger/epoch_1/rollouts]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -645,7 +661,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=2
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/thriftydagger/epoch_1/datasets, outputs/thriftydagger/epoch_2/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_1/datasets, outputs/thriftydagger/epoch_2/rollouts]
     params: [protocol.seeds]
     outs: [outputs/thriftydagger/epoch_2/datasets]
     metrics:
@@ -654,7 +670,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=2
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/thriftydagger/epoch_2/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_2/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/thriftydagger/epoch_2/novices]
     metrics:
@@ -663,8 +679,8 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=3
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_2/novices, outputs/thriftydagger/epoch_2/datasets,
-      outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_2/novices,
+      outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -675,7 +691,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=3
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_3/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_3/rollouts]
     params: [protocol.seeds]
     outs: [outputs/thriftydagger/epoch_3/datasets]
     metrics:
@@ -684,7 +700,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=3
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/thriftydagger/epoch_3/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_3/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/thriftydagger/epoch_3/novices]
     metrics:
@@ -693,8 +709,9 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=4
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_3/novices, outputs/thriftydagger/epoch_3/datasets,
-      outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_3/novices,
+      outputs/thriftydagger/epoch_3/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts,
+      outputs/thriftydagger/epoch_3/rollouts]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -705,7 +722,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=4
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/thriftydagger/epoch_3/datasets, outputs/thriftydagger/epoch_4/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_3/datasets, outputs/thriftydagger/epoch_4/rollouts]
     params: [protocol.seeds]
     outs: [outputs/thriftydagger/epoch_4/datasets]
     metrics:
@@ -714,7 +731,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=4
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/thriftydagger/epoch_4/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_4/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/thriftydagger/epoch_4/novices]
     metrics:
@@ -723,9 +740,9 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=5
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_4/novices, outputs/thriftydagger/epoch_4/datasets,
-      outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts,
-      outputs/thriftydagger/epoch_4/rollouts]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_4/novices,
+      outputs/thriftydagger/epoch_4/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts,
+      outputs/thriftydagger/epoch_3/rollouts, outputs/thriftydagger/epoch_4/rollouts]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -736,7 +753,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=5
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/thriftydagger/epoch_4/datasets, outputs/thriftydagger/epoch_5/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_4/datasets, outputs/thriftydagger/epoch_5/rollouts]
     params: [protocol.seeds]
     outs: [outputs/thriftydagger/epoch_5/datasets]
     metrics:
@@ -745,7 +762,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=5
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/thriftydagger/epoch_5/datasets]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_5/datasets]
     params: [protocol.seeds, novice]
     outs: [outputs/thriftydagger/epoch_5/novices]
     metrics:
@@ -754,8 +771,8 @@ stages:
     desc: tau <- mean of the final 25 % of HG-DAgger's intervention log
     cmd: python -m pipeline.threshold
     deps: [pipeline/threshold.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/hgdagger/epoch_1/rollouts, outputs/hgdagger/epoch_2/rollouts, outputs/hgdagger/epoch_3/rollouts,
-      outputs/hgdagger/epoch_4/rollouts, outputs/hgdagger/epoch_5/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_1/rollouts, outputs/hgdagger/epoch_2/rollouts,
+      outputs/hgdagger/epoch_3/rollouts, outputs/hgdagger/epoch_4/rollouts, outputs/hgdagger/epoch_5/rollouts]
     params: [protocol.seeds, protocol.epochs]
     outs: [outputs/threshold]
     metrics:
@@ -764,10 +781,11 @@ stages:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
     cmd: python -m pipeline.evaluate method=bc
     deps: [pipeline/evaluate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets, outputs/bc/epoch_1/novices, outputs/bc/epoch_1/datasets,
-      outputs/bc/epoch_2/novices, outputs/bc/epoch_2/datasets, outputs/bc/epoch_3/novices, outputs/bc/epoch_3/datasets, outputs/bc/epoch_4/novices,
-      outputs/bc/epoch_4/datasets, outputs/bc/epoch_5/novices, outputs/bc/epoch_5/datasets, outputs/bc/epoch_1/rollouts, outputs/bc/epoch_2/rollouts,
-      outputs/bc/epoch_3/rollouts, outputs/bc/epoch_4/rollouts, outputs/bc/epoch_5/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets,
+      outputs/bc/epoch_1/novices, outputs/bc/epoch_1/datasets, outputs/bc/epoch_2/novices, outputs/bc/epoch_2/datasets, outputs/bc/epoch_3/novices,
+      outputs/bc/epoch_3/datasets, outputs/bc/epoch_4/novices, outputs/bc/epoch_4/datasets, outputs/bc/epoch_5/novices, outputs/bc/epoch_5/datasets,
+      outputs/bc/epoch_1/rollouts, outputs/bc/epoch_2/rollouts, outputs/bc/epoch_3/rollouts, outputs/bc/epoch_4/rollouts,
+      outputs/bc/epoch_5/rollouts]
     params: [protocol.seeds, env, protocol.epochs, eval]
     outs: [outputs/eval/bc]
     metrics:
@@ -776,11 +794,11 @@ stages:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
     cmd: python -m pipeline.evaluate method=dagger
     deps: [pipeline/evaluate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets, outputs/dagger/epoch_1/novices, outputs/dagger/epoch_1/datasets,
-      outputs/dagger/epoch_2/novices, outputs/dagger/epoch_2/datasets, outputs/dagger/epoch_3/novices, outputs/dagger/epoch_3/datasets,
-      outputs/dagger/epoch_4/novices, outputs/dagger/epoch_4/datasets, outputs/dagger/epoch_5/novices, outputs/dagger/epoch_5/datasets,
-      outputs/dagger/epoch_1/rollouts, outputs/dagger/epoch_2/rollouts, outputs/dagger/epoch_3/rollouts, outputs/dagger/epoch_4/rollouts,
-      outputs/dagger/epoch_5/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets,
+      outputs/dagger/epoch_1/novices, outputs/dagger/epoch_1/datasets, outputs/dagger/epoch_2/novices, outputs/dagger/epoch_2/datasets,
+      outputs/dagger/epoch_3/novices, outputs/dagger/epoch_3/datasets, outputs/dagger/epoch_4/novices, outputs/dagger/epoch_4/datasets,
+      outputs/dagger/epoch_5/novices, outputs/dagger/epoch_5/datasets, outputs/dagger/epoch_1/rollouts, outputs/dagger/epoch_2/rollouts,
+      outputs/dagger/epoch_3/rollouts, outputs/dagger/epoch_4/rollouts, outputs/dagger/epoch_5/rollouts]
     params: [protocol.seeds, env, protocol.epochs, eval]
     outs: [outputs/eval/dagger]
     metrics:
@@ -789,11 +807,11 @@ stages:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
     cmd: python -m pipeline.evaluate method=hgdagger
     deps: [pipeline/evaluate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets, outputs/hgdagger/epoch_1/novices, outputs/hgdagger/epoch_1/datasets,
-      outputs/hgdagger/epoch_2/novices, outputs/hgdagger/epoch_2/datasets, outputs/hgdagger/epoch_3/novices, outputs/hgdagger/epoch_3/datasets,
-      outputs/hgdagger/epoch_4/novices, outputs/hgdagger/epoch_4/datasets, outputs/hgdagger/epoch_5/novices, outputs/hgdagger/epoch_5/datasets,
-      outputs/hgdagger/epoch_1/rollouts, outputs/hgdagger/epoch_2/rollouts, outputs/hgdagger/epoch_3/rollouts, outputs/hgdagger/epoch_4/rollouts,
-      outputs/hgdagger/epoch_5/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets,
+      outputs/hgdagger/epoch_1/novices, outputs/hgdagger/epoch_1/datasets, outputs/hgdagger/epoch_2/novices, outputs/hgdagger/epoch_2/datasets,
+      outputs/hgdagger/epoch_3/novices, outputs/hgdagger/epoch_3/datasets, outputs/hgdagger/epoch_4/novices, outputs/hgdagger/epoch_4/datasets,
+      outputs/hgdagger/epoch_5/novices, outputs/hgdagger/epoch_5/datasets, outputs/hgdagger/epoch_1/rollouts, outputs/hgdagger/epoch_2/rollouts,
+      outputs/hgdagger/epoch_3/rollouts, outputs/hgdagger/epoch_4/rollouts, outputs/hgdagger/epoch_5/rollouts]
     params: [protocol.seeds, env, protocol.epochs, eval]
     outs: [outputs/eval/hgdagger]
     metrics:
@@ -802,12 +820,12 @@ stages:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
     cmd: python -m pipeline.evaluate method=ensembledagger
     deps: [pipeline/evaluate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets, outputs/ensembledagger/epoch_1/novices, outputs/ensembledagger/epoch_1/datasets,
-      outputs/ensembledagger/epoch_2/novices, outputs/ensembledagger/epoch_2/datasets, outputs/ensembledagger/epoch_3/novices,
-      outputs/ensembledagger/epoch_3/datasets, outputs/ensembledagger/epoch_4/novices, outputs/ensembledagger/epoch_4/datasets,
-      outputs/ensembledagger/epoch_5/novices, outputs/ensembledagger/epoch_5/datasets, outputs/ensembledagger/epoch_1/rollouts,
-      outputs/ensembledagger/epoch_2/rollouts, outputs/ensembledagger/epoch_3/rollouts, outputs/ensembledagger/epoch_4/rollouts,
-      outputs/ensembledagger/epoch_5/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets,
+      outputs/ensembledagger/epoch_1/novices, outputs/ensembledagger/epoch_1/datasets, outputs/ensembledagger/epoch_2/novices,
+      outputs/ensembledagger/epoch_2/datasets, outputs/ensembledagger/epoch_3/novices, outputs/ensembledagger/epoch_3/datasets,
+      outputs/ensembledagger/epoch_4/novices, outputs/ensembledagger/epoch_4/datasets, outputs/ensembledagger/epoch_5/novices,
+      outputs/ensembledagger/epoch_5/datasets, outputs/ensembledagger/epoch_1/rollouts, outputs/ensembledagger/epoch_2/rollouts,
+      outputs/ensembledagger/epoch_3/rollouts, outputs/ensembledagger/epoch_4/rollouts, outputs/ensembledagger/epoch_5/rollouts]
     params: [protocol.seeds, env, protocol.epochs, eval]
     outs: [outputs/eval/ensembledagger]
     metrics:
@@ -816,12 +834,12 @@ stages:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
     cmd: python -m pipeline.evaluate method=thriftydagger
     deps: [pipeline/evaluate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_1/novices, outputs/thriftydagger/epoch_1/datasets,
-      outputs/thriftydagger/epoch_2/novices, outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_3/novices,
-      outputs/thriftydagger/epoch_3/datasets, outputs/thriftydagger/epoch_4/novices, outputs/thriftydagger/epoch_4/datasets,
-      outputs/thriftydagger/epoch_5/novices, outputs/thriftydagger/epoch_5/datasets, outputs/thriftydagger/epoch_1/rollouts,
-      outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts, outputs/thriftydagger/epoch_4/rollouts,
-      outputs/thriftydagger/epoch_5/rollouts]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets,
+      outputs/thriftydagger/epoch_1/novices, outputs/thriftydagger/epoch_1/datasets, outputs/thriftydagger/epoch_2/novices,
+      outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_3/novices, outputs/thriftydagger/epoch_3/datasets,
+      outputs/thriftydagger/epoch_4/novices, outputs/thriftydagger/epoch_4/datasets, outputs/thriftydagger/epoch_5/novices,
+      outputs/thriftydagger/epoch_5/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts,
+      outputs/thriftydagger/epoch_3/rollouts, outputs/thriftydagger/epoch_4/rollouts, outputs/thriftydagger/epoch_5/rollouts]
     params: [protocol.seeds, env, protocol.epochs, eval]
     outs: [outputs/eval/thriftydagger]
     metrics:
@@ -830,7 +848,8 @@ stages:
     desc: 'tau''s meaning: safety inside/outside P-hat, risk maps, classification against threshold'
     cmd: python -m pipeline.risk
     deps: [pipeline/risk.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/riskmaps.py, pipeline/stages.py, hgd, outputs/hgdagger/epoch_5/novices, outputs/threshold]
+      pipeline/riskmaps.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_5/novices,
+      outputs/threshold]
     params: [protocol.seeds, env, expert.gate, protocol.epochs, eval]
     outs: [outputs/risk]
     metrics:
@@ -839,7 +858,8 @@ stages:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
     cmd: python -m pipeline.fallback method=bc
     deps: [pipeline/fallback.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml, outputs/threshold, outputs/bc/epoch_5/novices]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
+      outputs/threshold, outputs/bc/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
     outs: [outputs/fallback/bc]
     metrics:
@@ -848,7 +868,8 @@ stages:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
     cmd: python -m pipeline.fallback method=dagger
     deps: [pipeline/fallback.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml, outputs/threshold, outputs/dagger/epoch_5/novices]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
+      outputs/threshold, outputs/dagger/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
     outs: [outputs/fallback/dagger]
     metrics:
@@ -857,7 +878,8 @@ stages:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
     cmd: python -m pipeline.fallback method=hgdagger
     deps: [pipeline/fallback.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml, outputs/threshold, outputs/hgdagger/epoch_5/novices]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
+      outputs/threshold, outputs/hgdagger/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
     outs: [outputs/fallback/hgdagger]
     metrics:
@@ -866,7 +888,8 @@ stages:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
     cmd: python -m pipeline.fallback method=ensembledagger
     deps: [pipeline/fallback.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml, outputs/threshold, outputs/ensembledagger/epoch_5/novices]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
+      outputs/threshold, outputs/ensembledagger/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
     outs: [outputs/fallback/ensembledagger]
     metrics:
@@ -875,7 +898,8 @@ stages:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
     cmd: python -m pipeline.fallback method=thriftydagger
     deps: [pipeline/fallback.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml, outputs/threshold, outputs/thriftydagger/epoch_5/novices]
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
+      outputs/threshold, outputs/thriftydagger/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
     outs: [outputs/fallback/thriftydagger]
     metrics:
@@ -883,9 +907,9 @@ stages:
   compare:
     desc: Bhattacharyya distance of each method's steering to the expert's, on matched drives
     cmd: python -m pipeline.compare
-    deps: [pipeline/compare.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/results.py, pipeline/stages.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml, outputs/eval/bc, outputs/eval/dagger,
-      outputs/eval/hgdagger, outputs/eval/ensembledagger, outputs/eval/thriftydagger]
+    deps: [pipeline/compare.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/json_readers.py, pipeline/layout.py,
+      pipeline/readers.py, pipeline/results.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml,
+      conf/expert/ideal.yaml, outputs/eval/bc, outputs/eval/dagger, outputs/eval/hgdagger, outputs/eval/ensembledagger, outputs/eval/thriftydagger]
     params: [protocol.seeds, env, expert, eval]
     outs: [outputs/compare]
     metrics:
@@ -893,11 +917,12 @@ stages:
   report:
     desc: report.md, results.json and figures over seeds, beside the paper's numbers, with a verdict per claim
     cmd: python -m pipeline.report
-    deps: [pipeline/report.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/markdown.py,
-      pipeline/readers.py, pipeline/report_beyond.py, pipeline/report_study.py, pipeline/results.py, pipeline/riskmaps.py,
-      pipeline/stages.py, hgd, params.yaml, outputs/eval/bc, outputs/eval/dagger, outputs/eval/hgdagger, outputs/eval/ensembledagger,
-      outputs/eval/thriftydagger, outputs/threshold, outputs/risk, outputs/compare, outputs/fallback/bc, outputs/fallback/dagger,
-      outputs/fallback/hgdagger, outputs/fallback/ensembledagger, outputs/fallback/thriftydagger, outputs/study/study.json]
+    deps: [pipeline/report.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/json_readers.py, pipeline/layout.py,
+      pipeline/markdown.py, pipeline/readers.py, pipeline/report_beyond.py, pipeline/report_study.py, pipeline/results.py,
+      pipeline/riskmaps.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, params.yaml, outputs/eval/bc,
+      outputs/eval/dagger, outputs/eval/hgdagger, outputs/eval/ensembledagger, outputs/eval/thriftydagger, outputs/threshold,
+      outputs/risk, outputs/compare, outputs/fallback/bc, outputs/fallback/dagger, outputs/fallback/hgdagger, outputs/fallback/ensembledagger,
+      outputs/fallback/thriftydagger, outputs/study/study.json]
     outs:
     - outputs/report: {cache: false}
     metrics:
@@ -905,8 +930,8 @@ stages:
   track:
     desc: 'MLflow: one parent run for this reproduction, a run per method and seed with its curves'
     cmd: python -m pipeline.track
-    deps: [pipeline/track.py, pipeline/atomic.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py, pipeline/tracking.py,
-      hgd, params.yaml, outputs/report, outputs/metrics]
+    deps: [pipeline/track.py, pipeline/atomic.py, pipeline/config.py, pipeline/json_readers.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, pipeline/tracking.py, pipeline/yaml_bounds.py, hgd, params.yaml, outputs/report, outputs/metrics]
     outs:
     - outputs/tracking/run.json: {cache: false}
 plots:
