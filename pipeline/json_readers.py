@@ -40,11 +40,28 @@ def _figures_list(data: Any, where: str, needs: str | None = None, words: tuple[
     return None
 
 
+def _per_start(data: Any) -> str | None:
+    """final.json's per_start: equal-length lists of finite numbers (or true/false), one entry per start."""
+    if not isinstance(data, dict) or not data:
+        return "per_start must be an object of per-start lists"
+    lengths = {len(v) if isinstance(v, list) else -1 for v in data.values()}
+    if len(lengths) != 1 or -1 in lengths:
+        return "per_start must hold lists of one length (one entry per test start)"
+    for key, values in data.items():
+        if not all(isinstance(v, bool) or _json_is(v, float) for v in values):
+            return f"per_start.{key} must hold finite numbers"
+    return None
+
+
 def read_final(path: Path, made_by: str) -> dict:
-    """A method's final test-drive figures (final.json): every one null is refused, not dropped."""
+    """A method's final test-drive figures (final.json: the test starts' summary, its per_start lists
+    and the paper drive's summary): every figure null is refused, not dropped."""
     def check(data: dict) -> str | None:
-        return _figures(data) or (None if any(v is not None for k, v in data.items() if k not in COUNTS) else
-                                  "holds no finite figure (every rate is NaN): this seed's evaluation is empty")
+        figures = {k: v for k, v in data.items() if k not in ("paper_drive", "per_start")}
+        return (_figures(figures) or ("paper_drive" in data and _figures(data["paper_drive"], "paper_drive"))
+                or ("per_start" in data and _per_start(data["per_start"]))
+                or (None if any(v is not None for k, v in figures.items() if k not in COUNTS) else
+                    "holds no finite figure (every rate is NaN): this seed's evaluation is empty"))
     return read_json(path, made_by, check=check)
 
 
