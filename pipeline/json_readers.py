@@ -57,6 +57,8 @@ def read_final(path: Path, made_by: str) -> dict:
     """A method's final test-drive figures (final.json: the test starts' summary, its per_start lists
     and the paper drive's summary): every figure null is refused, not dropped."""
     def check(data: dict) -> str | None:
+        if not isinstance(data, dict):
+            return _figures(data)
         figures = {k: v for k, v in data.items() if k not in ("paper_drive", "per_start")}
         return (_figures(figures) or ("paper_drive" in data and _figures(data["paper_drive"], "paper_drive"))
                 or ("per_start" in data and _per_start(data["per_start"]))
