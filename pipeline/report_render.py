@@ -206,15 +206,3 @@ def _verdict(claim: dict) -> str:
 
 def _ratio(a: Any, b: Any) -> float | None:
     return a / b if isinstance(a, (int, float)) and isinstance(b, (int, float)) and b else None
-
-
-def _int(v: Any) -> Any:
-    return int(round(v)) if isinstance(v, float) and math.isfinite(v) else v
-
-
-def _verdict(claim: dict) -> str:
-    return verdict_word(claim).capitalize()
-
-
-def _ratio(a: Any, b: Any) -> float | None:
-    return a / b if isinstance(a, (int, float)) and isinstance(b, (int, float)) and b else None
