@@ -24,6 +24,7 @@ from typing import Any
 
 import yaml
 from omegaconf import DictConfig, OmegaConf
+from threadpoolctl import threadpool_limits
 
 from hgd.algorithms.records import Records
 from hgd.errors import ConfigError, HgdError
@@ -115,7 +116,12 @@ def _jobs(n: int) -> int:
 def _one_seed(fn: StageFn, cfg: DictConfig, layout: Layout, kwargs: dict, show_progress: bool, seed: int) -> dict:
     ctx = StageContext(seed_config(cfg, seed), layout.for_seed(seed), show_progress=show_progress)
     start = time.perf_counter()
-    metrics = fn(ctx, **kwargs)
+    # One BLAS/OpenMP thread per seed: seeds already run one per core, and OpenBLAS's spinning
+    # threads, two per worker on a shared machine, made a stage up to 7x slower (the risk stage:
+    # 378 s against 50 s for the same seed); one thread also keeps the arithmetic independent
+    # of the core count
+    with threadpool_limits(limits=1):
+        metrics = fn(ctx, **kwargs)
     return {"metrics": metrics, "series": ctx.series, "wall_time_s": time.perf_counter() - start}
 
 

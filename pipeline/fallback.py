@@ -2,7 +2,7 @@
 
 The method's final novice drives the paper drive's test episodes (hgd.evaluation.episodes
 .final_episodes: eval.final_layouts layouts, eval.final_samples samples in all, the same for every
-method and seed; kept small, as the expert fallback's drives are not batched) under a doubt-gated hierarchical controller (hgd.evaluation.fallback): above
+method and seed; every policy's drives stepped together) under a doubt-gated hierarchical controller (hgd.evaluation.fallback): above
 multiple x tau a fallback takes over, below min(1, multiple) x tau (after eval.fallback_hold_s)
 it hands back. tau is this training seed's learned HG-DAgger threshold (the only learned risk
 threshold, applied to every method's novice). Both fallbacks -- "brake" (a stop in lane) and
@@ -21,7 +21,7 @@ from __future__ import annotations
 import sys
 
 from hgd.evaluation.driving import final_episodes
-from hgd.evaluation.fallback import FALLBACKS, fallback_curve
+from hgd.evaluation.fallback import FALLBACKS, fallback_curves
 from pipeline import config as C
 from pipeline.atomic import write_json
 from pipeline.common import StageContext, run_stage
@@ -42,13 +42,10 @@ def run(ctx: StageContext, method: str) -> dict:
     episodes = final_episodes(world, ev)
     multiples = sorted({*ev.fallback_multiples, ev.fallback_tau_multiple})
     ideal = C.preset_human("ideal")  # the expert fallback's safety driver: the `ideal` preset's person
-    curves = {}
-    with ctx.progress(len(FALLBACKS) * len(multiples), f"fallback {method}", unit="multiple") as bar:
-        for fallback in FALLBACKS:
-            curves[fallback] = fallback_curve(novice, world, episodes, ev, tau, multiples, fallback,
-                                              driver=C.expert_setup(cfg).driver, person=ideal,
-                                              hold_s=ev.fallback_hold_s,
-                                              progress=lambda k: bar.update(1))
+    with ctx.progress(len(FALLBACKS) * len(multiples) * len(episodes), f"fallback {method}", unit="drive") as bar:
+        curves = fallback_curves(novice, world, episodes, ev, tau, multiples, FALLBACKS,
+                                 driver=C.expert_setup(cfg).driver, person=ideal, hold_s=ev.fallback_hold_s,
+                                 progress=lambda k: bar.update(k - bar.n))
     at = {f: next(p for p in curve if p["multiple"] == ev.fallback_tau_multiple) for f, curve in curves.items()}
     write_json(out, {"tau": tau, "hold_s": ev.fallback_hold_s, "tau_multiple": ev.fallback_tau_multiple,
                      "curves": curves, "at_multiple": at})

@@ -20,7 +20,7 @@ from hgd.evaluation import (
     learning_curve_point,
     summarise,
 )
-from hgd.evaluation.driving import drive_together
+from hgd.algorithms.together import drive_together
 from hgd.novice.ensemble import Ensemble, EnsembleConfig
 from hgd.world import Layout, Obstacle, WorldConfig
 from hgd.world.batch import BatchSim
@@ -257,3 +257,33 @@ def test_a_resumed_weavesim_steps_as_the_original(make_sim):
         obs = a[0]
     with pytest.raises(ConfigError, match="another world"):
         copy.resume(Layout([], dataclasses.replace(WORLD, ego_length=3.0)), original.snapshot())
+
+
+# -- drives with a seat beside the novice (the test-time fallback) ------------------------------
+@pytest.mark.parametrize("fallback", ["brake", "expert"])
+@pytest.mark.parametrize("alone_below", [0, 2])
+def test_gated_drives_together_are_collects_records(fallback, alone_below):
+    """A doubt-gated fallback (hgd.evaluation.fallback) that engages and hands back during the drives,
+    with the simulated person (noise, delay, authority) in the expert's seat: stepped together, each
+    group's Records are collect's, byte for byte."""
+    from hgd.algorithms.rollout import collect
+    from hgd.algorithms.together import drive_groups
+    from hgd.evaluation.fallback import FallbackPolicy
+    from hgd.experts.human import HumanConfig
+    from hgd.world.sim import WeaveSim
+
+    novice = random_ensemble("tanh", (16,), 3, seed=4)
+    episodes = fixed_episodes(WORLD, EvalConfig(), 4, seed=2, total_samples=600)
+    doubts = novice.act_and_doubt_rows(np.random.default_rng(0).normal(size=(400, 7)).astype(np.float32))[1]
+    tau = float(np.median(doubts))
+    policies = [FallbackPolicy(novice, fallback, tau, m, person=HumanConfig(), hold_s=0.3) for m in (0.5, 1.0, 3.0)]
+    grouped = drive_groups(novice, WORLD, [(episodes, [p.seat(WORLD) for _ in episodes]) for p in policies],
+                           alone_below=alone_below)
+    engaged = 0
+    for policy, together in zip(policies, grouped):
+        alone = collect(WeaveSim(world=WORLD), policy.controller(WORLD), policy.gate(WORLD.dt), novice, seed=0,
+                        epoch=0, episodes=episodes)
+        assert_same(together, alone)
+        assert_same(policy.drive(WORLD, episodes), alone)
+        engaged += int(alone.takeover.sum())
+    assert engaged > 0  # the gate took over somewhere: the seats were exercised

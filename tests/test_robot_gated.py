@@ -35,7 +35,7 @@ from hgd.evaluation.fallback import (
     BrakeController,
     FallbackGate,
     FallbackPolicy,
-    fallback_curve,
+    fallback_curves,
     fallback_summary,
 )
 from hgd.experts.human import HumanConfig, SimulatedHuman
@@ -457,7 +457,9 @@ def test_fallback_drive_engages_exactly_when_doubt_crosses_the_levels(fallback, 
 def test_fallback_curve_one_summary_per_multiple(tiny_world, tiny_novice):
     episodes = fixed_episodes(tiny_world, EvalConfig(starts="nominal"), 1, seed=1, total_samples=120)
     tau = 1e-3
-    curve = fallback_curve(tiny_novice, tiny_world, episodes, EvalConfig(), tau, (0.33, 1.0, math.inf), "brake")
+    curves = fallback_curves(tiny_novice, tiny_world, episodes, EvalConfig(), tau, (0.33, 1.0, math.inf), ("brake",))
+    assert list(curves) == ["brake"]
+    curve = curves["brake"]
     assert [p["multiple"] for p in curve] == [0.33, 1.0, math.inf]
     assert curve[0]["engage"] == pytest.approx(0.33e-3) and curve[1]["release"] == pytest.approx(1e-3)
     assert curve[-1]["fallback_share"] == 0.0 and curve[-1]["engagements"] == 0  # never engages: the novice alone
@@ -466,7 +468,7 @@ def test_fallback_curve_one_summary_per_multiple(tiny_world, tiny_novice):
     for p in curve:
         assert {"collisions", "departures", "stalls", "progress", "fallback_share"} <= set(p)
     with pytest.raises(ConfigError):
-        fallback_curve(tiny_novice, tiny_world, episodes, EvalConfig(), tau, ())
+        fallback_curves(tiny_novice, tiny_world, episodes, EvalConfig(), tau, ())
 
 
 # --------------------------------------------------------------------------

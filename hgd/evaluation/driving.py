@@ -7,7 +7,7 @@ episodes (road, start, step cap): a novice drives alone (NoviceOnlyGate: nothing
 no takeover, no expert), an expert (pi_H, a SimulatedHuman) alone (ExpertOnlyGate, reset
 with the road seed and told after every action that it drives). Drives come back as
 Records, rollout j being episode j. A novice's drives are stepped together
-(`drive_together`, on hgd.world.batch.BatchSim), which gives collect's Records byte for
+(hgd.algorithms.together.drive_together, on hgd.world.batch.BatchSim), which gives collect's Records byte for
 byte in a fraction of the time once there are tens of them (benchmarks/bench_batch.py).
 
 The episodes (which roads, starts and step caps) are hgd.evaluation.episodes' (re-exported here):
@@ -26,8 +26,9 @@ from typing import Any
 import numpy as np
 
 from hgd.algorithms.gates import ExpertOnlyGate, NoviceOnlyGate
-from hgd.algorithms.records import COLUMNS, Records
-from hgd.algorithms.rollout import NAN_ACTION, Episode, collect
+from hgd.algorithms.records import Records
+from hgd.algorithms.rollout import Episode, collect
+from hgd.algorithms.together import drive_together
 from hgd.errors import ConfigError, DataError
 from hgd.evaluation.config import EvalConfig
 from hgd.evaluation.episodes import (  # noqa: F401  (re-exported: the drives' episodes)
@@ -41,7 +42,6 @@ from hgd.evaluation.episodes import (  # noqa: F401  (re-exported: the drives' e
     start_episodes,
 )
 from hgd.evaluation.metrics import EventSummary, event_summary, mean_and_se
-from hgd.world.batch import BatchSim
 from hgd.world.config import WorldConfig
 from hgd.world.sim import WeaveSim
 
@@ -76,95 +76,6 @@ def drive_episodes(policy: Any, world: WorldConfig, episodes: Sequence[Episode],
     if is_novice:
         return collect(sim, None, NoviceOnlyGate(), policy, seed=0, epoch=0, episodes=episodes, on_rollout_end=ended)
     return collect(sim, policy, ExpertOnlyGate(), None, seed=0, epoch=0, episodes=episodes, on_rollout_end=ended)
-
-
-def _rows_of(novice: Any) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]:
-    """The novice's act_and_doubt for a batch, row i as act_and_doubt(obs[i]): its own
-    act_and_doubt_rows (hgd.novice.Ensemble's, bit for bit), else one call per row."""
-    rows = getattr(novice, "act_and_doubt_rows", None)
-    if callable(rows):
-        return rows
-
-    def each(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        pairs = [novice.act_and_doubt(o) for o in obs]
-        return (np.array([np.asarray(a, dtype=np.float64).reshape(-1) for a, _ in pairs]).reshape(len(obs), -1),
-                np.array([float(d) for _, d in pairs]))
-
-    return each
-
-
-# Running drives at or below which the rest go on alone (WeaveSim.resume): a batch step costs about
-# what four single steps cost (benchmarks/bench_batch.py), so a few long drives left are faster alone.
-ALONE_BELOW = 3
-# the columns drive_together gathers, in its parts' order
-_PART = ("rollout", "obs", "novice_action", "doubt", "executed_action", "state", "collision_start", "departure_start",
-         "off_road", "distance")
-
-
-def drive_together(novice: Any, world: WorldConfig, episodes: Sequence[Episode], progress: Progress | None = None,
-                   alone_below: int = ALONE_BELOW) -> Records:
-    """The novice drives every episode alone, all stepped at once (hgd.world.batch.BatchSim) while
-    more than `alone_below` run, the last few then each on a WeaveSim resumed where it stands: the
-    Records collect(WeaveSim, None, NoviceOnlyGate(), novice, seed=0, epoch=0, episodes=episodes)
-    returns, byte for byte (tests/test_batch.py). progress(k) after the k-th drive to end."""
-    caps = np.array([math.inf if e.max_steps is None else _cap(e.max_steps) for e in episodes])
-    sim = BatchSim(world)
-    sim.reset([e.layout for e in episodes], [tuple(float(v) for v in e.start) for e in episodes],
-              [bool(e.allow_off_road) for e in episodes])
-    infer = _rows_of(novice)
-    parts: list[tuple[np.ndarray, ...]] = []
-    ended = [0]
-
-    def report(k: int) -> None:
-        for _ in range(k):
-            ended[0] += 1
-            if progress is not None:
-                progress(ended[0])
-
-    while (index := sim.running()).size > alone_below:
-        state = sim.states()
-        obs = sim.observe(state)
-        action, doubt = infer(obs)
-        step = sim.step(action)
-        parts.append((index, obs, action, doubt, step.executed, state, step.collision_start, step.departure_start,
-                      step.off_road, step.distance))
-        sim.stop(index[sim.steps >= caps[index]])
-        report(int((~sim.active[index]).sum()))
-    for j in sim.running():
-        alone = WeaveSim(world=world)
-        alone.resume(sim.layouts[j], sim.snapshot(j))
-        parts.append(_drive_alone(novice, alone, j, caps[j]))
-        report(1)
-    columns = {name: np.concatenate([p[c] for p in parts]) for c, name in enumerate(_PART)}
-    order = np.argsort(columns["rollout"], kind="stable")  # episode by episode, each in step order
-    columns = {name: value[order] for name, value in columns.items()}
-    n = len(order)
-    no = np.zeros(n, dtype=bool)
-    return Records(**columns, expert_action=np.full((n, 2), NAN_ACTION), expert_in_control=no, labelled=no,
-                   takeover=no, epoch=np.zeros(n, dtype=np.int32),
-                   seed=np.array([int(e.seed) for e in episodes], dtype=np.int64)[columns["rollout"]])
-
-
-def _drive_alone(novice: Any, sim: WeaveSim, rollout: int, cap: float) -> tuple[np.ndarray, ...]:
-    """The rest of a drive on its own simulator, as collect's loop drives it: a part in _PART's order."""
-    rows = []
-    obs, done = sim.observe(), False
-    while not done and sim.steps < cap:
-        state = sim.state
-        action, doubt = novice.act_and_doubt(obs)
-        next_obs, _, terminated, truncated, info = sim.step(action)
-        rows.append((rollout, obs, np.asarray(action, dtype=np.float64), float(doubt), sim.last_action, state,
-                     info["collision_start"], info["departure_start"], info["off_road"], info["distance"]))
-        obs, done = next_obs, terminated or truncated
-    empty = [np.empty((0, *COLUMNS[name][1])) for name in _PART]
-    return tuple(np.asarray(column) for column in zip(*rows)) if rows else tuple(empty)
-
-
-def _cap(max_steps: Any) -> int:
-    """An episode's step cap, refused as collect refuses it."""
-    if isinstance(max_steps, bool) or int(max_steps) != max_steps or max_steps < 1:
-        raise ConfigError(f"an episode's max_steps must be a positive integer or None, got {max_steps!r}")
-    return int(max_steps)
 
 
 def split_drives(records: Records) -> list[Records]:

@@ -12,8 +12,9 @@ Fallbacks:
   expert  the scripted pi_H (hgd.experts.scripted) through the simulated person `person` (a
           HumanConfig, given: an idealised safety driver has no delay, noise or over-correction).
 
-Every drive runs through the one rollout loop, hgd.algorithms.rollout.collect, on given episodes,
-with FallbackGate over the novice and the fallback in the expert's seat: in the records
+Every drive is one of the rollout loop's (hgd.algorithms.rollout.collect) on given episodes, stepped
+together with the others (hgd.algorithms.together, the same Records byte for byte), with
+FallbackGate over the novice and the fallback in the expert's seat: in the records
 expert_in_control marks the fallback driving, takeover its engagements, nothing is labelled.
 A summary is hgd.evaluation.driving.summarise plus the fallback's share of time and
 engagements (hgd.algorithms.burden).
@@ -21,7 +22,6 @@ engagements (hgd.algorithms.burden).
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -29,7 +29,8 @@ from typing import Any
 from hgd.algorithms.burden import burden
 from hgd.algorithms.gates import Decision
 from hgd.algorithms.records import Records
-from hgd.algorithms.rollout import Episode, Expert, Novice, collect
+from hgd.algorithms.rollout import Episode, Expert, Novice
+from hgd.algorithms.together import Seat, drive_groups, drive_together
 from hgd.errors import ConfigError, DataError
 from hgd.evaluation.config import EvalConfig
 from hgd.evaluation.driving import summarise
@@ -38,7 +39,6 @@ from hgd.experts.scripted import ExpertConfig, ScriptedExpert
 from hgd.validate import Range, check_number
 from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout
-from hgd.world.sim import WeaveSim
 
 FALLBACKS = ("brake", "expert")
 
@@ -147,15 +147,18 @@ class FallbackPolicy:
             return BrakeController(world, self.driver)
         return SimulatedHuman(ScriptedExpert(world, self.driver), self.person, world.dt)
 
+    def seat(self, world: WorldConfig) -> Seat:
+        """A fresh gate and fallback controller for one drive."""
+        return Seat(self.gate(world.dt), self.controller(world))
+
     def drive(self, world: WorldConfig, episodes: Sequence[Episode],
               progress: Callable[[int], None] | None = None) -> Records:
-        """Every step of the drives of `episodes` (rollout j drove episodes[j]); progress(k) after drive k."""
+        """Every step of the drives of `episodes` (rollout j drove episodes[j]), stepped together: the
+        Records of collect(WeaveSim, controller, gate, novice, seed=0, epoch=0, episodes=episodes)
+        (hgd.algorithms.together); progress(k) after drive k."""
         if not episodes:
             raise DataError("episodes: need at least one episode to drive")
-        drives = itertools.count(1)
-        ended = None if progress is None else (lambda _: progress(next(drives)))
-        return collect(WeaveSim(world=world), self.controller(world), self.gate(world.dt), self.novice, seed=0, epoch=0,
-                       episodes=episodes, on_rollout_end=ended)
+        return drive_together(self.novice, world, episodes, progress, seats=[self.seat(world) for _ in episodes])
 
 
 def fallback_summary(records: Records, world: WorldConfig, cfg: EvalConfig, episodes: Sequence[Episode]
@@ -168,24 +171,27 @@ def fallback_summary(records: Records, world: WorldConfig, cfg: EvalConfig, epis
             "mean_fallback_s": b["mean_intervention_s"], "switches_per_km": b["context_switches_per_km"]}
 
 
-def fallback_curve(novice: Novice, world: WorldConfig, episodes: Sequence[Episode], cfg: EvalConfig, tau: float,
-                   multiples: Sequence[float] | None = None, fallback: str = "brake", *,
-                   driver: ExpertConfig | None = None, person: HumanConfig | None = None, hold_s: float | None = None,
-                   progress: Callable[[int], None] | None = None) -> list[dict[str, Any]]:
-    """One fallback_summary per tau multiple (in the order given; default cfg.fallback_multiples),
-    each with multiple, engage (= multiple x tau), release, hold_s (default cfg.fallback_hold_s)
-    and fallback; progress(k) after the k-th multiple."""
+def fallback_curves(novice: Novice, world: WorldConfig, episodes: Sequence[Episode], cfg: EvalConfig, tau: float,
+                    multiples: Sequence[float] | None = None, fallbacks: Sequence[str] = ("brake",), *,
+                    driver: ExpertConfig | None = None, person: HumanConfig | None = None, hold_s: float | None = None,
+                    progress: Callable[[int], None] | None = None) -> dict[str, list[dict[str, Any]]]:
+    """{fallback: one fallback_summary per tau multiple (in the order given; default
+    cfg.fallback_multiples)}, each with multiple, engage (= multiple x tau), release, hold_s (default
+    cfg.fallback_hold_s) and fallback. Every policy's drives of `episodes` are stepped together
+    (hgd.algorithms.together.drive_groups: each policy's Records as its own collect would give them);
+    progress(k) after the k-th drive to end."""
     multiples = cfg.fallback_multiples if multiples is None else multiples
     hold_s = cfg.fallback_hold_s if hold_s is None else hold_s
     if len(multiples) == 0:
         raise ConfigError("fallback: multiples must list at least one tau multiple")
-    out = []
-    for k, multiple in enumerate(multiples, start=1):
-        policy = FallbackPolicy(novice, fallback, tau, multiple, driver=driver, person=person, hold_s=hold_s)
-        records = policy.drive(world, episodes)
-        out.append({"multiple": float(multiple), "engage": policy.engage, "release": policy.release,
-                    "hold_s": policy.hold_s, "fallback": fallback, **fallback_summary(records, world, cfg, episodes)})
-        if progress is not None:
-            progress(k)
+    if not episodes:
+        raise DataError("episodes: need at least one episode to drive")
+    policies = [FallbackPolicy(novice, fallback, tau, multiple, driver=driver, person=person, hold_s=hold_s)
+                for fallback in fallbacks for multiple in multiples]
+    drives = drive_groups(novice, world, [(episodes, [p.seat(world) for _ in episodes]) for p in policies], progress)
+    out: dict[str, list[dict[str, Any]]] = {f: [] for f in fallbacks}
+    for policy, records in zip(policies, drives):
+        out[policy.fallback].append({"multiple": float(policy.multiple), "engage": policy.engage,
+                                     "release": policy.release, "hold_s": policy.hold_s, "fallback": policy.fallback,
+                                     **fallback_summary(records, world, cfg, episodes)})
     return out
-
