@@ -535,6 +535,43 @@ def test_dvc_repro_runs_the_smoke_protocol_and_reruns_only_what_changed(tmp_path
     assert metrics and all(b"wall_time" not in v for v in metrics.values()), "timings live apart from metrics"
 
 
+@pytest.mark.slow(seconds=120)
+def test_the_main_command_fills_mlflow_in_a_fresh_clone_and_a_rerun_leaves_it(tmp_path):
+    """The store is git-ignored, so a fresh clone lacks it while its dvc.lock matches the code: the
+    track stage's own out (outputs/tracking/run.json, git-ignored as well) is then missing and dvc
+    repro runs track alone; a second repro runs nothing and leaves the store as it was."""
+    repo = _repo_copy(tmp_path)
+    subprocess.run([sys.executable, "-m", "pipeline.params", "protocol=smoke", "eval=smoke", "protocol.epochs=1",
+                    "protocol.methods=[bc,dagger,hgdagger]"], cwd=repo, env=ENV, check=True, capture_output=True)
+    first = _dvc(repo, "repro")
+    assert first.returncode == 0, first.stdout[-3000:] + first.stderr[-3000:]
+    db = repo / "outputs" / "mlflow.db"
+
+    def runs() -> tuple[list[str], dict[str, list[str]]]:
+        with sqlite3.connect(db) as con:
+            names = dict(con.execute("select run_uuid, name from runs"))
+            status = set(dict(con.execute("select run_uuid, status from runs")).values())
+            parents = dict(con.execute("select run_uuid, value from tags where key = 'mlflow.parentRunId'"))
+        assert status == {"FINISHED"}
+        top = [r for r in names if r not in parents]
+        return top, {p: sorted(names[r] for r, q in parents.items() if q == p) for p in top}
+
+    top, children = runs()
+    assert len(top) == 1 and len(children[top[0]]) == 6  # 3 methods x the smoke protocol's 2 seeds
+    for name in ("mlflow.db", "tracking/run.json"):  # what a fresh clone of the repository lacks
+        (repo / "outputs" / name).unlink()
+    fresh = _dvc(repo, "repro")
+    assert fresh.returncode == 0, fresh.stdout[-3000:] + fresh.stderr[-3000:]
+    ran = [line.split("'")[1] for line in fresh.stdout.splitlines() if line.startswith("Running stage")]
+    assert ran == ["track"], ran
+    top, children = runs()
+    assert len(top) == 1 and len(children[top[0]]) == 6
+    before = db.read_bytes()
+    again = _dvc(repo, "repro")
+    assert again.returncode == 0 and "Running stage" not in again.stdout
+    assert db.read_bytes() == before
+
+
 @pytest.mark.slow
 def test_two_parallel_sweep_jobs_lose_no_run_and_no_metric(tmp_path):
     db = tmp_path / "mlflow.db"
