@@ -219,15 +219,17 @@ def _train_epoch(
     """One pass over the (M, n_train) row order; returns each member's mean minibatch MSE."""
     m, n_train = order.shape
     epoch_loss = torch.zeros(m, dtype=torch.float64)
+    # every member's rows in its order, gathered once per epoch (one gather, not one per minibatch)
+    xs, ys = x[order], y[order]
     for lo in range(0, n_train, config.batch_size):
-        rows = order[:, lo : lo + config.batch_size]  # (M, b): member m's minibatch is x[rows[m]]
-        pred = _torch_forward(layers, x[rows], config.activation)
-        per_member = (pred - y[rows]).square().mean(dim=(1, 2))
+        hi = min(lo + config.batch_size, n_train)  # member m's minibatch is x[order[m, lo:hi]]
+        pred = _torch_forward(layers, xs[:, lo:hi], config.activation)
+        per_member = (pred - ys[:, lo:hi]).square().mean(dim=(1, 2))
         optimiser.zero_grad(set_to_none=True)
         # Members share no parameters, so the sum gives each its own MSE gradient.
         per_member.sum().backward()
         optimiser.step()
-        epoch_loss += per_member.detach().double() * rows.shape[1]
+        epoch_loss += per_member.detach().double() * (hi - lo)
     return (epoch_loss / n_train).numpy()
 
 
