@@ -189,12 +189,28 @@ def run_stage(
     return run_guarded([(sid, fn, stage_args)], cfg, Layout(ROOT / "outputs"))[sid]
 
 
+#: settings a stage's command line cannot take: each would be ignored or would write a partial DAG output
+REFUSED_OVERRIDES = {
+    "seed": "a stage runs every training seed of params.yaml's protocol.seeds, each with its own seed",
+    "protocol.seeds": ("a stage writes every seed of params.yaml into the DVC outputs and their metrics: choose "
+                       "the seeds with `python -m pipeline.params protocol.seeds=[...]`, then `dvc repro`"),
+    "method.name": "the stage's method is its method=... argument",
+}
+
+
 def parse_stage_args(name: str, argv: list[str], takes: tuple[str, ...], optional: tuple[str, ...]
                      ) -> tuple[dict[str, Any], list[str]]:
     stage_args: dict[str, Any] = {}
     overrides = []
+    seen: set[str] = set()
     for arg in argv:
         key, _, value = arg.partition("=")
+        bare = key.lstrip("+~")
+        if bare in seen:
+            raise HgdError(f"{bare} is given twice: give each argument and setting once")
+        seen.add(bare)
+        if bare in REFUSED_OVERRIDES:
+            raise HgdError(f"{arg}: {REFUSED_OVERRIDES[bare]}")
         if key in takes or key in optional:
             if key == "epoch" and not value.isdigit():
                 raise HgdError(f"epoch must be a non-negative integer, got {value!r}")

@@ -706,6 +706,25 @@ def test_a_stage_given_a_group_choice_ends_with_exit_2(capsys):
                                        "`python -m pipeline.params schedule=linear`\n")
 
 
+@pytest.mark.parametrize(("argv", "named"), [
+    (["method=bc", "epoch=1", "epoch=2"], "epoch is given twice"),
+    (["method=bc", "epoch=1", "novice.members=3", "novice.members=4"], "novice.members is given twice"),
+    (["method=bc", "epoch=1", "method.name=dagger"], "method.name=dagger: the stage's method is its method="),
+    (["method=bc", "epoch=1", "seed=7"], "seed=7: a stage runs every training seed"),
+    (["method=bc", "epoch=1", "protocol.seeds=[7]"], r"protocol.seeds=\[7\]: a stage writes every seed"),
+])
+def test_a_stage_argument_that_cannot_apply_is_refused_before_any_work(capsys, argv, named):
+    """Each of these was once ignored or misapplied (a repeated key took its last value; seed= was
+    ignored; method.name= lost to method=; protocol.seeds= wrote one seed into the DVC outputs)."""
+    from pipeline.common import run_stage
+
+    ran = []
+    with pytest.raises(SystemExit) as exit_:
+        run_stage("rollout", lambda ctx, **kw: ran.append(kw), argv=argv, takes=("method", "epoch"))
+    assert exit_.value.code == 2 and not ran
+    assert re.search(named, capsys.readouterr().err)
+
+
 def test_a_mapping_for_a_group_still_merges_as_keys(tmp_path):
     path = _params_file(tmp_path)
     cfg = C.load_params(path, ["env={lane_width: 3.5}", "methods.dagger.schedule.decay=0.7"])
