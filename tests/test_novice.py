@@ -451,3 +451,35 @@ def test_ensemble_is_immutable(ensemble):
         ensemble.weights[0][0, 0, 0] = 1.0
     with pytest.raises(ValueError):
         ensemble.normalisation["obs_mean"][0] = 1.0
+
+
+def test_a_novice_whose_outputs_are_not_finite_is_refused_not_driven(tiny_seed_data):
+    """A checkpoint that loads (a valid checksum) may hold absurd numbers: the novice's action or
+    doubt then overflows. No inference path returns a non-finite value: each refuses, naming the cause."""
+    from hgd.novice.folded import NonFiniteOutput
+
+    rng = np.random.default_rng(0)
+    obs = tiny_seed_data.obs[:8]
+    sizes = (7, 16, 16, 2)
+    config = EnsembleConfig(members=3, hidden=(16, 16), activation="relu")
+
+    def ensemble(scale: float) -> Ensemble:
+        weights = [(rng.normal(size=(3, a, b)) * scale).astype(np.float32) for a, b in zip(sizes[:-1], sizes[1:])]
+        biases = [np.zeros((3, b), dtype=np.float32) for b in sizes[1:]]
+        saved = Ensemble(weights, biases, np.zeros(7), np.full(7, 2.0), np.array([0.0, 6.0]), np.array([0.15, 0.5]),
+                         config)
+        return Ensemble.from_bytes(saved.to_bytes())  # it loads
+
+    calls = {"float64": lambda e: e.act_and_doubt(obs[0]), "float64 rows": lambda e: e.act_and_doubt_rows(obs),
+             "float32 batch": lambda e: e.act_and_doubt(obs), "float32 doubt": lambda e: e.doubt(obs)}
+    # weights of 1e13 a layer: float32 arithmetic overflows (3e38), float64's does not; of 1e30: both do
+    for scale, overflowing in ((1e13, {"float32 batch", "float32 doubt"}), (1e30, set(calls))):
+        broken = ensemble(scale)
+        for name, call in calls.items():
+            if name in overflowing:
+                with pytest.raises(NonFiniteOutput, match="not finite .*weights or normalisation are out of range"):
+                    call(broken)
+            else:
+                out = call(broken)
+                assert all(np.isfinite(v).all() for v in out), name
+    assert isinstance(NonFiniteOutput(), DataError)

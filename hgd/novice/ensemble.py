@@ -27,7 +27,7 @@ import numpy as np
 from hgd.errors import CheckpointError, ConfigError, DataError
 from hgd.novice import checkpoint
 from hgd.novice.config import EnsembleConfig, TrainingReport, check_finite, input_scale
-from hgd.novice.folded import Folded
+from hgd.novice.folded import Folded, NonFiniteOutput
 
 __all__ = ["Ensemble", "EnsembleConfig", "TrainingReport"]
 
@@ -276,6 +276,9 @@ class Ensemble:
             mean *= self._act_std_col
             mean += self._act_mean_col
             actions[lo:hi] = mean.T
+        for values in (actions, doubts):
+            if values is not None and not np.isfinite(values).all():
+                raise NonFiniteOutput(int(np.flatnonzero(~np.isfinite(values.reshape(n, -1)).all(axis=1))[0]))
         return actions, doubts
 
     def act(self, obs: np.ndarray) -> np.ndarray:

@@ -21,7 +21,19 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from hgd.errors import DataError
 from hgd.novice.config import check_finite, input_scale
+
+
+class NonFiniteOutput(DataError):
+    """The novice's action or doubt is not finite (or beyond 1e154) for a finite observation: its
+    weights or normalisation are out of range (a checkpoint that loads, with a valid checksum, may
+    still hold such numbers). Refused rather than driven with or recorded."""
+
+    def __init__(self, row: int | None = None) -> None:
+        where = "" if row is None else f" (observation row {row})"
+        super().__init__(f"the novice's action or doubt is not finite{where} for a finite observation: its weights "
+                         "or normalisation are out of range")
 
 
 def _block_diagonal(blocks: np.ndarray) -> np.ndarray:
@@ -84,12 +96,17 @@ class Folded:
             h = h.reshape(-1)
         y = self.g @ h
         y += self.gb
+        if not math.isfinite(y @ y):  # the mean action and the members' deviations, in one call
+            raise NonFiniteOutput()
         a = self.act_dim
         if not want_doubt:
             return y[:a], None
         dev = y[a:]
         var = self.var @ (dev * dev)
-        return y[:a], math.sqrt(var @ var)
+        doubt = math.sqrt(var @ var)
+        if not math.isfinite(doubt):
+            raise NonFiniteOutput()
+        return y[:a], doubt
 
     def rows(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Float64 observations (B, obs_dim) -> (actions (B, A), doubts (B,)), row i bit for bit
@@ -110,7 +127,12 @@ class Folded:
                 h = h.reshape(n, -1)
         y = (self.g @ h[:, :, None])[:, :, 0]
         y += self.gb
+        if not np.isfinite(y).all():
+            raise NonFiniteOutput(int(np.flatnonzero(~np.isfinite(y).all(axis=1))[0]))
         a = self.act_dim
         dev = y[:, a:]
         var = (self.var @ (dev * dev)[:, :, None])[:, :, 0]
-        return y[:, :a], np.sqrt((var[:, None, :] @ var[:, :, None])[:, 0, 0])
+        doubts = np.sqrt((var[:, None, :] @ var[:, :, None])[:, 0, 0])
+        if not np.isfinite(doubts).all():
+            raise NonFiniteOutput(int(np.flatnonzero(~np.isfinite(doubts))[0]))
+        return y[:, :a], doubts
