@@ -98,6 +98,13 @@ def stage_id(name: str, method: str | None, epoch: int | None) -> str:
     return "-".join(str(p) for p in (name, method, epoch) if p is not None)
 
 
+def warn_short(stage: str, seed: int, labels: int, asked: int, budget: str, steps: int) -> None:
+    """A collection that ended at its step budget before its label budget says so (once, on stderr)."""
+    if labels < asked:
+        print(f"warning: {stage} (seed {seed}): {labels} of the {asked} labels asked: {budget}={steps} steps ended "
+              "the collection first", file=sys.stderr)
+
+
 def seed_config(cfg: DictConfig, seed: int) -> DictConfig:
     """cfg for one training seed: `seed` set (read-only)."""
     one = OmegaConf.merge(cfg, {"seed": int(seed)})

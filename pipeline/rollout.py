@@ -21,7 +21,7 @@ from hgd.protocol import (
 )
 from pipeline import config as C
 from pipeline.atomic import write_bytes
-from pipeline.common import StageContext, label_progress, run_stage
+from pipeline.common import StageContext, label_progress, run_stage, warn_short
 from pipeline.person import person_collection
 from pipeline.readers import read_novice
 
@@ -51,6 +51,8 @@ def run(ctx: StageContext, method: str, epoch: int, novice_path: Path | None = N
             records = rollout_epoch(world, setup, setup_method, novice, epoch, labels=protocol.labels_per_epoch,
                                     max_steps=protocol.max_steps_per_epoch, seed=cfg.seed, progress=label_progress(bar),
                                     starts=protocol.starts, start_set=C.evaluation(cfg), gate=gate)
+        warn_short(f"rollout {method} epoch {epoch}", cfg.seed, records.n_labels, protocol.labels_per_epoch,
+                   "protocol.max_steps_per_epoch", protocol.max_steps_per_epoch)
     else:
         records, session = person_collection(ctx, setup, setup_method, novice, epoch, labels=protocol.labels_per_epoch,
                                              max_steps=protocol.max_steps_per_epoch, path=path)

@@ -747,3 +747,13 @@ def test_compose_keeps_hydras_list_of_options():
                               "Available options in 'schedule': constant, exponential, linear")
     with pytest.raises(ConfigError, match=r"Could not override 'schedulee'\. To append to your config use"):
         C.compose(["schedulee=linear"])
+
+
+def test_a_collection_cut_short_by_its_step_budget_says_so(capsys):
+    from pipeline.common import warn_short
+
+    warn_short("seed", 3, 50, 300, "protocol.max_seed_steps", 50)
+    assert capsys.readouterr().err == ("warning: seed (seed 3): 50 of the 300 labels asked: protocol.max_seed_steps=50 "
+                                       "steps ended the collection first\n")
+    warn_short("seed", 3, 300, 300, "protocol.max_seed_steps", 400)
+    assert capsys.readouterr().err == ""
