@@ -8,8 +8,8 @@ stages:
     deps: [pipeline/seed.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd]
     params: [protocol.seeds, env, expert, protocol.seed_labels, protocol.max_seed_steps]
-    outs: [outputs/seed/datasets]
-    metrics:
+    outs:
+    - outputs/seed/datasets
     - outputs/metrics/seed.json: {cache: false}
   train-0:
     desc: N_1 <- ensemble fit on D_BC (shared by every method)
@@ -17,8 +17,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/seed/novices]
-    metrics:
+    outs:
+    - outputs/seed/novices
     - outputs/metrics/train-0.json: {cache: false}
   rollout-bc-1:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
@@ -28,8 +28,8 @@ stages:
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
-    outs: [outputs/bc/epoch_1/rollouts]
-    metrics:
+    outs:
+    - outputs/bc/epoch_1/rollouts
     - outputs/metrics/rollout-bc-1.json: {cache: false}
   aggregate-bc-1:
     desc: D <- D u D_i
@@ -37,8 +37,8 @@ stages:
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets, outputs/bc/epoch_1/rollouts]
     params: [protocol.seeds]
-    outs: [outputs/bc/epoch_1/datasets]
-    metrics:
+    outs:
+    - outputs/bc/epoch_1/datasets
     - outputs/metrics/aggregate-bc-1.json: {cache: false}
   train-bc-1:
     desc: N_{i+1} <- ensemble fit on D
@@ -46,8 +46,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_1/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/bc/epoch_1/novices]
-    metrics:
+    outs:
+    - outputs/bc/epoch_1/novices
     - outputs/metrics/train-bc-1.json: {cache: false}
   rollout-bc-2:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
@@ -58,8 +58,8 @@ stages:
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
-    outs: [outputs/bc/epoch_2/rollouts]
-    metrics:
+    outs:
+    - outputs/bc/epoch_2/rollouts
     - outputs/metrics/rollout-bc-2.json: {cache: false}
   aggregate-bc-2:
     desc: D <- D u D_i
@@ -67,8 +67,8 @@ stages:
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_1/datasets, outputs/bc/epoch_2/rollouts]
     params: [protocol.seeds]
-    outs: [outputs/bc/epoch_2/datasets]
-    metrics:
+    outs:
+    - outputs/bc/epoch_2/datasets
     - outputs/metrics/aggregate-bc-2.json: {cache: false}
   train-bc-2:
     desc: N_{i+1} <- ensemble fit on D
@@ -76,8 +76,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_2/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/bc/epoch_2/novices]
-    metrics:
+    outs:
+    - outputs/bc/epoch_2/novices
     - outputs/metrics/train-bc-2.json: {cache: false}
   rollout-bc-3:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
@@ -88,8 +88,8 @@ stages:
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
-    outs: [outputs/bc/epoch_3/rollouts]
-    metrics:
+    outs:
+    - outputs/bc/epoch_3/rollouts
     - outputs/metrics/rollout-bc-3.json: {cache: false}
   aggregate-bc-3:
     desc: D <- D u D_i
@@ -97,8 +97,8 @@ stages:
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_2/datasets, outputs/bc/epoch_3/rollouts]
     params: [protocol.seeds]
-    outs: [outputs/bc/epoch_3/datasets]
-    metrics:
+    outs:
+    - outputs/bc/epoch_3/datasets
     - outputs/metrics/aggregate-bc-3.json: {cache: false}
   train-bc-3:
     desc: N_{i+1} <- ensemble fit on D
@@ -106,8 +106,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_3/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/bc/epoch_3/novices]
-    metrics:
+    outs:
+    - outputs/bc/epoch_3/novices
     - outputs/metrics/train-bc-3.json: {cache: false}
   rollout-bc-4:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
@@ -118,8 +118,8 @@ stages:
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
-    outs: [outputs/bc/epoch_4/rollouts]
-    metrics:
+    outs:
+    - outputs/bc/epoch_4/rollouts
     - outputs/metrics/rollout-bc-4.json: {cache: false}
   aggregate-bc-4:
     desc: D <- D u D_i
@@ -127,8 +127,8 @@ stages:
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_3/datasets, outputs/bc/epoch_4/rollouts]
     params: [protocol.seeds]
-    outs: [outputs/bc/epoch_4/datasets]
-    metrics:
+    outs:
+    - outputs/bc/epoch_4/datasets
     - outputs/metrics/aggregate-bc-4.json: {cache: false}
   train-bc-4:
     desc: N_{i+1} <- ensemble fit on D
@@ -136,8 +136,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_4/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/bc/epoch_4/novices]
-    metrics:
+    outs:
+    - outputs/bc/epoch_4/novices
     - outputs/metrics/train-bc-4.json: {cache: false}
   rollout-bc-5:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
@@ -148,8 +148,8 @@ stages:
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
-    outs: [outputs/bc/epoch_5/rollouts]
-    metrics:
+    outs:
+    - outputs/bc/epoch_5/rollouts
     - outputs/metrics/rollout-bc-5.json: {cache: false}
   aggregate-bc-5:
     desc: D <- D u D_i
@@ -157,8 +157,8 @@ stages:
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_4/datasets, outputs/bc/epoch_5/rollouts]
     params: [protocol.seeds]
-    outs: [outputs/bc/epoch_5/datasets]
-    metrics:
+    outs:
+    - outputs/bc/epoch_5/datasets
     - outputs/metrics/aggregate-bc-5.json: {cache: false}
   train-bc-5:
     desc: N_{i+1} <- ensemble fit on D
@@ -166,8 +166,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_5/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/bc/epoch_5/novices]
-    metrics:
+    outs:
+    - outputs/bc/epoch_5/novices
     - outputs/metrics/train-bc-5.json: {cache: false}
   rollout-dagger-1:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
@@ -177,8 +177,8 @@ stages:
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.dagger]
-    outs: [outputs/dagger/epoch_1/rollouts]
-    metrics:
+    outs:
+    - outputs/dagger/epoch_1/rollouts
     - outputs/metrics/rollout-dagger-1.json: {cache: false}
   aggregate-dagger-1:
     desc: D <- D u D_i
@@ -186,8 +186,8 @@ stages:
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets, outputs/dagger/epoch_1/rollouts]
     params: [protocol.seeds]
-    outs: [outputs/dagger/epoch_1/datasets]
-    metrics:
+    outs:
+    - outputs/dagger/epoch_1/datasets
     - outputs/metrics/aggregate-dagger-1.json: {cache: false}
   train-dagger-1:
     desc: N_{i+1} <- ensemble fit on D
@@ -195,8 +195,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_1/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/dagger/epoch_1/novices]
-    metrics:
+    outs:
+    - outputs/dagger/epoch_1/novices
     - outputs/metrics/train-dagger-1.json: {cache: false}
   rollout-dagger-2:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
@@ -207,8 +207,8 @@ stages:
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.dagger]
-    outs: [outputs/dagger/epoch_2/rollouts]
-    metrics:
+    outs:
+    - outputs/dagger/epoch_2/rollouts
     - outputs/metrics/rollout-dagger-2.json: {cache: false}
   aggregate-dagger-2:
     desc: D <- D u D_i
@@ -216,8 +216,8 @@ stages:
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_1/datasets, outputs/dagger/epoch_2/rollouts]
     params: [protocol.seeds]
-    outs: [outputs/dagger/epoch_2/datasets]
-    metrics:
+    outs:
+    - outputs/dagger/epoch_2/datasets
     - outputs/metrics/aggregate-dagger-2.json: {cache: false}
   train-dagger-2:
     desc: N_{i+1} <- ensemble fit on D
@@ -225,8 +225,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_2/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/dagger/epoch_2/novices]
-    metrics:
+    outs:
+    - outputs/dagger/epoch_2/novices
     - outputs/metrics/train-dagger-2.json: {cache: false}
   rollout-dagger-3:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
@@ -237,8 +237,8 @@ stages:
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.dagger]
-    outs: [outputs/dagger/epoch_3/rollouts]
-    metrics:
+    outs:
+    - outputs/dagger/epoch_3/rollouts
     - outputs/metrics/rollout-dagger-3.json: {cache: false}
   aggregate-dagger-3:
     desc: D <- D u D_i
@@ -246,8 +246,8 @@ stages:
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_2/datasets, outputs/dagger/epoch_3/rollouts]
     params: [protocol.seeds]
-    outs: [outputs/dagger/epoch_3/datasets]
-    metrics:
+    outs:
+    - outputs/dagger/epoch_3/datasets
     - outputs/metrics/aggregate-dagger-3.json: {cache: false}
   train-dagger-3:
     desc: N_{i+1} <- ensemble fit on D
@@ -255,8 +255,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_3/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/dagger/epoch_3/novices]
-    metrics:
+    outs:
+    - outputs/dagger/epoch_3/novices
     - outputs/metrics/train-dagger-3.json: {cache: false}
   rollout-dagger-4:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
@@ -267,8 +267,8 @@ stages:
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.dagger]
-    outs: [outputs/dagger/epoch_4/rollouts]
-    metrics:
+    outs:
+    - outputs/dagger/epoch_4/rollouts
     - outputs/metrics/rollout-dagger-4.json: {cache: false}
   aggregate-dagger-4:
     desc: D <- D u D_i
@@ -276,8 +276,8 @@ stages:
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_3/datasets, outputs/dagger/epoch_4/rollouts]
     params: [protocol.seeds]
-    outs: [outputs/dagger/epoch_4/datasets]
-    metrics:
+    outs:
+    - outputs/dagger/epoch_4/datasets
     - outputs/metrics/aggregate-dagger-4.json: {cache: false}
   train-dagger-4:
     desc: N_{i+1} <- ensemble fit on D
@@ -285,8 +285,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_4/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/dagger/epoch_4/novices]
-    metrics:
+    outs:
+    - outputs/dagger/epoch_4/novices
     - outputs/metrics/train-dagger-4.json: {cache: false}
   rollout-dagger-5:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
@@ -297,8 +297,8 @@ stages:
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.dagger]
-    outs: [outputs/dagger/epoch_5/rollouts]
-    metrics:
+    outs:
+    - outputs/dagger/epoch_5/rollouts
     - outputs/metrics/rollout-dagger-5.json: {cache: false}
   aggregate-dagger-5:
     desc: D <- D u D_i
@@ -306,8 +306,8 @@ stages:
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_4/datasets, outputs/dagger/epoch_5/rollouts]
     params: [protocol.seeds]
-    outs: [outputs/dagger/epoch_5/datasets]
-    metrics:
+    outs:
+    - outputs/dagger/epoch_5/datasets
     - outputs/metrics/aggregate-dagger-5.json: {cache: false}
   train-dagger-5:
     desc: N_{i+1} <- ensemble fit on D
@@ -315,8 +315,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_5/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/dagger/epoch_5/novices]
-    metrics:
+    outs:
+    - outputs/dagger/epoch_5/novices
     - outputs/metrics/train-dagger-5.json: {cache: false}
   rollout-hgdagger-1:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
@@ -326,8 +326,8 @@ stages:
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.hgdagger]
-    outs: [outputs/hgdagger/epoch_1/rollouts]
-    metrics:
+    outs:
+    - outputs/hgdagger/epoch_1/rollouts
     - outputs/metrics/rollout-hgdagger-1.json: {cache: false}
   aggregate-hgdagger-1:
     desc: D <- D u D_i
@@ -335,8 +335,8 @@ stages:
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets, outputs/hgdagger/epoch_1/rollouts]
     params: [protocol.seeds]
-    outs: [outputs/hgdagger/epoch_1/datasets]
-    metrics:
+    outs:
+    - outputs/hgdagger/epoch_1/datasets
     - outputs/metrics/aggregate-hgdagger-1.json: {cache: false}
   train-hgdagger-1:
     desc: N_{i+1} <- ensemble fit on D
@@ -344,8 +344,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_1/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/hgdagger/epoch_1/novices]
-    metrics:
+    outs:
+    - outputs/hgdagger/epoch_1/novices
     - outputs/metrics/train-hgdagger-1.json: {cache: false}
   rollout-hgdagger-2:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
@@ -356,8 +356,8 @@ stages:
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.hgdagger]
-    outs: [outputs/hgdagger/epoch_2/rollouts]
-    metrics:
+    outs:
+    - outputs/hgdagger/epoch_2/rollouts
     - outputs/metrics/rollout-hgdagger-2.json: {cache: false}
   aggregate-hgdagger-2:
     desc: D <- D u D_i
@@ -365,8 +365,8 @@ stages:
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_1/datasets, outputs/hgdagger/epoch_2/rollouts]
     params: [protocol.seeds]
-    outs: [outputs/hgdagger/epoch_2/datasets]
-    metrics:
+    outs:
+    - outputs/hgdagger/epoch_2/datasets
     - outputs/metrics/aggregate-hgdagger-2.json: {cache: false}
   train-hgdagger-2:
     desc: N_{i+1} <- ensemble fit on D
@@ -374,8 +374,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_2/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/hgdagger/epoch_2/novices]
-    metrics:
+    outs:
+    - outputs/hgdagger/epoch_2/novices
     - outputs/metrics/train-hgdagger-2.json: {cache: false}
   rollout-hgdagger-3:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
@@ -386,8 +386,8 @@ stages:
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.hgdagger]
-    outs: [outputs/hgdagger/epoch_3/rollouts]
-    metrics:
+    outs:
+    - outputs/hgdagger/epoch_3/rollouts
     - outputs/metrics/rollout-hgdagger-3.json: {cache: false}
   aggregate-hgdagger-3:
     desc: D <- D u D_i
@@ -395,8 +395,8 @@ stages:
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_2/datasets, outputs/hgdagger/epoch_3/rollouts]
     params: [protocol.seeds]
-    outs: [outputs/hgdagger/epoch_3/datasets]
-    metrics:
+    outs:
+    - outputs/hgdagger/epoch_3/datasets
     - outputs/metrics/aggregate-hgdagger-3.json: {cache: false}
   train-hgdagger-3:
     desc: N_{i+1} <- ensemble fit on D
@@ -404,8 +404,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_3/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/hgdagger/epoch_3/novices]
-    metrics:
+    outs:
+    - outputs/hgdagger/epoch_3/novices
     - outputs/metrics/train-hgdagger-3.json: {cache: false}
   rollout-hgdagger-4:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
@@ -416,8 +416,8 @@ stages:
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.hgdagger]
-    outs: [outputs/hgdagger/epoch_4/rollouts]
-    metrics:
+    outs:
+    - outputs/hgdagger/epoch_4/rollouts
     - outputs/metrics/rollout-hgdagger-4.json: {cache: false}
   aggregate-hgdagger-4:
     desc: D <- D u D_i
@@ -425,8 +425,8 @@ stages:
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_3/datasets, outputs/hgdagger/epoch_4/rollouts]
     params: [protocol.seeds]
-    outs: [outputs/hgdagger/epoch_4/datasets]
-    metrics:
+    outs:
+    - outputs/hgdagger/epoch_4/datasets
     - outputs/metrics/aggregate-hgdagger-4.json: {cache: false}
   train-hgdagger-4:
     desc: N_{i+1} <- ensemble fit on D
@@ -434,8 +434,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_4/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/hgdagger/epoch_4/novices]
-    metrics:
+    outs:
+    - outputs/hgdagger/epoch_4/novices
     - outputs/metrics/train-hgdagger-4.json: {cache: false}
   rollout-hgdagger-5:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
@@ -446,8 +446,8 @@ stages:
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.hgdagger]
-    outs: [outputs/hgdagger/epoch_5/rollouts]
-    metrics:
+    outs:
+    - outputs/hgdagger/epoch_5/rollouts
     - outputs/metrics/rollout-hgdagger-5.json: {cache: false}
   aggregate-hgdagger-5:
     desc: D <- D u D_i
@@ -455,8 +455,8 @@ stages:
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_4/datasets, outputs/hgdagger/epoch_5/rollouts]
     params: [protocol.seeds]
-    outs: [outputs/hgdagger/epoch_5/datasets]
-    metrics:
+    outs:
+    - outputs/hgdagger/epoch_5/datasets
     - outputs/metrics/aggregate-hgdagger-5.json: {cache: false}
   train-hgdagger-5:
     desc: N_{i+1} <- ensemble fit on D
@@ -464,8 +464,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_5/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/hgdagger/epoch_5/novices]
-    metrics:
+    outs:
+    - outputs/hgdagger/epoch_5/novices
     - outputs/metrics/train-hgdagger-5.json: {cache: false}
   rollout-ensembledagger-1:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
@@ -475,8 +475,8 @@ stages:
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
-    outs: [outputs/ensembledagger/epoch_1/rollouts]
-    metrics:
+    outs:
+    - outputs/ensembledagger/epoch_1/rollouts
     - outputs/metrics/rollout-ensembledagger-1.json: {cache: false}
   aggregate-ensembledagger-1:
     desc: D <- D u D_i
@@ -484,8 +484,8 @@ stages:
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets, outputs/ensembledagger/epoch_1/rollouts]
     params: [protocol.seeds]
-    outs: [outputs/ensembledagger/epoch_1/datasets]
-    metrics:
+    outs:
+    - outputs/ensembledagger/epoch_1/datasets
     - outputs/metrics/aggregate-ensembledagger-1.json: {cache: false}
   train-ensembledagger-1:
     desc: N_{i+1} <- ensemble fit on D
@@ -493,8 +493,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_1/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/ensembledagger/epoch_1/novices]
-    metrics:
+    outs:
+    - outputs/ensembledagger/epoch_1/novices
     - outputs/metrics/train-ensembledagger-1.json: {cache: false}
   rollout-ensembledagger-2:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
@@ -505,8 +505,8 @@ stages:
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
-    outs: [outputs/ensembledagger/epoch_2/rollouts]
-    metrics:
+    outs:
+    - outputs/ensembledagger/epoch_2/rollouts
     - outputs/metrics/rollout-ensembledagger-2.json: {cache: false}
   aggregate-ensembledagger-2:
     desc: D <- D u D_i
@@ -514,8 +514,8 @@ stages:
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_1/datasets, outputs/ensembledagger/epoch_2/rollouts]
     params: [protocol.seeds]
-    outs: [outputs/ensembledagger/epoch_2/datasets]
-    metrics:
+    outs:
+    - outputs/ensembledagger/epoch_2/datasets
     - outputs/metrics/aggregate-ensembledagger-2.json: {cache: false}
   train-ensembledagger-2:
     desc: N_{i+1} <- ensemble fit on D
@@ -523,8 +523,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_2/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/ensembledagger/epoch_2/novices]
-    metrics:
+    outs:
+    - outputs/ensembledagger/epoch_2/novices
     - outputs/metrics/train-ensembledagger-2.json: {cache: false}
   rollout-ensembledagger-3:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
@@ -535,8 +535,8 @@ stages:
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
-    outs: [outputs/ensembledagger/epoch_3/rollouts]
-    metrics:
+    outs:
+    - outputs/ensembledagger/epoch_3/rollouts
     - outputs/metrics/rollout-ensembledagger-3.json: {cache: false}
   aggregate-ensembledagger-3:
     desc: D <- D u D_i
@@ -544,8 +544,8 @@ stages:
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_2/datasets, outputs/ensembledagger/epoch_3/rollouts]
     params: [protocol.seeds]
-    outs: [outputs/ensembledagger/epoch_3/datasets]
-    metrics:
+    outs:
+    - outputs/ensembledagger/epoch_3/datasets
     - outputs/metrics/aggregate-ensembledagger-3.json: {cache: false}
   train-ensembledagger-3:
     desc: N_{i+1} <- ensemble fit on D
@@ -553,8 +553,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_3/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/ensembledagger/epoch_3/novices]
-    metrics:
+    outs:
+    - outputs/ensembledagger/epoch_3/novices
     - outputs/metrics/train-ensembledagger-3.json: {cache: false}
   rollout-ensembledagger-4:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
@@ -565,8 +565,8 @@ stages:
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
-    outs: [outputs/ensembledagger/epoch_4/rollouts]
-    metrics:
+    outs:
+    - outputs/ensembledagger/epoch_4/rollouts
     - outputs/metrics/rollout-ensembledagger-4.json: {cache: false}
   aggregate-ensembledagger-4:
     desc: D <- D u D_i
@@ -574,8 +574,8 @@ stages:
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_3/datasets, outputs/ensembledagger/epoch_4/rollouts]
     params: [protocol.seeds]
-    outs: [outputs/ensembledagger/epoch_4/datasets]
-    metrics:
+    outs:
+    - outputs/ensembledagger/epoch_4/datasets
     - outputs/metrics/aggregate-ensembledagger-4.json: {cache: false}
   train-ensembledagger-4:
     desc: N_{i+1} <- ensemble fit on D
@@ -583,8 +583,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_4/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/ensembledagger/epoch_4/novices]
-    metrics:
+    outs:
+    - outputs/ensembledagger/epoch_4/novices
     - outputs/metrics/train-ensembledagger-4.json: {cache: false}
   rollout-ensembledagger-5:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
@@ -595,8 +595,8 @@ stages:
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
-    outs: [outputs/ensembledagger/epoch_5/rollouts]
-    metrics:
+    outs:
+    - outputs/ensembledagger/epoch_5/rollouts
     - outputs/metrics/rollout-ensembledagger-5.json: {cache: false}
   aggregate-ensembledagger-5:
     desc: D <- D u D_i
@@ -604,8 +604,8 @@ stages:
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_4/datasets, outputs/ensembledagger/epoch_5/rollouts]
     params: [protocol.seeds]
-    outs: [outputs/ensembledagger/epoch_5/datasets]
-    metrics:
+    outs:
+    - outputs/ensembledagger/epoch_5/datasets
     - outputs/metrics/aggregate-ensembledagger-5.json: {cache: false}
   train-ensembledagger-5:
     desc: N_{i+1} <- ensemble fit on D
@@ -613,8 +613,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_5/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/ensembledagger/epoch_5/novices]
-    metrics:
+    outs:
+    - outputs/ensembledagger/epoch_5/novices
     - outputs/metrics/train-ensembledagger-5.json: {cache: false}
   rollout-thriftydagger-1:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
@@ -624,8 +624,8 @@ stages:
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
-    outs: [outputs/thriftydagger/epoch_1/rollouts]
-    metrics:
+    outs:
+    - outputs/thriftydagger/epoch_1/rollouts
     - outputs/metrics/rollout-thriftydagger-1.json: {cache: false}
   aggregate-thriftydagger-1:
     desc: D <- D u D_i
@@ -633,8 +633,8 @@ stages:
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts]
     params: [protocol.seeds]
-    outs: [outputs/thriftydagger/epoch_1/datasets]
-    metrics:
+    outs:
+    - outputs/thriftydagger/epoch_1/datasets
     - outputs/metrics/aggregate-thriftydagger-1.json: {cache: false}
   train-thriftydagger-1:
     desc: N_{i+1} <- ensemble fit on D
@@ -642,8 +642,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_1/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/thriftydagger/epoch_1/novices]
-    metrics:
+    outs:
+    - outputs/thriftydagger/epoch_1/novices
     - outputs/metrics/train-thriftydagger-1.json: {cache: false}
   rollout-thriftydagger-2:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
@@ -654,8 +654,8 @@ stages:
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
-    outs: [outputs/thriftydagger/epoch_2/rollouts]
-    metrics:
+    outs:
+    - outputs/thriftydagger/epoch_2/rollouts
     - outputs/metrics/rollout-thriftydagger-2.json: {cache: false}
   aggregate-thriftydagger-2:
     desc: D <- D u D_i
@@ -663,8 +663,8 @@ stages:
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_1/datasets, outputs/thriftydagger/epoch_2/rollouts]
     params: [protocol.seeds]
-    outs: [outputs/thriftydagger/epoch_2/datasets]
-    metrics:
+    outs:
+    - outputs/thriftydagger/epoch_2/datasets
     - outputs/metrics/aggregate-thriftydagger-2.json: {cache: false}
   train-thriftydagger-2:
     desc: N_{i+1} <- ensemble fit on D
@@ -672,8 +672,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_2/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/thriftydagger/epoch_2/novices]
-    metrics:
+    outs:
+    - outputs/thriftydagger/epoch_2/novices
     - outputs/metrics/train-thriftydagger-2.json: {cache: false}
   rollout-thriftydagger-3:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
@@ -684,8 +684,8 @@ stages:
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
-    outs: [outputs/thriftydagger/epoch_3/rollouts]
-    metrics:
+    outs:
+    - outputs/thriftydagger/epoch_3/rollouts
     - outputs/metrics/rollout-thriftydagger-3.json: {cache: false}
   aggregate-thriftydagger-3:
     desc: D <- D u D_i
@@ -693,8 +693,8 @@ stages:
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_3/rollouts]
     params: [protocol.seeds]
-    outs: [outputs/thriftydagger/epoch_3/datasets]
-    metrics:
+    outs:
+    - outputs/thriftydagger/epoch_3/datasets
     - outputs/metrics/aggregate-thriftydagger-3.json: {cache: false}
   train-thriftydagger-3:
     desc: N_{i+1} <- ensemble fit on D
@@ -702,8 +702,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_3/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/thriftydagger/epoch_3/novices]
-    metrics:
+    outs:
+    - outputs/thriftydagger/epoch_3/novices
     - outputs/metrics/train-thriftydagger-3.json: {cache: false}
   rollout-thriftydagger-4:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
@@ -715,8 +715,8 @@ stages:
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
-    outs: [outputs/thriftydagger/epoch_4/rollouts]
-    metrics:
+    outs:
+    - outputs/thriftydagger/epoch_4/rollouts
     - outputs/metrics/rollout-thriftydagger-4.json: {cache: false}
   aggregate-thriftydagger-4:
     desc: D <- D u D_i
@@ -724,8 +724,8 @@ stages:
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_3/datasets, outputs/thriftydagger/epoch_4/rollouts]
     params: [protocol.seeds]
-    outs: [outputs/thriftydagger/epoch_4/datasets]
-    metrics:
+    outs:
+    - outputs/thriftydagger/epoch_4/datasets
     - outputs/metrics/aggregate-thriftydagger-4.json: {cache: false}
   train-thriftydagger-4:
     desc: N_{i+1} <- ensemble fit on D
@@ -733,8 +733,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_4/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/thriftydagger/epoch_4/novices]
-    metrics:
+    outs:
+    - outputs/thriftydagger/epoch_4/novices
     - outputs/metrics/train-thriftydagger-4.json: {cache: false}
   rollout-thriftydagger-5:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
@@ -746,8 +746,8 @@ stages:
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
-    outs: [outputs/thriftydagger/epoch_5/rollouts]
-    metrics:
+    outs:
+    - outputs/thriftydagger/epoch_5/rollouts
     - outputs/metrics/rollout-thriftydagger-5.json: {cache: false}
   aggregate-thriftydagger-5:
     desc: D <- D u D_i
@@ -755,8 +755,8 @@ stages:
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_4/datasets, outputs/thriftydagger/epoch_5/rollouts]
     params: [protocol.seeds]
-    outs: [outputs/thriftydagger/epoch_5/datasets]
-    metrics:
+    outs:
+    - outputs/thriftydagger/epoch_5/datasets
     - outputs/metrics/aggregate-thriftydagger-5.json: {cache: false}
   train-thriftydagger-5:
     desc: N_{i+1} <- ensemble fit on D
@@ -764,8 +764,8 @@ stages:
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_5/datasets]
     params: [protocol.seeds, novice]
-    outs: [outputs/thriftydagger/epoch_5/novices]
-    metrics:
+    outs:
+    - outputs/thriftydagger/epoch_5/novices
     - outputs/metrics/train-thriftydagger-5.json: {cache: false}
   threshold:
     desc: tau <- mean of the final 25 % of HG-DAgger's intervention log
@@ -774,8 +774,8 @@ stages:
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_1/rollouts, outputs/hgdagger/epoch_2/rollouts,
       outputs/hgdagger/epoch_3/rollouts, outputs/hgdagger/epoch_4/rollouts, outputs/hgdagger/epoch_5/rollouts]
     params: [protocol.seeds, protocol.epochs]
-    outs: [outputs/threshold]
-    metrics:
+    outs:
+    - outputs/threshold
     - outputs/metrics/threshold.json: {cache: false}
   evaluate-bc:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
@@ -787,8 +787,8 @@ stages:
       outputs/bc/epoch_1/rollouts, outputs/bc/epoch_2/rollouts, outputs/bc/epoch_3/rollouts, outputs/bc/epoch_4/rollouts,
       outputs/bc/epoch_5/rollouts]
     params: [protocol.seeds, env, protocol.epochs, eval]
-    outs: [outputs/eval/bc]
-    metrics:
+    outs:
+    - outputs/eval/bc
     - outputs/metrics/evaluate-bc.json: {cache: false}
   evaluate-dagger:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
@@ -800,8 +800,8 @@ stages:
       outputs/dagger/epoch_5/novices, outputs/dagger/epoch_5/datasets, outputs/dagger/epoch_1/rollouts, outputs/dagger/epoch_2/rollouts,
       outputs/dagger/epoch_3/rollouts, outputs/dagger/epoch_4/rollouts, outputs/dagger/epoch_5/rollouts]
     params: [protocol.seeds, env, protocol.epochs, eval]
-    outs: [outputs/eval/dagger]
-    metrics:
+    outs:
+    - outputs/eval/dagger
     - outputs/metrics/evaluate-dagger.json: {cache: false}
   evaluate-hgdagger:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
@@ -813,8 +813,8 @@ stages:
       outputs/hgdagger/epoch_5/novices, outputs/hgdagger/epoch_5/datasets, outputs/hgdagger/epoch_1/rollouts, outputs/hgdagger/epoch_2/rollouts,
       outputs/hgdagger/epoch_3/rollouts, outputs/hgdagger/epoch_4/rollouts, outputs/hgdagger/epoch_5/rollouts]
     params: [protocol.seeds, env, protocol.epochs, eval]
-    outs: [outputs/eval/hgdagger]
-    metrics:
+    outs:
+    - outputs/eval/hgdagger
     - outputs/metrics/evaluate-hgdagger.json: {cache: false}
   evaluate-ensembledagger:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
@@ -827,8 +827,8 @@ stages:
       outputs/ensembledagger/epoch_5/datasets, outputs/ensembledagger/epoch_1/rollouts, outputs/ensembledagger/epoch_2/rollouts,
       outputs/ensembledagger/epoch_3/rollouts, outputs/ensembledagger/epoch_4/rollouts, outputs/ensembledagger/epoch_5/rollouts]
     params: [protocol.seeds, env, protocol.epochs, eval]
-    outs: [outputs/eval/ensembledagger]
-    metrics:
+    outs:
+    - outputs/eval/ensembledagger
     - outputs/metrics/evaluate-ensembledagger.json: {cache: false}
   evaluate-thriftydagger:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
@@ -841,8 +841,8 @@ stages:
       outputs/thriftydagger/epoch_5/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts,
       outputs/thriftydagger/epoch_3/rollouts, outputs/thriftydagger/epoch_4/rollouts, outputs/thriftydagger/epoch_5/rollouts]
     params: [protocol.seeds, env, protocol.epochs, eval]
-    outs: [outputs/eval/thriftydagger]
-    metrics:
+    outs:
+    - outputs/eval/thriftydagger
     - outputs/metrics/evaluate-thriftydagger.json: {cache: false}
   risk:
     desc: 'tau''s meaning: safety inside/outside P-hat, risk maps, classification against threshold'
@@ -851,8 +851,8 @@ stages:
       pipeline/riskmaps.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_5/novices,
       outputs/threshold]
     params: [protocol.seeds, env, expert.gate, protocol.epochs, eval]
-    outs: [outputs/risk]
-    metrics:
+    outs:
+    - outputs/risk
     - outputs/metrics/risk.json: {cache: false}
   fallback-bc:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
@@ -861,8 +861,8 @@ stages:
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
       outputs/threshold, outputs/bc/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
-    outs: [outputs/fallback/bc]
-    metrics:
+    outs:
+    - outputs/fallback/bc
     - outputs/metrics/fallback-bc.json: {cache: false}
   fallback-dagger:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
@@ -871,8 +871,8 @@ stages:
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
       outputs/threshold, outputs/dagger/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
-    outs: [outputs/fallback/dagger]
-    metrics:
+    outs:
+    - outputs/fallback/dagger
     - outputs/metrics/fallback-dagger.json: {cache: false}
   fallback-hgdagger:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
@@ -881,8 +881,8 @@ stages:
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
       outputs/threshold, outputs/hgdagger/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
-    outs: [outputs/fallback/hgdagger]
-    metrics:
+    outs:
+    - outputs/fallback/hgdagger
     - outputs/metrics/fallback-hgdagger.json: {cache: false}
   fallback-ensembledagger:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
@@ -891,8 +891,8 @@ stages:
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
       outputs/threshold, outputs/ensembledagger/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
-    outs: [outputs/fallback/ensembledagger]
-    metrics:
+    outs:
+    - outputs/fallback/ensembledagger
     - outputs/metrics/fallback-ensembledagger.json: {cache: false}
   fallback-thriftydagger:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
@@ -901,8 +901,8 @@ stages:
       pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
       outputs/threshold, outputs/thriftydagger/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
-    outs: [outputs/fallback/thriftydagger]
-    metrics:
+    outs:
+    - outputs/fallback/thriftydagger
     - outputs/metrics/fallback-thriftydagger.json: {cache: false}
   compare:
     desc: Bhattacharyya distance of each method's steering to the expert's, on matched drives
@@ -911,8 +911,8 @@ stages:
       pipeline/readers.py, pipeline/results.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml,
       conf/expert/ideal.yaml, outputs/eval/bc, outputs/eval/dagger, outputs/eval/hgdagger, outputs/eval/ensembledagger, outputs/eval/thriftydagger]
     params: [protocol.seeds, env, expert, eval]
-    outs: [outputs/compare]
-    metrics:
+    outs:
+    - outputs/compare
     - outputs/metrics/compare.json: {cache: false}
   report:
     desc: report.md, results.json and figures over seeds, beside the paper's numbers, with a verdict per claim

@@ -79,6 +79,7 @@ class Stage:
     args: dict = field(default_factory=dict)  # fixed arguments of its run (train-0: epoch=0)
     fits_tau: bool = False  # runs only where a method of the run learns tau (the threshold and what reads it)
     metrics: bool = True  # writes outputs/metrics/<id>.json
+    headline: bool = False  # that file is what `dvc metrics show` shows (the report's); others are plain outs
     cached: bool = True  # DVC caches its outs (the report's live in git)
     files: tuple[str, ...] = ()  # files outside outputs/ it reads (params.yaml, conf presets)
     shows: str = ""  # the README table's line: what it makes
@@ -179,7 +180,7 @@ TABLE: tuple[Stage, ...] = (
           reads=lambda lay, it: [*(lay.evaluation_dir(m) for m in it.methods), lay.threshold_dir, lay.risk_root,
                                  lay.compare_root, *(lay.fallback_dir(m) for m in it.methods),
                                  lay.root / "study" / "study.json"],
-          writes=lambda lay, it: [lay.report_dir], cached=False, files=("params.yaml",),
+          writes=lambda lay, it: [lay.report_dir], cached=False, files=("params.yaml",), headline=True,
           shows="over seeds: report.md, results.json"),
     Stage("track", "MLflow: one parent run for this reproduction, a run per method and seed with its curves",
           reads=lambda lay, it: [lay.report_dir, lay.root / "metrics"], files=("params.yaml",),
@@ -283,8 +284,9 @@ def dvc_stage(stage: Stage, item: Item) -> dict:
         body["params"] = params
     outs = [str(p) for p in stage.writes(OUTPUTS, item)]
     body["outs"] = outs if stage.cached else [{p: {"cache": False}} for p in outs]
-    if stage.metrics:
-        body["metrics"] = [{str(OUTPUTS.metrics(stage.stage_id(item))): {"cache": False}}]
+    if stage.metrics:  # per-seed stage figures stay files; `dvc metrics show` shows the headline alone
+        entry = {str(OUTPUTS.metrics(stage.stage_id(item))): {"cache": False}}
+        body.setdefault("metrics" if stage.headline else "outs", []).append(entry)
     return body
 
 

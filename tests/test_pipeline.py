@@ -164,13 +164,16 @@ def test_the_dag_wires_each_epoch_to_the_one_before_and_names_stages_by_id():
     # epoch 2 reads epoch 1's D and N_2, epoch 1 the shared D_BC and N_1 (the DVC end-to-end test runs one epoch)
     assert stages["rollout-dagger-2"]["deps"][-2:] == ["outputs/dagger/epoch_1/novices", "outputs/dagger/epoch_1/datasets"]
     assert stages["rollout-dagger-1"]["deps"][-2:] == ["outputs/seed/novices", "outputs/seed/datasets"]
-    assert stages["aggregate-dagger-2"]["outs"] == ["outputs/dagger/epoch_2/datasets"]
+    assert stages["aggregate-dagger-2"]["outs"][0] == "outputs/dagger/epoch_2/datasets"
     # ThriftyDAgger's gate reads the method's earlier rollouts: they are deps of its later rollouts
     assert "outputs/thriftydagger/epoch_1/rollouts" in stages["rollout-thriftydagger-2"]["deps"]
     assert "outputs/dagger/epoch_1/rollouts" not in stages["rollout-dagger-2"]["deps"]
     # each stage's name is its id: its command's stage, method and epoch, and its metrics file
     assert stages["train-0"]["cmd"] == "python -m pipeline.train epoch=0"
-    assert stages["train-bc-2"]["metrics"] == [{"outputs/metrics/train-bc-2.json": {"cache": False}}]
+    assert stages["train-bc-2"]["outs"][-1] == {"outputs/metrics/train-bc-2.json": {"cache": False}}
+    # `dvc metrics show` shows the headline alone: a stage's per-seed figures are plain outs
+    assert [sid for sid, body in stages.items() if "metrics" in body] == ["report"]
+    assert stages["report"]["metrics"] == [{"outputs/metrics/report.json": {"cache": False}}]
     assert stages["evaluate-hgdagger"]["cmd"] == "python -m pipeline.evaluate method=hgdagger"
     assert "methods.dagger" in stages["rollout-dagger-1"]["params"]
     # the order a job runs them in: epoch i of a method is its rollout, aggregate and train
