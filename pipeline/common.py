@@ -133,14 +133,20 @@ def _one_seed(fn: StageFn, cfg: DictConfig, layout: Layout, kwargs: dict, show_p
 
 
 def run_seeds(fn: StageFn, cfg: DictConfig, layout: Layout, kwargs: dict, *, show_progress: bool = True,
-              jobs: int | None = None) -> dict[int, dict]:
+              jobs: int | None = None, stage: str | None = None) -> dict[int, dict]:
     """fn for every seed of cfg.protocol.seeds; {seed: {"metrics", "series", "wall_time_s"}} in seed order.
     Every seed's artifacts land together once all succeeded; a failed seed leaves all as they were
     (pipeline.workers)."""
     seeds = [int(s) for s in cfg.protocol.seeds]
     jobs = _jobs(len(seeds)) if jobs is None else max(1, min(jobs, len(seeds)))
-    # a bar per worker would interleave, so none where seeds run in parallel
-    return run_all(partial(_one_seed, fn, cfg, layout, kwargs, show_progress and jobs == 1), seeds, jobs)
+    if jobs == 1:
+        return run_all(partial(_one_seed, fn, cfg, layout, kwargs, show_progress), seeds, jobs)
+    # a bar per worker would interleave: where seeds run in parallel, one bar of seeds done (a terminal only)
+    from tqdm import tqdm
+
+    with tqdm(total=len(seeds), desc=f"{stage or 'stage'}: seeds ({jobs} at a time)", unit="seed", leave=False,
+              dynamic_ncols=True, file=sys.stderr, disable=True if not show_progress else None) as bar:
+        return run_all(partial(_one_seed, fn, cfg, layout, kwargs, False), seeds, jobs, done=lambda: bar.update(1))
 
 
 def run_stages(
@@ -163,7 +169,7 @@ def run_stages(
             if on_done is not None:
                 on_done(sid, metrics)
             continue
-        per_seed = run_seeds(fn, cfg, layout, kwargs, show_progress=show_progress, jobs=jobs)
+        per_seed = run_seeds(fn, cfg, layout, kwargs, show_progress=show_progress, jobs=jobs, stage=sid)
         metrics = {f"seed_{s}": r["metrics"] for s, r in per_seed.items()}
         series = {f"seed_{s}": r["series"] for s, r in per_seed.items() if r["series"]}
         write_json(layout.metrics(sid), {**metrics, **({"series": series} if series else {})})

@@ -44,10 +44,11 @@ def staged_call(task: Callable[[int], Any], seed: int) -> tuple[Any, list[tuple[
     return result, list(pairs)
 
 
-def run_all(task: Callable[[int], Any], seeds: list[int], jobs: int) -> dict[int, Any]:
+def run_all(task: Callable[[int], Any], seeds: list[int], jobs: int,
+            done: Callable[[], None] | None = None) -> dict[int, Any]:
     """{seed: task(seed)} in seed order (task picklable: a module-level function or a partial of one);
     every seed's writes are committed together after all succeeded; where one raises, the first
-    error (in seed order) propagates and no seed's write lands."""
+    error (in seed order) propagates and no seed's write lands. done() after each seed ends."""
     held: list[tuple[str, str]] = []
     results: dict[int, Any] = {}
     try:
@@ -55,12 +56,16 @@ def run_all(task: Callable[[int], Any], seeds: list[int], jobs: int) -> dict[int
             for seed in seeds:
                 results[seed], pairs = staged_call(task, seed)
                 held += pairs
+                if done is not None:
+                    done()
         else:
             error: BaseException | None = None
             # forked workers share the parent's imports
             with ProcessPoolExecutor(jobs, mp_context=get_context("fork"), initializer=die_with_parent,
                                      initargs=(os.getpid(),)) as pool:
                 futures = {seed: pool.submit(staged_call, task, seed) for seed in seeds}
+                for future in futures.values() if done is not None else ():
+                    future.add_done_callback(lambda f: f.cancelled() or done())
                 for seed, future in futures.items():
                     try:
                         results[seed], pairs = future.result()

@@ -757,3 +757,17 @@ def test_a_collection_cut_short_by_its_step_budget_says_so(capsys):
                                        "steps ended the collection first\n")
     warn_short("seed", 3, 300, 300, "protocol.max_seed_steps", 400)
     assert capsys.readouterr().err == ""
+
+
+def _square(seed: int) -> int:
+    return seed * seed
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_every_seed_that_ends_is_counted_once_for_the_progress_bar(jobs):
+    """Parallel seeds show one bar of seeds done (pipeline.common.run_seeds): run_all tells it each end."""
+    from pipeline.workers import run_all
+
+    ended = []
+    assert run_all(_square, [3, 1, 2], jobs, done=lambda: ended.append(1)) == {3: 9, 1: 1, 2: 4}
+    assert len(ended) == 3
