@@ -77,6 +77,20 @@ class SweepTracking(Callback):
         tracker.end_run(parent)
 
 
+def _fail_parent(cfg: DictConfig, error: str) -> None:
+    """The sweep's MLflow parent run ends FAILED, tagged with the job and its error (where the
+    tracking settings themselves are readable)."""
+    parent = os.environ.get(PARENT_ENV)
+    if not parent:
+        return
+    try:
+        tracker = _tracker(cfg)
+    except Exception:  # noqa: BLE001 - a bad tracking setting is the job's error, reported by the caller
+        return
+    tracker.set_tags(parent, {"error": error})
+    tracker.end_run(parent, "FAILED")
+
+
 def _groups(job_dirs: list[Path]) -> dict[Path, str]:
     """Each job's name: the swept overrides (those that differ between jobs)."""
     overrides = {d: dict(o.split("=", 1) for o in yaml.safe_load((d / ".hydra" / "overrides.yaml").read_text()) or [])
@@ -123,22 +137,17 @@ store_schemas()  # before @hydra.main composes conf/ (and in a launcher's worker
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> float | None:
+    hydra_cfg = HydraConfig.get()
+    job_dir = Path(hydra_cfg.runtime.output_dir)
+    multirun = hydra_cfg.mode.name == "MULTIRUN"
+    label = f"job {hydra_cfg.job.num if multirun else 0} ({' '.join(hydra_cfg.overrides.task) or 'the defaults'})"
     try:
         checked = validate(cfg)
-    except HgdError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
-    job_dir = Path(HydraConfig.get().runtime.output_dir)
-    multirun = HydraConfig.get().mode.name == "MULTIRUN"
-    try:
         results = run_job(checked, job_dir, show_progress=not multirun)
     except BaseException as exc:  # the sweep stops: its parent run must not stay RUNNING
-        parent = os.environ.get(PARENT_ENV)
-        tracker = _tracker(checked)
-        tracker.set_tags(parent, {"error": f"job {job_dir.name}: {type(exc).__name__}: {exc}"})
-        tracker.end_run(parent, "FAILED")
+        _fail_parent(cfg, f"{label}: {type(exc).__name__}: {exc}")
         if isinstance(exc, HgdError):
-            print(f"error: {exc}", file=sys.stderr)
+            print(f"error: {label}: {exc}", file=sys.stderr)
             raise SystemExit(2) from None
         raise
     final = results[f"evaluate-{checked.method.name}"]

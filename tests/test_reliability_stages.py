@@ -248,3 +248,19 @@ def test_every_reader_refuses_a_truncated_list_wrong_typed_nested_or_non_finite_
     with pytest.raises(SystemExit) as exit_:
         headline.main()
     assert exit_.value.code == 2 and "results.json: holds a list" in capsys.readouterr().err
+
+
+@pytest.mark.slow(seconds=90)
+def test_a_refused_value_in_a_sweep_names_its_job_and_leaves_no_run_running(tmp_path):
+    db = tmp_path / "mlflow.db"
+    run = subprocess.run(
+        [sys.executable, "-m", "pipeline.sweep", "-m", "method=bc", "eval.tau_multiple=1,0", "protocol=smoke",
+         "eval=smoke", "protocol.seeds=[1]", f"tracking.uri=sqlite:///{db}", f"hydra.sweep.dir={tmp_path / 'sweep'}"],
+        cwd=ROOT, capture_output=True, text=True, timeout=600,
+        env={**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"})
+    assert run.returncode == 2, run.stderr[-2000:]
+    assert "error: job 1 (method=bc eval.tau_multiple=0 " in run.stderr
+    assert "eval.tau_multiple must lie in" in run.stderr and "Traceback" not in run.stderr
+    with sqlite3.connect(db) as con:
+        status = [s for (s,) in con.execute("select status from runs")]
+    assert status and "RUNNING" not in status
