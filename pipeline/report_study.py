@@ -41,8 +41,10 @@ def study_section(path: Path = STUDY_JSON) -> list[str]:
     commits = sorted({str(c["git_commit"])[:7] for c in study["conditions"] if c.get("git_commit")})
     computed = f", computed at commit {', '.join(commits)}" if commits else ""
     lines = [f"From `{_name(path)}`: {len(conds)} factorial conditions over training seeds "
-             f"{', '.join(map(str, study.get('seeds', [])))}{computed}.", "",
-             "| claim | " + " | ".join(VERDICTS) + " |", "|---|" + "---|" * len(VERDICTS)]
+             f"{', '.join(map(str, study.get('seeds', [])))}{computed}.", ""]
+    if study.get("designs"):
+        lines += [designs_text(study["designs"]), ""]
+    lines += ["| claim | " + " | ".join(VERDICTS) + " |", "|---|" + "---|" * len(VERDICTS)]
     for k in CLAIMS:
         words = [verdict_word((c.get("claims") or {}).get(k, {})) for c in conds]
         lines.append(f"| {k} | " + " | ".join(str(words.count(w)) for w in VERDICTS) + " |")
@@ -90,6 +92,37 @@ def _r5(study: dict) -> str:
                    f"{before['r5'][0]:.2f}–{before['r5'][1]:.2f} in the R5 conditions; the main effects above give "
                    "DAgger's progress by factor with intervals today; what remains of the gap is not diagnosed. Label degradation under shared control was "
                    "ruled out separately (the same script's default mode).")
+
+
+FULL_COMMAND = ("python -m pipeline.study spec=conf/study/full.yaml engine=ray engine.address=HEAD:6379 "
+                "tracking=server")
+
+
+def designs_text(designs: dict) -> str:
+    """One paragraph: this study's design and, where it is not that one, the full design of conf/study/full.yaml
+    (study.json's `designs`, pipeline.study_spec.designs)."""
+    if not designs.get("this"):
+        return ""
+    text = f"**Designs.** This study: {_design(designs['this'])}."
+    if designs.get("full"):
+        text += (f" The full design: {_design(designs['full'])}; it is sized for a cluster "
+                 f"(`{FULL_COMMAND}`, README: *the condition study past one machine*).")
+    return text
+
+
+def _design(d: dict) -> str:
+    k = len(d["factors"])
+    shape = f"the full 2^{k} = {d['factorial']} conditions" if d["design"] == "full" else \
+        f"the half fraction 2^({k}−1) = {d['factorial']} conditions"
+    extra = f", plus {d['extra']} extra condition{'s' * (d['extra'] != 1)}" if d["extra"] else ""
+    return (f"`{d['spec']}`, {shape} of {k} two-level factors ({', '.join(d['factors'])}){extra}, for "
+            f"{', '.join(d['methods'])} at training seeds {_seeds(d['seeds'])}")
+
+
+def _seeds(seeds: list[int]) -> str:
+    """1, 2, 3 as 1–3 where they run on without a gap."""
+    s = [int(x) for x in seeds]
+    return f"{s[0]}–{s[-1]}" if len(s) > 2 and s == list(range(s[0], s[-1] + 1)) else ", ".join(map(str, s))
 
 
 def effect_cell(e: dict) -> str:

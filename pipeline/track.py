@@ -60,7 +60,7 @@ def track(cfg: DictConfig, layout: Layout, tracker: Tracker, *, name: str, tags:
             tracker.log_artifact(parent, layout.report_dir / f, "report")
         for m, data in results["methods"].items():
             for i, seed in enumerate(results["seeds"]):
-                _method_seed_run(tracker, parent, layout, m, int(seed), i, data, cfg)
+                seed_run(tracker, parent, layout, m, int(seed), i, data, cfg)
     except BaseException as exc:
         tracker.set_tags(parent, {"error": f"{type(exc).__name__}: {exc}"})
         tracker.end_run(parent, ending(exc))
@@ -82,10 +82,17 @@ def _terminate(signum: int, frame: Any) -> None:
     raise Terminated(f"signal {signum}")
 
 
-def _method_seed_run(tracker: Tracker, parent: str | None, layout: Layout, method: str, seed: int, index: int,
-                     data: dict, cfg: DictConfig) -> None:
-    run = tracker.start_run(f"{method} seed {seed}", tags={"method": method, "seed": str(seed)}, parent_run_id=parent)
+def seed_run(tracker: Tracker, parent: str | None, layout: Layout, method: str, seed: int, index: int,
+             data: dict, cfg: DictConfig, *, name: str | None = None, tags: dict[str, str] | None = None,
+             params: dict[str, Any] | None = None) -> None:
+    """One method and training seed as a run under `parent` (index: the seed's place in results.json's
+    per-seed lists; data: results.json's methods.<method>): its curve, final figures, burden, fallback
+    and per-epoch training figures; `tags` and `params` added (the study's condition)."""
+    run = tracker.start_run(name or f"{method} seed {seed}", tags={"method": method, "seed": str(seed), **(tags or {})},
+                            parent_run_id=parent)
     try:
+        if params:
+            tracker.log_params(run, params)
         tracker.log_metric_series(run, _seed_points(layout, method, seed, index, data, cfg))
     except BaseException as exc:  # a run never stays RUNNING
         tracker.end_run(run, ending(exc))

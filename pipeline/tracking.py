@@ -2,7 +2,8 @@
 
 The store is `tracking.uri` (default sqlite:///outputs/mlflow.db). If it cannot be
 reached, the first failure prints one warning, tracking switches off for the rest of
-the process, and the metrics remain in DVC's metric files.
+the process, and the metrics remain in DVC's metric files. A command that must not start
+without its store (the condition study) calls `require()` first, which refuses it by name.
 """
 
 from __future__ import annotations
@@ -15,8 +16,11 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
+from hgd.errors import ConfigError
+
 PARAM_VALUE_LIMIT = 6000  # MLflow caps a param value at 6,000 characters
 BATCH_PARAMS, BATCH_METRICS = 100, 1000  # MLflow's log_batch limits
+SEARCH_PAGE = 1000  # runs per page of a search
 RETRIES = 5  # SQLite under parallel writers may report "database is locked" briefly
 
 
@@ -80,6 +84,21 @@ class Tracker:
                           "metrics stay in the DVC metric files", RuntimeWarning, stacklevel=3)
             print(f"warning: MLflow tracking unavailable ({reason}); metrics stay in DVC metric files", file=sys.stderr)
 
+    def require(self, key: str = "tracking.uri") -> None:
+        """Connect now (the store, the experiment): a store that cannot be reached is a ConfigError
+        naming `key`, for a command that must not start without it (the study). MLflow's first
+        creation of a SQLite store and experiment happens here, in one process, before any worker
+        connects (parallel first creations race on SQLite)."""
+        if not self.enabled:
+            return
+        try:
+            self._connect()
+        except Exception as exc:  # noqa: BLE001 - any failure of the store, named by the setting
+            first = str(exc).splitlines()[0] if str(exc) else ""
+            raise ConfigError(f"{key} {self.uri}: the MLflow store cannot be reached ({type(exc).__name__}: "
+                              f"{first[:300]}); start the server (`mlflow server ...`, see the README) or "
+                              "set tracking.enabled=false") from None
+
     # -- runs ---------------------------------------------------------------------------
     def start_run(self, name: str, tags: Mapping[str, str] | None = None, parent_run_id: str | None = None) -> str | None:
         tags = dict(tags or {})
@@ -91,6 +110,34 @@ class Tracker:
     def end_run(self, run_id: str | None, status: str = "FINISHED") -> None:
         if run_id:
             self._call("end run", lambda c: c.set_terminated(run_id, status=status))
+
+    def reopen(self, run_id: str) -> bool:
+        """Mark an existing run of this experiment RUNNING again (a resumed study's parent run); False where
+        there is no such live run."""
+        run = self._call("get run", lambda c: c.get_run(run_id)) if self.enabled else None
+        if run is None or run.info.experiment_id != self._experiment_id or run.info.lifecycle_stage != "active":
+            return False
+        self._call("reopen run", lambda c: c.update_run(run_id, status="RUNNING"))
+        return self.enabled
+
+    def search(self, filter_string: str) -> list:
+        """The live runs of this experiment that match an MLflow filter string (every page)."""
+        runs: list = []
+        token = None
+        while self.enabled:
+            page = self._call("search runs", lambda c, t=token: c.search_runs(
+                [self._experiment_id], filter_string=filter_string, max_results=SEARCH_PAGE, page_token=t))
+            if page is None:
+                break
+            runs += list(page)
+            token = page.token
+            if not token:
+                break
+        return runs
+
+    def delete_run(self, run_id: str) -> None:
+        """MLflow's delete (the run leaves every view and search; `mlflow gc` removes it for good)."""
+        self._call("delete run", lambda c: c.delete_run(run_id))
 
     def log_params(self, run_id: str | None, params: Mapping[str, Any]) -> None:
         if not run_id:

@@ -7,7 +7,8 @@ import json
 import pytest
 import yaml
 
-from pipeline import study
+from pipeline import study, study_units
+from pipeline.report_study import BEST_OTHER
 
 
 def spec(tmp_path, **changes):
@@ -69,7 +70,7 @@ def test_a_two_condition_study_writes_its_files_and_resumes_without_recomputing(
     def must_not_run(*args, **kwargs):
         raise AssertionError("a finished condition was recomputed")
 
-    monkeypatch.setattr(study, "run_stages", must_not_run)
+    monkeypatch.setattr(study_units, "run_stages", must_not_run)
     again = study.main([f"spec={spec(tmp_path)}", f"out={out}", "jobs=1"])
     assert again["conditions"] == result["conditions"]
 
@@ -158,7 +159,7 @@ def test_summarise_rebuilds_the_summary_with_effects_from_finished_conditions(tm
     assert fx["quantities"]["hgdagger.labels"]["eval_starts"]["effect"] == pytest.approx(400.0)
     # best other: bc (mean 2) in nominal, dagger (mean 4) in random; hgdagger - it: [-1, 1] and [1, 3]
     assert fx["best_other"] == {"nominal": "bc", "random": "dagger"}
-    assert fx["quantities"][study.BEST_OTHER]["eval_starts"]["effect"] == pytest.approx(2.0 - 0.0)
+    assert fx["quantities"][BEST_OTHER]["eval_starts"]["effect"] == pytest.approx(2.0 - 0.0)
     assert fx["claims"]["eval_starts"]["nominal"]["R1"] == {"holds": 1, "fails": 0, "equivalent": 0, "undecided": 0}
     text = (out / "study.md").read_text()
     assert "## Main effects" in text and "| hgdagger.collision_rate | +4 [-2.1, +10] |" in text

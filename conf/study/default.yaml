@@ -1,7 +1,10 @@
 # The condition study (python -m pipeline.study): where do the paper's claims hold?
 # Each condition is the main job's configuration (conf/config.yaml) with its overrides,
 # run for every method over `seeds`, and judged with the same claims as the report.
+# The committed study: the half design at the seeds that fit one 2-core machine; the full
+# 2^5 design at ten seeds is conf/study/full.yaml (for a cluster: README, the condition study).
 seeds: [1, 2, 3]
+methods: [bc, dagger, hgdagger, ensembledagger, thriftydagger]
 base: []  # overrides every condition shares
 # Factors, each with two levels (name: overrides); the first level listed is the "-" level.
 factors:

@@ -1,0 +1,108 @@
+"""One unit of the condition study: a condition, every stage of its methods over every training seed,
+in whichever process the engine runs it (pipeline.engines), then its MLflow runs (pipeline.study_tracking).
+
+Resumable, in any worker that sees the same outputs folder: a finished condition leaves
+<out>/<condition>/done.json (its overrides and the hash of its config, its methods and the hgd
+sources) and is not recomputed; an interrupted one (the same hash in fingerprint.json) resumes
+after its last finished stage. A stage writes its artifacts atomically and its metrics file last,
+so a worker killed mid-stage (kill -9) leaves that stage unfinished and nothing half-written, and
+the rerun of the unit (Ray's retry, or the next run of the study) redoes only that stage onwards.
+worker.json says which process on which host last took the unit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import socket
+from functools import cache
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+from hgd.errors import ConfigError
+from pipeline import config as C
+from pipeline.atomic import write_json
+from pipeline.common import run_stages
+from pipeline.job import job_stages
+from pipeline.layout import Layout
+from pipeline.study_tracking import StudyRun, log_unit
+
+
+@dataclasses.dataclass(frozen=True)
+class Unit:
+    """What a worker needs for one condition: plain data, picklable for every engine."""
+
+    cond: dict  # {name, overrides, methods, levels} (pipeline.study.conditions)
+    cfg: DictConfig  # its composed, validated config
+    root: Path  # the study's outputs folder (absolute; shared by every worker)
+    cpus: int = 1  # processes over which its training seeds run
+    run: StudyRun | None = None  # the study's MLflow parent run, where the unit's runs go
+
+
+@cache
+def _library_digest() -> str:
+    """sha256 of the hgd library's sources: a condition computed by another version of the library
+    is not finished (the pipeline/ glue that writes its files is not part of it). Read once per
+    process: the sources do not change during a study."""
+    digest = hashlib.sha256()
+    for path in sorted((C.ROOT / "hgd").rglob("*.py")):
+        digest.update(path.relative_to(C.ROOT).as_posix().encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()
+
+
+def fingerprint(cfg: DictConfig, cond: dict) -> str:
+    text = OmegaConf.to_yaml(cfg, resolve=True) + json.dumps(cond["methods"]) + _library_digest()
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _marker(path: Path) -> str | None:
+    try:
+        return json.loads(path.read_text()).get("fingerprint")
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+def run_unit(unit: Unit) -> dict:
+    """The unit's results.json (computing what is not finished), after its runs are in MLflow."""
+    folder = unit.root / unit.cond["name"]
+    results = compute(unit)
+    if unit.run is not None:
+        log_unit(unit.run, unit.cond, unit.cfg, Layout(folder), results)
+    return results
+
+
+def compute(unit: Unit) -> dict:
+    """Every stage of the condition's methods into root/<name>; its results.json (report stage)."""
+    cond, cfg = unit.cond, unit.cfg
+    folder = unit.root / cond["name"]
+    done, started = folder / "done.json", folder / "fingerprint.json"
+    mark = fingerprint(cfg, cond)
+    if _marker(done) == mark:
+        return json.loads((folder / "report" / "results.json").read_text())
+    write_json(folder / "worker.json", {"host": socket.gethostname(), "pid": os.getpid()})
+    layout, stages = Layout(folder), job_stages(cfg, tuple(cond["methods"]))
+    if _marker(started) == mark:
+        # an interrupted condition of the same config: a stage whose metrics file exists finished
+        # (a stage writes it last, atomically, after its artifacts); the report always reruns
+        stages = [s for s in stages if s[0] == "report" or not layout.metrics(s[0]).exists()]
+    else:
+        write_json(started, {"name": cond["name"], "fingerprint": mark})
+    run_stages(stages, cfg, layout, show_progress=False, jobs=unit.cpus)
+    write_json(done, {"name": cond["name"], "overrides": cond["overrides"], "fingerprint": mark})
+    print(f"study: condition {cond['name']} done", flush=True)
+    return json.loads((folder / "report" / "results.json").read_text())
+
+
+def finished_results(cond: dict, cfg: DictConfig, root: Path) -> dict:
+    """A finished condition's results.json (its report/ folder, or the committed copy beside done.json)."""
+    folder = root / cond["name"]
+    for path in (folder / "report" / "results.json", folder / "results.json"):
+        if path.exists() and (folder / "done.json").exists():
+            if _marker(folder / "done.json") != fingerprint(cfg, cond):
+                print(f"study: condition {cond['name']} was run under another config or library version than today's", flush=True)
+            return json.loads(path.read_text())
+    raise ConfigError(f"study condition {cond['name']!r} has not finished (no {folder / 'done.json'} and results.json): "
+                      "run the study without summarise=true")
