@@ -38,7 +38,7 @@ from pipeline.report import git_commit
 from pipeline.study_spec import SPEC, compose_condition, conditions, designs, read_spec, spec_name
 from pipeline.study_summary import effects, figure, render, summary_entry
 from pipeline.study_tracking import close_study_run, connect, open_study_run
-from pipeline.study_units import Unit, finished_results, run_unit
+from pipeline.study_units import Unit, fingerprint, finished_results, run_unit
 from pipeline.track import ending
 
 OUT = C.ROOT / "outputs" / "study"
@@ -73,9 +73,10 @@ def tracking_of(args: dict[str, str]) -> DictConfig:
     return C.compose(overrides).tracking
 
 
-def study_key(name: str, seeds: list, conds: list[dict]) -> str:
-    """What makes a rerun the same study (its MLflow parent run is resumed): spec, seeds, conditions."""
-    text = json.dumps([name, seeds, [[c["name"], c["overrides"], c["methods"]] for c in conds]])
+def study_key(name: str, seeds: list, conds: list[dict], cfgs: list[DictConfig]) -> str:
+    """What makes a rerun the same study (its MLflow parent run is resumed): spec, seeds, conditions and
+    each condition's fingerprint (its config, methods and the hgd sources: a change computes anew)."""
+    text = json.dumps([name, seeds, [[c["name"], fingerprint(cfg, c)] for c, cfg in zip(conds, cfgs)]])
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -111,7 +112,7 @@ def main(argv: list[str] | None = None) -> dict:
     run = None
     try:
         with started(engine, root) as run_all:  # an unknown or unreachable engine stops it here, before any work
-            run = open_study_run(tracker, root, Path(name).stem, study_key(name, seeds, conds),
+            run = open_study_run(tracker, root, Path(name).stem, study_key(name, seeds, conds, cfgs),
                                  {"spec": name, "engine": engine.kind, "git_commit": git_commit(),
                                   "seeds": ",".join(map(str, seeds)), "conditions": str(len(conds))})
             results = run_all(run_unit, [Unit(c, cfg, root, engine.cpus, run) for c, cfg in zip(conds, cfgs)])
@@ -119,6 +120,10 @@ def main(argv: list[str] | None = None) -> dict:
         close_study_run(run, root, study, "", ending(exc))
         if isinstance(exc, HgdError):
             fail(exc)
+        if isinstance(exc, Exception):  # a unit failed or its worker died: what finished stays finished
+            print(f"error: study stopped: {type(exc).__name__}: {str(exc).strip().splitlines()[-1] if str(exc).strip() else ''}\n"
+                  "rerun the same command to resume (finished conditions and stages are not recomputed)", file=sys.stderr)
+            raise SystemExit(1) from None
         raise
     out = finish(study, spec, root, conds, results)
     close_study_run(run, root, out, render(out))

@@ -85,15 +85,16 @@ def unit_key(condition: str, method: str, seed: int) -> str:
 def log_unit(run: StudyRun, cond: dict, cfg: DictConfig, layout: Layout, results: dict) -> None:
     """The condition's child runs under the study's run, one per method and training seed, each once."""
     tracker = run.tracker()
+    config_hash = str(results.get("config_sha256", ""))
     kept: set[str] = set()
     for found in tracker.search(f"tags.mlflow.parentRunId = '{run.run_id}' and tags.condition = '{cond['name']}'"):
-        key = found.data.tags.get("unit")
-        if found.info.status == "FINISHED" and key not in kept:
+        key, tags = found.data.tags.get("unit"), found.data.tags
+        if found.info.status == "FINISHED" and key not in kept and tags.get("config_sha256") == config_hash:
             kept.add(key)
-        else:  # left unfinished by a killed worker (or logged twice): logged afresh below
+        else:  # left unfinished by a killed worker (or logged twice, or of another config): logged afresh below
             tracker.delete_run(found.info.run_id)
     tags = {"study": run.study, "condition": cond["name"], "overrides": " ".join(cond["overrides"]) or "(main job)",
-            "git_commit": str(results.get("git_commit", "unknown")), "config_sha256": str(results.get("config_sha256", "")),
+            "git_commit": str(results.get("git_commit", "unknown")), "config_sha256": config_hash,
             **{f"factor.{f}": level for f, level in (cond.get("levels") or {}).items()}}
     params = {k: v for k, v in flatten(cfg).items() if k != "seed"}
     for method, data in results["methods"].items():
