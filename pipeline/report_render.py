@@ -90,8 +90,9 @@ def _claims(results: dict) -> list[str]:
 
 def _why_this_condition(cfg: Any) -> list[str]:
     return ["## Where the claims hold, and why this condition", "",
-              "The verdicts above are for one condition. `python -m pipeline.study` reruns the protocol (the paper's "
-              "three methods, seeds 1–3) under a half-factorial design over the assumptions we had to make — evaluation starts, the "
+              "The verdicts above are for one condition. `python -m pipeline.study` reruns the protocol (all five "
+              "methods, seeds 1–3; the full 2^5 design at ten seeds, for a cluster, is `conf/study/full.yaml`) under a "
+              "half-factorial design over the assumptions we had to make — evaluation starts, the "
               "expert's imperfections, training starts, obstacle spacing, the permitted set's heading limit — and "
               "tabulates the same verdicts per condition in `outputs/study/study.md`. This report's condition is chosen "
               "by a rule, not by which condition favours HG-DAgger: the paper's stated parameters (obstacles every "

@@ -12,7 +12,7 @@ from pipeline.report_study import BEST_OTHER
 
 
 def spec(tmp_path, **changes):
-    doc = {"seeds": [1], "base": ["protocol=smoke", "eval=smoke", "protocol.seeds=[1]"],
+    doc = {"seeds": [1], "methods": ["bc", "dagger", "hgdagger"], "base": ["protocol=smoke", "eval=smoke", "protocol.seeds=[1]"],
            "factors": {"eval_starts": {"nominal": ["eval.starts=nominal"], "random": ["eval.starts=random"]}},
            "design": "full", **changes}
     path = tmp_path / "spec.yaml"
@@ -57,7 +57,8 @@ def test_a_condition_that_does_not_compose_is_named_before_any_work(tmp_path, ca
 @pytest.mark.slow
 def test_a_two_condition_study_writes_its_files_and_resumes_without_recomputing(tmp_path, monkeypatch):
     out = tmp_path / "out"
-    result = study.main([f"spec={spec(tmp_path)}", f"out={out}", "jobs=1"])
+    track = f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}"
+    result = study.main([f"spec={spec(tmp_path)}", f"out={out}", "jobs=1", track])
     assert [c["name"] for c in result["conditions"]] == ["nominal", "random"]
     saved = json.loads((out / "study.json").read_text())
     for c in saved["conditions"]:
@@ -71,7 +72,7 @@ def test_a_two_condition_study_writes_its_files_and_resumes_without_recomputing(
         raise AssertionError("a finished condition was recomputed")
 
     monkeypatch.setattr(study_units, "run_stages", must_not_run)
-    again = study.main([f"spec={spec(tmp_path)}", f"out={out}", "jobs=1"])
+    again = study.main([f"spec={spec(tmp_path)}", f"out={out}", "jobs=1", track])
     assert again["conditions"] == result["conditions"]
 
 
@@ -202,3 +203,24 @@ def test_the_report_section_renders_the_study_and_says_how_to_produce_it_when_mi
     assert "| DAgger progress | **-0.45 [-0.6, -0.3]** |" in text
     # R5: random evaluation with nominal training starts (0.05) against the other three (0.8), the extra 0.10
     assert "averages 0.05 in the 1 conditions" in text and "against 0.80 in the other 3" in text and "0.10–0.10" in text
+
+
+def test_the_committed_and_the_full_design_are_what_the_report_says_and_every_condition_composes():
+    from pipeline.report_study import designs_text
+    from pipeline.study_spec import FULL, SPEC, compose_condition, designs, read_spec
+
+    spec = read_spec(SPEC)
+    d = designs(spec, SPEC)
+    five = ["bc", "dagger", "hgdagger", "ensembledagger", "thriftydagger"]
+    assert (d["this"]["design"], d["this"]["factorial"], d["this"]["extra"], d["this"]["methods"]) == ("half", 16, 4, five)
+    full = d["full"]
+    assert (full["design"], full["factorial"], full["extra"], full["seeds"], full["methods"]) == \
+        ("full", 32, 4, list(range(1, 11)), five)
+    assert "lane_width" in full["factors"] and len(full["factors"]) == 5
+    text = designs_text(d)
+    assert "the half fraction 2^(5−1) = 16 conditions" in text and "the full 2^5 = 32 conditions" in text
+    assert "training seeds 1–3" in text and "training seeds 1–10" in text
+    conds = study.conditions(read_spec(FULL))  # every level's overrides compose: all first, all second levels, an R5
+    first, second, r5 = (compose_condition(conds[i], [1]) for i in (0, 31, -1))
+    assert (first.env.lane_width, second.env.lane_width, second.env.obstacle_spacing) == (3.0, 3.7, 22.0)
+    assert list(second.protocol.methods) == five and list(r5.protocol.methods) == ["dagger"]

@@ -190,7 +190,9 @@ def test_a_worker_killed_mid_unit_leaves_a_study_that_a_rerun_finishes_with_the_
     unit = tmp_path / "study" / "nominal"
     end = time.monotonic() + 300
     while not (unit / "metrics" / "train-0.json").exists():  # mid-unit: its first stage finished
-        assert first.poll() is None and time.monotonic() < end, first.stdout.read()[-3000:] if first.stdout else ""
+        if first.poll() is not None or time.monotonic() > end:
+            first.kill()
+            pytest.fail(f"the study ended or stalled before its first stage: {first.communicate()[0][-3000:]}")
         time.sleep(0.2)
     os.kill(json.loads((unit / "worker.json").read_text())["pid"], signal.SIGKILL)
     output = first.communicate(timeout=120)[0]
