@@ -9,7 +9,8 @@
 - submitit: one job per unit through submitit's AutoExecutor (the library behind the sweeps'
   Hydra submitit launcher): `engine.cluster=slurm` submits a SLURM job array from a login node
   (`engine.partition`, `engine.timeout_min`, `engine.mem_gb`, `engine.cpus` per job), `local` runs
-  the same path as local processes, `debug` in this process.
+  the same path as local processes (every unit at once: submitit's local executor has no queue),
+  `debug` in this process.
 
 There is no scheduler here: `started(cfg)` checks and connects the engine (a bad setting or an
 unreachable cluster is a ConfigError naming the key, before any work) and yields `map(fn, items)`,
