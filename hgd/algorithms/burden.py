@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from hgd.algorithms.gates import cause_bit
 from hgd.algorithms.records import Records
 from hgd.errors import ConfigError
 
@@ -60,12 +61,30 @@ def burden(records: Records, dt: float) -> dict[str, Any]:
     }
 
 
+def takeovers_by_cause(records: Records, causes: tuple[str, ...]) -> dict[str, int]:
+    """{cause: takeovers it caused} over `records` for each of `causes` (hgd.algorithms.gates.CAUSES):
+    a takeover step counts under every cause in its mask (EnsembleDAgger's two tests may both fail)."""
+    mask = np.asarray(records.cause)[np.asarray(records.takeover, dtype=bool)]
+    return {c: int(((mask & cause_bit(c)) != 0).sum()) for c in causes}
+
+
+def label_error(records: Records) -> float:
+    """Mean |steering label - the ideal expert's steering| (rad) over the labelled steps that have both
+    (NaN where none has)."""
+    rows = np.asarray(records.labelled, dtype=bool)
+    gap = np.abs(np.asarray(records.expert_action[rows, 0], np.float64) - records.ideal_action[rows, 0])
+    gap = gap[np.isfinite(gap)]
+    return float(gap.mean()) if gap.size else math.nan
+
+
 TRAINING_KEYS = ("labels", "rows", "expert_share", "takeovers", "collisions", "departures", "metres")
 BURDEN_KEYS = ("interventions", "expert_time_s", "mean_intervention_s", "context_switches_per_km")
 
 
-def training_summary(records: Records, dt: float) -> dict[str, Any]:
+def training_summary(records: Records, dt: float, causes: tuple[str, ...] = ()) -> dict[str, Any]:
     """A method's data-gathering rollouts in the report's training table: Records.summary's
-    TRAINING_KEYS and burden's BURDEN_KEYS."""
+    TRAINING_KEYS, burden's BURDEN_KEYS, label_error_rad (label_error) and takeovers_by_cause
+    (for the method's `causes`)."""
     summary, load = records.summary(), burden(records, dt)
-    return {**{k: summary[k] for k in TRAINING_KEYS}, **{k: load[k] for k in BURDEN_KEYS}}
+    return {**{k: summary[k] for k in TRAINING_KEYS}, **{k: load[k] for k in BURDEN_KEYS},
+            "label_error_rad": label_error(records), "takeovers_by_cause": takeovers_by_cause(records, causes)}

@@ -25,12 +25,14 @@ import numpy as np
 from hgd.errors import DataError
 from hgd.world.geometry import ACT_DIM, OBS_DIM
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: the columns cause, ideal_action, safety, terminated and truncated (issue 22)
 
 
-def column(dtype: type, shape: tuple[int, ...], doc: str) -> Any:
-    """A Records field: its dtype, the shape of one row, and what it holds."""
-    return field(metadata={"dtype": np.dtype(dtype), "shape": shape, "doc": doc})
+def column(dtype: type, shape: tuple[int, ...], doc: str, fill: Any = None) -> Any:
+    """A Records field: its dtype, the shape of one row, and what it holds. A column with a `fill`
+    value may be left out when Records are built (every row then holds `fill`)."""
+    metadata = {"dtype": np.dtype(dtype), "shape": shape, "doc": doc, "fill": fill}
+    return field(metadata=metadata) if fill is None else field(default=None, metadata=metadata)
 
 
 @dataclass(frozen=True)
@@ -51,8 +53,24 @@ class Records:
     epoch: np.ndarray = column(np.int32, (), "0 for the BC seed data, i for epoch i")
     rollout: np.ndarray = column(np.int32, (), "rollout index within its collection")
     seed: np.ndarray = column(np.int64, (), "the road's seed")
+    # optional on construction (the test drives leave them out): each row holds the fill value then
+    cause: np.ndarray = column(np.uint8, (), "why the expert took control at this step: a bit mask over "
+                               "hgd.algorithms.gates.CAUSES (0 where no takeover)", fill=0)
+    ideal_action: np.ndarray = column(np.float32, (ACT_DIM,), "the ideal expert's command at x_t (pi_H without a "
+                                      "person's delay, noise, wheel lag, over-correction or plan spread; NaN "
+                                      "without a simulated expert)", fill=np.nan)
+    safety: np.ndarray = column(np.float32, (), "the gate's learned Q_R(o_t, pi_N(o_t)), the discounted "
+                                "probability of success for the novice's action (ThriftyDAgger; NaN elsewhere)",
+                                fill=np.nan)
+    terminated: np.ndarray = column(bool, (), "the env ended the episode after this step (end of road, off road, "
+                                    "or a collision or departure it terminates on)", fill=False)
+    truncated: np.ndarray = column(bool, (), "the env's time limit ended the episode after this step", fill=False)
 
     def __post_init__(self) -> None:
+        rows = np.asarray(self.obs).shape[0] if np.asarray(self.obs).ndim else 0
+        for name, (dtype, shape) in COLUMNS.items():
+            if getattr(self, name) is None:  # an optional column left out: every row holds its fill value
+                object.__setattr__(self, name, np.full((rows, *shape), FILLS[name], dtype))
         n = None
         for name, (dtype, shape) in COLUMNS.items():
             value = np.asarray(getattr(self, name))
@@ -100,6 +118,14 @@ class Records:
             if bad.any():
                 raise DataError(f"dataset column {name!r} has non-finite values (first at labelled row {int(np.argmax(bad))})")
         return rows.obs, rows.expert_action
+
+    def rollout_starts(self) -> np.ndarray:
+        """Row indices where a rollout starts (its epoch, rollout index or road seed changes), and len(self) last."""
+        n = len(self)
+        if n == 0:
+            return np.array([0])
+        change = (np.diff(self.epoch) != 0) | (np.diff(self.rollout) != 0) | (np.diff(self.seed) != 0)
+        return np.concatenate(([0], np.flatnonzero(change) + 1, [n]))
 
     def interventions(self) -> np.ndarray:
         """The intervention log I: the novice's doubt at every takeover, in collection order."""
@@ -158,6 +184,7 @@ class Records:
 
 COLUMNS: dict[str, tuple[np.dtype, tuple[int, ...]]] = {f.name: (f.metadata["dtype"], f.metadata["shape"])
                                                          for f in fields(Records)}
+FILLS: dict[str, Any] = {f.name: f.metadata["fill"] for f in fields(Records) if f.metadata["fill"] is not None}
 
 
 class RecordsBuilder:

@@ -147,12 +147,8 @@ def collect(
                 novice_action, doubt = novice.act_and_doubt(obs)
             else:
                 novice_action, doubt = NAN_ACTION, float("nan")
-            expert_action = NAN_ACTION if expert is None else expert.act(state, env.layout)
-            if observe is not None:
-                observe(obs, novice_action, doubt, expert_action)
-            decision = gate.decide(state, env.layout)
-            if decision.attending and expert is not None:
-                expert.feedback(decision.expert_in_control)
+            expert_action, decision = expert_step(expert, gate, observe, state, env.layout, obs, novice_action, doubt)
+            ideal = getattr(expert, "ideal_action", NAN_ACTION)
             if on_step is not None:
                 try:
                     on_step(Step(env, rollout, t, decision, expert_action, novice_action, doubt, n_labels, n_steps))
@@ -166,7 +162,8 @@ def collect(
                         labelled=decision.labelled, takeover=decision.takeover, doubt=doubt, state=state,
                         collision_start=info["collision_start"], departure_start=info["departure_start"],
                         off_road=info["off_road"], distance=info["distance"], epoch=epoch, rollout=rollout,
-                        seed=road_seed)
+                        seed=road_seed, cause=decision.cause, ideal_action=ideal, safety=decision.safety,
+                        terminated=terminated, truncated=truncated)
             n_labels += decision.labelled
             n_steps += 1
             t += 1
@@ -184,6 +181,21 @@ def collect(
     if progress is not None:
         progress(n_labels, n_steps)
     return rows.records()
+
+
+def expert_step(expert: Expert | None, gate: Gate, observe: Callable[..., None] | None,
+                state: tuple[float, float, float, float], layout: Layout, obs: np.ndarray,
+                novice_action: tuple[float, float], doubt: float) -> tuple[tuple[float, float], Decision]:
+    """One step's expert command and the gate's decision (a gate with observe() shown the step first),
+    the person told whether their command was executed where it is recorded as their label
+    (Decision.attending: the one person model of hgd.algorithms.gates)."""
+    expert_action = NAN_ACTION if expert is None else expert.act(state, layout)
+    if observe is not None:
+        observe(obs, novice_action, doubt, expert_action)
+    decision = gate.decide(state, layout)
+    if decision.attending and expert is not None:
+        expert.feedback(decision.expert_in_control)
+    return expert_action, decision
 
 
 def _check_collect(gate: Gate, novice: Novice | None, expert: Expert | None, labels: int | None,

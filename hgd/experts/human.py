@@ -50,7 +50,10 @@ class SimulatedHuman:
     """Stateful: call reset() per rollout, act() every step, feedback() when the person is labelling.
 
     act() may be called whether or not the person is in control: the person watches
-    and forms an intent continuously; the gate decides whether it is executed.
+    and forms an intent continuously; the gate decides whether it is executed. After each act(),
+    ideal_action is the ideal expert's command at the same state (pi_H with its own plan distance,
+    none of the person's delay, noise, wheel lag or over-correction): the reference a label's error
+    is measured against.
     """
 
     def __init__(self, expert: ScriptedExpert, config: HumanConfig, dt: float) -> None:
@@ -74,6 +77,7 @@ class SimulatedHuman:
         self.authority = 1.0
         self._plan_for: int | None = None  # the obstacle the current plan distance was drawn for
         self._plan = self.expert.config.plan_distance
+        self.ideal_action = (math.nan, math.nan)
 
     def act(self, state: tuple[float, float, float, float], layout: Layout) -> tuple[float, float]:
         c = self.config
@@ -92,6 +96,8 @@ class SimulatedHuman:
         else:
             self._wheel += self._wheel_gain * (steering - self._wheel)
         limit = self.expert.world.max_steering
+        ideal_steering, ideal_speed = self.expert.act(state, layout)
+        self.ideal_action = (min(max(ideal_steering, -limit), limit), ideal_speed)
         return min(max(self._wheel, -limit), limit), speed
 
     def feedback(self, executed: bool) -> None:
