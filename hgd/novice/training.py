@@ -21,6 +21,7 @@ from hgd.novice.config import (
     input_scale,
     normaliser,
 )
+from hgd.novice.split import split_rng, split_rows, validation_count
 
 # Rows per validation chunk during training, to bound memory on large datasets.
 _VAL_CHUNK = 65536
@@ -85,7 +86,7 @@ def _checked_training_data(
     n = obs.shape[0]
     if act.shape[0] != n:
         raise DataError(f"observations has {n} rows but actions has {act.shape[0]}; they must match")
-    n_val = round(config.validation_fraction * n)
+    n_val = validation_count(n, config.validation_fraction)
     if n_val < 1 or n - n_val < 2:
         raise DataError(
             f"{n} rows are too few: validation_fraction={config.validation_fraction} leaves "
@@ -104,10 +105,8 @@ def fit_arrays(
     the arrays in the shapes and with the keys of the Ensemble constructor's arguments."""
     start = time.perf_counter()
     obs, act, n_val = _checked_training_data(observations, actions, config, progress)
-    # One seed sequence feeds both generators, so nothing depends on global RNG state.
-    numpy_seq, torch_seq = np.random.SeedSequence(config.seed).spawn(2)
-    rng = np.random.default_rng(numpy_seq)
-    generator = torch.Generator().manual_seed(int(torch_seq.generate_state(1, np.uint64)[0] >> 1))
+    rng, torch_seed = split_rng(config.seed)
+    generator = torch.Generator().manual_seed(torch_seed)
     data = _Split(obs, act, n_val, rng)
     if config.bootstrap:
         member_rows = rng.integers(0, data.n_train, size=(config.members, data.n_train))
@@ -138,8 +137,7 @@ class _Split:
     validation stays held out), as float32 tensors."""
 
     def __init__(self, obs: np.ndarray, act: np.ndarray, n_val: int, rng: np.random.Generator) -> None:
-        perm = rng.permutation(obs.shape[0])
-        val_rows, train_rows = perm[:n_val], perm[n_val:]
+        val_rows, train_rows = split_rows(rng, obs.shape[0], n_val)
         obs_mean, obs_std = normaliser("observations", obs[train_rows])
         act_mean, act_std = normaliser("actions", act[train_rows])
         obs_scale, act_scale = input_scale(obs_std), 1.0 / act_std.astype(np.float64)

@@ -6,9 +6,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from hgd.algorithms.gates import RobotGateConfig
 from hgd.algorithms.methods import ALL_METHODS
 from hgd.algorithms.methods import method as get_method
+from hgd.algorithms.robot import RobotGateConfig
 from hgd.algorithms.schedules import MAX_EPOCHS, BetaSchedule, ExponentialSchedule
 from hgd.errors import ConfigError
 from hgd.experts.gate import GateConfig

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 
+from hgd.algorithms.critic import RiskCritic
 from hgd.algorithms.gates import ExpertOnlyGate, Gate
 from hgd.algorithms.methods import GateContext
 from hgd.algorithms.methods import method as get_method
@@ -35,10 +36,14 @@ def make_expert(world: WorldConfig, setup: ExpertSetup) -> SimulatedHuman:
 
 
 def make_gate(world: WorldConfig, method: MethodSetup, epoch: int, setup: ExpertSetup, *,
-              novice: Novice | None = None, dataset: Records | None = None, history: Sequence[Records] = ()) -> Gate:
+              novice: Novice | None = None, dataset: Records | None = None, history: Sequence[Records] = (),
+              first_novice: Ensemble | None = None, seed_data: Records | None = None,
+              critic: RiskCritic | None = None) -> Gate:
     """The gate of `method` in `epoch` (see hgd.algorithms.methods). A robot-gated method's gate also
-    reads N_i (`novice`), the dataset D it was trained on and this method's rollouts of epochs 1..i-1."""
-    context = GateContext(world, setup.gate, method.schedule, epoch, method.robot, novice, dataset, tuple(history))
+    reads N_i (`novice`), the dataset D it was trained on, this method's rollouts of epochs 1..i-1,
+    N_1 with D_BC (`first_novice`, `seed_data`) and the epoch's risk critic, as its needs say."""
+    context = GateContext(world, setup.gate, method.schedule, epoch, method.robot, novice, dataset, tuple(history),
+                          first_novice, seed_data, critic)
     return get_method(method.name).make_gate(context)
 
 
@@ -57,6 +62,7 @@ def rollout_epoch(
     labels: int, max_steps: int, seed: int, progress: Progress | None = None,
     starts: str = "nominal", start_set: EvalConfig | None = None,
     dataset: Records | None = None, history: Sequence[Records] = (), gate: Gate | None = None,
+    first_novice: Ensemble | None = None, seed_data: Records | None = None, critic: RiskCritic | None = None,
 ) -> Records:
     """One epoch of data gathering with pi_i = gate ? expert : N_i. Returns every step taken
     (labelled rows are D_i, the doubts at takeover rows are I_i).
@@ -66,14 +72,16 @@ def rollout_epoch(
     random state in S that the expert recovers from (hgd.evaluation.starts.RandomStarts, S's
     settings from start_set); BC's expert-only epochs keep the nominal starts.
 
-    dataset (D, what N_i was trained on) and history (this method's rollouts of epochs 1..i-1)
-    are read by the robot-gated methods' gates only (hgd.algorithms.methods: needs); `gate`, the
-    epoch's gate already built by make_gate (a caller that reads it too), replaces building it here."""
+    dataset (D, what N_i was trained on), history (this method's rollouts of epochs 1..i-1),
+    first_novice and seed_data (N_1, D_BC) and critic are read by the robot-gated methods' gates only
+    (hgd.algorithms.methods: needs); `gate`, the epoch's gate already built by make_gate (a caller
+    that reads it too), replaces building it here."""
     if epoch < 1:
         raise ConfigError(f"rollout epochs start at 1, got {epoch}")
     env = WeaveSim(world=world)
     if gate is None:
-        gate = make_gate(world, method, epoch, setup, novice=novice, dataset=dataset, history=history)
+        gate = make_gate(world, method, epoch, setup, novice=novice, dataset=dataset, history=history,
+                         first_novice=first_novice, seed_data=seed_data, critic=critic)
     episodes = None
     if starts == "random" and gate.needs_novice:
         episodes = RandomStarts(world, start_set or EvalConfig(), seed, epoch)
