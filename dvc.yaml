@@ -501,7 +501,7 @@ stages:
     cmd: python -m pipeline.rollout method=ensembledagger epoch=2
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
       pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_1/novices,
-      outputs/ensembledagger/epoch_1/datasets]
+      outputs/ensembledagger/epoch_1/datasets, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -531,7 +531,7 @@ stages:
     cmd: python -m pipeline.rollout method=ensembledagger epoch=3
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
       pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_2/novices,
-      outputs/ensembledagger/epoch_2/datasets]
+      outputs/ensembledagger/epoch_2/datasets, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -561,7 +561,7 @@ stages:
     cmd: python -m pipeline.rollout method=ensembledagger epoch=4
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
       pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_3/novices,
-      outputs/ensembledagger/epoch_3/datasets]
+      outputs/ensembledagger/epoch_3/datasets, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -591,7 +591,7 @@ stages:
     cmd: python -m pipeline.rollout method=ensembledagger epoch=5
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
       pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_4/novices,
-      outputs/ensembledagger/epoch_4/datasets]
+      outputs/ensembledagger/epoch_4/datasets, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -616,11 +616,23 @@ stages:
     outs: [outputs/ensembledagger/epoch_5/novices]
     metrics:
     - outputs/metrics/train-ensembledagger-5.json: {cache: false}
+  critic-thriftydagger-1:
+    desc: 'ThriftyDAgger''s risk critic Q_R for epoch i: N_i drives alone, then TD training on D_BC, the earlier rollouts
+      and every novice-only episode so far'
+    cmd: python -m pipeline.critic method=thriftydagger epoch=1
+    deps: [pipeline/critic.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets]
+    params: [protocol.seeds, env, protocol.starts, eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max,
+      eval.safety_obstacle_distance, eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
+    outs: [outputs/thriftydagger/epoch_1/critic]
+    metrics:
+    - outputs/metrics/critic-thriftydagger-1.json: {cache: false}
   rollout-thriftydagger-1:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=1
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets]
+      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets,
+      outputs/thriftydagger/epoch_1/critic]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -645,12 +657,25 @@ stages:
     outs: [outputs/thriftydagger/epoch_1/novices]
     metrics:
     - outputs/metrics/train-thriftydagger-1.json: {cache: false}
+  critic-thriftydagger-2:
+    desc: 'ThriftyDAgger''s risk critic Q_R for epoch i: N_i drives alone, then TD training on D_BC, the earlier rollouts
+      and every novice-only episode so far'
+    cmd: python -m pipeline.critic method=thriftydagger epoch=2
+    deps: [pipeline/critic.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_1/novices, outputs/seed/datasets,
+      outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_1/critic]
+    params: [protocol.seeds, env, protocol.starts, eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max,
+      eval.safety_obstacle_distance, eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
+    outs: [outputs/thriftydagger/epoch_2/critic]
+    metrics:
+    - outputs/metrics/critic-thriftydagger-2.json: {cache: false}
   rollout-thriftydagger-2:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=2
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
       pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_1/novices,
-      outputs/thriftydagger/epoch_1/datasets, outputs/thriftydagger/epoch_1/rollouts]
+      outputs/thriftydagger/epoch_1/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/seed/novices, outputs/seed/datasets,
+      outputs/thriftydagger/epoch_2/critic]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -675,12 +700,26 @@ stages:
     outs: [outputs/thriftydagger/epoch_2/novices]
     metrics:
     - outputs/metrics/train-thriftydagger-2.json: {cache: false}
+  critic-thriftydagger-3:
+    desc: 'ThriftyDAgger''s risk critic Q_R for epoch i: N_i drives alone, then TD training on D_BC, the earlier rollouts
+      and every novice-only episode so far'
+    cmd: python -m pipeline.critic method=thriftydagger epoch=3
+    deps: [pipeline/critic.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_2/novices, outputs/seed/datasets,
+      outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_1/critic,
+      outputs/thriftydagger/epoch_2/critic]
+    params: [protocol.seeds, env, protocol.starts, eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max,
+      eval.safety_obstacle_distance, eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
+    outs: [outputs/thriftydagger/epoch_3/critic]
+    metrics:
+    - outputs/metrics/critic-thriftydagger-3.json: {cache: false}
   rollout-thriftydagger-3:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=3
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
       pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_2/novices,
-      outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts]
+      outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts,
+      outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_3/critic]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -705,13 +744,26 @@ stages:
     outs: [outputs/thriftydagger/epoch_3/novices]
     metrics:
     - outputs/metrics/train-thriftydagger-3.json: {cache: false}
+  critic-thriftydagger-4:
+    desc: 'ThriftyDAgger''s risk critic Q_R for epoch i: N_i drives alone, then TD training on D_BC, the earlier rollouts
+      and every novice-only episode so far'
+    cmd: python -m pipeline.critic method=thriftydagger epoch=4
+    deps: [pipeline/critic.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_3/novices, outputs/seed/datasets,
+      outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts,
+      outputs/thriftydagger/epoch_1/critic, outputs/thriftydagger/epoch_2/critic, outputs/thriftydagger/epoch_3/critic]
+    params: [protocol.seeds, env, protocol.starts, eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max,
+      eval.safety_obstacle_distance, eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
+    outs: [outputs/thriftydagger/epoch_4/critic]
+    metrics:
+    - outputs/metrics/critic-thriftydagger-4.json: {cache: false}
   rollout-thriftydagger-4:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=4
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
       pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_3/novices,
       outputs/thriftydagger/epoch_3/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts,
-      outputs/thriftydagger/epoch_3/rollouts]
+      outputs/thriftydagger/epoch_3/rollouts, outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_4/critic]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -736,13 +788,28 @@ stages:
     outs: [outputs/thriftydagger/epoch_4/novices]
     metrics:
     - outputs/metrics/train-thriftydagger-4.json: {cache: false}
+  critic-thriftydagger-5:
+    desc: 'ThriftyDAgger''s risk critic Q_R for epoch i: N_i drives alone, then TD training on D_BC, the earlier rollouts
+      and every novice-only episode so far'
+    cmd: python -m pipeline.critic method=thriftydagger epoch=5
+    deps: [pipeline/critic.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_4/novices, outputs/seed/datasets,
+      outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts,
+      outputs/thriftydagger/epoch_4/rollouts, outputs/thriftydagger/epoch_1/critic, outputs/thriftydagger/epoch_2/critic,
+      outputs/thriftydagger/epoch_3/critic, outputs/thriftydagger/epoch_4/critic]
+    params: [protocol.seeds, env, protocol.starts, eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max,
+      eval.safety_obstacle_distance, eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
+    outs: [outputs/thriftydagger/epoch_5/critic]
+    metrics:
+    - outputs/metrics/critic-thriftydagger-5.json: {cache: false}
   rollout-thriftydagger-5:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=5
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
       pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_4/novices,
       outputs/thriftydagger/epoch_4/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts,
-      outputs/thriftydagger/epoch_3/rollouts, outputs/thriftydagger/epoch_4/rollouts]
+      outputs/thriftydagger/epoch_3/rollouts, outputs/thriftydagger/epoch_4/rollouts, outputs/seed/novices, outputs/seed/datasets,
+      outputs/thriftydagger/epoch_5/critic]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]

@@ -88,14 +88,28 @@ methods:
   ensembledagger:
     name: ensembledagger
     robot:
-      tau_doubt: 0.01
-      tau_discrepancy: 0.05
+      alpha: 0.01
+      tau_doubt: null
+      tau_discrepancy: null
   thriftydagger:
     name: thriftydagger
     robot:
       alpha: 0.01
-      risk_horizon_s: 2.5
       agreement_tolerance: null
+      risk_takeover: 0.48
+      risk_handback: 0.495
+      refit_after: 25
+      gamma: 0.9999
+      success_horizon: 175
+      critic_hidden:
+      - 32
+      - 32
+      critic_learning_rate: 0.001
+      critic_batch: 1000
+      critic_steps: 625
+      critic_polyak: 0.9
+      critic_positive_fraction: 0.1
+      novice_episodes: 10
 protocol:
   seed_labels: 10000
   epochs: 5

@@ -25,13 +25,14 @@ from typing import Any
 import yaml
 from omegaconf import DictConfig, OmegaConf
 
+from hgd.algorithms.critic import RiskCritic
 from hgd.algorithms.records import Records
 from hgd.errors import ConfigError, HgdError
 from hgd.novice.ensemble import Ensemble
 from pipeline.atomic import commit, staged, write_json
 from pipeline.config import DVC_FILE, ROOT, load_params
 from pipeline.layout import Layout
-from pipeline.readers import read_novice, read_records, read_tau
+from pipeline.readers import read_critic, read_novice, read_records, read_tau
 from pipeline.stages import made_by, plan
 from pipeline.workers import run_all
 
@@ -71,6 +72,14 @@ class StageContext:
     def rollout(self, method: str, epoch: int) -> Records:
         """D_i and I_i: every step of `method`'s rollouts in `epoch`."""
         return read_records(self.layout.rollout(method, epoch), made_by("rollouts", method, epoch))
+
+    def critic(self, method: str, epoch: int) -> RiskCritic:
+        """ThriftyDAgger's risk critic for `epoch` of `method` (stage critic)."""
+        return read_critic(self.layout.critic(method, epoch), made_by("critics", method, epoch))
+
+    def critic_episodes(self, method: str, epoch: int) -> Records:
+        """The novice-only episodes the critic of `epoch` was trained on (stage critic)."""
+        return read_records(self.layout.critic_episodes(method, epoch), made_by("critics", method, epoch))
 
     def tau(self) -> float | None:
         """This seed's learned threshold (None where HG-DAgger's gate never fired)."""

@@ -21,7 +21,7 @@ from omegaconf import MISSING, DictConfig, OmegaConf
 from omegaconf._utils import get_yaml_loader
 from omegaconf.errors import OmegaConfBaseException
 
-from hgd.algorithms.gates import RobotGateConfig
+from hgd.algorithms.robot import RobotGateConfig
 from hgd.algorithms.methods import ALL_METHODS, REGISTRY
 from hgd.algorithms.schedules import SCHEDULES, make_schedule
 from hgd.errors import ConfigError

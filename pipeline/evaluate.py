@@ -16,12 +16,13 @@ labels and the keys of learning_curve_point), final.json (driving.summarise of t
 the test starts, with "per_start": driving.per_start of them, and "paper_drive": summarise of the
 paper's drive), drives.npz (the paper drive as Records), training.json (the method's
 data-gathering rollouts of epochs 1..K: hgd.algorithms.burden.training_summary, for the report's
-training table).
+training table, with the takeovers by cause and the labels' error against the ideal expert).
 """
 
 from __future__ import annotations
 
 from hgd.algorithms.burden import training_summary
+from hgd.algorithms.methods import method as get_method
 from hgd.algorithms.records import Records
 from hgd.evaluation.driving import (
     curve_episodes,
@@ -62,7 +63,7 @@ def run(ctx: StageContext, method: str) -> dict:
     final = {**final, "per_start": per_start(tests, world, ev, starts), "paper_drive": paper_drive}
     rollouts = Records.concatenate([ctx.rollout(method, i) for i in range(1, epochs + 1)])
     out = layout.evaluation(method)
-    write_json(out / "training.json", training_summary(rollouts, world.dt))
+    write_json(out / "training.json", training_summary(rollouts, world.dt, get_method(method).causes))
     write_json(out / "curve.json", curve)
     write_json(out / "final.json", final)
     write_bytes(out / "drives.npz", drives.to_bytes())

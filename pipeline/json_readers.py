@@ -67,8 +67,17 @@ def read_final(path: Path, made_by: str) -> dict:
     return read_json(path, made_by, check=check)
 
 
+BY_CAUSE = "takeovers_by_cause"  # training.json's and results.json's mapping {cause: figure or summary}
+
+
 def read_training(path: Path, made_by: str) -> dict:
-    return read_json(path, made_by, check=_figures)
+    """A method's training rollouts' figures (training.json), with takeovers_by_cause {cause: count}."""
+    def check(data: dict) -> str | None:
+        if not isinstance(data, dict):
+            return _figures(data)
+        return (_figures({k: v for k, v in data.items() if k != BY_CAUSE})
+                or (BY_CAUSE in data and _figures(data[BY_CAUSE], BY_CAUSE)) or None)
+    return read_json(path, made_by, check=check)
 
 
 def read_curve(path: Path, made_by: str) -> list:
@@ -144,7 +153,12 @@ def read_results(path: Path) -> dict:
         for m, d in data["methods"].items():
             if not isinstance(d, dict):
                 return f"methods.{m} must be an object"
-            problem = summary(d.get("final", {}), f"methods.{m}.final") or summary(d.get("training", {}), f"methods.{m}.training")
+            training = d.get("training", {})
+            problem = (summary(d.get("final", {}), f"methods.{m}.final")
+                       or summary({k: v for k, v in training.items() if k != BY_CAUSE} if isinstance(training, dict)
+                                  else training, f"methods.{m}.training")
+                       or (isinstance(training, dict) and BY_CAUSE in training
+                           and summary(training[BY_CAUSE], f"methods.{m}.training.{BY_CAUSE}")) or None)
             fallback = d.get("fallback") or {}
             if problem is None and not isinstance(fallback, dict):
                 problem = f"methods.{m}.fallback must be an object"

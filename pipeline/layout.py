@@ -38,6 +38,10 @@ class Layout:
     def rollouts_dir(self, method: str, epoch: int) -> Path:
         return self.epoch_dir(method, epoch) / "rollouts"
 
+    def critics_dir(self, method: str, epoch: int) -> Path:
+        """ThriftyDAgger's risk critic for epoch `epoch` and the novice-only episodes it was trained on."""
+        return self.epoch_dir(method, epoch) / "critic"
+
     def method_dir(self, method: str) -> Path:
         return self.root / method
 
@@ -74,6 +78,14 @@ class Layout:
 
     def rollout(self, method: str, epoch: int) -> Path:
         return self._own(self.rollouts_dir(method, epoch), ".npz")
+
+    def critic(self, method: str, epoch: int) -> Path:
+        """This seed's critic checkpoint (critic.npz) for epoch `epoch` of `method`."""
+        return self._own(self.critics_dir(method, epoch)) / "critic.npz"
+
+    def critic_episodes(self, method: str, epoch: int) -> Path:
+        """The novice-only episodes (Records) that epoch's critic added to its training data."""
+        return self._own(self.critics_dir(method, epoch)) / "episodes.npz"
 
     def threshold(self) -> Path:
         return self._own(self.threshold_dir, ".json")

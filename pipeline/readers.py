@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from hgd.algorithms.critic import RiskCritic
 from hgd.algorithms.records import Records
 from hgd.errors import DataError, HgdError
 from hgd.novice.ensemble import Ensemble
@@ -26,6 +27,12 @@ class MissingArtifact(HgdError):
 def read_records(path: Path, made_by: str) -> Records:
     _require(path, made_by)
     return Records.from_bytes(path.read_bytes(), source=str(path))
+
+
+def read_critic(path: Path, made_by: str) -> RiskCritic:
+    """A risk critic checkpoint (an .npz read without pickle: no code runs on load)."""
+    _require(path, made_by)
+    return RiskCritic.from_bytes(path.read_bytes(), source=str(path))
 
 
 def read_novice(path: Path, made_by: str) -> Ensemble:

@@ -43,13 +43,17 @@ def robot_section(results: dict, cfg: Any = None) -> list[str]:
     rows = [[display_name(m), *(interval(methods[m]["final"].get(k)) for k, _ in RATES),
              *(interval(methods[m]["training"].get(k)) for k, _ in BURDEN)] for m in methods]
     lines = ["## Beyond the paper: robot-gated methods", "",
-             "EnsembleDAgger (the novice drives while its doubt ≤ robot.tau_doubt and its disagreement with the expert "
-             "≤ robot.tau_discrepancy) and a ThriftyDAgger-style gate (the novice asks for help on novelty or learned "
-             "risk and is handed back on agreement) ran the same protocol on the same training seeds, starts and test "
-             "layouts; they are in the driving, learning-curve and training tables and in Figures 1, 2 and 6 "
-             f"{_thresholds(cfg)}. Here each is set against HG-DAgger: the final novices' rates and progress "
-             "(Table II's drives) and the expert's burden while gathering labels (epochs 1..K). Their training "
-             "rollouts, like DAgger's, start at the lane centre; the condition study did not run them.", "",
+             "EnsembleDAgger (the novice drives while its doubt ≤ τ_d and its disagreement with the expert ≤ τ_c, "
+             "each N_1's (1 − α) order statistic on held-out demonstrations unless set) and ThriftyDAgger as in its "
+             "reference code (the novice asks for help on novelty — doubt above a quantile refit after every episode "
+             "on its own states — or risk, a twin critic Q_R of success trained by TD backups; the expert hands back "
+             "when ‖Δa‖² is below its mean on the demonstrations and Q_R is high) ran the same protocol on the same "
+             "training seeds, starts and test layouts; they are in the driving, learning-curve and training tables "
+             f"and in Figures 1, 2 and 6 {_thresholds(cfg)}. The README tables each adaptation beside the reference. "
+             "Here each is set against HG-DAgger: the final novices' rates and progress (Table II's drives) and the "
+             "expert's burden while gathering labels (epochs 1..K); the training section counts their takeovers by "
+             "cause. Their training rollouts, like DAgger's, start at the lane centre; the condition study did not "
+             "run them.", "",
              table(["method", *(label for _, label in RATES), *(label for _, label in BURDEN)], rows), ""]
     hg = methods.get("hgdagger")
     if hg is None:
@@ -66,9 +70,14 @@ def robot_section(results: dict, cfg: Any = None) -> list[str]:
 def _thresholds(cfg: Any) -> str:
     """'(EnsembleDAgger's tau_d = ..., ...)' from the robot-gated methods' settings, or '' without them."""
     methods = {} if cfg is None else (cfg.get("methods") or {})
-    keys = [(m, k) for m, k in (("ensembledagger", "tau_doubt"), ("ensembledagger", "tau_discrepancy"),
-                                ("thriftydagger", "alpha")) if (methods.get(m) or {}).get("robot")]
-    return "(" + ", ".join(f"methods.{m}.robot.{k} = {fmt(float(methods[m]['robot'][k]))}" for m, k in keys) + ")" if keys else ""
+    keys = [(m, k) for m, k in (("ensembledagger", "alpha"), ("ensembledagger", "tau_doubt"),
+                                ("ensembledagger", "tau_discrepancy"), ("thriftydagger", "alpha"))
+            if k in ((methods.get(m) or {}).get("robot") or {})]
+
+    def value(v: Any) -> str:
+        return "the rule" if v is None else fmt(float(v))
+
+    return "(" + ", ".join(f"methods.{m}.robot.{k} = {value(methods[m]['robot'][k])}" for m, k in keys) + ")" if keys else ""
 
 
 def fallback_section(results: dict, figure: str | None, hold_note: str = "") -> list[str]:

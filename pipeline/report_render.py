@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from hgd.algorithms.gates import CAUSES
 from hgd.algorithms.methods import display_name
 from hgd.evaluation.claims import DECISION_RULE, margins_text
 from hgd.evaluation.stats import verdict_word
@@ -161,7 +162,22 @@ def _training(results: dict) -> list[str]:
               "driven (the burden ThriftyDAgger and later work report).", "",
               table(["method", *(label for _, label in TRAINING_COLUMNS)],
                     [[display_name(m), *(interval(results["methods"][m]["training"].get(k)) for k, _ in TRAINING_COLUMNS)]
-                     for m in methods]), ""]
+                     for m in methods]), "", *_takeover_causes(results)]
+
+
+def _takeover_causes(results: dict) -> list[str]:
+    """Who made the expert take control, per method and cause, and the labels' error against the ideal expert."""
+    causes = [c for c in CAUSES if any(c in d["training"].get("takeovers_by_cause", {}) for d in results["methods"].values())]
+    rows = [[display_name(m), interval(d["training"].get("label_error_rad")),
+             *(interval(d["training"].get("takeovers_by_cause", {}).get(c)) if c in d["training"].get("takeovers_by_cause", {})
+               else "–" for c in causes)] for m, d in results["methods"].items()]
+    return ["Takeovers by cause (over epochs 1..K: *person* the simulated person's own judgement, HG-DAgger's gate; "
+            "*coin* DAgger's coin giving the expert a step the novice had; *novelty* and *risk* ThriftyDAgger's tests; "
+            "*doubt* and *discrepancy* EnsembleDAgger's, a takeover counted under each test that failed) and the "
+            "label error: mean |steering label − the ideal expert's steering at the same state| over the labelled "
+            "steps (rad). One person model labels under every gate; their commands are over-corrected only where "
+            "they label without driving (DAgger).", "",
+            table(["method", "label error rad", *(f"takeovers: {c}" for c in causes)], rows), ""]
 
 
 def _safety(results: dict, paper: dict, figures: dict[str, str]) -> list[str]:

@@ -12,7 +12,10 @@ results.json (the contract outside checks rely on):
                                       row to set beside the paper's Table II
   methods.<m>.learning_curves         per seed, the learning curve N_1..N_{K+1}
   methods.<m>.learning_curve          mean over seeds, epoch by epoch, with 95 % half-widths
-  methods.<m>.training.<metric>       data-gathering rollouts: labels, expert share, takeovers, ...
+  methods.<m>.training.<metric>       data-gathering rollouts: labels, expert share, takeovers, ...;
+                                      label_error_rad: mean |steering label - the ideal expert's| over the
+                                      labelled steps; takeovers_by_cause.<cause>: takeovers each cause made
+                                      (hgd.algorithms.gates.CAUSES, those of the method's gate), each a summary
   methods.<m>.fallback                the final novice under the test-time fallback (stage fallback):
                                       tau_multiple, hold_s, <brake|expert>.at_multiple.<metric> and
                                       .curve (per tau multiple), over seeds
@@ -52,7 +55,7 @@ from hgd.evaluation.stats import (
 from hgd.evaluation.verdicts import EQUIVALENCE_RULE
 from pipeline import config as C
 from pipeline.layout import Layout
-from pipeline.json_readers import read_compare, read_curve, read_fallback, read_final, read_training
+from pipeline.json_readers import BY_CAUSE, read_compare, read_curve, read_fallback, read_final, read_training
 from pipeline.readers import MissingArtifact, read_json
 from pipeline.stages import made_by
 
@@ -123,6 +126,13 @@ def paper_summaries(finals: list[dict], paper_starts: int) -> dict[str, dict]:
     return {k: {**v, "starts": paper_starts} for k, v in over_seeds(rows).items()}
 
 
+def training_summaries(training: list[dict]) -> dict[str, Any]:
+    """over_seeds of the training rollouts' figures (training.json), with takeovers_by_cause summarised
+    per cause: {cause: {mean, ci, per_seed}}."""
+    flat = [{k: v for k, v in t.items() if k != BY_CAUSE} for t in training]
+    return {**over_seeds(flat), BY_CAUSE: over_seeds([t.get(BY_CAUSE) or {} for t in training])}
+
+
 def mean_curve(curves: list[list[dict]]) -> list[dict]:
     """Epoch by epoch over seeds: mean labels, and mean and 95 % half-width of each rate."""
     points = []
@@ -169,7 +179,7 @@ def gather(cfg: DictConfig, layout: Layout) -> dict[str, Any]:
             **({"paper_drive": paper_summaries(finals, paper_starts)} if all("paper_drive" in f for f in finals) else {}),
             "learning_curves": curves,
             "learning_curve": mean_curve(curves),
-            "training": over_seeds(training),
+            "training": training_summaries(training),
             **_fallback(views, m),
         }
         claim_input["methods"][m] = {"curve": curves, "final": finals,

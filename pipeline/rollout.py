@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from hgd.algorithms.burden import burden
+from hgd.algorithms.burden import burden, takeovers_by_cause
 from hgd.algorithms.methods import Need
 from hgd.algorithms.methods import method as get_method
 from hgd.algorithms.records import Records
@@ -34,7 +34,7 @@ def run(ctx: StageContext, method: str, epoch: int, novice_path: Path | None = N
     protocol, world, setup, setup_method = C.protocol(cfg), C.world(cfg), C.expert_setup(cfg), C.method_setup(cfg, method)
     entry = get_method(method)
     needs = entry.needs  # what the method's gate reads beyond the state
-    novice = dataset = None
+    novice = dataset = first_novice = seed_data = critic = None
     history: list[Records] = []
     previous = method if epoch > 1 else None
     if entry.novice_drives or Need.NOVICE in needs:
@@ -43,10 +43,15 @@ def run(ctx: StageContext, method: str, epoch: int, novice_path: Path | None = N
         dataset = ctx.dataset(previous, epoch - 1)
     if Need.HISTORY in needs:  # this method's rollouts of the earlier epochs
         history = [ctx.rollout(method, i) for i in range(1, epoch)]
+    if Need.SEED in needs:  # N_1 and D_BC: the rules on held-out demonstrations
+        first_novice, seed_data = ctx.novice(None, 0), ctx.dataset(None, 0)
+    if Need.CRITIC in needs:  # the epoch's risk critic (stage critic)
+        critic = ctx.critic(method, epoch)
     path = ctx.layout.rollout(method, epoch)
     session: dict = {}
     if not setup.is_person:
-        gate = make_gate(world, setup_method, epoch, setup, novice=novice, dataset=dataset, history=history)
+        gate = make_gate(world, setup_method, epoch, setup, novice=novice, dataset=dataset, history=history,
+                         first_novice=first_novice, seed_data=seed_data, critic=critic)
         with ctx.progress(protocol.labels_per_epoch, f"rollout {method} epoch {epoch}") as bar:
             records = rollout_epoch(world, setup, setup_method, novice, epoch, labels=protocol.labels_per_epoch,
                                     max_steps=protocol.max_steps_per_epoch, seed=cfg.seed, progress=label_progress(bar),
@@ -55,7 +60,8 @@ def run(ctx: StageContext, method: str, epoch: int, novice_path: Path | None = N
         records, session = person_collection(ctx, setup, setup_method, novice, epoch, labels=protocol.labels_per_epoch,
                                              max_steps=protocol.max_steps_per_epoch, path=path)
     write_bytes(path, records.to_bytes())
-    metrics = {**records.summary(), **burden(records, world.dt)}
+    metrics = {**records.summary(), **burden(records, world.dt),
+               **{f"takeovers_{c}": n for c, n in takeovers_by_cause(records, entry.causes).items()}}
     metrics["interventions_per_m"] = interventions_per_metre(records)
     if entry.reads_schedule:
         metrics["beta"] = setup_method.schedule(epoch)

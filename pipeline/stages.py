@@ -82,6 +82,10 @@ class Stage:
     cached: bool = True  # DVC caches its outs (the report's live in git)
     files: tuple[str, ...] = ()  # files outside outputs/ it reads (params.yaml, conf presets)
     shows: str = ""  # the README table's line: what it makes
+    needs: Need | None = None  # runs only for the methods whose gate needs this (the critic: ThriftyDAgger)
+
+    def runs_for(self, method: str | None) -> bool:
+        return self.needs is None or method is None or self.needs in get_method(method).needs
 
     @property
     def module(self) -> str:
@@ -112,6 +116,26 @@ def _history(layout: Layout, item: Item) -> list[Path]:
     return [layout.rollouts_dir(item.method, j) for j in range(1, item.epoch)]
 
 
+def _gate_inputs(layout: Layout, item: Item) -> list[Path]:
+    """What a robot-gated gate reads beyond N_i and D (hgd.algorithms.methods: needs): the method's earlier
+    rollouts, N_1 with D_BC, the epoch's critic."""
+    needs = get_method(item.method).needs
+    seed = [layout.novices_dir(None, 0), layout.datasets_dir(None, 0)] if Need.SEED in needs else []
+    critic = [layout.critics_dir(item.method, item.epoch)] if Need.CRITIC in needs else []
+    return [*_history(layout, item), *seed, *critic]
+
+
+def _critic_inputs(layout: Layout, item: Item) -> list[Path]:
+    """The critic of epoch i reads N_i, D_BC, the method's rollouts and critics (with their episodes) of epochs 1..i-1."""
+    earlier = range(1, item.epoch)
+    return [layout.novices_dir(*item.previous), layout.datasets_dir(None, 0),
+            *(layout.rollouts_dir(item.method, j) for j in earlier), *(layout.critics_dir(item.method, j) for j in earlier)]
+
+
+def _unique(paths: list[Path]) -> list[Path]:
+    return list(dict.fromkeys(paths))
+
+
 def _trained(layout: Layout, item: Item) -> list[Path]:
     """Every novice of the method and the data each was trained on: N_1 .. N_{K+1}, D_BC .. D."""
     owners = [(None, 0), *((item.method, i) for i in _epochs(item))]
@@ -134,10 +158,18 @@ TABLE: tuple[Stage, ...] = (
     Stage("train", "N_1 <- ensemble fit on D_BC (shared by every method)", args={"epoch": 0},
           reads=lambda lay, it: [lay.datasets_dir(None, 0)], writes=lambda lay, it: [lay.novices_dir(None, 0)],
           params=("protocol.seeds", "novice"), shows="N_1 <- fit on D_BC"),
+    Stage("critic", "ThriftyDAgger's risk critic Q_R for epoch i: N_i drives alone, then TD training on D_BC, "
+          "the earlier rollouts and every novice-only episode so far", over=Over.EPOCH, needs=Need.CRITIC,
+          reads=lambda lay, it: _unique(_critic_inputs(lay, it)),
+          writes=lambda lay, it: [lay.critics_dir(it.method, it.epoch)],
+          params=("protocol.seeds", "env", "protocol.starts", "eval.safety_y_range", "eval.safety_heading_deg",
+                  "eval.safety_speed_min", "eval.safety_speed_max", "eval.safety_obstacle_distance",
+                  "eval.start_check_s", "eval.stall_speed", "eval.stall_time_s", "methods.{method}"),
+          shows="N_i alone; Q_R by TD backups -> critic"),
     Stage("rollout", "D_i, I_i: one epoch of the method's gated rollouts with N_i", over=Over.EPOCH,
-          # N_i and the D it was trained on (robot-gated gates read both), and for a gate that reads
-          # them (ThriftyDAgger's risk model) the method's earlier rollouts
-          reads=lambda lay, it: [lay.novices_dir(*it.previous), lay.datasets_dir(*it.previous), *_history(lay, it)],
+          # N_i and the D it was trained on, and what a robot-gated gate reads beyond them (_gate_inputs)
+          reads=lambda lay, it: _unique([lay.novices_dir(*it.previous), lay.datasets_dir(*it.previous),
+                                         *_gate_inputs(lay, it)]),
           writes=lambda lay, it: [lay.rollouts_dir(it.method, it.epoch)],
           params=ROLLOUT_PARAMS, shows="pi_i = gate ? expert : N_i -> D_i, I_i"),
     Stage("aggregate", "D <- D u D_i", over=Over.EPOCH,
@@ -214,7 +246,7 @@ def plan(methods: Sequence[str], epochs: int) -> list[tuple[Stage, Item]]:
             k += 1
             group.append(table[k])
         for item in items(group[0], methods, epochs):
-            out += [(s, item) for s in group]
+            out += [(s, item) for s in group if s.runs_for(item.method)]
         k += 1
     return out
 
@@ -227,7 +259,8 @@ def job_stages(methods: Sequence[str], epochs: int, *, skip: tuple[str, ...] = (
 def epoch_stages(method: str, epoch: int, epochs: int) -> list[tuple[str, Callable, dict]]:
     """Epoch `epoch` of `method` in process: its rollout, aggregate and train stages."""
     item = Item(method, epoch, epochs, (method,))
-    return [(s.stage_id(item), _function(s), s.arguments(item)) for s in TABLE if s.over is Over.EPOCH]
+    return [(s.stage_id(item), _function(s), s.arguments(item)) for s in TABLE
+            if s.over is Over.EPOCH and s.runs_for(method)]
 
 
 def _function(stage: Stage) -> Callable:
@@ -235,11 +268,12 @@ def _function(stage: Stage) -> Callable:
 
 
 def made_by(kind: str, method: str | None = None, epoch: int | None = None) -> str:
-    """The stage that writes an artifact of `kind` (a Layout folder: "datasets", "novices", "rollouts",
+    """The stage that writes an artifact of `kind` (a Layout folder: "datasets", "novices", "rollouts", "critics",
     "threshold", "evaluation", "compare", "risk", "fallback") for `method` and `epoch`, with its command."""
     probe = Layout(Path("outputs"))
     wanted = {"datasets": lambda: probe.datasets_dir(method, epoch), "novices": lambda: probe.novices_dir(method, epoch),
               "rollouts": lambda: probe.rollouts_dir(method, epoch), "threshold": lambda: probe.threshold_dir,
+              "critics": lambda: probe.critics_dir(method, epoch),
               "evaluation": lambda: probe.evaluation_dir(method), "compare": lambda: probe.compare_root,
               "risk": lambda: probe.risk_root, "fallback": lambda: probe.fallback_dir(method)}[kind]()
     methods = tuple(dict.fromkeys([m for m in (method, "hgdagger") if m]))  # hgdagger: the stages that read tau

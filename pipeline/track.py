@@ -101,6 +101,7 @@ def _seed_points(layout: Layout, method: str, seed: int, index: int, data: dict,
                                                                     "progress") if _number(p.get(k))]
     fallback = data.get("fallback") or {}
     sections = [("final", data.get("final", {})), ("training", data.get("training", {}))]  # training: the burden
+    sections.append(("training/takeovers_by_cause", data.get("training", {}).get("takeovers_by_cause", {})))
     sections += [(f"fallback/{name}", fallback[name]["at_multiple"]) for name in ("brake", "expert") if name in fallback]
     for prefix, summaries in sections:
         for k, v in summaries.items():

@@ -1,5 +1,5 @@
-# ThriftyDAgger-style (Hoque et al. 2021): the robot asks for help on novelty (doubt above the
-# (1 - alpha) quantile of its doubts on D) or risk (a classifier of failures within
-# risk_horizon_s), and hands back when its action and the expert's agree.
-# Settings: methods.thriftydagger.robot (hgd.algorithms.gates.RobotGateConfig).
+# ThriftyDAgger (Hoque et al. 2021, as its reference code): the robot asks for help on novelty (doubt
+# above a quantile refit after every episode) or risk (a twin critic Q_R trained by TD backups, stage
+# critic), and hands back when ||pi_N - pi_H||^2 is below its mean on D_BC and Q_R is high.
+# Settings: methods.thriftydagger.robot (hgd.algorithms.robot.RobotGateConfig).
 name: thriftydagger
