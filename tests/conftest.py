@@ -69,6 +69,28 @@ def synthetic_records(n: int, **columns: np.ndarray) -> Records:
     return Records(**values)
 
 
+class TableNovice:
+    """A stub N_1: action = the given rows, doubt = obs[:, 0], trained with `config` (its held-out rows)."""
+
+    def __init__(self, actions: np.ndarray, config: EnsembleConfig | None = None) -> None:
+        self.actions, self.config = actions, config or EnsembleConfig(validation_fraction=0.2, seed=3)
+
+    def act_and_doubt(self, obs: np.ndarray):
+        return self.actions, np.asarray(obs, np.float64)[:, 0]
+
+
+def stub_seed_data(n: int = 50) -> tuple[Records, TableNovice]:
+    """D_BC of n rows whose doubt (obs[:, 0]) is (i + 1) / n, and a stub N_1 off its labels by 0.1 (even
+    rows) or 0.3 (odd rows) in steering, its fit's held-out rows those of validation_fraction 0.2, seed 3
+    (a plain function: `from conftest import stub_seed_data`)."""
+    obs = np.zeros((n, 7), np.float32)
+    obs[:, 0] = (np.arange(n) + 1) / n
+    labels = np.tile(np.float32([0.0, 4.5]), (n, 1))
+    actions = labels.astype(np.float64)
+    actions[:, 0] = np.where(np.arange(n) % 2 == 0, 0.1, 0.3)
+    return synthetic_records(n, obs=obs, expert_action=labels), TableNovice(actions)
+
+
 def _world(world: WorldConfig | None, fields: dict) -> WorldConfig:
     base = WorldConfig() if world is None else world
     return dataclasses.replace(base, **fields) if fields else base

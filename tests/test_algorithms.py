@@ -30,6 +30,7 @@ from hgd.algorithms import (
     fit_threshold,
     make_schedule,
 )
+from hgd.algorithms.gates import cause_bit
 from hgd.errors import ConfigError, DataError
 from hgd.experts.gate import GateConfig
 from hgd.experts.human import HumanConfig, SimulatedHuman
@@ -165,7 +166,12 @@ def test_coin_flip_gate_fraction_matches_beta_and_every_step_is_labelled():
     decisions = [gate.decide((0.0, 0.0, 0.0, 0.0), EMPTY) for _ in range(10_000)]
     share = np.mean([d.expert_in_control for d in decisions])
     assert abs(share - 0.3) < 0.02  # sd = sqrt(0.3 * 0.7 / 1e4) = 0.0046: > 4 sd
-    assert all(d.labelled and d.attending and not d.takeover for d in decisions)
+    assert all(d.labelled and d.attending for d in decisions)
+    # a takeover (cause coin) is a step the coin gives the expert after one of the novice's, or the first
+    control = [d.expert_in_control for d in decisions]
+    assert [d.takeover for d in decisions] == [c and not p for c, p in zip(control, [False, *control[:-1]])]
+    assert {d.cause for d in decisions if d.takeover} == {cause_bit("coin")}
+    assert {d.cause for d in decisions if not d.takeover} == {0}
 
 
 def test_coin_flip_gate_is_reproducible_by_seed():
@@ -251,8 +257,10 @@ def test_collect_bc_rows(bc_records: Records, tiny_seed: int):
 
 def test_collect_dagger_executes_the_coin_flips_choice(make_sim):
     r = collect(make_sim(WORLD), make_expert(), CoinFlipGate(0.5), HardLeftNovice(), labels=400, max_steps=10**6, seed=4, epoch=2)
-    assert len(r) == 400 and r.labelled.all() and not r.takeover.any()
+    assert len(r) == 400 and r.labelled.all()
     expert = r.expert_in_control
+    first = np.concatenate(([True], np.diff(r.rollout) != 0))
+    assert (r.takeover == (expert & ~(np.concatenate(([False], expert[:-1])) & ~first))).all()  # the coin's takeovers
     assert 0.4 < expert.mean() < 0.6  # sd 0.025
     assert np.array_equal(r.executed_action[expert], clip_actions(r.expert_action[expert]))
     # the novice's 0.7 rad steering is clipped to the world's 0.5 rad

@@ -26,7 +26,7 @@ import pytest
 from omegaconf import OmegaConf
 
 import hgd
-from hgd.algorithms.gates import RobotGateConfig
+from hgd.algorithms.robot import RobotGateConfig
 from hgd.algorithms.schedules import (
     ConstantSchedule,
     ExponentialSchedule,

@@ -2,9 +2,10 @@
 metrics and the test-time fallback controller.
 
 Gate decisions are checked on hand-built inputs (doubts and actions on either side of the
-thresholds, a hand-made doubt array for the novelty quantile, a stub risk model); burden on a
-hand-made Records; the fallback on a hand-written doubt sequence and on a real drive; the methods
-end to end with run_method on conftest's tiny protocol.
+thresholds, a stub novice for the rules on held-out demonstrations); burden, takeovers by cause and
+label error on hand-made Records; the fallback on a hand-written doubt sequence and on a real drive;
+the methods end to end with run_method on conftest's tiny protocol. ThriftyDAgger's own rules and its
+critic: tests/test_thrifty.py.
 """
 
 from __future__ import annotations
@@ -13,20 +14,13 @@ import math
 
 import numpy as np
 import pytest
-from conftest import synthetic_records
+from conftest import TableNovice, stub_seed_data, synthetic_records
 
-from hgd.algorithms.burden import burden
-from hgd.algorithms.gates import (
-    Decision,
-    EnsembleDAggerGate,
-    RobotGateConfig,
-    ThriftyDAggerGate,
-    discrepancy,
-    novelty_threshold,
-)
+from hgd.algorithms.burden import burden, label_error, takeovers_by_cause, training_summary
+from hgd.algorithms.gates import CAUSES, Decision, cause_bit
 from hgd.algorithms.methods import ALL_METHODS, PAPER_METHODS, REGISTRY, Need, method
 from hgd.algorithms.records import Records
-from hgd.algorithms.risk import RiskModel, failure_labels
+from hgd.algorithms.robot import EnsembleDAggerGate, RobotGateConfig, discrepancy, held_out, upper_quantile
 from hgd.algorithms.rollout import collect
 from hgd.errors import ConfigError, DataError
 from hgd.evaluation.config import EvalConfig
@@ -71,19 +65,28 @@ def step(gate, doubt: float, novice=(0.0, 4.5), expert=EXPERT, obs=None) -> Deci
 
 @pytest.mark.parametrize("key, value", [("tau_doubt", 0.0), ("tau_doubt", -1e-3), ("tau_doubt", math.nan),
                                         ("tau_discrepancy", 0.0), ("tau_discrepancy", math.inf),
-                                        ("risk_horizon_s", 0.0), ("agreement_tolerance", -0.1),
-                                        ("agreement_tolerance", math.nan), ("alpha", 0.0), ("alpha", 1.0),
-                                        ("alpha", 1.5), ("alpha", math.nan), ("tau_doubt", True)])
+                                        ("agreement_tolerance", -0.1), ("agreement_tolerance", math.nan),
+                                        ("alpha", 0.0), ("alpha", 1.0), ("alpha", 1.5), ("alpha", math.nan),
+                                        ("tau_doubt", True), ("risk_takeover", 1.5), ("risk_handback", -0.1),
+                                        ("refit_after", -1), ("refit_after", 2.5), ("gamma", 0.0), ("gamma", 1.01),
+                                        ("success_horizon", 0), ("critic_learning_rate", 0.0), ("critic_batch", 0),
+                                        ("critic_steps", -1), ("critic_steps", 10**7), ("critic_polyak", 1.0),
+                                        ("critic_positive_fraction", 1.5), ("novice_episodes", -1),
+                                        ("novice_episodes", 5000), ("critic_hidden", ()), ("critic_hidden", (0,)),
+                                        ("critic_hidden", (32, 5000)), ("critic_hidden", "32")])
 def test_robot_config_refuses_bad_values_naming_the_key(key, value):
     with pytest.raises(ConfigError, match=rf"robot\.{key}"):
         RobotGateConfig(**{key: value})
 
 
-def test_robot_config_defaults_are_valid_and_agreement_may_be_learned():
+def test_robot_config_defaults_follow_their_written_rules():
     c = RobotGateConfig()
-    assert (c.tau_doubt, c.tau_discrepancy, c.alpha, c.risk_horizon_s, c.agreement_tolerance) == (0.01, 0.05, 0.01, 2.5,
-                                                                                                   None)
-    assert RobotGateConfig(agreement_tolerance=0.02).agreement_tolerance == 0.02
+    assert (c.alpha, c.tau_doubt, c.tau_discrepancy, c.agreement_tolerance) == (0.01, None, None, None)  # the rules
+    assert (c.risk_takeover, c.risk_handback, c.refit_after, c.gamma, c.success_horizon) == (0.48, 0.495, 25, 0.9999, 175)
+    assert (c.critic_hidden, c.critic_learning_rate, c.critic_positive_fraction, c.novice_episodes) == ((32, 32), 1e-3, 0.1, 10)
+    assert c.critic_batch * c.critic_steps == 50 * 12_500  # the reference's sampled transitions per iteration
+    assert c.critic_polyak == pytest.approx(0.995 ** 20, abs=0.01)
+    assert RobotGateConfig(agreement_tolerance=0.02, critic_hidden=[8]).critic_hidden == (8,)
 
 
 def test_gates_refuse_bad_thresholds_naming_the_key():
@@ -91,10 +94,6 @@ def test_gates_refuse_bad_thresholds_naming_the_key():
         EnsembleDAggerGate(0.0, 0.1)
     with pytest.raises(ConfigError, match=r"robot\.tau_discrepancy"):
         EnsembleDAggerGate(1e-3, math.nan)
-    with pytest.raises(ConfigError, match=r"robot\.agreement_tolerance"):
-        ThriftyDAggerGate(0.5, -1.0)
-    with pytest.raises(ConfigError, match=r"novelty threshold"):
-        ThriftyDAggerGate(0.0, 0.1)
 
 
 # --------------------------------------------------------------------------
@@ -107,14 +106,21 @@ def test_registry_keeps_the_paper_methods_and_adds_the_robot_gated_ones():
     assert ALL_METHODS == ("bc", "dagger", "hgdagger", "ensembledagger", "thriftydagger")
     assert [REGISTRY[m].stream for m in ALL_METHODS] == [1, 2, 3, 4, 5]
     assert not method("ensembledagger").fits_tau and not method("thriftydagger").fits_tau
-    assert Need.NOVICE in method("ensembledagger").needs
-    assert {Need.NOVICE, Need.DATASET, Need.HISTORY} <= method("thriftydagger").needs
+    assert method("ensembledagger").needs == {Need.NOVICE, Need.SEED}
+    assert method("thriftydagger").needs == {Need.NOVICE, Need.HISTORY, Need.SEED, Need.CRITIC}
     for name in PAPER_METHODS:
         assert method(name).needs == frozenset() and method(name).robot_keys == ()
     # each robot-gated method reads its own robot: keys (params.yaml files them under its name)
-    assert method("ensembledagger").robot_keys == ("tau_doubt", "tau_discrepancy")
-    assert set(method("thriftydagger").robot_keys) == {"alpha", "risk_horizon_s", "agreement_tolerance"}
+    assert method("ensembledagger").robot_keys == ("alpha", "tau_doubt", "tau_discrepancy")
+    assert {"alpha", "agreement_tolerance", "risk_takeover", "gamma", "critic_steps", "novice_episodes"} <= set(
+        method("thriftydagger").robot_keys)
+    assert not {"tau_doubt", "tau_discrepancy"} & set(method("thriftydagger").robot_keys)
     assert [m for m in ALL_METHODS if method(m).reads_schedule] == ["dagger"]
+    # what can make each method's expert take control
+    assert {m: method(m).causes for m in ALL_METHODS} == {
+        "bc": (), "dagger": ("coin",), "hgdagger": ("person",), "ensembledagger": ("doubt", "discrepancy"),
+        "thriftydagger": ("novelty", "risk")}
+    assert set(CAUSES) == {c for m in ALL_METHODS for c in method(m).causes}
 
 
 def test_protocol_methods_lists_known_methods_once():
@@ -126,14 +132,17 @@ def test_protocol_methods_lists_known_methods_once():
             ProtocolConfig(methods=bad)
 
 
-def test_robot_gated_gate_without_a_novice_is_refused(tiny_world, tiny_setup, tiny_seed_data, tiny_novice):
+def test_robot_gated_gate_without_what_it_reads_is_refused(tiny_world, tiny_setup, tiny_seed_data, tiny_novice):
     with pytest.raises(ConfigError, match=r"'ensembledagger' is robot-gated.*novice"):
         make_gate(tiny_world, MethodSetup("ensembledagger"), 1, tiny_setup)
     with pytest.raises(ConfigError, match=r"'thriftydagger' is robot-gated.*novice"):
         rollout_epoch(tiny_world, tiny_setup, MethodSetup("thriftydagger"), None, 1, labels=10, max_steps=10, seed=0,
                       dataset=tiny_seed_data)
-    with pytest.raises(ConfigError, match=r"'thriftydagger' is robot-gated.*dataset"):
-        make_gate(tiny_world, MethodSetup("thriftydagger"), 1, tiny_setup, novice=tiny_novice)
+    with pytest.raises(ConfigError, match=r"'ensembledagger' is robot-gated.*N_1 and D_BC"):
+        make_gate(tiny_world, MethodSetup("ensembledagger"), 1, tiny_setup, novice=tiny_novice, seed_data=tiny_seed_data)
+    with pytest.raises(ConfigError, match=r"'thriftydagger' is robot-gated.*risk critic"):
+        make_gate(tiny_world, MethodSetup("thriftydagger"), 1, tiny_setup, novice=tiny_novice,
+                  first_novice=tiny_novice, seed_data=tiny_seed_data)
 
 
 # --------------------------------------------------------------------------
@@ -165,10 +174,18 @@ def test_ensembledagger_novice_acts_only_when_doubt_and_discrepancy_are_both_low
     control = [c for _, _, c in cases]
     assert [x.expert_in_control for x in decisions] == control
     assert [x.labelled for x in decisions] == control  # only the expert's steps are labelled
-    assert all(x.attending for x in decisions)  # the discrepancy test needs pi_H at every step
+    # the person's command is read at every step, but only the steps they drive are their labels:
+    # they learn whether a command was executed only there (one person model under every gate)
+    assert [x.attending for x in decisions] == control
     assert [x.takeover for x in decisions] == [False, False, True, False, False, False, False, True, False]
+    doubt, apart = cause_bit("doubt"), cause_bit("discrepancy")
+    assert [x.cause for x in decisions] == [0, 0, doubt, 0, 0, 0, 0, doubt, 0]
     gate.reset(1)
-    assert step(gate, 0.5).takeover  # reset: the expert was not in control before
+    assert step(gate, 0.5).cause == doubt and step(gate, 0.05, (0.0, 4.5)).cause == 0  # reset: a takeover again
+    gate.reset(2)
+    assert step(gate, 0.05, (0.3, 4.5)).cause == apart
+    gate.reset(3)
+    assert step(gate, 0.2, (0.5, 4.5)).cause == doubt | apart  # both tests failed: both counted
 
 
 def test_ensembledagger_decide_needs_observe_every_step():
@@ -178,143 +195,35 @@ def test_ensembledagger_decide_needs_observe_every_step():
         gate.decide(STATE, EMPTY)
 
 
-# --------------------------------------------------------------------------
-# ThriftyDAgger
-# --------------------------------------------------------------------------
-
-
-def test_novelty_threshold_is_the_upper_alpha_quantile():
-    doubts = np.arange(1, 101) / 100.0  # 0.01 .. 1.00
-    assert novelty_threshold(doubts, 0.1) == pytest.approx(0.901)  # linear: 0.90 + 0.1 * (0.91 - 0.90)
-    assert novelty_threshold(doubts, 0.5) == pytest.approx(0.505)
-    assert np.mean(doubts > novelty_threshold(doubts, 0.1)) == pytest.approx(0.1)
-    assert novelty_threshold([3.0, math.nan, 1.0, 2.0], 0.5) == 2.0  # NaNs left out
-    with pytest.raises(ConfigError):
-        novelty_threshold([math.nan], 0.1)
-
-
-class StubRisk:
-    """Risk = the observation's first feature."""
-
-    def predict_one(self, obs: np.ndarray) -> float:
-        return float(obs[0])
-
-
-def test_thriftydagger_asks_for_help_on_novelty_or_risk_and_hands_back_on_agreement():
-    gate = ThriftyDAggerGate(novelty_threshold=0.5, agreement_tolerance=0.1, risk=StubRisk(), risk_takeover=0.8,
-                             risk_handback=0.3)
-    gate.reset(0)
-    risk = lambda r: np.array([r, 0, 0, 0, 0, 0, 0], float)  # noqa: E731
-    near, far = (0.05, 4.5), (0.3, 4.5)  # discrepancy 0.05 (agrees) and 0.3 (does not)
-    seq = [  # (doubt, risk, novice action, expected in control, takeover)
-        (0.4, 0.5, near, False, False),  # familiar, risk below 0.8
-        (0.6, 0.1, near, True, True),  # novel: takeover
-        (0.1, 0.1, far, True, False),  # disagree: the expert keeps control
-        (0.1, 0.5, near, True, False),  # agree but risk 0.5 > 0.3
-        (0.6, 0.1, near, True, False),  # agree, low risk, but novel
-        (0.1, 0.3, near, False, False),  # agree, risk at 0.3, familiar: hand back (the novice acts)
-        (0.1, 0.9, near, True, True),  # risk 0.9 > 0.8: takeover on risk alone
-        (0.1, 0.0, near, False, False),  # hand back
-        (0.5, 0.8, far, False, False),  # at both take-over thresholds: not above, the novice drives on
-        (math.nan, 0.0, near, True, True),  # a NaN doubt counts as novel
-    ]
-    decisions = [step(gate, d, a, obs=risk(r)) for d, r, a, _, _ in seq]
-    assert [x.expert_in_control for x in decisions] == [s[3] for s in seq]
-    assert [x.takeover for x in decisions] == [s[4] for s in seq]
-    assert [x.labelled for x in decisions] == [s[3] for s in seq]
-    assert [x.attending for x in decisions] == [s[3] for s in seq]
-
-
-def test_thriftydagger_without_a_risk_model_uses_novelty_only():
-    gate = ThriftyDAggerGate(0.5, 0.1)
-    gate.reset(0)
-    assert gate.risk_of(np.full(7, 99.0)) == 0.0
-    assert not step(gate, 0.5).expert_in_control
-    assert step(gate, 0.51).takeover
-
-
-class TableNovice:
-    """act_and_doubt on a batch: action = the label column given, doubt = obs[:, 0]."""
-
-    def __init__(self, actions: np.ndarray) -> None:
-        self.actions = actions
-
-    def act_and_doubt(self, obs: np.ndarray):
-        return self.actions, np.asarray(obs, np.float64)[:, 0]
-
-
-def test_thriftydagger_from_data_fits_its_thresholds_on_D_and_the_history():
-    n = 100
-    obs = np.zeros((n, 7), np.float32)
-    obs[:, 0] = np.arange(1, n + 1) / 100.0  # the stub's doubt
-    labels = np.tile(np.float32([0.0, 4.5]), (n, 1))
-    actions = labels.astype(np.float64).copy()
-    actions[:, 0] = np.where(np.arange(n) % 2 == 0, 0.1, 0.3)  # discrepancies 0.1 and 0.3: mean 0.2
-    dataset = synthetic_records(n, obs=obs, expert_action=labels, labelled=np.ones(n, bool))
-    config = RobotGateConfig(alpha=0.1)
-    gate = ThriftyDAggerGate.from_data(TableNovice(actions), dataset, (), config, WORLD.dt)
-    assert gate.novelty_threshold == pytest.approx(0.901)
-    assert gate.agreement_tolerance == pytest.approx(0.2, rel=1e-6)
-    assert gate.risk is None and gate.risk_takeover == math.inf
-    # a fixed tolerance is taken as given
-    given = RobotGateConfig(alpha=0.1, agreement_tolerance=0.05)
-    fixed = ThriftyDAggerGate.from_data(TableNovice(actions), dataset, (), given, WORLD.dt)
-    assert fixed.agreement_tolerance == 0.05
-    # with a history: a risk model from its outcomes; take over above the (1 - alpha) quantile of its
-    # estimates on the novice-driven rows, hand back below their median
-    history = [risky_history()]
-    gate = ThriftyDAggerGate.from_data(TableNovice(actions), dataset, history, config, WORLD.dt)
-    assert isinstance(gate.risk, RiskModel) and 0 < gate.risk.positives < gate.risk.rows
-    past = history[0]
-    own = gate.risk.predict(past.obs[~past.expert_in_control])
-    assert gate.risk_takeover == pytest.approx(np.quantile(own, 0.9))
-    assert gate.risk_handback == pytest.approx(np.median(own))
-
-
-def risky_history(n: int = 400, seed: int = 0) -> Records:
-    """One rollout where a failure follows whenever obs[5] (the left gap) is small."""
-    rng = np.random.default_rng(seed)
-    obs = rng.normal(size=(n, 7)).astype(np.float32)
-    obs[:, 5] = rng.uniform(0, 30, n)
-    collision = obs[:, 5] < 3.0
-    return synthetic_records(n, labelled=np.zeros(n, bool), obs=obs, collision_start=collision,
-                             expert_in_control=np.arange(n) % 5 == 0,
-                             distance=np.full(n, 0.45, np.float32))
-
-
-# --------------------------------------------------------------------------
-# the risk model
-# --------------------------------------------------------------------------
-
-
-def test_failure_labels_look_ahead_within_the_rollout_only():
-    n = 10
-    collision = np.zeros(n, bool)
-    collision[3] = True
-    off = np.zeros(n, bool)
-    off[9] = True
-    rollout = np.array([0] * 6 + [1] * 4, np.int32)
-    r = synthetic_records(n, labelled=np.zeros(n, bool), collision_start=collision, off_road=off, rollout=rollout)
-    assert failure_labels(r, 1).tolist() == [False, False, False, True, False, False, False, False, False, True]
-    assert failure_labels(r, 3).tolist() == [False, True, True, True, False, False, False, True, True, True]
-    # a failure in rollout 1 does not reach back into rollout 0
-    assert not failure_labels(r, 10)[4:6].any()
+def test_upper_quantile_is_the_references_order_statistic():
+    values = np.arange(1, 101) / 100.0  # 0.01 .. 1.00
+    assert upper_quantile(values, 0.1) == values[int(0.9 * 100)] == 0.91  # sorted(v)[int((1 - a) n)]
+    assert upper_quantile(values, 0.01) == values[int((1 - 0.01) * 100)] == 1.0  # the reference's own arithmetic
+    assert upper_quantile([3.0, math.nan, 1.0, 2.0], 0.5) == 2.0  # NaNs left out: sorted [1, 2, 3][int(1.5)]
     with pytest.raises(DataError):
-        failure_labels(r, 0)
+        upper_quantile([math.nan], 0.1)
 
 
-def test_risk_model_ranks_failures_and_agrees_between_its_batch_and_one_step_paths():
-    past = risky_history(2000)
-    model = RiskModel.fit(past.obs, past.collision_start)
-    risk = model.predict(past.obs)
-    assert risk[past.collision_start].mean() > 0.5 > risk[~past.collision_start].mean()
-    for o, p in zip(past.obs[:20], risk[:20]):
-        assert model.predict_one(o) == pytest.approx(p, rel=1e-9, abs=1e-12)
-    # one class only: the constant smoothed rate
-    flat = RiskModel.fit(past.obs, np.zeros(len(past), bool))
-    assert flat.predict(past.obs[:3]) == pytest.approx(0.5 / (len(past) + 1))
-    with pytest.raises(DataError):
-        RiskModel.fit(np.zeros((3, 7)), np.zeros(4))
+def test_ensembledagger_thresholds_are_n1s_order_statistics_on_held_out_demonstrations():
+    from hgd.novice.split import held_out_rows
+
+    data, novice = stub_seed_data()
+    rows = held_out_rows(50, 0.2, 3)  # the 10 rows N_1's fit held out
+    assert len(rows) == 10
+    h = held_out(novice, data)
+    rows = np.sort(rows)
+    assert h.doubts == pytest.approx((rows + 1) / 50, abs=1e-7)  # N_1's doubt on the held-out rows, in order
+    expected_gap = np.where(rows % 2 == 0, 0.1, 0.3)
+    assert h.discrepancies == pytest.approx(expected_gap, abs=1e-7)
+    train = np.setdiff1d(np.arange(50), rows)
+    assert h.train_squared.mean() == pytest.approx(np.mean(np.where(train % 2 == 0, 0.01, 0.09)), abs=1e-7)
+    config = RobotGateConfig(alpha=0.25)
+    gate = EnsembleDAggerGate.from_data(novice, data, config)
+    doubts = np.sort((rows + 1) / 50)
+    assert gate.tau_doubt == pytest.approx(doubts[int(0.75 * 10)], abs=1e-7)
+    assert gate.tau_discrepancy == pytest.approx(np.sort(expected_gap)[7], abs=1e-7)
+    fixed = EnsembleDAggerGate.from_data(novice, data, RobotGateConfig(tau_doubt=0.5, tau_discrepancy=0.05))
+    assert (fixed.tau_doubt, fixed.tau_discrepancy) == (0.5, 0.05)
 
 
 # --------------------------------------------------------------------------
@@ -485,48 +394,66 @@ def test_collect_shows_robot_gates_the_steps_doubt_and_actions():
     assert (r.labelled == r.expert_in_control).all()
 
 
+SMALL_CRITIC = RobotGateConfig(critic_steps=40, critic_batch=64, novice_episodes=2)  # seconds, not minutes
+
+
 @pytest.fixture(scope="module")
 def robot_runs(tiny_world, tiny_setup, tiny_ensemble, tiny_seed_data, tiny_novice, tiny_seed):
-    return {name: run_method(tiny_world, tiny_setup, MethodSetup(name), PROTOCOL, tiny_ensemble, tiny_seed_data,
-                             tiny_novice, tiny_seed) for name in ("ensembledagger", "thriftydagger")}
+    return {name: run_method(tiny_world, tiny_setup, MethodSetup(name, robot=SMALL_CRITIC), PROTOCOL, tiny_ensemble,
+                             tiny_seed_data, tiny_novice, tiny_seed) for name in ("ensembledagger", "thriftydagger")}
 
 
 @pytest.mark.parametrize("name", ["ensembledagger", "thriftydagger"])
-def test_run_method_end_to_end(name, robot_runs, tiny_world, tiny_setup, tiny_seed, tiny_seed_data):
+def test_run_method_end_to_end(name, robot_runs, tiny_world, tiny_setup, tiny_seed, tiny_seed_data, tiny_novice):
     run = robot_runs[name]
     assert run.method == name and len(run.novices) == PROTOCOL.epochs + 1 and run.threshold is None
+    causes = method(name).causes
     for i, rollout in enumerate(run.rollouts, start=1):
         assert (rollout.epoch == i).all()
         assert (rollout.labelled == rollout.expert_in_control).all()
         assert rollout.n_labels == PROTOCOL.labels_per_epoch or len(rollout) == PROTOCOL.max_steps_per_epoch
-        # a takeover is exactly a step where control passes to the expert within a rollout
+        # every run of expert control starts with a takeover, with its cause (EnsembleDAgger: only there;
+        # ThriftyDAgger also where the novice, handed back the step before, asks again at once)
         first = np.concatenate(([True], np.diff(rollout.rollout) != 0))
         before = np.concatenate(([False], rollout.expert_in_control[:-1])) & ~first
-        assert (rollout.takeover == (rollout.expert_in_control & ~before)).all()
+        starts = rollout.expert_in_control & ~before
+        assert (rollout.takeover[starts]).all() and not (rollout.takeover & ~rollout.expert_in_control).any()
+        if name == "ensembledagger":
+            assert (rollout.takeover == starts).all()
+        assert (rollout.cause[~rollout.takeover] == 0).all() and (rollout.cause[rollout.takeover] != 0).all()
+        allowed = sum(cause_bit(c) for c in causes)
+        assert not (rollout.cause & ~np.uint8(allowed)).any()
         b = burden(rollout, tiny_world.dt)
         assert b["labels"] == rollout.n_labels and b["takeovers"] == int(rollout.takeover.sum())
+        assert sum(takeovers_by_cause(rollout, causes).values()) >= b["takeovers"]
+        # the ideal expert's action at every step; ThriftyDAgger's Q_R at every step
+        assert np.isfinite(rollout.ideal_action).all()
+        assert np.isfinite(rollout.safety).all() == (name == "thriftydagger")
     assert run.label_counts == [tiny_seed_data.n_labels + sum(r.n_labels for r in run.rollouts[:k])
                                 for k in range(PROTOCOL.epochs + 1)]
-    # the same epoch again (its roads, N_i, D and the history) gives the same rows
-    again = rollout_epoch(tiny_world, tiny_setup, MethodSetup(name), run.novices[1], 2,
-                          labels=PROTOCOL.labels_per_epoch, max_steps=PROTOCOL.max_steps_per_epoch, seed=tiny_seed,
-                          dataset=dataset_after(tiny_seed_data, run.rollouts[:1]), history=run.rollouts[:1])
-    assert len(again) == len(run.rollouts[1]) and (again.expert_in_control == run.rollouts[1].expert_in_control).all()
+    if name == "ensembledagger":  # the same epoch again (its roads, N_i and N_1 with D_BC) gives the same rows
+        again = rollout_epoch(tiny_world, tiny_setup, MethodSetup(name, robot=SMALL_CRITIC), run.novices[1], 2,
+                              labels=PROTOCOL.labels_per_epoch, max_steps=PROTOCOL.max_steps_per_epoch, seed=tiny_seed,
+                              first_novice=tiny_novice, seed_data=tiny_seed_data)
+        assert again.to_bytes() == run.rollouts[1].to_bytes()
 
 
-def dataset_after(seed_data: Records, rollouts) -> Records:
-    return aggregate([seed_data, *rollouts])
-
-
-def test_thriftydagger_epoch_two_reads_the_first_epochs_outcomes(robot_runs, tiny_world, tiny_setup, tiny_seed_data):
-    run = robot_runs["thriftydagger"]
-    first = make_gate(tiny_world, MethodSetup("thriftydagger"), 1, tiny_setup, novice=run.novices[0],
-                      dataset=tiny_seed_data)
-    assert first.risk is None  # type: ignore[attr-defined]
-    second = make_gate(tiny_world, MethodSetup("thriftydagger"), 2, tiny_setup, novice=run.novices[1],
-                       dataset=dataset_after(tiny_seed_data, run.rollouts[:1]), history=run.rollouts[:1])
-    assert isinstance(second.risk, RiskModel)  # type: ignore[attr-defined]
-    assert second.risk.rows == len(run.rollouts[0])  # type: ignore[attr-defined]
+def test_training_summary_counts_takeovers_by_cause_and_the_label_error():
+    n = 6
+    cause = np.array([cause_bit("doubt"), 0, cause_bit("doubt") | cause_bit("discrepancy"), 0, 0, 0], np.uint8)
+    takeover = cause != 0
+    labels = np.array([[0.1, 4.5], [0.2, 4.5], [-0.1, 4.5], [0.0, 4.5], [0.3, 4.5], [0.0, 4.5]], np.float32)
+    ideal = np.array([[0.0, 4.5], [0.25, 4.5], [-0.1, 4.5], [np.nan, np.nan], [0.0, 4.5], [0.0, 4.5]], np.float32)
+    labelled = np.array([1, 1, 1, 1, 0, 1], bool)
+    r = synthetic_records(n, cause=cause, takeover=takeover, expert_action=labels, ideal_action=ideal,
+                          labelled=labelled, expert_in_control=labelled)
+    assert takeovers_by_cause(r, ("doubt", "discrepancy")) == {"doubt": 2, "discrepancy": 1}
+    # |0.1 - 0| + |0.2 - 0.25| + 0 + (NaN: left out) + (row 4 unlabelled) + 0, over the 4 labelled rows with both
+    assert label_error(r) == pytest.approx((0.1 + 0.05 + 0 + 0) / 4, abs=1e-6)
+    summary = training_summary(r, 0.1, ("doubt", "discrepancy"))
+    assert summary["takeovers_by_cause"] == {"doubt": 2, "discrepancy": 1} and summary["takeovers"] == 2
+    assert math.isnan(label_error(synthetic_records(2, ideal_action=np.full((2, 2), np.nan))))  # none recorded
+    assert training_summary(r, 0.1)["takeovers_by_cause"] == {}  # BC: no cause applies
 
 
 # --------------------------------------------------------------------------
