@@ -5,8 +5,10 @@
 Inputs are recorded from a drive of pi_H on one road of the paper's world (states, layout,
 observations, expert commands); the novice's commands are the expert's plus noise and its
 doubts lognormal around 1e-4 (the paper-config N_1's range), so every branch of the robot-gated
-gates is taken. ThriftyDAgger's risk model is a fitted, non-constant RiskModel. One call is
-observe (for the gates that define it) + decide, timed individually. Target: <= 20 us median.
+gates is taken. ThriftyDAgger's critic Q_R has the default sizes (its weights untrained: the cost of
+a step does not depend on them), its thresholds quantiles of its own estimates. One call is observe
+(for the gates that define it) + decide, timed individually. Target: <= 20 us median (ThriftyDAgger
+evaluates its twin critics at every step: its own line says what that costs).
 """
 
 from __future__ import annotations
@@ -16,15 +18,11 @@ import time
 
 import numpy as np
 
-from hgd.algorithms.gates import (
-    CoinFlipGate,
-    EnsembleDAggerGate,
-    ExpertOnlyGate,
-    HumanGatedGate,
-    NoviceOnlyGate,
-    ThriftyDAggerGate,
-)
-from hgd.algorithms.risk import RiskModel
+from hgd.algorithms.critic import Transitions
+from hgd.algorithms.critic_training import train_critic
+from hgd.algorithms.gates import CoinFlipGate, ExpertOnlyGate, HumanGatedGate, NoviceOnlyGate
+from hgd.algorithms.robot import EnsembleDAggerGate, RobotGateConfig
+from hgd.algorithms.thrifty import ThriftyDAggerGate, Thresholds
 from hgd.evaluation.fallback import FallbackGate
 from hgd.experts.scripted import ScriptedExpert
 from hgd.world.config import WorldConfig
@@ -79,23 +77,23 @@ def main() -> None:
     novice = np.asarray(commands) + rng.normal(0.0, [0.03, 0.01], size=(len(commands), 2))
     doubts = rng.lognormal(np.log(1e-4), 1.5, size=len(commands))
     inputs = [(s, o, a, float(d), e) for s, o, a, d, e in zip(states, observations, novice, doubts, commands)]
-    failure = np.minimum(observations[:, 5], observations[:, 6]) < 6.0  # a stand-in outcome to fit on
-    risk = RiskModel.fit(observations, failure)
-    estimates = risk.predict(observations)
+    acts = np.asarray(commands, np.float32)
+    zeros = np.zeros(len(acts), np.float32)
+    config = RobotGateConfig(critic_steps=0)
+    critic, _ = train_critic(Transitions(observations, acts, observations, zeros, zeros), acts, config, seed=0)
+    estimates = critic.safety(observations, novice)
+    thresholds = Thresholds(float(np.quantile(doubts, 0.95)), float(np.quantile(estimates, 0.05)),
+                            float(np.median(estimates)), 4e-4)
     gates = {
         "bc (ExpertOnlyGate)": ExpertOnlyGate(),
         "eval (NoviceOnlyGate)": NoviceOnlyGate(),
         "dagger (CoinFlipGate)": CoinFlipGate(0.5),
         "hgdagger (HumanGatedGate)": HumanGatedGate(world),
         "ensembledagger": EnsembleDAggerGate(1e-3, 0.05),
-        "thriftydagger, no risk model": ThriftyDAggerGate(float(np.quantile(doubts, 0.95)), 0.02),
-        "thriftydagger, risk model": ThriftyDAggerGate(float(np.quantile(doubts, 0.95)), 0.02, risk,
-                                                       float(np.quantile(estimates, 0.95)),
-                                                       float(np.median(estimates))),
+        "thriftydagger (twin critics)": ThriftyDAggerGate(thresholds, critic, config),
         "fallback (FallbackGate)": FallbackGate(3e-3, 1e-3),
     }
-    print(f"{len(inputs)} recorded steps, {calls} timed calls per gate; risk model on {risk.rows} rows "
-          f"({risk.positives} failures)")
+    print(f"{len(inputs)} recorded steps, {calls} timed calls per gate; critic {config.critic_hidden} x 2")
     for name, gate in gates.items():
         median, p90 = per_step_us(gate, inputs, layout, calls)
         print(f"{name:30s} median {median:6.2f} us (p90 {p90:6.2f})   target <= 20 us")

@@ -155,8 +155,9 @@ def test_committed_params_yaml_and_dvc_yaml_are_the_composition_of_conf_and_the_
     assert "chain" not in committed, "params.yaml holds parameters, not the DAG's plumbing"
     # each robot-gated method's settings live under its name, only the keys its gate reads
     assert "robot" not in committed
-    assert committed["methods"]["ensembledagger"]["robot"] == {"tau_doubt": 0.01, "tau_discrepancy": 0.05}
-    assert set(committed["methods"]["thriftydagger"]["robot"]) == {"alpha", "risk_horizon_s", "agreement_tolerance"}
+    assert committed["methods"]["ensembledagger"]["robot"] == {"alpha": 0.01, "tau_doubt": None, "tau_discrepancy": None}
+    assert {"alpha", "agreement_tolerance", "critic_steps", "novice_episodes"} <= set(committed["methods"]["thriftydagger"]["robot"])
+    assert "tau_doubt" not in committed["methods"]["thriftydagger"]["robot"]
 
 
 def test_the_dag_wires_each_epoch_to_the_one_before_and_names_stages_by_id():
@@ -165,9 +166,17 @@ def test_the_dag_wires_each_epoch_to_the_one_before_and_names_stages_by_id():
     assert stages["rollout-dagger-2"]["deps"][-2:] == ["outputs/dagger/epoch_1/novices", "outputs/dagger/epoch_1/datasets"]
     assert stages["rollout-dagger-1"]["deps"][-2:] == ["outputs/seed/novices", "outputs/seed/datasets"]
     assert stages["aggregate-dagger-2"]["outs"] == ["outputs/dagger/epoch_2/datasets"]
-    # ThriftyDAgger's gate reads the method's earlier rollouts: they are deps of its later rollouts
-    assert "outputs/thriftydagger/epoch_1/rollouts" in stages["rollout-thriftydagger-2"]["deps"]
+    # ThriftyDAgger's gate reads the method's earlier rollouts, N_1 with D_BC and its epoch's critic: deps
+    # of its rollouts; its critic stage (only ThriftyDAgger has one) reads N_i, D_BC and the earlier epochs'
+    deps = stages["rollout-thriftydagger-2"]["deps"]
+    assert {"outputs/thriftydagger/epoch_1/rollouts", "outputs/seed/novices", "outputs/seed/datasets",
+            "outputs/thriftydagger/epoch_2/critic"} <= set(deps)
     assert "outputs/dagger/epoch_1/rollouts" not in stages["rollout-dagger-2"]["deps"]
+    assert stages["critic-thriftydagger-2"]["deps"][-4:] == [
+        "outputs/thriftydagger/epoch_1/novices", "outputs/seed/datasets", "outputs/thriftydagger/epoch_1/rollouts",
+        "outputs/thriftydagger/epoch_1/critic"]
+    assert stages["critic-thriftydagger-1"]["outs"] == ["outputs/thriftydagger/epoch_1/critic"]
+    assert not any(sid.startswith("critic-") and "thrifty" not in sid for sid in stages)
     # each stage's name is its id: its command's stage, method and epoch, and its metrics file
     assert stages["train-0"]["cmd"] == "python -m pipeline.train epoch=0"
     assert stages["train-bc-2"]["metrics"] == [{"outputs/metrics/train-bc-2.json": {"cache": False}}]
@@ -178,6 +187,8 @@ def test_the_dag_wires_each_epoch_to_the_one_before_and_names_stages_by_id():
     assert ids == ["seed", "train-0", "rollout-dagger-1", "aggregate-dagger-1", "train-dagger-1",
                    "rollout-dagger-2", "aggregate-dagger-2", "train-dagger-2", "evaluate-dagger", "compare", "report"]
     assert "threshold" in [sid for sid, _, _ in job_stages(("hgdagger",), 1)]
+    assert [sid for sid, _, _ in job_stages(("thriftydagger",), 1)][2:6] == [
+        "critic-thriftydagger-1", "rollout-thriftydagger-1", "aggregate-thriftydagger-1", "train-thriftydagger-1"]
 
 
 def test_the_readme_stage_table_is_the_stage_tables():
@@ -521,7 +532,8 @@ def test_dvc_repro_runs_the_smoke_protocol_and_reruns_only_what_changed(tmp_path
     params = yaml.safe_load((repo / "params.yaml").read_text())
     after = {"compare", "report", "track"}
     for edit, m in ((schedule, "dagger"), (robot, "thriftydagger")):
-        expected = {f"{s}-{m}-1" for s in ("rollout", "aggregate", "train")} | {f"evaluate-{m}", f"fallback-{m}"}
+        critic = {f"critic-{m}-1"} if m == "thriftydagger" else set()  # alpha: the critic's stage reads it too
+        expected = {f"{s}-{m}-1" for s in ("rollout", "aggregate", "train")} | {f"evaluate-{m}", f"fallback-{m}"} | critic
         assert reached(edit) == expected | after, m
     schedule(params)
     robot(params)
@@ -530,7 +542,8 @@ def test_dvc_repro_runs_the_smoke_protocol_and_reruns_only_what_changed(tmp_path
     assert third.returncode == 0, third.stderr[-3000:]
     ran = {line.split("'")[1] for line in third.stdout.splitlines() if line.startswith("Running stage")}
     assert ran == {f"{s}-{m}" for s in ("rollout", "aggregate", "train") for m in ("dagger-1", "thriftydagger-1")} | {
-        f"{s}-{m}" for s in ("evaluate", "fallback") for m in ("dagger", "thriftydagger")} | after, ran
+        f"{s}-{m}" for s in ("evaluate", "fallback") for m in ("dagger", "thriftydagger")} | after | {
+        "critic-thriftydagger-1"}, ran
     metrics = {p.name: p.read_bytes() for p in (repo / "outputs" / "metrics").glob("*-bc-*.json")}
     assert metrics and all(b"wall_time" not in v for v in metrics.values()), "timings live apart from metrics"
 
@@ -571,7 +584,18 @@ def test_a_robot_gated_method_runs_through_the_pipeline_with_its_burden(tmp_path
     assert rollout["labels"] == rollout["expert_steps"]  # robot-gated: only the expert's steps are labelled
     report = json.loads((tmp_path / "report" / "results.json").read_text())
     assert set(report["methods"]) == {method}
-    assert "context_switches_per_km" in report["methods"][method]["training"]
+    training = report["methods"][method]["training"]
+    assert "context_switches_per_km" in training
+    # the contract: takeovers by each cause of the method's gate, and the labels' error against the ideal expert
+    causes = {"ensembledagger": {"doubt", "discrepancy"}, "thriftydagger": {"novelty", "risk"}}[method]
+    assert set(training["takeovers_by_cause"]) == causes
+    for summary in (*training["takeovers_by_cause"].values(), training["label_error_rad"]):
+        assert {"mean", "ci", "per_seed"} <= set(summary) and len(summary["per_seed"]) == 1
+    assert sum(training["takeovers_by_cause"][c]["mean"] for c in causes) >= rollout["takeovers"]
+    assert {f"takeovers_{c}" for c in causes} <= set(rollout)
+    if method == "thriftydagger":  # its critic stage ran before each epoch's rollout
+        assert (tmp_path / "thriftydagger" / "epoch_2" / "critic" / "seed_1" / "critic.npz").exists()
+        assert results["critic-thriftydagger-1"]["seed_1"]["steps"] > 0
 
 
 @pytest.mark.slow(seconds=60)

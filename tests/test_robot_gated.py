@@ -1,4 +1,4 @@
-"""Tests of the robot-gated methods (EnsembleDAgger, ThriftyDAgger-style), the expert-burden
+"""Tests of the robot-gated methods (EnsembleDAgger, ThriftyDAgger), the expert-burden
 metrics and the test-time fallback controller.
 
 Gate decisions are checked on hand-built inputs (doubts and actions on either side of the

@@ -99,9 +99,18 @@ class RiskCritic:
         self.mean, self.scale = np.asarray(mean, np.float64), np.asarray(scale, np.float64)
         self.report = dict(report or {})
         self._check()
-        # the per-step path: the two critics' layers in float64
-        self._w = [w[:2].astype(np.float64) for w in self.weights]
-        self._b = [b[:2, None, :].astype(np.float64) for b in self.biases]
+        # the per-step path: the two critics side by side as one float64 network (block-diagonal layers),
+        # the normalisation folded into the first layer: one matrix-vector product per layer
+        first = self.weights[0][:2].astype(np.float64) * self.scale[None, :, None]  # (2, in, out)
+        self._w = [np.concatenate([first[0], first[1]], axis=1).T]
+        self._b = [np.concatenate([self.biases[0][0], self.biases[0][1]]).astype(np.float64)
+                   - self._w[0] @ self.mean]
+        for w, b in zip(self.weights[1:], self.biases[1:]):
+            block = np.zeros((2 * w.shape[2], 2 * w.shape[1]))
+            block[:w.shape[2], :w.shape[1]], block[w.shape[2]:, w.shape[1]:] = w[0].T, w[1].T
+            self._w.append(block)
+            self._b.append(np.concatenate([b[0], b[1]]).astype(np.float64))
+        self._input = np.empty(self.mean.shape[0])
 
     def _check(self) -> None:
         if not self.weights or len(self.weights) != len(self.biases):
@@ -142,11 +151,20 @@ class RiskCritic:
         return q.min(axis=0)
 
     def safety_one(self, obs: np.ndarray, act: np.ndarray) -> float:
-        """safety of one (o, a), the per-step path (NaN where o or a is not finite)."""
-        z = (critic_inputs(obs, act) - self.mean) * self.scale
-        if not np.isfinite(z).all():
+        """safety of one (o, a), the per-step path (NaN where o or a is not finite); agrees with safety()
+        to float64 rounding."""
+        x = self._input
+        k = len(obs)
+        x[:k], x[k:] = obs, act
+        if not np.isfinite(x).all():
             return math.nan
-        return float(self._forward(z, self._w, self._b).min())
+        h = x
+        last = len(self._w) - 1
+        for i, (w, b) in enumerate(zip(self._w, self._b)):
+            h = w @ h + b
+            if i < last:
+                np.tanh(h, out=h)
+        return 1.0 / (1.0 + math.exp(-min(h[0], h[1])))  # the sigmoid is increasing: min before it
 
     # -- checkpoint ------------------------------------------------------------------------
     def to_bytes(self) -> bytes:

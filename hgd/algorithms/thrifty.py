@@ -135,8 +135,8 @@ class ThriftyDAggerGate:
             else:
                 return Decision(expert_in_control=False, labelled=False, takeover=False, attending=False, safety=safety)
             self.in_control = True
-        gap = np.subtract(np.asarray(novice_action, np.float64), np.asarray(expert_action, np.float64))
-        if float(gap @ gap) < t.agreement and safety > t.risk_handback:
+        steer, speed = float(novice_action[0]) - float(expert_action[0]), float(novice_action[1]) - float(expert_action[1])
+        if steer * steer + speed * speed < t.agreement and safety > t.risk_handback:  # ||pi_N - pi_H||^2
             self.in_control = False  # the novice drives from the next step; this one is the expert's
         return Decision(expert_in_control=True, labelled=True, takeover=cause != 0, attending=True, cause=cause,
                         safety=safety)
