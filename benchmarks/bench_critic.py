@@ -75,7 +75,8 @@ def main() -> None:
               f"novice training {n:6.2f} s on {after.n_labels:6d} labels; ratio {c / n:4.2f}; "
               f"critic stage with its {robot.novice_episodes} episodes ({len(made.episodes)} steps) {stage:6.2f} s; "
               f"rollout {len(rollout)} steps, {int(rollout.takeover.sum())} takeovers")
-        history, episodes, critic, dataset, novice = [*history, rollout], [*episodes, made.episodes], made.critic, after, trained
+        history, episodes = [*history, rollout], [*episodes, made.episodes]
+        critic, dataset, novice = made.critic, after, trained
 
 
 if __name__ == "__main__":

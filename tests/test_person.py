@@ -215,7 +215,8 @@ def test_dagger_mode_labels_every_step_and_the_coin_decides_what_is_executed(scr
     outcome = collect_with_person(WORLD, KEYBOARD, MethodSetup("dagger", ConstantSchedule(0.5)), DoubtfulNovice(),
                                   epoch, labels=80, max_steps=10**6, seed=seed, session=FAST)
     r = outcome.records
-    assert r.labelled.all() and len(r) == 80 and not r.takeover.any()
+    assert r.labelled.all() and len(r) == 80
+    assert (r.takeover <= r.expert_in_control).all()  # a coin's takeover gives the person the car
     coin = []
     for rollout, n in ((0, 60), (1, 20)):
         gate = CoinFlipGate(0.5)

@@ -198,9 +198,10 @@ class RiskCritic:
         for k, a in arrays.items():
             if hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest() != digests.get(k):
                 raise CheckpointError(f"{source}: critic array {k!r} fails its checksum (corrupted or truncated file)")
+        report = header.get("report") if isinstance(header.get("report"), dict) else {}
         try:
             return cls([arrays[f"weight_{i}"] for i in range(layers)], [arrays[f"bias_{i}"] for i in range(layers)],
-                       arrays["mean"], arrays["scale"], header.get("report") if isinstance(header.get("report"), dict) else {})
+                       arrays["mean"], arrays["scale"], report)
         except CheckpointError as exc:
             raise CheckpointError(f"{source}: {exc}") from None
 

@@ -43,8 +43,8 @@ def _batch(rng: np.random.Generator, positives: np.ndarray, negatives: np.ndarra
 
 def train_critic(data: Transitions, next_actions: np.ndarray, config: RobotGateConfig, seed: int,
                  previous: RiskCritic | None = None) -> tuple[RiskCritic, float]:
-    """(the critic, its training's wall time in s): Q_R on `data`, the TD targets evaluating the novice's actions `next_actions` at the next
-    observations (pi_N(o'), fixed during training); `previous`, the last epoch's critic, gives the
+    """(the critic, its training's wall time in s): Q_R on `data`, the TD targets evaluating the novice's
+    actions `next_actions` at the next observations (pi_N(o'), fixed during training); `previous`, the last epoch's critic, gives the
     target critics (None: copies of the fresh critics). Deterministic in `seed`."""
     start = time.perf_counter()
     check_transitions(data)

@@ -98,7 +98,7 @@ def _rows_of(novice: Any) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray
 ALONE_BELOW = 3
 # the columns drive_together gathers, in its parts' order
 _PART = ("rollout", "obs", "novice_action", "doubt", "executed_action", "state", "collision_start", "departure_start",
-         "off_road", "distance")
+         "off_road", "distance", "terminated", "truncated")
 
 
 def drive_together(novice: Any, world: WorldConfig, episodes: Sequence[Episode], progress: Progress | None = None,
@@ -127,7 +127,7 @@ def drive_together(novice: Any, world: WorldConfig, episodes: Sequence[Episode],
         action, doubt = infer(obs)
         step = sim.step(action)
         parts.append((index, obs, action, doubt, step.executed, state, step.collision_start, step.departure_start,
-                      step.off_road, step.distance))
+                      step.off_road, step.distance, step.terminated, step.truncated))
         sim.stop(index[sim.steps >= caps[index]])
         report(int((~sim.active[index]).sum()))
     for j in sim.running():
@@ -154,7 +154,8 @@ def _drive_alone(novice: Any, sim: WeaveSim, rollout: int, cap: float) -> tuple[
         action, doubt = novice.act_and_doubt(obs)
         next_obs, _, terminated, truncated, info = sim.step(action)
         rows.append((rollout, obs, np.asarray(action, dtype=np.float64), float(doubt), sim.last_action, state,
-                     info["collision_start"], info["departure_start"], info["off_road"], info["distance"]))
+                     info["collision_start"], info["departure_start"], info["off_road"], info["distance"], terminated,
+                     truncated))
         obs, done = next_obs, terminated or truncated
     empty = [np.empty((0, *COLUMNS[name][1])) for name in _PART]
     return tuple(np.asarray(column) for column in zip(*rows)) if rows else tuple(empty)

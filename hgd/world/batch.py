@@ -43,6 +43,8 @@ class BatchStep(NamedTuple):
     departure_start: np.ndarray
     distance: np.ndarray  # (n,) float64 metres this step
     ended: np.ndarray  # (n,) bool: the episode ended at this step (terminated or truncated)
+    terminated: np.ndarray  # (n,) bool: WeaveSim.step's terminated (the road's end, off road, ...)
+    truncated: np.ndarray  # (n,) bool: WeaveSim.step's truncated (the time limit)
 
 
 def _max(a: Any, b: Any) -> np.ndarray:
@@ -190,9 +192,10 @@ class BatchSim:
         self.steps += 1
         for stored, value in zip(self._events, events):
             stored[i] = value
-        ended = self._ended(i, events[0], events[2])
+        terminated, truncated = self._ended(i, events[0], events[2])
+        ended = terminated | truncated
         self.active[i[ended]] = False
-        return BatchStep(i, self.last_action[i], *events, ended)
+        return BatchStep(i, self.last_action[i], *events, ended, terminated, truncated)
 
     def _simulate(self, i: np.ndarray, steering: np.ndarray, command: np.ndarray) -> tuple[np.ndarray, ...]:
         """WeaveSim._simulate for the episodes i: (collision, collision_start, off_road, departure_start, distance)."""
@@ -236,12 +239,12 @@ class BatchSim:
         self.departures[i] += departures
         return collision, collision_start, off_road, departure_start, distance
 
-    def _ended(self, i: np.ndarray, collision: np.ndarray, off_road: np.ndarray) -> np.ndarray:
-        """WeaveSim's terminated or truncated after this step, for the episodes i."""
+    def _ended(self, i: np.ndarray, collision: np.ndarray, off_road: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """WeaveSim's (terminated, truncated) after this step, for the episodes i."""
         w = self.world
         ended = (self.x[i] >= w.road_length - w.ego_length) | (np.abs(self.y[i]) > w.half_width + w.offroad_limit)
         if w.terminate_on_collision:
             ended |= collision
         if w.terminate_on_departure:
             ended |= off_road
-        return ended | (self.time >= w.time_limit - 1e-9)
+        return ended, np.full(ended.shape, self.time >= w.time_limit - 1e-9)
