@@ -26,7 +26,7 @@ import pytest
 from omegaconf import OmegaConf
 
 import hgd
-from hgd.algorithms.gates import RobotGateConfig
+from hgd.algorithms.robot import RobotGateConfig
 from hgd.algorithms.schedules import (
     ConstantSchedule,
     ExponentialSchedule,
@@ -119,7 +119,10 @@ def test_costs_of_a_reset_a_step_and_an_episode_are_bounded(kwargs, named):
         (["expert.gate.ttc=1e9"], "expert.gate.ttc must lie in [0, 3600], got 1000000000.0"),
         (["expert.human.reaction_delay=1e9"], "expert.human.reaction_delay must lie in [0, 60], got 1000000000.0"),
         (["expert.driver.plan_distance=1e9"], "expert.driver.plan_distance must lie in (0, 100000], got 1000000000.0"),
-        (["methods.thriftydagger.robot.risk_horizon_s=1e9"], "methods.thriftydagger.robot.risk_horizon_s must lie in (0, 3600], got 1000000000.0"),
+        (["methods.thriftydagger.robot.critic_steps=100000000"],
+         "methods.thriftydagger.robot.critic_steps must lie in [0, 1000000], got 100000000"),
+        (["methods.thriftydagger.robot.gamma=1.5"], "methods.thriftydagger.robot.gamma must lie in (0, 1], got 1.5"),
+        (["methods.ensembledagger.robot.alpha=0"], "methods.ensembledagger.robot.alpha must lie in (0, 1), got 0.0"),
         (["methods.dagger.schedule.decay=2"], "methods.dagger.schedule.decay must lie in [0, 1], got 2.0"),
         (["expert=keyboard", "expert.input.steer_rate=1e9"], "expert.input.steer_rate must lie in (0, 1000], got 1000000000.0"),
         (["expert=joystick", "expert.input.device=5000"], "expert.input.device must lie in [0, 1023], got 5000"),

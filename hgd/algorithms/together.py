@@ -21,9 +21,9 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from hgd.algorithms.gates import Gate
+from hgd.algorithms.gates import NOVICE_DRIVES, Gate
 from hgd.algorithms.records import COLUMNS, Records
-from hgd.algorithms.rollout import NAN_ACTION, Episode, Expert, derive_seed
+from hgd.algorithms.rollout import NAN_ACTION, Episode, Expert, derive_seed, expert_step
 from hgd.errors import ConfigError
 from hgd.world.batch import BatchSim
 from hgd.world.config import WorldConfig
@@ -37,7 +37,8 @@ Progress = Callable[[int], None]
 ALONE_BELOW = 3
 # the columns a part gathers, in its order
 _PART = ("rollout", "obs", "novice_action", "doubt", "executed_action", "state", "collision_start", "departure_start",
-         "off_road", "distance", "expert_action", "expert_in_control", "labelled", "takeover")
+         "off_road", "distance", "terminated", "truncated", "expert_action", "expert_in_control", "labelled", "takeover",
+         "cause", "ideal_action", "safety")
 
 
 class Seat(NamedTuple):
@@ -82,22 +83,21 @@ class _Seats:
 
     def decide(self, index: np.ndarray, states: np.ndarray, layouts: Sequence[Layout], obs: np.ndarray,
                novice_action: np.ndarray, doubt: np.ndarray) -> tuple[np.ndarray, ...]:
-        """(expert_action (n, 2), expert_in_control, labelled, takeover) of the rows `index`."""
+        """(expert_action (n, 2), expert_in_control, labelled, takeover, cause, ideal_action (n, 2), safety)
+        of the rows `index`, each asked as collect asks (hgd.algorithms.rollout.expert_step)."""
         n = index.size
-        expert_action = np.empty((n, 2))
+        expert_action, ideal = np.empty((n, 2)), np.empty((n, 2))
         flags = np.zeros((3, n), dtype=bool)
+        cause, safety = np.zeros(n, dtype=np.uint8), np.empty(n)
         for r, j in enumerate(index.tolist()):
             gate, expert = self.seats[j]
             state = EgoState(*(float(v) for v in states[r]))
-            act = NAN_ACTION if expert is None else expert.act(state, layouts[j])
-            expert_action[r] = act
-            if self.observes[j] is not None:
-                self.observes[j](obs[r], novice_action[r], float(doubt[r]), act)
-            decision = gate.decide(state, layouts[j])
-            if decision.attending and expert is not None:
-                expert.feedback(decision.expert_in_control)
+            act, decision = expert_step(expert, gate, self.observes[j], state, layouts[j], obs[r], novice_action[r],
+                                        float(doubt[r]))
+            expert_action[r], ideal[r] = act, getattr(expert, "ideal_action", NAN_ACTION)
             flags[:, r] = decision.expert_in_control, decision.labelled, decision.takeover
-        return (expert_action, *flags)
+            cause[r], safety[r] = decision.cause, decision.safety
+        return (expert_action, *flags, cause, ideal, safety)
 
 
 def drive_together(novice: Any, world: WorldConfig, episodes: Sequence[Episode], progress: Progress | None = None,
@@ -155,14 +155,15 @@ def _drive(novice: Any, world: WorldConfig, episodes: Sequence[Episode], seats: 
         action, doubt = infer(obs)
         if asked is None:
             n = index.size
-            seat = (np.full((n, 2), NAN_ACTION), *np.zeros((3, n), dtype=bool))
+            seat = (np.full((n, 2), NAN_ACTION), *np.zeros((3, n), dtype=bool), np.zeros(n, dtype=np.uint8),
+                    np.full((n, 2), NAN_ACTION), np.full(n, math.nan))
             executed = action
         else:
             seat = asked.decide(index, state, sim.layouts, obs, action, doubt)
             executed = np.where(seat[1][:, None], seat[0], action)
         step = sim.step(executed)
         parts.append((index, obs, action, doubt, step.executed, state, step.collision_start, step.departure_start,
-                      step.off_road, step.distance, *seat))
+                      step.off_road, step.distance, step.terminated, step.truncated, *seat))
         sim.stop(index[sim.steps >= caps[index]])
         report(int((~sim.active[index]).sum()))
     for j in sim.running():
@@ -189,20 +190,16 @@ def _drive_alone(novice: Any, sim: WeaveSim, rollout: int, cap: float, seat: Sea
     while not done and sim.steps < cap:
         state = sim.state
         action, doubt = novice.act_and_doubt(obs)
-        act, in_control, labelled, takeover = NAN_ACTION, False, False, False
+        act, ideal, decision = NAN_ACTION, NAN_ACTION, NOVICE_DRIVES
         if seat is not None:
-            if seat.expert is not None:
-                act = seat.expert.act(state, sim.layout)
-            if observe is not None:
-                observe(obs, action, doubt, act)
-            decision = seat.gate.decide(state, sim.layout)
-            if decision.attending and seat.expert is not None:
-                seat.expert.feedback(decision.expert_in_control)
-            in_control, labelled, takeover = decision.expert_in_control, decision.labelled, decision.takeover
+            act, decision = expert_step(seat.expert, seat.gate, observe, state, sim.layout, obs, action, doubt)
+            ideal = getattr(seat.expert, "ideal_action", NAN_ACTION)
+        in_control = decision.expert_in_control
         next_obs, _, terminated, truncated, info = sim.step(act if in_control else action)
         rows.append((rollout, obs, np.asarray(action, dtype=np.float64), float(doubt), sim.last_action, state,
                      info["collision_start"], info["departure_start"], info["off_road"], info["distance"],
-                     act, in_control, labelled, takeover))
+                     terminated, truncated, act, in_control, decision.labelled, decision.takeover, decision.cause,
+                     ideal, decision.safety))
         obs, done = next_obs, terminated or truncated
     empty = [np.empty((0, *COLUMNS[name][1])) for name in _PART]
     return tuple(np.asarray(column) for column in zip(*rows)) if rows else tuple(empty)
