@@ -918,11 +918,12 @@ stages:
     desc: report.md, results.json and figures over seeds, beside the paper's numbers, with a verdict per claim
     cmd: python -m pipeline.report
     deps: [pipeline/report.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/json_readers.py, pipeline/layout.py,
-      pipeline/markdown.py, pipeline/readers.py, pipeline/report_beyond.py, pipeline/report_render.py, pipeline/report_study.py,
-      pipeline/report_summary.py, pipeline/results.py, pipeline/riskmaps.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py,
-      hgd, params.yaml, outputs/eval/bc, outputs/eval/dagger, outputs/eval/hgdagger, outputs/eval/ensembledagger, outputs/eval/thriftydagger,
-      outputs/threshold, outputs/risk, outputs/compare, outputs/fallback/bc, outputs/fallback/dagger, outputs/fallback/hgdagger,
-      outputs/fallback/ensembledagger, outputs/fallback/thriftydagger, outputs/study/study.json]
+      pipeline/markdown.py, pipeline/provenance.py, pipeline/readers.py, pipeline/report_beyond.py, pipeline/report_render.py,
+      pipeline/report_study.py, pipeline/report_summary.py, pipeline/results.py, pipeline/riskmaps.py, pipeline/stages.py,
+      pipeline/workers.py, pipeline/yaml_bounds.py, hgd, params.yaml, outputs/eval/bc, outputs/eval/dagger, outputs/eval/hgdagger,
+      outputs/eval/ensembledagger, outputs/eval/thriftydagger, outputs/threshold, outputs/risk, outputs/compare, outputs/fallback/bc,
+      outputs/fallback/dagger, outputs/fallback/hgdagger, outputs/fallback/ensembledagger, outputs/fallback/thriftydagger,
+      outputs/study/study.json]
     outs:
     - outputs/report: {cache: false}
     metrics:

@@ -42,15 +42,15 @@ def study(folder: Path, spec: str, engine: str, extra: list[str]) -> float:
 
 
 def dispatch(engine: str, items: int) -> dict:
-    """The engine alone: start, a first (cold) map of `abs` over `items`, the per-item cost of a warm map."""
+    """The engine alone: start, a first (cold) map of `json.dumps` over `items`, the per-item cost of a warm map."""
     from pipeline.engines import EngineConfig, started
 
     start = time.perf_counter()
     with started(EngineConfig(engine), Path(tempfile.mkdtemp())) as run_all:
         up = time.perf_counter()
-        run_all(abs, list(range(items)))
+        run_all(json.dumps, list(range(items)))
         cold = time.perf_counter()
-        run_all(abs, list(range(items)))
+        run_all(json.dumps, list(range(items)))
         warm = time.perf_counter()
     return {"start_s": round(up - start, 2), "first_map_s": round(cold - up, 2),
             "warm_per_item_ms": round(1000 * (warm - cold) / items, 1)}

@@ -11,7 +11,6 @@ from __future__ import annotations
 import hashlib
 import io
 import math
-import subprocess
 
 from omegaconf import OmegaConf
 
@@ -29,6 +28,7 @@ from pipeline import config as C
 from pipeline.atomic import write_bytes, write_json, write_text
 from pipeline.common import StageContext, run_stage
 from pipeline.config import ROOT
+from pipeline.provenance import git_commit
 from pipeline.readers import read_json, read_records
 from pipeline.report_render import REFERENCE, TRAJECTORY_LAYOUTS, render
 from pipeline.results import gather
@@ -36,14 +36,6 @@ from pipeline.riskmaps import read_risk_map
 from pipeline.stages import made_by
 
 HEADLINE = ("collision_rate", "departure_rate", "stall_rate", "progress", "bhattacharyya")
-
-
-def git_commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True)
-        return out.stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def run(ctx: StageContext) -> dict:

@@ -34,11 +34,11 @@ from pipeline import config as C
 from pipeline.atomic import write_bytes, write_json, write_text
 from pipeline.common import fail
 from pipeline.engines import EngineConfig, engine_config, started
-from pipeline.report import git_commit
+from pipeline.provenance import git_commit
 from pipeline.study_spec import SPEC, compose_condition, conditions, designs, read_spec, spec_name
 from pipeline.study_summary import effects, figure, render, summary_entry
 from pipeline.study_tracking import close_study_run, connect, open_study_run
-from pipeline.study_units import Unit, fingerprint, finished_results, run_unit
+from pipeline.study_units import Unit, finished, finished_results, fingerprint, record, run_unit
 from pipeline.track import ending
 
 OUT = C.ROOT / "outputs" / "study"
@@ -115,7 +115,13 @@ def main(argv: list[str] | None = None) -> dict:
             run = open_study_run(tracker, root, Path(name).stem, study_key(name, seeds, conds, cfgs),
                                  {"spec": name, "engine": engine.kind, "git_commit": git_commit(),
                                   "seeds": ",".join(map(str, seeds)), "conditions": str(len(conds))})
-            results = run_all(run_unit, [Unit(c, cfg, root, engine.cpus, run) for c, cfg in zip(conds, cfgs)])
+            units = [Unit(c, cfg, root, engine.cpus, run) for c, cfg in zip(conds, cfgs)]
+            results = [finished(u) for u in units]  # a finished unit goes to no worker: its runs are logged here
+            results = [r if r is None else record(u, r) for u, r in zip(units, results)]
+            todo = [u for u, r in zip(units, results) if r is None]
+            print(f"study: {len(units) - len(todo)} conditions finished before, {len(todo)} to run", flush=True)
+            computed = iter(run_all(run_unit, todo) if todo else [])
+            results = [next(computed) if r is None else r for r in results]
     except BaseException as exc:
         close_study_run(run, root, study, "", ending(exc))
         if isinstance(exc, HgdError):

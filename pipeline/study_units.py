@@ -67,10 +67,23 @@ def _marker(path: Path) -> str | None:
 
 def run_unit(unit: Unit) -> dict:
     """The unit's results.json (computing what is not finished), after its runs are in MLflow."""
+    results = finished(unit)
+    return record(unit, compute(unit) if results is None else results)
+
+
+def finished(unit: Unit) -> dict | None:
+    """The condition's results.json where it finished under today's config, methods and hgd sources, else None
+    (the launcher asks first: a finished unit is not sent to a worker at all)."""
     folder = unit.root / unit.cond["name"]
-    results = compute(unit)
+    if _marker(folder / "done.json") == fingerprint(unit.cfg, unit.cond):
+        return json.loads((folder / "report" / "results.json").read_text())
+    return None
+
+
+def record(unit: Unit, results: dict) -> dict:
+    """The unit's runs in MLflow (those not yet there); returns results."""
     if unit.run is not None:
-        log_unit(unit.run, unit.cond, unit.cfg, Layout(folder), results)
+        log_unit(unit.run, unit.cond, unit.cfg, Layout(unit.root / unit.cond["name"]), results)
     return results
 
 
@@ -80,8 +93,6 @@ def compute(unit: Unit) -> dict:
     folder = unit.root / cond["name"]
     done, started = folder / "done.json", folder / "fingerprint.json"
     mark = fingerprint(cfg, cond)
-    if _marker(done) == mark:
-        return json.loads((folder / "report" / "results.json").read_text())
     write_json(folder / "worker.json", {"host": socket.gethostname(), "pid": os.getpid()})
     layout, stages = Layout(folder), job_stages(cfg, tuple(cond["methods"]))
     if _marker(started) == mark:
