@@ -13,6 +13,7 @@ import socket
 import subprocess
 import sys
 import time
+import urllib.request
 from pathlib import Path
 
 import pytest
@@ -218,14 +219,18 @@ def test_a_study_logs_to_an_mlflow_server_and_a_rerun_adds_nothing(tmp_path):
                               start_new_session=True)
     uri = f"http://127.0.0.1:{port}"
     try:
-        end = time.monotonic() + 120
-        while True:
+        end = time.monotonic() + 180
+        while True:  # its port opens before its app answers: wait for /health, then for the store itself
             try:
-                socket.create_connection(("127.0.0.1", port), timeout=1).close()
-                break
+                with urllib.request.urlopen(f"{uri}/health", timeout=5) as answer:
+                    if answer.status == 200:
+                        break
             except OSError:
-                assert server.poll() is None and time.monotonic() < end, "mlflow server did not start"
-                time.sleep(0.5)
+                pass
+            assert server.poll() is None and time.monotonic() < end, "mlflow server did not start"
+            time.sleep(0.5)
+        with urllib.request.urlopen(f"{uri}/api/2.0/mlflow/experiments/search?max_results=1", timeout=60):
+            pass
         spec = tiny_spec(tmp_path, seeds=[1, 2])
         for _ in range(2):  # the rerun finds the unit finished and its runs logged: it adds nothing
             run_study(tmp_path, "engine=local", "tracking=server", f"tracking.uri={uri}", spec=spec)
