@@ -38,7 +38,7 @@ def main() -> None:
 
     world = WorldConfig()
     data = collect_seed_data(world, ExpertSetup(), 2000, 1)
-    novice, _ = train_novice(data, EnsembleConfig(seed=1))
+    novice, _ = train_novice(data, EnsembleConfig(seed=1), world=world)
     print(f"novice: {novice!r}, world: road_length {world.road_length:g} m, repeats: {args.repeats}")
     obs = data.obs[:100]
     for name, fn in (("act_and_doubt one row at a time (float64)", lambda: [novice.act_and_doubt(o) for o in obs]),

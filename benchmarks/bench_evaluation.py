@@ -44,7 +44,7 @@ def main() -> None:
 
     world, config = WorldConfig(), EvalConfig()
     data, t_seed = timed(lambda: collect_seed_data(world, ExpertSetup(), 2000, 1))
-    (novice, _), t_train = timed(lambda: train_novice(data, EnsembleConfig(seed=1)))
+    (novice, _), t_train = timed(lambda: train_novice(data, EnsembleConfig(seed=1), world=world))
     print(f"novice: {novice!r}; 2,000 seed labels in {t_seed:.2f} s, trained in {t_train:.2f} s")
 
     # tau: the median doubt over S, so that both sides of it are well populated

@@ -92,7 +92,8 @@ def main() -> None:
     timings.append(("seed collection (D_BC)", time.perf_counter() - t0))
 
     t0 = time.perf_counter()
-    first_novice, report = train_novice(seed_data, dataclasses.replace(ensemble, seed=training_seed(seed, None, 0)))
+    first_novice, report = train_novice(seed_data, dataclasses.replace(ensemble, seed=training_seed(seed, None, 0)),
+                                         world=world)
     timings.append(("N_1 training", time.perf_counter() - t0))
 
     runs: dict[str, MethodRun] = {}

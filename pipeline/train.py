@@ -24,7 +24,7 @@ def run(ctx: StageContext, epoch: int, method: str | None = None) -> dict:
         def progress(done: int, val_loss: float) -> None:
             bar.update(done - bar.n)
             bar.set_postfix(val_mse=f"{val_loss:.4f}", refresh=False)
-        novice, report = train_novice(dataset, config, progress=progress)
+        novice, report = train_novice(dataset, config, progress=progress, world=C.world(ctx.cfg))
     path = ctx.layout.novice(owner, epoch)
     write_bytes(path, novice.to_bytes())
     return {

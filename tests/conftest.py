@@ -147,8 +147,9 @@ def tiny_seed_data(tiny_world: WorldConfig, tiny_setup: ExpertSetup, tiny_seed: 
 
 
 @pytest.fixture(scope="session")
-def tiny_novice(tiny_seed_data: Records, tiny_ensemble: EnsembleConfig, tiny_seed: int) -> Ensemble:
+def tiny_novice(tiny_seed_data: Records, tiny_ensemble: EnsembleConfig, tiny_seed: int, tiny_world: WorldConfig
+                ) -> Ensemble:
     """N_1 of the tiny protocol, trained on tiny_seed_data."""
     config = dataclasses.replace(tiny_ensemble, seed=training_seed(tiny_seed, None, 0))
-    novice, _ = train_novice(tiny_seed_data, config)
+    novice, _ = train_novice(tiny_seed_data, config, world=tiny_world)
     return novice

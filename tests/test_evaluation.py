@@ -595,7 +595,7 @@ def test_an_optimum_on_the_grids_edge_is_flagged():
 def short_road_novice():
     """Trained on WORLD's 200 m roads (seed 1): not conftest's tiny_novice (N_1 of the tiny protocol)."""
     data = collect_seed_data(WORLD, ExpertSetup(), 300, 1)
-    novice, _ = train_novice(data, EnsembleConfig(members=3, hidden=(16,), max_epochs=5))
+    novice, _ = train_novice(data, EnsembleConfig(members=3, hidden=(16,), max_epochs=5), world=WORLD)
     return novice
 
 

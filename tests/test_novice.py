@@ -235,6 +235,95 @@ def test_input_scale_is_inverse_std_and_zero_at_the_floor():
     np.testing.assert_allclose(input_scale(std), [0.5, 0.0, 2.0, 1 / (1.5 * STD_FLOOR)], rtol=1e-6)
 
 
+# the physical scale (issue 23): each feature divided by half its physical range, centred on the data's mean
+RANGE_LOW = np.array([-2.0, -2.0, 0.0, -2.0, -2.0, -2.0, -2.0])
+RANGE_HIGH = np.array([2.0, 2.0, 10.0, 2.0, 2.0, 2.0, 2.0])  # feature 2 is a speed in [0, 10] m/s
+
+
+def nearly_constant_speed(n: int, seed: int, speed_std: float) -> np.ndarray:
+    """Hand-made observations: features varying over [-1, 1] except feature 2 (a speed), 4.5 m/s with
+    a spread of speed_std (0: constant), as in D_BC where the expert brakes on a few steps."""
+    obs = box(n, seed)
+    obs[:, 2] = 4.5 + speed_std * np.random.default_rng(seed + 1).standard_normal(n)
+    return obs
+
+
+def test_physical_scale_is_half_the_range_whatever_each_feature_did_in_the_data():
+    for speed_std in (0.0, 0.03, 1.0):  # constant, nearly constant, varying
+        obs = nearly_constant_speed(400, 20, speed_std)
+        obs[:, 6] = 0.25  # and a constant feature of the other kind
+        ensemble, _ = Ensemble.fit(obs, target(obs), EnsembleConfig(members=2, max_epochs=2),
+                                   obs_range=(RANGE_LOW, RANGE_HIGH))
+        norm = ensemble.normalisation
+        # the scale: (high - low) / 2 by hand, [2, 2, 5, 2, 2, 2, 2], not the spread (0, 0.03 or 1 for speed)
+        np.testing.assert_array_equal(norm["obs_std"], np.float32([2, 2, 5, 2, 2, 2, 2]))
+        assert norm["obs_mean"][6] == np.float32(0.25)  # the centre: the data's mean
+        if speed_std == 0.0:
+            assert norm["obs_mean"][2] == np.float32(4.5)
+
+
+def test_a_constant_features_value_leaves_the_trained_weights_unchanged():
+    """Centred on its own value, a constant feature reaches the network as exactly 0: it gets no gradient,
+    so the weights are the same bits whatever value it held."""
+    config = EnsembleConfig(members=2, hidden=(8,), max_epochs=3)
+    obs = nearly_constant_speed(300, 21, 0.0)
+    other = obs.copy()
+    other[:, 2] = 3.0
+    a, _ = Ensemble.fit(obs, target(box(300, 21)), config, obs_range=(RANGE_LOW, RANGE_HIGH))
+    b, _ = Ensemble.fit(other, target(box(300, 21)), config, obs_range=(RANGE_LOW, RANGE_HIGH))
+    for wa, wb in zip(a.weights + a.biases, b.weights + b.biases):
+        np.testing.assert_array_equal(wa, wb)
+    np.testing.assert_array_equal(a.act(obs[:5]), b.act(other[:5]))
+
+
+def steering_moves(ensemble: Ensemble, obs: np.ndarray, feature: int, by: float) -> float:
+    """Mean |change of the steering output| when `feature` of every row moves by `by`."""
+    moved = obs.copy()
+    moved[:, feature] += by
+    return float(np.abs(ensemble.act(moved)[:, 0] - ensemble.act(obs)[:, 0]).mean())
+
+
+@pytest.mark.parametrize("speed_std", [0.0, 0.03])
+def test_a_nearly_constant_feature_moves_the_output_no_more_than_a_trained_one(speed_std):
+    """The issue's world: speed's spread in D_BC 0.03 m/s; a test start at 5 m/s, 1 m/s from the training
+    speed (a fifth of speed's half range). With the physical scale that move changes the steering no more
+    than moving a feature the steering was trained on (y, feature 0) by a fifth of its half range; with the
+    data's spread (the old rule) it read 1 / 0.03 = 33 standard deviations and moved the steering more
+    (measured: 0.005 against 0.11 for y's move; 0.14 under the old rule)."""
+    obs = nearly_constant_speed(3000, 22, speed_std)
+    actions = target(np.where(np.arange(OBS_DIM) == 2, 0.0, obs))  # the actions do not depend on the speed
+    physical, _ = Ensemble.fit(obs, actions, FAST, obs_range=(RANGE_LOW, RANGE_HIGH))
+    test = obs[:500]
+    speed_move, trained_move = steering_moves(physical, test, 2, 1.0), steering_moves(physical, test, 0, 0.4)
+    assert speed_move <= trained_move
+    if speed_std > 0:
+        spread, _ = Ensemble.fit(obs, actions, FAST)
+        assert steering_moves(spread, test, 2, 1.0) > steering_moves(spread, test, 0, 0.4)
+
+
+def test_obs_range_is_checked_before_training():
+    obs = box(50, 23)
+    for bad, match in (((RANGE_LOW[:3], RANGE_HIGH[:3]), "shape"), ((RANGE_HIGH, RANGE_LOW), "low < high"),
+                       (5.0, "pair")):
+        with pytest.raises(DataError, match=f"obs_range.*{match}|{match}.*obs_range|obs_range"):
+            Ensemble.fit(obs, target(obs), EnsembleConfig(members=2, max_epochs=1), obs_range=bad)
+
+
+def test_the_protocols_novice_reads_speed_no_more_than_its_lateral_position(tiny_novice, tiny_seed_data, tiny_world):
+    """N_1 of the tiny protocol: D_BC's speed is constant (4.5 m/s). A start at 5 m/s (a tenth of speed's
+    half range, env.max_speed / 2) moves its steering no more than a tenth of y's half range (the road's)."""
+    obs = tiny_seed_data.obs[::3].astype(np.float64)
+    assert np.ptp(tiny_seed_data.obs[:, 2]) == 0.0
+    half = tiny_world.half_width
+    lateral = obs.copy()
+    lateral[:, 0] += 0.1 * half
+    lateral[:, 3] -= 0.1 * half
+    lateral[:, 4] += 0.1 * half
+    trained = float(np.abs(tiny_novice.act(lateral)[:, 0] - tiny_novice.act(obs)[:, 0]).mean())
+    assert steering_moves(tiny_novice, obs, 2, 0.1 * tiny_world.max_speed / 2) <= trained
+    np.testing.assert_array_equal(tiny_novice.normalisation["obs_std"][2], np.float32(tiny_world.max_speed / 2))
+
+
 # --------------------------------------------------------------------------
 # checkpoints
 # --------------------------------------------------------------------------

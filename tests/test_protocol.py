@@ -21,6 +21,7 @@ from hgd.algorithms import (
 from hgd.errors import ConfigError, DataError
 from hgd.experts.human import HumanConfig
 from hgd.novice.ensemble import Ensemble
+from hgd.world.config import WorldConfig
 from hgd.protocol import (
     Epoch,
     ExpertSetup,
@@ -82,9 +83,9 @@ def test_seed_data_is_expert_only_epoch_zero(tiny_seed_data: Records, tiny_seed:
 
 
 def test_first_novice_is_trained_on_d_bc_with_its_own_seed(tiny_novice: Ensemble, tiny_seed_data: Records,
-                                                            tiny_ensemble, tiny_seed: int):
+                                                            tiny_ensemble, tiny_seed: int, tiny_world):
     assert tiny_novice.config == dataclasses.replace(tiny_ensemble, seed=training_seed(tiny_seed, None, 0))
-    again, report = train_novice(tiny_seed_data, tiny_novice.config)
+    again, report = train_novice(tiny_seed_data, tiny_novice.config, world=tiny_world)
     assert again.to_bytes() == tiny_novice.to_bytes()  # train_novice is deterministic given the seed
     assert report.n_train + report.n_val == tiny_seed_data.n_labels
 
@@ -117,7 +118,7 @@ def test_run_epoch_aggregates_the_labelled_rollout_and_trains_with_the_epochs_se
     # N_{i+1}: the ensemble config with the epoch's seed, fitted on D
     assert result.novice.config == dataclasses.replace(tiny["ensemble"], seed=training_seed(tiny["seed"], name, epoch))
     assert result.novice.config.seed != tiny_novice.config.seed
-    again, _ = train_novice(result.dataset, result.novice.config)
+    again, _ = train_novice(result.dataset, result.novice.config, world=tiny["world"])
     assert again.to_bytes() == result.novice.to_bytes()
     assert result.report.n_train + result.report.n_val == len(result.dataset)
 
@@ -308,6 +309,6 @@ def test_aggregate_keeps_only_labelled_rows_in_order():
 
 def test_train_novice_refuses_a_dataset_without_labels(tiny_ensemble):
     with pytest.raises(DataError, match="no labelled rows"):
-        train_novice(synthetic_records(5, labelled=np.zeros(5, bool)), tiny_ensemble)
+        train_novice(synthetic_records(5, labelled=np.zeros(5, bool)), tiny_ensemble, world=WorldConfig())
     with pytest.raises(DataError, match="no labelled rows"):
-        train_novice(Records.empty(), tiny_ensemble)
+        train_novice(Records.empty(), tiny_ensemble, world=WorldConfig())

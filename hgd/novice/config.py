@@ -149,6 +149,23 @@ def input_scale(obs_std: np.ndarray) -> np.ndarray:
     return np.where(std > np.float32(STD_FLOOR), 1.0 / std.astype(np.float64), 0.0)
 
 
+def range_scale(obs_range: object, obs_dim: int) -> np.ndarray:
+    """The std an ensemble stores for inputs scaled by their physical range (Ensemble.fit's obs_range):
+    half of high - low per feature, float32 (obs_dim,). DataError naming obs_range unless it is a pair
+    (low, high) of finite (obs_dim,) arrays with high - low above 2 * STD_FLOOR everywhere."""
+    try:
+        low, high = (np.asarray(v, dtype=np.float64) for v in obs_range)  # type: ignore[union-attr]
+    except (TypeError, ValueError):
+        raise DataError(f"obs_range must be a pair (low, high) of arrays, got {obs_range!r}") from None
+    if low.shape != (obs_dim,) or high.shape != (obs_dim,):
+        raise DataError(f"obs_range: low and high must have shape ({obs_dim},), got {low.shape} and {high.shape}")
+    half = (high - low) / 2
+    if not (np.isfinite(half).all() and (half > STD_FLOOR).all()):
+        raise DataError(f"obs_range: every feature needs finite low < high (by more than {2 * STD_FLOOR:g}), "
+                        f"got low {low.tolist()}, high {high.tolist()}")
+    return half.astype(np.float32)
+
+
 def normaliser(name: str, array: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per-column mean and population std (floored at STD_FLOOR), as float32."""
     mean = array.mean(axis=0).astype(np.float32)

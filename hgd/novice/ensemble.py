@@ -198,14 +198,21 @@ class Ensemble:
         actions: np.ndarray,
         config: EnsembleConfig,
         progress: Callable[[int, float], None] | None = None,
+        *,
+        obs_range: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> tuple[Ensemble, TrainingReport]:
         """Train an ensemble on rows (observations[i], actions[i]).
 
         observations: (N, obs_dim), actions: (N, act_dim), finite numbers; obs_dim and
         act_dim are taken from them. A random validation_fraction of the rows is held
-        out (shared by all members); observations and actions are normalised by the
-        mean and std of the training rows, and an observation feature whose std is at the
-        STD_FLOOR (1e-3, in its own units) is not read (config.input_scale). Every member is initialised differently
+        out (shared by all members); actions are normalised by the mean and std of the
+        training rows. Observations are centred on the training rows' mean and, with
+        `obs_range` = (low, high) per feature (its physical range: the protocol passes
+        hgd.world.observation.feature_ranges), divided by half of high - low, so no feature's
+        scale depends on how much it varied in the data, and a feature constant in the data
+        reaches the network as exactly 0 (its first-layer weights get no gradient and keep their
+        small initial values); without obs_range, by the training rows' std, and a feature whose
+        std is at the STD_FLOOR (1e-3, in its own units) is not read (config.input_scale). Every member is initialised differently
         and, with config.bootstrap, trains on its own bootstrap resample; all are
         stepped together by Adam on the sum over members of each member's MSE in
         normalised action units. After each epoch `progress(epoch, mean validation
@@ -214,12 +221,12 @@ class Ensemble:
         all have stopped or after config.max_epochs.
 
         Deterministic: the same data, config and seed give bit-identical weights.
-        Raises DataError (naming the array, and the first non-finite row) or
+        Raises DataError (naming the array, and the first non-finite row, or obs_range) or
         ConfigError before any training.
         """
         from hgd.novice.training import fit_arrays  # torch is imported only to train
 
-        weights, biases, normalisation, report = fit_arrays(observations, actions, config, progress)
+        weights, biases, normalisation, report = fit_arrays(observations, actions, config, progress, obs_range)
         return cls(weights, biases, config=config, **normalisation), report
 
     # ------------------------------------------------------------------ inference

@@ -20,6 +20,7 @@ from hgd.novice.config import (
     as_2d_float,
     input_scale,
     normaliser,
+    range_scale,
 )
 
 # Rows per validation chunk during training, to bound memory on large datasets.
@@ -99,16 +100,18 @@ def fit_arrays(
     actions: object,
     config: EnsembleConfig,
     progress: Callable[[int, float], None] | None,
+    obs_range: object = None,
 ) -> tuple[list[np.ndarray], list[np.ndarray], dict[str, np.ndarray], TrainingReport]:
     """Ensemble.fit's training (see its docstring): (weights, biases, normalisation, report),
     the arrays in the shapes and with the keys of the Ensemble constructor's arguments."""
     start = time.perf_counter()
     obs, act, n_val = _checked_training_data(observations, actions, config, progress)
+    obs_scale = None if obs_range is None else range_scale(obs_range, obs.shape[1])
     # One seed sequence feeds both generators, so nothing depends on global RNG state.
     numpy_seq, torch_seq = np.random.SeedSequence(config.seed).spawn(2)
     rng = np.random.default_rng(numpy_seq)
     generator = torch.Generator().manual_seed(int(torch_seq.generate_state(1, np.uint64)[0] >> 1))
-    data = _Split(obs, act, n_val, rng)
+    data = _Split(obs, act, n_val, rng, obs_scale)
     if config.bootstrap:
         member_rows = rng.integers(0, data.n_train, size=(config.members, data.n_train))
     else:
@@ -135,12 +138,16 @@ def fit_arrays(
 
 class _Split:
     """The training and validation rows, normalised by the training split's statistics only (so
-    validation stays held out), as float32 tensors."""
+    validation stays held out), as float32 tensors; the observations' scale is `obs_scale` (their
+    physical half ranges) where given, else their spread on the training split."""
 
-    def __init__(self, obs: np.ndarray, act: np.ndarray, n_val: int, rng: np.random.Generator) -> None:
+    def __init__(self, obs: np.ndarray, act: np.ndarray, n_val: int, rng: np.random.Generator,
+                 obs_scale: np.ndarray | None = None) -> None:
         perm = rng.permutation(obs.shape[0])
         val_rows, train_rows = perm[:n_val], perm[n_val:]
         obs_mean, obs_std = normaliser("observations", obs[train_rows])
+        if obs_scale is not None:
+            obs_std = obs_scale
         act_mean, act_std = normaliser("actions", act[train_rows])
         obs_scale, act_scale = input_scale(obs_std), 1.0 / act_std.astype(np.float64)
 

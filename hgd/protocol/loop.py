@@ -50,7 +50,7 @@ def run_epoch(
                                 dataset=dataset, history=history, start_set=start_set)
     dataset = aggregate([dataset, rollout])
     config = dataclasses.replace(ensemble, seed=training_seed(seed, method.name, epoch))
-    trained, report = train_novice(dataset, config)
+    trained, report = train_novice(dataset, config, world=world)
     return Epoch(rollout, dataset, trained, report)
 
 

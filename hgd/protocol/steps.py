@@ -22,6 +22,7 @@ from hgd.experts.scripted import ScriptedExpert
 from hgd.novice.ensemble import Ensemble, EnsembleConfig, TrainingReport
 from hgd.protocol.config import ExpertSetup, MethodSetup
 from hgd.world.config import WorldConfig
+from hgd.world.observation import feature_ranges
 from hgd.world.sim import WeaveSim
 
 Progress = Callable[[int, int], None]
@@ -89,10 +90,13 @@ def aggregate(parts: Sequence[Records]) -> Records:
 
 
 def train_novice(
-    dataset: Records, config: EnsembleConfig, progress: Callable[[int, float], None] | None = None
+    dataset: Records, config: EnsembleConfig, progress: Callable[[int, float], None] | None = None, *,
+    world: WorldConfig,
 ) -> tuple[Ensemble, TrainingReport]:
+    """N <- fit on D's labelled rows, each observation feature scaled by its physical range in `world`
+    (hgd.world.observation.feature_ranges; Ensemble.fit's obs_range), not by its spread in D."""
     observations, labels = dataset.training_arrays()
-    return Ensemble.fit(observations, labels, config, progress=progress)
+    return Ensemble.fit(observations, labels, config, progress=progress, obs_range=feature_ranges(world))
 
 
 def training_seed(seed: int, method: str | None, epoch: int) -> int:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -38,6 +39,26 @@ def observe(states: np.ndarray, layout: Layout) -> np.ndarray:
         idx = np.searchsorted(xs, key, side="right")
         out[:, 5 + lane] = _gap(xs[np.minimum(idx, xs.size - 1)], idx < xs.size, front, config)
     return out
+
+
+def feature_ranges(config: WorldConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) of each observation feature, float64 (OBS_DIM,) each: its physical range in the
+    world `config` describes, known before any data (the novice's input scale, hgd.novice: the half
+    range; issue 23: a scale from the data's spread read a feature that barely varied in D as tens of
+    standard deviations at a test start).
+
+      y                 [-half_width, half_width]: the road, edge to edge (m)
+      theta             [-pi/2, pi/2]: every heading of a car driving along the road (rad)
+      speed             [0, max_speed]: the speed commands' range (m/s)
+      l_left, l_right   [0, lane_width]: the centre within its lane (m)
+      d_left, d_right   [-(ego_length + obstacle_length), sensor_range]: from a car alongside to
+                        nothing within the sensor's range (m)
+    """
+    alongside = -(config.ego_length + config.obstacle_length)
+    low = np.array([-config.half_width, -math.pi / 2, 0.0, 0.0, 0.0, alongside, alongside])
+    high = np.array([config.half_width, math.pi / 2, config.max_speed, config.lane_width, config.lane_width,
+                     config.sensor_range, config.sensor_range])
+    return low, high
 
 
 def observe_each(states: np.ndarray, lanes: Sequence[tuple[np.ndarray, np.ndarray]], config: WorldConfig) -> np.ndarray:
