@@ -26,6 +26,7 @@ from hgd.algorithms.methods import ALL_METHODS, REGISTRY
 from hgd.algorithms.schedules import SCHEDULES, make_schedule
 from hgd.errors import ConfigError
 from hgd.evaluation.config import EvalConfig
+from hgd.evaluation.starts import check_start_set
 from hgd.experts.gate import GateConfig
 from hgd.experts.human import HumanConfig
 from hgd.experts.scripted import ExpertConfig
@@ -195,22 +196,11 @@ def validate(cfg: DictConfig | dict) -> DictConfig:
     if unset:
         raise ConfigError(f"config key(s) {', '.join(unset)} must be set (conf/ sets them; hgd has no default)")
     world(merged), expert_setup(merged), session(merged), ensemble(merged), protocol(merged), evaluation(merged)
-    starts_in_world(world(merged), evaluation(merged))
+    check_start_set(world(merged), evaluation(merged))
     for name in ALL_METHODS:
         method_setup(merged, name)
     method_setup(merged)
     return merged
-
-
-def starts_in_world(w: WorldConfig, ev: EvalConfig) -> None:
-    """The set S the evaluation draws its starts from (hgd.evaluation.safety) must hold states a
-    reset accepts: on the road, at most max_speed (EvalConfig's own range keeps the heading within
-    [-pi, pi])."""
-    if ev.safety_y_range > w.half_width:
-        raise ConfigError(f"eval.safety_y_range {ev.safety_y_range} reaches off the road (its edges are at "
-                          f"|y| = {w.half_width:g} m for env.lane_width {w.lane_width})")
-    if ev.safety_speed_max > w.max_speed:
-        raise ConfigError(f"eval.safety_speed_max {ev.safety_speed_max} exceeds env.max_speed {w.max_speed}")
 
 
 def _preset_choice(overrides: list[str]) -> list[str]:

@@ -283,14 +283,19 @@ def test_a_bound_in_a_section_is_named_by_its_full_key_through_compose():
 @pytest.mark.parametrize(
     ("override", "named"),
     [
-        ("eval.safety_y_range=4", "eval.safety_y_range 4.0 reaches off the road"),
+        ("eval.safety_y_range=4", "eval.safety_y_range 4.0 puts the car off the road"),
+        ("eval.safety_y_range=2.5", "eval.safety_y_range 2.5 puts the car off the road"),
+        ("env.road_length=60", "S is empty"),
+        ("env.lane_width=1.6 env.ego_width=1.6 env.obstacle_width=1.6 env.obstacle_spacing=10 env.obstacle_jitter=0 "
+         "env.obstacle_length=3 env.ego_length=3", "leave no passable gap"),
         ("eval.safety_speed_max=12", "eval.safety_speed_max 12.0 exceeds env.max_speed"),
         ("eval.safety_heading_deg=200", r"eval.safety_heading_deg must lie in \(0, 180\], got 200.0"),
     ],
 )
 def test_evaluation_starts_the_world_would_refuse_are_refused_before_any_work(override, named):
+    """Among them (issue 23) a world whose S is empty and one whose cars leave no passable gap."""
     with pytest.raises(ConfigError, match=named):
-        C.compose([override])
+        C.compose(override.split())
 
 
 # --------------------------------------------------------------------------

@@ -482,6 +482,21 @@ def test_bad_world_config_names_field(kwargs, field):
         WorldConfig(**kwargs)
 
 
+def test_a_world_whose_cars_leave_no_passable_gap_is_refused():
+    """Cars 1.6 m wide on 1.6 m lanes: between two cars in the two lanes the 1.6 m ego moves 1.6 m
+    sideways. At the steering limit 0.5 rad its centre turns on R = 1.4 / sin(atan(1.4 tan 0.5 / 2.65))
+    = 5.05 m, and an S of two arcs covers 2R (1 - sqrt(1 - (s / 2R)^2)) sideways in s metres: 0.83 m in
+    the s = 10 - 0 - 3 - 3 = 4 m between cars 10 m apart, 1.74 m in the 7 m between cars 13 m apart."""
+    narrow = {"lane_width": 1.6, "ego_width": 1.6, "obstacle_width": 1.6, "obstacle_jitter": 0.0,
+              "obstacle_length": 3.0, "ego_length": 3.0}
+    radius = 1.4 / math.sin(math.atan(1.4 * math.tan(0.5) / 2.65))
+    assert 2 * radius * (1 - math.sqrt(1 - (4 / (2 * radius)) ** 2)) == pytest.approx(0.826, abs=1e-3)
+    with pytest.raises(ConfigError, match=r"no passable gap.*1\.6 m sideways.*within 4 m.*at most 0\.826 m"):
+        WorldConfig(**narrow, obstacle_spacing=10.0)
+    WorldConfig(**narrow, obstacle_spacing=13.0)  # 1.74 m > 1.6 m: passable
+    WorldConfig(lane_width=3.5, obstacle_spacing=8.0, obstacle_jitter=0.0)  # no sideways move needed at all
+
+
 def test_config_error_is_value_error_and_from_mapping_names_typo():
     with pytest.raises(ValueError, match="lane_widht"):
         from_mapping(WorldConfig, {"lane_widht": 3}, "world")

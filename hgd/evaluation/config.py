@@ -56,9 +56,10 @@ class EvalConfig:
     # safety inside / outside the estimated permitted set (Table I)
     safety_samples: int = number(100, 1, 100_000)  # [1, 100,000] initialisations in each of P-hat and P-hat'
     safety_horizon_s: float = number(20.0, 0, 3600, low_open=True)  # s, (0, 3600]: novice rollout length from each
-    # |y| bound of S (m), (0, 20]: the widest road's half width (and at most this road's, pipeline.config);
-    # the paper's 6 m road is 12 m wide, ours 6 m
-    safety_y_range: float = number(2.25, 0, 20, low_open=True)
+    # |y| bound of S (m), (0, 20], and with the car's body on the road (hgd.evaluation.starts.check_start_set);
+    # None: from the road's geometry, the car on the road: env.lane_width - env.ego_width / 2 (2.25 m on our
+    # 6 m road; the paper's [-6, 6] m is on a 12 m road): hgd.evaluation.starts.y_range
+    safety_y_range: float | None = number(None, 0, 20, low_open=True)
     safety_heading_deg: float = number(15.0, 0, 180, low_open=True)  # deg, (0, 180]: |theta| bound of S
     safety_speed_min: float = number(4.0, 0, 100, low_open=True)  # m/s, (0, 100], and <= safety_speed_max
     safety_speed_max: float = number(5.0, 0, 100, low_open=True)  # m/s, (0, 100], and <= env.max_speed

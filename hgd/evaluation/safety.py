@@ -6,7 +6,7 @@ from each; the paper finds collision and departure rates 12x and 20x higher, and
 departures 2.3x longer, when it starts in P̂'.
 
 S (with EvalConfig's settings; x is the road coordinate, the road is random):
-    |y| <= safety_y_range,  |theta| <= safety_heading_deg,
+    |y| <= y_range (safety_y_range; unset: the car's body on the road),  |theta| <= safety_heading_deg,
     speed in [safety_speed_min, safety_speed_max],
     min(d_left, d_right) in [0, safety_obstacle_distance)   (gaps as hgd.world.observe reads them),
 and the ego's box does not already overlap an obstacle.
@@ -16,8 +16,8 @@ roads (and ours): consecutive obstacles are at least spacing - jitter = 25 m apa
 both lanes never have an obstacle within 8 m ahead at once. We read it as "an obstacle
 within safety_obstacle_distance ahead in either lane": the nearer leading gap is in
 [0, d), so no obstacle is alongside (a negative gap) and one is close ahead.
-The paper's y range is [-6, 6] m on a wider road; our default 2.25 m keeps the ego's body
-on our 6 m road. The same S gives the test drives their starts (eval.starts=random,
+The paper's y range is [-6, 6] m on a wider road; ours follows the road (2.25 m keeps the
+ego's body on our 6 m road). The same S gives the test drives their starts (eval.starts=random,
 hgd.evaluation.driving.random_start).
 """
 
@@ -33,7 +33,7 @@ from hgd.algorithms.rollout import Episode
 from hgd.errors import ConfigError
 from hgd.evaluation.config import EvalConfig
 from hgd.evaluation.driving import drive_episodes, empty_summary, road, summarise
-from hgd.evaluation.starts import in_s
+from hgd.evaluation.starts import in_s, y_range
 from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout
 from hgd.world.observation import observe
@@ -96,7 +96,7 @@ def sample_initialisations(
 
     Batch b (b = 0, 1, ...) uses rng = default_rng(SeedSequence([seed, b])): a road seed
     uniform in [0, 2**31) (a fresh random road per batch), then batch_size candidates
-    uniform on x in [0, road_length), y in ±safety_y_range, theta in ±safety_heading_deg,
+    uniform on x in [0, road_length), y in ±y_range, theta in ±safety_heading_deg,
     speed in [safety_speed_min, safety_speed_max]. Candidates outside S (in_s) are
     rejected; the rest get their doubt in one batched novice.doubt(observe(...)) call and
     go to `inside` (doubt <= tau) or `outside` (doubt > tau), in draw order. So that no group
@@ -116,7 +116,7 @@ def sample_initialisations(
             raise ConfigError(f"{name} must be a positive integer, got {value!r}")
     if not isinstance(tau, (int, float, np.floating)) or not math.isfinite(tau) or tau < 0:
         raise ConfigError(f"tau must be a finite number >= 0, got {tau!r}")
-    heading = math.radians(config.safety_heading_deg)
+    heading, lateral = math.radians(config.safety_heading_deg), y_range(world, config)
     per_road = -(-int(n_each) // int(config.safety_roads))  # ceil(n_each / safety_roads)
     found: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {g: [] for g in GROUPS}
     counts = dict.fromkeys(GROUPS, 0)
@@ -127,7 +127,7 @@ def sample_initialisations(
         layout = road(world, road_seed)
         states = np.column_stack([
             rng.uniform(0.0, world.road_length, batch_size),
-            rng.uniform(-config.safety_y_range, config.safety_y_range, batch_size),
+            rng.uniform(-lateral, lateral, batch_size),
             rng.uniform(-heading, heading, batch_size),
             rng.uniform(config.safety_speed_min, config.safety_speed_max, batch_size),
         ])

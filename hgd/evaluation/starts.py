@@ -1,6 +1,7 @@
 """The paper's set S of conservative initialisations, and the test drives' random starts in it.
 
-S (paper Sec. IV-C) on a layout: |y| <= eval.safety_y_range, |theta| <= eval.safety_heading_deg,
+S (paper Sec. IV-C) on a layout: |y| <= y_range (eval.safety_y_range, by default the car's body on the
+road: half its width inside either edge), |theta| <= eval.safety_heading_deg,
 speed in [eval.safety_speed_min, eval.safety_speed_max], the nearer leading gap (the observation's
 d_left, d_right) in [0, eval.safety_obstacle_distance), not overlapping an obstacle (see
 hgd.evaluation.safety for why the paper's max(d_l, d_r) is read as the nearer gap).
@@ -14,7 +15,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from hgd.algorithms.rollout import Episode, derive_seed
-from hgd.errors import DataError
+from hgd.errors import ConfigError, DataError
 from hgd.evaluation.config import EvalConfig
 from hgd.experts.scripted import ScriptedExpert
 from hgd.world.config import WorldConfig
@@ -26,13 +27,41 @@ Pose = tuple[float, float, float, float]
 START_STREAM = 1  # a layout's random start is drawn from SeedSequence([road_seed, START_STREAM])
 
 
+def y_range(world: WorldConfig, config: EvalConfig) -> float:
+    """S's |y| bound (m): eval.safety_y_range, or where unset (None) the road's: the car's body on the
+    road, half_width - ego_width / 2."""
+    return world.half_width - world.ego_width / 2 if config.safety_y_range is None else float(config.safety_y_range)
+
+
+def check_start_set(world: WorldConfig, config: EvalConfig) -> None:
+    """ConfigError naming the keys unless S holds states a reset accepts and that exist on the world's roads:
+    |y| within y_range keeps the car's body on the road, the speeds at most env.max_speed, an obstacle to start
+    near (S requires one within eval.safety_obstacle_distance ahead), and the start region
+    [env.ego_start_x, env.first_obstacle_x + env.obstacle_spacing] not empty (EvalConfig's own ranges keep the
+    heading and speed intervals non-empty)."""
+    body = world.half_width - world.ego_width / 2
+    if y_range(world, config) > body + 1e-12:
+        raise ConfigError(f"eval.safety_y_range {config.safety_y_range} puts the car off the road: its body stays on "
+                          f"it for |y| <= {body:g} m (env.lane_width {world.lane_width}, env.ego_width {world.ego_width}); "
+                          "leave it unset (null) to follow the road")
+    if config.safety_speed_max > world.max_speed:
+        raise ConfigError(f"eval.safety_speed_max {config.safety_speed_max} exceeds env.max_speed {world.max_speed}")
+    if world.first_obstacle_x > world.road_length - world.end_clearance:
+        raise ConfigError(f"S is empty: it needs an obstacle within eval.safety_obstacle_distance ahead, and the "
+                          f"roads have none (env.first_obstacle_x {world.first_obstacle_x} lies beyond env.road_length "
+                          f"{world.road_length} - env.end_clearance {world.end_clearance})")
+    if world.ego_start_x > world.first_obstacle_x + world.obstacle_spacing:
+        raise ConfigError(f"S's start region is empty: env.ego_start_x {world.ego_start_x} lies beyond "
+                          f"env.first_obstacle_x + env.obstacle_spacing = {world.first_obstacle_x + world.obstacle_spacing}")
+
+
 def in_s(states: np.ndarray, layout: Layout, config: EvalConfig) -> np.ndarray:
     """Membership of states (B, 4) in S on `layout` (module docstring), as (B,) bools."""
     states = np.asarray(states, dtype=np.float64).reshape(-1, 4)
     obs = observe(states, layout)
     nearest = np.minimum(obs[:, 5], obs[:, 6]).astype(np.float64)
     ok = (
-        (np.abs(states[:, 1]) <= config.safety_y_range)
+        (np.abs(states[:, 1]) <= y_range(layout.config, config))
         & (np.abs(states[:, 2]) <= math.radians(config.safety_heading_deg))
         & (states[:, 3] >= config.safety_speed_min)
         & (states[:, 3] <= config.safety_speed_max)
@@ -51,17 +80,17 @@ def random_start(world: WorldConfig, layout: Layout, road_seed: int, config: Eva
     expert can recover from, a pure function of (road_seed, world, eval settings): with rng =
     default_rng(SeedSequence([road_seed, START_STREAM])), batches of 64 candidates uniform on x in
     [ego_start_x, first_obstacle_x + obstacle_spacing] (behind one of the first obstacles, so the
-    drive covers nearly the whole road), |y| <= safety_y_range, |theta| <= safety_heading_deg, speed
+    drive covers nearly the whole road), |y| <= y_range, |theta| <= safety_heading_deg, speed
     in [safety_speed_min, safety_speed_max]; the first candidate in S that `recoverable` accepts is
     taken. S holds states a car length behind a stationary car at 4-5 m/s, from which no driver
     can avoid a collision or must stop for good; a test drive from there measures the start, not
     the policy, so those starts are left out (eval.start_check_s = 0 keeps every state of S)."""
     rng = np.random.default_rng(np.random.SeedSequence([int(road_seed), START_STREAM]))
-    heading = math.radians(config.safety_heading_deg)
+    heading, lateral = math.radians(config.safety_heading_deg), y_range(world, config)
     for _ in range(1000):
         states = np.column_stack([
             rng.uniform(world.ego_start_x, world.first_obstacle_x + world.obstacle_spacing, 64),
-            rng.uniform(-config.safety_y_range, config.safety_y_range, 64),
+            rng.uniform(-lateral, lateral, 64),
             rng.uniform(-heading, heading, 64),
             rng.uniform(config.safety_speed_min, config.safety_speed_max, 64),
         ])

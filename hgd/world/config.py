@@ -119,6 +119,27 @@ class WorldConfig:
             )
         if self.ego_start_x >= self.road_length:
             raise ConfigError(f"env.ego_start_x {self.ego_start_x} is beyond env.road_length {self.road_length}")
+        self._refuse_impassable()
+
+    def _refuse_impassable(self) -> None:
+        """Cars must leave a passable gap: two successive obstacles in the two lanes (at least spacing - jitter
+        apart) make the ego move sideways by obstacle_width + ego_width - lane_width (when positive) in the
+        stretch where it overlaps neither lengthwise, spacing - jitter - obstacle_length - ego_length; at the
+        steering limit its centre turns on radius R = rear_axle / sin(beta_max), and an S of two arcs covers
+        at most 2R (1 - sqrt(1 - (s / 2R)^2)) sideways in s metres (any distance once s >= 2R). A necessary
+        condition: the body's turning is left out."""
+        sideways = self.obstacle_width + self.ego_width - self.lane_width
+        if sideways <= 0:
+            return
+        stretch = self.obstacle_spacing - self.obstacle_jitter - self.obstacle_length - self.ego_length
+        radius = self.rear_axle / math.sin(math.atan(self.rear_axle * math.tan(self.max_steering) / self.wheelbase))
+        reach = math.inf if stretch >= 2 * radius else 2 * radius * (1 - math.sqrt(1 - (stretch / (2 * radius)) ** 2))
+        if sideways > reach:
+            raise ConfigError(
+                f"the obstacles leave no passable gap: between two cars in the two lanes the ego must move {sideways:g} m "
+                f"sideways (env.obstacle_width + env.ego_width - env.lane_width) within {stretch:g} m (env.obstacle_spacing "
+                f"- env.obstacle_jitter - env.obstacle_length - env.ego_length), and at env.max_steering "
+                f"{self.max_steering} it covers at most {reach:.3g} m there")
 
     # derived geometry
     @property
