@@ -14,7 +14,7 @@ The episodes (which roads, starts and step caps) are hgd.evaluation.episodes' (r
 the same for every policy, training seed and the expert's reference drives.
 
 Summaries (`summarise`) pool a set of drives: counts, per-metre rates, stalls, metres,
-mean speed and progress (see `summarise` for the definitions).
+mean speed, progress and the share of time on the lane line (see `summarise` for the definitions).
 """
 
 from __future__ import annotations
@@ -187,6 +187,17 @@ def events(records: Records, world: WorldConfig, config: EvalConfig) -> EventSum
                          stall_time_s=config.stall_time_s)
 
 
+def on_lane_line(records: Records, world: WorldConfig) -> np.ndarray:
+    """(T,) bools: at step t the car straddles the lane line (y = 0) with no car beside it -- its body's
+    lateral extent (ego_width |cos theta| + ego_length |sin theta|) / 2 about y covers the line, and no
+    obstacle is alongside (the observation's d_left and d_right both >= 0: a car beside reads negative).
+    Where the cars in the two lanes leave a gap wider than the ego, driving along the line never hits
+    anything (issue 23: BC spent 95.8 % of its test steps there in such a world, the expert 2.4 %)."""
+    y, theta = records.state[:, 1], records.state[:, 2]
+    half = (world.ego_width * np.abs(np.cos(theta)) + world.ego_length * np.abs(np.sin(theta))) / 2
+    return (np.abs(y) < half) & (np.minimum(records.obs[:, 5], records.obs[:, 6]) >= 0)
+
+
 def _progress(drive: Records, episode: Episode, world: WorldConfig) -> tuple[float, float]:
     """(metres of road covered, nominal metres) of one drive: the nominal distance is from the
     start x to the road's end (x = road_length - ego_length, where the env ends a drive), or, for
@@ -211,7 +222,8 @@ def summarise(records: Records, world: WorldConfig, config: EvalConfig, episodes
     run, NaN if none); metres; samples (steps); mean_speed (metres / seconds driven);
     progress = sum of metres of road covered / sum of nominal metres over the drives (see
     `_progress`: 1 = every drive reached the end of its road or covered its capped horizon at
-    the nominal speed; a stopped policy scores ~0).
+    the nominal speed; a stopped policy scores ~0); lane_line_share = the share of the steps (of
+    driving time) on the lane line with no car beside (`on_lane_line`), NaN for no step.
     """
     s = events(records, world, config)
     covered = nominal = 0.0
@@ -226,18 +238,20 @@ def summarise(records: Records, world: WorldConfig, config: EvalConfig, episodes
         "metres": float(s.metres), "samples": int(s.steps),
         "mean_speed": s.metres / s.duration_s if s.duration_s > 0 else math.nan,
         "progress": covered / nominal if nominal > 0 else math.nan,
+        "lane_line_share": int(on_lane_line(records, world).sum()) / s.steps if s.steps else math.nan,
     }
 
 
 #: per_start's keys: per test start, the counts and metres `summarise` pools
-PER_START = ("collisions", "departures", "stalls", "metres", "samples", "covered", "nominal")
+PER_START = ("collisions", "departures", "stalls", "metres", "samples", "covered", "nominal", "lane_line")
 
 
 def per_start(records: Records, world: WorldConfig, config: EvalConfig, episodes: Sequence[Episode]
               ) -> dict[str, list]:
     """Per test start (episode j, in order): {key: [value of start j]} for each key of PER_START --
     its collisions, departures, stalls (`events` of its drive alone), metres, samples (steps), and
-    covered and nominal metres (`_progress`). Summed over the starts, they give `summarise`'s counts,
+    covered and nominal metres (`_progress`), and its steps on the lane line (`on_lane_line`). Summed over
+    the starts, they give `summarise`'s counts,
     metres and samples (a stall is a drive's own, so the sum is the pooled count), and its rates
     as sums' ratios; the bootstrap over starts (hgd.evaluation.stats.nested_bootstrap) resamples them."""
     out: dict[str, list] = {k: [] for k in PER_START}
@@ -245,7 +259,7 @@ def per_start(records: Records, world: WorldConfig, config: EvalConfig, episodes
         s = events(drive, world, config)
         covered, nominal = _progress(drive, episodes[int(drive.rollout[0])], world)
         for key, value in zip(PER_START, (int(s.collisions), int(s.departures), int(s.stalls), float(s.metres),
-                                          int(s.steps), covered, nominal)):
+                                          int(s.steps), covered, nominal, int(on_lane_line(drive, world).sum()))):
             out[key].append(value)
     return out
 
@@ -254,7 +268,7 @@ def empty_summary() -> dict[str, Any]:
     """`summarise`'s keys for no drive at all: counts 0, rates and means NaN."""
     counts = ("collisions", "departures", "stalls", "samples")
     keys = ("collision_rate", "departure_rate", "departure_duration_s", "stall_rate", "stalls_per_minute", "mean_speed",
-            "progress")
+            "progress", "lane_line_share")
     return {**dict.fromkeys(counts, 0), **dict.fromkeys(keys, math.nan), "metres": 0.0}
 
 
