@@ -48,11 +48,11 @@ expert:
     standoff: 1.5
     lateral_margin: 0.3
   gate:
-    edge_margin: 0.2
+    edge_margin: null
     edge_horizon: 1.0
-    max_heading: 0.4
-    ttc: 2.5
-    lateral_margin: 0.2
+    max_heading: null
+    ttc: null
+    lateral_margin: null
     return_ttc: 4.0
     return_edge_margin: 0.5
     return_heading: 0.1
@@ -133,7 +133,7 @@ eval:
   stall_time_s: 5.0
   safety_samples: 100
   safety_horizon_s: 20.0
-  safety_y_range: 2.25
+  safety_y_range: null
   safety_heading_deg: 15.0
   safety_speed_min: 4.0
   safety_speed_max: 5.0

@@ -27,11 +27,12 @@ from omegaconf import DictConfig, OmegaConf
 
 from hgd.algorithms.records import Records
 from hgd.errors import ConfigError, HgdError
+from hgd.experts.gate import GateConfig
 from hgd.novice.ensemble import Ensemble
 from pipeline.atomic import commit, staged, write_json
 from pipeline.config import DVC_FILE, ROOT, load_params
 from pipeline.layout import Layout
-from pipeline.readers import read_novice, read_records, read_tau
+from pipeline.readers import read_novice, read_permitted, read_records, read_tau
 from pipeline.stages import made_by, plan
 from pipeline.workers import run_all
 
@@ -67,6 +68,10 @@ class StageContext:
     def novice(self, method: str | None, epoch: int) -> Ensemble:
         """N_{epoch+1} of `method` (epoch 0: N_1)."""
         return read_novice(self.layout.novice(method, epoch), made_by("novices", method, epoch))
+
+    def gate(self) -> GateConfig:
+        """The human gate's settings with P fitted to this seed's expert (stage permitted)."""
+        return read_permitted(self.layout.permitted(), made_by("permitted"))[0]
 
     def rollout(self, method: str, epoch: int) -> Records:
         """D_i and I_i: every step of `method`'s rollouts in `epoch`."""

@@ -35,6 +35,11 @@ class Layout:
         """N_{epoch+1}, trained on datasets_dir(method, epoch) (epoch 0: N_1, shared)."""
         return self.root / "seed" / "novices" if epoch == 0 else self.epoch_dir(method, epoch) / "novices"
 
+    @property
+    def permitted_dir(self) -> Path:
+        """P's limits fitted to the expert's driving on D_BC (shared by every method)."""
+        return self.root / "seed" / "permitted"
+
     def rollouts_dir(self, method: str, epoch: int) -> Path:
         return self.epoch_dir(method, epoch) / "rollouts"
 
@@ -71,6 +76,9 @@ class Layout:
 
     def novice(self, method: str | None, epoch: int) -> Path:
         return self._own(self.novices_dir(method, epoch), ".safetensors")
+
+    def permitted(self) -> Path:
+        return self._own(self.permitted_dir, ".json")
 
     def rollout(self, method: str, epoch: int) -> Path:
         return self._own(self.rollouts_dir(method, epoch), ".npz")

@@ -14,7 +14,9 @@ import numpy as np
 
 from hgd.algorithms.records import Records
 from hgd.errors import DataError, HgdError
+from hgd.experts.gate import GateConfig
 from hgd.novice.ensemble import Ensemble
+from hgd.validate import from_mapping
 from hgd.world.geometry import OBS_DIM
 
 
@@ -112,6 +114,22 @@ def read_tau(path: Path, made_by: str = "threshold") -> float | None:
 
     data = read_json(path, made_by, types={"tau": (float, type(None))}, check=check)
     return None if data["tau"] is None else float(data["tau"])
+
+
+def read_permitted(path: Path, made_by: str = "permitted") -> tuple[GateConfig, dict]:
+    """The permitted stage's file: (the fitted gate settings, every limit a number; the file's content)."""
+    def check(data: dict) -> str | None:
+        if not 0 <= data["expert_outside_p"] <= 1:
+            return f"expert_outside_p must be a share in [0, 1], got {data['expert_outside_p']!r}"
+        try:
+            gate = from_mapping(GateConfig, data["gate"], "gate")
+        except HgdError as exc:
+            return str(exc)
+        return None if not gate.unset() else f"gate leaves {', '.join(gate.unset())} unfitted"
+
+    data = read_json(path, made_by, types={"gate": dict, "fitted": list, "expert_outside_p": float, "steps": int,
+                                           "outside": int, "max_abs_heading": float}, check=check)
+    return from_mapping(GateConfig, data["gate"], "gate"), data
 
 
 def read_npz(path: Path, made_by: str, build: Callable[[Any], Any]) -> Any:

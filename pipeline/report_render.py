@@ -17,7 +17,7 @@ from pipeline.report_summary import first_screen
 
 FINAL_COLUMNS = (("collisions", "# collisions"), ("collision_rate", "collisions /m"), ("departures", "# departures"),
                  ("departure_rate", "departures /m"), ("stalls", "# stalls"), ("metres", "metres"),
-                 ("progress", "progress"), ("bhattacharyya", "Bhattacharyya (human)"),
+                 ("progress", "progress"), ("lane_line_share", "lane-line share"), ("bhattacharyya", "Bhattacharyya (human)"),
                  ("bhattacharyya_ideal", "Bhattacharyya (ideal)"))
 TRAINING_COLUMNS = (("labels", "labels"), ("rows", "steps"), ("expert_share", "expert share"), ("takeovers", "takeovers"),
                     ("mean_intervention_s", "mean intervention s"), ("context_switches_per_km", "switches /km"),
@@ -60,7 +60,7 @@ def _opening(results: dict, paper: dict, figures: dict[str, str], cfg: Any) -> l
         "",
         "**Assumptions.** The paper does not give the distribution of its test initialisations; with "
         f"`eval.starts: {cfg.eval.get('starts', 'nominal')}` the learning-curve and test drives start from states drawn "
-        "from its conservative set S (|y| within the road, |θ| ≤ 15°, speed 4–5 m/s, an obstacle within 8 m ahead), "
+        f"from its conservative set S ({_start_set(results)}), "
         "fixed per layout, keeping only starts from which the scripted expert drives "
         f"{cfg.eval.get('start_check_s', 0)} s without a collision, departure or stall (S also holds states a car "
         "length behind a stationary car at 4–5 m/s, from which no driver avoids a crash; a drive from there measures "
@@ -69,7 +69,36 @@ def _opening(results: dict, paper: dict, figures: dict[str, str], cfg: Any) -> l
         "and the fraction of the road completed, so a policy that stops or leaves the road early cannot score a "
         "perfect rate; a stall (speed below eval.stall_speed for eval.stall_time_s) counts like a collision.",
         "",
+        *_permitted(results),
     ]
+
+
+def _start_set(results: dict) -> str:
+    """S's numbers as used (results.json's world.start_set)."""
+    s = (results.get("world") or {}).get("start_set")
+    if not s:
+        return "|y| within the road, |θ| ≤ 15°, speed 4–5 m/s, an obstacle within 8 m ahead"
+    return (f"|y| ≤ {s['y_range']:g} m, from {s['y_range_from']}; |θ| ≤ {s['heading_deg']:g}°; speed "
+            f"{s['speed'][0]:g}–{s['speed'][1]:g} m/s; an obstacle within {s['obstacle_distance']:g} m ahead")
+
+
+def _permitted(results: dict) -> list[str]:
+    """The permitted set P the simulated person judges by, fitted to the expert (results.json's world)."""
+    w = results.get("world") or {}
+    p, outside = w.get("permitted"), w.get("expert_outside_p")
+    if not p or not outside:
+        return []
+    def limits(key: str, unit: str) -> str:
+        values = sorted({v for v in p[key]["per_seed"] if v is not None})
+        span = f"{values[0]:g}" if len(values) == 1 else f"{values[0]:g}–{values[-1]:g}"
+        return f"{key} {span} {unit}"
+    fitted = ", ".join(p["fitted"]) or "none (all set in the config)"
+    return [f"**The permitted set P** (the simulated person's judgement of safety, HG-DAgger's gate): "
+            f"{limits('max_heading', 'rad')}, {limits('edge_margin', 'm')}, {limits('lateral_margin', 'm')}, "
+            f"{limits('ttc', 's')} over the seeds (fitted: {fitted}; the expert's own |θ| reaches "
+            f"{max(v for v in p['max_abs_heading']['per_seed'] if v is not None):.3f} rad). {p['rule']}. The expert's own "
+            f"D_BC steps outside P: {outside['mean']:.3%} on average (per seed: "
+            f"{', '.join(f'{v:.2%}' for v in outside['per_seed'])}; world.expert_outside_p in results.json).", ""]
 
 
 def _claims(results: dict) -> list[str]:
@@ -92,15 +121,15 @@ def _why_this_condition(cfg: Any) -> list[str]:
     return ["## Where the claims hold, and why this condition", "",
               "The verdicts above are for one condition. `python -m pipeline.study` reruns the protocol (the paper's "
               "three methods, seeds 1–3) under a half-factorial design over the assumptions we had to make — evaluation starts, the "
-              "expert's imperfections, training starts, obstacle spacing, the permitted set's heading limit — and "
+              "expert's imperfections, training starts, obstacle spacing, lane width — and "
               "tabulates the same verdicts per condition in `outputs/study/study.md`. This report's condition is chosen "
               "by a rule, not by which condition favours HG-DAgger: the paper's stated parameters (obstacles every "
               "30 ± 5 m, β₁ = 0.85 decaying by 0.85, |D_BC| = 10,000, 5 epochs of 2,000 labels); where the paper is "
               "silent, the assumption closest to its description — a human expert (the `human` preset: reaction "
               "delay, steering noise, wheel lag, over-correction under shared control), test initialisations drawn "
               "at random from its set S, training rollouts from the env's default lane-centre start (its procedure "
-              "names no other), and a permitted set that contains the expert's own driving (heading limit "
-              f"{cfg.expert.gate.max_heading} rad: the expert's lane changes reach 0.364 rad).", "", *study_section()]
+              "names no other), and a permitted set fitted to the expert's own driving (above: its rule, and its limits "
+              "in this condition).", "", *study_section()]
 
 
 def _driving(results: dict, paper: dict, cfg: Any) -> list[str]:
@@ -113,7 +142,9 @@ def _driving(results: dict, paper: dict, cfg: Any) -> list[str]:
               f"and drawn from S, each drive capped at eval.drive_s = {ev.drive_s:g} s; totals and rates over all of "
               "its drives. The verdicts rest on these drives. [brackets]: 95 % Student-t over training seeds, the "
               "starts held fixed; {braces}: 95 % two-level bootstrap over the seeds and, within each, over its starts. "
-              "The Bhattacharyya distances are the paper drive's (below).", ""]
+              "The Bhattacharyya distances are the paper drive's (below). Lane-line share: the share of the drives' "
+              "time straddling the lane line with no car beside (a measure the paper, on 3 m lanes, did not need: "
+              "where the cars of the two lanes leave a gap wider than the car, driving along the line hits nothing).", ""]
     lines += [table(["method", *(label for k, label in FINAL_COLUMNS if not k.startswith("bhattacharyya"))],
                     [[display_name(m), *(intervals(results["methods"][m]["final"].get(k))
                                          for k, _ in FINAL_COLUMNS if not k.startswith("bhattacharyya"))]

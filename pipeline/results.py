@@ -24,6 +24,12 @@ results.json (the contract outside checks rely on):
                                       unknown, or beyond the cap with seeds_needed_more_than), statement,
                                       numbers (each paired comparison with its verdict, diff, ci90, margin,
                                       p_improvement {mean, ci} and seeds_needed when undecided), sentence
+  world.expert_outside_p              {"mean", "ci", "per_seed", "n"}: the share of the expert's D_BC steps outside
+                                      the permitted set P fitted to it (stage permitted), per training seed
+  world.permitted                     P's limits per seed (max_heading, edge_margin, lateral_margin, ttc, each as
+                                      over seeds), the expert's heading envelope, the limits fitted and the rule
+  world.start_set                     the numbers of S the starts were drawn from: y_range (m, and where it
+                                      came from), heading_deg, speed [min, max], obstacle_distance (m)
   equivalence                         {rule, margins}: the equivalence margins δ the claims used (eval.equivalence_*)
   intervals                           {ci, ci_starts, bootstrap}: what each interval covers, in words
 Intervals: hgd.evaluation.stats -- ci: 95 % Student-t over training seeds with the test starts held
@@ -49,22 +55,26 @@ from hgd.evaluation.stats import (
     ratio_summary,
     seed_summary,
 )
+from hgd.evaluation.starts import y_range
 from hgd.evaluation.verdicts import EQUIVALENCE_RULE
+from hgd.experts.gate import UNFITTED
+from hgd.experts.permitted import RULE as PERMITTED_RULE
 from pipeline import config as C
 from pipeline.layout import Layout
 from pipeline.json_readers import read_compare, read_curve, read_fallback, read_final, read_training
-from pipeline.readers import MissingArtifact, read_json
+from pipeline.readers import MissingArtifact, read_json, read_permitted
 from pipeline.stages import made_by
 
 SAFETY_KEYS = ("collision_rate", "departure_rate", "departure_duration_s")
 SIGNED = ("bhattacharyya_diff",)  # quantities that may be negative (none of the final metrics today)
-FRACTIONS = ("progress", "expert_share", "fallback_share")  # intervals clipped at 1 as well as 0
+FRACTIONS = ("progress", "expert_share", "fallback_share", "lane_line_share", "expert_outside_p")  # intervals clipped at 1 as well as 0
 # a final metric's per-seed value from its per-start values (driving.per_start): (numerator,
 # denominator or None for a sum, the denominator's floor: summarise's stall_rate floors metres at 1 m)
 FROM_STARTS = {"collisions": ("collisions", None, 0.0), "departures": ("departures", None, 0.0),
                "stalls": ("stalls", None, 0.0), "metres": ("metres", None, 0.0), "samples": ("samples", None, 0.0),
                "collision_rate": ("collisions", "metres", 0.0), "departure_rate": ("departures", "metres", 0.0),
-               "stall_rate": ("stalls", "metres", 1.0), "progress": ("covered", "nominal", 0.0)}
+               "stall_rate": ("stalls", "metres", 1.0), "progress": ("covered", "nominal", 0.0),
+               "lane_line_share": ("lane_line", "samples", 0.0)}
 BHATTACHARYYA = ("bhattacharyya", "bhattacharyya_ideal")  # compare.json's, on the paper drive
 INTERVALS = {
     "ci": "95 % Student-t interval of the mean over training seeds, each seed's value on its fixed test "
@@ -185,6 +195,7 @@ def gather(cfg: DictConfig, layout: Layout) -> dict[str, Any]:
                                                     [_value(r["safety"]["inside"].get(k)) for r in risk])
                                    for k in SAFETY_KEYS}
         out["tau"] = seed_summary([_value(r["tau"]) for r in risk], nonnegative=True, name="tau")
+    out["world"] = world_summary(cfg, views)
     margins = equivalence_margins(C.evaluation(cfg))
     out["equivalence"] = {"rule": EQUIVALENCE_RULE, "margins": margins}
     if set(PAPER_METHODS) <= set(methods) and all(r is not None for r in risk):
@@ -195,6 +206,23 @@ def gather(cfg: DictConfig, layout: Layout) -> dict[str, Any]:
         out["claims"] = {k: {"verdict": "undecided", "holds": None, "seeds_needed": None,
                              "sentence": f"undecidable: {why}"} for k in CLAIMS}
     return out
+
+
+def world_summary(cfg: DictConfig, views: list[Layout]) -> dict[str, Any]:
+    """results.json's world section (module doc): P fitted to the expert, per seed (the permitted stage's
+    files), and the set S the starts came from."""
+    fits = [read_permitted(v.permitted(), made_by("permitted"))[1] for v in views]
+    world, ev = C.world(cfg), C.evaluation(cfg)
+    permitted = over_seeds([{**{k: f["gate"][k] for k in UNFITTED}, "max_abs_heading": f["max_abs_heading"]}
+                            for f in fits])
+    return {
+        "expert_outside_p": over_seeds(fits, ["expert_outside_p"])["expert_outside_p"],
+        "permitted": {**permitted, "fitted": fits[0]["fitted"], "rule": PERMITTED_RULE},
+        "start_set": {"y_range": y_range(world, ev),
+                      "y_range_from": "the road (the car's body on it)" if ev.safety_y_range is None else "eval.safety_y_range",
+                      "heading_deg": ev.safety_heading_deg, "speed": [ev.safety_speed_min, ev.safety_speed_max],
+                      "obstacle_distance": ev.safety_obstacle_distance},
+    }
 
 
 FALLBACK_KEYS = ("collision_rate", "departure_rate", "stall_rate", "progress", "fallback_share", "switches_per_km",

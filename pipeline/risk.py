@@ -6,7 +6,7 @@ With the final HG-DAgger novice and tau' = eval.tau_multiple * tau:
 - classification against threshold (Fig. 8): pixelwise free vs occupied over
   eval.classification_layouts random layouts, on eval.thresholds thresholds log-spaced over
   [eval.threshold_min, eval.threshold_max] * tau'.
-Maps sample headings the car can have (within the gate's expert.gate.max_heading) and
+Maps sample headings the car can have (within the gate's max_heading, fitted by stage permitted) and
 leave the pixels no arc reaches unclassified (eval.map_headings, eval.map_unreached).
 
 Writes, in the seed's risk folder: safety.json (inside/outside: driving.summarise of each
@@ -51,7 +51,7 @@ def run(ctx: StageContext) -> dict:
     safety["shortfall"] = sample.shortfall
     safety["tau_multiple"] = ev.tau_multiple
 
-    max_heading = C.expert_setup(cfg).gate.max_heading
+    max_heading = ctx.gate().max_heading  # P fitted to this seed's expert (stage permitted)
     (map_layout, pose), = map_poses(world, 1, ev.layout_seed + 3, ev)
     example = risk_map(novice, world, map_layout, pose, ev, max_heading=max_heading)
 

@@ -7,6 +7,7 @@ With expert.kind keyboard or joystick the expert is a real person: the stage run
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from hgd.algorithms.burden import burden
@@ -46,6 +47,7 @@ def run(ctx: StageContext, method: str, epoch: int, novice_path: Path | None = N
     path = ctx.layout.rollout(method, epoch)
     session: dict = {}
     if not setup.is_person:
+        setup = dataclasses.replace(setup, gate=ctx.gate())  # P fitted to this seed's expert (stage permitted)
         gate = make_gate(world, setup_method, epoch, setup, novice=novice, dataset=dataset, history=history)
         with ctx.progress(protocol.labels_per_epoch, f"rollout {method} epoch {epoch}") as bar:
             records = rollout_epoch(world, setup, setup_method, novice, epoch, labels=protocol.labels_per_epoch,

@@ -131,13 +131,18 @@ TABLE: tuple[Stage, ...] = (
           writes=lambda lay, it: [lay.datasets_dir(None, 0)],
           params=("protocol.seeds", "env", "expert", "protocol.seed_labels", "protocol.max_seed_steps"),
           shows="expert drives alone -> D_BC"),
+    Stage("permitted", "P: the permitted set's limits fitted to the expert's own driving on D_BC (hgd.experts.permitted)",
+          reads=lambda lay, it: [lay.datasets_dir(None, 0)], writes=lambda lay, it: [lay.permitted_dir],
+          params=("protocol.seeds", "env", "expert.gate"), shows="P <- the expert's envelope on D_BC"),
     Stage("train", "N_1 <- ensemble fit on D_BC (shared by every method)", args={"epoch": 0},
           reads=lambda lay, it: [lay.datasets_dir(None, 0)], writes=lambda lay, it: [lay.novices_dir(None, 0)],
           params=("protocol.seeds", "novice"), shows="N_1 <- fit on D_BC"),
     Stage("rollout", "D_i, I_i: one epoch of the method's gated rollouts with N_i", over=Over.EPOCH,
-          # N_i and the D it was trained on (robot-gated gates read both), and for a gate that reads
+          # P fitted to the expert (the human gate's), N_i and the D it was trained on (robot-gated gates read
+          # both), and for a gate that reads
           # them (ThriftyDAgger's risk model) the method's earlier rollouts
-          reads=lambda lay, it: [lay.novices_dir(*it.previous), lay.datasets_dir(*it.previous), *_history(lay, it)],
+          reads=lambda lay, it: [lay.permitted_dir, lay.novices_dir(*it.previous), lay.datasets_dir(*it.previous),
+                                 *_history(lay, it)],
           writes=lambda lay, it: [lay.rollouts_dir(it.method, it.epoch)],
           params=ROLLOUT_PARAMS, shows="pi_i = gate ? expert : N_i -> D_i, I_i"),
     Stage("aggregate", "D <- D u D_i", over=Over.EPOCH,
@@ -159,7 +164,8 @@ TABLE: tuple[Stage, ...] = (
           params=("protocol.seeds", "env", "protocol.epochs", "eval"),
           shows="learning curve, test drives, burden"),
     Stage("risk", "tau's meaning: safety inside/outside P-hat, risk maps, classification against threshold",
-          fits_tau=True, reads=lambda lay, it: [lay.novices_dir("hgdagger", it.epochs), lay.threshold_dir],
+          fits_tau=True, reads=lambda lay, it: [lay.novices_dir("hgdagger", it.epochs), lay.threshold_dir,
+                                                lay.permitted_dir],
           writes=lambda lay, it: [lay.risk_root],
           params=("protocol.seeds", "env", "expert.gate", "protocol.epochs", "eval"),
           shows="Table I, risk maps, Fig. 8"),
@@ -177,7 +183,7 @@ TABLE: tuple[Stage, ...] = (
           # params.yaml: the report carries the resolved config and its hash; study.json: its
           # "Where the claims hold" tables
           reads=lambda lay, it: [*(lay.evaluation_dir(m) for m in it.methods), lay.threshold_dir, lay.risk_root,
-                                 lay.compare_root, *(lay.fallback_dir(m) for m in it.methods),
+                                 lay.compare_root, *(lay.fallback_dir(m) for m in it.methods), lay.permitted_dir,
                                  lay.root / "study" / "study.json"],
           writes=lambda lay, it: [lay.report_dir], cached=False, files=("params.yaml",),
           shows="over seeds: report.md, results.json"),
@@ -235,10 +241,11 @@ def _function(stage: Stage) -> Callable:
 
 
 def made_by(kind: str, method: str | None = None, epoch: int | None = None) -> str:
-    """The stage that writes an artifact of `kind` (a Layout folder: "datasets", "novices", "rollouts",
+    """The stage that writes an artifact of `kind` (a Layout folder: "datasets", "novices", "permitted", "rollouts",
     "threshold", "evaluation", "compare", "risk", "fallback") for `method` and `epoch`, with its command."""
     probe = Layout(Path("outputs"))
     wanted = {"datasets": lambda: probe.datasets_dir(method, epoch), "novices": lambda: probe.novices_dir(method, epoch),
+              "permitted": lambda: probe.permitted_dir,
               "rollouts": lambda: probe.rollouts_dir(method, epoch), "threshold": lambda: probe.threshold_dir,
               "evaluation": lambda: probe.evaluation_dir(method), "compare": lambda: probe.compare_root,
               "risk": lambda: probe.risk_root, "fallback": lambda: probe.fallback_dir(method)}[kind]()

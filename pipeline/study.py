@@ -128,7 +128,10 @@ def run_condition(cond: dict, cfg: DictConfig, root: Path) -> dict:
         stages = [s for s in stages if s[0] == "report" or not layout.metrics(s[0]).exists()]
     else:
         write_json(started, {"name": cond["name"], "fingerprint": fingerprint})
-    run_stages(stages, cfg, layout, show_progress=False, jobs=1)
+    try:
+        run_stages(stages, cfg, layout, show_progress=False, jobs=1)
+    except HgdError as exc:  # e.g. a P that leaves the expert's own driving outside: name the condition
+        raise ConfigError(f"study condition {cond['name']!r}: {exc}") from None
     write_json(done, {"name": cond["name"], "overrides": cond["overrides"], "fingerprint": fingerprint})
     print(f"study: condition {cond['name']} done", flush=True)
     return json.loads((folder / "report" / "results.json").read_text())
@@ -154,6 +157,7 @@ def summary_entry(cond: dict, results: dict) -> dict:
         "methods": {m: {"final": d["final"], "learning_curve": d["learning_curve"], "training": d.get("training")}
                     for m, d in results["methods"].items()},
         "claims": results.get("claims", {}),
+        "world": results.get("world"),  # expert_outside_p, P's fitted limits, S's numbers (pipeline.results)
         "safety": results.get("safety"),
         "tau": results.get("tau"),
         "git_commit": results.get("git_commit"),  # the code that computed it (its report stage's HEAD)
@@ -269,12 +273,14 @@ def render(study: dict) -> str:
              f"{', '.join(map(str, study['seeds']))}; verdicts by the report's rule (95 % intervals of paired per-seed "
              "differences). Final rates are means over seeds.", "",
              "| condition | " + " | ".join(CLAIMS) + " | HG-DAgger coll./m | DAgger coll./m | BC coll./m | "
-             "HG-DAgger progress |", "|---|" + "---|" * (len(CLAIMS) + 4)]
+             "HG-DAgger progress | BC lane-line share | expert outside P |", "|---|" + "---|" * (len(CLAIMS) + 6)]
     for c in study["conditions"]:
         cells = [verdict_word(c["claims"].get(k, {})) for k in CLAIMS]
         rates = [_mean(c, m, "collision_rate") for m in ("hgdagger", "dagger", "bc")]
+        outside = ((c.get("world") or {}).get("expert_outside_p") or {}).get("mean")
         lines.append(f"| {c['name']} | " + " | ".join(cells) + " | " + " | ".join(rates) + f" | "
-                     f"{_mean(c, 'hgdagger', 'progress')} |")
+                     f"{_mean(c, 'hgdagger', 'progress')} | {_mean(c, 'bc', 'lane_line_share')} | "
+                     f"{'–' if outside is None else f'{outside:.2%}'} |")
     lines += ["", *render_effects(study.get("effects") or {}), "Overrides per condition:", ""]
     lines += [f"- **{c['name']}**: `{' '.join(c['overrides']) or '(main job)'}`" for c in study["conditions"]]
     return "\n".join(lines) + "\n\n![final rates per condition](study.png)\n"

@@ -189,8 +189,10 @@ def test_coin_flip_gate_extremes_and_invalid_beta():
 
 
 def test_human_gated_gate_labels_expert_control_and_flags_only_first_step():
-    gate = HumanGatedGate(WORLD)  # default GateConfig: max_heading 0.40, return_heading 0.1, min_hold 1 s = 10 steps
-    assert (GateConfig().max_heading, GateConfig().return_heading, GateConfig().min_hold) == (0.40, 0.1, 1.0)
+    # default GateConfig, unfitted: max_heading 0.40 (UNFITTED), return_heading 0.1, min_hold 1 s = 10 steps
+    gate = HumanGatedGate(WORLD)
+    assert GateConfig().max_heading is None and gate.human_gate.config.max_heading == 0.40
+    assert (GateConfig().return_heading, GateConfig().min_hold) == (0.1, 1.0)
     assert gate.needs_novice
     gate.reset(0)
     lane = WORLD.lane_center(0)

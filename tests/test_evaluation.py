@@ -10,11 +10,14 @@ import numpy as np
 import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from conftest import synthetic_records
 from scipy.spatial import ConvexHull
 
+from hgd.algorithms.records import Records
 from hgd.algorithms.rollout import Episode
 from hgd.errors import ConfigError, DataError
-from hgd.evaluation.driving import PER_START, drive_steps
+from hgd.evaluation.driving import PER_START, drive_steps, on_lane_line
+from hgd.evaluation.starts import check_start_set, random_start, y_range
 from hgd.evaluation import (
     SCORE_NAMES,
     EvalConfig,
@@ -261,6 +264,37 @@ def test_test_starts_are_a_prefix_stable_method_independent_set():
         assert all(len(d) <= 50 for d in drives)  # drive_s 5 s of 0.1 s steps
 
 
+def lane_line_drive(rows: list[tuple[float, float, float, float]]) -> Records:
+    """A hand-built drive: each row (y, theta, d_left, d_right) one 0.1 s step at x = 10 m per step."""
+    n = len(rows)
+    y, theta, d_left, d_right = (np.array(c, dtype=np.float64) for c in zip(*rows))
+    state = np.column_stack([10.0 * np.arange(n), y, theta, np.full(n, 4.5)])
+    obs = np.zeros((n, 7), np.float32)
+    obs[:, 5], obs[:, 6] = d_left, d_right
+    return synthetic_records(n, state=state, obs=obs, distance=np.full(n, 0.45, np.float32), labelled=np.zeros(n, bool))
+
+
+def test_lane_line_share_counts_the_steps_on_the_line_with_no_car_beside():
+    """WORLD's car is 1.5 m wide and 4 m long: on the line (y = 0) when |y| < 0.75 m heading straight, or
+    |y| < (1.5 cos 0.3 + 4 sin 0.3) / 2 = 1.307 m at theta = 0.3 rad."""
+    drive = lane_line_drive([
+        (0.0, 0.0, 20.0, 50.0),    # on the line, nothing beside: counts
+        (0.7, 0.0, 50.0, 50.0),    # the body (0.75 m each side) still covers the line: counts
+        (0.0, 0.0, -3.0, 12.0),    # on the line beside a car in the left lane (its gap reads negative): no
+        (-0.3, 0.0, 40.0, -7.9),   # beside a car in the right lane: no
+        (1.5, 0.0, 50.0, 50.0),    # in the left lane's centre: no
+        (-0.8, 0.0, 50.0, 50.0),   # in the right lane, the body 0.05 m clear of the line: no
+        (0.9, 0.3, 50.0, 50.0),    # crossing at 0.3 rad: the turned body covers the line: counts
+        (1.4, 0.3, 50.0, 50.0),    # 1.4 m > 1.307 m: no
+    ])
+    assert on_lane_line(drive, WORLD).tolist() == [True, True, False, False, False, False, True, False]
+    episodes = [Episode(Layout([], WORLD), tuple(drive.state[0]), 0, None)]
+    assert summarise(drive, WORLD, CONFIG, episodes)["lane_line_share"] == 3 / 8
+    assert per_start(drive, WORLD, CONFIG, episodes)["lane_line"] == [3]
+    in_lane = lane_line_drive([(1.5, 0.0, 50.0, 50.0)] * 4)
+    assert summarise(in_lane, WORLD, CONFIG, episodes)["lane_line_share"] == 0.0
+
+
 def test_per_start_summaries_add_up_to_the_pooled_summary():
     config = dataclasses.replace(NOMINAL, final_starts=3, drive_s=40.0)
     episodes = start_episodes(WORLD, config)
@@ -271,6 +305,7 @@ def test_per_start_summaries_add_up_to_the_pooled_summary():
         assert sum(each[k]) == pooled[k], k
     assert sum(each["metres"]) == pytest.approx(pooled["metres"])
     assert sum(each["covered"]) / sum(each["nominal"]) == pytest.approx(pooled["progress"])
+    assert sum(each["lane_line"]) / sum(each["samples"]) == pooled["lane_line_share"]
     assert pooled["collisions"] > 0
 
 
@@ -343,8 +378,34 @@ def test_a_policy_that_stops_stalls_and_gets_no_perfect_score():
 # ------------------------------------------------------------------ safety (Table I)
 
 
+def test_s_follows_the_roads_geometry_unless_set():
+    """S's |y| bound by default keeps the car's body on the road: lane_width (the half width of two lanes)
+    minus half the car's width; a value set in the config is used as given."""
+    assert CONFIG.safety_y_range is None
+    assert y_range(WorldConfig(), CONFIG) == 3.0 - 0.75
+    assert y_range(WorldConfig(lane_width=3.5), CONFIG) == 3.5 - 0.75
+    assert y_range(WorldConfig(lane_width=3.5, ego_width=2.0), CONFIG) == 3.5 - 1.0
+    assert y_range(WorldConfig(lane_width=3.5), dataclasses.replace(CONFIG, safety_y_range=1.0)) == 1.0
+    wide = WorldConfig(lane_width=4.0, road_length=200)
+    starts = [random_start(wide, road(wide, s), s, CONFIG) for s in range(30)]
+    assert max(abs(s[1]) for s in starts) > 3.0 - 0.75  # beyond the 3 m road's bound: the wider road's S
+    assert max(abs(s[1]) for s in starts) <= 4.0 - 0.75
+
+
+@pytest.mark.parametrize(("world", "ev", "named"), [
+    (WorldConfig(), dataclasses.replace(CONFIG, safety_y_range=2.5), "eval.safety_y_range 2.5 puts the car off the road"),
+    (WorldConfig(road_length=60.0), CONFIG, "S is empty.*env.first_obstacle_x 40.0 lies beyond env.road_length 60.0"),
+    (WorldConfig(ego_start_x=80.0), CONFIG, "S's start region is empty: env.ego_start_x 80.0"),
+    (WorldConfig(), dataclasses.replace(CONFIG, safety_speed_max=12.0, safety_speed_min=4.0), "eval.safety_speed_max 12.0 exceeds"),
+])
+def test_a_world_whose_s_is_empty_is_refused_naming_the_keys(world, ev, named):
+    with pytest.raises(ConfigError, match=named):
+        check_start_set(world, ev)
+    check_start_set(WorldConfig(), CONFIG)  # the paper's world and S
+
+
 def assert_in_s(states: np.ndarray, seeds: np.ndarray) -> None:
-    assert np.all(np.abs(states[:, 1]) <= CONFIG.safety_y_range)
+    assert np.all(np.abs(states[:, 1]) <= y_range(WORLD, CONFIG))
     assert np.all(np.abs(states[:, 2]) <= math.radians(CONFIG.safety_heading_deg))
     assert np.all((states[:, 3] >= CONFIG.safety_speed_min) & (states[:, 3] <= CONFIG.safety_speed_max))
     for state, seed in zip(states, seeds):

@@ -18,6 +18,7 @@ from hgd.experts import (
     ScriptedExpert,
     SimulatedHuman,
 )
+from hgd.experts.permitted import check_outside, envelope_heading, fit_permitted
 from hgd.world import Layout, Obstacle, WorldConfig
 from hgd.world.sim import WeaveSim
 
@@ -392,6 +393,77 @@ def test_novice_alone_is_unsafe(make_sim):
 
 
 # --------------------------------------------------------------------------
+# P fitted to the expert (hgd.experts.permitted)
+# --------------------------------------------------------------------------
+
+
+def test_the_heading_rule_by_hand():
+    """max_heading = the expert's largest |theta| + 0.02 rad, up to a multiple of 0.05 rad, >= return_heading."""
+    assert envelope_heading(0.358, 0.1) == 0.40  # the paper's world, the human preset
+    assert envelope_heading(0.38, 0.1) == 0.40  # 0.40 exactly: no step more
+    assert envelope_heading(0.408, 0.1) == 0.45  # 3.5 m lanes
+    assert envelope_heading(0.457, 0.1) == 0.50  # 4 m lanes
+    assert envelope_heading(0.02, 0.1) == 0.1  # never below the hand-back's heading
+
+
+def fit(states, layouts, config=GateConfig()):
+    return fit_permitted(W, config, np.array(states, dtype=np.float64), layouts)
+
+
+def test_a_fit_where_the_expert_stays_inside_keeps_the_paper_worlds_limits():
+    # each heading toward the median (a negative one from the left lane): the edge test holds
+    states = [(10.0, -1.5, 0.0, 4.5), (10.0, -1.5, 0.2, 4.5), (10.0, 1.5, -0.358, 4.5), (10.0, -1.5, 0.1, 4.5)]
+    result = fit(states, [layout()] * 4)
+    assert result.gate == GateConfig(max_heading=0.40, edge_margin=0.2, lateral_margin=0.2, ttc=2.5)
+    assert result.fitted == ("max_heading", "edge_margin", "lateral_margin", "ttc")
+    assert (result.outside, result.steps, result.max_abs_heading) == (0, 4, 0.358)
+
+
+def test_the_obstacle_test_is_loosened_by_the_fewest_steps_that_bring_the_expert_back():
+    safe = [(10.0, -1.5, 0.0, 4.5)] * 99
+    # 8 m behind a car in its own lane at 4.5 m/s: ttc 2.5 s looks 11.25 m ahead; 1.75 s (7.875 m) is the
+    # largest step below that misses it; the lateral margin does not help
+    ahead = fit([*safe, (10.0, -1.5, 0.0, 4.5)], [layout()] * 99 + [layout((22.0, 1))])
+    assert (ahead.gate.ttc, ahead.gate.lateral_margin, ahead.outside) == (1.75, 0.2, 0)
+    # beside a car in the other lane (its centre at y = 1.5) 1.63 m away: the body's 0.75 m plus the car's
+    # 0.75 m leave 0.13 m, under the 0.2 m margin; 0.1 m (two steps) lets it pass; ttc does not help
+    beside = fit([*safe, (10.0, -0.13, 0.0, 4.5)], [layout()] * 99 + [layout((10.0, 0))])
+    assert (beside.gate.lateral_margin, beside.gate.ttc, beside.outside) == (0.1, 2.5, 0)
+    # a limit set in the config is neither fitted nor loosened, and too many steps outside are refused by name
+    fixed = fit([*safe, (10.0, -1.5, 0.0, 4.5)], [layout()] * 99 + [layout((22.0, 1))], GateConfig(ttc=2.5))
+    assert (fixed.gate.ttc, fixed.outside, "ttc" in fixed.fitted) == (2.5, 1, False)
+    with pytest.raises(ConfigError, match=r"1 of the expert's 100 D_BC steps \(1.00%\).*expert\.gate\.ttc=2\.5"):
+        check_outside(fixed, "seed 1: ")
+    check_outside(ahead)
+
+
+def test_an_explicit_heading_limit_that_clips_the_expert_is_refused_naming_it():
+    states = [(10.0, -1.5, 0.0, 4.5)] * 99 + [(10.0, -1.5, 0.358, 4.5)]
+    clipped = fit(states, [layout()] * 100, GateConfig(max_heading=0.35))
+    assert clipped.gate.max_heading == 0.35 and clipped.outside == 1
+    with pytest.raises(ConfigError, match=r"expert\.gate\.max_heading=0\.35"):
+        check_outside(clipped)
+
+
+@pytest.mark.slow
+def test_the_expert_lies_inside_p_on_every_study_conditions_d_bc():
+    """P fitted on each condition of the condition study (conf/study/default.yaml) holds the expert's own
+    D_BC (its first seed's), at most 0.1 % of its steps outside."""
+    import yaml
+
+    from pipeline import config as C
+    from pipeline.study import SPEC, conditions
+    from hgd.protocol import collect_seed_data, fit_gate
+
+    spec = yaml.safe_load(SPEC.read_text())
+    for cond in conditions(spec):
+        cfg = C.compose(cond["overrides"])
+        world, setup, protocol = C.world(cfg), C.expert_setup(cfg), C.protocol(cfg)
+        data = collect_seed_data(world, setup, protocol.seed_labels, spec["seeds"][0])
+        result = fit_gate(world, setup, data, f"{cond['name']}: ")
+        assert result.outside_share <= 1e-3, cond["name"]
+
+
 # bad config
 # --------------------------------------------------------------------------
 

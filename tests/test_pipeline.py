@@ -164,6 +164,10 @@ def test_the_dag_wires_each_epoch_to_the_one_before_and_names_stages_by_id():
     # epoch 2 reads epoch 1's D and N_2, epoch 1 the shared D_BC and N_1 (the DVC end-to-end test runs one epoch)
     assert stages["rollout-dagger-2"]["deps"][-2:] == ["outputs/dagger/epoch_1/novices", "outputs/dagger/epoch_1/datasets"]
     assert stages["rollout-dagger-1"]["deps"][-2:] == ["outputs/seed/novices", "outputs/seed/datasets"]
+    # the human gate's P is fitted to the expert on D_BC (stage permitted), which every rollout and the risk maps read
+    assert stages["permitted"]["deps"][-1] == "outputs/seed/datasets"
+    assert stages["permitted"]["outs"] == ["outputs/seed/permitted"]
+    assert all("outputs/seed/permitted" in stages[s]["deps"] for s in ("rollout-hgdagger-1", "rollout-dagger-2", "risk"))
     assert stages["aggregate-dagger-2"]["outs"] == ["outputs/dagger/epoch_2/datasets"]
     # ThriftyDAgger's gate reads the method's earlier rollouts: they are deps of its later rollouts
     assert "outputs/thriftydagger/epoch_1/rollouts" in stages["rollout-thriftydagger-2"]["deps"]
@@ -175,7 +179,7 @@ def test_the_dag_wires_each_epoch_to_the_one_before_and_names_stages_by_id():
     assert "methods.dagger" in stages["rollout-dagger-1"]["params"]
     # the order a job runs them in: epoch i of a method is its rollout, aggregate and train
     ids = [sid for sid, _, _ in job_stages(("dagger",), 2)]
-    assert ids == ["seed", "train-0", "rollout-dagger-1", "aggregate-dagger-1", "train-dagger-1",
+    assert ids == ["seed", "permitted", "train-0", "rollout-dagger-1", "aggregate-dagger-1", "train-dagger-1",
                    "rollout-dagger-2", "aggregate-dagger-2", "train-dagger-2", "evaluate-dagger", "compare", "report"]
     assert "threshold" in [sid for sid, _, _ in job_stages(("hgdagger",), 1)]
 

@@ -53,6 +53,17 @@ def test_a_condition_that_does_not_compose_is_named_before_any_work(tmp_path, ca
     assert "unknown study condition(s) nope" in capsys.readouterr().err
 
 
+def test_a_condition_whose_p_clips_the_experts_driving_is_refused_naming_it(tmp_path, capsys):
+    """A heading limit set below the expert's own lane changes leaves its D_BC outside P: the study stops
+    at that condition's permitted stage, naming the condition and the key."""
+    clipped = spec(tmp_path, factors={}, extra=[{"name": "tight", "methods": ["bc"],
+                                                 "overrides": ["expert.gate.max_heading=0.2"]}])
+    with pytest.raises(SystemExit):
+        study.main([f"spec={clipped}", f"out={tmp_path / 'out'}", "jobs=1"])
+    err = capsys.readouterr().err
+    assert "study condition 'tight'" in err and "expert.gate.max_heading=0.2" in err, err
+
+
 @pytest.mark.slow
 def test_a_two_condition_study_writes_its_files_and_resumes_without_recomputing(tmp_path, monkeypatch):
     out = tmp_path / "out"
@@ -64,6 +75,10 @@ def test_a_two_condition_study_writes_its_files_and_resumes_without_recomputing(
         assert set(c["methods"]) == {"bc", "dagger", "hgdagger"}
         assert set(c["methods"]["hgdagger"]["final"]["collision_rate"]) >= {"mean", "ci", "per_seed"}
         assert set(c["claims"]) == {"R1", "R2", "R3", "R4", "final"}
+        # the same figures as results.json's (issue 23): the expert's share outside P, the lane-line share
+        assert set(c["world"]["expert_outside_p"]) >= {"mean", "ci", "per_seed"}
+        assert c["world"]["expert_outside_p"]["mean"] <= 1e-3
+        assert set(c["methods"]["bc"]["final"]["lane_line_share"]) >= {"mean", "ci", "per_seed"}
     assert "| nominal |" in (out / "study.md").read_text() and (out / "study.png").exists()
 
     def must_not_run(*args, **kwargs):

@@ -17,9 +17,10 @@ factors:
   spacing:       # obstacle spacing: the paper's 30 +- 5 m or denser
     paper: []
     dense: [env.obstacle_spacing=22.0]
-  heading:       # the permitted set's heading limit: the earlier 0.35 rad or the envelope-respecting default
-    old: [expert.gate.max_heading=0.35, expert.gate.return_heading=0.1]
-    envelope: []
+  lane:          # lane width: the paper's 3 m or wider (3.5 m: the cars of the two lanes leave a 2 m gap, wider
+    paper: []    # than the car, along the lane line). Was the permitted set's heading limit (0.35 / 0.40 rad):
+    wide: [env.lane_width=3.5]  # P is now fitted to the expert in every condition (stage permitted), and an
+    # explicit 0.35 rad, leaving 0.44 % of the expert's own steps outside P, is refused
 # full: every combination (32); half: the 2^(5-1) fraction whose last factor's level is the
 # parity of the others' (resolution V: no main effect or two-factor interaction is aliased
 # with another main effect or two-factor interaction), 16 conditions.

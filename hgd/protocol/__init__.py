@@ -1,6 +1,7 @@
 """The paper's protocol as one function per pipeline stage (Algorithm 1).
 
 seed        D_BC: the expert drives alone                      collect_seed_data
+permitted   P fitted to the expert's own driving on D_BC       fit_gate
 train       N_i <- ensemble fit on the aggregate               train_novice
 rollout     D_i, I_i with method's gate and N_i               rollout_epoch
 aggregate   D <- D_BC u D_1 u ... u D_i                        aggregate
@@ -26,6 +27,7 @@ from hgd.protocol.steps import (
     Progress,
     aggregate,
     collect_seed_data,
+    fit_gate,
     interventions_per_metre,
     make_expert,
     make_gate,
@@ -35,4 +37,4 @@ from hgd.protocol.steps import (
     training_seed,
 )
 
-__all__ = ["Epoch", "ExpertSetup", "MAX_SEEDS", "MAX_STEPS", "MethodRun", "MethodSetup", "Progress", "ProtocolConfig", "aggregate", "collect_seed_data", "interventions_per_metre", "make_expert", "make_gate", "rollout_epoch", "run_epoch", "run_method", "threshold_of", "train_novice", "training_seed"]
+__all__ = ["Epoch", "ExpertSetup", "MAX_SEEDS", "MAX_STEPS", "MethodRun", "MethodSetup", "Progress", "ProtocolConfig", "aggregate", "collect_seed_data", "fit_gate", "interventions_per_metre", "make_expert", "make_gate", "rollout_epoch", "run_epoch", "run_method", "threshold_of", "train_novice", "training_seed"]

@@ -17,6 +17,7 @@ from hgd.protocol.config import ExpertSetup, MethodSetup, ProtocolConfig
 from hgd.protocol.steps import (
     Progress,
     aggregate,
+    fit_gate,
     rollout_epoch,
     threshold_of,
     train_novice,
@@ -70,8 +71,11 @@ def run_method(
     on_epoch: Callable[[int, Epoch], None] | None = None, start_set: EvalConfig | None = None,
 ) -> MethodRun:
     """Algorithm 1 for one method: epochs 1..K from the shared N_1 (trained on D_BC), as a loop
-    over run_epoch; on_epoch(i, epoch) sees each epoch's result (to persist it); start_set: S's
-    settings for protocol.starts = random."""
+    over run_epoch, the human gate's P fitted to the expert on D_BC first (fit_gate, as the pipeline's
+    permitted stage; a person's setup keeps its own); on_epoch(i, epoch) sees each epoch's result (to
+    persist it); start_set: S's settings for protocol.starts = random."""
+    if not setup.is_person:
+        setup = dataclasses.replace(setup, gate=fit_gate(world, setup, seed_data).gate)
     timings = {"epoch_s": 0.0}
     novices, rollouts, counts = [first_novice], [], [seed_data.n_labels]
     dataset = seed_data

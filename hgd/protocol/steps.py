@@ -1,5 +1,6 @@
 """The protocol's steps, one function per pipeline stage (Algorithm 1): the expert and the
-epoch's gate (make_expert, make_gate), D_BC (collect_seed_data), D_i and I_i (rollout_epoch),
+epoch's gate (make_expert, make_gate), D_BC (collect_seed_data), P fitted to the expert on it
+(fit_gate), D_i and I_i (rollout_epoch),
 D <- D u D_i (aggregate), N_{i+1} (train_novice, training_seed), tau (threshold_of)."""
 
 
@@ -16,8 +17,10 @@ from hgd.algorithms.rollout import Novice, collect, derive_seed
 from hgd.algorithms.threshold import ThresholdFit, fit_threshold
 from hgd.errors import ConfigError, DataError
 from hgd.evaluation.config import EvalConfig
+from hgd.evaluation.episodes import road
 from hgd.evaluation.starts import RandomStarts
 from hgd.experts.human import SimulatedHuman
+from hgd.experts.permitted import PermittedFit, check_outside, fit_permitted
 from hgd.experts.scripted import ScriptedExpert
 from hgd.novice.ensemble import Ensemble, EnsembleConfig, TrainingReport
 from hgd.protocol.config import ExpertSetup, MethodSetup
@@ -51,6 +54,16 @@ def collect_seed_data(
     env = WeaveSim(world=world)
     return collect(env, make_expert(world, setup), ExpertOnlyGate(), None, labels=labels, max_steps=max_steps,
                    seed=seed, epoch=0, progress=progress)
+
+
+def fit_gate(world: WorldConfig, setup: ExpertSetup, seed_data: Records, where: str = "") -> PermittedFit:
+    """P fitted to the expert's own driving on D_BC (hgd.experts.permitted: the limits of setup.gate left
+    unset), refused (ConfigError naming the limits, `where` before the message) where more than 0.1 % of
+    those steps lie outside it. The fit's gate replaces setup.gate for the method's rollouts."""
+    roads = {s: road(world, s) for s in dict.fromkeys(seed_data.seed.tolist())}
+    fit = fit_permitted(world, setup.gate, seed_data.state, [roads[s] for s in seed_data.seed.tolist()])
+    check_outside(fit, where)
+    return fit
 
 
 def rollout_epoch(
