@@ -219,7 +219,7 @@ def world_summary(cfg: DictConfig, views: list[Layout]) -> dict[str, Any]:
         "expert_outside_p": over_seeds(fits, ["expert_outside_p"])["expert_outside_p"],
         "permitted": {**permitted, "fitted": fits[0]["fitted"], "rule": PERMITTED_RULE},
         "start_set": {"y_range": y_range(world, ev),
-                      "y_range_from": "the road (the car's body on it)" if ev.safety_y_range is None else "eval.safety_y_range",
+                      "y_range_from": "the road's width (the car's body on it)" if ev.safety_y_range is None else "eval.safety_y_range",
                       "heading_deg": ev.safety_heading_deg, "speed": [ev.safety_speed_min, ev.safety_speed_max],
                       "obstacle_distance": ev.safety_obstacle_distance},
     }

@@ -249,7 +249,7 @@ def test_results_json_has_the_documented_schema(smoke_job):
     results = json.loads((root / "report" / "results.json").read_text())
     assert results["seeds"] == [1, 2]
     final = results["methods"]["hgdagger"]["final"]
-    for key in ("collision_rate", "departure_rate", "stall_rate", "metres", "progress", "bhattacharyya"):
+    for key in ("collision_rate", "departure_rate", "stall_rate", "metres", "progress", "bhattacharyya", "lane_line_share"):
         entry = final[key]
         assert set(entry) >= {"mean", "ci", "per_seed"} and len(entry["per_seed"]) == 2, key
         assert entry["ci"] is None or (entry["ci"][0] <= entry["mean"] <= entry["ci"][1] and entry["ci"][0] >= 0), key
@@ -257,9 +257,15 @@ def test_results_json_has_the_documented_schema(smoke_job):
     # paper drive's eval.final_layouts), and beside the interval over seeds the one over seeds and starts
     for key, entry in final.items():
         assert entry["starts"] == (cfg.eval.final_layouts if key.startswith("bhattacharyya") else cfg.eval.final_starts), key
-    for key in ("collision_rate", "departure_rate", "stall_rate", "metres", "progress", "collisions"):
+    for key in ("collision_rate", "departure_rate", "stall_rate", "metres", "progress", "collisions", "lane_line_share"):
         lo, hi = final[key]["ci_starts"]
         assert 0 <= lo <= hi, key
+    # the world (issue 23): the expert's D_BC steps outside the P fitted to it, per seed; P's limits; S's numbers
+    world = results["world"]
+    assert set(world["expert_outside_p"]) >= {"mean", "ci", "per_seed"} and len(world["expert_outside_p"]["per_seed"]) == 2
+    assert world["expert_outside_p"]["mean"] <= 1e-3
+    assert world["permitted"]["max_heading"]["per_seed"] == [0.40, 0.40]  # the paper's world, the human preset
+    assert world["start_set"]["y_range"] == 3.0 - 0.75
     assert set(results["intervals"]) >= {"ci", "ci_starts"}
     # the paper's 5,000-sample drive, its own paper-comparable row
     paper = results["methods"]["hgdagger"]["paper_drive"]
@@ -275,7 +281,7 @@ def test_results_json_has_the_documented_schema(smoke_job):
         assert results["claims"][claim]["holds"] in (True, False, None)
     report = (root / "report" / "report.md").read_text()
     assert report.startswith("# HG-DAgger reproduction report")
-    for heading in ("Table II", "Figs. 3 and 4", "Table I"):
+    for heading in ("Table II", "Figs. 3 and 4", "Table I", "The permitted set P", "lane-line share", "|y| ≤ 2.25 m"):
         assert heading in report
     assert (root / "report" / "learning_curves.png").exists()
 

@@ -175,7 +175,8 @@ class Ensemble:
     def normalisation(self) -> dict[str, np.ndarray]:
         """Read-only float32 obs_mean, obs_std, act_mean, act_std. The network sees
         (obs - obs_mean) / obs_std, with 0 for a feature at STD_FLOOR (config.input_scale),
-        and its outputs are scaled by act_std, shifted by act_mean."""
+        and its outputs are scaled by act_std, shifted by act_mean. obs_std is half the features'
+        physical ranges for a novice fitted with obs_range (the protocol's), else their spread."""
         return {
             "obs_mean": self._obs_mean,
             "obs_std": self._obs_std,
