@@ -156,6 +156,9 @@ TABLE: tuple[Stage, ...] = (
           writes=lambda lay, it: [lay.datasets_dir(None, 0)],
           params=("protocol.seeds", "env", "expert", "protocol.seed_labels", "protocol.max_seed_steps"),
           shows="expert drives alone -> D_BC"),
+    Stage("permitted", "P: the permitted set's limits fitted to the expert's own driving on D_BC (hgd.experts.permitted)",
+          reads=lambda lay, it: [lay.datasets_dir(None, 0)], writes=lambda lay, it: [lay.permitted_dir],
+          params=("protocol.seeds", "env", "expert.gate"), shows="P <- the expert's envelope on D_BC"),
     Stage("train", "N_1 <- ensemble fit on D_BC (shared by every method)", args={"epoch": 0},
           reads=lambda lay, it: [lay.datasets_dir(None, 0)], writes=lambda lay, it: [lay.novices_dir(None, 0)],
           params=("protocol.seeds", "novice"), shows="N_1 <- fit on D_BC"),
@@ -168,9 +171,10 @@ TABLE: tuple[Stage, ...] = (
                   "eval.start_check_s", "eval.stall_speed", "eval.stall_time_s", "methods.{method}"),
           shows="N_i alone; Q_R by TD backups -> critic"),
     Stage("rollout", "D_i, I_i: one epoch of the method's gated rollouts with N_i", over=Over.EPOCH,
-          # N_i and the D it was trained on, and what a robot-gated gate reads beyond them (_gate_inputs)
-          reads=lambda lay, it: _unique([lay.novices_dir(*it.previous), lay.datasets_dir(*it.previous),
-                                         *_gate_inputs(lay, it)]),
+          # P fitted to the expert (the human gate's), N_i and the D it was trained on, and what a
+          # robot-gated gate reads beyond them (_gate_inputs)
+          reads=lambda lay, it: _unique([lay.permitted_dir, lay.novices_dir(*it.previous),
+                                         lay.datasets_dir(*it.previous), *_gate_inputs(lay, it)]),
           writes=lambda lay, it: [lay.rollouts_dir(it.method, it.epoch)],
           params=ROLLOUT_PARAMS, shows="pi_i = gate ? expert : N_i -> D_i, I_i"),
     Stage("aggregate", "D <- D u D_i", over=Over.EPOCH,
@@ -192,7 +196,8 @@ TABLE: tuple[Stage, ...] = (
           params=("protocol.seeds", "env", "protocol.epochs", "eval"),
           shows="learning curve, test drives, burden"),
     Stage("risk", "tau's meaning: safety inside/outside P-hat, risk maps, classification against threshold",
-          fits_tau=True, reads=lambda lay, it: [lay.novices_dir("hgdagger", it.epochs), lay.threshold_dir],
+          fits_tau=True, reads=lambda lay, it: [lay.novices_dir("hgdagger", it.epochs), lay.threshold_dir,
+                                                lay.permitted_dir],
           writes=lambda lay, it: [lay.risk_root],
           params=("protocol.seeds", "env", "expert.gate", "protocol.epochs", "eval"),
           shows="Table I, risk maps, Fig. 8"),
@@ -210,7 +215,7 @@ TABLE: tuple[Stage, ...] = (
           # params.yaml: the report carries the resolved config and its hash; study.json: its
           # "Where the claims hold" tables
           reads=lambda lay, it: [*(lay.evaluation_dir(m) for m in it.methods), lay.threshold_dir, lay.risk_root,
-                                 lay.compare_root, *(lay.fallback_dir(m) for m in it.methods),
+                                 lay.compare_root, *(lay.fallback_dir(m) for m in it.methods), lay.permitted_dir,
                                  lay.root / "study" / "study.json"],
           writes=lambda lay, it: [lay.report_dir], cached=False, files=("params.yaml",), headline=True,
           shows="over seeds: report.md, results.json"),
@@ -269,10 +274,11 @@ def _function(stage: Stage) -> Callable:
 
 
 def made_by(kind: str, method: str | None = None, epoch: int | None = None) -> str:
-    """The stage that writes an artifact of `kind` (a Layout folder: "datasets", "novices", "rollouts", "critics",
+    """The stage that writes an artifact of `kind` (a Layout folder: "datasets", "novices", "permitted", "rollouts", "critics",
     "threshold", "evaluation", "compare", "risk", "fallback") for `method` and `epoch`, with its command."""
     probe = Layout(Path("outputs"))
     wanted = {"datasets": lambda: probe.datasets_dir(method, epoch), "novices": lambda: probe.novices_dir(method, epoch),
+              "permitted": lambda: probe.permitted_dir,
               "rollouts": lambda: probe.rollouts_dir(method, epoch), "threshold": lambda: probe.threshold_dir,
               "critics": lambda: probe.critics_dir(method, epoch),
               "evaluation": lambda: probe.evaluation_dir(method), "compare": lambda: probe.compare_root,

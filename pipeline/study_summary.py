@@ -27,6 +27,7 @@ def summary_entry(cond: dict, results: dict) -> dict:
         "methods": {m: {"final": d["final"], "learning_curve": d["learning_curve"], "training": d.get("training")}
                     for m, d in results["methods"].items()},
         "claims": results.get("claims", {}),
+        "world": results.get("world"),  # expert_outside_p, P's fitted limits, S's numbers (pipeline.results)
         "safety": results.get("safety"),
         "tau": results.get("tau"),
         "git_commit": results.get("git_commit"),  # the code that computed it (its report stage's HEAD)
@@ -99,12 +100,15 @@ def render(study: dict) -> str:
              "differences). Final rates are means over seeds; – where the condition did not run the method.", "",
              designs_text(study.get("designs") or {}), "",
              "| condition | " + " | ".join(CLAIMS) + " | " + " | ".join(f"{display_name(m)} coll./m" for m in methods)
-             + " | HG-DAgger progress |", "|---|" + "---|" * (len(CLAIMS) + len(methods) + 1)]
+             + " | HG-DAgger progress | BC lane-line share | expert outside P |",
+             "|---|" + "---|" * (len(CLAIMS) + len(methods) + 3)]
     for c in study["conditions"]:
         cells = [verdict_word(c["claims"].get(k, {})) for k in CLAIMS]
         rates = [_mean(c, m, "collision_rate") for m in methods]
+        outside = ((c.get("world") or {}).get("expert_outside_p") or {}).get("mean")
         lines.append(f"| {c['name']} | " + " | ".join(cells) + " | " + " | ".join(rates) + f" | "
-                     f"{_mean(c, 'hgdagger', 'progress')} |")
+                     f"{_mean(c, 'hgdagger', 'progress')} | {_mean(c, 'bc', 'lane_line_share')} | "
+                     f"{'–' if outside is None else f'{outside:.2%}'} |")
     lines += ["", *render_effects(study.get("effects") or {}), "Overrides per condition:", ""]
     lines += [f"- **{c['name']}**: `{' '.join(c['overrides']) or '(main job)'}`" for c in study["conditions"]]
     return "\n".join(lines) + "\n\n![final rates per condition](study.png)\n"

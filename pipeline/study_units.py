@@ -22,7 +22,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from hgd.errors import ConfigError
+from hgd.errors import ConfigError, HgdError
 from pipeline import config as C
 from pipeline.atomic import write_json
 from pipeline.common import run_stages
@@ -101,7 +101,10 @@ def compute(unit: Unit) -> dict:
         stages = [s for s in stages if s[0] == "report" or not layout.metrics(s[0]).exists()]
     else:
         write_json(started, {"name": cond["name"], "fingerprint": mark})
-    run_stages(stages, cfg, layout, show_progress=False, jobs=unit.cpus)
+    try:
+        run_stages(stages, cfg, layout, show_progress=False, jobs=unit.cpus)
+    except HgdError as exc:  # e.g. a P that leaves the expert's own driving outside: name the condition
+        raise ConfigError(f"study condition {cond['name']!r}: {exc}") from None
     write_json(done, {"name": cond["name"], "overrides": cond["overrides"], "fingerprint": mark})
     print(f"study: condition {cond['name']} done", flush=True)
     return json.loads((folder / "report" / "results.json").read_text())

@@ -165,6 +165,10 @@ def test_the_dag_wires_each_epoch_to_the_one_before_and_names_stages_by_id():
     # epoch 2 reads epoch 1's D and N_2, epoch 1 the shared D_BC and N_1 (the DVC end-to-end test runs one epoch)
     assert stages["rollout-dagger-2"]["deps"][-2:] == ["outputs/dagger/epoch_1/novices", "outputs/dagger/epoch_1/datasets"]
     assert stages["rollout-dagger-1"]["deps"][-2:] == ["outputs/seed/novices", "outputs/seed/datasets"]
+    # the human gate's P is fitted to the expert on D_BC (stage permitted), which every rollout and the risk maps read
+    assert stages["permitted"]["deps"][-1] == "outputs/seed/datasets"
+    assert stages["permitted"]["outs"][0] == "outputs/seed/permitted"
+    assert all("outputs/seed/permitted" in stages[s]["deps"] for s in ("rollout-hgdagger-1", "rollout-dagger-2", "risk"))
     assert stages["aggregate-dagger-2"]["outs"][0] == "outputs/dagger/epoch_2/datasets"
     # ThriftyDAgger's gate reads the method's earlier rollouts, N_1 with D_BC and its epoch's critic: deps
     # of its rollouts; its critic stage (only ThriftyDAgger has one) reads N_i, D_BC and the earlier epochs'
@@ -187,10 +191,10 @@ def test_the_dag_wires_each_epoch_to_the_one_before_and_names_stages_by_id():
     assert "methods.dagger" in stages["rollout-dagger-1"]["params"]
     # the order a job runs them in: epoch i of a method is its rollout, aggregate and train
     ids = [sid for sid, _, _ in job_stages(("dagger",), 2)]
-    assert ids == ["seed", "train-0", "rollout-dagger-1", "aggregate-dagger-1", "train-dagger-1",
+    assert ids == ["seed", "permitted", "train-0", "rollout-dagger-1", "aggregate-dagger-1", "train-dagger-1",
                    "rollout-dagger-2", "aggregate-dagger-2", "train-dagger-2", "evaluate-dagger", "compare", "report"]
     assert "threshold" in [sid for sid, _, _ in job_stages(("hgdagger",), 1)]
-    assert [sid for sid, _, _ in job_stages(("thriftydagger",), 1)][2:6] == [
+    assert [sid for sid, _, _ in job_stages(("thriftydagger",), 1)][3:7] == [
         "critic-thriftydagger-1", "rollout-thriftydagger-1", "aggregate-thriftydagger-1", "train-thriftydagger-1"]
 
 
@@ -259,7 +263,7 @@ def test_results_json_has_the_documented_schema(smoke_job):
     results = json.loads((root / "report" / "results.json").read_text())
     assert results["seeds"] == [1, 2]
     final = results["methods"]["hgdagger"]["final"]
-    for key in ("collision_rate", "departure_rate", "stall_rate", "metres", "progress", "bhattacharyya"):
+    for key in ("collision_rate", "departure_rate", "stall_rate", "metres", "progress", "bhattacharyya", "lane_line_share"):
         entry = final[key]
         assert set(entry) >= {"mean", "ci", "per_seed"} and len(entry["per_seed"]) == 2, key
         assert entry["ci"] is None or (entry["ci"][0] <= entry["mean"] <= entry["ci"][1] and entry["ci"][0] >= 0), key
@@ -267,9 +271,15 @@ def test_results_json_has_the_documented_schema(smoke_job):
     # paper drive's eval.final_layouts), and beside the interval over seeds the one over seeds and starts
     for key, entry in final.items():
         assert entry["starts"] == (cfg.eval.final_layouts if key.startswith("bhattacharyya") else cfg.eval.final_starts), key
-    for key in ("collision_rate", "departure_rate", "stall_rate", "metres", "progress", "collisions"):
+    for key in ("collision_rate", "departure_rate", "stall_rate", "metres", "progress", "collisions", "lane_line_share"):
         lo, hi = final[key]["ci_starts"]
         assert 0 <= lo <= hi, key
+    # the world (issue 23): the expert's D_BC steps outside the P fitted to it, per seed; P's limits; S's numbers
+    world = results["world"]
+    assert set(world["expert_outside_p"]) >= {"mean", "ci", "per_seed"} and len(world["expert_outside_p"]["per_seed"]) == 2
+    assert world["expert_outside_p"]["mean"] <= 1e-3
+    assert world["permitted"]["max_heading"]["per_seed"] == [0.40, 0.40]  # the paper's world, the human preset
+    assert world["start_set"]["y_range"] == 3.0 - 0.75
     assert set(results["intervals"]) >= {"ci", "ci_starts"}
     # the paper's 5,000-sample drive, its own paper-comparable row
     paper = results["methods"]["hgdagger"]["paper_drive"]
@@ -285,7 +295,7 @@ def test_results_json_has_the_documented_schema(smoke_job):
         assert results["claims"][claim]["holds"] in (True, False, None)
     report = (root / "report" / "report.md").read_text()
     assert report.startswith("# HG-DAgger reproduction report")
-    for heading in ("Table II", "Figs. 3 and 4", "Table I"):
+    for heading in ("Table II", "Figs. 3 and 4", "Table I", "The permitted set P", "lane-line share", "|y| ≤ 2.25 m"):
         assert heading in report
     assert (root / "report" / "learning_curves.png").exists()
 

@@ -20,6 +20,7 @@ from hgd.novice.config import (
     as_2d_float,
     input_scale,
     normaliser,
+    range_scale,
 )
 from hgd.novice.split import split_rng, split_rows, validation_count
 
@@ -100,14 +101,16 @@ def fit_arrays(
     actions: object,
     config: EnsembleConfig,
     progress: Callable[[int, float], None] | None,
+    obs_range: object = None,
 ) -> tuple[list[np.ndarray], list[np.ndarray], dict[str, np.ndarray], TrainingReport]:
     """Ensemble.fit's training (see its docstring): (weights, biases, normalisation, report),
     the arrays in the shapes and with the keys of the Ensemble constructor's arguments."""
     start = time.perf_counter()
     obs, act, n_val = _checked_training_data(observations, actions, config, progress)
+    obs_scale = None if obs_range is None else range_scale(obs_range, obs.shape[1])
     rng, torch_seed = split_rng(config.seed)
     generator = torch.Generator().manual_seed(torch_seed)
-    data = _Split(obs, act, n_val, rng)
+    data = _Split(obs, act, n_val, rng, obs_scale)
     if config.bootstrap:
         member_rows = rng.integers(0, data.n_train, size=(config.members, data.n_train))
     else:
@@ -134,11 +137,15 @@ def fit_arrays(
 
 class _Split:
     """The training and validation rows, normalised by the training split's statistics only (so
-    validation stays held out), as float32 tensors."""
+    validation stays held out), as float32 tensors; the observations' scale is `obs_scale` (their
+    physical half ranges) where given, else their spread on the training split."""
 
-    def __init__(self, obs: np.ndarray, act: np.ndarray, n_val: int, rng: np.random.Generator) -> None:
+    def __init__(self, obs: np.ndarray, act: np.ndarray, n_val: int, rng: np.random.Generator,
+                 obs_scale: np.ndarray | None = None) -> None:
         val_rows, train_rows = split_rows(rng, obs.shape[0], n_val)
         obs_mean, obs_std = normaliser("observations", obs[train_rows])
+        if obs_scale is not None:
+            obs_std = obs_scale
         act_mean, act_std = normaliser("actions", act[train_rows])
         obs_scale, act_scale = input_scale(obs_std), 1.0 / act_std.astype(np.float64)
 
