@@ -16,7 +16,6 @@ import re
 import runpy
 import sys
 import tempfile
-import time
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -84,11 +83,15 @@ def test_a_world_number_outside_its_range_is_refused(f):
 
 
 @pytest.mark.parametrize("road_length", [1e9, 1e300])
-def test_a_huge_road_is_refused_at_once_not_built(road_length):
-    start = time.perf_counter()
+def test_a_huge_road_is_refused_at_once_not_built(road_length, monkeypatch):
+    from hgd.world.layout import Layout
+
+    def built(*args, **kwargs):
+        raise AssertionError("a road was built before the refusal")
+
+    monkeypatch.setattr(Layout, "__init__", built)
     with pytest.raises(ConfigError, match=r"env\.road_length must lie in \(0, 100000\]"):
         C.compose([f"env.road_length={road_length}"])
-    assert time.perf_counter() - start < 5
 
 
 @pytest.mark.parametrize(
@@ -135,12 +138,11 @@ def test_params_refuses_a_size_beyond_its_bound_with_exit_2_and_writes_nothing(m
     monkeypatch.setattr(atomic, "write_text", lambda *a: written.append(a))  # params.yaml is never touched
     monkeypatch.setattr(sys, "argv", ["pipeline.params", *overrides])
     sys.modules.pop("pipeline.params", None)
-    start = time.perf_counter()
     with pytest.raises(SystemExit) as exit_:
         runpy.run_module("pipeline.params", run_name="__main__")
+    # refused at composition: nothing written (a bound, not a clock, says no work was done)
     assert exit_.value.code == 2 and not written
     assert capsys.readouterr().err == f"error: {named}\n"
-    assert time.perf_counter() - start < 10  # refused at composition, before any work
 
 
 # --------------------------------------------------------------------------
