@@ -48,11 +48,11 @@ expert:
     standoff: 1.5
     lateral_margin: 0.3
   gate:
-    edge_margin: 0.2
+    edge_margin: null
     edge_horizon: 1.0
-    max_heading: 0.4
-    ttc: 2.5
-    lateral_margin: 0.2
+    max_heading: null
+    ttc: null
+    lateral_margin: null
     return_ttc: 4.0
     return_edge_margin: 0.5
     return_heading: 0.1
@@ -74,12 +74,44 @@ novice:
   seed: 0
 method:
   name: hgdagger
-schedule:
-  kind: exponential
-  initial: 0.85
-  decay: 0.85
-  final: 0.15
-  beta: 0.5
+methods:
+  bc:
+    name: bc
+  dagger:
+    name: dagger
+    schedule:
+      kind: exponential
+      initial: 0.85
+      decay: 0.85
+      final: 0.15
+      beta: 0.5
+  hgdagger:
+    name: hgdagger
+  ensembledagger:
+    name: ensembledagger
+    robot:
+      alpha: 0.01
+      tau_doubt: null
+      tau_discrepancy: null
+  thriftydagger:
+    name: thriftydagger
+    robot:
+      alpha: 0.01
+      agreement_tolerance: null
+      risk_takeover: 0.48
+      risk_handback: 0.495
+      refit_after: 25
+      gamma: 0.9999
+      success_horizon: 175
+      critic_hidden:
+      - 32
+      - 32
+      critic_learning_rate: 0.001
+      critic_batch: 1000
+      critic_steps: 625
+      critic_polyak: 0.9
+      critic_positive_fraction: 0.1
+      novice_episodes: 10
 protocol:
   seed_labels: 10000
   epochs: 5
@@ -92,6 +124,11 @@ protocol:
   - 3
   - 4
   - 5
+  - 6
+  - 7
+  - 8
+  - 9
+  - 10
   starts: nominal
   methods:
   - bc
@@ -100,7 +137,9 @@ protocol:
   - ensembledagger
   - thriftydagger
 eval:
-  curve_layouts: 8
+  curve_starts: 40
+  final_starts: 100
+  drive_s: 30.0
   layout_seed: 20190520
   final_layouts: 5
   final_samples: 5000
@@ -110,7 +149,7 @@ eval:
   stall_time_s: 5.0
   safety_samples: 100
   safety_horizon_s: 20.0
-  safety_y_range: 2.25
+  safety_y_range: null
   safety_heading_deg: 15.0
   safety_speed_min: 4.0
   safety_speed_max: 5.0
@@ -143,13 +182,13 @@ eval:
   - 3.0
   - 5.0
   - 10.0
+  equivalence_collision_rate: 0.0004865
+  equivalence_departure_rate: 0.00051
+  equivalence_bhattacharyya: 0.0058
+  equivalence_safety_collision_rate: 0.003463
+  equivalence_safety_departure_rate: 0.0057425
+  equivalence_safety_departure_duration_s: 1.055
 tracking:
   enabled: true
   uri: sqlite:///outputs/mlflow.db
   experiment: hgd
-robot:
-  tau_doubt: 0.01
-  tau_discrepancy: 0.05
-  alpha: 0.01
-  risk_horizon_s: 2.5
-  agreement_tolerance: null
