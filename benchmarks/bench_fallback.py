@@ -14,10 +14,9 @@ bytes (they must).
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 
 import numpy as np
+from bench_batch import median_time  # benchmarks/ is the script's folder
 
 from hgd.algorithms.rollout import collect
 from hgd.algorithms.together import drive_groups
@@ -29,15 +28,6 @@ from hgd.novice import EnsembleConfig
 from hgd.protocol import ExpertSetup, collect_seed_data, train_novice
 from hgd.world import WorldConfig
 from hgd.world.sim import WeaveSim
-
-
-def median_time(fn, repeats: int):
-    times, result = [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        result = fn()
-        times.append(time.perf_counter() - t0)
-    return result, statistics.median(times)
 
 
 def main() -> None:
