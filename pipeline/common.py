@@ -127,10 +127,10 @@ def seed_config(cfg: DictConfig, seed: int) -> DictConfig:
 
 
 def _jobs(n: int) -> int:
-    try:
-        wanted = int(os.environ.get(JOBS_ENV, "0"))
-    except ValueError:
-        wanted = 0
+    text = os.environ.get(JOBS_ENV, "0")
+    if not text.strip().isdigit():
+        raise ConfigError(f"{JOBS_ENV} must be a whole number of worker processes (0: one per core), got {text!r}")
+    wanted = int(text)
     return max(1, min(n, wanted or os.cpu_count() or 1))
 
 

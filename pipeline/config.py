@@ -4,25 +4,24 @@ conf/ (Hydra) is the one source of every parameter. Two ways in:
 - `compose(overrides)`: Hydra's compose API on conf/, for sweeps, tests and params.yaml;
 - `load_params()`: params.yaml, the composition DVC tracks (written by `python -m
   pipeline.params`, or by `dvc exp run` with Hydra composition enabled).
-Both are checked against the typed schema below, built from hgd's own config
+Both are checked against the typed schema (pipeline.schema), built from hgd's own config
 dataclasses, so a misspelt key or a wrong type stops the run at start, naming the key.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import typing
 from functools import cache
 from pathlib import Path
 from typing import Any
 
 import yaml
-from omegaconf import MISSING, DictConfig, OmegaConf
-from omegaconf._utils import get_yaml_loader
+from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
+from omegaconf.nodes import BooleanNode
 
+from hgd.algorithms.methods import ALL_METHODS
 from hgd.algorithms.robot import RobotGateConfig
-from hgd.algorithms.methods import ALL_METHODS, REGISTRY
 from hgd.algorithms.schedules import SCHEDULES, make_schedule
 from hgd.errors import ConfigError
 from hgd.evaluation.config import EvalConfig
@@ -35,143 +34,14 @@ from hgd.person.config import PERSON_KINDS, SessionConfig, input_type
 from hgd.protocol import ExpertSetup, MethodSetup, ProtocolConfig
 from hgd.validate import from_mapping, full_paths
 from hgd.world.config import WorldConfig
-from pipeline.yaml_bounds import check_yaml_size
+from pipeline.schema import _FROM_PROTOCOL, EXPERT_SCHEMAS, SCHEDULE_FIELDS, SCHEDULE_KEY, RootSchema, store_schemas
+from pipeline.yaml_bounds import yaml_loader
 
 ROOT = Path(__file__).resolve().parent.parent
 CONF_DIR = ROOT / "conf"
 PARAMS_FILE = ROOT / "params.yaml"
 DVC_FILE = ROOT / "dvc.yaml"
 
-
-def _fields(cls: type, **retype: type | None) -> list[tuple[str, Any, Any]]:
-    """(name, type, field) of each field of a frozen hgd config dataclass, OmegaConf-friendly, with
-    the dataclass's own default: a tuple becomes a list, a config dataclass its twin (schema_of), a
-    field without a default a mandatory value (???); `retype` narrows a field OmegaConf cannot
-    type (a union of config dataclasses) to one of them, or leaves it out (None)."""
-    hints = typing.get_type_hints(cls)
-    specs = []
-    for f in dataclasses.fields(cls):
-        kind = retype[f.name] if f.name in retype else hints[f.name]
-        if kind is None:
-            continue
-        if dataclasses.is_dataclass(kind):
-            specs.append((f.name, Any, _nested(kind)))
-            continue
-        default = f.default if f.default is not dataclasses.MISSING else MISSING
-        if f.default_factory is not dataclasses.MISSING:
-            default = f.default_factory()
-        if typing.get_origin(kind) is tuple:
-            kind = list[typing.get_args(kind)[0]]  # type: ignore[valid-type]
-            specs.append((f.name, kind, dataclasses.field(default_factory=lambda d=default: list(d))))
-        else:
-            specs.append((f.name, kind, dataclasses.field(default=default)))
-    return specs
-
-
-def _schema(name: str, specs: list[tuple[str, Any, Any]]) -> type:
-    schema = dataclasses.make_dataclass(name, specs)
-    schema.__module__ = __name__
-    globals()[schema.__name__] = schema  # importable by name, so a config pickles (to a worker process)
-    return schema
-
-
-@cache
-def schema_of(cls: type) -> type:
-    """A mutable OmegaConf-friendly twin of a frozen hgd config dataclass (its fields: _fields)."""
-    return _schema(f"{cls.__name__}Schema", _fields(cls))
-
-
-def _nested(cls: type) -> Any:
-    return dataclasses.field(default_factory=schema_of(cls))
-
-
-def _expert_schema(kind: str) -> type:
-    """The expert section of `kind`: ExpertSetup's fields (input: the person's device config; none
-    for the simulated expert), a person's session (SessionConfig), and `preset`, a name that only
-    conf/ sets and the tracking records: the conf/expert preset the simulated person comes from (a
-    person's config keeps HumanConfig's defaults, which are the `human` preset's)."""
-    device = input_type(kind) if kind in PERSON_KINDS else None
-    specs = _fields(ExpertSetup, input=device)
-    after_kind = 1 + [name for name, *_ in specs].index("kind")  # where conf/expert/*.yaml write it
-    specs[after_kind:after_kind] = [("preset", str, dataclasses.field(default="human"))]
-    if device is not None:
-        specs.append(("session", Any, _nested(SessionConfig)))
-    return _schema(f"{kind.title()}ExpertSchema", specs)
-
-
-EXPERT_SCHEMAS = {kind: _expert_schema(kind) for kind in ("simulated", *PERSON_KINDS)}
-# the method section names the method; its schedule and robot settings are sections of their own
-MethodSchema = _schema("MethodSchema", _fields(MethodSetup, schedule=None, robot=None))
-SCHEDULE_KEY = "methods.dagger.schedule"  # where the `schedule` group's files put DAgger's beta schedule
-# schedule fields the protocol sets rather than the schedule section: LinearSchedule's epochs
-_FROM_PROTOCOL = ("epochs",)
-# the schedule keys each kind reads: its schedule dataclass's fields (hgd.algorithms.schedules)
-SCHEDULE_FIELDS = {kind: tuple(f.name for f in dataclasses.fields(cls) if f.name not in _FROM_PROTOCOL)
-                   for kind, cls in SCHEDULES.items()}
-
-
-def _schedule_schema() -> type:
-    """The schedule section: kind and the union of the schedules' fields, each with its dataclass
-    default (a field two schedules share, as initial, takes the first's: they agree)."""
-    specs = {"kind": ("kind", str, dataclasses.field(default=MISSING))}
-    for cls in SCHEDULES.values():
-        for spec in _fields(cls):
-            if spec[0] not in _FROM_PROTOCOL:
-                specs.setdefault(spec[0], spec)
-    return _schema("ScheduleSchema", list(specs.values()))
-
-
-ScheduleSchema = _schedule_schema()
-
-
-@dataclasses.dataclass
-class TrackingSchema:
-    enabled: bool = True
-    uri: str = "sqlite:///outputs/mlflow.db"  # a local SQLite store: MLflow >= 3.13 refuses the plain file store
-    experiment: str = "hgd"
-
-
-def _methods_schema() -> type:
-    """methods.<m> for every registered method: its name and the settings its gate reads, each set
-    once, where that method's stages read it: DAgger's beta schedule (methods.dagger.schedule, the
-    `schedule` group's files), a robot-gated method's keys of RobotGateConfig (methods.<m>.robot)."""
-    robot_fields = {spec[0]: spec for spec in _fields(RobotGateConfig)}
-    sections = []
-    for name, entry in REGISTRY.items():
-        specs = [("name", str, dataclasses.field(default=name))]
-        if entry.reads_schedule:
-            specs.append(("schedule", Any, dataclasses.field(default_factory=ScheduleSchema)))
-        if entry.robot_keys:
-            robot = _schema(f"{name.title()}RobotSchema", [robot_fields[k] for k in entry.robot_keys])
-            specs.append(("robot", Any, dataclasses.field(default_factory=robot)))
-        sections.append((name, Any, dataclasses.field(default_factory=_schema(f"{name.title()}SectionSchema", specs))))
-    return _schema("MethodsSchema", sections)
-
-
-@dataclasses.dataclass
-class RootSchema:
-    seed: Any = None  # the one training seed a stage is running for: set by the pipeline, not a setting
-    env: Any = _nested(WorldConfig)
-    expert: Any = dataclasses.field(default_factory=EXPERT_SCHEMAS["simulated"])  # validate puts a person's
-    novice: Any = _nested(EnsembleConfig)
-    method: Any = dataclasses.field(default_factory=MethodSchema)  # the method a stage, job or sweep runs
-    methods: Any = dataclasses.field(default_factory=_methods_schema())  # every method's own settings
-    protocol: Any = _nested(ProtocolConfig)
-    eval: Any = _nested(EvalConfig)
-    tracking: TrackingSchema = dataclasses.field(default_factory=TrackingSchema)
-
-
-@cache
-def store_schemas() -> None:
-    """Hydra composes conf/ onto these schemas (conf/config.yaml's defaults list names them,
-    conf/expert/*.yaml their kind's), so conf/ states only what differs from hgd's defaults and
-    every key exists for an override (`env.lane_width=3.5`, in a sweep too). Called by compose and
-    by the sweep's entry point, not on import: a DVC stage reads params.yaml and never loads Hydra."""
-    from hydra.core.config_store import ConfigStore
-
-    nodes = {f.name: f.default_factory for f in dataclasses.fields(RootSchema) if f.name not in ("seed", "expert")}
-    for name, node in {**nodes, **{f"expert_{kind}": schema for kind, schema in EXPERT_SCHEMAS.items()}}.items():
-        ConfigStore.instance().store(group="schema", name=name, node=node)
 
 
 def validate(cfg: DictConfig | dict) -> DictConfig:
@@ -195,12 +65,47 @@ def validate(cfg: DictConfig | dict) -> DictConfig:
     unset = sorted(OmegaConf.missing_keys(merged))
     if unset:
         raise ConfigError(f"config key(s) {', '.join(unset)} must be set (conf/ sets them; hgd has no default)")
+    _check_bools(merged, plain)
+    _check_tracking(merged.tracking)
     world(merged), expert_setup(merged), session(merged), ensemble(merged), protocol(merged), evaluation(merged)
+    _check_across(merged)
     check_start_set(world(merged), evaluation(merged))
     for name in ALL_METHODS:
         method_setup(merged, name)
     method_setup(merged)
     return merged
+
+
+def _check_bools(merged: DictConfig, plain: dict, prefix: str = "") -> None:
+    """A true/false setting takes true or false: OmegaConf would read 1, 2 or "yes" as true."""
+    for key in merged:
+        node = merged._get_node(key)
+        given = plain.get(key) if isinstance(plain, dict) else None
+        if isinstance(node, DictConfig):
+            if isinstance(given, dict):
+                _check_bools(node, given, f"{prefix}{key}.")
+        elif isinstance(node, BooleanNode) and key in plain and not isinstance(given, bool):
+            raise ConfigError(f"config key '{prefix}{key}' is true or false, got {given!r}")
+
+
+TRACKING_SCHEMES = ("sqlite:///", "file:", "http://", "https://", "databricks", "postgresql", "mysql", "mssql")
+
+
+def _check_tracking(tracking: DictConfig) -> None:
+    """tracking.uri names an MLflow store and tracking.experiment an experiment, before any work."""
+    if not str(tracking.experiment).strip():
+        raise ConfigError("config key 'tracking.experiment' must name an MLflow experiment, got ''")
+    if not str(tracking.uri).startswith(TRACKING_SCHEMES):
+        raise ConfigError(f"config key 'tracking.uri' must be an MLflow tracking URI (sqlite:///PATH, http(s)://HOST:PORT, "
+                          f"file:PATH, databricks, or a database URI), got {tracking.uri!r}")
+
+
+def _check_across(cfg: DictConfig) -> None:
+    """Limits one section sets for another: the expert cannot steer past the car's wheel."""
+    car, driver = cfg.env.max_steering, cfg.expert.driver.max_steering
+    if driver > car:
+        raise ConfigError(f"config key 'expert.driver.max_steering' is {driver} rad, beyond the car's steering limit "
+                          f"env.max_steering = {car} rad")
 
 
 def _preset_choice(overrides: list[str]) -> list[str]:
@@ -250,7 +155,28 @@ def compose(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
             cfg = hydra_compose(config_name="config", overrides=_preset_choice(list(overrides)))
     except (HydraException, OmegaConfError) as exc:
         raise ConfigError(hydra_message(exc)) from None
+    except ValueError as exc:  # Hydra's parser, e.g. an integer of more digits than Python converts
+        raise ConfigError(f"overrides: {_clip(' '.join(overrides))}: {str(exc).splitlines()[0]}") from None
+    _check_bool_overrides(cfg, overrides)
     return validate(cfg)
+
+
+def _clip(text: str, limit: int = 120) -> str:
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+
+
+def _check_bool_overrides(cfg: DictConfig, overrides: list[str] | tuple[str, ...]) -> None:
+    """Hydra merges a key's override onto the schema, which reads 1 or "yes" as true: a true/false
+    key's override must say true or false."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    for override in OverridesParser.create().parse_overrides(list(overrides)):
+        key = override.key_or_group
+        parent, _, leaf = key.rpartition(".")
+        node = OmegaConf.select(cfg, parent, default=None) if parent else cfg
+        if isinstance(node, DictConfig) and leaf in node and isinstance(node._get_node(leaf), BooleanNode) \
+                and not isinstance(override.value(), bool):
+            raise ConfigError(f"config key '{key}' is true or false, got {override.input_line.partition('=')[2]!r}")
 
 
 def hydra_message(exc: BaseException) -> str:
@@ -269,56 +195,23 @@ def hydra_message(exc: BaseException) -> str:
     return message
 
 
-@cache
-def _yaml_loader() -> type:
-    """OmegaConf.load's YAML rules (its float resolver, no timestamps, a duplicate key refused) on
-    libyaml's parser, which reads params.yaml about 30 times faster than the pure-Python one; a
-    document beyond the size bounds (check_yaml_size) is refused before it is built."""
-    rules = get_yaml_loader()
-    if not hasattr(yaml, "CSafeLoader"):  # PyYAML built without libyaml
-        class Bounded(rules):
-            def __init__(self, stream) -> None:
-                check_yaml_size(stream)
-                super().__init__(stream)
-
-        return Bounded
-
-    class Loader(yaml.CSafeLoader):
-        yaml_implicit_resolvers = rules.yaml_implicit_resolvers
-        yaml_constructors = rules.yaml_constructors
-
-        def __init__(self, stream) -> None:
-            check_yaml_size(stream)
-            super().__init__(stream)
-
-        def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
-            seen: set[str] = set()
-            for key, _ in node.value:
-                if key.tag == yaml.resolver.BaseResolver.DEFAULT_SCALAR_TAG:
-                    if key.value in seen:
-                        raise yaml.constructor.ConstructorError("while constructing a mapping", node.start_mark,
-                                                                f"found duplicate key {key.value}", key.start_mark)
-                    seen.add(key.value)
-            return super().construct_mapping(node, deep=deep)
-
-    return Loader
-
-
 def load_params(path: Path = PARAMS_FILE, overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
     """params.yaml (as DVC sees it) with optional `key=value` overrides, validated."""
-    bad = [o for o in overrides if "=" not in o]
+    bad = [o for o in overrides if "=" not in o or o.startswith("~")]
     if bad:
         raise ConfigError(f"overrides must look like key=value, got {', '.join(bad)}")
+    # Hydra's `+key=` adds a key to a composition; a stage's keys are params.yaml's, which the schema names
+    overrides = [o.lstrip("+") for o in overrides]
     try:
         dotlist = OmegaConf.from_dotlist(list(overrides))
-    except (OmegaConfBaseException, yaml.YAMLError) as exc:
-        raise ConfigError(f"overrides {' '.join(overrides)}: {' '.join(str(exc).split())}") from None
+    except (OmegaConfBaseException, yaml.YAMLError, ValueError) as exc:
+        raise ConfigError(f"overrides {_clip(' '.join(overrides))}: {' '.join(str(exc).split())}") from None
     _refuse_group_choices(overrides, dotlist)
     if not path.exists():
         raise ConfigError(f"{path} not found: run `python -m pipeline.params` to compose it from conf/")
     regenerate = "regenerate it with `python -m pipeline.params [overrides]`"
     try:
-        data = yaml.load(path.read_bytes(), Loader=_yaml_loader())
+        data = yaml.load(path.read_bytes(), Loader=yaml_loader())
         cfg = OmegaConf.create({} if data is None else data)  # an empty file, as OmegaConf.load reads it
     except (OSError, UnicodeDecodeError, yaml.YAMLError, OmegaConfBaseException) as exc:
         raise ConfigError(f"{path} is not readable YAML ({' '.join(str(exc).split())}): {regenerate}") from None

@@ -4,7 +4,10 @@ instead of hanging every stage."""
 
 from __future__ import annotations
 
+from functools import cache
+
 import yaml
+from omegaconf._utils import get_yaml_loader
 
 YAML_MAX_BYTES = 4 << 20  # params.yaml is a few kB; a study spec less
 YAML_MAX_NODES = 200_000  # nodes of the document with every alias expanded (an alias bomb: billions)
@@ -40,3 +43,38 @@ def check_yaml_size(data: bytes | str) -> None:
         stack[-1][1] += size
         if stack[-1][1] > YAML_MAX_NODES:
             raise YamlTooLarge(f"its aliases expand it beyond {YAML_MAX_NODES} nodes (an alias bomb?)")
+
+
+@cache
+def yaml_loader() -> type:
+    """OmegaConf.load's YAML rules (its float resolver, no timestamps, a duplicate key refused) on
+    libyaml's parser, which reads params.yaml about 30 times faster than the pure-Python one; a
+    document beyond the size bounds (check_yaml_size) is refused before it is built."""
+    rules = get_yaml_loader()
+    if not hasattr(yaml, "CSafeLoader"):  # PyYAML built without libyaml
+        class Bounded(rules):
+            def __init__(self, stream) -> None:
+                check_yaml_size(stream)
+                super().__init__(stream)
+
+        return Bounded
+
+    class Loader(yaml.CSafeLoader):
+        yaml_implicit_resolvers = rules.yaml_implicit_resolvers
+        yaml_constructors = rules.yaml_constructors
+
+        def __init__(self, stream) -> None:
+            check_yaml_size(stream)
+            super().__init__(stream)
+
+        def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+            seen: set[str] = set()
+            for key, _ in node.value:
+                if key.tag == yaml.resolver.BaseResolver.DEFAULT_SCALAR_TAG:
+                    if key.value in seen:
+                        raise yaml.constructor.ConstructorError("while constructing a mapping", node.start_mark,
+                                                                f"found duplicate key {key.value}", key.start_mark)
+                    seen.add(key.value)
+            return super().construct_mapping(node, deep=deep)
+
+    return Loader

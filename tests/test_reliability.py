@@ -45,7 +45,7 @@ from hgd.world.sim import WeaveSim
 from pipeline import atomic
 from pipeline import config as C
 from pipeline.atomic import write_bytes, write_json
-from pipeline.common import StageContext
+from pipeline.common import StageContext, run_seeds
 from pipeline.layout import Layout as Artifacts
 from pipeline.readers import MissingArtifact, read_json, read_tau
 
@@ -743,11 +743,42 @@ def test_a_mapping_for_a_group_still_merges_as_keys(tmp_path):
 
 @pytest.mark.parametrize(
     ("override", "named"),
-    [("env.lane_width=[1,", "overrides env.lane_width=\\[1,: while parsing"), ("env.lane_width=true", "env.lane_width")],
+    [("env.lane_width=[1,", "overrides env.lane_width=\\[1,: while parsing"), ("env.lane_width=true", "env.lane_width"),
+     ("+env.x=1", r"^config key 'env\.x': Key 'x' not in"), ("~env.lane_width", "must look like key=value")],
 )
 def test_a_malformed_override_is_a_config_error(tmp_path, override, named):
     with pytest.raises(ConfigError, match=named):
         C.load_params(_params_file(tmp_path), [override])
+
+
+HUGE = "9" * 5000  # more digits than Python converts to an int (its ValueError, not Hydra's or OmegaConf's)
+REFUSED_VALUES = [  # (override, what the message names): a value hgd would otherwise have coerced or ignored
+    ("env.terminate_on_collision=1", r"^config key 'env\.terminate_on_collision' is true or false, got '?1'?$"),
+    ("novice.bootstrap=2", r"^config key 'novice\.bootstrap' is true or false, got '?2'?$"),
+    ("expert.driver.max_steering=1.5", r"'expert\.driver\.max_steering' is 1\.5 rad, beyond .* env\.max_steering = 0\.5"),
+    ("tracking.experiment=''", r"'tracking\.experiment' must name an MLflow experiment"),
+    ("tracking.uri=5", r"'tracking\.uri' must be an MLflow tracking URI .*, got '5'$"),
+    (f"env.lane_width={HUGE}", r"env\.lane_width=9{100}.*\(5015 characters\): Exceeds the limit"),
+]
+
+
+@pytest.mark.parametrize(("override", "named"), REFUSED_VALUES, ids=lambda x: x[:40])
+def test_a_value_that_would_be_coerced_or_cannot_apply_is_refused_by_both_ways_in(tmp_path, override, named):
+    with pytest.raises(ConfigError, match=named):
+        C.compose([override])
+    with pytest.raises(ConfigError, match=named.replace("'?", "")):
+        C.load_params(_params_file(tmp_path), [override])
+
+
+@pytest.mark.parametrize("jobs", ["abc", "-1", "2.5"])
+def test_a_worker_count_that_is_not_a_whole_number_is_refused_naming_it(monkeypatch, tmp_path, jobs):
+    monkeypatch.setenv("HGD_JOBS", jobs)
+    with pytest.raises(ConfigError, match=f"^HGD_JOBS must be a whole number .*got '{re.escape(jobs)}'$"):
+        run_seeds(lambda ctx: {}, C.compose(["protocol=smoke"]), Artifacts(tmp_path), {})
+
+
+def test_a_true_or_false_setting_takes_true_and_false():
+    assert C.compose(["env.terminate_on_collision=true", "novice.bootstrap=false"]).env.terminate_on_collision is True
 
 
 def test_compose_keeps_hydras_list_of_options():

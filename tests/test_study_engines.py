@@ -94,6 +94,31 @@ def test_an_engine_returns_every_result_in_the_items_order(tmp_path, cfg):
         assert run_all(abs, [-3, 2, -1, 0]) == [3, 2, 1, 0]
 
 
+LISTENERS = """
+import ipaddress, os, sys
+import psutil
+from pipeline.engines import EngineConfig, started
+def negate(x):
+    return -x
+with started(EngineConfig("ray", jobs=1), __import__("pathlib").Path(sys.argv[1])) as run_all:
+    assert run_all(negate, [2]) == [-2]
+    ours = {p.pid for p in psutil.Process().children(recursive=True)}
+    bound = [c.laddr.ip for c in psutil.net_connections("tcp") if c.status == "LISTEN" and c.pid in ours]
+    print(len(bound), *(ip for ip in bound if not ipaddress.ip_address(ip.removeprefix("::ffff:")).is_loopback))
+"""
+
+
+@pytest.mark.slow(seconds=60)
+def test_a_ray_of_its_own_listens_on_the_loopback_address_only(tmp_path):
+    _needs("ray")
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"}
+    out = subprocess.run([sys.executable, "-c", LISTENERS, str(tmp_path)], capture_output=True, text=True, env=env,
+                         timeout=120, cwd=Path(__file__).resolve().parent.parent)
+    assert out.returncode == 0, out.stderr[-2000:]
+    count, *elsewhere = out.stdout.split()
+    assert int(count) >= 3 and elsewhere == []  # Ray's head, raylet and a worker listen, on 127.0.0.1 alone
+
+
 # -- MLflow: one parent run per study, every unit once -----------------------------------------
 def _results(seeds: list[int]) -> dict:
     one = {"mean": 0.1, "ci": None, "per_seed": [0.1] * len(seeds), "n": len(seeds)}
