@@ -25,6 +25,7 @@ from pipeline.json_readers import (read_compare, read_curve, read_fallback, read
                                    read_stage_metrics, read_training)
 from pipeline.layout import Layout
 from pipeline.readers import read_json
+from pipeline.yaml_bounds import yaml_loader
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -193,7 +194,7 @@ def test_yaml_alias_bombs_and_huge_files_are_refused_fast_naming_the_file(tmp_pa
         assert time.perf_counter() - start < 5
     small = tmp_path / "small.yaml"  # a few aliases, as a hand-written file may hold, still load
     small.write_text(_bomb(levels=3, width=3))
-    assert len(C._yaml_loader()(small.read_bytes()).get_single_data()["a2"]) == 3
+    assert len(yaml_loader()(small.read_bytes()).get_single_data()["a2"]) == 3
 
 
 SUMMARY = {"mean": 0.1, "ci": [0.0, 0.2], "per_seed": [0.1, 0.1], "n": 2}
