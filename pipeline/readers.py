@@ -99,6 +99,12 @@ def read_json(path: Path, made_by: str, keys: tuple[str, ...] = (), types: dict[
     return data
 
 
+# the largest threshold a file may hold: a doubt is the norm of the members' action variances, and
+# actions within the car's limits (steering within +-0.5 rad, acceleration within [-6, 3] m/s^2) vary
+# by at most 20.25 (m/s^2)^2; 1e3 refuses a forged 1e308 before a grid of multiples overflows
+TAU_MAX = 1e3
+
+
 def read_tau(path: Path, made_by: str = "threshold") -> float | None:
     """The learned threshold tau of a threshold file (pipeline/threshold.py writes it): a finite
     number >= 0, or None where the file says this seed has none -- `"tau": null` with
@@ -115,8 +121,9 @@ def read_tau(path: Path, made_by: str = "threshold") -> float | None:
                 return ("tau is null, but the file does not say why (a seed has no tau only when the gate never "
                         "fired: interventions 0 and a note)")
             return None
-        if tau < 0:
-            return f"tau must be >= 0 (a mean of ensemble doubts), got {tau!r}"
+        if not 0 < tau <= TAU_MAX:
+            return (f"tau must lie in (0, {TAU_MAX:g}] (a mean of ensemble doubts at takeovers, each above 0 and, for "
+                    f"actions within the car's limits, far below {TAU_MAX:g}), got {tau!r}")
         return None
 
     data = read_json(path, made_by, types={"tau": (float, type(None))}, check=check)

@@ -6,6 +6,8 @@ human gate's hand-back step count with dt = 0.1 s and min_hold = 1 s).
 
 from __future__ import annotations
 
+import dataclasses
+
 import io
 import json
 import math
@@ -413,6 +415,18 @@ def test_records_checksum_names_the_column(bc_records: Records):
     data = repack(bc_records.to_bytes(), distance=distance)  # a valid zip, but not what was written
     with pytest.raises(DataError, match=r"column 'distance' fails its checksum"):
         Records.from_bytes(data)
+
+
+@pytest.mark.parametrize("column", ["obs", "expert_action"])
+def test_a_forged_records_file_with_a_non_finite_label_is_refused_naming_the_file(bc_records: Records, column):
+    """A forger who rewrites the checksums too still gets refused, on reading, by the file's name."""
+    values = getattr(bc_records, column).copy()
+    row = int(np.flatnonzero(bc_records.labelled)[7])
+    values[row, 0] = np.inf
+    forged = dataclasses.replace(bc_records, **{column: values}).to_bytes()  # valid checksums
+    with pytest.raises(DataError, match=rf"^seed_2\.npz: dataset column '{column}' has non-finite values "
+                                        r"\(first at labelled row 7\)$"):
+        Records.from_bytes(forged, source="seed_2.npz")
 
 
 def test_records_wrong_schema_version_is_refused(bc_records: Records):

@@ -549,7 +549,9 @@ NEVER_FIRED = {"tau": None, "interventions": 0, "used": 0, "log": [],
         ('{"tau": "0.3"}', "tau must be a finite number or null"),
         ('{"tau": true}', "tau must be a finite number or null, got True"),
         ('{"tau": [0.3]}', "tau must be a finite number or null"),
-        ('{"tau": -0.2}', r"tau must be >= 0 .* got -0\.2"),
+        ('{"tau": -0.2}', r"tau must lie in \(0, 1000\] .* got -0\.2"),
+        ('{"tau": 0}', r"tau must lie in \(0, 1000\] .* got 0"),
+        ('{"tau": 1e308}', r"tau must lie in \(0, 1000\] .* got 1e\+308"),
         ('{"tau": NaN}', "tau must be a finite number or null, got nan"),
         ('{"tau": Infinity}', "tau must be a finite number or null, got inf"),
         ('{"tau": -Infinity}', "tau must be a finite number or null"),
@@ -583,8 +585,8 @@ def test_read_tau_reads_what_the_threshold_stage_writes(tmp_path, monkeypatch):
     monkeypatch.setattr(threshold, "threshold_of", lambda setup, rollouts: fit)
     threshold.run(ctx)
     assert read_tau(ctx.layout.threshold(), "threshold") == 0.0125
-    write_json(ctx.layout.threshold(), {**NEVER_FIRED, "tau": 0})
-    assert read_tau(ctx.layout.threshold()) == 0.0
+    write_json(ctx.layout.threshold(), {**NEVER_FIRED, "tau": 1000})
+    assert read_tau(ctx.layout.threshold()) == 1000.0  # the bound itself is accepted
     with pytest.raises(MissingArtifact, match="run the threshold stage first"):
         read_tau(tmp_path / "threshold" / "seed_9.json", "threshold")
 

@@ -28,17 +28,14 @@ a JSON header with a SHA-256 of every array: it loads without executing code.
 
 from __future__ import annotations
 
-import hashlib
-import io
-import json
 import math
-import zipfile
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from hgd.algorithms.records import Records
 from hgd.errors import CheckpointError, DataError
+from hgd.npz import pack, unpack
 
 CRITIC_FORMAT = 1
 
@@ -170,34 +167,19 @@ class RiskCritic:
     def to_bytes(self) -> bytes:
         arrays = {**{f"weight_{i}": w for i, w in enumerate(self.weights)},
                   **{f"bias_{i}": b for i, b in enumerate(self.biases)}, "mean": self.mean, "scale": self.scale}
-        header = {"format": CRITIC_FORMAT, "layers": len(self.weights), "report": self.report,
-                  "sha256": {k: hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest() for k, a in arrays.items()}}
-        buffer = io.BytesIO()
-        np.savez(buffer, __header__=np.frombuffer(json.dumps(header, sort_keys=True).encode(), np.uint8), **arrays)
-        return buffer.getvalue()
+        return pack({"format": CRITIC_FORMAT, "layers": len(self.weights), "report": self.report}, arrays, sort_keys=True)
 
     @classmethod
     def from_bytes(cls, data: bytes, source: str = "critic") -> RiskCritic:
         """A checkpoint written by to_bytes; CheckpointError naming `source` for anything else."""
-        try:
-            with np.load(io.BytesIO(data), allow_pickle=False) as npz:
-                header = json.loads(bytes(npz["__header__"]).decode())
-                arrays = {k: npz[k] for k in npz.files if k != "__header__"}
-        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, UnicodeDecodeError,
-                json.JSONDecodeError) as exc:
-            raise CheckpointError(f"{source}: not a readable hgd critic checkpoint ({exc})") from None
-        if not isinstance(header, dict) or header.get("format") != CRITIC_FORMAT:
-            raise CheckpointError(f"{source}: critic format {header.get('format') if isinstance(header, dict) else None!r}, "
-                                  f"this hgd reads {CRITIC_FORMAT}")
+        header, arrays = unpack(data, source, "hgd critic checkpoint", CheckpointError)
+        if header.get("format") != CRITIC_FORMAT:
+            raise CheckpointError(f"{source}: critic format {header.get('format')!r}, this hgd reads {CRITIC_FORMAT}")
         layers = header.get("layers")
         names = {*(f"{p}_{i}" for p in ("weight", "bias") for i in range(layers if isinstance(layers, int) else 0)),
                  "mean", "scale"}
-        digests = header.get("sha256")
-        if set(arrays) != names or not isinstance(digests, dict):
+        if set(arrays) != names:
             raise CheckpointError(f"{source}: critic arrays {sorted(arrays)} do not match its header")
-        for k, a in arrays.items():
-            if hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest() != digests.get(k):
-                raise CheckpointError(f"{source}: critic array {k!r} fails its checksum (corrupted or truncated file)")
         report = header.get("report") if isinstance(header.get("report"), dict) else {}
         try:
             return cls([arrays[f"weight_{i}"] for i in range(layers)], [arrays[f"bias_{i}"] for i in range(layers)],

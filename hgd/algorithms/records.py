@@ -13,16 +13,13 @@ corrupted file is refused rather than half-read.
 
 from __future__ import annotations
 
-import hashlib
-import io
-import json
-import zipfile
 from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
 
 from hgd.errors import DataError
+from hgd.npz import pack, unpack
 from hgd.world.geometry import ACT_DIM, OBS_DIM
 
 SCHEMA_VERSION = 2  # 2: the columns cause, ideal_action, safety, terminated and truncated (issue 22)
@@ -112,12 +109,18 @@ class Records:
         rows = self.labelled_only()
         if len(rows) == 0:
             raise DataError("dataset has no labelled rows to train on")
-        for name in ("obs", "expert_action"):
-            values = getattr(rows, name)
-            bad = ~np.isfinite(values).all(axis=1)
-            if bad.any():
-                raise DataError(f"dataset column {name!r} has non-finite values (first at labelled row {int(np.argmax(bad))})")
+        unfit = rows._unfit_labels()
+        if unfit:
+            raise DataError(unfit)
         return rows.obs, rows.expert_action
+
+    def _unfit_labels(self) -> str | None:
+        """What makes the labelled rows unfit to train on (a non-finite observation or label), or None."""
+        for name in ("obs", "expert_action"):
+            bad = ~np.isfinite(getattr(self, name)[self.labelled]).all(axis=1)
+            if bad.any():
+                return f"dataset column {name!r} has non-finite values (first at labelled row {int(np.argmax(bad))})"
+        return None
 
     def rollout_starts(self) -> np.ndarray:
         """Row indices where a rollout starts (its epoch, rollout index or road seed changes), and len(self) last."""
@@ -146,39 +149,25 @@ class Records:
     # -- serialisation -----------------------------------------------------------------
     def to_bytes(self) -> bytes:
         arrays = {name: np.ascontiguousarray(getattr(self, name)) for name in COLUMNS}
-        header = {
-            "schema_version": SCHEMA_VERSION,
-            "rows": len(self),
-            "sha256": {name: hashlib.sha256(a.tobytes()).hexdigest() for name, a in arrays.items()},
-        }
-        buffer = io.BytesIO()
-        np.savez(buffer, __header__=np.frombuffer(json.dumps(header).encode(), dtype=np.uint8), **arrays)
-        return buffer.getvalue()
+        return pack({"schema_version": SCHEMA_VERSION, "rows": len(self)}, arrays)
 
     @classmethod
     def from_bytes(cls, data: bytes, source: str = "records") -> Records:
-        """Parse `to_bytes` output; `source` (e.g. a file name) goes into error messages."""
-        try:
-            with np.load(io.BytesIO(data), allow_pickle=False) as npz:
-                header = json.loads(bytes(npz["__header__"]).decode())
-                arrays = {name: npz[name] for name in npz.files if name != "__header__"}
-        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
-            raise DataError(f"{source}: not a readable hgd records file ({exc})") from None
-        if not isinstance(header, dict) or not isinstance(header.get("sha256"), dict):
-            raise DataError(f"{source}: records header is malformed (not written by hgd?)")
+        """Parse `to_bytes` output; `source` (e.g. a file name) goes into error messages, which also
+        refuse a non-finite observation or label of a labelled row."""
+        header, arrays = unpack(data, source, "hgd records file", part="column")
         version = header.get("schema_version")
         if version != SCHEMA_VERSION:
             raise DataError(f"{source}: records schema version {version!r}, this hgd reads {SCHEMA_VERSION}")
         missing = sorted(set(COLUMNS) - set(arrays))
         if missing:
             raise DataError(f"{source}: records lack column(s) {', '.join(missing)}")
-        for name in COLUMNS:
-            digest = hashlib.sha256(np.ascontiguousarray(arrays[name]).tobytes()).hexdigest()
-            if digest != header["sha256"].get(name):
-                raise DataError(f"{source}: column {name!r} fails its checksum (corrupted or truncated file)")
         records = cls(**{name: arrays[name] for name in COLUMNS})
         if len(records) != header.get("rows"):
             raise DataError(f"{source}: header says {header.get('rows')} rows, found {len(records)}")
+        unfit = records._unfit_labels()
+        if unfit:
+            raise DataError(f"{source}: {unfit}")
         return records
 
 
