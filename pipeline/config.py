@@ -158,7 +158,21 @@ def compose(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
     except ValueError as exc:  # Hydra's parser, e.g. an integer of more digits than Python converts
         raise ConfigError(f"overrides: {_clip(' '.join(overrides))}: {str(exc).splitlines()[0]}") from None
     _check_bool_overrides(cfg, overrides)
+    given = [o.split("=", 1)[0].lstrip("+~") for o in overrides]
+    _check_schedule_keys(cfg, [k.removeprefix(f"{SCHEDULE_KEY}.") for k in given if k.startswith(f"{SCHEDULE_KEY}.")])
     return validate(cfg)
+
+
+def _check_schedule_keys(cfg: DictConfig, keys: list[str]) -> None:
+    """Of DAgger's beta schedule, only the keys its kind reads may be set: another kind's (decay under
+    a linear schedule) would be ignored without a word."""
+    kind = OmegaConf.select(cfg, f"{SCHEDULE_KEY}.kind", default=None)
+    if kind not in SCHEDULE_FIELDS:
+        return  # validate names an unknown kind
+    unread = sorted(set(keys) - {"kind", *SCHEDULE_FIELDS[kind]})
+    if unread:
+        raise ConfigError(f"config key(s) {', '.join(f'{SCHEDULE_KEY}.{k}' for k in unread)}: the {kind} schedule does "
+                          f"not read {'it' if len(unread) == 1 else 'them'} (it reads {', '.join(SCHEDULE_FIELDS[kind])})")
 
 
 def _clip(text: str, limit: int = 120) -> str:
@@ -201,9 +215,9 @@ def load_params(path: Path = PARAMS_FILE, overrides: list[str] | tuple[str, ...]
     if bad:
         raise ConfigError(f"overrides must look like key=value, got {', '.join(bad)}")
     # Hydra's `+key=` adds a key to a composition; a stage's keys are params.yaml's, which the schema names
-    overrides = [o.lstrip("+") for o in overrides]
+    keys = [o.lstrip("+") for o in overrides]
     try:
-        dotlist = OmegaConf.from_dotlist(list(overrides))
+        dotlist = OmegaConf.from_dotlist(keys)
     except (OmegaConfBaseException, yaml.YAMLError, ValueError) as exc:
         raise ConfigError(f"overrides {_clip(' '.join(overrides))}: {' '.join(str(exc).split())}") from None
     _refuse_group_choices(overrides, dotlist)
@@ -227,6 +241,7 @@ def load_params(path: Path = PARAMS_FILE, overrides: list[str] | tuple[str, ...]
             cfg = OmegaConf.merge(cfg, dotlist)
         except OmegaConfBaseException as exc:
             raise ConfigError(f"overrides {' '.join(overrides)}: {str(exc).splitlines()[0]}") from None
+    _check_schedule_keys(cfg, list(OmegaConf.select(cfg, SCHEDULE_KEY)))
     return validate(cfg)
 
 

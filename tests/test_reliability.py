@@ -779,6 +779,16 @@ def test_a_worker_count_that_is_not_a_whole_number_is_refused_naming_it(monkeypa
         run_seeds(lambda ctx: {}, C.compose(["protocol=smoke"]), Artifacts(tmp_path), {})
 
 
+def test_a_schedule_key_its_kind_does_not_read_is_refused_by_both_ways_in(tmp_path):
+    named = r"methods\.dagger\.schedule\.decay: the linear schedule does not read it \(it reads initial, final\)$"
+    with pytest.raises(ConfigError, match=named):
+        C.compose(["schedule=linear", "methods.dagger.schedule.decay=0.7"])
+    with pytest.raises(ConfigError, match=named):  # a hand edit of params.yaml's kind keeps exponential's decay
+        C.load_params(_params_file(tmp_path), ["methods.dagger.schedule.kind=linear"])
+    assert C.compose(["schedule=linear", "methods.dagger.schedule.final=0.2"]).methods.dagger.schedule.final == 0.2
+    assert C.load_params(_params_file(tmp_path), ["methods.dagger.schedule.decay=0.6"]).methods.dagger.schedule.decay == 0.6
+
+
 def test_a_true_or_false_setting_takes_true_and_false():
     assert C.compose(["env.terminate_on_collision=true", "novice.bootstrap=false"]).env.terminate_on_collision is True
 
