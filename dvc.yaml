@@ -1018,12 +1018,14 @@ stages:
     - outputs/tracking/run.json: {cache: false}
 plots:
 - collisions per metre over training:
+    template: by_method
     x: labels
     y: {outputs/report/curves/BC.json: collision_rate, outputs/report/curves/DAgger.json: collision_rate, outputs/report/curves/HG-DAgger.json: collision_rate,
       outputs/report/curves/EnsembleDAgger.json: collision_rate, outputs/report/curves/ThriftyDAgger.json: collision_rate}
     x_label: expert labels
     y_label: collisions per metre (1/m)
 - road departures per metre over training:
+    template: by_method
     x: labels
     y: {outputs/report/curves/BC.json: departure_rate, outputs/report/curves/DAgger.json: departure_rate, outputs/report/curves/HG-DAgger.json: departure_rate,
       outputs/report/curves/EnsembleDAgger.json: departure_rate, outputs/report/curves/ThriftyDAgger.json: departure_rate}

@@ -336,7 +336,9 @@ def dvc_document(methods: Sequence[str], epochs: int) -> dict:
 
     stages = {stage.stage_id(item): dvc_stage(stage, item) for stage, item in plan(methods, epochs)}
     curves = {f"{OUTPUTS.report_dir}/curves/{display_name(m)}.json": None for m in methods}
-    plots = [{title: {"x": "labels", "y": {path: key for path in curves}, "x_label": "expert labels", "y_label": label}}
+    # one colour per method (file), one dash per revision: .dvc/plots/by_method.json (DVC's own template colours by revision)
+    plots = [{title: {"template": "by_method", "x": "labels", "y": {path: key for path in curves},
+                      "x_label": "expert labels", "y_label": label}}
              for title, key, label in (
                  ("collisions per metre over training", "collision_rate", "collisions per metre (1/m)"),
                  ("road departures per metre over training", "departure_rate", "road departures per metre (1/m)"))]

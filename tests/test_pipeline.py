@@ -160,6 +160,25 @@ def test_committed_params_yaml_and_dvc_yaml_are_the_composition_of_conf_and_the_
     assert "tau_doubt" not in committed["methods"]["thriftydagger"]["robot"]
 
 
+def test_dvc_plots_draw_one_colour_per_method_from_the_local_template():
+    """dvc.yaml's plots name .dvc/plots/by_method.json; DVC's renderer fills it (hand-made points of two
+    methods' curve files) into a spec that colours by the method, taken from the file's name."""
+    from dvc_render import VegaRenderer
+
+    plots = dvc_document(("bc", "hgdagger"), 2)["plots"]
+    points = [{"labels": 300, "collision_rate": 0.2, "rev": "workspace", "filename": "BC.json"},
+              {"labels": 300, "collision_rate": 0.1, "rev": "workspace", "filename": "HG-DAgger.json"}]
+    for plot in plots:
+        (title, body), = plot.items()
+        assert list(body["y"]) == ["outputs/report/curves/BC.json", "outputs/report/curves/HG-DAgger.json"]
+        spec = VegaRenderer(points, title, template=body["template"], template_dir=str(ROOT / ".dvc" / "plots"),
+                            x="labels", y="collision_rate", title=title).get_filled_template()
+        assert spec["encoding"]["color"]["field"] == "method" and spec["encoding"]["strokeDash"]["field"] == "rev"
+        assert spec["transform"] == [{"calculate": "replace(datum.filename, '.json', '')", "as": "method"}]
+        assert spec["data"]["values"] == points and spec["encoding"]["y"]["field"] == "collision_rate"
+    assert "/dvc_plots/" in (ROOT / ".gitignore").read_text().splitlines()
+
+
 def test_the_dag_wires_each_epoch_to_the_one_before_and_names_stages_by_id():
     stages = dvc_document(("bc", "dagger", "hgdagger", "thriftydagger"), 2)["stages"]
     # epoch 2 reads epoch 1's D and N_2, epoch 1 the shared D_BC and N_1 (the DVC end-to-end test runs one epoch)
