@@ -414,6 +414,26 @@ def test_tau_comes_from_the_threshold_file_and_is_drawn_on_the_doubt_bar(tmp_pat
         assert pixels and all((p == TEXT) is marked for p in pixels)
 
 
+class TenPxFont:
+    """A font whose every character is 10 px wide (what wrap_text measures with)."""
+
+    def size(self, text: str) -> tuple[int, int]:
+        return 10 * len(text), 16
+
+
+def test_wrap_text_breaks_between_words_and_cuts_a_word_too_long_for_a_line():
+    font = TenPxFont()
+    # 75 px: "aaa bbb" is 70 px and fits, "aaa bbb ccc" (110 px) does not
+    assert wrap_text("aaa bbb ccc", font, 75) == ["aaa bbb", "ccc"]
+    # a 12-letter word in 50 px lines: 5 + 5 + 2 letters, the next word joins the last piece
+    assert wrap_text("abcdefghijkl mn", font, 50) == ["abcde", "fghij", "kl mn"]
+    long = "Rollout 3 ended: collision at x = 412 m (2 road departures at x = 58, 81 m before)"
+    lines = wrap_text(long, font, 300)
+    assert lines == ["Rollout 3 ended: collision at", "x = 412 m (2 road departures", "at x = 58, 81 m before)"]
+    assert all(font.size(line)[0] <= 300 for line in lines)  # 290, 280 and 230 px
+    assert " ".join(lines) == long and wrap_text("", font, 300) == [""]
+
+
 def test_a_long_message_is_wrapped_inside_the_window(monkeypatch, tmp_path):
     """A message three windows long: every line it is drawn in fits the window's width, its words
     all shown in order; the banner's box leaves the window's edges clear."""
