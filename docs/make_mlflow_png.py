@@ -8,7 +8,7 @@ A docs tool, not a test (CI needs no browser). It logs the committed outputs
 `track` stage (`python -m pipeline.track tracking.uri=...`, run by the project's .venv), starts
 `mlflow ui` on it, and clicks what the README says: Model training, Group by -> method, the
 chart view, then `curve/` in the chart search; one screenshot of the page, one of the
-curve/collision_rate chart enlarged. Nothing under outputs/ is written.
+curve/collision_rate_by_labels chart enlarged. Nothing under outputs/ is written.
 """
 
 from __future__ import annotations
@@ -76,11 +76,12 @@ def screenshots(base: str, exp: str, chromium: str, out: Path) -> list[Path]:
         search = page.get_by_placeholder("Search metric charts")
         search.wait_for(timeout=30_000)
         search.fill("curve/")
-        page.get_by_text("curve/collision_rate", exact=True).first.wait_for(timeout=30_000)
+        page.get_by_text("curve/collision_rate_by_labels", exact=True).first.wait_for(timeout=30_000)
         page.wait_for_timeout(3000)  # the charts draw after their data arrives
         page.screenshot(path=str(overlay))
         # the collision-rate chart enlarged (its full-screen button)
-        card = page.locator("[data-testid=experiment-view-compare-runs-card]").filter(has_text="curve/collision_rate")
+        card = page.locator("[data-testid=experiment-view-compare-runs-card]").filter(
+            has_text="curve/collision_rate_by_labels")
         card.first.locator("[data-component-id=fullscreen_button_chartcard]").click()
         page.wait_for_timeout(3000)
         dialog = page.get_by_role("dialog")

@@ -8,7 +8,6 @@ headline (final figures per method, mean over seeds) for `dvc metrics show`.
 
 from __future__ import annotations
 
-import hashlib
 import io
 import math
 
@@ -28,7 +27,7 @@ from pipeline import config as C
 from pipeline.atomic import write_bytes, write_json, write_text
 from pipeline.common import StageContext, run_stage
 from pipeline.config import ROOT
-from pipeline.provenance import git_commit
+from pipeline.provenance import config_sha256, git_commit
 from pipeline.readers import read_json, read_records
 from pipeline.report_render import REFERENCE, TRAJECTORY_LAYOUTS, render
 from pipeline.results import gather
@@ -44,7 +43,7 @@ def run(ctx: StageContext) -> dict:
     results = gather(cfg, layout)
     resolved = OmegaConf.to_yaml(cfg, resolve=True)
     results["git_commit"] = git_commit()
-    results["config_sha256"] = hashlib.sha256(resolved.encode()).hexdigest()
+    results["config_sha256"] = config_sha256(cfg)
     results["layout_seed"] = cfg.eval.layout_seed
 
     def save(fig, name: str) -> str:

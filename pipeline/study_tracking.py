@@ -10,8 +10,8 @@ and conditions, same store) resumes the same parent run.
 
 Each unit logs its own runs when its condition is finished (pipeline.track.seed_run: curve, final
 figures, burden, training figures), tagged condition, overrides, its factor levels, git_commit,
-config_sha256, method, seed and `unit` (condition/method/seed_S), with the condition's config as
-params. Logging is idempotent: a unit's finished run is not logged again, and a run that a killed
+config_sha256, method, seed and `unit` (condition/method/seed_S), with the condition's config that
+bears on the method as params (pipeline.track.run_params). Logging is idempotent: a unit's finished run is not logged again, and a run that a killed
 worker left unfinished is deleted and logged afresh, so every unit is in MLflow once.
 """
 
@@ -24,7 +24,6 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from pipeline.atomic import write_json
-from pipeline.config import flatten
 from pipeline.layout import Layout
 from pipeline.track import seed_run
 from pipeline.tracking import Tracker
@@ -96,13 +95,12 @@ def log_unit(run: StudyRun, cond: dict, cfg: DictConfig, layout: Layout, results
     tags = {"study": run.study, "condition": cond["name"], "overrides": " ".join(cond["overrides"]) or "(main job)",
             "git_commit": str(results.get("git_commit", "unknown")), "config_sha256": config_hash,
             **{f"factor.{f}": level for f, level in (cond.get("levels") or {}).items()}}
-    params = {k: v for k, v in flatten(cfg).items() if k != "seed"}
     for method, data in results["methods"].items():
         for index, seed in enumerate(results["seeds"]):
             key = unit_key(cond["name"], method, int(seed))
             if key not in kept:
                 seed_run(tracker, run.run_id, layout, method, int(seed), index, data, cfg,
-                         name=f"{cond['name']} {method} seed {seed}", tags={**tags, "unit": key}, params=params)
+                         name=f"{cond['name']} {method} seed {seed}", tags={**tags, "unit": key})
 
 
 def close_study_run(run: StudyRun | None, root: Path, study: dict, text: str, status: str = "FINISHED") -> None:

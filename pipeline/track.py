@@ -3,9 +3,11 @@
 Stages never talk to MLflow (it costs seconds of start-up per process); this stage reads
 their metric files and the report and logs, under one parent run for this reproduction
 (tags git_commit, config_sha256 and, under `dvc exp run`, dvc_exp):
-- a nested run per method and training seed: its learning curve under method-independent
-  keys (curve/collision_rate, curve/departure_rate, curve/progress, step = expert labels),
-  so selecting the runs overlays the methods; its final test-drive figures (final/...); the
+- a nested run per method and training seed (tags method, seed, git_commit, config_sha256; params:
+  the resolved config that bears on that method, run_params): its learning curve under
+  method-independent keys that say their step is the expert labels (curve/collision_rate_by_labels,
+  curve/departure_rate_by_labels, curve/stall_rate_by_labels, curve/progress_by_labels), so selecting
+  the runs overlays the methods; its final test-drive figures (final/...); the
   expert's burden while gathering labels (training/labels, training/context_switches_per_km,
   ...); the final novice under the test-time fallback at eval.fallback_tau_multiple
   (fallback/expert/collision_rate, fallback/brake/progress, ...); its per-epoch training
@@ -40,14 +42,20 @@ def _number(v: Any) -> bool:
 
 
 def track(cfg: DictConfig, layout: Layout, tracker: Tracker, *, name: str, tags: dict[str, str],
-          parent_run_id: str | None = None) -> str | None:
-    """Log one reproduction (its report's results.json and stage metrics under `layout`); returns the parent run id."""
+          parent_run_id: str | None = None, run_id: str | None = None) -> str | None:
+    """Log one reproduction (its report's results.json and stage metrics under `layout`) into a new run,
+    or into `run_id` where the caller opened it (a sweep job's, started with the job); returns that run's id."""
     results = read_results(layout.report_dir / "results.json")
-    tags = {**tags, "git_commit": str(results.get("git_commit", "unknown")),
-            "config_sha256": str(results.get("config_sha256", "")), "seeds": ",".join(map(str, results["seeds"]))}
+    provenance = {"git_commit": str(results.get("git_commit", "unknown")),
+                  "config_sha256": str(results.get("config_sha256", ""))}
+    tags = {**tags, **provenance, "seeds": ",".join(map(str, results["seeds"]))}
     if os.environ.get("DVC_EXP_NAME"):
         tags["dvc_exp"] = os.environ["DVC_EXP_NAME"]
-    parent = tracker.start_run(name, tags=tags, parent_run_id=parent_run_id)
+    if run_id is None:
+        parent = tracker.start_run(name, tags=tags, parent_run_id=parent_run_id)
+    else:
+        parent = run_id
+        tracker.set_tags(parent, tags)
     try:
         tracker.log_params(parent, flatten(cfg))
         tracker.log_text(parent, OmegaConf.to_yaml(cfg, resolve=True), "config.yaml")
@@ -60,7 +68,7 @@ def track(cfg: DictConfig, layout: Layout, tracker: Tracker, *, name: str, tags:
             tracker.log_artifact(parent, layout.report_dir / f, "report")
         for m, data in results["methods"].items():
             for i, seed in enumerate(results["seeds"]):
-                seed_run(tracker, parent, layout, m, int(seed), i, data, cfg)
+                seed_run(tracker, parent, layout, m, int(seed), i, data, cfg, tags=provenance)
     except BaseException as exc:
         tracker.set_tags(parent, {"error": f"{type(exc).__name__}: {exc}"})
         tracker.end_run(parent, ending(exc))
@@ -87,12 +95,12 @@ def seed_run(tracker: Tracker, parent: str | None, layout: Layout, method: str, 
              params: dict[str, Any] | None = None) -> None:
     """One method and training seed as a run under `parent` (index: the seed's place in results.json's
     per-seed lists; data: results.json's methods.<method>): its curve, final figures, burden, fallback
-    and per-epoch training figures; `tags` and `params` added (the study's condition)."""
+    and per-epoch training figures; params: run_params and `params`; `tags` added (provenance, the
+    study's condition)."""
     run = tracker.start_run(name or f"{method} seed {seed}", tags={"method": method, "seed": str(seed), **(tags or {})},
                             parent_run_id=parent)
     try:
-        if params:
-            tracker.log_params(run, params)
+        tracker.log_params(run, {**run_params(cfg, method), **(params or {})})
         tracker.log_metric_series(run, _seed_points(layout, method, seed, index, data, cfg))
     except BaseException as exc:  # a run never stays RUNNING
         tracker.end_run(run, ending(exc))
@@ -100,12 +108,22 @@ def seed_run(tracker: Tracker, parent: str | None, layout: Layout, method: str, 
     tracker.end_run(run)
 
 
+def run_params(cfg: DictConfig, method: str) -> dict[str, Any]:
+    """The resolved config as one method's run's params: every key but where it is logged (tracking.*),
+    the training seed (a tag), the sweep's method choice (method.*) and the other methods' settings."""
+    def kept(key: str) -> bool:
+        head, _, rest = key.partition(".")
+        return head not in ("tracking", "seed", "method") and (head != "methods" or rest.startswith(f"{method}."))
+
+    return {k: v for k, v in flatten(cfg).items() if kept(k)}
+
+
 def _seed_points(layout: Layout, method: str, seed: int, index: int, data: dict, cfg: DictConfig) -> list[tuple]:
     points = []
     curves = data.get("learning_curves") or []
     for p in (curves[index] if index < len(curves) else []):
-        points += [(f"curve/{k}", p[k], int(p["labels"])) for k in ("collision_rate", "departure_rate", "stall_rate",
-                                                                    "progress") if _number(p.get(k))]
+        points += [(f"curve/{k}_by_labels", p[k], int(p["labels"]))  # step: expert labels (the name says so)
+                   for k in ("collision_rate", "departure_rate", "stall_rate", "progress") if _number(p.get(k))]
     fallback = data.get("fallback") or {}
     sections = [("final", data.get("final", {})), ("training", data.get("training", {}))]  # training: the burden
     sections.append(("training/takeovers_by_cause", data.get("training", {}).get("takeovers_by_cause", {})))

@@ -111,6 +111,11 @@ class Tracker:
         if run_id:
             self._call("end run", lambda c: c.set_terminated(run_id, status=status))
 
+    def status(self, run_id: str | None) -> str | None:
+        """The run's MLflow status (RUNNING, FINISHED, FAILED, KILLED), None where it cannot be read."""
+        run = self._call("get run", lambda c: c.get_run(run_id)) if run_id else None
+        return run.info.status if run is not None else None
+
     def reopen(self, run_id: str) -> bool:
         """Mark an existing run of this experiment RUNNING again (a resumed study's parent run); False where
         there is no such live run."""

@@ -19,6 +19,8 @@ Shared objects are read-only (the Ensemble is immutable; the seed data's arrays 
 non-writeable here), so no test can change what another one sees.
 
 synthetic_records(n, **columns) builds n labelled rows of zeros with some columns given.
+store_runs(db) reads every run of a SQLite MLflow store (status, times, tags, params, metrics);
+mlflow_db is a test's temporary store's path.
 
 make_sim(world=None, **fields) and make_env(world=None, **fields) build a bare WeaveSim or
 the gymnasium env `hgd/Weave-v0` (unwrapped: a WeaveEnv) on `world` (default: the paper's
@@ -29,7 +31,9 @@ drives by the scripted or simulated expert (three times faster).
 from __future__ import annotations
 
 import dataclasses
+import sqlite3
 from collections.abc import Callable
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -89,6 +93,28 @@ def stub_seed_data(n: int = 50) -> tuple[Records, TableNovice]:
     actions = labels.astype(np.float64)
     actions[:, 0] = np.where(np.arange(n) % 2 == 0, 0.1, 0.3)
     return synthetic_records(n, obs=obs, expert_action=labels), TableNovice(actions)
+
+
+def store_runs(db: Path) -> dict[str, dict]:
+    """Every run of the SQLite MLflow store `db`, by run id: name, status, start and end (ms), tags,
+    params and metrics ({key: [(step, value), ...]}), read from its tables (a plain function:
+    `from conftest import store_runs`)."""
+    with sqlite3.connect(db) as con:
+        runs = {r: {"name": n, "status": s, "start": a, "end": e, "tags": {}, "params": {}, "metrics": {}}
+                for r, n, s, a, e in con.execute("select run_uuid, name, status, start_time, end_time from runs")}
+        for table in ("tags", "params"):
+            for r, k, v in con.execute(f"select run_uuid, key, value from {table}"):  # noqa: S608 - our table names
+                runs[r][table][k] = v
+        for r, k, step, v in con.execute("select run_uuid, key, step, value from metrics order by step"):
+            runs[r]["metrics"].setdefault(k, []).append((step, v))
+    return runs
+
+
+@pytest.fixture
+def mlflow_db(tmp_path: Path) -> Path:
+    """Where a test's temporary SQLite MLflow store lives (created by the first Tracker that connects:
+    uri f"sqlite:///{mlflow_db}")."""
+    return tmp_path / "mlflow.db"
 
 
 def _world(world: WorldConfig | None, fields: dict) -> WorldConfig:

@@ -451,7 +451,7 @@ def test_tracking_logs_a_parent_run_and_one_run_per_method_and_seed_with_overlay
         children = [r for r, p in con.execute("select run_uuid, value from tags where key = 'mlflow.parentRunId'")
                     if p == parent]
         tags = dict(con.execute("select key, value from tags where run_uuid = ?", (parent,)))
-        steps = [s for (s,) in con.execute("select step from metrics where key = 'curve/collision_rate'")]
+        steps = [s for (s,) in con.execute("select step from metrics where key = 'curve/collision_rate_by_labels'")]
         keys = {k for (k,) in con.execute("select distinct key from metrics")}
         kind = con.execute("select value from experiment_tags where key = 'mlflow.experimentKind'").fetchone()
     assert len(children) == 2 and set(status.values()) == {"FINISHED"}  # hgdagger x seeds 1, 2
