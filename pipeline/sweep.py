@@ -9,6 +9,9 @@ learning curve (summary.md, summary.json, learning_curves.png beside the job fol
 protocol.seeds (1..5); `protocol.seeds=[1,2]` changes the seeds of every job.
 Launchers: joblib on the local cores by default (conf/hydra/launcher/local.yaml);
 `hydra/launcher=slurm` (submitit) or `hydra/launcher=ray_cluster` to go past one machine.
+Every job's config is checked before any job starts, and a failure (a refused value, a killed
+job, a launcher's error) ends as one line with exit status 2 and leaves no MLflow run RUNNING
+(pipeline.sweep_guard). A job's MLflow run starts when the job starts and ends when it ends.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import io
 import json
 import os
 import sys
+import traceback
 from pathlib import Path
 from typing import Any
 
@@ -29,10 +33,12 @@ from omegaconf import DictConfig
 from hgd.errors import HgdError
 from hgd.evaluation.plots import learning_curves_figure
 from pipeline.atomic import write_bytes, write_json, write_text
-from pipeline.config import store_schemas, validate
+from pipeline.config import flatten, store_schemas, validate
 from pipeline.job import run_job
 from pipeline.layout import Layout
-from pipeline.track import track
+from pipeline.provenance import config_sha256, git_commit
+from pipeline.sweep_guard import Launch, begin, check_jobs, guarded, job_label, record_start, stopping
+from pipeline.track import ending, track
 from pipeline.tracking import Tracker
 
 PARENT_ENV = "HGD_MLFLOW_PARENT_RUN"
@@ -47,15 +53,20 @@ def _tracker(cfg: DictConfig) -> Tracker:
 
 class SweepTracking(Callback):
     """Runs in the launching process: creates the MLflow store, experiment and the parent run
-    before any job starts (parallel jobs would race on SQLite's first creation), and prints
-    the summary table when every job is done."""
+    before any job starts (parallel jobs would race on SQLite's first creation), checks every
+    job's config, and prints the summary table when every job is done."""
 
+    @stopping
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
-        tracker = _tracker(config)
-        run_id = tracker.start_run(f"sweep {Path(config.hydra.sweep.dir).name}", tags={"pipeline": "sweep"})
-        if run_id:
-            os.environ[PARENT_ENV] = run_id
+        launch = Launch(config, Path(config.hydra.sweep.dir))
+        begin(launch)  # from here on a failure ends the sweep's runs (pipeline.sweep_guard.guarded)
+        launch.tracker = _tracker(config)
+        launch.parent = launch.tracker.start_run(f"sweep {launch.sweep_dir.name}", tags={"pipeline": "sweep"})
+        if launch.parent:
+            os.environ[PARENT_ENV] = launch.parent
+        check_jobs(config)
 
+    @stopping
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         sweep_dir = Path(config.hydra.sweep.dir)
         table, summary, curves = summarise(sweep_dir)
@@ -75,20 +86,6 @@ class SweepTracking(Callback):
         tracker.log_artifact(parent, sweep_dir / "learning_curves.png")
         tracker.log_text(parent, table, "summary.md")
         tracker.end_run(parent)
-
-
-def _fail_parent(cfg: DictConfig, error: str) -> None:
-    """The sweep's MLflow parent run ends FAILED, tagged with the job and its error (where the
-    tracking settings themselves are readable)."""
-    parent = os.environ.get(PARENT_ENV)
-    if not parent:
-        return
-    try:
-        tracker = _tracker(cfg)
-    except Exception:  # noqa: BLE001 - a bad tracking setting is the job's error, reported by the caller
-        return
-    tracker.set_tags(parent, {"error": error})
-    tracker.end_run(parent, "FAILED")
 
 
 def _groups(job_dirs: list[Path]) -> dict[Path, str]:
@@ -138,29 +135,46 @@ store_schemas()  # before @hydra.main composes conf/ (and in a launcher's worker
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> float | None:
     hydra_cfg = HydraConfig.get()
-    job_dir = Path(hydra_cfg.runtime.output_dir)
     multirun = hydra_cfg.mode.name == "MULTIRUN"
-    label = f"job {hydra_cfg.job.num if multirun else 0} ({' '.join(hydra_cfg.overrides.task) or 'the defaults'})"
+    return run_sweep_job(cfg, Path(hydra_cfg.runtime.output_dir), hydra_cfg.job.num if multirun else 0,
+                         list(hydra_cfg.overrides.task), multirun=multirun)
+
+
+def run_sweep_job(cfg: DictConfig, job_dir: Path, num: int, overrides: list[str], *, multirun: bool) -> float | None:
+    """One job: its MLflow run opens now (params, git_commit, config_sha256) and ends with the job, so
+    its duration is the job's; a failure ends it FAILED (KILLED on an interrupt) and the job with one
+    line naming it (exit 2 for bad input; a bug prints its traceback, exit 1)."""
+    label = job_label(num, overrides)
+    text = " ".join(overrides)
+    tracker, run = None, None
     try:
         checked = validate(cfg)
+        method = checked.method.name
+        tags = {"pipeline": "sweep", "method": method, "overrides": text or method}
+        tracker = _tracker(checked)
+        run = tracker.start_run(f"job {num}: {tags['overrides']}", parent_run_id=os.environ.get(PARENT_ENV) or None,
+                                tags={**tags, "job": str(num), "git_commit": git_commit(),
+                                      "config_sha256": config_sha256(checked)})
+        tracker.log_params(run, flatten(checked))
+        record_start(job_dir, num, overrides, run)
         results = run_job(checked, job_dir, show_progress=not multirun)
-    except BaseException as exc:  # the sweep stops: its parent run must not stay RUNNING
-        _fail_parent(cfg, f"{label}: {type(exc).__name__}: {exc}")
-        if isinstance(exc, HgdError):
-            print(f"error: {label}: {exc}", file=sys.stderr)
-            raise SystemExit(2) from None
-        raise
-    final = results[f"evaluate-{checked.method.name}"]
-    overrides = " ".join(HydraConfig.get().overrides.task) or checked.method.name
-    write_json(job_dir / "job_result.json", {"method": checked.method.name, "seeds": list(checked.protocol.seeds),
-                                             "overrides": overrides})
-    track(checked, Layout(job_dir), _tracker(checked), name=f"job {HydraConfig.get().job.num if multirun else 0}: {overrides}",
-          tags={"pipeline": "sweep", "method": checked.method.name, "overrides": overrides},
-          parent_run_id=os.environ.get(PARENT_ENV))
-    rates = [m["final"]["collision_rate"] for k, m in final.items() if k.startswith("seed_")]
+        write_json(job_dir / "job_result.json", {"method": method, "seeds": list(checked.protocol.seeds),
+                                                 "overrides": tags["overrides"]})
+        track(checked, Layout(job_dir), tracker, name=f"job {num}: {tags['overrides']}", tags=tags, run_id=run)
+    except BaseException as exc:  # the job's run never stays RUNNING
+        if tracker is not None and run:
+            tracker.set_tags(run, {"error": f"{type(exc).__name__}: {exc}"})
+            tracker.end_run(run, ending(exc))
+        if isinstance(exc, (KeyboardInterrupt, SystemExit)):
+            raise
+        if not isinstance(exc, HgdError):
+            traceback.print_exc()
+        print(f"error: {label}: {exc if isinstance(exc, HgdError) else f'{type(exc).__name__}: {exc}'}", file=sys.stderr)
+        raise SystemExit(2 if isinstance(exc, HgdError) else 1) from None
+    rates = [m["final"]["collision_rate"] for k, m in results[f"evaluate-{method}"].items() if k.startswith("seed_")]
     rates = [r for r in rates if isinstance(r, (int, float))]
     return sum(rates) / len(rates) if rates else None
 
 
 if __name__ == "__main__":
-    main()
+    guarded(main)

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 from omegaconf import OmegaConf
 
-from conftest import synthetic_records
+from conftest import store_runs, synthetic_records
 from hgd.errors import ConfigError, DataError
 from pipeline import config as C
 from pipeline.common import StageContext, run_guarded
@@ -25,6 +25,7 @@ from pipeline.json_readers import (read_compare, read_curve, read_fallback, read
                                    read_stage_metrics, read_training)
 from pipeline.layout import Layout
 from pipeline.readers import read_json
+from pipeline.tracking import Tracker
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -250,17 +251,120 @@ def test_every_reader_refuses_a_truncated_list_wrong_typed_nested_or_non_finite_
     assert exit_.value.code == 2 and "results.json: holds a list" in capsys.readouterr().err
 
 
-@pytest.mark.slow(seconds=90)
-def test_a_refused_value_in_a_sweep_names_its_job_and_leaves_no_run_running(tmp_path):
-    db = tmp_path / "mlflow.db"
-    run = subprocess.run(
-        [sys.executable, "-m", "pipeline.sweep", "-m", "method=bc", "eval.tau_multiple=1,0", "protocol=smoke",
-         "eval=smoke", "protocol.seeds=[1]", f"tracking.uri=sqlite:///{db}", f"hydra.sweep.dir={tmp_path / 'sweep'}"],
-        cwd=ROOT, capture_output=True, text=True, timeout=600,
-        env={**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"})
-    assert run.returncode == 2, run.stderr[-2000:]
-    assert "error: job 1 (method=bc eval.tau_multiple=0 " in run.stderr
-    assert "eval.tau_multiple must lie in" in run.stderr and "Traceback" not in run.stderr
-    with sqlite3.connect(db) as con:
-        status = [s for (s,) in con.execute("select status from runs")]
-    assert status and "RUNNING" not in status
+def _sweep_launch(tmp_path: Path, db: Path, hydra_overrides: list[str] | None = None):
+    """A launching process's view of a sweep in tmp_path/sweep: its tracker and parent run in the store db."""
+    from pipeline.sweep_guard import Launch
+
+    tracker = Tracker(f"sqlite:///{db}", "hgd-sweep")
+    config = OmegaConf.create({"hydra": {"overrides": {"hydra": hydra_overrides or []}}})
+    return Launch(config, tmp_path / "sweep", tracker, tracker.start_run("sweep s", tags={"pipeline": "sweep"}))
+
+
+def _started(launch, num: int, overrides: list[str], worker: str, run: str | None, *, finished: bool = False,
+             at: float = 0.0) -> None:
+    from pipeline.sweep_guard import STARTED
+
+    job_dir = launch.sweep_dir / str(num)
+    job_dir.mkdir(parents=True)
+    (job_dir / STARTED).write_text(json.dumps({"job": num, "overrides": overrides, "run_id": run, "worker": worker}))
+    os.utime(job_dir / STARTED, (at, at))
+    if finished:
+        (job_dir / "job_result.json").write_text("{}")
+
+
+def test_a_killed_workers_job_is_named_from_lokys_record_and_no_run_it_left_stays_running(tmp_path, mlflow_db):
+    import logging
+
+    from joblib.externals.loky.process_executor import TerminatedWorkerError
+
+    from pipeline.sweep_guard import describe
+
+    launch = _sweep_launch(tmp_path, mlflow_db)
+    tracker = launch.tracker
+    runs = {n: tracker.start_run(f"job {n}", parent_run_id=launch.parent) for n in (0, 1, 2)}
+    tracker.end_run(runs[2])  # job 2 ran first on worker 2 and finished; job 1 came next on it
+    _started(launch, 0, ["method=bc"], "LokyProcess-1", runs[0], at=100.0)
+    _started(launch, 2, ["method=hgdagger"], "LokyProcess-2", runs[2], finished=True, at=100.0)
+    _started(launch, 1, ["method=dagger"], "LokyProcess-2", runs[1], at=200.0)
+    loky = "A worker unexpectedly terminated. Workers that might have caused the breakage: {'LokyProcess-2': -9}"
+    launch.deaths.filter(logging.LogRecord("multiprocessing", logging.DEBUG, "", 0, loky, None, None))
+    line = describe(TerminatedWorkerError("... The exit codes of the workers are {SIGKILL(-9)}"), launch)
+    assert line == ("job 1 (method=dagger) was killed (SIGKILL: its worker process died); 1 other running job(s) "
+                    "stopped with it; the sweep stopped")
+    launch.close("FAILED", line)
+    status = {n: tracker.status(r) for n, r in runs.items()}
+    assert status == {0: "KILLED", 1: "KILLED", 2: "FINISHED"} and tracker.status(launch.parent) == "FAILED"
+    assert store_runs(mlflow_db)[launch.parent]["tags"]["error"] == line
+
+
+def test_outside_libraries_errors_in_a_sweep_become_one_line_naming_the_setting(tmp_path):
+    from joblib import Parallel, delayed
+
+    from pipeline.sweep_guard import Launch, describe
+
+    launch = Launch(OmegaConf.create({"hydra": {"overrides": {"hydra": ["hydra.launcher.n_jobs=0", "hydra.verbose=1"]}}}),
+                    Path("/proc/forbidden"))
+    with pytest.raises(ValueError) as joblib_error:
+        Parallel(n_jobs=0)(delayed(abs)(i) for i in range(2))
+    assert describe(joblib_error.value, launch) == (
+        "hydra.launcher.n_jobs=0: joblib refused it: ValueError: n_jobs == 0 in Parallel has no meaning")
+    with pytest.raises(OSError) as unwritable:
+        Path("/proc/forbidden").mkdir(parents=True)
+    assert describe(unwritable.value, launch) == ("hydra.sweep.dir=/proc/forbidden: cannot create or write the "
+                                                  "sweep's folder (/proc/forbidden: No such file or directory)")
+    with pytest.raises(ZeroDivisionError) as ours:  # a bug of our own keeps its traceback
+        print(1 / len([]))
+    assert describe(ours.value, launch) is None
+
+
+def _run_sweep(tmp_path: Path, db: Path, *args: str, **popen) -> subprocess.Popen:
+    Tracker(f"sqlite:///{db}", "hgd-sweep").require()  # the store made here: MLflow's lines creating it are not the sweep's
+    return subprocess.Popen(
+        [sys.executable, "-m", "pipeline.sweep", "-m", f"hydra.sweep.dir={tmp_path / 'sweep'}", *args, "protocol=smoke",
+         "eval=smoke", "protocol.seeds=[1]", f"tracking.uri=sqlite:///{db}"],  # args after the sweep dir: theirs wins
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}, **popen)
+
+
+@pytest.mark.slow(seconds=30)
+def test_a_refused_value_in_a_sweep_names_its_job_before_any_starts_and_leaves_no_run_running(tmp_path, mlflow_db):
+    _, err = _run_sweep(tmp_path, mlflow_db, "method=bc", "eval.tau_multiple=1,0,-1").communicate(timeout=300)
+    (line,) = err.splitlines()
+    assert line.startswith("error: job 1 (method=bc eval.tau_multiple=0 ") and "eval.tau_multiple must lie in" in line
+    assert line.endswith("(refused too: job 2); no job was started")
+    assert not (tmp_path / "sweep").exists(), "refused before any job started"
+    (parent,) = store_runs(mlflow_db).values()
+    assert parent["status"] == "FAILED" and parent["tags"]["error"] == line.removeprefix("error: ")
+
+
+@pytest.mark.slow(seconds=30)
+@pytest.mark.parametrize("setting, message", [
+    ("hydra.launcher.n_jobs=0", "error: hydra.launcher.n_jobs=0: joblib refused it: ValueError: n_jobs == 0 in "
+                                "Parallel has no meaning"),
+    ("hydra.sweep.dir=/proc/forbidden", "error: hydra.sweep.dir=/proc/forbidden: cannot create or write the sweep's "
+                                        "folder (/proc/forbidden: No such file or directory)")])
+def test_a_launchers_error_ends_a_sweep_with_one_line_and_exit_2(tmp_path, mlflow_db, setting, message):
+    sweep = _run_sweep(tmp_path, mlflow_db, "method=bc", setting)
+    _, err = sweep.communicate(timeout=300)
+    assert sweep.returncode == 2 and err.splitlines() == [message]
+    assert [r["status"] for r in store_runs(mlflow_db).values()] == ["FAILED"]
+
+
+@pytest.mark.slow(seconds=60)
+def test_a_killed_sweep_job_is_one_line_naming_it_and_leaves_no_run_running(tmp_path, mlflow_db):
+    sweep = _run_sweep(tmp_path, mlflow_db, "method=bc,dagger")
+    started = tmp_path / "sweep" / "1" / "job_started.json"
+    deadline = time.monotonic() + 240
+    while not started.exists() and sweep.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.1)
+    if not started.exists():
+        pytest.fail(f"job 1 never started: {sweep.communicate(timeout=300)[1][-2000:]}")
+    os.kill(json.loads(started.read_text())["pid"], signal.SIGKILL)  # job 1's joblib worker
+    _, err = sweep.communicate(timeout=300)
+    assert sweep.returncode == 2
+    (line,) = err.splitlines()
+    assert line.startswith("error: job 1 (method=dagger ") and " was killed (SIGKILL: its worker process died)" in line
+    runs = list(store_runs(mlflow_db).values())
+    (parent,) = [r for r in runs if r["name"].startswith("sweep ")]
+    (job,) = [r for r in runs if r["name"].startswith("job 1: ")]
+    assert parent["status"] == "FAILED" and job["status"] == "KILLED" and "RUNNING" not in [r["status"] for r in runs]

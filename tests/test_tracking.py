@@ -1,18 +1,23 @@
 """MLflow details, against a temporary SQLite store and hand-made results: each claim tagged with its
 verdict word, child runs with params and provenance, curves named by their step (expert labels), a
-config hash that leaves out where it is logged."""
+config hash that leaves out where it is logged, and a sweep job's run as long as the job."""
 
 from __future__ import annotations
 
 import hashlib
 import json
+import time
 from pathlib import Path
 
+import pytest
 from omegaconf import OmegaConf
 
 from conftest import store_runs
+from hgd.errors import DataError
+from pipeline import config as C
+from pipeline import sweep
 from pipeline.layout import Layout
-from pipeline.provenance import config_sha256
+from pipeline.provenance import config_sha256, git_commit
 from pipeline.track import track
 from pipeline.tracking import Tracker
 
@@ -63,3 +68,47 @@ def test_the_config_hash_leaves_out_where_the_results_are_logged():
     other = OmegaConf.create({"protocol": {"epochs": 3}, "tracking": {"uri": "http://host:5000", "experiment": "x"}})
     assert config_sha256(one) == config_sha256(other) == hashlib.sha256(b"protocol:\n  epochs: 3\n").hexdigest()
     assert config_sha256(OmegaConf.create({"protocol": {"epochs": 4}})) != config_sha256(one)
+
+
+@pytest.fixture
+def job_cfg(mlflow_db):
+    return C.compose(["protocol=smoke", "eval=smoke", "method=bc", "protocol.seeds=[1]", f"tracking.uri=sqlite:///{mlflow_db}"])
+
+
+def test_a_sweep_jobs_run_starts_with_the_job_and_ends_with_it(tmp_path, mlflow_db, job_cfg, monkeypatch):
+    monkeypatch.delenv(sweep.PARENT_ENV, raising=False)
+    seen = {}
+
+    def slow_job(cfg, root, *, show_progress):  # 1.5 s of "work", then the report the job's run logs
+        started = json.loads((root / "job_started.json").read_text())
+        seen["during"] = store_runs(mlflow_db)[started["run_id"]]["status"]
+        time.sleep(1.5)
+        write_results(root, commit=git_commit(), config_hash=config_sha256(cfg))
+        return {"evaluate-bc": {"seed_1": {"final": {"collision_rate": 0.25}}}}
+
+    monkeypatch.setattr(sweep, "run_job", slow_job)
+    job_dir = tmp_path / "3"
+    job_dir.mkdir()
+    assert sweep.run_sweep_job(job_cfg, job_dir, 3, ["method=bc"], multirun=True) == 0.25
+    (run,) = [r for r in store_runs(mlflow_db).values() if r["name"] == "job 3: method=bc"]
+    assert seen["during"] == "RUNNING" and run["status"] == "FINISHED"
+    assert run["end"] - run["start"] >= 1500, "the run lasts as long as the job"
+    assert run["tags"]["job"] == "3" and run["tags"]["config_sha256"] == config_sha256(job_cfg)
+    assert run["params"]["protocol.seeds"] == "[1]" and run["params"]["tracking.uri"] == f"sqlite:///{mlflow_db}"
+
+
+def test_a_sweep_job_that_fails_ends_its_run_failed_and_names_itself(tmp_path, mlflow_db, job_cfg, monkeypatch, capsys):
+    monkeypatch.delenv(sweep.PARENT_ENV, raising=False)
+
+    def broken_job(cfg, root, *, show_progress):
+        raise DataError("outputs/x.json: truncated")
+
+    monkeypatch.setattr(sweep, "run_job", broken_job)
+    with pytest.raises(SystemExit) as exit_:
+        sweep.run_sweep_job(job_cfg, tmp_path, 4, ["method=bc", "eval.tau_multiple=3"], multirun=True)
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err  # (after MLflow's lines creating the store)
+    assert err.splitlines()[-1] == "error: job 4 (method=bc eval.tau_multiple=3): outputs/x.json: truncated"
+    assert "Traceback" not in err
+    (run,) = store_runs(mlflow_db).values()
+    assert run["status"] == "FAILED" and run["tags"]["error"] == "DataError: outputs/x.json: truncated"
