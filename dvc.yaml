@@ -6,7 +6,7 @@ stages:
     desc: 'D_BC: the expert drives alone'
     cmd: python -m pipeline.seed
     deps: [pipeline/seed.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd]
     params: [protocol.seeds, env, expert, protocol.seed_labels, protocol.max_seed_steps]
     outs:
     - outputs/seed/datasets
@@ -15,7 +15,7 @@ stages:
     desc: 'P: the permitted set''s limits fitted to the expert''s own driving on D_BC (hgd.experts.permitted)'
     cmd: python -m pipeline.permitted
     deps: [pipeline/permitted.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets]
     params: [protocol.seeds, env, expert.gate]
     outs:
     - outputs/seed/permitted
@@ -24,7 +24,7 @@ stages:
     desc: N_1 <- ensemble fit on D_BC (shared by every method)
     cmd: python -m pipeline.train epoch=0
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/seed/novices
@@ -33,7 +33,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=bc epoch=1
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
+      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
       outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
@@ -45,7 +45,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=bc epoch=1
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets, outputs/bc/epoch_1/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets, outputs/bc/epoch_1/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/bc/epoch_1/datasets
@@ -54,7 +54,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=bc epoch=1
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_1/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_1/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/bc/epoch_1/novices
@@ -63,7 +63,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=bc epoch=2
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
+      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
       outputs/bc/epoch_1/novices, outputs/bc/epoch_1/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
@@ -75,7 +75,8 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=bc epoch=2
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_1/datasets, outputs/bc/epoch_2/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_1/datasets,
+      outputs/bc/epoch_2/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/bc/epoch_2/datasets
@@ -84,7 +85,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=bc epoch=2
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_2/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_2/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/bc/epoch_2/novices
@@ -93,7 +94,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=bc epoch=3
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
+      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
       outputs/bc/epoch_2/novices, outputs/bc/epoch_2/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
@@ -105,7 +106,8 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=bc epoch=3
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_2/datasets, outputs/bc/epoch_3/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_2/datasets,
+      outputs/bc/epoch_3/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/bc/epoch_3/datasets
@@ -114,7 +116,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=bc epoch=3
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_3/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_3/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/bc/epoch_3/novices
@@ -123,7 +125,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=bc epoch=4
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
+      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
       outputs/bc/epoch_3/novices, outputs/bc/epoch_3/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
@@ -135,7 +137,8 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=bc epoch=4
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_3/datasets, outputs/bc/epoch_4/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_3/datasets,
+      outputs/bc/epoch_4/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/bc/epoch_4/datasets
@@ -144,7 +147,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=bc epoch=4
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_4/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_4/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/bc/epoch_4/novices
@@ -153,7 +156,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=bc epoch=5
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
+      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
       outputs/bc/epoch_4/novices, outputs/bc/epoch_4/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
@@ -165,7 +168,8 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=bc epoch=5
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_4/datasets, outputs/bc/epoch_5/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_4/datasets,
+      outputs/bc/epoch_5/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/bc/epoch_5/datasets
@@ -174,7 +178,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=bc epoch=5
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_5/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_5/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/bc/epoch_5/novices
@@ -183,7 +187,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=dagger epoch=1
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
+      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
       outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
@@ -195,7 +199,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=dagger epoch=1
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets, outputs/dagger/epoch_1/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets, outputs/dagger/epoch_1/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/dagger/epoch_1/datasets
@@ -204,7 +208,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=dagger epoch=1
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_1/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_1/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/dagger/epoch_1/novices
@@ -213,7 +217,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=dagger epoch=2
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
+      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
       outputs/dagger/epoch_1/novices, outputs/dagger/epoch_1/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
@@ -225,7 +229,8 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=dagger epoch=2
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_1/datasets, outputs/dagger/epoch_2/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_1/datasets,
+      outputs/dagger/epoch_2/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/dagger/epoch_2/datasets
@@ -234,7 +239,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=dagger epoch=2
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_2/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_2/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/dagger/epoch_2/novices
@@ -243,7 +248,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=dagger epoch=3
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
+      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
       outputs/dagger/epoch_2/novices, outputs/dagger/epoch_2/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
@@ -255,7 +260,8 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=dagger epoch=3
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_2/datasets, outputs/dagger/epoch_3/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_2/datasets,
+      outputs/dagger/epoch_3/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/dagger/epoch_3/datasets
@@ -264,7 +270,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=dagger epoch=3
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_3/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_3/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/dagger/epoch_3/novices
@@ -273,7 +279,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=dagger epoch=4
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
+      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
       outputs/dagger/epoch_3/novices, outputs/dagger/epoch_3/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
@@ -285,7 +291,8 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=dagger epoch=4
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_3/datasets, outputs/dagger/epoch_4/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_3/datasets,
+      outputs/dagger/epoch_4/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/dagger/epoch_4/datasets
@@ -294,7 +301,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=dagger epoch=4
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_4/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_4/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/dagger/epoch_4/novices
@@ -303,7 +310,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=dagger epoch=5
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
+      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
       outputs/dagger/epoch_4/novices, outputs/dagger/epoch_4/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
@@ -315,7 +322,8 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=dagger epoch=5
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_4/datasets, outputs/dagger/epoch_5/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_4/datasets,
+      outputs/dagger/epoch_5/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/dagger/epoch_5/datasets
@@ -324,7 +332,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=dagger epoch=5
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_5/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_5/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/dagger/epoch_5/novices
@@ -333,7 +341,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=hgdagger epoch=1
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
+      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
       outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
@@ -345,7 +353,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=hgdagger epoch=1
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets, outputs/hgdagger/epoch_1/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets, outputs/hgdagger/epoch_1/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/hgdagger/epoch_1/datasets
@@ -354,7 +362,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=hgdagger epoch=1
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_1/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_1/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/hgdagger/epoch_1/novices
@@ -363,7 +371,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=hgdagger epoch=2
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
+      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
       outputs/hgdagger/epoch_1/novices, outputs/hgdagger/epoch_1/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
@@ -375,7 +383,8 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=hgdagger epoch=2
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_1/datasets, outputs/hgdagger/epoch_2/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_1/datasets,
+      outputs/hgdagger/epoch_2/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/hgdagger/epoch_2/datasets
@@ -384,7 +393,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=hgdagger epoch=2
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_2/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_2/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/hgdagger/epoch_2/novices
@@ -393,7 +402,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=hgdagger epoch=3
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
+      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
       outputs/hgdagger/epoch_2/novices, outputs/hgdagger/epoch_2/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
@@ -405,7 +414,8 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=hgdagger epoch=3
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_2/datasets, outputs/hgdagger/epoch_3/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_2/datasets,
+      outputs/hgdagger/epoch_3/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/hgdagger/epoch_3/datasets
@@ -414,7 +424,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=hgdagger epoch=3
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_3/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_3/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/hgdagger/epoch_3/novices
@@ -423,7 +433,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=hgdagger epoch=4
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
+      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
       outputs/hgdagger/epoch_3/novices, outputs/hgdagger/epoch_3/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
@@ -435,7 +445,8 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=hgdagger epoch=4
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_3/datasets, outputs/hgdagger/epoch_4/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_3/datasets,
+      outputs/hgdagger/epoch_4/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/hgdagger/epoch_4/datasets
@@ -444,7 +455,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=hgdagger epoch=4
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_4/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_4/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/hgdagger/epoch_4/novices
@@ -453,7 +464,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=hgdagger epoch=5
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
+      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
       outputs/hgdagger/epoch_4/novices, outputs/hgdagger/epoch_4/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
@@ -465,7 +476,8 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=hgdagger epoch=5
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_4/datasets, outputs/hgdagger/epoch_5/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_4/datasets,
+      outputs/hgdagger/epoch_5/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/hgdagger/epoch_5/datasets
@@ -474,7 +486,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=hgdagger epoch=5
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_5/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_5/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/hgdagger/epoch_5/novices
@@ -483,7 +495,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=ensembledagger epoch=1
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
+      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
       outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
@@ -495,7 +507,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=ensembledagger epoch=1
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets, outputs/ensembledagger/epoch_1/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets, outputs/ensembledagger/epoch_1/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/ensembledagger/epoch_1/datasets
@@ -504,7 +516,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=ensembledagger epoch=1
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_1/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_1/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/ensembledagger/epoch_1/novices
@@ -513,7 +525,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=ensembledagger epoch=2
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
+      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
       outputs/ensembledagger/epoch_1/novices, outputs/ensembledagger/epoch_1/datasets, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
@@ -525,7 +537,8 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=ensembledagger epoch=2
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_1/datasets, outputs/ensembledagger/epoch_2/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_1/datasets,
+      outputs/ensembledagger/epoch_2/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/ensembledagger/epoch_2/datasets
@@ -534,7 +547,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=ensembledagger epoch=2
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_2/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_2/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/ensembledagger/epoch_2/novices
@@ -543,7 +556,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=ensembledagger epoch=3
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
+      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
       outputs/ensembledagger/epoch_2/novices, outputs/ensembledagger/epoch_2/datasets, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
@@ -555,7 +568,8 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=ensembledagger epoch=3
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_2/datasets, outputs/ensembledagger/epoch_3/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_2/datasets,
+      outputs/ensembledagger/epoch_3/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/ensembledagger/epoch_3/datasets
@@ -564,7 +578,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=ensembledagger epoch=3
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_3/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_3/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/ensembledagger/epoch_3/novices
@@ -573,7 +587,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=ensembledagger epoch=4
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
+      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
       outputs/ensembledagger/epoch_3/novices, outputs/ensembledagger/epoch_3/datasets, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
@@ -585,7 +599,8 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=ensembledagger epoch=4
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_3/datasets, outputs/ensembledagger/epoch_4/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_3/datasets,
+      outputs/ensembledagger/epoch_4/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/ensembledagger/epoch_4/datasets
@@ -594,7 +609,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=ensembledagger epoch=4
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_4/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_4/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/ensembledagger/epoch_4/novices
@@ -603,7 +618,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=ensembledagger epoch=5
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
+      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
       outputs/ensembledagger/epoch_4/novices, outputs/ensembledagger/epoch_4/datasets, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
@@ -615,7 +630,8 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=ensembledagger epoch=5
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_4/datasets, outputs/ensembledagger/epoch_5/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_4/datasets,
+      outputs/ensembledagger/epoch_5/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/ensembledagger/epoch_5/datasets
@@ -624,7 +640,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=ensembledagger epoch=5
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_5/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_5/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/ensembledagger/epoch_5/novices
@@ -634,7 +650,7 @@ stages:
       and every novice-only episode so far'
     cmd: python -m pipeline.critic method=thriftydagger epoch=1
     deps: [pipeline/critic.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, protocol.starts, eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max,
       eval.safety_obstacle_distance, eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
     outs:
@@ -644,7 +660,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=1
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
+      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
       outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_1/critic]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
@@ -656,7 +672,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=1
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/thriftydagger/epoch_1/datasets
@@ -665,7 +681,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=1
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_1/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_1/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/thriftydagger/epoch_1/novices
@@ -675,8 +691,8 @@ stages:
       and every novice-only episode so far'
     cmd: python -m pipeline.critic method=thriftydagger epoch=2
     deps: [pipeline/critic.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_1/novices, outputs/seed/datasets,
-      outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_1/critic]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_1/novices,
+      outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_1/critic]
     params: [protocol.seeds, env, protocol.starts, eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max,
       eval.safety_obstacle_distance, eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
     outs:
@@ -686,7 +702,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=2
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
+      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
       outputs/thriftydagger/epoch_1/novices, outputs/thriftydagger/epoch_1/datasets, outputs/thriftydagger/epoch_1/rollouts,
       outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_2/critic]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
@@ -699,7 +715,8 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=2
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_1/datasets, outputs/thriftydagger/epoch_2/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_1/datasets,
+      outputs/thriftydagger/epoch_2/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/thriftydagger/epoch_2/datasets
@@ -708,7 +725,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=2
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_2/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_2/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/thriftydagger/epoch_2/novices
@@ -718,8 +735,8 @@ stages:
       and every novice-only episode so far'
     cmd: python -m pipeline.critic method=thriftydagger epoch=3
     deps: [pipeline/critic.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_2/novices, outputs/seed/datasets,
-      outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_1/critic,
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_2/novices,
+      outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_1/critic,
       outputs/thriftydagger/epoch_2/critic]
     params: [protocol.seeds, env, protocol.starts, eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max,
       eval.safety_obstacle_distance, eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -730,7 +747,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=3
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
+      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
       outputs/thriftydagger/epoch_2/novices, outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_1/rollouts,
       outputs/thriftydagger/epoch_2/rollouts, outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_3/critic]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
@@ -743,7 +760,8 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=3
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_3/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_2/datasets,
+      outputs/thriftydagger/epoch_3/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/thriftydagger/epoch_3/datasets
@@ -752,7 +770,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=3
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_3/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_3/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/thriftydagger/epoch_3/novices
@@ -762,8 +780,8 @@ stages:
       and every novice-only episode so far'
     cmd: python -m pipeline.critic method=thriftydagger epoch=4
     deps: [pipeline/critic.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_3/novices, outputs/seed/datasets,
-      outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts,
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_3/novices,
+      outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts,
       outputs/thriftydagger/epoch_1/critic, outputs/thriftydagger/epoch_2/critic, outputs/thriftydagger/epoch_3/critic]
     params: [protocol.seeds, env, protocol.starts, eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max,
       eval.safety_obstacle_distance, eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -774,7 +792,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=4
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
+      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
       outputs/thriftydagger/epoch_3/novices, outputs/thriftydagger/epoch_3/datasets, outputs/thriftydagger/epoch_1/rollouts,
       outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts, outputs/seed/novices, outputs/seed/datasets,
       outputs/thriftydagger/epoch_4/critic]
@@ -788,7 +806,8 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=4
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_3/datasets, outputs/thriftydagger/epoch_4/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_3/datasets,
+      outputs/thriftydagger/epoch_4/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/thriftydagger/epoch_4/datasets
@@ -797,7 +816,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=4
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_4/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_4/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/thriftydagger/epoch_4/novices
@@ -807,8 +826,8 @@ stages:
       and every novice-only episode so far'
     cmd: python -m pipeline.critic method=thriftydagger epoch=5
     deps: [pipeline/critic.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_4/novices, outputs/seed/datasets,
-      outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts,
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_4/novices,
+      outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts,
       outputs/thriftydagger/epoch_4/rollouts, outputs/thriftydagger/epoch_1/critic, outputs/thriftydagger/epoch_2/critic,
       outputs/thriftydagger/epoch_3/critic, outputs/thriftydagger/epoch_4/critic]
     params: [protocol.seeds, env, protocol.starts, eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max,
@@ -820,7 +839,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=5
     deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
+      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
       outputs/thriftydagger/epoch_4/novices, outputs/thriftydagger/epoch_4/datasets, outputs/thriftydagger/epoch_1/rollouts,
       outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts, outputs/thriftydagger/epoch_4/rollouts,
       outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_5/critic]
@@ -834,7 +853,8 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=5
     deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_4/datasets, outputs/thriftydagger/epoch_5/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_4/datasets,
+      outputs/thriftydagger/epoch_5/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/thriftydagger/epoch_5/datasets
@@ -843,7 +863,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=5
     deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_5/datasets]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_5/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/thriftydagger/epoch_5/novices
@@ -852,8 +872,8 @@ stages:
     desc: tau <- mean of the final 25 % of HG-DAgger's intervention log
     cmd: python -m pipeline.threshold
     deps: [pipeline/threshold.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_1/rollouts, outputs/hgdagger/epoch_2/rollouts,
-      outputs/hgdagger/epoch_3/rollouts, outputs/hgdagger/epoch_4/rollouts, outputs/hgdagger/epoch_5/rollouts]
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_1/rollouts,
+      outputs/hgdagger/epoch_2/rollouts, outputs/hgdagger/epoch_3/rollouts, outputs/hgdagger/epoch_4/rollouts, outputs/hgdagger/epoch_5/rollouts]
     params: [protocol.seeds, protocol.epochs]
     outs:
     - outputs/threshold
@@ -862,7 +882,7 @@ stages:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
     cmd: python -m pipeline.evaluate method=bc
     deps: [pipeline/evaluate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets,
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets,
       outputs/bc/epoch_1/novices, outputs/bc/epoch_1/datasets, outputs/bc/epoch_2/novices, outputs/bc/epoch_2/datasets, outputs/bc/epoch_3/novices,
       outputs/bc/epoch_3/datasets, outputs/bc/epoch_4/novices, outputs/bc/epoch_4/datasets, outputs/bc/epoch_5/novices, outputs/bc/epoch_5/datasets,
       outputs/bc/epoch_1/rollouts, outputs/bc/epoch_2/rollouts, outputs/bc/epoch_3/rollouts, outputs/bc/epoch_4/rollouts,
@@ -875,7 +895,7 @@ stages:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
     cmd: python -m pipeline.evaluate method=dagger
     deps: [pipeline/evaluate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets,
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets,
       outputs/dagger/epoch_1/novices, outputs/dagger/epoch_1/datasets, outputs/dagger/epoch_2/novices, outputs/dagger/epoch_2/datasets,
       outputs/dagger/epoch_3/novices, outputs/dagger/epoch_3/datasets, outputs/dagger/epoch_4/novices, outputs/dagger/epoch_4/datasets,
       outputs/dagger/epoch_5/novices, outputs/dagger/epoch_5/datasets, outputs/dagger/epoch_1/rollouts, outputs/dagger/epoch_2/rollouts,
@@ -888,7 +908,7 @@ stages:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
     cmd: python -m pipeline.evaluate method=hgdagger
     deps: [pipeline/evaluate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets,
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets,
       outputs/hgdagger/epoch_1/novices, outputs/hgdagger/epoch_1/datasets, outputs/hgdagger/epoch_2/novices, outputs/hgdagger/epoch_2/datasets,
       outputs/hgdagger/epoch_3/novices, outputs/hgdagger/epoch_3/datasets, outputs/hgdagger/epoch_4/novices, outputs/hgdagger/epoch_4/datasets,
       outputs/hgdagger/epoch_5/novices, outputs/hgdagger/epoch_5/datasets, outputs/hgdagger/epoch_1/rollouts, outputs/hgdagger/epoch_2/rollouts,
@@ -901,7 +921,7 @@ stages:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
     cmd: python -m pipeline.evaluate method=ensembledagger
     deps: [pipeline/evaluate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets,
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets,
       outputs/ensembledagger/epoch_1/novices, outputs/ensembledagger/epoch_1/datasets, outputs/ensembledagger/epoch_2/novices,
       outputs/ensembledagger/epoch_2/datasets, outputs/ensembledagger/epoch_3/novices, outputs/ensembledagger/epoch_3/datasets,
       outputs/ensembledagger/epoch_4/novices, outputs/ensembledagger/epoch_4/datasets, outputs/ensembledagger/epoch_5/novices,
@@ -915,7 +935,7 @@ stages:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
     cmd: python -m pipeline.evaluate method=thriftydagger
     deps: [pipeline/evaluate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets,
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets,
       outputs/thriftydagger/epoch_1/novices, outputs/thriftydagger/epoch_1/datasets, outputs/thriftydagger/epoch_2/novices,
       outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_3/novices, outputs/thriftydagger/epoch_3/datasets,
       outputs/thriftydagger/epoch_4/novices, outputs/thriftydagger/epoch_4/datasets, outputs/thriftydagger/epoch_5/novices,
@@ -929,7 +949,7 @@ stages:
     desc: 'tau''s meaning: safety inside/outside P-hat, risk maps, classification against threshold'
     cmd: python -m pipeline.risk
     deps: [pipeline/risk.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/riskmaps.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_5/novices,
+      pipeline/riskmaps.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_5/novices,
       outputs/threshold, outputs/seed/permitted]
     params: [protocol.seeds, env, expert.gate, protocol.epochs, eval]
     outs:
@@ -939,7 +959,7 @@ stages:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
     cmd: python -m pipeline.fallback method=bc
     deps: [pipeline/fallback.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
       outputs/threshold, outputs/bc/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
     outs:
@@ -949,7 +969,7 @@ stages:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
     cmd: python -m pipeline.fallback method=dagger
     deps: [pipeline/fallback.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
       outputs/threshold, outputs/dagger/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
     outs:
@@ -959,7 +979,7 @@ stages:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
     cmd: python -m pipeline.fallback method=hgdagger
     deps: [pipeline/fallback.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
       outputs/threshold, outputs/hgdagger/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
     outs:
@@ -969,7 +989,7 @@ stages:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
     cmd: python -m pipeline.fallback method=ensembledagger
     deps: [pipeline/fallback.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
       outputs/threshold, outputs/ensembledagger/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
     outs:
@@ -979,7 +999,7 @@ stages:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
     cmd: python -m pipeline.fallback method=thriftydagger
     deps: [pipeline/fallback.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
+      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
       outputs/threshold, outputs/thriftydagger/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
     outs:
@@ -989,8 +1009,9 @@ stages:
     desc: Bhattacharyya distance of each method's steering to the expert's, on matched drives
     cmd: python -m pipeline.compare
     deps: [pipeline/compare.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/json_readers.py, pipeline/layout.py,
-      pipeline/readers.py, pipeline/results.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml,
-      conf/expert/ideal.yaml, outputs/eval/bc, outputs/eval/dagger, outputs/eval/hgdagger, outputs/eval/ensembledagger, outputs/eval/thriftydagger]
+      pipeline/readers.py, pipeline/results.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py,
+      hgd, conf/expert/human.yaml, conf/expert/ideal.yaml, outputs/eval/bc, outputs/eval/dagger, outputs/eval/hgdagger, outputs/eval/ensembledagger,
+      outputs/eval/thriftydagger]
     params: [protocol.seeds, env, expert, eval]
     outs:
     - outputs/compare
@@ -1000,10 +1021,10 @@ stages:
     cmd: python -m pipeline.report
     deps: [pipeline/report.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/json_readers.py, pipeline/layout.py,
       pipeline/markdown.py, pipeline/provenance.py, pipeline/readers.py, pipeline/report_beyond.py, pipeline/report_render.py,
-      pipeline/report_study.py, pipeline/report_summary.py, pipeline/results.py, pipeline/riskmaps.py, pipeline/stages.py,
-      pipeline/workers.py, pipeline/yaml_bounds.py, hgd, params.yaml, outputs/eval/bc, outputs/eval/dagger, outputs/eval/hgdagger,
-      outputs/eval/ensembledagger, outputs/eval/thriftydagger, outputs/threshold, outputs/risk, outputs/compare, outputs/fallback/bc,
-      outputs/fallback/dagger, outputs/fallback/hgdagger, outputs/fallback/ensembledagger, outputs/fallback/thriftydagger,
+      pipeline/report_study.py, pipeline/report_summary.py, pipeline/results.py, pipeline/riskmaps.py, pipeline/schema.py,
+      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, params.yaml, outputs/eval/bc, outputs/eval/dagger,
+      outputs/eval/hgdagger, outputs/eval/ensembledagger, outputs/eval/thriftydagger, outputs/threshold, outputs/risk, outputs/compare,
+      outputs/fallback/bc, outputs/fallback/dagger, outputs/fallback/hgdagger, outputs/fallback/ensembledagger, outputs/fallback/thriftydagger,
       outputs/seed/permitted, outputs/study/study.json]
     outs:
     - outputs/report: {cache: false}
@@ -1013,7 +1034,8 @@ stages:
     desc: 'MLflow: one parent run for this reproduction, a run per method and seed with its curves'
     cmd: python -m pipeline.track
     deps: [pipeline/track.py, pipeline/atomic.py, pipeline/config.py, pipeline/json_readers.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/stages.py, pipeline/tracking.py, pipeline/yaml_bounds.py, hgd, params.yaml, outputs/report, outputs/metrics]
+      pipeline/schema.py, pipeline/stages.py, pipeline/tracking.py, pipeline/yaml_bounds.py, hgd, params.yaml, outputs/report,
+      outputs/metrics]
     outs:
     - outputs/tracking/run.json: {cache: false}
 plots:
