@@ -28,12 +28,13 @@ import hydra
 import yaml
 from hydra.core.hydra_config import HydraConfig
 from hydra.experimental.callback import Callback
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from hgd.errors import HgdError
 from hgd.evaluation.plots import learning_curves_figure
 from pipeline.atomic import write_bytes, write_json, write_text
 from pipeline.config import flatten, store_schemas, validate
+from pipeline.engines import local_ray_only
 from pipeline.job import run_job
 from pipeline.layout import Layout
 from pipeline.provenance import config_sha256, git_commit
@@ -65,6 +66,9 @@ class SweepTracking(Callback):
         if launch.parent:
             os.environ[PARENT_ENV] = launch.parent
         check_jobs(config)
+        ray = OmegaConf.select(config, "hydra.launcher.ray.init", default=None)
+        if ray is not None and not ray.get("address"):
+            local_ray_only()  # the launcher's Ray of its own listens on 127.0.0.1 only (pipeline.engines)
 
     @stopping
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
