@@ -13,6 +13,7 @@ wrote, in one go (pipeline.tracking).
 from __future__ import annotations
 
 import os
+import re
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -127,8 +128,8 @@ def seed_config(cfg: DictConfig, seed: int) -> DictConfig:
 
 
 def _jobs(n: int) -> int:
-    text = os.environ.get(JOBS_ENV, "0")
-    if not text.strip().isdigit():
+    text = os.environ.get(JOBS_ENV, "").strip() or "0"
+    if not re.fullmatch(r"[0-9]+", text):
         raise ConfigError(f"{JOBS_ENV} must be a whole number of worker processes (0: one per core), got {text!r}")
     wanted = int(text)
     return max(1, min(n, wanted or os.cpu_count() or 1))

@@ -88,7 +88,7 @@ def _check_bools(merged: DictConfig, plain: dict, prefix: str = "") -> None:
             raise ConfigError(f"config key '{prefix}{key}' is true or false, got {given!r}")
 
 
-TRACKING_SCHEMES = ("sqlite:///", "file:", "http://", "https://", "databricks", "postgresql", "mysql", "mssql")
+TRACKING_SCHEMES = ("sqlite:///", "http://", "https://", "databricks", "postgresql", "mysql", "mssql")  # MLflow >= 3.13 refuses file:
 
 
 def _check_tracking(tracking: DictConfig) -> None:
@@ -97,7 +97,7 @@ def _check_tracking(tracking: DictConfig) -> None:
         raise ConfigError("config key 'tracking.experiment' must name an MLflow experiment, got ''")
     if not str(tracking.uri).startswith(TRACKING_SCHEMES):
         raise ConfigError(f"config key 'tracking.uri' must be an MLflow tracking URI (sqlite:///PATH, http(s)://HOST:PORT, "
-                          f"file:PATH, databricks, or a database URI), got {tracking.uri!r}")
+                          f"databricks, or a database URI), got {tracking.uri!r}")
 
 
 def _check_across(cfg: DictConfig) -> None:
@@ -156,11 +156,17 @@ def compose(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
     except (HydraException, OmegaConfError) as exc:
         raise ConfigError(hydra_message(exc)) from None
     except ValueError as exc:  # Hydra's parser, e.g. an integer of more digits than Python converts
-        raise ConfigError(f"overrides: {_clip(' '.join(overrides))}: {str(exc).splitlines()[0]}") from None
+        raise ConfigError(unparsable(overrides, exc)) from None
+    check_overrides(cfg, overrides)
+    return validate(cfg)
+
+
+def check_overrides(cfg: DictConfig, overrides: list[str] | tuple[str, ...]) -> None:
+    """What validate cannot see once Hydra has merged `overrides` onto the schema: a true/false key
+    given 1 or "yes", a schedule key its kind does not read. For compose and each sweep job."""
     _check_bool_overrides(cfg, overrides)
     given = [o.split("=", 1)[0].lstrip("+~") for o in overrides]
     _check_schedule_keys(cfg, [k.removeprefix(f"{SCHEDULE_KEY}.") for k in given if k.startswith(f"{SCHEDULE_KEY}.")])
-    return validate(cfg)
 
 
 def _check_schedule_keys(cfg: DictConfig, keys: list[str]) -> None:
@@ -173,6 +179,10 @@ def _check_schedule_keys(cfg: DictConfig, keys: list[str]) -> None:
     if unread:
         raise ConfigError(f"config key(s) {', '.join(f'{SCHEDULE_KEY}.{k}' for k in unread)}: the {kind} schedule does "
                           f"not read {'it' if len(unread) == 1 else 'them'} (it reads {', '.join(SCHEDULE_FIELDS[kind])})")
+
+
+def unparsable(overrides: list[str] | tuple[str, ...], exc: ValueError) -> str:
+    return f"overrides: {_clip(' '.join(overrides))}: {str(exc).splitlines()[0]}"
 
 
 def _clip(text: str, limit: int = 120) -> str:
@@ -258,7 +268,7 @@ def _refuse_group_choices(overrides: list[str] | tuple[str, ...], dotlist: DictC
     for o in overrides:
         key, _, value = o.partition("=")
         group = key.strip().lstrip("+~")
-        if group in config_groups() and not isinstance(dotlist.get(key.strip()), DictConfig):
+        if group in config_groups() and not isinstance(dotlist.get(key.strip().lstrip('+')), DictConfig):
             raise ConfigError(f"{o} is a group choice: compose it into params.yaml with "
                               f"`python -m pipeline.params {group}={value}`")
 

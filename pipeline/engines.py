@@ -143,7 +143,7 @@ def local_ray_only() -> None:
 
 @contextlib.contextmanager
 def _ray(cfg: EngineConfig, scratch: Path) -> Iterator[Map]:
-    if not cfg.address:
+    if not cfg.address and not os.environ.get("RAY_ADDRESS"):  # RAY_ADDRESS: ray.init joins that cluster
         local_ray_only()
     try:
         import ray

@@ -33,7 +33,7 @@ from omegaconf import DictConfig, OmegaConf
 from hgd.errors import HgdError
 from hgd.evaluation.plots import learning_curves_figure
 from pipeline.atomic import write_bytes, write_json, write_text
-from pipeline.config import flatten, store_schemas, validate
+from pipeline.config import check_overrides, flatten, store_schemas, validate
 from pipeline.engines import local_ray_only
 from pipeline.job import run_job
 from pipeline.layout import Layout
@@ -67,7 +67,7 @@ class SweepTracking(Callback):
             os.environ[PARENT_ENV] = launch.parent
         check_jobs(config)
         ray = OmegaConf.select(config, "hydra.launcher.ray.init", default=None)
-        if ray is not None and not ray.get("address"):
+        if ray is not None and not ray.get("address") and not os.environ.get("RAY_ADDRESS"):
             local_ray_only()  # the launcher's Ray of its own listens on 127.0.0.1 only (pipeline.engines)
 
     @stopping
@@ -152,6 +152,7 @@ def run_sweep_job(cfg: DictConfig, job_dir: Path, num: int, overrides: list[str]
     text = " ".join(overrides)
     tracker, run = None, None
     try:
+        check_overrides(cfg, overrides)
         checked = validate(cfg)
         method = checked.method.name
         tags = {"pipeline": "sweep", "method": method, "overrides": text or method}
@@ -159,8 +160,8 @@ def run_sweep_job(cfg: DictConfig, job_dir: Path, num: int, overrides: list[str]
         run = tracker.start_run(f"job {num}: {tags['overrides']}", parent_run_id=os.environ.get(PARENT_ENV) or None,
                                 tags={**tags, "job": str(num), "git_commit": git_commit(),
                                       "config_sha256": config_sha256(checked)})
-        tracker.log_params(run, flatten(checked))
         record_start(job_dir, num, overrides, run)
+        tracker.log_params(run, flatten(checked))
         results = run_job(checked, job_dir, show_progress=not multirun)
         write_json(job_dir / "job_result.json", {"method": method, "seeds": list(checked.protocol.seeds),
                                                  "overrides": tags["overrides"]})

@@ -22,19 +22,18 @@ import os
 import re
 import signal
 import sys
-import traceback
 from pathlib import Path
 
 from omegaconf import DictConfig, open_dict
 
 from hgd.errors import ConfigError, HgdError
 from pipeline.atomic import write_json
-from pipeline.config import hydra_message, validate
+from pipeline.config import check_overrides, hydra_message, unparsable, validate
 from pipeline.tracking import Tracker
 
 STARTED = "job_started.json"
 BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
-LAUNCHER_LIBRARIES = ("joblib", "hydra_plugins", "submitit", "ray", "hydra", "omegaconf")
+LAUNCHER_LIBRARIES = ("joblib", "hydra_plugins", "submitit", "ray")
 # for the processes the sweep starts: a killed worker's semaphore (tqdm's lock), which Python's resource
 # tracker cleans up with a warning at its exit; the sweep's own line says why the worker died
 QUIET_LEAKS = "ignore:resource_tracker:UserWarning"
@@ -54,13 +53,17 @@ def planned_jobs(config: DictConfig) -> list[list[str]] | None:
     """Each job's overrides, in job-number order, as Hydra's basic sweeper splits them (None: another sweeper)."""
     if config.hydra.sweeper.get("_target_") != BASIC_SWEEPER:
         return None
-    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
     from hydra.core.global_hydra import GlobalHydra
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
-    params = [f"{k}={v}" for k, v in (config.hydra.sweeper.get("params") or {}).items()]
-    parser = OverridesParser.create(config_loader=GlobalHydra.instance().config_loader())
-    batches = BasicSweeper.split_arguments(parser.parse_overrides([*params, *config.hydra.overrides.task]), None)
+    try:  # Hydra's own split (a private module): a Hydra that moved it skips the check, not the sweep
+        from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+
+        params = [f"{k}={v}" for k, v in (config.hydra.sweeper.get("params") or {}).items()]
+        parser = OverridesParser.create(config_loader=GlobalHydra.instance().config_loader())
+        batches = BasicSweeper.split_arguments(parser.parse_overrides([*params, *config.hydra.overrides.task]), None)
+    except (ImportError, AttributeError, TypeError):
+        return None
     return [job for batch in batches for job in batch]
 
 
@@ -81,11 +84,14 @@ def check_jobs(config: DictConfig) -> int:
             job_cfg = loader.load_sweep_config(config, list(overrides))
             with open_dict(job_cfg):
                 del job_cfg["hydra"]
+            check_overrides(job_cfg, list(overrides))
             validate(job_cfg)
         except HgdError as exc:
             refused[num] = f"{job_label(num, overrides)}: {exc}"
         except (HydraException, OmegaConfBaseException) as exc:
             refused[num] = f"{job_label(num, overrides)}: {hydra_message(exc)}"
+        except ValueError as exc:  # Hydra's parser, e.g. an integer of more digits than Python converts
+            refused[num] = f"{job_label(num, overrides)}: {unparsable(list(overrides), exc)}"
     if refused:
         first, *others = refused
         more = f" (refused too: job {', '.join(map(str, others))})" if others else ""
@@ -111,9 +117,12 @@ class WorkerDeaths(logging.Filter):
         return False
 
     def install(self) -> None:
+        """On multiprocessing's logger, replacing the filter of an earlier sweep in this process."""
         logger = multiprocessing.util.get_logger()
         if not logger.handlers:  # loky copies a handler's format to its workers; with none it copies the level only
             logger.setLevel(logging.DEBUG)
+            for earlier in [f for f in logger.filters if isinstance(f, WorkerDeaths)]:
+                logger.removeFilter(earlier)
             logger.addFilter(self)
 
 
@@ -213,8 +222,7 @@ def describe(exc: BaseException, launch: Launch | None) -> str | None:
         if launch is not None and str(exc.filename).startswith(str(launch.sweep_dir)):
             return f"hydra.sweep.dir={launch.sweep_dir}: cannot create or write the sweep's folder ({what})"
         return what
-    frames = traceback.extract_tb(exc.__traceback__)
-    module = _module(frames[-1].filename) if frames else ""
+    module = _module(exc.__traceback__)
     if module in LAUNCHER_LIBRARIES:
         settings = [o for o in (launch.config.hydra.overrides.hydra if launch else []) if o.startswith("hydra.launcher")]
         where = " ".join(settings) or "the launcher's settings"
@@ -222,12 +230,11 @@ def describe(exc: BaseException, launch: Launch | None) -> str | None:
     return None
 
 
-def _module(filename: str) -> str:
-    """The top-level package a traceback frame's file belongs to (site-packages/<package>/...)."""
-    parts = Path(filename).parts
-    if "site-packages" in parts and parts.index("site-packages") + 1 < len(parts):
-        return parts[parts.index("site-packages") + 1].removesuffix(".py")
-    return ""
+def _module(tb) -> str:
+    """The top-level package of the innermost frame of a traceback ("" without one)."""
+    while tb is not None and tb.tb_next is not None:
+        tb = tb.tb_next
+    return "" if tb is None else str(tb.tb_frame.f_globals.get("__name__", "")).split(".")[0]
 
 
 def guarded(main) -> None:

@@ -57,7 +57,8 @@ def track(cfg: DictConfig, layout: Layout, tracker: Tracker, *, name: str, tags:
         parent = run_id
         tracker.set_tags(parent, tags)
     try:
-        tracker.log_params(parent, flatten(cfg))
+        if run_id is None:  # a caller that opened the run logged them with it
+            tracker.log_params(parent, flatten(cfg))
         tracker.log_text(parent, OmegaConf.to_yaml(cfg, resolve=True), "config.yaml")
         headline = {f"{m}/{k}": v["mean"] for m, data in results["methods"].items()
                     for k, v in data.get("final", {}).items() if isinstance(v, dict) and _number(v.get("mean"))}

@@ -772,7 +772,7 @@ def test_a_value_that_would_be_coerced_or_cannot_apply_is_refused_by_both_ways_i
         C.load_params(_params_file(tmp_path), [override])
 
 
-@pytest.mark.parametrize("jobs", ["abc", "-1", "2.5"])
+@pytest.mark.parametrize("jobs", ["abc", "-1", "2.5", "²"])
 def test_a_worker_count_that_is_not_a_whole_number_is_refused_naming_it(monkeypatch, tmp_path, jobs):
     monkeypatch.setenv("HGD_JOBS", jobs)
     with pytest.raises(ConfigError, match=f"^HGD_JOBS must be a whole number .*got '{re.escape(jobs)}'$"):

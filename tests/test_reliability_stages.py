@@ -328,11 +328,21 @@ def _run_sweep(tmp_path: Path, db: Path, *args: str, **popen) -> subprocess.Pope
 
 
 @pytest.mark.slow(seconds=30)
-def test_a_refused_value_in_a_sweep_names_its_job_before_any_starts_and_leaves_no_run_running(tmp_path, mlflow_db):
-    _, err = _run_sweep(tmp_path, mlflow_db, "method=bc", "eval.tau_multiple=1,0,-1").communicate(timeout=300)
+@pytest.mark.parametrize("args, job, message, others", [
+    (["method=bc", "eval.tau_multiple=1,0,-1"], "job 1 (method=bc eval.tau_multiple=0 ", "eval.tau_multiple must lie in",
+     " (refused too: job 2)"),
+    # what Hydra's merge onto the schema would have coerced or ignored: checked per job as compose checks it
+    (["method=dagger", "env.terminate_on_collision=true,1"], "job 1 (method=dagger env.terminate_on_collision=1 ",
+     "config key 'env.terminate_on_collision' is true or false, got '1'", ""),
+    (["method=dagger", "schedule=exponential,linear", "methods.dagger.schedule.decay=0.7"],
+     "job 1 (method=dagger schedule=linear ", "methods.dagger.schedule.decay: the linear schedule does not read it", ""),
+], ids=["range", "bool", "schedule-key"])
+def test_a_refused_value_in_a_sweep_names_its_job_before_any_starts_and_leaves_no_run_running(tmp_path, mlflow_db, args,
+                                                                                               job, message, others):
+    _, err = _run_sweep(tmp_path, mlflow_db, *args).communicate(timeout=300)
     (line,) = err.splitlines()
-    assert line.startswith("error: job 1 (method=bc eval.tau_multiple=0 ") and "eval.tau_multiple must lie in" in line
-    assert line.endswith("(refused too: job 2); no job was started")
+    assert line.startswith(f"error: {job}") and message in line
+    assert line.endswith(f"{others}; no job was started")
     assert not (tmp_path / "sweep").exists(), "refused before any job started"
     (parent,) = store_runs(mlflow_db).values()
     assert parent["status"] == "FAILED" and parent["tags"]["error"] == line.removeprefix("error: ")
