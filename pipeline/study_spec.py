@@ -39,8 +39,14 @@ def read_spec(path: Path) -> dict:
         raise ConfigError(f"study spec {path}: not valid YAML ({exc})") from None
     if not isinstance(spec, dict):
         raise ConfigError(f"study spec {path}: expected a mapping with `seeds` and `factors`")
-    if not spec.get("seeds"):
-        raise ConfigError(f"study spec {path}: `seeds` must list at least one training seed")
+    seeds = spec.get("seeds")
+    if not isinstance(seeds, list) or not seeds or not all(type(s) is int and s >= 0 for s in seeds):
+        raise ConfigError(f"study spec {path}: `seeds` must list at least one training seed (whole numbers >= 0), "
+                          f"got {seeds!r}")
+    for key, kind in (("factors", dict), ("base", list), ("extra", list), ("methods", list)):
+        if spec.get(key) is not None and not isinstance(spec[key], kind):
+            raise ConfigError(f"study spec {path}: `{key}` must be a {'mapping' if kind is dict else 'list'}, "
+                              f"got {type(spec[key]).__name__}")
     return spec
 
 

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 import yaml
 
+from hgd.errors import ConfigError
 from pipeline import study, study_units
 from pipeline.report_study import BEST_OTHER
 
@@ -239,3 +241,21 @@ def test_the_committed_and_the_full_design_are_what_the_report_says_and_every_co
     first, second, r5 = (compose_condition(conds[i], [1]) for i in (0, 31, -1))
     assert (first.env.lane_width, second.env.lane_width, second.env.obstacle_spacing) == (3.0, 3.7, 22.0)
     assert list(second.protocol.methods) == five and list(r5.protocol.methods) == ["dagger"]
+
+
+@pytest.mark.parametrize(("text", "named"), [
+    ("seeds: 5", r"`seeds` must list at least one training seed \(whole numbers >= 0\), got 5$"),
+    ("seeds: [1, true]", r"`seeds` must list .*, got \[1, True\]$"),
+    ("seeds: []", r"`seeds` must list"),
+    ("seeds: [1]\nfactors: [a, b]", r"`factors` must be a mapping, got list$"),
+    ("seeds: [1]\nextra: {a: 1}", r"`extra` must be a list, got dict$"),
+    ("- 1\n- 2", r"expected a mapping with `seeds` and `factors`$"),
+    ("seeds: [1", r"not valid YAML"),
+])
+def test_a_malformed_study_spec_is_refused_naming_the_file_and_key(tmp_path, text, named):
+    from pipeline.study_spec import read_spec
+
+    path = tmp_path / "spec.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=rf"^study spec {re.escape(str(path))}: {named}"):
+        read_spec(path)
