@@ -29,11 +29,12 @@ from threadpoolctl import threadpool_limits
 
 from hgd.algorithms.critic import RiskCritic
 from hgd.algorithms.records import Records
-from hgd.errors import ConfigError, HgdError
+from hgd.errors import ConfigError, DataError, HgdError
 from hgd.experts.gate import GateConfig
 from hgd.novice.ensemble import Ensemble
+from hgd.world.observation import implausible
 from pipeline.atomic import commit, staged, write_json
-from pipeline.config import DVC_FILE, ROOT, load_params
+from pipeline.config import DVC_FILE, ROOT, load_params, world
 from pipeline.layout import Layout
 from pipeline.readers import read_critic, read_novice, read_permitted, read_records, read_tau
 from pipeline.stages import made_by, plan
@@ -65,8 +66,13 @@ class StageContext:
 
     # -- this seed's upstream artifacts: a missing one names the stage that makes it (pipeline.stages)
     def dataset(self, method: str | None, epoch: int) -> Records:
-        """D after `epoch` epochs of `method` (epoch 0: D_BC)."""
-        return read_records(self.layout.dataset(method, epoch), made_by("datasets", method, epoch))
+        """D after `epoch` epochs of `method` (epoch 0: D_BC), its observations possible in this world."""
+        path = self.layout.dataset(method, epoch)
+        records = read_records(path, made_by("datasets", method, epoch))
+        wrong = implausible(records.obs, world(self.cfg))
+        if wrong:
+            raise DataError(f"{path}: {wrong}")
+        return records
 
     def novice(self, method: str | None, epoch: int) -> Ensemble:
         """N_{epoch+1} of `method` (epoch 0: N_1)."""

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import sqlite3
 import subprocess
@@ -14,6 +15,7 @@ import textwrap
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
@@ -48,7 +50,7 @@ def test_a_stage_with_one_seed_broken_writes_nothing_for_any_seed_and_a_rerun_re
         tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("HGD_JOBS", "2")  # forked workers: seed 2 finishes while seed 1 fails
     layout = Layout(tmp_path)
-    cfg = OmegaConf.create({"protocol": {"seeds": [1, 2]}})
+    cfg = OmegaConf.create({"protocol": {"seeds": [1, 2]}, "env": {}})  # env: the world the observations are read in
     good = synthetic_records(20).to_bytes()
     for seed in (1, 2):
         view = layout.for_seed(seed)
@@ -136,6 +138,25 @@ def test_a_kill_9_of_a_stage_kills_its_workers_and_a_rerun_leaves_no_temporary_f
 def _runs(db: Path) -> list[tuple[str, str]]:
     with sqlite3.connect(db) as con:
         return con.execute("select name, status from runs").fetchall()
+
+
+@pytest.mark.parametrize(("feature", "value", "named"), [
+    (2, 3e38, r"observation feature 'speed' is 3e\+38 at row 4, outside \[-10, 20\]"),
+    (0, -9.5, r"observation feature 'y' is -9\.5 at row 4, outside \[-9, 9\]"),
+])
+def test_a_dataset_with_an_impossible_observation_is_refused_naming_the_file(tmp_path, feature, value, named):
+    """Finite but impossible (a forged or corrupted file with valid checksums): refused when a stage reads it."""
+    obs = np.zeros((10, 7), np.float32)
+    obs[4, feature] = value
+    ctx = StageContext(OmegaConf.create({"env": {}, "seed": 1}), Layout(tmp_path).for_seed(1), show_progress=False)
+    path = ctx.layout.dataset(None, 0)
+    path.parent.mkdir(parents=True)
+    path.write_bytes(synthetic_records(10, obs=obs).to_bytes())
+    with pytest.raises(DataError, match=rf"^{re.escape(str(path))}: {named}"):
+        ctx.dataset(None, 0)
+    obs[4, feature] = 9.0 if feature == 0 else 5.0  # off the road by 6 m, or half the top speed: possible
+    path.write_bytes(synthetic_records(10, obs=obs).to_bytes())
+    assert len(ctx.dataset(None, 0)) == 10
 
 
 def test_a_failed_or_interrupted_track_ends_every_run(tmp_path, monkeypatch):

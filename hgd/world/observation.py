@@ -8,7 +8,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from hgd.world.config import WorldConfig
-from hgd.world.geometry import OBS_DIM
+from hgd.world.geometry import OBS_DIM, OBS_NAMES
 from hgd.world.layout import Layout
 
 
@@ -59,6 +59,22 @@ def feature_ranges(config: WorldConfig) -> tuple[np.ndarray, np.ndarray]:
     high = np.array([config.half_width, math.pi / 2, config.max_speed, config.lane_width, config.lane_width,
                      config.sensor_range, config.sensor_range])
     return low, high
+
+
+def implausible(obs: np.ndarray, config: WorldConfig) -> str | None:
+    """What makes observations (N, OBS_DIM) impossible in the world `config`, or None: a feature
+    beyond its physical range (feature_ranges) by more than that range's width. Every drive stays
+    within the range itself (a car off the road by env.offroad_limit included); a value past the
+    margin is a forged or corrupted file, which the novice's input scale would otherwise take in."""
+    low, high = feature_ranges(config)
+    width = high - low
+    bad = (obs < low - width) | (obs > high + width)
+    if not bad.any():
+        return None
+    row, col = (int(i) for i in np.argwhere(bad)[0])
+    return (f"observation feature {OBS_NAMES[col]!r} is {float(obs[row, col]):.6g} at row {row}, outside "
+            f"[{low[col] - width[col]:.6g}, {high[col] + width[col]:.6g}] (its physical range "
+            f"[{low[col]:.6g}, {high[col]:.6g}] and that range's width again on either side)")
 
 
 def observe_each(states: np.ndarray, lanes: Sequence[tuple[np.ndarray, np.ndarray]], config: WorldConfig) -> np.ndarray:
