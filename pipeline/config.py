@@ -77,14 +77,13 @@ def validate(cfg: DictConfig | dict) -> DictConfig:
 
 
 def _check_bools(merged: DictConfig, plain: dict, prefix: str = "") -> None:
-    """A true/false setting takes true or false: OmegaConf would read 1, 2 or "yes" as true."""
-    for key in merged:
-        node = merged._get_node(key)
-        given = plain.get(key) if isinstance(plain, dict) else None
-        if isinstance(node, DictConfig):
-            if isinstance(given, dict):
-                _check_bools(node, given, f"{prefix}{key}.")
-        elif isinstance(node, BooleanNode) and key in plain and not isinstance(given, bool):
+    """A true/false setting of `plain` (a file's or the overrides' own values) takes true or false:
+    OmegaConf would read 1, 2 or "yes" as true when merging them onto the schema."""
+    for key, given in plain.items():
+        node = merged._get_node(key) if key in merged else None
+        if isinstance(node, DictConfig) and isinstance(given, dict):
+            _check_bools(node, given, f"{prefix}{key}.")
+        elif isinstance(node, BooleanNode) and not isinstance(given, bool):
             raise ConfigError(f"config key '{prefix}{key}' is true or false, got {given!r}")
 
 
@@ -164,9 +163,12 @@ def compose(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
 def check_overrides(cfg: DictConfig, overrides: list[str] | tuple[str, ...]) -> None:
     """What validate cannot see once Hydra has merged `overrides` onto the schema: a true/false key
     given 1 or "yes", a schedule key its kind does not read. For compose and each sweep job."""
-    _check_bool_overrides(cfg, overrides)
-    given = [o.split("=", 1)[0].lstrip("+~") for o in overrides]
-    _check_schedule_keys(cfg, [k.removeprefix(f"{SCHEDULE_KEY}.") for k in given if k.startswith(f"{SCHEDULE_KEY}.")])
+    given = _override_values(overrides)
+    _check_bools(cfg, given)
+    schedule: Any = given
+    for part in SCHEDULE_KEY.split("."):
+        schedule = schedule.get(part) if isinstance(schedule, dict) else None
+    _check_schedule_keys(cfg, list(schedule) if isinstance(schedule, dict) else [])
 
 
 def _check_schedule_keys(cfg: DictConfig, keys: list[str]) -> None:
@@ -189,18 +191,22 @@ def _clip(text: str, limit: int = 120) -> str:
     return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
 
 
-def _check_bool_overrides(cfg: DictConfig, overrides: list[str] | tuple[str, ...]) -> None:
-    """Hydra merges a key's override onto the schema, which reads 1 or "yes" as true: a true/false
-    key's override must say true or false."""
+def _override_values(overrides: list[str] | tuple[str, ...]) -> dict:
+    """The overrides' keys and values as Hydra's parser reads them, nested as in the config."""
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
+    given: dict = {}
     for override in OverridesParser.create().parse_overrides(list(overrides)):
-        key = override.key_or_group
-        parent, _, leaf = key.rpartition(".")
-        node = OmegaConf.select(cfg, parent, default=None) if parent else cfg
-        if isinstance(node, DictConfig) and leaf in node and isinstance(node._get_node(leaf), BooleanNode) \
-                and not isinstance(override.value(), bool):
-            raise ConfigError(f"config key '{key}' is true or false, got {override.input_line.partition('=')[2]!r}")
+        if override.is_delete():
+            continue
+        *parents, leaf = override.key_or_group.split(".")
+        node = given
+        for part in parents:
+            if not isinstance(node.get(part), dict):  # a group choice (env=default) before its keys
+                node[part] = {}
+            node = node[part]
+        node[leaf] = override.value()
+    return given
 
 
 def hydra_message(exc: BaseException) -> str:

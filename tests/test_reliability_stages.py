@@ -354,7 +354,7 @@ def _run_sweep(tmp_path: Path, db: Path, *args: str, **popen) -> subprocess.Pope
      " (refused too: job 2)"),
     # what Hydra's merge onto the schema would have coerced or ignored: checked per job as compose checks it
     (["method=dagger", "env.terminate_on_collision=true,1"], "job 1 (method=dagger env.terminate_on_collision=1 ",
-     "config key 'env.terminate_on_collision' is true or false, got '1'", ""),
+     "config key 'env.terminate_on_collision' is true or false, got 1", ""),
     (["method=dagger", "schedule=exponential,linear", "methods.dagger.schedule.decay=0.7"],
      "job 1 (method=dagger schedule=linear ", "methods.dagger.schedule.decay: the linear schedule does not read it", ""),
 ], ids=["range", "bool", "schedule-key"])
