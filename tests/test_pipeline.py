@@ -234,6 +234,24 @@ def test_params_compose_the_methods_a_run_compares(tmp_path):
         C.compose([*SMOKE, "protocol.methods=[bc,dager,hgdagger]"])
 
 
+def test_regenerating_dvc_yaml_drops_the_lock_entries_of_stages_it_no_longer_has(tmp_path):
+    # DVC rewrites the whole lock after every stage and never drops an entry itself
+    live = "  seed:\n    cmd: python -m pipeline.seed\n    deps:\n    - path: hgd\n      md5: ab.dir\n"
+    stale = "  rollout-bc-3:\n    cmd: python -m pipeline.rollout method=bc epoch=3\n    outs:\n    - path: x\n"
+    quoted = "  'train@bc-1':\n    cmd: old\n"
+    lock = tmp_path / "dvc.lock"
+    lock.write_text("schema: '2.0'\nstages:\n" + stale + live + quoted)
+    write_params(SMOKE, tmp_path / "params.yaml")  # two epochs: rollout-bc-3 is gone
+    assert lock.read_text() == "schema: '2.0'\nstages:\n" + live  # the live entry byte for byte
+    write_params(SMOKE, tmp_path / "params.yaml")
+    assert lock.read_text() == "schema: '2.0'\nstages:\n" + live
+    (tmp_path / "elsewhere").mkdir()
+    write_params(SMOKE, tmp_path / "elsewhere" / "params.yaml")  # no lock: none is made
+    assert not (tmp_path / "elsewhere" / "dvc.lock").exists()
+    committed = yaml.safe_load((ROOT / "dvc.lock").read_text())["stages"]
+    assert set(committed) == set(yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"])
+
+
 def test_load_params_reads_overrides_and_refuses_typos(tmp_path):
     path = tmp_path / "params.yaml"
     write_params(SMOKE, path)
