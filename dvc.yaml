@@ -5,8 +5,7 @@ stages:
   seed:
     desc: 'D_BC: the expert drives alone'
     cmd: python -m pipeline.seed
-    deps: [pipeline/seed.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd]
+    deps: [pipeline/seed.py, pipeline/base, pipeline/stages.py, hgd]
     params: [protocol.seeds, env, expert, protocol.seed_labels, protocol.max_seed_steps]
     outs:
     - outputs/seed/datasets
@@ -14,8 +13,7 @@ stages:
   permitted:
     desc: 'P: the permitted set''s limits fitted to the expert''s own driving on D_BC (hgd.experts.permitted)'
     cmd: python -m pipeline.permitted
-    deps: [pipeline/permitted.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets]
+    deps: [pipeline/permitted.py, pipeline/base, pipeline/stages.py, hgd, outputs/seed/datasets]
     params: [protocol.seeds, env, expert.gate]
     outs:
     - outputs/seed/permitted
@@ -23,8 +21,7 @@ stages:
   train-0:
     desc: N_1 <- ensemble fit on D_BC (shared by every method)
     cmd: python -m pipeline.train epoch=0
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/seed/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/seed/novices
@@ -32,9 +29,8 @@ stages:
   rollout-bc-1:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=bc epoch=1
-    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
-      outputs/seed/novices, outputs/seed/datasets]
+    deps: [pipeline/rollout.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted, outputs/seed/novices,
+      outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
@@ -44,8 +40,7 @@ stages:
   aggregate-bc-1:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=bc epoch=1
-    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets, outputs/bc/epoch_1/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/base, pipeline/stages.py, hgd, outputs/seed/datasets, outputs/bc/epoch_1/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/bc/epoch_1/datasets
@@ -53,8 +48,7 @@ stages:
   train-bc-1:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=bc epoch=1
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_1/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/bc/epoch_1/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/bc/epoch_1/novices
@@ -62,9 +56,8 @@ stages:
   rollout-bc-2:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=bc epoch=2
-    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
-      outputs/bc/epoch_1/novices, outputs/bc/epoch_1/datasets]
+    deps: [pipeline/rollout.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted, outputs/bc/epoch_1/novices,
+      outputs/bc/epoch_1/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
@@ -74,9 +67,7 @@ stages:
   aggregate-bc-2:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=bc epoch=2
-    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_1/datasets,
-      outputs/bc/epoch_2/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/base, pipeline/stages.py, hgd, outputs/bc/epoch_1/datasets, outputs/bc/epoch_2/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/bc/epoch_2/datasets
@@ -84,8 +75,7 @@ stages:
   train-bc-2:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=bc epoch=2
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_2/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/bc/epoch_2/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/bc/epoch_2/novices
@@ -93,9 +83,8 @@ stages:
   rollout-bc-3:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=bc epoch=3
-    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
-      outputs/bc/epoch_2/novices, outputs/bc/epoch_2/datasets]
+    deps: [pipeline/rollout.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted, outputs/bc/epoch_2/novices,
+      outputs/bc/epoch_2/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
@@ -105,9 +94,7 @@ stages:
   aggregate-bc-3:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=bc epoch=3
-    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_2/datasets,
-      outputs/bc/epoch_3/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/base, pipeline/stages.py, hgd, outputs/bc/epoch_2/datasets, outputs/bc/epoch_3/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/bc/epoch_3/datasets
@@ -115,8 +102,7 @@ stages:
   train-bc-3:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=bc epoch=3
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_3/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/bc/epoch_3/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/bc/epoch_3/novices
@@ -124,9 +110,8 @@ stages:
   rollout-bc-4:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=bc epoch=4
-    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
-      outputs/bc/epoch_3/novices, outputs/bc/epoch_3/datasets]
+    deps: [pipeline/rollout.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted, outputs/bc/epoch_3/novices,
+      outputs/bc/epoch_3/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
@@ -136,9 +121,7 @@ stages:
   aggregate-bc-4:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=bc epoch=4
-    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_3/datasets,
-      outputs/bc/epoch_4/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/base, pipeline/stages.py, hgd, outputs/bc/epoch_3/datasets, outputs/bc/epoch_4/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/bc/epoch_4/datasets
@@ -146,8 +129,7 @@ stages:
   train-bc-4:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=bc epoch=4
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_4/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/bc/epoch_4/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/bc/epoch_4/novices
@@ -155,9 +137,8 @@ stages:
   rollout-bc-5:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=bc epoch=5
-    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
-      outputs/bc/epoch_4/novices, outputs/bc/epoch_4/datasets]
+    deps: [pipeline/rollout.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted, outputs/bc/epoch_4/novices,
+      outputs/bc/epoch_4/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
@@ -167,9 +148,7 @@ stages:
   aggregate-bc-5:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=bc epoch=5
-    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_4/datasets,
-      outputs/bc/epoch_5/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/base, pipeline/stages.py, hgd, outputs/bc/epoch_4/datasets, outputs/bc/epoch_5/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/bc/epoch_5/datasets
@@ -177,8 +156,7 @@ stages:
   train-bc-5:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=bc epoch=5
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/bc/epoch_5/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/bc/epoch_5/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/bc/epoch_5/novices
@@ -186,9 +164,8 @@ stages:
   rollout-dagger-1:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=dagger epoch=1
-    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
-      outputs/seed/novices, outputs/seed/datasets]
+    deps: [pipeline/rollout.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted, outputs/seed/novices,
+      outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.dagger]
@@ -198,8 +175,7 @@ stages:
   aggregate-dagger-1:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=dagger epoch=1
-    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets, outputs/dagger/epoch_1/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/base, pipeline/stages.py, hgd, outputs/seed/datasets, outputs/dagger/epoch_1/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/dagger/epoch_1/datasets
@@ -207,8 +183,7 @@ stages:
   train-dagger-1:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=dagger epoch=1
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_1/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/dagger/epoch_1/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/dagger/epoch_1/novices
@@ -216,9 +191,8 @@ stages:
   rollout-dagger-2:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=dagger epoch=2
-    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
-      outputs/dagger/epoch_1/novices, outputs/dagger/epoch_1/datasets]
+    deps: [pipeline/rollout.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted, outputs/dagger/epoch_1/novices,
+      outputs/dagger/epoch_1/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.dagger]
@@ -228,9 +202,7 @@ stages:
   aggregate-dagger-2:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=dagger epoch=2
-    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_1/datasets,
-      outputs/dagger/epoch_2/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/base, pipeline/stages.py, hgd, outputs/dagger/epoch_1/datasets, outputs/dagger/epoch_2/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/dagger/epoch_2/datasets
@@ -238,8 +210,7 @@ stages:
   train-dagger-2:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=dagger epoch=2
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_2/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/dagger/epoch_2/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/dagger/epoch_2/novices
@@ -247,9 +218,8 @@ stages:
   rollout-dagger-3:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=dagger epoch=3
-    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
-      outputs/dagger/epoch_2/novices, outputs/dagger/epoch_2/datasets]
+    deps: [pipeline/rollout.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted, outputs/dagger/epoch_2/novices,
+      outputs/dagger/epoch_2/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.dagger]
@@ -259,9 +229,7 @@ stages:
   aggregate-dagger-3:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=dagger epoch=3
-    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_2/datasets,
-      outputs/dagger/epoch_3/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/base, pipeline/stages.py, hgd, outputs/dagger/epoch_2/datasets, outputs/dagger/epoch_3/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/dagger/epoch_3/datasets
@@ -269,8 +237,7 @@ stages:
   train-dagger-3:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=dagger epoch=3
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_3/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/dagger/epoch_3/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/dagger/epoch_3/novices
@@ -278,9 +245,8 @@ stages:
   rollout-dagger-4:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=dagger epoch=4
-    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
-      outputs/dagger/epoch_3/novices, outputs/dagger/epoch_3/datasets]
+    deps: [pipeline/rollout.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted, outputs/dagger/epoch_3/novices,
+      outputs/dagger/epoch_3/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.dagger]
@@ -290,9 +256,7 @@ stages:
   aggregate-dagger-4:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=dagger epoch=4
-    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_3/datasets,
-      outputs/dagger/epoch_4/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/base, pipeline/stages.py, hgd, outputs/dagger/epoch_3/datasets, outputs/dagger/epoch_4/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/dagger/epoch_4/datasets
@@ -300,8 +264,7 @@ stages:
   train-dagger-4:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=dagger epoch=4
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_4/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/dagger/epoch_4/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/dagger/epoch_4/novices
@@ -309,9 +272,8 @@ stages:
   rollout-dagger-5:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=dagger epoch=5
-    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
-      outputs/dagger/epoch_4/novices, outputs/dagger/epoch_4/datasets]
+    deps: [pipeline/rollout.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted, outputs/dagger/epoch_4/novices,
+      outputs/dagger/epoch_4/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.dagger]
@@ -321,9 +283,7 @@ stages:
   aggregate-dagger-5:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=dagger epoch=5
-    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_4/datasets,
-      outputs/dagger/epoch_5/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/base, pipeline/stages.py, hgd, outputs/dagger/epoch_4/datasets, outputs/dagger/epoch_5/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/dagger/epoch_5/datasets
@@ -331,8 +291,7 @@ stages:
   train-dagger-5:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=dagger epoch=5
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/dagger/epoch_5/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/dagger/epoch_5/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/dagger/epoch_5/novices
@@ -340,9 +299,8 @@ stages:
   rollout-hgdagger-1:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=hgdagger epoch=1
-    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
-      outputs/seed/novices, outputs/seed/datasets]
+    deps: [pipeline/rollout.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted, outputs/seed/novices,
+      outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.hgdagger]
@@ -352,8 +310,7 @@ stages:
   aggregate-hgdagger-1:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=hgdagger epoch=1
-    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets, outputs/hgdagger/epoch_1/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/base, pipeline/stages.py, hgd, outputs/seed/datasets, outputs/hgdagger/epoch_1/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/hgdagger/epoch_1/datasets
@@ -361,8 +318,7 @@ stages:
   train-hgdagger-1:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=hgdagger epoch=1
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_1/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/hgdagger/epoch_1/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/hgdagger/epoch_1/novices
@@ -370,9 +326,8 @@ stages:
   rollout-hgdagger-2:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=hgdagger epoch=2
-    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
-      outputs/hgdagger/epoch_1/novices, outputs/hgdagger/epoch_1/datasets]
+    deps: [pipeline/rollout.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted, outputs/hgdagger/epoch_1/novices,
+      outputs/hgdagger/epoch_1/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.hgdagger]
@@ -382,9 +337,7 @@ stages:
   aggregate-hgdagger-2:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=hgdagger epoch=2
-    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_1/datasets,
-      outputs/hgdagger/epoch_2/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/base, pipeline/stages.py, hgd, outputs/hgdagger/epoch_1/datasets, outputs/hgdagger/epoch_2/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/hgdagger/epoch_2/datasets
@@ -392,8 +345,7 @@ stages:
   train-hgdagger-2:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=hgdagger epoch=2
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_2/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/hgdagger/epoch_2/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/hgdagger/epoch_2/novices
@@ -401,9 +353,8 @@ stages:
   rollout-hgdagger-3:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=hgdagger epoch=3
-    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
-      outputs/hgdagger/epoch_2/novices, outputs/hgdagger/epoch_2/datasets]
+    deps: [pipeline/rollout.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted, outputs/hgdagger/epoch_2/novices,
+      outputs/hgdagger/epoch_2/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.hgdagger]
@@ -413,9 +364,7 @@ stages:
   aggregate-hgdagger-3:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=hgdagger epoch=3
-    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_2/datasets,
-      outputs/hgdagger/epoch_3/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/base, pipeline/stages.py, hgd, outputs/hgdagger/epoch_2/datasets, outputs/hgdagger/epoch_3/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/hgdagger/epoch_3/datasets
@@ -423,8 +372,7 @@ stages:
   train-hgdagger-3:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=hgdagger epoch=3
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_3/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/hgdagger/epoch_3/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/hgdagger/epoch_3/novices
@@ -432,9 +380,8 @@ stages:
   rollout-hgdagger-4:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=hgdagger epoch=4
-    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
-      outputs/hgdagger/epoch_3/novices, outputs/hgdagger/epoch_3/datasets]
+    deps: [pipeline/rollout.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted, outputs/hgdagger/epoch_3/novices,
+      outputs/hgdagger/epoch_3/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.hgdagger]
@@ -444,9 +391,7 @@ stages:
   aggregate-hgdagger-4:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=hgdagger epoch=4
-    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_3/datasets,
-      outputs/hgdagger/epoch_4/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/base, pipeline/stages.py, hgd, outputs/hgdagger/epoch_3/datasets, outputs/hgdagger/epoch_4/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/hgdagger/epoch_4/datasets
@@ -454,8 +399,7 @@ stages:
   train-hgdagger-4:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=hgdagger epoch=4
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_4/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/hgdagger/epoch_4/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/hgdagger/epoch_4/novices
@@ -463,9 +407,8 @@ stages:
   rollout-hgdagger-5:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=hgdagger epoch=5
-    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
-      outputs/hgdagger/epoch_4/novices, outputs/hgdagger/epoch_4/datasets]
+    deps: [pipeline/rollout.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted, outputs/hgdagger/epoch_4/novices,
+      outputs/hgdagger/epoch_4/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.hgdagger]
@@ -475,9 +418,7 @@ stages:
   aggregate-hgdagger-5:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=hgdagger epoch=5
-    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_4/datasets,
-      outputs/hgdagger/epoch_5/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/base, pipeline/stages.py, hgd, outputs/hgdagger/epoch_4/datasets, outputs/hgdagger/epoch_5/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/hgdagger/epoch_5/datasets
@@ -485,8 +426,7 @@ stages:
   train-hgdagger-5:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=hgdagger epoch=5
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_5/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/hgdagger/epoch_5/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/hgdagger/epoch_5/novices
@@ -494,9 +434,8 @@ stages:
   rollout-ensembledagger-1:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=ensembledagger epoch=1
-    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
-      outputs/seed/novices, outputs/seed/datasets]
+    deps: [pipeline/rollout.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted, outputs/seed/novices,
+      outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -506,8 +445,7 @@ stages:
   aggregate-ensembledagger-1:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=ensembledagger epoch=1
-    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets, outputs/ensembledagger/epoch_1/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/base, pipeline/stages.py, hgd, outputs/seed/datasets, outputs/ensembledagger/epoch_1/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/ensembledagger/epoch_1/datasets
@@ -515,8 +453,7 @@ stages:
   train-ensembledagger-1:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=ensembledagger epoch=1
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_1/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_1/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/ensembledagger/epoch_1/novices
@@ -524,9 +461,8 @@ stages:
   rollout-ensembledagger-2:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=ensembledagger epoch=2
-    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
-      outputs/ensembledagger/epoch_1/novices, outputs/ensembledagger/epoch_1/datasets, outputs/seed/novices, outputs/seed/datasets]
+    deps: [pipeline/rollout.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted, outputs/ensembledagger/epoch_1/novices,
+      outputs/ensembledagger/epoch_1/datasets, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -536,9 +472,7 @@ stages:
   aggregate-ensembledagger-2:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=ensembledagger epoch=2
-    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_1/datasets,
-      outputs/ensembledagger/epoch_2/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/base, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_1/datasets, outputs/ensembledagger/epoch_2/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/ensembledagger/epoch_2/datasets
@@ -546,8 +480,7 @@ stages:
   train-ensembledagger-2:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=ensembledagger epoch=2
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_2/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_2/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/ensembledagger/epoch_2/novices
@@ -555,9 +488,8 @@ stages:
   rollout-ensembledagger-3:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=ensembledagger epoch=3
-    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
-      outputs/ensembledagger/epoch_2/novices, outputs/ensembledagger/epoch_2/datasets, outputs/seed/novices, outputs/seed/datasets]
+    deps: [pipeline/rollout.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted, outputs/ensembledagger/epoch_2/novices,
+      outputs/ensembledagger/epoch_2/datasets, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -567,9 +499,7 @@ stages:
   aggregate-ensembledagger-3:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=ensembledagger epoch=3
-    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_2/datasets,
-      outputs/ensembledagger/epoch_3/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/base, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_2/datasets, outputs/ensembledagger/epoch_3/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/ensembledagger/epoch_3/datasets
@@ -577,8 +507,7 @@ stages:
   train-ensembledagger-3:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=ensembledagger epoch=3
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_3/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_3/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/ensembledagger/epoch_3/novices
@@ -586,9 +515,8 @@ stages:
   rollout-ensembledagger-4:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=ensembledagger epoch=4
-    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
-      outputs/ensembledagger/epoch_3/novices, outputs/ensembledagger/epoch_3/datasets, outputs/seed/novices, outputs/seed/datasets]
+    deps: [pipeline/rollout.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted, outputs/ensembledagger/epoch_3/novices,
+      outputs/ensembledagger/epoch_3/datasets, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -598,9 +526,7 @@ stages:
   aggregate-ensembledagger-4:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=ensembledagger epoch=4
-    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_3/datasets,
-      outputs/ensembledagger/epoch_4/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/base, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_3/datasets, outputs/ensembledagger/epoch_4/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/ensembledagger/epoch_4/datasets
@@ -608,8 +534,7 @@ stages:
   train-ensembledagger-4:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=ensembledagger epoch=4
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_4/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_4/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/ensembledagger/epoch_4/novices
@@ -617,9 +542,8 @@ stages:
   rollout-ensembledagger-5:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=ensembledagger epoch=5
-    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
-      outputs/ensembledagger/epoch_4/novices, outputs/ensembledagger/epoch_4/datasets, outputs/seed/novices, outputs/seed/datasets]
+    deps: [pipeline/rollout.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted, outputs/ensembledagger/epoch_4/novices,
+      outputs/ensembledagger/epoch_4/datasets, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -629,9 +553,7 @@ stages:
   aggregate-ensembledagger-5:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=ensembledagger epoch=5
-    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_4/datasets,
-      outputs/ensembledagger/epoch_5/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/base, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_4/datasets, outputs/ensembledagger/epoch_5/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/ensembledagger/epoch_5/datasets
@@ -639,8 +561,7 @@ stages:
   train-ensembledagger-5:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=ensembledagger epoch=5
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/ensembledagger/epoch_5/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_5/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/ensembledagger/epoch_5/novices
@@ -649,8 +570,7 @@ stages:
     desc: 'ThriftyDAgger''s risk critic Q_R for epoch i: N_i drives alone, then TD training on D_BC, the earlier rollouts
       and every novice-only episode so far'
     cmd: python -m pipeline.critic method=thriftydagger epoch=1
-    deps: [pipeline/critic.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets]
+    deps: [pipeline/critic.py, pipeline/base, pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, protocol.starts, eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max,
       eval.safety_obstacle_distance, eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
     outs:
@@ -659,9 +579,8 @@ stages:
   rollout-thriftydagger-1:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=1
-    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
-      outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_1/critic]
+    deps: [pipeline/rollout.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted, outputs/seed/novices,
+      outputs/seed/datasets, outputs/thriftydagger/epoch_1/critic]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -671,8 +590,7 @@ stages:
   aggregate-thriftydagger-1:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=1
-    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/base, pipeline/stages.py, hgd, outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/thriftydagger/epoch_1/datasets
@@ -680,8 +598,7 @@ stages:
   train-thriftydagger-1:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=1
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_1/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_1/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/thriftydagger/epoch_1/novices
@@ -690,9 +607,8 @@ stages:
     desc: 'ThriftyDAgger''s risk critic Q_R for epoch i: N_i drives alone, then TD training on D_BC, the earlier rollouts
       and every novice-only episode so far'
     cmd: python -m pipeline.critic method=thriftydagger epoch=2
-    deps: [pipeline/critic.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_1/novices,
-      outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_1/critic]
+    deps: [pipeline/critic.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_1/novices, outputs/seed/datasets,
+      outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_1/critic]
     params: [protocol.seeds, env, protocol.starts, eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max,
       eval.safety_obstacle_distance, eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
     outs:
@@ -701,10 +617,9 @@ stages:
   rollout-thriftydagger-2:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=2
-    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
-      outputs/thriftydagger/epoch_1/novices, outputs/thriftydagger/epoch_1/datasets, outputs/thriftydagger/epoch_1/rollouts,
-      outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_2/critic]
+    deps: [pipeline/rollout.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted, outputs/thriftydagger/epoch_1/novices,
+      outputs/thriftydagger/epoch_1/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/seed/novices, outputs/seed/datasets,
+      outputs/thriftydagger/epoch_2/critic]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -714,9 +629,7 @@ stages:
   aggregate-thriftydagger-2:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=2
-    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_1/datasets,
-      outputs/thriftydagger/epoch_2/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_1/datasets, outputs/thriftydagger/epoch_2/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/thriftydagger/epoch_2/datasets
@@ -724,8 +637,7 @@ stages:
   train-thriftydagger-2:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=2
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_2/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_2/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/thriftydagger/epoch_2/novices
@@ -734,9 +646,8 @@ stages:
     desc: 'ThriftyDAgger''s risk critic Q_R for epoch i: N_i drives alone, then TD training on D_BC, the earlier rollouts
       and every novice-only episode so far'
     cmd: python -m pipeline.critic method=thriftydagger epoch=3
-    deps: [pipeline/critic.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_2/novices,
-      outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_1/critic,
+    deps: [pipeline/critic.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_2/novices, outputs/seed/datasets,
+      outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_1/critic,
       outputs/thriftydagger/epoch_2/critic]
     params: [protocol.seeds, env, protocol.starts, eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max,
       eval.safety_obstacle_distance, eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -746,10 +657,9 @@ stages:
   rollout-thriftydagger-3:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=3
-    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
-      outputs/thriftydagger/epoch_2/novices, outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_1/rollouts,
-      outputs/thriftydagger/epoch_2/rollouts, outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_3/critic]
+    deps: [pipeline/rollout.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted, outputs/thriftydagger/epoch_2/novices,
+      outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts,
+      outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_3/critic]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -759,9 +669,7 @@ stages:
   aggregate-thriftydagger-3:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=3
-    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_2/datasets,
-      outputs/thriftydagger/epoch_3/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_3/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/thriftydagger/epoch_3/datasets
@@ -769,8 +677,7 @@ stages:
   train-thriftydagger-3:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=3
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_3/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_3/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/thriftydagger/epoch_3/novices
@@ -779,9 +686,8 @@ stages:
     desc: 'ThriftyDAgger''s risk critic Q_R for epoch i: N_i drives alone, then TD training on D_BC, the earlier rollouts
       and every novice-only episode so far'
     cmd: python -m pipeline.critic method=thriftydagger epoch=4
-    deps: [pipeline/critic.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_3/novices,
-      outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts,
+    deps: [pipeline/critic.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_3/novices, outputs/seed/datasets,
+      outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts,
       outputs/thriftydagger/epoch_1/critic, outputs/thriftydagger/epoch_2/critic, outputs/thriftydagger/epoch_3/critic]
     params: [protocol.seeds, env, protocol.starts, eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max,
       eval.safety_obstacle_distance, eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -791,11 +697,9 @@ stages:
   rollout-thriftydagger-4:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=4
-    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
-      outputs/thriftydagger/epoch_3/novices, outputs/thriftydagger/epoch_3/datasets, outputs/thriftydagger/epoch_1/rollouts,
-      outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts, outputs/seed/novices, outputs/seed/datasets,
-      outputs/thriftydagger/epoch_4/critic]
+    deps: [pipeline/rollout.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted, outputs/thriftydagger/epoch_3/novices,
+      outputs/thriftydagger/epoch_3/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts,
+      outputs/thriftydagger/epoch_3/rollouts, outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_4/critic]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -805,9 +709,7 @@ stages:
   aggregate-thriftydagger-4:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=4
-    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_3/datasets,
-      outputs/thriftydagger/epoch_4/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_3/datasets, outputs/thriftydagger/epoch_4/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/thriftydagger/epoch_4/datasets
@@ -815,8 +717,7 @@ stages:
   train-thriftydagger-4:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=4
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_4/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_4/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/thriftydagger/epoch_4/novices
@@ -825,9 +726,8 @@ stages:
     desc: 'ThriftyDAgger''s risk critic Q_R for epoch i: N_i drives alone, then TD training on D_BC, the earlier rollouts
       and every novice-only episode so far'
     cmd: python -m pipeline.critic method=thriftydagger epoch=5
-    deps: [pipeline/critic.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_4/novices,
-      outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts,
+    deps: [pipeline/critic.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_4/novices, outputs/seed/datasets,
+      outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts,
       outputs/thriftydagger/epoch_4/rollouts, outputs/thriftydagger/epoch_1/critic, outputs/thriftydagger/epoch_2/critic,
       outputs/thriftydagger/epoch_3/critic, outputs/thriftydagger/epoch_4/critic]
     params: [protocol.seeds, env, protocol.starts, eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max,
@@ -838,11 +738,10 @@ stages:
   rollout-thriftydagger-5:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=5
-    deps: [pipeline/rollout.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/person.py,
-      pipeline/readers.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/permitted,
-      outputs/thriftydagger/epoch_4/novices, outputs/thriftydagger/epoch_4/datasets, outputs/thriftydagger/epoch_1/rollouts,
-      outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts, outputs/thriftydagger/epoch_4/rollouts,
-      outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_5/critic]
+    deps: [pipeline/rollout.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted, outputs/thriftydagger/epoch_4/novices,
+      outputs/thriftydagger/epoch_4/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts,
+      outputs/thriftydagger/epoch_3/rollouts, outputs/thriftydagger/epoch_4/rollouts, outputs/seed/novices, outputs/seed/datasets,
+      outputs/thriftydagger/epoch_5/critic]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -852,9 +751,7 @@ stages:
   aggregate-thriftydagger-5:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=5
-    deps: [pipeline/aggregate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_4/datasets,
-      outputs/thriftydagger/epoch_5/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_4/datasets, outputs/thriftydagger/epoch_5/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/thriftydagger/epoch_5/datasets
@@ -862,8 +759,7 @@ stages:
   train-thriftydagger-5:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=5
-    deps: [pipeline/train.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/thriftydagger/epoch_5/datasets]
+    deps: [pipeline/train.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_5/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/thriftydagger/epoch_5/novices
@@ -871,9 +767,8 @@ stages:
   threshold:
     desc: tau <- mean of the final 25 % of HG-DAgger's intervention log
     cmd: python -m pipeline.threshold
-    deps: [pipeline/threshold.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_1/rollouts,
-      outputs/hgdagger/epoch_2/rollouts, outputs/hgdagger/epoch_3/rollouts, outputs/hgdagger/epoch_4/rollouts, outputs/hgdagger/epoch_5/rollouts]
+    deps: [pipeline/threshold.py, pipeline/base, pipeline/stages.py, hgd, outputs/hgdagger/epoch_1/rollouts, outputs/hgdagger/epoch_2/rollouts,
+      outputs/hgdagger/epoch_3/rollouts, outputs/hgdagger/epoch_4/rollouts, outputs/hgdagger/epoch_5/rollouts]
     params: [protocol.seeds, protocol.epochs]
     outs:
     - outputs/threshold
@@ -881,12 +776,10 @@ stages:
   evaluate-bc:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
     cmd: python -m pipeline.evaluate method=bc
-    deps: [pipeline/evaluate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets,
-      outputs/bc/epoch_1/novices, outputs/bc/epoch_1/datasets, outputs/bc/epoch_2/novices, outputs/bc/epoch_2/datasets, outputs/bc/epoch_3/novices,
-      outputs/bc/epoch_3/datasets, outputs/bc/epoch_4/novices, outputs/bc/epoch_4/datasets, outputs/bc/epoch_5/novices, outputs/bc/epoch_5/datasets,
-      outputs/bc/epoch_1/rollouts, outputs/bc/epoch_2/rollouts, outputs/bc/epoch_3/rollouts, outputs/bc/epoch_4/rollouts,
-      outputs/bc/epoch_5/rollouts]
+    deps: [pipeline/evaluate.py, pipeline/base, pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets, outputs/bc/epoch_1/novices,
+      outputs/bc/epoch_1/datasets, outputs/bc/epoch_2/novices, outputs/bc/epoch_2/datasets, outputs/bc/epoch_3/novices, outputs/bc/epoch_3/datasets,
+      outputs/bc/epoch_4/novices, outputs/bc/epoch_4/datasets, outputs/bc/epoch_5/novices, outputs/bc/epoch_5/datasets, outputs/bc/epoch_1/rollouts,
+      outputs/bc/epoch_2/rollouts, outputs/bc/epoch_3/rollouts, outputs/bc/epoch_4/rollouts, outputs/bc/epoch_5/rollouts]
     params: [protocol.seeds, env, protocol.epochs, eval]
     outs:
     - outputs/eval/bc
@@ -894,12 +787,11 @@ stages:
   evaluate-dagger:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
     cmd: python -m pipeline.evaluate method=dagger
-    deps: [pipeline/evaluate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets,
-      outputs/dagger/epoch_1/novices, outputs/dagger/epoch_1/datasets, outputs/dagger/epoch_2/novices, outputs/dagger/epoch_2/datasets,
-      outputs/dagger/epoch_3/novices, outputs/dagger/epoch_3/datasets, outputs/dagger/epoch_4/novices, outputs/dagger/epoch_4/datasets,
-      outputs/dagger/epoch_5/novices, outputs/dagger/epoch_5/datasets, outputs/dagger/epoch_1/rollouts, outputs/dagger/epoch_2/rollouts,
-      outputs/dagger/epoch_3/rollouts, outputs/dagger/epoch_4/rollouts, outputs/dagger/epoch_5/rollouts]
+    deps: [pipeline/evaluate.py, pipeline/base, pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets, outputs/dagger/epoch_1/novices,
+      outputs/dagger/epoch_1/datasets, outputs/dagger/epoch_2/novices, outputs/dagger/epoch_2/datasets, outputs/dagger/epoch_3/novices,
+      outputs/dagger/epoch_3/datasets, outputs/dagger/epoch_4/novices, outputs/dagger/epoch_4/datasets, outputs/dagger/epoch_5/novices,
+      outputs/dagger/epoch_5/datasets, outputs/dagger/epoch_1/rollouts, outputs/dagger/epoch_2/rollouts, outputs/dagger/epoch_3/rollouts,
+      outputs/dagger/epoch_4/rollouts, outputs/dagger/epoch_5/rollouts]
     params: [protocol.seeds, env, protocol.epochs, eval]
     outs:
     - outputs/eval/dagger
@@ -907,12 +799,11 @@ stages:
   evaluate-hgdagger:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
     cmd: python -m pipeline.evaluate method=hgdagger
-    deps: [pipeline/evaluate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets,
-      outputs/hgdagger/epoch_1/novices, outputs/hgdagger/epoch_1/datasets, outputs/hgdagger/epoch_2/novices, outputs/hgdagger/epoch_2/datasets,
-      outputs/hgdagger/epoch_3/novices, outputs/hgdagger/epoch_3/datasets, outputs/hgdagger/epoch_4/novices, outputs/hgdagger/epoch_4/datasets,
-      outputs/hgdagger/epoch_5/novices, outputs/hgdagger/epoch_5/datasets, outputs/hgdagger/epoch_1/rollouts, outputs/hgdagger/epoch_2/rollouts,
-      outputs/hgdagger/epoch_3/rollouts, outputs/hgdagger/epoch_4/rollouts, outputs/hgdagger/epoch_5/rollouts]
+    deps: [pipeline/evaluate.py, pipeline/base, pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets, outputs/hgdagger/epoch_1/novices,
+      outputs/hgdagger/epoch_1/datasets, outputs/hgdagger/epoch_2/novices, outputs/hgdagger/epoch_2/datasets, outputs/hgdagger/epoch_3/novices,
+      outputs/hgdagger/epoch_3/datasets, outputs/hgdagger/epoch_4/novices, outputs/hgdagger/epoch_4/datasets, outputs/hgdagger/epoch_5/novices,
+      outputs/hgdagger/epoch_5/datasets, outputs/hgdagger/epoch_1/rollouts, outputs/hgdagger/epoch_2/rollouts, outputs/hgdagger/epoch_3/rollouts,
+      outputs/hgdagger/epoch_4/rollouts, outputs/hgdagger/epoch_5/rollouts]
     params: [protocol.seeds, env, protocol.epochs, eval]
     outs:
     - outputs/eval/hgdagger
@@ -920,13 +811,12 @@ stages:
   evaluate-ensembledagger:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
     cmd: python -m pipeline.evaluate method=ensembledagger
-    deps: [pipeline/evaluate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets,
-      outputs/ensembledagger/epoch_1/novices, outputs/ensembledagger/epoch_1/datasets, outputs/ensembledagger/epoch_2/novices,
-      outputs/ensembledagger/epoch_2/datasets, outputs/ensembledagger/epoch_3/novices, outputs/ensembledagger/epoch_3/datasets,
-      outputs/ensembledagger/epoch_4/novices, outputs/ensembledagger/epoch_4/datasets, outputs/ensembledagger/epoch_5/novices,
-      outputs/ensembledagger/epoch_5/datasets, outputs/ensembledagger/epoch_1/rollouts, outputs/ensembledagger/epoch_2/rollouts,
-      outputs/ensembledagger/epoch_3/rollouts, outputs/ensembledagger/epoch_4/rollouts, outputs/ensembledagger/epoch_5/rollouts]
+    deps: [pipeline/evaluate.py, pipeline/base, pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets, outputs/ensembledagger/epoch_1/novices,
+      outputs/ensembledagger/epoch_1/datasets, outputs/ensembledagger/epoch_2/novices, outputs/ensembledagger/epoch_2/datasets,
+      outputs/ensembledagger/epoch_3/novices, outputs/ensembledagger/epoch_3/datasets, outputs/ensembledagger/epoch_4/novices,
+      outputs/ensembledagger/epoch_4/datasets, outputs/ensembledagger/epoch_5/novices, outputs/ensembledagger/epoch_5/datasets,
+      outputs/ensembledagger/epoch_1/rollouts, outputs/ensembledagger/epoch_2/rollouts, outputs/ensembledagger/epoch_3/rollouts,
+      outputs/ensembledagger/epoch_4/rollouts, outputs/ensembledagger/epoch_5/rollouts]
     params: [protocol.seeds, env, protocol.epochs, eval]
     outs:
     - outputs/eval/ensembledagger
@@ -934,13 +824,12 @@ stages:
   evaluate-thriftydagger:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
     cmd: python -m pipeline.evaluate method=thriftydagger
-    deps: [pipeline/evaluate.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/seed/novices, outputs/seed/datasets,
-      outputs/thriftydagger/epoch_1/novices, outputs/thriftydagger/epoch_1/datasets, outputs/thriftydagger/epoch_2/novices,
-      outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_3/novices, outputs/thriftydagger/epoch_3/datasets,
-      outputs/thriftydagger/epoch_4/novices, outputs/thriftydagger/epoch_4/datasets, outputs/thriftydagger/epoch_5/novices,
-      outputs/thriftydagger/epoch_5/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts,
-      outputs/thriftydagger/epoch_3/rollouts, outputs/thriftydagger/epoch_4/rollouts, outputs/thriftydagger/epoch_5/rollouts]
+    deps: [pipeline/evaluate.py, pipeline/base, pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_1/novices,
+      outputs/thriftydagger/epoch_1/datasets, outputs/thriftydagger/epoch_2/novices, outputs/thriftydagger/epoch_2/datasets,
+      outputs/thriftydagger/epoch_3/novices, outputs/thriftydagger/epoch_3/datasets, outputs/thriftydagger/epoch_4/novices,
+      outputs/thriftydagger/epoch_4/datasets, outputs/thriftydagger/epoch_5/novices, outputs/thriftydagger/epoch_5/datasets,
+      outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts,
+      outputs/thriftydagger/epoch_4/rollouts, outputs/thriftydagger/epoch_5/rollouts]
     params: [protocol.seeds, env, protocol.epochs, eval]
     outs:
     - outputs/eval/thriftydagger
@@ -948,8 +837,7 @@ stages:
   risk:
     desc: 'tau''s meaning: safety inside/outside P-hat, risk maps, classification against threshold'
     cmd: python -m pipeline.risk
-    deps: [pipeline/risk.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/riskmaps.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, outputs/hgdagger/epoch_5/novices,
+    deps: [pipeline/risk.py, pipeline/base, pipeline/riskmaps.py, pipeline/stages.py, hgd, outputs/hgdagger/epoch_5/novices,
       outputs/threshold, outputs/seed/permitted]
     params: [protocol.seeds, env, expert.gate, protocol.epochs, eval]
     outs:
@@ -958,9 +846,8 @@ stages:
   fallback-bc:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
     cmd: python -m pipeline.fallback method=bc
-    deps: [pipeline/fallback.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
-      outputs/threshold, outputs/bc/epoch_5/novices]
+    deps: [pipeline/fallback.py, pipeline/base, pipeline/stages.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml, outputs/threshold,
+      outputs/bc/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
     outs:
     - outputs/fallback/bc
@@ -968,9 +855,8 @@ stages:
   fallback-dagger:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
     cmd: python -m pipeline.fallback method=dagger
-    deps: [pipeline/fallback.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
-      outputs/threshold, outputs/dagger/epoch_5/novices]
+    deps: [pipeline/fallback.py, pipeline/base, pipeline/stages.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml, outputs/threshold,
+      outputs/dagger/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
     outs:
     - outputs/fallback/dagger
@@ -978,9 +864,8 @@ stages:
   fallback-hgdagger:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
     cmd: python -m pipeline.fallback method=hgdagger
-    deps: [pipeline/fallback.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
-      outputs/threshold, outputs/hgdagger/epoch_5/novices]
+    deps: [pipeline/fallback.py, pipeline/base, pipeline/stages.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml, outputs/threshold,
+      outputs/hgdagger/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
     outs:
     - outputs/fallback/hgdagger
@@ -988,9 +873,8 @@ stages:
   fallback-ensembledagger:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
     cmd: python -m pipeline.fallback method=ensembledagger
-    deps: [pipeline/fallback.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
-      outputs/threshold, outputs/ensembledagger/epoch_5/novices]
+    deps: [pipeline/fallback.py, pipeline/base, pipeline/stages.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml, outputs/threshold,
+      outputs/ensembledagger/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
     outs:
     - outputs/fallback/ensembledagger
@@ -998,9 +882,8 @@ stages:
   fallback-thriftydagger:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
     cmd: python -m pipeline.fallback method=thriftydagger
-    deps: [pipeline/fallback.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
-      outputs/threshold, outputs/thriftydagger/epoch_5/novices]
+    deps: [pipeline/fallback.py, pipeline/base, pipeline/stages.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml, outputs/threshold,
+      outputs/thriftydagger/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
     outs:
     - outputs/fallback/thriftydagger
@@ -1008,10 +891,8 @@ stages:
   compare:
     desc: Bhattacharyya distance of each method's steering to the expert's, on matched drives
     cmd: python -m pipeline.compare
-    deps: [pipeline/compare.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/json_readers.py, pipeline/layout.py,
-      pipeline/readers.py, pipeline/results.py, pipeline/schema.py, pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py,
-      hgd, conf/expert/human.yaml, conf/expert/ideal.yaml, outputs/eval/bc, outputs/eval/dagger, outputs/eval/hgdagger, outputs/eval/ensembledagger,
-      outputs/eval/thriftydagger]
+    deps: [pipeline/compare.py, pipeline/base, pipeline/json_readers.py, pipeline/results.py, pipeline/stages.py, hgd, conf/expert/human.yaml,
+      conf/expert/ideal.yaml, outputs/eval/bc, outputs/eval/dagger, outputs/eval/hgdagger, outputs/eval/ensembledagger, outputs/eval/thriftydagger]
     params: [protocol.seeds, env, expert, eval]
     outs:
     - outputs/compare
@@ -1019,13 +900,12 @@ stages:
   report:
     desc: report.md, results.json and figures over seeds, beside the paper's numbers, with a verdict per claim
     cmd: python -m pipeline.report
-    deps: [pipeline/report.py, pipeline/atomic.py, pipeline/common.py, pipeline/config.py, pipeline/json_readers.py, pipeline/layout.py,
-      pipeline/markdown.py, pipeline/provenance.py, pipeline/readers.py, pipeline/report_beyond.py, pipeline/report_render.py,
-      pipeline/report_study.py, pipeline/report_summary.py, pipeline/results.py, pipeline/riskmaps.py, pipeline/schema.py,
-      pipeline/stages.py, pipeline/workers.py, pipeline/yaml_bounds.py, hgd, params.yaml, outputs/eval/bc, outputs/eval/dagger,
-      outputs/eval/hgdagger, outputs/eval/ensembledagger, outputs/eval/thriftydagger, outputs/threshold, outputs/risk, outputs/compare,
-      outputs/fallback/bc, outputs/fallback/dagger, outputs/fallback/hgdagger, outputs/fallback/ensembledagger, outputs/fallback/thriftydagger,
-      outputs/seed/permitted, outputs/study/study.json]
+    deps: [pipeline/report.py, pipeline/base, pipeline/json_readers.py, pipeline/markdown.py, pipeline/provenance.py, pipeline/report_beyond.py,
+      pipeline/report_render.py, pipeline/report_study.py, pipeline/report_summary.py, pipeline/results.py, pipeline/riskmaps.py,
+      pipeline/stages.py, hgd, params.yaml, outputs/eval/bc, outputs/eval/dagger, outputs/eval/hgdagger, outputs/eval/ensembledagger,
+      outputs/eval/thriftydagger, outputs/threshold, outputs/risk, outputs/compare, outputs/fallback/bc, outputs/fallback/dagger,
+      outputs/fallback/hgdagger, outputs/fallback/ensembledagger, outputs/fallback/thriftydagger, outputs/seed/permitted,
+      outputs/study/study.json]
     outs:
     - outputs/report: {cache: false}
     metrics:
@@ -1033,9 +913,8 @@ stages:
   track:
     desc: 'MLflow: one parent run for this reproduction, a run per method and seed with its curves'
     cmd: python -m pipeline.track
-    deps: [pipeline/track.py, pipeline/atomic.py, pipeline/config.py, pipeline/json_readers.py, pipeline/layout.py, pipeline/readers.py,
-      pipeline/schema.py, pipeline/stages.py, pipeline/tracking.py, pipeline/yaml_bounds.py, hgd, params.yaml, outputs/report,
-      outputs/metrics]
+    deps: [pipeline/track.py, pipeline/base, pipeline/json_readers.py, pipeline/stages.py, pipeline/tracking.py, hgd, params.yaml,
+      outputs/report, outputs/metrics]
     outs:
     - outputs/tracking/run.json: {cache: false}
 plots:

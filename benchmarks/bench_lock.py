@@ -8,7 +8,7 @@ lock (its entries kept beside the trivial stages', as DVC keeps them), the runs 
 prints the median seconds per stage and the ratio to the first lock.
 
     python benchmarks/bench_lock.py                          # no lock, then the committed dvc.lock
-    python benchmarks/bench_lock.py none HEAD~3:dvc.lock dvc.lock   # before/after a change
+    python benchmarks/bench_lock.py none ea1cbce:dvc.lock dvc.lock   # before/after a change
 
 A lock is `none` (no file), a path, or REV:PATH (git show of this checkout).
 """

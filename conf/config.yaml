@@ -1,5 +1,5 @@
 # hgd: the root config. Choose a group with `group=option`, set a key with `group.key=value`.
-# Each section starts from its typed schema, hgd's dataclass defaults (pipeline.config,
+# Each section starts from its typed schema, hgd's dataclass defaults (pipeline.base.config,
 # schema/*): the group files state only what differs from them.
 defaults:
   - schema/env@env

@@ -29,8 +29,8 @@ from hgd.person.window import Session
 from hgd.protocol import ExpertSetup, MethodSetup
 from hgd.world.config import WorldConfig
 from hgd.world.geometry import OBS_DIM
-from pipeline.layout import Layout
-from pipeline.readers import read_tau
+from pipeline.base.layout import Layout
+from pipeline.base.readers import read_tau
 
 ROOT = Path(__file__).resolve().parent.parent
 OUT = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "docs" / "session.png"

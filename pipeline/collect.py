@@ -28,12 +28,12 @@ from pathlib import Path
 
 from hgd.errors import HgdError
 from hgd.protocol import MethodSetup
-from pipeline import config as C
+from pipeline.base import config as C
 from pipeline import person, train
-from pipeline.atomic import write_bytes
-from pipeline.common import StageContext, relative, run_guarded
-from pipeline.config import ROOT
-from pipeline.layout import Layout
+from pipeline.base.atomic import write_bytes
+from pipeline.base.common import StageContext, relative, run_guarded
+from pipeline.base.config import ROOT
+from pipeline.base.layout import Layout
 from pipeline.stages import epoch_stages
 
 ARGS = ("method", "epoch", "novice", "root", "train")

@@ -25,10 +25,10 @@ import dataclasses
 from hgd.evaluation.driving import driving_performance, final_episodes, steering_samples
 from hgd.evaluation.metrics import bhattacharyya_distance
 from hgd.protocol import make_expert
-from pipeline import config as C
-from pipeline.atomic import write_bytes, write_json
-from pipeline.common import StageContext, run_stage
-from pipeline.readers import MissingArtifact
+from pipeline.base import config as C
+from pipeline.base.atomic import write_bytes, write_json
+from pipeline.base.common import StageContext, run_stage
+from pipeline.base.readers import MissingArtifact
 from pipeline.results import compared_methods
 
 

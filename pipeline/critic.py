@@ -12,9 +12,9 @@ from hgd.algorithms.methods import Need
 from hgd.algorithms.methods import method as get_method
 from hgd.errors import ConfigError
 from hgd.protocol.critic import critic_epoch
-from pipeline import config as C
-from pipeline.atomic import write_bytes
-from pipeline.common import StageContext, run_stage
+from pipeline.base import config as C
+from pipeline.base.atomic import write_bytes
+from pipeline.base.common import StageContext, run_stage
 
 
 def run(ctx: StageContext, method: str, epoch: int) -> dict:

@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from hgd.errors import ConfigError
-from pipeline.config import ROOT
+from pipeline.base.config import ROOT
 
 ENGINES = ("local", "ray", "submitit")
 CLUSTERS = ("slurm", "local", "debug")

@@ -32,9 +32,9 @@ from hgd.evaluation.driving import (
     per_start,
     start_episodes,
 )
-from pipeline import config as C
-from pipeline.atomic import write_bytes, write_json
-from pipeline.common import StageContext, run_stage
+from pipeline.base import config as C
+from pipeline.base.atomic import write_bytes, write_json
+from pipeline.base.common import StageContext, run_stage
 
 SERIES = ("collision_rate", "departure_rate", "stall_rate", "progress")  # logged per point, step = labels
 

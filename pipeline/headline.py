@@ -7,8 +7,8 @@ import sys
 from hgd.algorithms.methods import display_name
 from hgd.errors import HgdError
 from hgd.evaluation.stats import verdict_word
-from pipeline.common import fail
-from pipeline.config import ROOT
+from pipeline.base.common import fail
+from pipeline.base.config import ROOT
 from pipeline.json_readers import read_results
 from pipeline.markdown import interval
 

@@ -10,8 +10,8 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from pipeline.common import Stage, run_stages
-from pipeline.layout import Layout
+from pipeline.base.common import Stage, run_stages
+from pipeline.base.layout import Layout
 from pipeline.stages import job_stages as planned
 
 

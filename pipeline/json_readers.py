@@ -3,7 +3,7 @@ types and finiteness its readers rely on: a truncated, list-shaped, hand-edited 
 is a DataError naming it and the stage that makes it (exit 2 from a command), never a
 TypeError, KeyError or a seed silently left out.
 
-A figure is a finite number or null (pipeline.atomic writes NaN and infinity as null; a NaN
+A figure is a finite number or null (pipeline.base.atomic writes NaN and infinity as null; a NaN
 or Infinity token in a file is refused where a figure is read)."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from pipeline.readers import _json_is, read_json
+from pipeline.base.readers import _json_is, read_json
 
 COUNTS = ("collisions", "departures", "stalls", "samples", "labels", "rows", "takeovers", "interventions", "n")
 

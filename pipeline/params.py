@@ -21,8 +21,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from hgd.algorithms.methods import PAPER_METHODS
 from hgd.errors import ConfigError, HgdError
-from pipeline.atomic import write_text
-from pipeline.config import DVC_FILE, PARAMS_FILE, SCHEDULE_FIELDS, compose
+from pipeline.base.atomic import write_text
+from pipeline.base.config import DVC_FILE, PARAMS_FILE, SCHEDULE_FIELDS, compose
 from pipeline.stages import HEADER as DVC_HEADER
 from pipeline.stages import dvc_document
 

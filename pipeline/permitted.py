@@ -11,9 +11,9 @@ expert's D_BC steps outside P, in results.json's world section).
 from __future__ import annotations
 
 from hgd.protocol import fit_gate
-from pipeline import config as C
-from pipeline.atomic import write_json
-from pipeline.common import StageContext, run_stage
+from pipeline.base import config as C
+from pipeline.base.atomic import write_json
+from pipeline.base.common import StageContext, run_stage
 
 
 def run(ctx: StageContext) -> dict:

@@ -17,12 +17,12 @@ from hgd.algorithms.rollout import Novice
 from hgd.errors import DataError
 from hgd.person.config import SessionConfig
 from hgd.protocol import ExpertSetup, MethodSetup
-from pipeline import config as C
-from pipeline.atomic import write_bytes
-from pipeline.common import StageContext, label_progress, relative
-from pipeline.config import ROOT
-from pipeline.layout import Layout
-from pipeline.readers import read_tau
+from pipeline.base import config as C
+from pipeline.base.atomic import write_bytes
+from pipeline.base.common import StageContext, label_progress, relative
+from pipeline.base.config import ROOT
+from pipeline.base.layout import Layout
+from pipeline.base.readers import read_tau
 
 
 def person_collection(

@@ -8,7 +8,7 @@ import subprocess
 
 from omegaconf import DictConfig, OmegaConf
 
-from pipeline.config import ROOT
+from pipeline.base.config import ROOT
 
 NOT_SCIENCE = ("tracking",)  # where the results are logged, not what produced them
 

@@ -23,12 +23,12 @@ from hgd.evaluation.plots import (
     safety_figure,
     trajectories_figure,
 )
-from pipeline import config as C
-from pipeline.atomic import write_bytes, write_json, write_text
-from pipeline.common import StageContext, run_stage
-from pipeline.config import ROOT
+from pipeline.base import config as C
+from pipeline.base.atomic import write_bytes, write_json, write_text
+from pipeline.base.common import StageContext, run_stage
+from pipeline.base.config import ROOT
 from pipeline.provenance import config_sha256, git_commit
-from pipeline.readers import read_json, read_records
+from pipeline.base.readers import read_json, read_records
 from pipeline.report_render import REFERENCE, TRAJECTORY_LAYOUTS, render
 from pipeline.results import gather
 from pipeline.riskmaps import read_risk_map

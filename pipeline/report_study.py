@@ -13,7 +13,7 @@ from pathlib import Path
 from hgd.evaluation.claims import CLAIMS
 from hgd.evaluation.stats import VERDICTS, verdict_word
 from hgd.novice.config import STD_FLOOR
-from pipeline.config import ROOT
+from pipeline.base.config import ROOT
 
 STUDY_JSON = ROOT / "outputs" / "study" / "study.json"
 BEST_OTHER = "hgdagger - best other collision_rate"

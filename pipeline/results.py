@@ -62,10 +62,10 @@ from hgd.evaluation.starts import y_range
 from hgd.evaluation.verdicts import EQUIVALENCE_RULE
 from hgd.experts.gate import UNFITTED
 from hgd.experts.permitted import RULE as PERMITTED_RULE
-from pipeline import config as C
-from pipeline.layout import Layout
+from pipeline.base import config as C
+from pipeline.base.layout import Layout
 from pipeline.json_readers import BY_CAUSE, read_compare, read_curve, read_fallback, read_final, read_training
-from pipeline.readers import MissingArtifact, read_json, read_permitted
+from pipeline.base.readers import MissingArtifact, read_json, read_permitted
 from pipeline.stages import made_by
 
 SAFETY_KEYS = ("collision_rate", "departure_rate", "departure_duration_s")

@@ -26,9 +26,9 @@ from hgd.evaluation.riskmap import (
     threshold_grid,
 )
 from hgd.evaluation.safety import safety_evaluation, sample_initialisations
-from pipeline import config as C
-from pipeline.atomic import write_bytes, write_json
-from pipeline.common import StageContext, run_stage
+from pipeline.base import config as C
+from pipeline.base.atomic import write_bytes, write_json
+from pipeline.base.common import StageContext, run_stage
 from pipeline.riskmaps import risk_map_to_bytes
 
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout as WorldLayout
-from pipeline.readers import read_npz
+from pipeline.base.readers import read_npz
 
 
 def risk_map_to_bytes(risk) -> bytes:

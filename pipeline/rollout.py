@@ -20,11 +20,11 @@ from hgd.protocol import (
     make_gate,
     rollout_epoch,
 )
-from pipeline import config as C
-from pipeline.atomic import write_bytes
-from pipeline.common import StageContext, label_progress, run_stage, warn_short
+from pipeline.base import config as C
+from pipeline.base.atomic import write_bytes
+from pipeline.base.common import StageContext, label_progress, run_stage, warn_short
 from pipeline.person import person_collection
-from pipeline.readers import read_novice
+from pipeline.base.readers import read_novice
 
 
 def run(ctx: StageContext, method: str, epoch: int, novice_path: Path | None = None) -> dict:

@@ -30,9 +30,9 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from hgd.errors import ConfigError, HgdError
-from pipeline import config as C
-from pipeline.atomic import write_bytes, write_json, write_text
-from pipeline.common import fail
+from pipeline.base import config as C
+from pipeline.base.atomic import write_bytes, write_json, write_text
+from pipeline.base.common import fail
 from pipeline.engines import EngineConfig, engine_config, started
 from pipeline.provenance import git_commit
 from pipeline.study_spec import SPEC, compose_condition, conditions, designs, read_spec, spec_name

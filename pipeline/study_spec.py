@@ -19,8 +19,8 @@ from omegaconf import DictConfig
 
 from hgd.algorithms.methods import ALL_METHODS, method
 from hgd.errors import ConfigError, HgdError
-from pipeline import config as C
-from pipeline.yaml_bounds import check_yaml_size
+from pipeline.base import config as C
+from pipeline.base.yaml_bounds import check_yaml_size
 
 SPEC = C.CONF_DIR / "study" / "default.yaml"
 FULL = C.CONF_DIR / "study" / "full.yaml"

@@ -23,8 +23,8 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from pipeline.atomic import write_json
-from pipeline.layout import Layout
+from pipeline.base.atomic import write_json
+from pipeline.base.layout import Layout
 from pipeline.track import seed_run
 from pipeline.tracking import Tracker
 

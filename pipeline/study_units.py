@@ -23,11 +23,11 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from hgd.errors import ConfigError, HgdError
-from pipeline import config as C
-from pipeline.atomic import write_json
-from pipeline.common import run_stages
+from pipeline.base import config as C
+from pipeline.base.atomic import write_json
+from pipeline.base.common import run_stages
 from pipeline.job import job_stages
-from pipeline.layout import Layout
+from pipeline.base.layout import Layout
 from pipeline.study_tracking import StudyRun, log_unit
 
 

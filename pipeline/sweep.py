@@ -32,11 +32,11 @@ from omegaconf import DictConfig, OmegaConf
 
 from hgd.errors import HgdError
 from hgd.evaluation.plots import learning_curves_figure
-from pipeline.atomic import write_bytes, write_json, write_text
-from pipeline.config import check_overrides, flatten, store_schemas, validate
+from pipeline.base.atomic import write_bytes, write_json, write_text
+from pipeline.base.config import check_overrides, flatten, store_schemas, validate
 from pipeline.engines import local_ray_only
 from pipeline.job import run_job
-from pipeline.layout import Layout
+from pipeline.base.layout import Layout
 from pipeline.provenance import config_sha256, git_commit
 from pipeline.sweep_guard import Launch, begin, check_jobs, guarded, job_label, record_start, stopping
 from pipeline.track import ending, track

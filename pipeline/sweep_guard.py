@@ -2,7 +2,7 @@
 and no MLflow run of the sweep is left RUNNING.
 
 - Before any job starts, every job's config is composed (as Hydra's basic sweeper will) and
-  checked by pipeline.config.validate: a refused value names its job and overrides.
+  checked by pipeline.base.config.validate: a refused value names its job and overrides.
 - Each job records its start in its folder (job_started.json: number, overrides, worker process,
   MLflow run), so that when the sweep stops the launcher knows which runs to end and whom to name.
 - A job killed under the joblib launcher (its worker ended by a signal: SIGKILL, the OOM killer)
@@ -27,8 +27,8 @@ from pathlib import Path
 from omegaconf import DictConfig, open_dict
 
 from hgd.errors import ConfigError, HgdError
-from pipeline.atomic import write_json
-from pipeline.config import check_overrides, hydra_message, unparsable, validate
+from pipeline.base.atomic import write_json
+from pipeline.base.config import check_overrides, hydra_message, unparsable, validate
 from pipeline.tracking import Tracker
 
 STARTED = "job_started.json"

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from hgd.protocol import MethodSetup, threshold_of
-from pipeline import config as C
-from pipeline.atomic import write_json
-from pipeline.common import StageContext, run_stage
+from pipeline.base import config as C
+from pipeline.base.atomic import write_json
+from pipeline.base.common import StageContext, run_stage
 
 
 def run(ctx: StageContext) -> dict:

@@ -27,9 +27,9 @@ from omegaconf import DictConfig, OmegaConf
 
 from hgd.errors import HgdError
 from hgd.evaluation.stats import verdict_word
-from pipeline.atomic import write_json
-from pipeline.config import ROOT, flatten, load_params
-from pipeline.layout import Layout
+from pipeline.base.atomic import write_json
+from pipeline.base.config import ROOT, flatten, load_params
+from pipeline.base.layout import Layout
 from pipeline.json_readers import read_results, read_stage_metrics
 from pipeline.stages import made_by
 from pipeline.tracking import Tracker

@@ -9,9 +9,9 @@ import dataclasses
 
 from hgd.errors import ConfigError
 from hgd.protocol import train_novice, training_seed
-from pipeline import config as C
-from pipeline.atomic import write_bytes
-from pipeline.common import StageContext, run_stage
+from pipeline.base import config as C
+from pipeline.base.atomic import write_bytes
+from pipeline.base.common import StageContext, run_stage
 
 
 def run(ctx: StageContext, epoch: int, method: str | None = None) -> dict:

@@ -173,7 +173,7 @@ def tiny_setup() -> ExpertSetup:
 
 @pytest.fixture(scope="session")
 def ideal_human() -> HumanConfig:
-    from pipeline.config import (
+    from pipeline.base.config import (
         preset_human,  # Hydra's compose, only for the tests that ask
     )
 

@@ -1,6 +1,6 @@
 """Each default once: hgd's config dataclasses hold every default; conf/ states only what differs.
 
-conf/config.yaml composes each section onto its typed schema (pipeline.config's schema/*, built
+conf/config.yaml composes each section onto its typed schema (pipeline.base.config's schema/*, built
 from the dataclasses), so no conf/ YAML needs to restate a default for Hydra to know the key:
 there is no exception list.
 """
@@ -14,7 +14,7 @@ import pytest
 import yaml
 from omegaconf import OmegaConf
 
-from pipeline import config as C
+from pipeline.base import config as C
 
 
 def _raw(path: Path) -> dict:

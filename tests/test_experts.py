@@ -451,7 +451,7 @@ def test_the_expert_lies_inside_p_on_every_study_conditions_d_bc():
     D_BC (its first seed's), at most 0.1 % of its steps outside."""
     import yaml
 
-    from pipeline import config as C
+    from pipeline.base import config as C
     from pipeline.study import SPEC, conditions
     from hgd.protocol import collect_seed_data, fit_gate
 

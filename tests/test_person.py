@@ -139,9 +139,9 @@ def person_rows(records: Records) -> np.ndarray:
 
 def stage_context(overrides: list[str], root):
     """A pipeline stage's context for the first training seed of the composed config, under root."""
-    from pipeline import config as C
-    from pipeline.common import StageContext, seed_config
-    from pipeline.layout import Layout
+    from pipeline.base import config as C
+    from pipeline.base.common import StageContext, seed_config
+    from pipeline.base.layout import Layout
 
     cfg = C.compose(overrides)
     seed = int(cfg.protocol.seeds[0])
@@ -236,7 +236,7 @@ def test_an_unplugged_joystick_slows_the_car_to_a_stop_and_keeps_every_completed
     kept: list[Records] = []
 
     def persist(records: Records) -> None:
-        from pipeline.atomic import write_bytes
+        from pipeline.base.atomic import write_bytes
 
         kept.append(records)
         write_bytes(tmp_path / "rollout.npz", Records.concatenate(kept).to_bytes())
@@ -377,7 +377,7 @@ def test_the_end_of_a_rollout_in_words():
 
 
 def test_tau_comes_from_the_threshold_file_and_is_drawn_on_the_doubt_bar(tmp_path, monkeypatch):
-    from pipeline.atomic import write_json
+    from pipeline.base.atomic import write_json
     from pipeline.person import person_session
 
     common = ["expert=keyboard", "protocol=smoke"]
@@ -480,7 +480,7 @@ def test_a_persons_sessions_are_ignored_by_git_and_dvc():
 @pytest.mark.slow
 def test_collect_command_gathers_a_persons_data_and_trains_on_it(script, tmp_path):
     from pipeline import collect
-    from pipeline.layout import Layout
+    from pipeline.base.layout import Layout
 
     script({10: [key(pygame.KEYDOWN, "left")], 12: [key(pygame.KEYUP, "left")]})
     common = [f"root={tmp_path}", "expert=keyboard", "protocol=smoke", "env.time_limit=3",
@@ -537,7 +537,7 @@ def test_device_mappings_are_validated_naming_the_field():
 
 
 def test_conf_expert_keyboard_and_joystick_compose_into_the_library_configs():
-    from pipeline import config as C
+    from pipeline.base import config as C
 
     for kind, cls in (("keyboard", KeyboardConfig), ("joystick", JoystickConfig)):
         cfg = C.compose([f"expert={kind}"])

@@ -18,13 +18,13 @@ import yaml
 from hgd.algorithms.methods import ALL_METHODS
 from hgd.errors import ConfigError, DataError
 from hgd.experts.human import HumanConfig
-from pipeline import config as C
-from pipeline.atomic import write_bytes
-from pipeline.common import StageContext, check_dag, seed_config
+from pipeline.base import config as C
+from pipeline.base.atomic import write_bytes
+from pipeline.base.common import StageContext, check_dag, seed_config
 from pipeline.job import run_job
-from pipeline.layout import Layout
+from pipeline.base.layout import Layout
 from pipeline.params import dvc_text, params_document, write_params
-from pipeline.readers import MissingArtifact
+from pipeline.base.readers import MissingArtifact
 from pipeline.stages import dvc_document, job_stages, readme_table
 from pipeline.track import track
 from pipeline.tracking import Tracker
@@ -252,6 +252,15 @@ def test_regenerating_dvc_yaml_drops_the_lock_entries_of_stages_it_no_longer_has
     assert set(committed) == set(yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"])
 
 
+def test_a_stage_depends_on_its_module_the_modules_it_imports_pipeline_base_as_one_folder_and_hgd():
+    from pipeline.stages import code_deps
+
+    # rollout imports pipeline.person and, through pipeline/base/common.py, the stage table
+    assert code_deps("pipeline.rollout") == ["pipeline/rollout.py", "pipeline/base", "pipeline/person.py",
+                                             "pipeline/stages.py", "hgd"]
+    assert code_deps("pipeline.aggregate") == ["pipeline/aggregate.py", "pipeline/base", "pipeline/stages.py", "hgd"]
+
+
 def test_load_params_reads_overrides_and_refuses_typos(tmp_path):
     path = tmp_path / "params.yaml"
     write_params(SMOKE, path)
@@ -408,7 +417,7 @@ def test_truncated_or_foreign_json_and_npz_artifacts_are_refused_by_name(smoke_j
         write_bytes(layout.threshold(), broken)
         with pytest.raises(DataError, match="seed_1.json"):
             risk.run(_ctx(tmp_path))
-    from pipeline.readers import read_records
+    from pipeline.base.readers import read_records
 
     data = (Layout(root).for_seed(1).evaluation("hgdagger") / "drives.npz").read_bytes()
     write_bytes(tmp_path / "drives.npz", data[: len(data) // 2])
@@ -702,7 +711,7 @@ def test_a_method_added_to_the_registry_runs_through_a_smoke_job(tmp_path):
     assert run.returncode == 0, run.stderr
     stages = yaml.safe_load((repo / "dvc.yaml").read_text())["stages"]
     assert {"rollout-faircoin-1", "aggregate-faircoin-1", "train-faircoin-1", "evaluate-faircoin", "fallback-faircoin"} <= set(stages)
-    job = ("from pipeline import config as C; from pipeline.job import run_job; from pathlib import Path; "
+    job = ("from pipeline.base import config as C; from pipeline.job import run_job; from pathlib import Path; "
            "cfg = C.compose(['protocol=smoke', 'eval=smoke', 'tracking.enabled=false', 'protocol.epochs=1', "
            "'method=faircoin']); run_job(cfg, Path('job'), show_progress=False)")
     run = subprocess.run([sys.executable, "-c", job], cwd=repo, env=ENV, capture_output=True, text=True)

@@ -42,12 +42,12 @@ from hgd.protocol import ProtocolConfig
 from hgd.validate import annotated_kinds, from_mapping
 from hgd.world import Layout, Obstacle, WorldConfig
 from hgd.world.sim import WeaveSim
-from pipeline import atomic
-from pipeline import config as C
-from pipeline.atomic import write_bytes, write_json
-from pipeline.common import StageContext, run_seeds
-from pipeline.layout import Layout as Artifacts
-from pipeline.readers import MissingArtifact, read_json, read_tau
+from pipeline.base import atomic
+from pipeline.base import config as C
+from pipeline.base.atomic import write_bytes, write_json
+from pipeline.base.common import StageContext, run_seeds
+from pipeline.base.layout import Layout as Artifacts
+from pipeline.base.readers import MissingArtifact, read_json, read_tau
 
 W = WorldConfig()
 
@@ -514,7 +514,7 @@ def test_load_params_refuses_a_folder_for_a_file(tmp_path):
 
 
 def test_a_stage_ends_with_exit_2_on_a_malformed_params_file(tmp_path, monkeypatch, capsys):
-    from pipeline import common
+    from pipeline.base import common
 
     path = tmp_path / "params.yaml"
     path.write_text("methods: [\n")
@@ -673,7 +673,7 @@ def test_an_interrupted_write_keeps_the_earlier_artifact_and_is_not_wrapped(earl
 
 
 def test_a_stage_that_cannot_write_ends_with_exit_2(tmp_path, monkeypatch, capsys):
-    from pipeline.common import run_guarded
+    from pipeline.base.common import run_guarded
 
     (tmp_path / "metrics").write_text("in the way")
     monkeypatch.setenv("HGD_JOBS", "1")
@@ -707,7 +707,7 @@ def test_the_groups_are_the_folders_of_conf():
 
 
 def test_a_stage_given_a_group_choice_ends_with_exit_2(capsys):
-    from pipeline.common import run_stage
+    from pipeline.base.common import run_stage
 
     ran = []
     with pytest.raises(SystemExit) as exit_:
@@ -728,7 +728,7 @@ def test_a_stage_given_a_group_choice_ends_with_exit_2(capsys):
 def test_a_stage_argument_that_cannot_apply_is_refused_before_any_work(capsys, argv, named):
     """Each of these was once ignored or misapplied (a repeated key took its last value; seed= was
     ignored; method.name= lost to method=; protocol.seeds= wrote one seed into the DVC outputs)."""
-    from pipeline.common import run_stage
+    from pipeline.base.common import run_stage
 
     ran = []
     with pytest.raises(SystemExit) as exit_:
@@ -803,7 +803,7 @@ def test_compose_keeps_hydras_list_of_options():
 
 
 def test_a_collection_cut_short_by_its_step_budget_says_so(capsys):
-    from pipeline.common import warn_short
+    from pipeline.base.common import warn_short
 
     warn_short("seed", 3, 50, 300, "protocol.max_seed_steps", 50)
     assert capsys.readouterr().err == ("warning: seed (seed 3): 50 of the 300 labels asked: protocol.max_seed_steps=50 "
@@ -818,8 +818,8 @@ def _square(seed: int) -> int:
 
 @pytest.mark.parametrize("jobs", [1, 2])
 def test_every_seed_that_ends_is_counted_once_for_the_progress_bar(jobs):
-    """Parallel seeds show one bar of seeds done (pipeline.common.run_seeds): run_all tells it each end."""
-    from pipeline.workers import run_all
+    """Parallel seeds show one bar of seeds done (pipeline.base.common.run_seeds): run_all tells it each end."""
+    from pipeline.base.workers import run_all
 
     ended = []
     assert run_all(_square, [3, 1, 2], jobs, done=lambda: ended.append(1)) == {3: 9, 1: 1, 2: 4}

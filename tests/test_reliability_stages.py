@@ -21,14 +21,14 @@ from omegaconf import OmegaConf
 
 from conftest import store_runs, synthetic_records
 from hgd.errors import ConfigError, DataError
-from pipeline import config as C
-from pipeline.common import StageContext, run_guarded
+from pipeline.base import config as C
+from pipeline.base.common import StageContext, run_guarded
 from pipeline.json_readers import (read_compare, read_curve, read_fallback, read_final, read_results,
                                    read_stage_metrics, read_training)
-from pipeline.layout import Layout
-from pipeline.readers import read_json
+from pipeline.base.layout import Layout
+from pipeline.base.readers import read_json
 from pipeline.tracking import Tracker
-from pipeline.yaml_bounds import yaml_loader
+from pipeline.base.yaml_bounds import yaml_loader
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -37,7 +37,7 @@ def copy_stage(ctx: StageContext) -> dict:
     """A stage of two seeds' worth of work: reads this seed's D_BC, writes it as its 'novice'."""
     data = ctx.dataset(None, 0)
     time.sleep(0.3 if ctx.cfg.seed == 1 else 0.0)  # seed 2 is done (and written) before seed 1 fails
-    from pipeline.atomic import write_bytes
+    from pipeline.base.atomic import write_bytes
     write_bytes(ctx.layout.novice(None, 0), data.to_bytes())
     return {"labels": data.n_labels}
 
@@ -82,9 +82,9 @@ def test_a_stage_with_one_seed_broken_writes_nothing_for_any_seed_and_a_rerun_re
 KILL_SCRIPT = """
 import os, sys, time
 from omegaconf import OmegaConf
-from pipeline.atomic import write_bytes
-from pipeline.common import run_guarded
-from pipeline.layout import Layout
+from pipeline.base.atomic import write_bytes
+from pipeline.base.common import run_guarded
+from pipeline.base.layout import Layout
 
 root = sys.argv[1]
 os.makedirs(root, exist_ok=True)

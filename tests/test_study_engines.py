@@ -136,7 +136,7 @@ def test_the_study_run_is_resumed_and_every_unit_is_logged_once(tmp_path):
     run = open_study_run(tracker, tmp_path, "s", "key-1", {})
     assert open_study_run(tracker, tmp_path, "s", "key-1", {}) == run  # a rerun of the same study: the same run
     cond, cfg = {"name": "c", "overrides": ["a=1"], "levels": {"f": "hi"}}, OmegaConf.create({"protocol": {"epochs": 0}})
-    from pipeline.layout import Layout
+    from pipeline.base.layout import Layout
 
     log_unit(run, cond, cfg, Layout(tmp_path / "c"), _results([1, 2]))
     units = ["c/bc/seed_1", "c/bc/seed_2", "c/hgdagger/seed_1", "c/hgdagger/seed_2"]

@@ -14,9 +14,9 @@ from omegaconf import OmegaConf
 
 from conftest import store_runs
 from hgd.errors import DataError
-from pipeline import config as C
+from pipeline.base import config as C
 from pipeline import sweep
-from pipeline.layout import Layout
+from pipeline.base.layout import Layout
 from pipeline.provenance import config_sha256, git_commit
 from pipeline.track import track
 from pipeline.tracking import Tracker

@@ -33,12 +33,12 @@ from hgd.errors import ConfigError, DataError, HgdError
 from hgd.experts.gate import GateConfig
 from hgd.novice.ensemble import Ensemble
 from hgd.world.observation import implausible
-from pipeline.atomic import commit, staged, write_json
-from pipeline.config import DVC_FILE, ROOT, load_params, world
-from pipeline.layout import Layout
-from pipeline.readers import read_critic, read_novice, read_permitted, read_records, read_tau
+from pipeline.base.atomic import commit, staged, write_json
+from pipeline.base.config import DVC_FILE, ROOT, load_params, world
+from pipeline.base.layout import Layout
+from pipeline.base.readers import read_critic, read_novice, read_permitted, read_records, read_tau
 from pipeline.stages import made_by, plan
-from pipeline.workers import run_all
+from pipeline.base.workers import run_all
 
 StageFn = Callable[..., dict]
 Stage = tuple[str, StageFn, dict]  # (stage id, function, its arguments)
@@ -157,7 +157,7 @@ def run_seeds(fn: StageFn, cfg: DictConfig, layout: Layout, kwargs: dict, *, sho
               jobs: int | None = None, stage: str | None = None) -> dict[int, dict]:
     """fn for every seed of cfg.protocol.seeds; {seed: {"metrics", "series", "wall_time_s"}} in seed order.
     Every seed's artifacts land together once all succeeded; a failed seed leaves all as they were
-    (pipeline.workers)."""
+    (pipeline.base.workers)."""
     seeds = [int(s) for s in cfg.protocol.seeds]
     jobs = _jobs(len(seeds)) if jobs is None else max(1, min(jobs, len(seeds)))
     if jobs == 1:

@@ -4,7 +4,7 @@ conf/ (Hydra) is the one source of every parameter. Two ways in:
 - `compose(overrides)`: Hydra's compose API on conf/, for sweeps, tests and params.yaml;
 - `load_params()`: params.yaml, the composition DVC tracks (written by `python -m
   pipeline.params`, or by `dvc exp run` with Hydra composition enabled).
-Both are checked against the typed schema (pipeline.schema), built from hgd's own config
+Both are checked against the typed schema (pipeline.base.schema), built from hgd's own config
 dataclasses, so a misspelt key or a wrong type stops the run at start, naming the key.
 """
 
@@ -34,10 +34,10 @@ from hgd.person.config import PERSON_KINDS, SessionConfig, input_type
 from hgd.protocol import ExpertSetup, MethodSetup, ProtocolConfig
 from hgd.validate import from_mapping, full_paths
 from hgd.world.config import WorldConfig
-from pipeline.schema import _FROM_PROTOCOL, EXPERT_SCHEMAS, SCHEDULE_FIELDS, SCHEDULE_KEY, RootSchema, store_schemas
-from pipeline.yaml_bounds import yaml_loader
+from pipeline.base.schema import _FROM_PROTOCOL, EXPERT_SCHEMAS, SCHEDULE_FIELDS, SCHEDULE_KEY, RootSchema, store_schemas
+from pipeline.base.yaml_bounds import yaml_loader
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 CONF_DIR = ROOT / "conf"
 PARAMS_FILE = ROOT / "params.yaml"
 DVC_FILE = ROOT / "dvc.yaml"

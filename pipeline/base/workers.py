@@ -1,13 +1,13 @@
 """A stage's seeds, each in its own forked worker (or one after another in this process): the
 workers die with the stage, and every seed's files land together once all seeds succeeded, or
-none does (pipeline.atomic's staging).
+none does (pipeline.base.atomic's staging).
 
 A worker writes its artifacts as temporary files and hands their names back; the stage renames
 them into place only when no seed failed, so one seed's broken input leaves every seed's
 artifacts (and the stage's metrics) as they were. A worker outlives nothing: on Linux it is
 killed when its stage's process dies (PR_SET_PDEATHSIG), so a kill -9 of the stage renames
 nothing into place; the temporary files such a kill leaves are removed by the next run that
-writes beside them (pipeline.atomic.remove_stale).
+writes beside them (pipeline.base.atomic.remove_stale).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from concurrent.futures import CancelledError, ProcessPoolExecutor
 from multiprocessing import get_context
 from typing import Any
 
-from pipeline import atomic
+from pipeline.base import atomic
 
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
