@@ -48,20 +48,20 @@ def params_document(cfg: DictConfig) -> dict:
     return doc
 
 
-def dvc_text(cfg: DictConfig) -> str:
-    """dvc.yaml's text for the config's methods and epochs."""
-    doc = dvc_document(tuple(cfg.protocol.methods), cfg.protocol.epochs)
+def dvc_text(cfg: DictConfig, doc: dict | None = None) -> str:
+    """dvc.yaml's text for the config's methods and epochs (`doc`: its dvc_document, where made already)."""
+    doc = doc or dvc_document(tuple(cfg.protocol.methods), cfg.protocol.epochs)
     return DVC_HEADER + yaml.safe_dump(doc, sort_keys=False, width=120, default_flow_style=None)
 
 
 def prune_lock(lock: Path, stages: set[str]) -> list[str]:
     """Drop from the DVC lock file `lock` the entries of stages not in `stages`, leaving every other
-    line as it was; returns the names dropped (none, and the file untouched, when all are live)."""
+    line as it was; returns the names dropped, sorted (none, and the file untouched, when all are live)."""
     if not lock.exists():
         return []
     text = lock.read_text()
     entries = (yaml.load(text, Loader=_LOADER) or {}).get("stages") or {}
-    stale = [name for name in entries if name not in stages]
+    stale = {name for name in entries if name not in stages}
     if not stale:
         return []
     kept, keep = [], True
@@ -73,10 +73,10 @@ def prune_lock(lock: Path, stages: set[str]) -> list[str]:
     pruned = "".join(kept)
     left = yaml.load(pruned, Loader=_LOADER)["stages"]
     if left != {name: entry for name, entry in entries.items() if name not in stale}:
-        raise ConfigError(f"{lock}: cannot drop the entries of stages dvc.yaml no longer has ({', '.join(stale)}) "
+        raise ConfigError(f"{lock}: cannot drop the entries of stages dvc.yaml no longer has ({', '.join(sorted(stale))}) "
                           "without changing the others: remove them by hand")
     write_text(lock, pruned)
-    return stale
+    return sorted(stale)
 
 
 def write_params(overrides: list[str], path: Path = PARAMS_FILE) -> dict:
@@ -86,10 +86,10 @@ def write_params(overrides: list[str], path: Path = PARAMS_FILE) -> dict:
     dag = path.with_name(DVC_FILE.name)
     cfg = compose(overrides)
     doc = params_document(cfg)
-    stages = dvc_document(tuple(cfg.protocol.methods), cfg.protocol.epochs)["stages"]
+    dag_doc = dvc_document(tuple(cfg.protocol.methods), cfg.protocol.epochs)
     write_text(path, HEADER + yaml.safe_dump(doc, sort_keys=False))
-    write_text(dag, dvc_text(cfg))
-    prune_lock(path.with_name("dvc.lock"), set(stages))
+    write_text(dag, dvc_text(cfg, dag_doc))
+    prune_lock(path.with_name("dvc.lock"), set(dag_doc["stages"]))
     return doc
 
 
