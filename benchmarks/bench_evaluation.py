@@ -52,7 +52,7 @@ def main() -> None:
     tau = float(np.median(probe.inside.doubts))
     print(f"tau (median doubt over S) = {tau:.4g}")
 
-    thresholds = threshold_grid(tau, config.thresholds)
+    thresholds = threshold_grid(config.threshold_min, config.threshold_max, config.thresholds_per_decade)
     times = []
     for _ in range(args.repeats):
         sweep, t = timed(lambda: classification_sweep(novice, world, config.classification_layouts,

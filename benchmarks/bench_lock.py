@@ -9,13 +9,19 @@ prints the median seconds per stage and the ratio to the first lock.
 
     python benchmarks/bench_lock.py                          # no lock, then the committed dvc.lock
     python benchmarks/bench_lock.py none ea1cbce:dvc.lock dvc.lock   # before/after a change
+    python benchmarks/bench_lock.py none bc5382b:dvc.lock dvc.lock 'bc5382b:dvc.lock#-thriftydagger(-|$)'
 
-A lock is `none` (no file), a path, or REV:PATH (git show of this checkout).
+A lock is `none` (no file), a path, or REV:PATH (git show of this checkout), optionally followed by
+#REGEX: only the entries whose stage names match it (re.search), the rest dropped as pipeline.params
+prunes a lock. With the DAG split over one dvc.yaml per method (pipeline.dag), DVC rewrites the lock
+of the file whose stage ran: the root's (the shared stages) or one method's, which the last example
+models from the one-file lock of bc5382b (ThriftyDAgger's, the largest: 22 of its ~100 entries).
 """
 
 from __future__ import annotations
 
 import argparse
+import re
 import shutil
 import statistics
 import subprocess
@@ -32,9 +38,24 @@ ROOT = Path(__file__).resolve().parent.parent
 def lock_text(spec: str) -> str | None:
     if spec == "none":
         return None
+    spec, _, pattern = spec.partition("#")
     if ":" in spec and not Path(spec).exists():
-        return subprocess.run(["git", "show", spec], cwd=ROOT, capture_output=True, text=True, check=True).stdout
-    return Path(spec).read_text()
+        text = subprocess.run(["git", "show", spec], cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    else:
+        text = Path(spec).read_text()
+    return only(text, pattern) if pattern else text
+
+
+def only(text: str, pattern: str) -> str:
+    """The lock `text` with only the entries whose names match `pattern`, every kept line as it was."""
+    from pipeline.params import prune_lock
+
+    names = {name for name in (yaml.safe_load(text) or {}).get("stages", {}) if re.search(pattern, name)}
+    with tempfile.TemporaryDirectory() as tmp:
+        lock = Path(tmp) / "dvc.lock"
+        lock.write_text(text)
+        prune_lock(lock, names)
+        return lock.read_text()
 
 
 def scratch_repo(path: Path, stages: int) -> None:

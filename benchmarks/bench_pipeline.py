@@ -9,7 +9,7 @@ after imports and config loading).
     python benchmarks/bench_pipeline.py --paper              # the paper protocol, 5 seeds (minutes)
     python benchmarks/bench_pipeline.py --floor              # also DVC's own share of the overhead
 
---floor then reruns the same DAG (same stages, deps, params and outs, so the same dvc.lock) with
+--floor then reruns the same DAG (same stages, deps, params and outs, so the same locks) with
 every stage's command replaced by a copy of the outputs the first run made: what is left is DVC's
 own per-stage work (checking deps, hashing and caching outs, rewriting dvc.lock), and the
 difference from the first figure is the stage processes' start-up (Python, imports, params.yaml).
@@ -42,27 +42,33 @@ def copy_repo(dest: Path, root: Path = ROOT) -> None:
             continue
         (dest / name).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(src, dest / name)
-    (dest / "dvc.lock").unlink(missing_ok=True)
+    for lock in dest.rglob("dvc.lock"):  # the root's and each method's (pipeline/dags/<method>/)
+        lock.unlink()
     subprocess.run(["git", "init", "-q"], cwd=dest, check=True)
 
 
 def dvc_floor(repo: Path, env: dict) -> tuple[float, int]:
-    """(wall seconds, stages) of `dvc repro --force` of repo's DAG with copying commands (see the doc)."""
-    lock = yaml.safe_load((repo / "dvc.lock").read_text())["stages"]
+    """(wall seconds, stages) of `dvc repro --force` of repo's DAG with copying commands (see the doc): each
+    DVC file (the root's, each method's) rewritten from its own lock, so each stage rewrites the same lock."""
     saved = repo.parent / "saved"
     shutil.copytree(repo / "outputs", saved / "outputs")
-    stages = {}
-    for name, st in lock.items():
-        outs = [o["path"] for o in st.get("outs", [])]
-        copy = " && ".join(f"mkdir -p {Path(o).parent} && cp -a {saved / o} {o}" for o in outs) or "true"
-        stages[name.replace("@", "_")] = {
-            "cmd": copy, "deps": [d["path"] for d in st.get("deps", [])],
-            "params": [{f: sorted(keys)} for f, keys in st.get("params", {}).items()], "outs": outs}
-    (repo / "dvc.yaml").write_text(yaml.safe_dump({"stages": stages}, sort_keys=False))
-    (repo / "dvc.lock").unlink()
+    count = 0
+    for lock_file in sorted(repo.rglob("dvc.lock")):
+        lock = yaml.safe_load(lock_file.read_text())["stages"]
+        wdir = os.path.relpath(repo, lock_file.parent)  # the stages run in the repository root
+        stages = {}
+        for name, st in lock.items():
+            outs = [o["path"] for o in st.get("outs", [])]
+            copy = " && ".join(f"mkdir -p {Path(o).parent} && cp -a {saved / o} {o}" for o in outs) or "true"
+            stages[name.replace("@", "_")] = {
+                "cmd": copy, **({"wdir": wdir} if wdir != "." else {}), "deps": [d["path"] for d in st.get("deps", [])],
+                "params": [{f: sorted(keys)} for f, keys in st.get("params", {}).items()], "outs": outs}
+        lock_file.with_name("dvc.yaml").write_text(yaml.safe_dump({"stages": stages}, sort_keys=False))
+        lock_file.unlink()
+        count += len(stages)
     start = time.perf_counter()
     subprocess.run([sys.executable, "-m", "dvc", "repro", "--force"], cwd=repo, env=env, capture_output=True, check=True)
-    return time.perf_counter() - start, len(stages)
+    return time.perf_counter() - start, count
 
 
 def main() -> None:

@@ -1,35 +1,54 @@
 """Stage `compare`: Bhattacharyya distance of each method's steering to the expert's, on matched
 drives (python -m pipeline.compare).
 
-Each method's final novice drove the paper drive's test episodes (stage evaluate's drives.npz:
-hgd.evaluation.episodes.final_episodes, the same layouts, starts and step caps for every
-method and training seed; the paper's Bhattacharyya metric is on its 5,000-sample drive, so
-ours is on that drive, not on the eval.final_starts test starts, whose steering is not kept). Two references drive the same episodes: the simulated person of
-the config (expert.human; for a person-collected run, the simulated person its config holds) and
-the person of the `ideal` preset (conf/expert/ideal.yaml: no delay, noise or overcorrection), both
-with the config's pi_H (expert.driver). Each
-distribution is a histogram of executed steering angles with eval.steering_bins equal bins
-on [-eval.steering_range, eval.steering_range] (saturated angles clipped into the edge
-bins); D_B = -ln sum sqrt(p q).
+Two references drive the same episodes as the final novices: the simulated person of the config
+(expert.human; for a person-collected run, the simulated person its config holds) and the person of
+the `ideal` preset (conf/expert/ideal.yaml: no delay, noise or overcorrection), both with the
+config's pi_H (expert.driver). Each distribution is a histogram of executed steering angles with
+eval.steering_bins equal bins on [-eval.steering_range, eval.steering_range] (saturated angles
+clipped into the edge bins); D_B = -ln sum sqrt(p q).
 
-compare.json: {m: {"bhattacharyya": D_B vs the config's expert, "bhattacharyya_ideal": D_B vs
-the ideal expert} for each evaluated method m, "expert" and "ideal": driving.summarise of each
-reference's drives, "hgdagger_closer_than_dagger_pct" when both are present}; the config
-expert's drives (Records) go to layout.expert_drives.
+The headline distance is on the eval.final_starts test starts, the drives every other final figure
+rests on (hgd.evaluation.episodes.start_episodes): each novice's per-start histograms (stage evaluate's
+final.json steering_counts) pooled against the reference's on the same starts; the per-start
+histograms of the references go to steering.json, so the report's two-level bootstrap can resample
+the starts. The paper's own drive (final_episodes: eval.final_layouts layouts, its first
+eval.final_samples samples; the paper's Bhattacharyya metric is on its 5,000-sample drive) keeps its
+own distances, paper_bhattacharyya*.
+
+compare.json: {m: {"bhattacharyya", "bhattacharyya_ideal": D_B vs the config's expert and the ideal one on
+the test starts, "paper_bhattacharyya", "paper_bhattacharyya_ideal": on the paper drive} for each evaluated
+method m, "expert" and "ideal": driving.summarise of each reference's paper drives,
+"hgdagger_closer_than_dagger_pct" when both are present (test starts)}; steering.json: {"expert", "ideal":
+[per start: counts]}; the config expert's paper drives (Records) go to layout.expert_drives.
 """
 
 from __future__ import annotations
 
 import dataclasses
 
-from hgd.evaluation.driving import driving_performance, final_episodes, steering_samples
+import numpy as np
+
+from hgd.evaluation.bhattacharyya import distance_from_counts
+from hgd.evaluation.driving import (
+    driving_performance,
+    drive_episodes,
+    final_episodes,
+    per_start_steering,
+    start_episodes,
+    steering_samples,
+)
 from hgd.evaluation.metrics import bhattacharyya_distance
 from hgd.protocol import make_expert
 from pipeline.base import config as C
 from pipeline.base.atomic import write_bytes, write_json
 from pipeline.base.common import StageContext, run_stage
 from pipeline.base.readers import MissingArtifact
+from pipeline.json_readers import read_final
 from pipeline.results import compared_methods
+from pipeline.stages import made_by
+
+REFERENCES = {"bhattacharyya": "expert", "bhattacharyya_ideal": "ideal"}  # compare.json's key: the reference's
 
 
 def run(ctx: StageContext) -> dict:
@@ -40,28 +59,40 @@ def run(ctx: StageContext) -> dict:
         raise MissingArtifact(f"no test drives for seed {layout.seed} under {layout.root / 'eval'}: run the evaluate stage first")
     setup = dataclasses.replace(C.expert_setup(cfg), kind="simulated", input=None)
     ideal = dataclasses.replace(setup, human=C.preset_human("ideal"))
-    episodes = final_episodes(world, ev)
-    with ctx.progress(2 * len(episodes), "compare: expert drives", unit="drive") as bar:
-        expert, expert_drives = driving_performance(make_expert(world, setup), world, episodes, ev,
-                                                    progress=lambda k: bar.update(1))
-        if ideal.human == setup.human:
-            ideal_summary, ideal_drives = expert, expert_drives
-        else:
-            ideal_summary, ideal_drives = driving_performance(make_expert(world, ideal), world, episodes, ev,
-                                                              progress=lambda k: bar.update(1))
+    experts = {"expert": make_expert(world, setup)}
+    if ideal.human != setup.human:
+        experts["ideal"] = make_expert(world, ideal)
+    paper, starts = final_episodes(world, ev), start_episodes(world, ev)
+    summaries, paper_drives, counts = {}, {}, {}
+    with ctx.progress(len(experts) * (len(paper) + len(starts)), "compare: expert drives", unit="drive") as bar:
+        for name, expert in experts.items():
+            summaries[name], paper_drives[name] = driving_performance(expert, world, paper, ev,
+                                                                      progress=lambda k: bar.update(1))
+            drives = drive_episodes(expert, world, starts, progress=lambda k: bar.update(1))
+            counts[name] = per_start_steering(drives, ev, len(starts))
+    if "ideal" not in experts:  # the config's own person is the ideal one: the same drives
+        summaries["ideal"], paper_drives["ideal"], counts["ideal"] = summaries["expert"], paper_drives["expert"], counts["expert"]
     span = (-ev.steering_range, ev.steering_range)
-    references = {"bhattacharyya": steering_samples(expert_drives), "bhattacharyya_ideal": steering_samples(ideal_drives)}
     methods = {}
     for method in present:
+        final = read_final(layout.evaluation(method) / "final.json", made_by("evaluation", method))
+        if "steering_counts" not in final:
+            raise MissingArtifact(f"{layout.evaluation(method) / 'final.json'} has no steering_counts: rerun the "
+                                  f"{made_by('evaluation', method)} stage")
+        pooled = np.sum(final["steering_counts"], axis=0)
         steering = steering_samples(ctx.test_drives(method))
-        methods[method] = {key: bhattacharyya_distance(steering, reference, bins=ev.steering_bins, range=span, clip=True)
-                           for key, reference in references.items()}
-    result: dict = {**methods, "expert": expert, "ideal": ideal_summary}
+        methods[method] = {
+            **{key: float(distance_from_counts(pooled, np.sum(counts[ref], axis=0))) for key, ref in REFERENCES.items()},
+            **{f"paper_{key}": bhattacharyya_distance(steering, steering_samples(paper_drives[ref]), bins=ev.steering_bins,
+                                                      range=span, clip=True) for key, ref in REFERENCES.items()},
+        }
+    result: dict = {**methods, "expert": summaries["expert"], "ideal": summaries["ideal"]}
     if "dagger" in methods and "hgdagger" in methods and methods["dagger"]["bhattacharyya"] > 0:
         # the paper: HG-DAgger's steering was 21.1 % closer to the human's than DAgger's
         result["hgdagger_closer_than_dagger_pct"] = 100.0 * (
             1.0 - methods["hgdagger"]["bhattacharyya"] / methods["dagger"]["bhattacharyya"])
-    write_bytes(layout.expert_drives, expert_drives.to_bytes())
+    write_bytes(layout.expert_drives, paper_drives["expert"].to_bytes())
+    write_json(layout.reference_steering, counts)
     write_json(layout.compare, result)
     return result
 

@@ -13,15 +13,20 @@ expert (compare).
 
 Writes, in the seed's evaluation folder: curve.json (a list of points, one per novice:
 labels and the keys of learning_curve_point), final.json (driving.summarise of the drives from
-the test starts, with "per_start": driving.per_start of them, and "paper_drive": summarise of the
-paper's drive), drives.npz (the paper drive as Records), training.json (the method's
+the test starts, with "per_start": driving.per_start of them, "steering_counts": the histogram of each
+start's executed steering (driving.per_start_steering, for the Bhattacharyya distance on the test starts),
+and "paper_drive": summarise of the paper's drive), drives.npz (the paper drive as Records), training.json (the method's
 data-gathering rollouts of epochs 1..K: hgd.algorithms.burden.training_summary, for the report's
-training table, with the takeovers by cause and the labels' error against the ideal expert).
+training table, with the takeovers by cause and the labels' error against the ideal expert; for a method
+whose gate reads a critic, "critic_drives": the same summary of the critic's own novice-only drives; and of
+the fits of N_1..N_{K+1}, fits_stopped_early, the share that stopped before the epoch cap, and epochs_run,
+their mean epochs).
 """
 
 from __future__ import annotations
 
 from hgd.algorithms.burden import training_summary
+from hgd.algorithms.methods import Need
 from hgd.algorithms.methods import method as get_method
 from hgd.algorithms.records import Records
 from hgd.evaluation.driving import (
@@ -30,11 +35,13 @@ from hgd.evaluation.driving import (
     final_episodes,
     learning_curve_point,
     per_start,
+    per_start_steering,
     start_episodes,
 )
 from pipeline.base import config as C
 from pipeline.base.atomic import write_bytes, write_json
 from pipeline.base.common import StageContext, run_stage
+from pipeline.json_readers import BY_CAUSE, CRITIC_DRIVES
 
 SERIES = ("collision_rate", "departure_rate", "stall_rate", "progress")  # logged per point, step = labels
 
@@ -60,14 +67,19 @@ def run(ctx: StageContext, method: str) -> dict:
     with ctx.progress(len(starts) + len(paper), f"evaluate {method}: test drives", unit="drive") as bar:
         final, tests = driving_performance(novices[-1], world, starts, ev, progress=lambda k: bar.update(1))
         paper_drive, drives = driving_performance(novices[-1], world, paper, ev, progress=lambda k: bar.update(1))
-    final = {**final, "per_start": per_start(tests, world, ev, starts), "paper_drive": paper_drive}
+    final = {**final, "per_start": per_start(tests, world, ev, starts), "paper_drive": paper_drive,
+             "steering_counts": per_start_steering(tests, ev, len(starts))}
     rollouts = Records.concatenate([ctx.rollout(method, i) for i in range(1, epochs + 1)])
     out = layout.evaluation(method)
-    write_json(out / "training.json", training_summary(rollouts, world.dt, get_method(method).causes))
+    training = {**training_summary(rollouts, world.dt, get_method(method).causes), **ctx.fits(owners)}
+    if Need.CRITIC in get_method(method).needs:  # the critic's own novice-only drives, epochs 1..K (stage critic)
+        critic = Records.concatenate([ctx.critic_episodes(method, i) for i in range(1, epochs + 1)])
+        training[CRITIC_DRIVES] = {k: v for k, v in training_summary(critic, world.dt).items() if k != BY_CAUSE}
+    write_json(out / "training.json", training)
     write_json(out / "curve.json", curve)
     write_json(out / "final.json", final)
     write_bytes(out / "drives.npz", drives.to_bytes())
-    return {"final": {k: v for k, v in final.items() if k != "per_start"}, "learning_curve_last": curve[-1], "labels_final": labels[-1]}
+    return {"final": {k: v for k, v in final.items() if k not in ("per_start", "steering_counts")}, "learning_curve_last": curve[-1], "labels_final": labels[-1]}
 
 
 if __name__ == "__main__":

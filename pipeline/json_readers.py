@@ -53,21 +53,41 @@ def _per_start(data: Any) -> str | None:
     return None
 
 
+def _histograms(data: Any, where: str) -> str | None:
+    """Per-start histograms: a non-empty list of equal-length lists of non-negative whole numbers."""
+    if not isinstance(data, list) or not data or not all(isinstance(h, list) and h for h in data):
+        return f"{where} must be a non-empty list of per-start histograms (lists of counts)"
+    if len({len(h) for h in data}) != 1:
+        return f"{where} must hold histograms of one length (the steering bins)"
+    if not all(isinstance(c, int) and not isinstance(c, bool) and c >= 0 for h in data for c in h):
+        return f"{where} must hold non-negative whole counts"
+    return None
+
+
+def read_steering(path: Path, made_by: str) -> dict:
+    """The references' per-start steering histograms (steering.json: {reference: [per start: counts]})."""
+    def check(data: dict) -> str | None:
+        return next((p for k, v in data.items() if (p := _histograms(v, k))), None)
+    return read_json(path, made_by, check=check)
+
+
 def read_final(path: Path, made_by: str) -> dict:
     """A method's final test-drive figures (final.json: the test starts' summary, its per_start lists
     and the paper drive's summary): every figure null is refused, not dropped."""
     def check(data: dict) -> str | None:
         if not isinstance(data, dict):
             return _figures(data)
-        figures = {k: v for k, v in data.items() if k not in ("paper_drive", "per_start")}
+        figures = {k: v for k, v in data.items() if k not in ("paper_drive", "per_start", "steering_counts")}
         return (_figures(figures) or ("paper_drive" in data and _figures(data["paper_drive"], "paper_drive"))
                 or ("per_start" in data and _per_start(data["per_start"]))
+                or ("steering_counts" in data and _histograms(data["steering_counts"], "steering_counts"))
                 or (None if any(v is not None for k, v in figures.items() if k not in COUNTS) else
                     "holds no finite figure (every rate is NaN): this seed's evaluation is empty"))
     return read_json(path, made_by, check=check)
 
 
 BY_CAUSE = "takeovers_by_cause"  # training.json's and results.json's mapping {cause: figure or summary}
+CRITIC_DRIVES = "critic_drives"  # training.json's figures of a critic's own novice-only drives (ThriftyDAgger)
 
 
 def read_training(path: Path, made_by: str) -> dict:
@@ -75,8 +95,9 @@ def read_training(path: Path, made_by: str) -> dict:
     def check(data: dict) -> str | None:
         if not isinstance(data, dict):
             return _figures(data)
-        return (_figures({k: v for k, v in data.items() if k != BY_CAUSE})
-                or (BY_CAUSE in data and _figures(data[BY_CAUSE], BY_CAUSE)) or None)
+        return (_figures({k: v for k, v in data.items() if k not in (BY_CAUSE, CRITIC_DRIVES)})
+                or (BY_CAUSE in data and _figures(data[BY_CAUSE], BY_CAUSE))
+                or (CRITIC_DRIVES in data and _figures(data[CRITIC_DRIVES], CRITIC_DRIVES)) or None)
     return read_json(path, made_by, check=check)
 
 

@@ -52,8 +52,7 @@ def robot_section(results: dict, cfg: Any = None) -> list[str]:
              f"and in Figures 1, 2 and 6 {_thresholds(cfg)}. The README tables each adaptation beside the reference. "
              "Here each is set against HG-DAgger: the final novices' rates and progress (Table II's drives) and the "
              "expert's burden while gathering labels (epochs 1..K); the training section counts their takeovers by "
-             "cause. Their training rollouts, like DAgger's, start at the lane centre; the condition study did not "
-             "run them.", "",
+             "cause. Their training rollouts, like DAgger's, start at the lane centre.", "",
              table(["method", *(label for _, label in RATES), *(label for _, label in BURDEN)], rows), ""]
     hg = methods.get("hgdagger")
     if hg is None:

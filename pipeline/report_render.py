@@ -13,7 +13,7 @@ from hgd.evaluation.claims import DECISION_RULE, margins_text
 from hgd.evaluation.stats import verdict_word
 from pipeline.markdown import interval, intervals, table
 from pipeline.report_beyond import fallback_section, robot_section
-from pipeline.report_study import study_section
+from pipeline.report_study import condition, study_section
 from pipeline.report_summary import first_screen
 
 FINAL_COLUMNS = (("collisions", "# collisions"), ("collision_rate", "collisions /m"), ("departures", "# departures"),
@@ -33,19 +33,19 @@ def render(results: dict, paper: dict, figures: dict[str, str], cfg, *, main_job
     then each section; `main_job`: the DVC main job's report, which also says why its condition is
     the one chosen and draws the condition study's tables (a sweep job's or a study condition's does not)."""
     hold = ", the human gate's own minimum hold" if cfg.eval.fallback_hold_s == cfg.expert.gate.min_hold else ""
-    sections = [_opening(results, paper, figures, cfg), _claims(results), _why_this_condition(cfg) if main_job else [],
+    sections = [_opening(results, paper, figures, cfg, main_job), _claims(results), _why_this_condition(cfg, results) if main_job else [],
                 _driving(results, paper, cfg), _curves(results), _drives(results, figures), _training(results),
                 _safety(results, paper, figures) if "safety" in results else [],
                 robot_section(results, cfg), fallback_section(results, figures.get("fallback"), hold)]
     return "\n".join(line for section in sections for line in section)
 
 
-def _opening(results: dict, paper: dict, figures: dict[str, str], cfg: Any) -> list[str]:
+def _opening(results: dict, paper: dict, figures: dict[str, str], cfg: Any, main_job: bool) -> list[str]:
     seeds = results["seeds"]
     return [
         "# HG-DAgger reproduction report",
         "",
-        *first_screen(results, paper, figures.get("curves")),
+        *first_screen(results, paper, figures.get("curves"), condition("main-ideal") if main_job else None),
         f"*Figure 1. Collisions and road departures per metre of each method's novices N_1..N_{{K+1}} against "
         f"the labels they were trained on; mean over {len(seeds)} training seeds, bars the 95 % interval; each "
         "method's points are shifted a little along the label axis so that none hides another.*",
@@ -115,47 +115,47 @@ def _claims(results: dict) -> list[str]:
                   "so R1's and R4's comparisons with DAgger set HG-DAgger against a novice that rarely finishes; "
                   "what the condition study found of DAgger's instability is its R5 finding (below and "
                   "`outputs/study/study.md`)."]
-    return lines + ["", DECISION_RULE + " " + margins_text((results.get("equivalence") or {}).get("margins")), ""]
+    return lines + ["", DECISION_RULE + " " + margins_text((results.get("equivalence") or {}).get("relative")), ""]
 
 
-def _why_this_condition(cfg: Any) -> list[str]:
+def _why_this_condition(cfg: Any, results: dict) -> list[str]:
     return ["## Where the claims hold, and why this condition", "",
-              "The verdicts above are for one condition. `python -m pipeline.study` reruns the protocol (all five "
-              "methods, seeds 1–3; the full 2^5 design at ten seeds, for a cluster, is `conf/study/full.yaml`) under a "
-              "half-factorial design over the assumptions we had to make — evaluation starts, the "
-              "expert's imperfections, training starts, obstacle spacing, lane width — and "
-              "tabulates the same verdicts per condition in `outputs/study/study.md`. This report's condition is chosen "
+              "The verdicts above are for one condition. `python -m pipeline.study` reruns the protocol under a "
+              "factorial design over the assumptions we had to make and tabulates the same verdicts per condition in "
+              "`outputs/study/study.md` (what the committed study ran, below, is read from its own file). This "
+              "report's condition is chosen "
               "by a rule, not by which condition favours HG-DAgger: the paper's stated parameters (obstacles every "
               "30 ± 5 m, β₁ = 0.85 decaying by 0.85, |D_BC| = 10,000, 5 epochs of 2,000 labels); where the paper is "
               "silent, the assumption closest to its description — a human expert (the `human` preset: reaction "
               "delay, steering noise, wheel lag, over-correction under shared control), test initialisations drawn "
               "at random from its set S, training rollouts from the env's default lane-centre start (its procedure "
               "names no other), and a permitted set fitted to the expert's own driving (above: its rule, and its limits "
-              "in this condition).", "", *study_section()]
+              "in this condition).", "", *study_section(main=results)]
 
 
 def _driving(results: dict, paper: dict, cfg: Any) -> list[str]:
     """Table II: the final novices on the test starts, then the paper's own drive beside the paper's numbers."""
     methods, ev = list(results["methods"]), cfg.eval
-    starts = next((e.get("starts") for d in results["methods"].values() for e in d["final"].values()
-                   if e.get("starts") is not None), None)
+    starts = next((d["final"]["collision_rate"].get("starts") for d in results["methods"].values()
+                   if (d["final"].get("collision_rate") or {}).get("starts") is not None), None)
     lines = ["## Driving performance of the final novices (paper Table II)", "",
               f"Each seed's final novice from {starts} test starts (eval.final_starts), each on its own fixed layout "
               f"and drawn from S, each drive capped at eval.drive_s = {ev.drive_s:g} s; totals and rates over all of "
               "its drives. The verdicts rest on these drives. [brackets]: 95 % Student-t over training seeds, the "
               "starts held fixed; {braces}: 95 % two-level bootstrap over the seeds and, within each, over its starts. "
-              "The Bhattacharyya distances are the paper drive's (below). Lane-line share: the share of the drives' "
+              "Bhattacharyya: the distance of the executed steering angles, pooled over these starts, to the "
+              "simulated human's (and the ideal expert's) own steering from the same starts and layouts. Lane-line share: the share of the drives' "
               "time straddling the lane line with no car beside (a measure the paper, on 3 m lanes, did not need: "
               "where the cars of the two lanes leave a gap wider than the car, driving along the line hits nothing).", ""]
-    lines += [table(["method", *(label for k, label in FINAL_COLUMNS if not k.startswith("bhattacharyya"))],
-                    [[display_name(m), *(intervals(results["methods"][m]["final"].get(k))
-                                         for k, _ in FINAL_COLUMNS if not k.startswith("bhattacharyya"))]
+    lines += [table(["method", *(label for _, label in FINAL_COLUMNS)],
+                    [[display_name(m), *(intervals(results["methods"][m]["final"].get(k)) for k, _ in FINAL_COLUMNS)]
                      for m in methods]), ""]
     lines += [f"The paper's drive, as its own row: totals over the first {ev.final_samples:,} samples of "
               f"{ev.final_layouts} fixed test layouts per seed (eval.final_samples, eval.final_layouts), the drive the "
-              "paper's Table II reports; Bhattacharyya distance of the executed steering angles to the simulated "
-              "human's own steering on the same starts and layouts (and to the ideal expert's). [brackets]: 95 % "
-              f"Student-t over training seeds, the {ev.final_layouts} starts held fixed.", ""]
+              "paper's Table II reports, and the drive its Bhattacharyya metric is on; here the distance of the executed "
+              "steering angles to the simulated human's own steering on the same layouts (and to the ideal "
+              f"expert's). [brackets]: 95 % Student-t over training seeds, the {ev.final_layouts} layouts held fixed. "
+              "The verdicts rest on the test starts above, not on this drive.", ""]
     paper_rows = [[display_name(m), *(interval((results["methods"][m].get("paper_drive") or {}).get(k))
                                       for k, _ in FINAL_COLUMNS)] for m in methods]
     lines += [table(["method", *(label for _, label in FINAL_COLUMNS)], paper_rows
@@ -189,12 +189,17 @@ def _drives(results: dict, figures: dict[str, str]) -> list[str]:
 
 def _training(results: dict) -> list[str]:
     methods = list(results["methods"])
+    rows = [[display_name(m), *(interval(results["methods"][m]["training"].get(k)) for k, _ in TRAINING_COLUMNS)]
+            for m in methods]
+    rows += [[f"{display_name(m)}: its critic's novice-only drives",
+              *(interval(d["training"]["critic_drives"].get(k)) for k, _ in TRAINING_COLUMNS)]
+             for m, d in results["methods"].items() if "critic_drives" in d["training"]]
     return ["## Training-time safety and the expert's burden (all data-gathering rollouts, epochs 1..K)", "",
               "Expert share: the fraction of steps the expert drove; switches /km: changes of who drives per km "
-              "driven (the burden ThriftyDAgger and later work report).", "",
-              table(["method", *(label for _, label in TRAINING_COLUMNS)],
-                    [[display_name(m), *(interval(results["methods"][m]["training"].get(k)) for k, _ in TRAINING_COLUMNS)]
-                     for m in methods]), "", *_takeover_causes(results)]
+              "driven (the burden ThriftyDAgger and later work report). A method whose gate reads a risk critic "
+              "(ThriftyDAgger) also drives the novice alone to train it, every epoch: those drives gather no label "
+              "but crash as any other, and have their own row.", "",
+              table(["method", *(label for _, label in TRAINING_COLUMNS)], rows), "", *_takeover_causes(results)]
 
 
 def _takeover_causes(results: dict) -> list[str]:

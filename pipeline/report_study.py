@@ -11,7 +11,7 @@ import json
 from pathlib import Path
 
 from hgd.evaluation.claims import CLAIMS
-from hgd.evaluation.stats import VERDICTS, verdict_word
+from hgd.evaluation.stats import CLAIM_VERDICTS, verdict_word
 from hgd.novice.config import STD_FLOOR
 from pipeline.base.config import ROOT
 
@@ -27,8 +27,9 @@ HOW = ("`python -m pipeline.study` (every condition of conf/study/default.yaml; 
        "`python -m pipeline.study summarise=true` to rebuild the summary from finished conditions")
 
 
-def study_section(path: Path = STUDY_JSON) -> list[str]:
-    """Markdown lines of the study's tables (see the module doc)."""
+def study_section(path: Path = STUDY_JSON, main: dict | None = None) -> list[str]:
+    """Markdown lines of the study's tables (see the module doc); ``main``: the main job's results.json
+    content, whose commit and methods the study's are set beside."""
     try:
         study = json.loads(Path(path).read_text())
         conds = [c for c in study["conditions"] if c.get("levels")]
@@ -38,16 +39,14 @@ def study_section(path: Path = STUDY_JSON) -> list[str]:
         return [f"*The condition study could not be read* (`{_name(path)}`: {exc}); produce it again with {HOW}.", ""]
     if not conds:
         return [f"*The condition study in `{_name(path)}` has no factorial condition*; produce it with {HOW}.", ""]
-    commits = sorted({str(c["git_commit"])[:7] for c in study["conditions"] if c.get("git_commit")})
-    computed = f", computed at commit {', '.join(commits)}" if commits else ""
-    lines = [f"From `{_name(path)}`: {len(conds)} factorial conditions over training seeds "
-             f"{', '.join(map(str, study.get('seeds', [])))}{computed}.", ""]
+    lines = [provenance(study, conds, path, main), ""]
     if study.get("designs"):
         lines += [designs_text(study["designs"]), ""]
-    lines += ["| claim | " + " | ".join(VERDICTS) + " |", "|---|" + "---|" * len(VERDICTS)]
-    for k in CLAIMS:
-        words = [verdict_word((c.get("claims") or {}).get(k, {})) for c in conds]
-        lines.append(f"| {k} | " + " | ".join(str(words.count(w)) for w in VERDICTS) + " |")
+    words = {k: [verdict_word((c.get("claims") or {}).get(k, {})) for c in conds] for k in CLAIMS}
+    # a claim's verdict is holds / fails / undecided; an older study's "equivalent" claims get their own column
+    columns = (*CLAIM_VERDICTS, *sorted({w for ws in words.values() for w in ws} - set(CLAIM_VERDICTS)))
+    lines += ["| claim | " + " | ".join(columns) + " |", "|---|" + "---|" * len(columns)]
+    lines += [f"| {k} | " + " | ".join(str(words[k].count(w)) for w in columns) + " |" for k in CLAIMS]
     fx = study.get("effects") or {}
     if fx.get("quantities"):
         factors = dict(fx["factors"])  # [[factor, [low, high]], ...] in the spec's order
@@ -59,6 +58,38 @@ def study_section(path: Path = STUDY_JSON) -> list[str]:
                   for q, label in KEY if q in fx["quantities"]]
     lines += ["", _r5(study), ""]
     return lines
+
+
+def condition(name: str, path: Path = STUDY_JSON) -> dict | None:
+    """The study's condition called ``name`` (e.g. "main-ideal"), or None where the study or it is missing."""
+    try:
+        conds = json.loads(Path(path).read_text())["conditions"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return next((c for c in conds if isinstance(c, dict) and c.get("name") == name), None)
+
+
+def provenance(study: dict, conds: list[dict], path: Path, main: dict | None) -> str:
+    """What the study ran, read from study.json: its conditions, seeds, commit(s), methods and factors, and
+    where these differ from the main job's (``main``: its results.json)."""
+    commits = sorted({str(c["git_commit"])[:7] for c in study["conditions"] if c.get("git_commit")})
+    methods = sorted({m for c in study["conditions"] for m in (c.get("methods") or {})})
+    factors = list(dict.fromkeys(f for c in conds for f in (c.get("levels") or {})))
+    text = (f"From `{_name(path)}`: {len(conds)} factorial conditions over training seeds "
+            f"{', '.join(map(str, study.get('seeds', [])))}, computed at commit {', '.join(commits) or 'unknown'}, "
+            f"for {', '.join(methods)}, over the factors {', '.join(factors)}.")
+    if main is None:
+        return text
+    differs = []
+    main_commit = str(main.get("git_commit") or "")[:7]
+    if main_commit and commits != [main_commit]:
+        differs.append(f"it ran at commit {', '.join(commits) or 'unknown'}, this report's main job at {main_commit}, so "
+                       "every science change between them is absent from it")
+    missing = [m for m in main.get("methods", {}) if m not in methods]
+    if missing:
+        differs.append(f"it did not run {', '.join(missing)}")
+    return text + (" **It is not this report's science:** " + "; ".join(differs) + ". Read its tables as that "
+                   "commit's findings, not as this report's." if differs else "")
 
 
 def _r5(study: dict) -> str:
@@ -91,8 +122,8 @@ def _r5(study: dict) -> str:
                    "first fix (a floor that stopped it reading a feature constant in D) the same split was "
                    f"{before['split'][0]:.2f} against {before['split'][1]:.2f}, and "
                    f"{before['r5'][0]:.2f}–{before['r5'][1]:.2f} in the R5 conditions; the main effects above give "
-                   "DAgger's progress by factor with intervals today; what remains of the gap is not diagnosed. Label degradation under shared control was "
-                   "ruled out separately (the same script's default mode).")
+                   "DAgger's progress by factor at the study's own commit; what remains of the gap is not diagnosed. "
+                   "Label degradation under shared control was ruled out separately (the same script's default mode).")
 
 
 FULL_COMMAND = ("python -m pipeline.study spec=conf/study/full.yaml engine=ray engine.address=HEAD:6379 "

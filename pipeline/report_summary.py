@@ -43,8 +43,9 @@ def paper_line(claim: str, paper: Mapping) -> str:
             "departures in its 5,000 test samples (Table II)")
 
 
-def measured_line(claim: str, numbers: Mapping) -> str:
-    """The figures a claim's verdict rests on, mean [95 % interval over seeds]."""
+def measured_line(claim: str, numbers: Mapping, entry: Mapping | None = None) -> str:
+    """The figures a claim's verdict rests on, mean [95 % interval over seeds] (``entry``: the claim, for R3's
+    signed log2 and direction)."""
     if claim == "R1":
         return (f"collisions /m HG-DAgger − DAgger {_diff(numbers, 'collision_rate', 'hgdagger-dagger')}, "
                 f"− BC {_diff(numbers, 'collision_rate', 'hgdagger-bc')}")
@@ -52,8 +53,11 @@ def measured_line(claim: str, numbers: Mapping) -> str:
         return (f"P̂′ − P̂: collisions /m {_diff(numbers, 'collision_rate', 'outside-inside')}, departures /m "
                 f"{_diff(numbers, 'departure_rate', 'outside-inside')}")
     if claim == "R3":
+        signed = (entry or {}).get("signed_log2")
+        where = {"below": ", τ below the optimum", "above": ", τ above the optimum"}.get((entry or {}).get("direction"), "")
         return (f"τ {interval(numbers.get('tau'))}, optimum {interval(numbers.get('optimum'))}, "
-                f"abs log2(τ/optimum) {interval(numbers.get('abs_log2_ratio'))}")
+                + (f"log2(τ/optimum) {interval(signed)}{where}, " if signed else "")
+                + f"abs log2(τ/optimum) {interval(numbers.get('abs_log2_ratio'))}")
     if claim == "R4":
         return ", ".join(f"{display_name(m)} {interval(numbers.get(m))}" for m in ("hgdagger", "dagger", "bc"))
     return "collisions + departures per seed: " + ", ".join(
@@ -80,21 +84,45 @@ def best_sentence(results: Mapping) -> str:
         parts.append(f"{what}: {lead} ({fmt(means[ranked[0]])}){tail}")
     if not parts:
         return ""
-    starts = _get(next(iter(methods.values()), {}), "final", "collision_rate", "starts")
-    on = f"{starts} test starts per seed" if starts else "the test drives"
+    starts = {_get(d, "final", key, "starts") for d in methods.values()
+              for key in ("collision_rate", "departure_rate", "bhattacharyya")} - {None}
+    on = f"{starts.pop()} test starts per seed" if len(starts) == 1 else "the test drives"
     return (f"**Lowest mean on the final novices' drives ({on}, mean over {len(results.get('seeds', []))} seeds)** — "
             + "; ".join(parts) + ". Whether a difference is decided is the verdict's, in the table above.")
 
 
-def first_screen(results: Mapping, paper: Mapping, curves_figure: str | None) -> list[str]:
+ASSUMPTION = (
+    "**The assumption beside these verdicts.** One simulated person labels under every method, and the `human` "
+    "preset's over-correction applies only where that person labels without driving — under DAgger's shared "
+    "control. That is the paper's hypothesis, modelled, not measured: it favours HG-DAgger over DAgger in R1, R4 "
+    "and final by assumption.")
+
+
+def ideal_column(ideal: Mapping | None) -> tuple[str | None, str]:
+    """(the column's header or None, the sentence) for the verdicts under the `ideal` expert: the study's
+    `main-ideal` condition, which differs from the main job only in the expert."""
+    if not ideal or not isinstance(ideal.get("claims"), Mapping):
+        return None, ("The same verdicts under the `ideal` expert (no over-correction) would come from the condition "
+                      "study's `main-ideal` condition; the committed study does not carry it yet, so they are not "
+                      "shown here.")
+    commit = str(ideal.get("git_commit") or "unknown")[:7]
+    return "verdict, `ideal` expert", (f"The last column gives each verdict under the `ideal` expert (no "
+                                       f"over-correction): the condition study's `main-ideal` condition, at commit "
+                                       f"{commit}, which differs from the main job only in the expert.")
+
+
+def first_screen(results: Mapping, paper: Mapping, curves_figure: str | None, ideal: Mapping | None = None) -> list[str]:
     """The table of claims, the best-method sentence and the learning-curve figure (a run without the
-    paper's three methods has no verdicts, and says why instead of the table)."""
+    paper's three methods has no verdicts, and says why instead of the table); ``ideal``: the study's
+    `main-ideal` condition, whose verdicts stand beside the main job's."""
     claims = results.get("claims", {})
     if claims and all("statement" in c for c in claims.values()):
-        rows = [[f"**{k}**", paper_line(k, paper), measured_line(k, c.get("numbers") or {}), f"**{verdict_word(c)}**"]
+        header, sentence = ideal_column(ideal)
+        rows = [[f"**{k}**", paper_line(k, paper), measured_line(k, c.get("numbers") or {}, c), f"**{verdict_word(c)}**",
+                 *([verdict_word((ideal or {})["claims"].get(k, {}))] if header else [])]
                 for k, c in claims.items()]
         lines = [table(["claim", "what the paper reported", "what we measured (mean [95 % interval over seeds])",
-                        "verdict"], rows), ""]
+                        "verdict", *([header] if header else [])], rows), "", f"{ASSUMPTION} {sentence}", ""]
     else:
         lines = ["**No verdicts:** " + " ".join(sorted({str(c.get("sentence", "")) for c in claims.values()})), ""]
     lines += [best_sentence(results), ""]

@@ -5,8 +5,9 @@ results.json (the contract outside checks rely on):
   methods.<m>.final.<metric>          {"mean", "ci": [lo, hi] | null, "per_seed": [...], "n", "starts",
                                       "ci_starts"}: the final novice from eval.final_starts test starts per
                                       seed (hgd.evaluation.episodes.start_episodes; the Bhattacharyya
-                                      distances: the paper drive's); starts: test starts per seed;
-                                      ci_starts (counts, metres, rates, progress): the two-level bootstrap
+                                      distances too, against the references' drives from the same starts);
+                                      starts: test starts per seed; ci_starts (counts, metres, rates,
+                                      progress, the distances): the two-level bootstrap
   methods.<m>.paper_drive.<metric>    the same keys for the paper's drive (final_episodes: eval.final_layouts
                                       layouts, totals over the first eval.final_samples samples), the
                                       row to set beside the paper's Table II
@@ -15,25 +16,29 @@ results.json (the contract outside checks rely on):
   methods.<m>.training.<metric>       data-gathering rollouts: labels, expert share, takeovers, ...;
                                       label_error_rad: mean |steering label - the ideal expert's| over the
                                       labelled steps; takeovers_by_cause.<cause>: takeovers each cause made
-                                      (hgd.algorithms.gates.CAUSES, those of the method's gate), each a summary
+                                      (hgd.algorithms.gates.CAUSES, those of the method's gate), each a summary;
+                                      critic_drives.<metric>: a critic's own novice-only drives (ThriftyDAgger)
   methods.<m>.fallback                the final novice under the test-time fallback (stage fallback):
                                       tau_multiple, hold_s, <brake|expert>.at_multiple.<metric> and
                                       .curve (per tau multiple), over seeds
   reference.<human|ideal>.<metric>    the simulated human's and the ideal expert's own test drives
   risk                                per seed: tau, safety inside/outside P-hat, classification optimum
   safety.<inside|outside|ratios>.<k>  over seeds, as final
-  claims.<R1|R2|R3|R4|final>          verdict (holds/fails/equivalent/undecided), holds (true/false/null:
-                                      null when equivalent or undecided), seeds_needed (undecided only; null:
-                                      unknown, or beyond the cap with seeds_needed_more_than), statement,
-                                      numbers (each paired comparison with its verdict, diff, ci90, margin,
-                                      p_improvement {mean, ci} and seeds_needed when undecided), sentence
+  claims.<R1|R2|R3|R4|final>          verdict (holds/fails/undecided, by hgd.evaluation.verdicts.CLAIM_RULE), holds
+                                      (true/false/null), measurable, seeds_needed and decision_likely (undecided
+                                      only; 80 % power; null: unknown, or beyond the cap with seeds_needed_more_than),
+                                      statement, numbers (each paired comparison with side, strict, its measured
+                                      verdict, outcome, measurable, no_event_share, diff, ci90, margin, margin_rule,
+                                      p_improvement {mean, ci}), sentence; R3 also signed_log2 {mean, ci, per_seed},
+                                      direction (below / above / either) and share_below/above/within_factor_2
   world.expert_outside_p              {"mean", "ci", "per_seed", "n"}: the share of the expert's D_BC steps outside
                                       the permitted set P fitted to it (stage permitted), per training seed
   world.permitted                     P's limits per seed (max_heading, edge_margin, lateral_margin, ttc, each as
                                       over seeds), the expert's heading envelope, the limits fitted and the rule
   world.start_set                     the numbers of S the starts were drawn from: y_range (m, and where it
                                       came from), heading_deg, speed [min, max], obstacle_distance (m)
-  equivalence                         {rule, margins}: the equivalence margins δ the claims used (eval.equivalence_*)
+  equivalence                         {rule, relative, parts}: the margin rule, the relative margins (eval.equivalence_*)
+                                      and per claim and comparison the δ it used (relative, reference group, its mean)
   intervals                           {ci, ci_starts, bootstrap}: what each interval covers, in words
 Intervals: hgd.evaluation.stats -- ci: 95 % Student-t over training seeds with the test starts held
 fixed (clipped at 0 for non-negative quantities, null with fewer than two seeds); ci_starts: the
@@ -46,25 +51,39 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
+
 from omegaconf import DictConfig
 
 from hgd.algorithms.methods import ALL_METHODS, PAPER_METHODS
-from hgd.evaluation.claims import CLAIMS, claims
+from hgd.errors import DataError
+from hgd.evaluation.claims import CLAIMS, claims, margins_used
 from hgd.evaluation.config import equivalence_margins
+from hgd.evaluation.bhattacharyya import distance_from_counts
 from hgd.evaluation.stats import (
     BOOTSTRAP_RESAMPLES,
     BOOTSTRAP_SEED,
     nested_bootstrap,
     ratio_summary,
     seed_summary,
+    two_level_bootstrap,
 )
 from hgd.evaluation.starts import y_range
-from hgd.evaluation.verdicts import EQUIVALENCE_RULE
+from hgd.evaluation.margins import MARGIN_RULE
 from hgd.experts.gate import UNFITTED
 from hgd.experts.permitted import RULE as PERMITTED_RULE
 from pipeline.base import config as C
 from pipeline.base.layout import Layout
-from pipeline.json_readers import BY_CAUSE, read_compare, read_curve, read_fallback, read_final, read_training
+from pipeline.json_readers import (
+    BY_CAUSE,
+    CRITIC_DRIVES,
+    read_compare,
+    read_curve,
+    read_fallback,
+    read_final,
+    read_steering,
+    read_training,
+)
 from pipeline.base.readers import MissingArtifact, read_json, read_permitted
 from pipeline.stages import made_by
 
@@ -78,7 +97,8 @@ FROM_STARTS = {"collisions": ("collisions", None, 0.0), "departures": ("departur
                "collision_rate": ("collisions", "metres", 0.0), "departure_rate": ("departures", "metres", 0.0),
                "stall_rate": ("stalls", "metres", 1.0), "progress": ("covered", "nominal", 0.0),
                "lane_line_share": ("lane_line", "samples", 0.0)}
-BHATTACHARYYA = ("bhattacharyya", "bhattacharyya_ideal")  # compare.json's, on the paper drive
+BHATTACHARYYA = ("bhattacharyya", "bhattacharyya_ideal")  # compare.json's, on the test starts (paper_*: the paper drive)
+REFERENCE_OF = {"bhattacharyya": "expert", "bhattacharyya_ideal": "ideal"}  # steering.json's reference of each
 INTERVALS = {
     "ci": "95 % Student-t interval of the mean over training seeds, each seed's value on its fixed test "
           "starts (the starts held fixed: it leaves out the error of drawing them)",
@@ -104,43 +124,61 @@ def over_seeds(rows: list[dict], keys: list[str] | None = None) -> dict[str, dic
 
 
 def _bhattacharyya(compare: dict, method: str) -> dict[str, float | None]:
-    """compare.json's distances of `method`: {"bhattacharyya": vs the simulated human, "bhattacharyya_ideal"}."""
+    """compare.json's distances of `method`: on the test starts ("bhattacharyya": vs the simulated human,
+    "bhattacharyya_ideal") and on the paper drive ("paper_bhattacharyya", "paper_bhattacharyya_ideal")."""
     entry = compare.get(method)
-    if isinstance(entry, dict):
-        return {k: _value(entry.get(k)) for k in ("bhattacharyya", "bhattacharyya_ideal")}
-    return {"bhattacharyya": _value(entry), "bhattacharyya_ideal": None}
+    keys = (*BHATTACHARYYA, *(f"paper_{k}" for k in BHATTACHARYYA))
+    return {k: _value(entry.get(k)) for k in keys} if isinstance(entry, dict) else dict.fromkeys(keys)
 
 
-def final_summaries(finals: list[dict], paper_starts: int) -> dict[str, dict]:
-    """over_seeds of the final novices' per-seed summaries (final.json with the Bhattacharyya
-    distances), each with ``starts`` (test starts per seed: the fewest of any seed; the paper drive's
-    eval.final_layouts for the Bhattacharyya distances) and, where per-start values make it,
-    ``ci_starts`` (stats.nested_bootstrap over seeds and starts)."""
-    out = over_seeds(finals)
+def bhattacharyya_bootstrap(novice: list[list[list[int]]], reference: list[list[list[int]]]) -> list[float] | None:
+    """The two-level bootstrap interval of the mean over seeds of the Bhattacharyya distance between the
+    novice's and the reference's steering histograms pooled over the resampled starts (the same starts for
+    both: the drives are matched start by start); ``novice[s][j]``: seed s's start j's counts."""
+    p = [np.asarray(h, dtype=np.float64) for h in novice]
+    q = [np.asarray(h, dtype=np.float64) for h in reference]
+    if [a.shape for a in p] != [b.shape for b in q]:
+        raise DataError("steering_counts: the novice's and the reference's per-start histograms do not match")
+    return two_level_bootstrap([a.shape[0] for a in p],
+                               lambda s, starts: distance_from_counts(p[s][starts].sum(axis=1), q[s][starts].sum(axis=1)))
+
+
+def final_summaries(finals: list[dict], references: list[dict] | None = None) -> dict[str, dict]:
+    """over_seeds of the final novices' per-seed summaries (final.json with the Bhattacharyya distances on the
+    same test starts), each with ``starts`` (test starts per seed: the fewest of any seed) and, where
+    per-start values make it, ``ci_starts`` (stats.nested_bootstrap over seeds and starts; the distances:
+    bhattacharyya_bootstrap against ``references``, each seed's steering.json)."""
+    out = over_seeds([{k: v for k, v in f.items() if not k.startswith("paper_")} for f in finals])
     per = [f.get("per_start") for f in finals]
     counts = [len(p.get("metres", [])) for p in per if isinstance(p, dict)]
     starts = min(counts) if len(counts) == len(finals) else None
+    hists = [f.get("steering_counts") for f in finals]
     for key, entry in out.items():
-        entry["starts"] = paper_starts if key in BHATTACHARYYA else starts
+        entry["starts"] = starts
         if key in FROM_STARTS and starts is not None:
             num, den, floor = FROM_STARTS[key]
             entry["ci_starts"] = nested_bootstrap([p[num] for p in per], None if den is None else [p[den] for p in per],
                                                   floor=floor)
+        elif key in BHATTACHARYYA and references is not None and all(h is not None for h in hists):
+            entry["ci_starts"] = bhattacharyya_bootstrap(hists, [r[REFERENCE_OF[key]] for r in references])
     return out
 
 
 def paper_summaries(finals: list[dict], paper_starts: int) -> dict[str, dict]:
-    """over_seeds of the paper drive's per-seed summaries (final.json's paper_drive, with the
-    Bhattacharyya distances, which are on it), each with ``starts``: eval.final_layouts."""
-    rows = [{**f["paper_drive"], **{k: f.get(k) for k in BHATTACHARYYA if k in f}} for f in finals]
+    """over_seeds of the paper drive's per-seed summaries (final.json's paper_drive, with the Bhattacharyya
+    distances on it, compare.json's paper_*), each with ``starts``: eval.final_layouts."""
+    rows = [{**f["paper_drive"], **{k: f.get(f"paper_{k}") for k in BHATTACHARYYA if f"paper_{k}" in f}} for f in finals]
     return {k: {**v, "starts": paper_starts} for k, v in over_seeds(rows).items()}
 
 
 def training_summaries(training: list[dict]) -> dict[str, Any]:
     """over_seeds of the training rollouts' figures (training.json), with takeovers_by_cause summarised
     per cause: {cause: {mean, ci, per_seed}}."""
-    flat = [{k: v for k, v in t.items() if k != BY_CAUSE} for t in training]
-    return {**over_seeds(flat), BY_CAUSE: over_seeds([t.get(BY_CAUSE) or {} for t in training])}
+    flat = [{k: v for k, v in t.items() if k not in (BY_CAUSE, CRITIC_DRIVES)} for t in training]
+    out = {**over_seeds(flat), BY_CAUSE: over_seeds([t.get(BY_CAUSE) or {} for t in training])}
+    if all(CRITIC_DRIVES in t for t in training):
+        out[CRITIC_DRIVES] = over_seeds([t[CRITIC_DRIVES] for t in training])
+    return out
 
 
 def mean_curve(curves: list[list[dict]]) -> list[dict]:
@@ -174,6 +212,8 @@ def gather(cfg: DictConfig, layout: Layout) -> dict[str, Any]:
     if not methods:
         raise MissingArtifact(f"no evaluation under {layout.root / 'eval'}: run the evaluate stages first")
     compares = [read_compare(v.compare, made_by("compare")) for v in views]
+    steering = [read_steering(v.reference_steering, made_by("compare")) if v.reference_steering.exists() else None
+                for v in views]
     out: dict[str, Any] = {"seeds": seeds, "methods": {}, "intervals": INTERVALS}
     paper_starts = int(C.evaluation(cfg).final_layouts)
     claim_input: dict[str, Any] = {"seeds": seeds, "methods": {}}
@@ -185,7 +225,7 @@ def gather(cfg: DictConfig, layout: Layout) -> dict[str, Any]:
             curves.append(read_curve(v.evaluation(m) / "curve.json", made_by("evaluation", m)))
             training.append(read_training(v.evaluation(m) / "training.json", made_by("evaluation", m)))
         out["methods"][m] = {
-            "final": final_summaries(finals, paper_starts),
+            "final": final_summaries(finals, None if None in steering else steering),
             **({"paper_drive": paper_summaries(finals, paper_starts)} if all("paper_drive" in f for f in finals) else {}),
             "learning_curves": curves,
             "learning_curve": mean_curve(curves),
@@ -207,10 +247,11 @@ def gather(cfg: DictConfig, layout: Layout) -> dict[str, Any]:
         out["tau"] = seed_summary([_value(r["tau"]) for r in risk], nonnegative=True, name="tau")
     out["world"] = world_summary(cfg, views)
     margins = equivalence_margins(C.evaluation(cfg))
-    out["equivalence"] = {"rule": EQUIVALENCE_RULE, "margins": margins}
+    out["equivalence"] = {"rule": MARGIN_RULE, "relative": margins}
     if set(PAPER_METHODS) <= set(methods) and all(r is not None for r in risk):
         claim_input["risk"] = risk
         out["claims"] = claims(claim_input, margins=margins)
+        out["equivalence"]["parts"] = margins_used(out["claims"])
     else:
         why = "a paper method was not evaluated" if not set(PAPER_METHODS) <= set(methods) else "a seed has no risk evaluation"
         out["claims"] = {k: {"verdict": "undecided", "holds": None, "seeds_needed": None,

@@ -4,8 +4,9 @@ With the final HG-DAgger novice and tau' = eval.tau_multiple * tau:
 - safety (paper Table I): rollouts from initialisations in P-hat n S and P-hat' n S;
 - risk maps (Fig. 7) at 3 tau', tau', tau'/3 around one ego pose;
 - classification against threshold (Fig. 8): pixelwise free vs occupied over
-  eval.classification_layouts random layouts, on eval.thresholds thresholds log-spaced over
-  [eval.threshold_min, eval.threshold_max] * tau'.
+  eval.classification_layouts random layouts, on thresholds log-spaced in absolute doubt over
+  [eval.threshold_min, eval.threshold_max], eval.thresholds_per_decade to a factor 10 (the same for every
+  seed: not placed around its tau).
 Maps sample headings the car can have (within the gate's max_heading, fitted by stage permitted) and
 leave the pixels no arc reaches unclassified (eval.map_headings, eval.map_unreached).
 
@@ -55,7 +56,7 @@ def run(ctx: StageContext) -> dict:
     (map_layout, pose), = map_poses(world, 1, ev.layout_seed + 3, ev)
     example = risk_map(novice, world, map_layout, pose, ev, max_heading=max_heading)
 
-    thresholds = threshold_grid(tau, ev.thresholds, ev.threshold_min, ev.threshold_max)
+    thresholds = threshold_grid(ev.threshold_min, ev.threshold_max, ev.thresholds_per_decade)
     with ctx.progress(ev.classification_layouts, "risk: classification maps", unit="map") as bar:
         sweep = classification_sweep(novice, world, ev.classification_layouts, ev.layout_seed + 4, thresholds, ev,
                                      progress=lambda k: bar.update(k - bar.n), tau=tau, max_heading=max_heading)

@@ -13,7 +13,7 @@ from hgd.evaluation.effects import (
     claim_counts,
     main_effects,
 )
-from hgd.evaluation.stats import VERDICTS, verdict_word
+from hgd.evaluation.stats import CLAIM_VERDICTS, verdict_word
 from pipeline.report_study import BEST_OTHER, designs_text, effect_cell
 
 PAPER = tuple(reversed(PAPER_METHODS))  # HG-DAgger first: it is compared with the best of the others
@@ -77,13 +77,13 @@ def render_effects(fx: dict) -> list[str]:
              "| quantity | " + " | ".join(f"{f}: {hi} − {lo}" for f, (lo, hi) in factors.items()) + " |",
              "|---|" + "---|" * len(factors)]
     lines += [f"| {q} | " + " | ".join(effect_cell(per[f]) for f in factors) + " |" for q, per in fx["quantities"].items()]
-    lines += ["", "## Claims by factor level", "", "Conditions where the claim holds / fails / is equivalent / is "
+    lines += ["", "## Claims by factor level", "", "Conditions where the claim holds / fails / is "
               "undecided.", "",
               "| factor = level | " + " | ".join(CLAIMS) + " |", "|---|" + "---|" * len(CLAIMS)]
     for f, per_level in fx["claims"].items():
         for lv, counts in per_level.items():
             lines.append(f"| {f} = {lv} | " + " | ".join(
-                "/".join(str(counts[k].get(w, 0)) for w in VERDICTS) for k in CLAIMS) + " |")
+                "/".join(str(counts[k].get(w, 0)) for w in CLAIM_VERDICTS) for k in CLAIMS) + " |")
     return lines + [""]
 
 

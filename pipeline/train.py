@@ -1,6 +1,8 @@
 """Stage `train`: N_{i+1} <- ensemble fit on D after epoch i (python -m pipeline.train method=M epoch=I).
 
-epoch=0 trains N_1 on D_BC (shared by every method; method is then ignored).
+epoch=0 trains N_1 on D_BC (shared by every method; method is then ignored). Beside each novice, fit.json
+says how its fit went: epochs run, the cap, whether every member stopped early (before the cap), each
+member's best epoch and the mean best validation MSE.
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ import dataclasses
 from hgd.errors import ConfigError
 from hgd.protocol import train_novice, training_seed
 from pipeline.base import config as C
-from pipeline.base.atomic import write_bytes
+from pipeline.base.atomic import write_bytes, write_json
 from pipeline.base.common import StageContext, run_stage
 
 
@@ -25,13 +27,11 @@ def run(ctx: StageContext, epoch: int, method: str | None = None) -> dict:
             bar.update(done - bar.n)
             bar.set_postfix(val_mse=f"{val_loss:.4f}", refresh=False)
         novice, report = train_novice(dataset, config, progress=progress, world=C.world(ctx.cfg))
-    path = ctx.layout.novice(owner, epoch)
-    write_bytes(path, novice.to_bytes())
-    return {
-        "labels": dataset.n_labels,
-        "epochs_run": report.epochs_run,
-        "val_mse": sum(report.best_val_loss) / len(report.best_val_loss),
-    }
+    fit = {"epochs_run": report.epochs_run, "max_epochs": config.max_epochs, "stopped_early": report.stopped_early,
+           "best_epoch": list(report.best_epoch), "val_mse": sum(report.best_val_loss) / len(report.best_val_loss)}
+    write_json(ctx.layout.fit_report(owner, epoch), fit)
+    write_bytes(ctx.layout.novice(owner, epoch), novice.to_bytes())
+    return {"labels": dataset.n_labels, **{k: fit[k] for k in ("epochs_run", "stopped_early", "val_mse")}}
 
 
 if __name__ == "__main__":

@@ -30,6 +30,8 @@ drives by the scripted or simulated expert (three times faster).
 
 from __future__ import annotations
 
+import pipeline  # noqa: F401, I001 -- first: pins the CPU code paths before numpy and torch load (pipeline.base.cpu)
+
 import dataclasses
 import sqlite3
 from collections.abc import Callable

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
 import pytest
 
 from hgd.errors import DataError
@@ -16,6 +17,7 @@ from hgd.evaluation.claims import (
     summary_text,
 )
 from hgd.evaluation.stats import paired_verdict, ratio_summary, seed_summary
+from hgd.evaluation.verdicts import SEEDS_CAP, seeds_needed
 
 T975_DF1 = 12.706204736174707  # scipy.stats.t.ppf(0.975, 1)
 T975_DF2 = 4.302652729911275  # scipy.stats.t.ppf(0.975, 2)
@@ -235,7 +237,7 @@ def test_r3_optimum_on_grid_edge_is_undecided():
     assert "edge" in r3["sentence"] and "seed(s) 3" in r3["sentence"]
 
 
-def test_all_perfect_methods_r1_holds_r4_fails():
+def test_all_perfect_methods_r1_not_measurable_r4_fails():
     res = _results("hold")
     for m in res["methods"].values():
         for curve in m["curve"]:
@@ -243,7 +245,9 @@ def test_all_perfect_methods_r1_holds_r4_fails():
                 p["collision_rate"] = p["departure_rate"] = 0.0
         m["bhattacharyya"] = [0.1] * 5
     out = claims(res)
-    assert out["R1"]["holds"] is True  # all equal at zero: "at or below"
+    # no method has an event in any seed: no curve comparison can discriminate, so R1 is not measurable here
+    assert out["R1"]["verdict"] == "undecided" and out["R1"]["measurable"] is False
+    assert "not measurable here" in out["R1"]["sentence"] and "unknown number" not in out["R1"]["sentence"]
     assert out["R4"]["holds"] is False  # equal distances contradict a strict "<"
 
 
@@ -349,3 +353,39 @@ def test_nested_bootstrap_is_wider_than_the_seed_interval_when_starts_vary():
     fixed = [[sum(s)] for s in per_start]  # one "start" per seed: only the seeds resampled
     flo, fhi = nested_bootstrap(fixed)
     assert lo <= flo and fhi <= hi and (hi - lo) > (fhi - flo)
+
+
+def test_r3_gives_its_direction_and_a_power_based_seeds_needed():
+    res = _results("hold")
+    # log2(tau / optimum) per seed: -1.5, -1.2, -0.8, -1.0, 0.5 (tau below the optimum in 4 of 5, within 2x in 3)
+    for r, x in zip(res["risk"], (-1.5, -1.2, -0.8, -1.0, 0.5)):
+        r["tau"], r["classification"]["best_threshold_balanced_accuracy"] = 2.0 ** x, 1.0
+        r["classification"]["on_edge"] = False
+    r3 = claims(res)["R3"]
+    assert r3["signed_log2"]["per_seed"] == pytest.approx([-1.5, -1.2, -0.8, -1.0, 0.5])
+    assert r3["signed_log2"]["mean"] == pytest.approx(-0.8)
+    assert r3["share_below"] == 0.8 and r3["share_above"] == 0.2 and r3["share_within_factor_2"] == 0.6
+    # mean -0.8, s = 0.7906: the 95 % interval [-1.78, 0.18] straddles 0, so the direction is not decided
+    assert r3["direction"] == "either"
+    # |log2|: 1.5, 1.2, 0.8, 1.0, 0.5 -- mean 1.0: no effect against the bound 1, no number of seeds decides
+    assert r3["verdict"] == "undecided" and r3["seeds_needed"] is None and r3["seeds_needed_more_than"] == SEEDS_CAP
+    assert "below in 4, above in 1 and within a factor 2 in 3 of 5 seeds" in r3["sentence"]
+    # all well below: tau 1/8 of the optimum -- direction below, and more than a factor 2 away
+    for r, x in zip(res["risk"], (-3.0, -3.1, -2.9, -3.0, -3.2)):
+        r["tau"] = 2.0 ** x
+    below = claims(res)["R3"]
+    assert below["direction"] == "below" and below["verdict"] == "fails"
+
+
+def test_r3_seeds_needed_at_80_percent_power_by_hand():
+    # |log2| per seed 1.3 +- 0.5 (values 0.8, 1.8, 1.3, 0.8, 1.8): mean 1.3, s = 0.5: effect (1.3 - 1) / 0.5 = 0.6;
+    # the one-sample t-test at alpha 0.05 reaches 80 % power at n = 24 (0.6 is between the textbook's 0.5: 34
+    # and 0.7: 19); most likely R3 fails (tau more than a factor 2 off)
+    res = _results("hold")
+    for r, x in zip(res["risk"], (0.8, 1.8, 1.3, 0.8, 1.8)):
+        r["tau"], r["classification"]["best_threshold_balanced_accuracy"] = 2.0 ** x, 1.0
+        r["classification"]["on_edge"] = False
+    r3 = claims(res)["R3"]
+    assert r3["verdict"] == "undecided"
+    assert r3["seeds_needed"] == seeds_needed(0.3, float(np.std([0.8, 1.8, 1.3, 0.8, 1.8], ddof=1)))[0] == 24
+    assert r3["decision_likely"] == "fails"

@@ -565,9 +565,9 @@ def test_pixels_the_fan_does_not_reach_are_masked_and_not_classified():
     masked = int((~m.classified).sum())
     assert 0 < masked < m.doubt.size // 2
     # a sweep over that one map classifies only the reached pixels
-    sweep = classification_sweep(FakeNovice(), WORLD, 1, 9, threshold_grid(0.5, 5), SMALL_MAP)
+    sweep = classification_sweep(FakeNovice(), WORLD, 1, 9, np.geomspace(0.005, 500, 5), SMALL_MAP)
     assert sweep["pixels"] + sweep["masked_pixels"] == 18 * 50 and sweep["masked_pixels"] > 0
-    nearest = classification_sweep(FakeNovice(), WORLD, 1, 9, threshold_grid(0.5, 5),
+    nearest = classification_sweep(FakeNovice(), WORLD, 1, 9, np.geomspace(0.005, 500, 5),
                                    dataclasses.replace(SMALL_MAP, map_unreached="nearest"))
     assert nearest["pixels"] == 18 * 50 and nearest["masked_pixels"] == 0
 
@@ -607,7 +607,7 @@ def test_fan_is_symmetric_and_turns_at_most_a_quarter():
 
 
 def test_classification_sweep_keys_and_determinism():
-    thresholds = threshold_grid(0.5, 7)  # 0.005 ... 500
+    thresholds = np.geomspace(0.005, 500, 7)
     done: list[int] = []
     sweep = classification_sweep(FakeNovice(), WORLD, 3, 9, thresholds, SMALL_MAP, progress=done.append)
     assert done == [1, 2, 3]
@@ -625,16 +625,20 @@ def test_classification_sweep_keys_and_determinism():
     assert all(at["at_tau"][name] == at[name][1] for name in SCORE_NAMES)
 
 
-def test_threshold_grid_spans_tau_over_100_to_1000_tau():
-    grid = threshold_grid(0.3, 6)
-    np.testing.assert_allclose(grid, [0.003, 0.03, 0.3, 3.0, 30.0, 300.0], rtol=1e-12)
-    assert grid[0] == pytest.approx(0.3 / 100, rel=1e-15) and grid[-1] == pytest.approx(1000 * 0.3, rel=1e-15)
-    assert np.all(np.diff(np.log(grid)) > 0)
-    np.testing.assert_allclose(threshold_grid(0.3, 5, 1 / 30, 30), [0.01, 0.0547722557505, 0.3, 1.643167672515, 9.0])
+def test_threshold_grid_is_absolute_with_a_fixed_number_per_decade():
+    grid = threshold_grid(1e-3, 10.0, 2)  # four decades, two steps each: 1e-3, 3.16e-3, 1e-2, ..., 10
+    np.testing.assert_allclose(grid, 10.0 ** np.arange(-3, 1.01, 0.5), rtol=1e-12)
+    assert len(threshold_grid(1e-6, 10.0, 100)) == 701  # the defaults: 100 a decade over seven decades
+    # the same grid whatever tau: two taus' ratios to one optimum are not quantised alike
+    ev = EvalConfig()
+    assert np.array_equal(threshold_grid(ev.threshold_min, ev.threshold_max, ev.thresholds_per_decade), threshold_grid(
+        1e-6, 10.0, 100))
     with pytest.raises(ConfigError):
-        threshold_grid(0.0, 5)
+        threshold_grid(0.0, 5.0, 10)
     with pytest.raises(ConfigError):
-        threshold_grid(0.3, 5, 10.0, 1.0)
+        threshold_grid(10.0, 1.0, 10)
+    with pytest.raises(ConfigError, match="thresholds_per_decade"):
+        EvalConfig(thresholds_per_decade=10_000, threshold_min=1e-300, threshold_max=1e6)  # 306 decades: 3 million
 
 
 def test_an_optimum_on_the_grids_edge_is_flagged():
@@ -644,7 +648,7 @@ def test_an_optimum_on_the_grids_edge_is_flagged():
     assert flat["on_edge"] and all(o["at_edge"] for o in flat["optima"].values())
     assert len(flat["warnings"]) == 3 and "edge" in flat["warnings"][0]
     # around |y| = 3 (the road's edge) the occupied pixels off the road are told apart: an interior optimum
-    inner = classification_sweep(FakeNovice(), WORLD, 2, 9, threshold_grid(3.0, 21), SMALL_MAP)
+    inner = classification_sweep(FakeNovice(), WORLD, 2, 9, np.geomspace(0.03, 3000, 21), SMALL_MAP)
     assert not inner["optima"]["balanced_accuracy"]["at_edge"]
     assert 0.3 < inner["best_threshold_balanced_accuracy"] < 30
 
@@ -717,7 +721,7 @@ def test_figures_have_the_expected_axes():
     assert legend[:2] == ["ego car", "obstacle"] and any(t.startswith("P̂:") for t in legend)
     assert any(t.startswith("P̂′:") for t in legend) and any("unreached" in t for t in legend)
 
-    sweep = classification_sweep(FakeNovice(), WORLD, 2, 0, threshold_grid(1.0, 6), SMALL_MAP)
+    sweep = classification_sweep(FakeNovice(), WORLD, 2, 0, np.geomspace(0.01, 1000, 6), SMALL_MAP)
     fig = plots.classification_figure(sweep, 1.0)
     assert isinstance(rendered(fig), Figure) and len(fig.axes) == 1
     assert len(fig.axes[0].get_lines()) >= len(SCORE_NAMES) + 1 + 3  # and a star per optimised score

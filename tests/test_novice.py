@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -14,10 +16,11 @@ from hgd.errors import CheckpointError, ConfigError, DataError
 from hgd.novice import CHECKPOINT_FORMAT, Ensemble, EnsembleConfig, TrainingReport
 from hgd.novice.checkpoint import _digest
 from hgd.novice.config import STD_FLOOR, input_scale
+from hgd.novice.selection import choose_setting, loss_ratios
 
 OBS_DIM, ACT_DIM = 7, 2
-# Small and quick, but enough epochs to fit the synthetic target well.
-FAST = EnsembleConfig(members=5, hidden=(32, 32), max_epochs=40, batch_size=256, seed=3)
+# Small and quick, but enough epochs to fit the synthetic target well (its own learning rate, not the rule's).
+FAST = EnsembleConfig(members=5, hidden=(32, 32), max_epochs=40, batch_size=256, learning_rate=3e-3, seed=3)
 
 
 def target(obs: np.ndarray) -> np.ndarray:
@@ -572,3 +575,95 @@ def test_a_novice_whose_outputs_are_not_finite_is_refused_not_driven(tiny_seed_d
                 out = call(broken)
                 assert all(np.isfinite(v).all() for v in out), name
     assert isinstance(NonFiniteOutput(), DataError)
+
+
+# --------------------------------------------------------------------------
+# early stopping and the fitting rule's choice (issue 33)
+# --------------------------------------------------------------------------
+
+
+def test_early_stopping_keeps_the_weights_of_the_epoch_of_least_validation_loss():
+    """A bias-only net (inputs all 0) pulled towards a training target far away: Adam's steps are then lr
+    each, so the output after epoch t is 0.1 t, and validation rows labelled 0.52 are fitted best at
+    epoch 5 and worse at every epoch after it; patience 3 stops the fit at epoch 8, keeping epoch 5's weights."""
+    import torch
+
+    from hgd.novice.training import _early_stopped_fit
+
+    members, rows = 2, 64
+    layers = [(torch.zeros(members, 1, 1, requires_grad=True), torch.zeros(members, 1, 1, requires_grad=True))]
+    data = SimpleNamespace(x_train=torch.zeros(rows, 1), y_train=torch.full((rows, 1), 1000.0),
+                           x_val=torch.zeros(8, 1), y_val=torch.full((8, 1), 0.52))
+    config = EnsembleConfig(members=members, hidden=(), batch_size=rows, learning_rate=0.1, patience=3, max_epochs=50)
+    params = [p for layer in layers for p in layer]
+    snapshots: dict[int, list[torch.Tensor]] = {}
+
+    def snapshot(epoch: int, _val: float) -> None:
+        snapshots[epoch] = [p.detach().clone() for p in params]
+
+    member_rows = np.broadcast_to(np.arange(rows), (members, rows))
+    fit = _early_stopped_fit(layers, data, member_rows, np.random.default_rng(0), config, snapshot)
+    outputs = [float(snapshots[e][1][0, 0, 0]) for e in range(1, fit.epoch + 1)]
+    np.testing.assert_allclose(outputs, 0.1 * np.arange(1, 9), rtol=1e-3)  # the construction holds
+    assert fit.epoch == 8 and not fit.active.any()
+    assert fit.best_epoch.tolist() == [5, 5]
+    for kept, at_5, at_end in zip(fit.best_params, snapshots[5], snapshots[8]):
+        assert torch.equal(kept, at_5)
+    assert not torch.equal(fit.best_params[1], snapshots[8][1])
+    np.testing.assert_allclose(fit.best_val, (outputs[4] - 0.52) ** 2, rtol=1e-5)
+
+
+def test_ensemble_fit_returns_each_members_weights_of_its_best_epoch():
+    """On a tiny noisy dataset that the members overfit, the fit's kept weights of each member are those
+    a fit of the same seed stopped at that member's best epoch ends with (its epochs are the same)."""
+    rng = np.random.default_rng(12)
+    obs = rng.normal(size=(80, 3))
+    actions = obs[:, :1] + rng.normal(scale=1.0, size=(80, 1))
+    config = EnsembleConfig(members=2, hidden=(32,), batch_size=16, learning_rate=3e-2, patience=5, max_epochs=200)
+    ensemble, report = Ensemble.fit(obs, actions, config)
+    assert report.stopped_early and max(report.best_epoch) + config.patience == report.epochs_run
+    for m, best in enumerate(report.best_epoch):
+        short, short_report = Ensemble.fit(obs, actions, dataclasses.replace(config, max_epochs=best))
+        assert short_report.best_epoch[m] == best
+        for kept, at_best in zip((*ensemble.weights, *ensemble.biases), (*short.weights, *short.biases)):
+            np.testing.assert_array_equal(kept[m], at_best[m])
+
+
+GRID_LOSSES = {  # converged validation loss per dataset of three hand-made settings
+    "slow": {"D_BC": 1.00, "dagger": 2.00, "hgdagger": 3.00},
+    "middle": {"D_BC": 1.01, "dagger": 2.03, "hgdagger": 3.05},
+    "fast": {"D_BC": 1.10, "dagger": 2.00, "hgdagger": 3.00},
+}
+
+
+def test_the_rule_takes_the_cheapest_setting_within_2_percent_everywhere():
+    costs = {"slow": 30.0, "middle": 20.0, "fast": 10.0}  # fast is cheapest but 10 % off on D_BC
+    choice = choose_setting(GRID_LOSSES, costs)
+    assert (choice.setting, choice.branch, choice.within) == ("middle", "within", ("slow", "middle"))
+    assert choice.worst_ratio == pytest.approx(3.05 / 3.00) and choice.cost == 20.0
+    assert loss_ratios(GRID_LOSSES)["fast"]["D_BC"] == pytest.approx(1.10)
+    # a looser tolerance lets the cheapest in
+    assert choose_setting(GRID_LOSSES, costs, tolerance=0.10).setting == "fast"
+
+
+def test_where_no_setting_is_within_2_percent_everywhere_the_rule_takes_the_smallest_worst_ratio():
+    losses = {  # batch 4,096 fits HG-DAgger's D best but D_BC badly (issue 33's seed 3), none within 2 %
+        "lr 3e-2, batch 4096": {"D_BC": 0.0299, "hgdagger": 0.132},
+        "lr 1e-2, batch 512": {"D_BC": 0.0236, "hgdagger": 0.162},
+        "lr 1e-2, batch 2048": {"D_BC": 0.0250, "hgdagger": 0.140},
+    }
+    costs = {"lr 3e-2, batch 4096": 1.0, "lr 1e-2, batch 512": 2.0, "lr 1e-2, batch 2048": 3.0}
+    choice = choose_setting(losses, costs)
+    assert (choice.setting, choice.branch, choice.within) == ("lr 1e-2, batch 2048", "minimax", ())
+    assert choice.worst_ratio == pytest.approx(max(0.0250 / 0.0236, 0.140 / 0.132))
+
+
+def test_the_rule_refuses_a_grid_it_cannot_compare():
+    with pytest.raises(DataError, match="empty"):
+        choose_setting({}, {})
+    with pytest.raises(DataError, match="fitted on"):
+        choose_setting({"a": {"D_BC": 1.0}, "b": {"dagger": 1.0}}, {"a": 1.0, "b": 1.0})
+    with pytest.raises(DataError, match="positive and finite"):
+        choose_setting({"a": {"D_BC": float("nan")}}, {"a": 1.0})
+    with pytest.raises(DataError, match="costs"):
+        choose_setting({"a": {"D_BC": 1.0}}, {"b": 1.0})

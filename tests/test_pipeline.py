@@ -25,7 +25,8 @@ from pipeline.job import run_job
 from pipeline.base.layout import Layout
 from pipeline.params import dvc_text, params_document, write_params
 from pipeline.base.readers import MissingArtifact
-from pipeline.stages import dvc_document, job_stages, readme_table
+from pipeline.dag import dag_stages, dvc_files
+from pipeline.stages import job_stages, readme_table
 from pipeline.track import track
 from pipeline.tracking import Tracker
 
@@ -149,7 +150,10 @@ def test_committed_params_yaml_and_dvc_yaml_are_the_composition_of_conf_and_the_
     committed = yaml.safe_load((ROOT / "params.yaml").read_text())
     cfg = C.compose()
     assert committed == params_document(cfg)
-    assert (ROOT / "dvc.yaml").read_text() == dvc_text(cfg), "dvc.yaml is stale: run python -m pipeline.params"
+    texts = dvc_text(cfg)  # every DVC file: the root dvc.yaml and each method's, and no other method's
+    assert sorted(texts) == sorted(_dvc_files(ROOT)), "a method's DVC file is missing or left: run python -m pipeline.params"
+    for rel, text in texts.items():
+        assert (ROOT / rel).read_text() == text, f"{rel} is stale: run python -m pipeline.params"
     assert committed["methods"]["dagger"]["schedule"]["kind"] == "exponential"
     assert "schedule" not in committed and "schedule" not in committed["methods"]["bc"]
     assert "chain" not in committed, "params.yaml holds parameters, not the DAG's plumbing"
@@ -165,7 +169,7 @@ def test_dvc_plots_draw_one_colour_per_method_from_the_local_template():
     methods' curve files) into a spec that colours by the method, taken from the file's name."""
     from dvc_render import VegaRenderer
 
-    plots = dvc_document(("bc", "hgdagger"), 2)["plots"]
+    plots = dvc_files(("bc", "hgdagger"), 2)[Path("dvc.yaml")]["plots"]
     points = [{"labels": 300, "collision_rate": 0.2, "rev": "workspace", "filename": "BC.json"},
               {"labels": 300, "collision_rate": 0.1, "rev": "workspace", "filename": "HG-DAgger.json"}]
     for plot in plots:
@@ -180,7 +184,7 @@ def test_dvc_plots_draw_one_colour_per_method_from_the_local_template():
 
 
 def test_the_dag_wires_each_epoch_to_the_one_before_and_names_stages_by_id():
-    stages = dvc_document(("bc", "dagger", "hgdagger", "thriftydagger"), 2)["stages"]
+    stages = dag_stages(("bc", "dagger", "hgdagger", "thriftydagger"), 2)
     # epoch 2 reads epoch 1's D and N_2, epoch 1 the shared D_BC and N_1 (the DVC end-to-end test runs one epoch)
     assert stages["rollout-dagger-2"]["deps"][-2:] == ["outputs/dagger/epoch_1/novices", "outputs/dagger/epoch_1/datasets"]
     assert stages["rollout-dagger-1"]["deps"][-2:] == ["outputs/seed/novices", "outputs/seed/datasets"]
@@ -241,24 +245,93 @@ def test_regenerating_dvc_yaml_drops_the_lock_entries_of_stages_it_no_longer_has
     quoted = "  'train@bc-1':\n    cmd: old\n"
     lock = tmp_path / "dvc.lock"
     lock.write_text("schema: '2.0'\nstages:\n" + stale + live + quoted)
+    # each method's lock is pruned to its own file's stages: an epoch fewer, a stage of another file
+    own = "  rollout-bc-1:\n    cmd: python -m pipeline.rollout method=bc epoch=1\n"
+    bc_lock = tmp_path / "pipeline" / "dags" / "bc" / "dvc.lock"
+    bc_lock.parent.mkdir(parents=True)
+    bc_lock.write_text("schema: '2.0'\nstages:\n" + stale + own + live)
+    gone = tmp_path / "pipeline" / "dags" / "faircoin"  # a method no longer configured: its files go
+    gone.mkdir()
+    for name in ("dvc.yaml", "dvc.lock"):
+        (gone / name).write_text("stages: {}\n")
     write_params(SMOKE, tmp_path / "params.yaml")  # two epochs: rollout-bc-3 is gone
     assert lock.read_text() == "schema: '2.0'\nstages:\n" + live  # the live entry byte for byte
+    assert bc_lock.read_text() == "schema: '2.0'\nstages:\n" + own
+    assert not gone.exists()
+    assert sorted(_dvc_files(tmp_path)) == [Path("dvc.yaml"), *(Path(f"pipeline/dags/{m}/dvc.yaml") for m in
+                                                               ("bc", "dagger", "hgdagger"))]
     write_params(SMOKE, tmp_path / "params.yaml")
     assert lock.read_text() == "schema: '2.0'\nstages:\n" + live
     (tmp_path / "elsewhere").mkdir()
     write_params(SMOKE, tmp_path / "elsewhere" / "params.yaml")  # no lock: none is made
-    assert not (tmp_path / "elsewhere" / "dvc.lock").exists()
-    committed = yaml.safe_load((ROOT / "dvc.lock").read_text())["stages"]
-    assert set(committed) == set(yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"])
+    assert not list((tmp_path / "elsewhere").rglob("dvc.lock"))
+    for rel in _dvc_files(ROOT):  # every committed lock holds its own file's stages, no other
+        if (ROOT / rel).with_name("dvc.lock").exists():
+            committed = yaml.safe_load((ROOT / rel).with_name("dvc.lock").read_text())["stages"]
+            assert set(committed) == set(yaml.safe_load((ROOT / rel).read_text())["stages"]), rel
+
+
+def test_each_method_has_its_own_dvc_file_and_a_stage_added_to_the_table_lands_in_it(monkeypatch):
+    from pipeline import stages as S
+
+    methods = ("bc", "dagger", "hgdagger", "thriftydagger")
+    files = dvc_files(methods, 2)
+    assert list(files) == [Path("dvc.yaml"), *(Path(f"pipeline/dags/{m}/dvc.yaml") for m in methods)]
+    assert list(files[Path("dvc.yaml")]["stages"]) == ["seed", "permitted", "train-0", "threshold", "risk", "compare",
+                                                      "report", "track"]
+    assert "plots" in files[Path("dvc.yaml")] and "plots" not in files[Path("pipeline/dags/bc/dvc.yaml")]
+    assert list(files[Path("pipeline/dags/bc/dvc.yaml")]["stages"]) == [
+        "rollout-bc-1", "aggregate-bc-1", "train-bc-1", "rollout-bc-2", "aggregate-bc-2", "train-bc-2", "evaluate-bc",
+        "fallback-bc"]
+    # a method's stages run in the repository root: their paths are as the root file's
+    body = files[Path("pipeline/dags/dagger/dvc.yaml")]["stages"]["rollout-dagger-2"]
+    assert body["wdir"] == "../../.." and {k: v for k, v in body.items() if k != "wdir"} == dag_stages(methods, 2)[
+        "rollout-dagger-2"]
+    # stages added to the table (named by existing modules: a stage's name is its module's)
+    extra = S.Stage("headline", "a per-method stage added to the table", over=S.Over.METHOD,
+                    reads=lambda lay, it: [lay.evaluation_dir(it.method)], writes=lambda lay, it: [lay.root / "audit" / it.method])
+    once = S.Stage("provenance", "a shared stage added to the table", reads=lambda lay, it: [lay.report_dir],
+                   writes=lambda lay, it: [lay.root / "summary"])
+    monkeypatch.setattr(S, "TABLE", (*S.TABLE, extra, once))
+    files = dvc_files(methods, 2)
+    for m in methods:
+        assert files[Path(f"pipeline/dags/{m}/dvc.yaml")]["stages"][f"headline-{m}"]["outs"][0] == f"outputs/audit/{m}"
+    root = files[Path("dvc.yaml")]["stages"]
+    assert "provenance" in root and not any(s.startswith("headline") for s in root)
+    assert S.made_by("evaluation", "dagger").endswith("under DVC: dvc repro pipeline/dags/dagger/dvc.yaml:evaluate-dagger)")
+
+
+def test_every_method_stage_feeds_the_root_files_so_dvc_repro_from_the_root_runs_it():
+    """`dvc repro` with no target reproduces the root dvc.yaml's stages and whatever they depend on: every
+    stage of a method's file must reach the report through the outs it writes."""
+    stages = dag_stages(ALL_METHODS, 2)
+    writer = {}
+    for name, body in stages.items():
+        for out in body["outs"]:
+            writer[out if isinstance(out, str) else next(iter(out))] = name
+    reached, todo = set(), list(dvc_files(ALL_METHODS, 2)[Path("dvc.yaml")]["stages"])
+    while todo:
+        name = todo.pop()
+        if name not in reached:
+            reached.add(name)
+            todo += [writer[d] for d in stages[name]["deps"] if d in writer]
+    assert reached == set(stages)
+
+
+def _dvc_files(root: Path) -> list[Path]:
+    """The DVC files of a checkout, relative to it: the root dvc.yaml and each method's."""
+    return [Path("dvc.yaml"), *(p.relative_to(root) for p in sorted((root / "pipeline" / "dags").glob("*/dvc.yaml")))]
 
 
 def test_a_stage_depends_on_its_module_the_modules_it_imports_pipeline_base_as_one_folder_and_hgd():
-    from pipeline.stages import code_deps
+    from pipeline.dag import code_deps
 
-    # rollout imports pipeline.person and, through pipeline/base/common.py, the stage table
-    assert code_deps("pipeline.rollout") == ["pipeline/rollout.py", "pipeline/base", "pipeline/person.py",
+    # rollout imports pipeline.person and, through pipeline/base/common.py, the stage table; the package's
+    # __init__ runs before any stage where it holds code
+    init = ["pipeline/__init__.py"] if (ROOT / "pipeline" / "__init__.py").stat().st_size else []
+    assert code_deps("pipeline.rollout") == ["pipeline/rollout.py", *init, "pipeline/base", "pipeline/person.py",
                                              "pipeline/stages.py", "hgd"]
-    assert code_deps("pipeline.aggregate") == ["pipeline/aggregate.py", "pipeline/base", "pipeline/stages.py", "hgd"]
+    assert code_deps("pipeline.aggregate") == ["pipeline/aggregate.py", *init, "pipeline/base", "pipeline/stages.py", "hgd"]
 
 
 def test_load_params_reads_overrides_and_refuses_typos(tmp_path):
@@ -313,13 +386,16 @@ def test_results_json_has_the_documented_schema(smoke_job):
         entry = final[key]
         assert set(entry) >= {"mean", "ci", "per_seed"} and len(entry["per_seed"]) == 2, key
         assert entry["ci"] is None or (entry["ci"][0] <= entry["mean"] <= entry["ci"][1] and entry["ci"][0] >= 0), key
-    # the test starts per seed (eval.final_starts: the smoke preset's 4; the Bhattacharyya distances: the
-    # paper drive's eval.final_layouts), and beside the interval over seeds the one over seeds and starts
+    # the test starts per seed (eval.final_starts: the smoke preset's 4, the Bhattacharyya distances' too), and
+    # beside the interval over seeds the one over seeds and starts
     for key, entry in final.items():
-        assert entry["starts"] == (cfg.eval.final_layouts if key.startswith("bhattacharyya") else cfg.eval.final_starts), key
-    for key in ("collision_rate", "departure_rate", "stall_rate", "metres", "progress", "collisions", "lane_line_share"):
+        assert entry["starts"] == cfg.eval.final_starts, key
+    for key in ("collision_rate", "departure_rate", "stall_rate", "metres", "progress", "collisions", "lane_line_share",
+                "bhattacharyya", "bhattacharyya_ideal"):
         lo, hi = final[key]["ci_starts"]
         assert 0 <= lo <= hi, key
+    assert "relative difference" in results["equivalence"]["rule"] and set(results["equivalence"]["relative"]) >= {
+        "collision_rate", "bhattacharyya"}
     # the world (issue 23): the expert's D_BC steps outside the P fitted to it, per seed; P's limits; S's numbers
     world = results["world"]
     assert set(world["expert_outside_p"]) >= {"mean", "ci", "per_seed"} and len(world["expert_outside_p"]["per_seed"]) == 2
@@ -331,6 +407,15 @@ def test_results_json_has_the_documented_schema(smoke_job):
     paper = results["methods"]["hgdagger"]["paper_drive"]
     for key in ("collision_rate", "departure_rate", "metres", "progress", "samples", "bhattacharyya"):
         assert set(paper[key]) >= {"mean", "ci", "per_seed", "starts"} and paper[key]["starts"] == cfg.eval.final_layouts
+    assert paper["bhattacharyya"]["per_seed"] != final["bhattacharyya"]["per_seed"]  # another drive, another distance
+    # how the fits went (issue 33): per seed, the share of the method's fits N_1..N_{K+1} that stopped before the
+    # cap, and their mean epochs, read back from each novice's fit.json
+    training = results["methods"]["hgdagger"]["training"]
+    fit = json.loads(Layout(root).for_seed(1).fit_report(None, 0).read_text())
+    assert set(fit) >= {"epochs_run", "max_epochs", "stopped_early", "best_epoch", "val_mse"}
+    for key in ("fits_stopped_early", "epochs_run"):
+        assert set(training[key]) >= {"mean", "ci", "per_seed"} and len(training[key]["per_seed"]) == 2, key
+    assert 0 <= training["fits_stopped_early"]["mean"] <= 1 and training["epochs_run"]["mean"] >= 1
     assert all(s <= cfg.eval.final_samples for s in paper["samples"]["per_seed"])
     seed_final = json.loads((Layout(root).for_seed(1).evaluation("hgdagger") / "final.json").read_text())
     assert len(seed_final["per_start"]["metres"]) == cfg.eval.final_starts
@@ -404,6 +489,9 @@ def test_a_stage_without_its_upstream_artifact_says_which_stage_to_run(tmp_path)
         aggregate.run(_ctx(tmp_path), method="bc", epoch=1)
     with pytest.raises(MissingArtifact, match="run the rollout"):
         threshold.run(_ctx(tmp_path))
+    # where it runs under DVC: a method's stage by its file's address
+    with pytest.raises(MissingArtifact, match=r"dvc repro pipeline/dags/dagger/dvc.yaml:train-dagger-1\)"):
+        rollout.run(_ctx(tmp_path), method="dagger", epoch=2)
 
 
 def test_truncated_or_foreign_json_and_npz_artifacts_are_refused_by_name(smoke_job, tmp_path):
@@ -494,7 +582,7 @@ def test_every_stage_depends_on_the_code_it_imports():
     """A code change reruns every stage whose output it can change: each stage's deps in dvc.yaml
     cover the hgd and pipeline files its command's module imports when it loads (each checked in
     a fresh interpreter; an import inside a function is not seen here)."""
-    stages = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
+    stages = {name: body for f in _dvc_files(ROOT) for name, body in yaml.safe_load((ROOT / f).read_text())["stages"].items()}
     probe = ("import importlib, sys; importlib.import_module(sys.argv[1])\n"
              "print('\\n'.join(m.__file__ for m in list(sys.modules.values()) if getattr(m, '__file__', None)))")
     checked = set()
@@ -540,13 +628,19 @@ def _repo_copy(dest: Path) -> Path:
         if src.is_file():
             (dest / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(src, dest / name)
-    (dest / "dvc.lock").unlink(missing_ok=True)
+    for lock in dest.rglob("dvc.lock"):  # the root one and each method's
+        lock.unlink()
     subprocess.run(["git", "init", "-q"], cwd=dest, check=True)
     return dest
 
 
 def _dvc(repo: Path, *args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "dvc", *args], cwd=repo, env=ENV, capture_output=True, text=True)
+
+
+def _ran(run: subprocess.CompletedProcess) -> set[str]:
+    """The ids of the stages a `dvc repro` ran (DVC names a method file's stage by its address: FILE:ID)."""
+    return {line.split("'")[1].rpartition(":")[2] for line in run.stdout.splitlines() if line.startswith("Running stage")}
 
 
 @pytest.mark.slow(seconds=150)  # the suite's longest test: it starts first (tests/conftest.py)
@@ -568,6 +662,21 @@ def test_dvc_repro_runs_the_smoke_protocol_and_reruns_only_what_changed(tmp_path
 
     second = _dvc(repo, "repro")
     assert second.returncode == 0 and "Running stage" not in second.stdout
+    # every DVC file's stages ran (`dvc repro` from the root), each method's recorded in its own lock
+    assert (repo / "pipeline" / "dags" / "thriftydagger" / "dvc.lock").exists()
+    assert "rollout-bc-1" not in (repo / "dvc.lock").read_text()
+
+    # one method's outputs gone: its stages rerun, and those downstream of them would (--force-downstream:
+    # where the outputs came out otherwise); the same outputs again, so the report is not rerun
+    bc = {"rollout-bc-1", "aggregate-bc-1", "train-bc-1", "evaluate-bc", "fallback-bc"}
+    report = (repo / "outputs" / "report" / "results.json").read_bytes()
+    for gone in ("bc", "eval/bc", "fallback/bc"):
+        shutil.rmtree(repo / "outputs" / gone)
+    dry = _dvc(repo, "repro", "--dry", "--force-downstream")
+    assert dry.returncode == 0 and _ran(dry) == bc | {"compare", "report", "track"}, dry.stdout[-3000:]
+    again = _dvc(repo, "repro")
+    assert again.returncode == 0 and _ran(again) == bc, again.stdout[-3000:] + again.stderr[-3000:]
+    assert (repo / "outputs" / "report" / "results.json").read_bytes() == report
 
     # a setting reruns the stages that read it and those after them, and nothing else: DAgger's
     # schedule and a robot-gated method's keys live under the method. Each edit alone is checked
@@ -580,7 +689,7 @@ def test_dvc_repro_runs_the_smoke_protocol_and_reruns_only_what_changed(tmp_path
         dry = _dvc(repo, "repro", "--dry", "--force-downstream")
         assert dry.returncode == 0, dry.stderr[-3000:]
         (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-        return {line.split("'")[1] for line in dry.stdout.splitlines() if line.startswith("Running stage")}
+        return _ran(dry)
 
     def schedule(p: dict) -> None:
         p["methods"]["dagger"]["schedule"]["initial"] = 0.5  # beta_1: epoch 1 changes
@@ -599,7 +708,7 @@ def test_dvc_repro_runs_the_smoke_protocol_and_reruns_only_what_changed(tmp_path
     (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     third = _dvc(repo, "repro")
     assert third.returncode == 0, third.stderr[-3000:]
-    ran = {line.split("'")[1] for line in third.stdout.splitlines() if line.startswith("Running stage")}
+    ran = _ran(third)
     assert ran == {f"{s}-{m}" for s in ("rollout", "aggregate", "train") for m in ("dagger-1", "thriftydagger-1")} | {
         f"{s}-{m}" for s in ("evaluate", "fallback") for m in ("dagger", "thriftydagger")} | after | {
         "critic-thriftydagger-1"}, ran
@@ -634,8 +743,8 @@ def test_the_main_command_fills_mlflow_in_a_fresh_clone_and_a_rerun_leaves_it(tm
         (repo / "outputs" / name).unlink()
     fresh = _dvc(repo, "repro")
     assert fresh.returncode == 0, fresh.stdout[-3000:] + fresh.stderr[-3000:]
-    ran = [line.split("'")[1] for line in fresh.stdout.splitlines() if line.startswith("Running stage")]
-    assert ran == ["track"], ran
+    ran = _ran(fresh)
+    assert ran == {"track"}, ran
     top, children = runs()
     assert len(top) == 1 and len(children[top[0]]) == 6
     before = db.read_bytes()
@@ -709,7 +818,7 @@ def test_a_method_added_to_the_registry_runs_through_a_smoke_job(tmp_path):
     run = subprocess.run([sys.executable, "-m", "pipeline.params", *SMOKE, "protocol.epochs=1",
                           "protocol.methods=[bc,dagger,hgdagger,faircoin]"], cwd=repo, env=ENV, capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
-    stages = yaml.safe_load((repo / "dvc.yaml").read_text())["stages"]
+    stages = yaml.safe_load((repo / "pipeline" / "dags" / "faircoin" / "dvc.yaml").read_text())["stages"]
     assert {"rollout-faircoin-1", "aggregate-faircoin-1", "train-faircoin-1", "evaluate-faircoin", "fallback-faircoin"} <= set(stages)
     job = ("from pipeline.base import config as C; from pipeline.job import run_job; from pathlib import Path; "
            "cfg = C.compose(['protocol=smoke', 'eval=smoke', 'tracking.enabled=false', 'protocol.epochs=1', "

@@ -142,10 +142,10 @@ def test_claim_counts_per_level_and_the_best_other_method():
 
     verdicts = [{"R1": True}, {"R1": False}, {"R1": None}, {"R1": True}]
     counts = claim_counts(HALF, verdicts, {"a": ["lo", "hi"]}, ["R1", "final"])
-    assert counts["a"]["lo"]["R1"] == {"holds": 1, "fails": 1, "equivalent": 0, "undecided": 0}
-    assert counts["a"]["hi"]["R1"] == {"holds": 1, "fails": 0, "equivalent": 0, "undecided": 1}
+    assert counts["a"]["lo"]["R1"] == {"holds": 1, "fails": 1, "undecided": 0}
+    assert counts["a"]["hi"]["R1"] == {"holds": 1, "fails": 0, "undecided": 1}
     # a missing claim is undecided
-    assert counts["a"]["hi"]["final"] == {"holds": 0, "fails": 0, "equivalent": 0, "undecided": 2}
+    assert counts["a"]["hi"]["final"] == {"holds": 0, "fails": 0, "undecided": 2}
     words = [{"R1": {"verdict": "equivalent", "holds": None}}, {"R1": "fails"}, {"R1": {"holds": True}}, {}]
     counts = claim_counts(HALF, words, {"a": ["lo", "hi"]}, ["R1"])  # a claim's dict, a word, an old file's holds
     assert counts["a"]["lo"]["R1"] == {"holds": 0, "fails": 1, "equivalent": 1, "undecided": 0}
@@ -178,10 +178,10 @@ def test_summarise_rebuilds_the_summary_with_effects_from_finished_conditions(tm
     # best other: bc (mean 2) in nominal, dagger (mean 4) in random; hgdagger - it: [-1, 1] and [1, 3]
     assert fx["best_other"] == {"nominal": "bc", "random": "dagger"}
     assert fx["quantities"][BEST_OTHER]["eval_starts"]["effect"] == pytest.approx(2.0 - 0.0)
-    assert fx["claims"]["eval_starts"]["nominal"]["R1"] == {"holds": 1, "fails": 0, "equivalent": 0, "undecided": 0}
+    assert fx["claims"]["eval_starts"]["nominal"]["R1"] == {"holds": 1, "fails": 0, "undecided": 0}
     text = (out / "study.md").read_text()
     assert "## Main effects" in text and "| hgdagger.collision_rate | +4 [-2.1, +10] |" in text
-    assert "| eval_starts = random | 0/0/0/1 |" in text
+    assert "| eval_starts = random | 0/0/1 |" in text
     assert "run under another config" in capsys.readouterr().out
     assert json.loads((out / "study.json").read_text())["effects"] == fx
 
@@ -215,7 +215,7 @@ def test_the_report_section_renders_the_study_and_says_how_to_produce_it_when_mi
     (tmp_path / "study.json").write_text(json.dumps(doc))
     text = "\n".join(study_section(tmp_path / "study.json"))
     assert "4 factorial conditions over training seeds 1, 2" in text
-    assert "| claim | holds | fails | equivalent | undecided |" in text
+    assert "| claim | holds | fails | undecided | equivalent |" in text  # an older study's word, in its own column
     assert "| R1 | 1 | 1 | 1 | 1 |" in text and "| final | 4 | 0 | 0 | 0 |" in text
     assert "| DAgger progress | **-0.45 [-0.6, -0.3]** |" in text
     # R5: random evaluation with nominal training starts (0.05) against the other three (0.8), the extra 0.10

@@ -14,4 +14,4 @@ map_resolution: 0.5
 map_curvatures: 11
 map_points_per_trajectory: 20
 classification_layouts: 2
-thresholds: 8
+thresholds_per_decade: 2

@@ -44,6 +44,7 @@ _EXPORTS = {
     "on_lane_line": "driving",
     "optimum": "metrics",
     "per_start": "driving",
+    "per_start_steering": "driving",
     "pixel_grid": "riskmap",
     "random_ego_pose": "riskmap",
     "random_start": "starts",

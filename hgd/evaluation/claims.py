@@ -3,19 +3,19 @@
 Statistics (hgd.evaluation.stats): every interval is the two-sided 95 % Student-t interval
 over training seeds of the per-seed values (clipped at 0 for non-negative quantities;
 None/NaN/inf seeds left out, ``n`` counts the rest; None with fewer than 2). A paired claim
-"a < b" judges the per-seed differences a_s - b_s (hgd.evaluation.verdicts.compare): it holds
-when their interval lies entirely on the claim's side, fails when it lies entirely on the other
-side, is equivalent when otherwise its 90 % interval lies within ±δ (the quantity's margin,
-``margins``), and is undecided otherwise or with n < 2, saying in ``seeds_needed`` how many
-seeds would decide it. An interval of exactly [0, 0] makes a "≤" claim hold and a "<" claim
-fail. Each comparison also carries ``p_improvement``, the share of seeds on the claim's side.
+"a < b" judges the per-seed differences a_s - b_s (hgd.evaluation.verdicts.compare): its measured
+``verdict`` holds when their interval lies entirely on the claim's side, fails when it lies entirely
+on the other side, is equivalent when otherwise its 90 % interval lies within ±δ (δ: the quantity's
+relative margin ``margins`` times this run's mean of the group the claim puts higher,
+hgd.evaluation.margins), and is undecided otherwise or with n < 2. Its ``outcome`` for the claim
+follows hgd.evaluation.verdicts.CLAIM_RULE: equivalent satisfies a non-strict part and fails a
+strict one; a part that cannot discriminate here is ``measurable: false`` and left out. An interval
+of exactly [0, 0] makes a "≤" claim hold and a "<" claim fail. Each comparison also carries
+``p_improvement``, the share of seeds on the claim's side.
 
-Each claim: ``verdict`` (holds / fails / equivalent / undecided), ``holds`` (True / False /
-None: None when equivalent or undecided) and, when undecided, ``seeds_needed`` (None: unknown,
-or beyond the cap with ``seeds_needed_more_than``). A claim of several comparisons combines
-them by hgd.evaluation.verdicts.combine: fails if any fails, holds if all hold, equivalent if
-all are equivalent, else undecided with the largest of its comparisons' seeds_needed (None when
-its comparisons are all decided but mix holds and equivalent: more seeds would not change them).
+Each claim: ``verdict`` (holds / fails / undecided), ``holds`` (True / False / None) and, when
+undecided, ``seeds_needed`` (80 % power at the observed effect; None: unknown, or beyond the cap with
+``seeds_needed_more_than``) with ``decision_likely``.
 
 Input ``results`` (a plain dict; one entry per training seed in every per-seed list)::
 
@@ -53,9 +53,11 @@ Rules, one per claim:
   undecided otherwise, with n < 2, or when the optimum lies on the threshold grid's edge in
   any seed (the true optimum may lie beyond the grid; seeds_needed None: a wider grid, not more
   seeds, decides it). A non-positive τ or optimum is left out. It is a bound, never equivalent;
-  seeds_needed: the seeds at which the 95 % interval would exclude 1.
+  seeds_needed: the seeds at which the test against 1 reaches 80 % power. ``signed_log2`` (log2 τ /
+  optimum over seeds), ``direction`` ("below" / "above" when its interval lies below / above 0, else
+  "either") and the shares of seeds below, above and within a factor 2 give its direction.
 * R4 — strict paired verdicts on the Bhattacharyya distance: HG-DAgger < DAgger and
-  DAgger < BC, combined.
+  DAgger < BC, combined (an equivalent part fails: the claimed order is absent at ±δ).
 * final — per seed, collisions + departures of HG-DAgger's final novice on the test drives;
   holds when every counted seed has 0 (and n ≥ 2), fails when the interval of the per-seed
   events lies above 0, undecided otherwise (seeds_needed: the seeds at which that interval would
@@ -75,15 +77,12 @@ from hgd.errors import DataError
 from hgd.evaluation.config import equivalence_margins
 from hgd.evaluation.curves import curve_window_means
 from hgd.evaluation.stats import floats, ratio_summary, seed_summary, verdict_word
-from hgd.evaluation.verdicts import (
-    EQUIVALENCE_RULE,
-    combine,
-    compare,
-    needed_fields,
-    needed_text,
-)
+from hgd.evaluation.claim_text import comparisons, fmt_value, interval_text, margins_used, outcome_text, paired_text
+from hgd.evaluation.margins import MARGIN_RULE, margin
+from hgd.evaluation.verdicts import CLAIM_RULE, combine, compare, needed_fields, needed_text
 
-__all__ = ["METHODS", "CLAIMS", "DECISION_RULE", "curve_window_means", "claims", "margins_text", "summary_text"]
+__all__ = ["METHODS", "CLAIMS", "DECISION_RULE", "claims", "comparisons", "curve_window_means", "margins_text",
+           "margins_used", "summary_text"]
 
 METHODS = PAPER_METHODS  # the claims compare the paper's three
 CLAIMS = ("R1", "R2", "R3", "R4", "final")
@@ -99,11 +98,9 @@ DECISION_RULE = (
     "interval lies entirely on the claim's side, fails when it lies entirely on the other side, is equivalent "
     "when otherwise its 90 % interval lies within ±δ, and is undecided otherwise or with fewer than two seeds "
     "(R3: the interval of |log2(τ/optimum)| against 1; final: every seed at 0 events, against an interval of "
-    "events above 0). An undecided one says how many seeds, at the observed mean difference and spread, would "
-    "decide it (capped at 10,000). A claim of several comparisons fails if any fails, holds if all hold, is "
-    "equivalent if all are, else is undecided. P(better): the share of seeds on the claim's side (ties 1/2), "
+    "events above 0). " + CLAIM_RULE + " P(better): the share of seeds on the claim's side (ties 1/2), "
     "with a 95 % bootstrap interval. R1 averages each curve over the label range every method's curve covers "
-    "in that seed. " + EQUIVALENCE_RULE
+    "in that seed. " + MARGIN_RULE
 )
 _MARGIN_LABELS = {"collision_rate": "collisions /m", "departure_rate": "departures /m",
                   "bhattacharyya": "Bhattacharyya", "safety.collision_rate": "P̂′ − P̂ collisions /m",
@@ -163,50 +160,31 @@ def _column(rows: list, path: tuple[str, ...], where: str) -> list:
 # --------------------------------------------------------------------------
 
 
-def _f(x: float | None) -> str:
-    if x is None:
-        return "n/a"
-    return "∞" if math.isinf(x) else f"{x:.3g}"
-
-
-def _iv(s: Mapping[str, Any]) -> str:
-    ci = s["ci"]
-    return f"{_f(s['mean'])} [{_f(ci[0])}, {_f(ci[1])}]" if ci else f"{_f(s['mean'])} (interval n/a)"
-
-
-def _pi(t: Mapping[str, Any], unit: str = "") -> str:
-    """A comparison's difference and its P(better): "d [lo, hi] <unit> (P(better) p [lo, hi])"."""
-    return f"{_iv(t['diff'])}{' ' + unit if unit else ''} (P(better) {_iv(t['p_improvement'])})"
-
-
-def _outcome(tests: Mapping[str, Mapping[str, Any]], ok: str) -> str:
-    """"; <ok>" when all hold, else which tests fail, are equivalent and are undecided (no final period)."""
-    by = {w: [k for k, t in tests.items() if t["verdict"] == w] for w in ("fails", "equivalent", "undecided")}
-    if not any(by.values()):
-        return f"; {ok}"
-    parts = ([f"it fails for {', '.join(by['fails'])}"] if by["fails"] else []) + (
-        [f"equivalent (within ±δ) for {', '.join(by['equivalent'])}"] if by["equivalent"] else []) + (
-        ["undecided for " + ", ".join(f"{k} ({needed_text(tests[k])} would decide it)" for k in by["undecided"])]
-        if by["undecided"] else [])
-    return "; " + "; ".join(parts)
-
-
 def _joint(tests: Mapping[str, Mapping[str, Any]], numbers: dict, head: str, ok: str) -> dict[str, Any]:
     """A claim made of several comparisons (verdicts.combine); sentence = head + outcome."""
-    return {**combine(tests.values()), "numbers": numbers, "sentence": head + _outcome(tests, ok) + "."}
+    return {**combine(tests.values()), "numbers": numbers, "sentence": head + outcome_text(tests, ok) + "."}
 
 
-def _single(holds: bool | None, values: Any, null: float, decidable: bool = True) -> dict[str, Any]:
-    """A one-test claim's verdict fields: holds / fails, or undecided with the seeds that would move
-    ``values``' 95 % interval off ``null`` (None when ``decidable`` is False: more seeds would not)."""
+def _single(holds: bool | None, values: Any, null: float, decidable: bool = True, side: str = "less",
+            strict: bool = True) -> dict[str, Any]:
+    """A one-test claim's verdict fields: holds / fails, or undecided with the seeds at which the test of
+    ``values`` against ``null`` would decide with 80 % power (None when ``decidable`` is False)."""
     if holds is not None:
         return {"verdict": verdict_word(holds), "holds": holds}
     return {"verdict": "undecided", "holds": None,
-            **(needed_fields(values, null=null) if decidable else {"seeds_needed": None})}
+            **(needed_fields(values, null=null, side=side, strict=strict) if decidable else {"seeds_needed": None})}
 
 
 def _n(tests: Mapping[str, Mapping[str, Any]]) -> int:
     return min(t["diff"]["n"] for t in tests.values())
+
+
+def _compare(a: Any, b: Any, side: str, relative: float, *, strict: bool, events: bool,
+             reference: str) -> dict[str, Any]:
+    """compare() with δ = relative × this run's mean of the group the claim puts higher (``b`` for "less",
+    ``a`` for "greater"), which the comparison records as ``margin_rule``."""
+    rule = {**margin(relative, b if side == "less" else a), "reference": reference}
+    return {**compare(a, b, side, strict=strict, margin=rule["delta"], events=events), "margin_rule": rule}
 
 
 # --------------------------------------------------------------------------
@@ -222,7 +200,7 @@ def _r1(methods: Mapping, from_labels: float | None, margins: Mapping[str, float
         numbers[rate] = {m: seed_summary(means[m], nonnegative=True, name=f"{m} {rate}") for m in METHODS}
         numbers[rate]["windows"] = windows
         for base in ("dagger", "bc"):
-            t = compare(means["hgdagger"], means[base], "less", strict=False, margin=margins[rate])
+            t = _compare(means["hgdagger"], means[base], "less", margins[rate], strict=False, events=True, reference=base)
             numbers[rate][f"hgdagger-{base}"] = tests[f"{word} vs {_NAME[base]}"] = t
     d = [numbers[r][f"hgdagger-{b}"] for b in ("dagger", "bc") for r in _RATES]
     floor = "" if from_labels is None else f" from {from_labels:,.0f} labels on"
@@ -231,9 +209,9 @@ def _r1(methods: Mapping, from_labels: float | None, margins: Mapping[str, float
                 "sentence": f"No seed has overlapping learning curves of all three methods{floor}, so R1 could not "
                 "be measured."}
     head = (f"Averaged over each seed's common label window (the label range all three curves cover{floor}; "
-            f"{_n(tests)} seeds), HG-DAgger − DAgger was {_pi(d[0], 'collisions/m')} and "
-            f"{_pi(d[1], 'departures/m')}, and HG-DAgger − BC {_pi(d[2], 'collisions/m')} and "
-            f"{_pi(d[3], 'departures/m')}")
+            f"{_n(tests)} seeds), HG-DAgger − DAgger was {paired_text(d[0], 'collisions/m')} and "
+            f"{paired_text(d[1], 'departures/m')}, and HG-DAgger − BC {paired_text(d[2], 'collisions/m')} and "
+            f"{paired_text(d[3], 'departures/m')}")
     return _joint(tests, numbers, head, "so HG-DAgger's curves lie at or below both baselines")
 
 
@@ -242,19 +220,20 @@ def _r2(risk: list, margins: Mapping[str, float]) -> dict[str, Any]:
     tests: dict[str, Any] = {}
     for key, word in _SAFETY.items():
         g = {side: _column(risk, ("safety", side, key), "risk") for side in ("inside", "outside")}
-        t = tests[word] = compare(g["outside"], g["inside"], "greater", strict=True, margin=margins[f"safety.{key}"])
+        t = tests[word] = _compare(g["outside"], g["inside"], "greater", margins[f"safety.{key}"], strict=True,
+                                   events=key != "departure_duration_s", reference="outside")
         numbers[key] = {
             "inside": seed_summary(g["inside"], nonnegative=True, name=f"inside {key}"),
             "outside": seed_summary(g["outside"], nonnegative=True, name=f"outside {key}"),
             "outside-inside": t,
             "ratio": ratio_summary(g["outside"], g["inside"]),
         }
-    iv = [f"{_iv(numbers[k]['outside-inside']['diff'])} (n = {numbers[k]['outside-inside']['diff']['n']})"
+    iv = [f"{interval_text(numbers[k]['outside-inside']['diff'])} (n = {numbers[k]['outside-inside']['diff']['n']})"
           for k in _SAFETY]
     ratios = []
     for k in _SAFETY:
         r = numbers[k]["ratio"]
-        ratios.append(f"{_f(r['mean'])}×" + (f" (∞ in {r['n_inf']} seed(s))" if r["n_inf"] else ""))
+        ratios.append(f"{fmt_value(r['mean'])}×" + (f" (∞ in {r['n_inf']} seed(s))" if r["n_inf"] else ""))
     head = ("Outside minus inside P̂ (n: the seeds where both groups have the quantity), the collision rate differed "
             f"by {iv[0]} /m, the "
             f"departure rate by {iv[1]} /m and the departure duration by {iv[2]} s (mean ratios outside/inside "
@@ -267,16 +246,24 @@ def _r3(risk: list, seeds: list) -> dict[str, Any]:
     opt = floats("risk optimum", _column(risk, ("classification", "best_threshold_balanced_accuracy"), "risk"))
     edge = _column(risk, ("classification", "on_edge"), "risk")
     with np.errstate(divide="ignore", invalid="ignore"):
-        logf = np.where((tau > 0) & (opt > 0), np.abs(np.log2(tau / opt)), math.nan)
+        signed = np.where((tau > 0) & (opt > 0), np.log2(tau / opt), math.nan)
+    logf = np.abs(signed)
     s = seed_summary(logf, nonnegative=True, name="|log2(tau/optimum)|")
+    sg = seed_summary(signed, nonnegative=False, name="log2(tau/optimum)")
+    ok = signed[np.isfinite(signed)]
+    shares = {f"share_{k}": (float(v.mean()) if ok.size else None)
+              for k, v in (("below", ok < 0), ("above", ok > 0), ("within_factor_2", np.abs(ok) <= 1))}
+    ci = sg["ci"]
+    direction = "either" if ci is None or (ci[0] <= 0 <= ci[1]) else ("below" if ci[1] < 0 else "above")
     edge_seeds = [seed for seed, e in zip(seeds, edge) if bool(e)]
     if edge_seeds:
         verdict = _single(None, logf, 1.0, decidable=False)
         tail = (f"but the optimum lies on the edge of the threshold grid in seed(s) {', '.join(map(str, edge_seeds))}, "
                 "so the true optimum may lie beyond it and R3 is undecided (a wider grid, not more seeds, would decide)")
     else:
-        ci = s["ci"]
-        verdict = _single(None if ci is None else (True if ci[1] <= 1 else (False if ci[0] > 1 else None)), logf, 1.0)
+        ci_abs = s["ci"]
+        holds = None if ci_abs is None else (True if ci_abs[1] <= 1 else (False if ci_abs[0] > 1 else None))
+        verdict = _single(holds, logf, 1.0, side="less", strict=False)
         tail = {True: "so τ is within a factor 2 of the optimum",
                 False: "so τ is more than a factor 2 away from the optimum",
                 None: "so whether τ is within a factor 2 of the optimum is undecided "
@@ -287,26 +274,33 @@ def _r3(risk: list, seeds: list) -> dict[str, Any]:
         "abs_log2_ratio": s,
         "edge_seeds": edge_seeds,
     }
-    sentence = (f"Over {s['n']} seeds τ was {_iv(numbers['tau'])} and the balanced-accuracy optimum "
-                f"{_iv(numbers['optimum'])}; |log2(τ/optimum)| was {_iv(s)} (≤ 1 is within a factor 2), {tail}.")
-    return {**verdict, "numbers": numbers, "sentence": sentence}
+    where = {"below": "τ lies below the optimum", "above": "τ lies above the optimum",
+             "either": "the interval of log2(τ/optimum) straddles 0"}[direction]
+    counts = (f"below in {int(np.sum(ok < 0))}, above in {int(np.sum(ok > 0))} and within a factor 2 in "
+              f"{int(np.sum(np.abs(ok) <= 1))} of {ok.size} seeds")
+    sentence = (f"Over {s['n']} seeds τ was {interval_text(numbers['tau'])} and the balanced-accuracy optimum "
+                f"{interval_text(numbers['optimum'])}; log2(τ/optimum) was {interval_text(sg)} ({where}: {counts}) and "
+                f"|log2(τ/optimum)| {interval_text(s)} (≤ 1 is within a factor 2), {tail}.")
+    return {**verdict, "numbers": numbers, "signed_log2": sg, "direction": direction, **shares, "sentence": sentence}
 
 
 def _r4(methods: Mapping, margins: Mapping[str, float]) -> dict[str, Any]:
     b = {m: _get(methods[m], "bhattacharyya", f"methods[{m!r}]") for m in METHODS}
     numbers: dict[str, Any] = {m: seed_summary(b[m], nonnegative=True, name=f"{m} bhattacharyya") for m in METHODS}
+    rel = margins["bhattacharyya"]
     tests = {
-        "HG-DAgger < DAgger": compare(b["hgdagger"], b["dagger"], "less", margin=margins["bhattacharyya"]),
-        "DAgger < BC": compare(b["dagger"], b["bc"], "less", margin=margins["bhattacharyya"]),
+        "HG-DAgger < DAgger": _compare(b["hgdagger"], b["dagger"], "less", rel, strict=True, events=False,
+                                       reference="dagger"),
+        "DAgger < BC": _compare(b["dagger"], b["bc"], "less", rel, strict=True, events=False, reference="bc"),
     }
     numbers["hgdagger-dagger"], numbers["dagger-bc"] = tests.values()
     hg, dg = floats("hgdagger bhattacharyya", b["hgdagger"]), floats("dagger bhattacharyya", b["dagger"])
     with np.errstate(divide="ignore", invalid="ignore"):
         numbers["closer_than_dagger"] = seed_summary(np.where(dg > 0, 1.0 - hg / dg, math.nan), nonnegative=False)
-    head = (f"The Bhattacharyya distance of steering to the simulated human was {_iv(numbers['hgdagger'])} for "
-            f"HG-DAgger, {_iv(numbers['dagger'])} for DAgger and {_iv(numbers['bc'])} for BC over {_n(tests)} seeds "
-            f"(paired HG-DAgger − DAgger {_pi(tests['HG-DAgger < DAgger'])}, DAgger − BC "
-            f"{_pi(tests['DAgger < BC'])})")
+    head = (f"The Bhattacharyya distance of steering to the simulated human was {interval_text(numbers['hgdagger'])} for "
+            f"HG-DAgger, {interval_text(numbers['dagger'])} for DAgger and {interval_text(numbers['bc'])} for BC over {_n(tests)} seeds "
+            f"(paired HG-DAgger − DAgger {paired_text(tests['HG-DAgger < DAgger'])}, DAgger − BC "
+            f"{paired_text(tests['DAgger < BC'])})")
     return _joint(tests, numbers, head, "so the order HG-DAgger < DAgger < BC holds")
 
 
@@ -332,20 +326,20 @@ def _final(methods: Mapping, n: int) -> dict[str, Any]:
     dg, bc = numbers["dagger"], numbers["bc"]
     sentence = (
         f"HG-DAgger's final novice had no collision and no departure in {zero} of {ev['n']} seeds "
-        f"(collisions + departures per seed {_iv(ev)}), against collisions and departures of "
-        f"{_f(dg['collisions']['mean'])} and {_f(dg['departures']['mean'])} for DAgger and "
-        f"{_f(bc['collisions']['mean'])} and {_f(bc['departures']['mean'])} for BC (means per seed); {tail}."
+        f"(collisions + departures per seed {interval_text(ev)}), against collisions and departures of "
+        f"{fmt_value(dg['collisions']['mean'])} and {fmt_value(dg['departures']['mean'])} for DAgger and "
+        f"{fmt_value(bc['collisions']['mean'])} and {fmt_value(bc['departures']['mean'])} for BC (means per seed); {tail}."
     )
     return {**verdict, "numbers": numbers, "sentence": sentence}
 
 
 def claims(results: Mapping[str, Any], *, from_labels: float | None = None,
            margins: Mapping[str, float] | None = None) -> dict[str, dict[str, Any]]:
-    """Verdicts ``{R1, R2, R3, R4, final: {"verdict", "holds", ["seeds_needed"], "statement", "numbers",
-    "sentence"}}``.
+    """Verdicts ``{R1, R2, R3, R4, final: {"verdict", "holds", ["seeds_needed", "decision_likely"],
+    "statement", "numbers", "sentence"}}`` (R3 also ``signed_log2``, ``direction`` and its shares).
 
     ``results`` has the structure of the module doc; ``from_labels`` optionally floors R1's window
-    (None: the label range all curves cover); ``margins`` are the equivalence margins δ
+    (None: the label range all curves cover); ``margins`` are the relative equivalence margins
     (hgd.evaluation.config.equivalence_margins; its defaults without). Bad or mismatched input
     raises DataError naming the entry.
     """
@@ -368,15 +362,17 @@ def claims(results: Mapping[str, Any], *, from_labels: float | None = None,
         "final": _final(methods, n),
     }
     statements = _statements(from_labels)
-    keep = ("verdict", "holds", "seeds_needed", "seeds_needed_more_than")
+    keep = ("verdict", "holds", "measurable", "seeds_needed", "seeds_needed_more_than", "decision_likely",
+            "signed_log2", "direction", "share_below", "share_above", "share_within_factor_2")
     return {k: {**{f: v[f] for f in keep if f in v}, "statement": statements[k], "numbers": v["numbers"],
                 "sentence": v["sentence"]} for k, v in out.items()}
 
 
 def margins_text(margins: Mapping[str, float] | None = None) -> str:
-    """"Margins used: δ = ... for each quantity" (the defaults without ``margins``)."""
+    """"Relative margins used: ... for each quantity" (the defaults without ``margins``)."""
     m = {**equivalence_margins(), **(margins or {})}
-    return "Margins used: " + "; ".join(f"{_MARGIN_LABELS.get(k, k)} δ = {v:.4g}" for k, v in m.items()) + "."
+    return ("Relative margins used (δ = the share × this run's mean of the higher group; each comparison's δ is in "
+            "results.json): " + "; ".join(f"{_MARGIN_LABELS.get(k, k)} {v:.3g}" for k, v in m.items()) + ".")
 
 
 def summary_text(claims_dict: Mapping[str, Mapping[str, Any]], margins: Mapping[str, float] | None = None) -> str:

@@ -85,9 +85,14 @@ class EvalConfig:
     map_curvatures: int = number(41, 2, 1000)  # constant-curvature trajectories sampled from the ego pose
     map_points_per_trajectory: int = number(80, 2, 1000)  # [2, 1000] points along each
     classification_layouts: int = number(40, 1, 10_000)  # [1, 10,000] maps, one per random layout
-    thresholds: int = number(60, 1, 10_000)  # [1, 10,000], log-spaced from threshold_min * tau to threshold_max * tau
-    threshold_min: float = number(0.01, 0, 1_000_000, low_open=True, high_open=True)  # (0, 1e6), below threshold_max
-    threshold_max: float = number(1000.0, 0, 1_000_000, low_open=True)  # (0, 1e6]
+    # the classification's thresholds, in absolute doubt (the same grid for every seed, not placed around its
+    # tau, so tau / optimum is not quantised by the grid): log-spaced from threshold_min to threshold_max,
+    # thresholds_per_decade to a factor 10 (100: neighbours 2.3 % apart, 701 thresholds on a sweep of sorted
+    # doubts). The span holds the main job's learned taus and optima (5.7e-4 ... 5.4e-3 at commit bc5382b) by
+    # more than two decades either side; an optimum on its edge is flagged
+    thresholds_per_decade: int = number(100, 1, 10_000)  # [1, 10,000]
+    threshold_min: float = number(1e-6, 0, 1_000_000, low_open=True, high_open=True)  # (0, 1e6), below threshold_max
+    threshold_max: float = number(10.0, 0, 1_000_000, low_open=True)  # (0, 1e6]
     map_unreached: str = "mask"  # pixels outside the fan's reach: "mask" (not classified) | "nearest" sample's doubt
     map_headings: str = "gate"  # fan sample headings: "gate" = clipped to the gate's max_heading | "arc" = along the arc
     # Bhattacharyya distance of steering distributions
@@ -102,18 +107,19 @@ class EvalConfig:
     fallback_hold_s: float = number(1.0, 0, 3600)  # s, [0, 3600]
     # the fallback curve's multiples (the issue's 0.33 ... 10): 1 to 20 entries, each (0, 1000]
     fallback_multiples: tuple[float, ...] = (0.33, 0.5, 1.0, 2.0, 3.0, 5.0, 10.0)
-    # equivalence margins delta of the claims' paired comparisons (hgd.evaluation.verdicts), one rule
-    # fixed before any result: half the smallest difference the paper reports between the groups a
-    # claim compares for that quantity (paper_results.json). Methods (R1, R4; Table II):
-    # collisions /m min(|0 - 1.020e-3|, |0 - 0.973e-3|) / 2; departures /m min(1.020e-3, 5.837e-3) / 2;
-    # Bhattacharyya min(0.1057 - 0.0834, 0.1173 - 0.1057) / 2. Outside vs inside P-hat (R2; Table I):
-    # (7.533e-3 - 0.607e-3) / 2 /m, (12.092e-3 - 0.607e-3) / 2 /m, (3.740 - 1.630) / 2 s
-    equivalence_collision_rate: float = number(0.4865e-3, 0, 1, low_open=True)  # /m, (0, 1]
-    equivalence_departure_rate: float = number(0.510e-3, 0, 1, low_open=True)  # /m, (0, 1]
-    equivalence_bhattacharyya: float = number(0.0058, 0, 10, low_open=True)  # (0, 10]
-    equivalence_safety_collision_rate: float = number(3.463e-3, 0, 1, low_open=True)  # /m, (0, 1]
-    equivalence_safety_departure_rate: float = number(5.7425e-3, 0, 1, low_open=True)  # /m, (0, 1]
-    equivalence_safety_departure_duration_s: float = number(1.055, 0, 3600, low_open=True)  # s, (0, 3600]
+    # relative equivalence margins of the claims' paired comparisons (hgd.evaluation.margins, one rule fixed
+    # before any result): half the smallest relative difference |lower - higher| / higher the paper reports
+    # between the groups a claim compares (paper_results.json); a comparison's delta is this share of this
+    # run's mean of the group the claim puts higher. Methods (R1, R4; Table II): collisions /m
+    # min(1.020e-3 / 1.020e-3, 0.973e-3 / 0.973e-3) / 2; departures /m likewise; Bhattacharyya
+    # min((0.1057 - 0.0834) / 0.1057, (0.1173 - 0.1057) / 0.1173) / 2. Outside vs inside P-hat (R2; Table I):
+    # (7.533 - 0.607) / 7.533 / 2, (12.092 - 0.607) / 12.092 / 2, (3.740 - 1.630) / 3.740 / 2
+    equivalence_collision_rate: float = number(0.5, 0, 1, low_open=True)  # (0, 1]: share of the higher group's mean
+    equivalence_departure_rate: float = number(0.5, 0, 1, low_open=True)  # (0, 1]
+    equivalence_bhattacharyya: float = number(0.04944586530264279, 0, 1, low_open=True)  # (0, 1]
+    equivalence_safety_collision_rate: float = number(0.4597106066640117, 0, 1, low_open=True)  # (0, 1]
+    equivalence_safety_departure_rate: float = number(0.474900760833609, 0, 1, low_open=True)  # (0, 1]
+    equivalence_safety_departure_duration_s: float = number(0.2820855614973262, 0, 1, low_open=True)  # (0, 1]
 
     def __post_init__(self) -> None:
         for name, allowed in CHOICES.items():
@@ -122,6 +128,10 @@ class EvalConfig:
         check_ranges(self, "eval")
         if self.threshold_min >= self.threshold_max:
             raise ConfigError("eval.threshold_min must be below eval.threshold_max")
+        count = self.thresholds_per_decade * (math.log10(self.threshold_max) - math.log10(self.threshold_min))
+        if count > 100_000:
+            raise ConfigError(f"eval.thresholds_per_decade {self.thresholds_per_decade} over [eval.threshold_min, "
+                              f"eval.threshold_max] is {count:,.0f} thresholds: at most 100,000 are allowed")
         if self.safety_speed_min > self.safety_speed_max:
             raise ConfigError("eval.safety_speed_min must not exceed eval.safety_speed_max")
         multiples = self.fallback_multiples
@@ -144,9 +154,10 @@ class EvalConfig:
 
 
 def equivalence_margins(ev: EvalConfig | None = None) -> dict[str, float]:
-    """The claims' equivalence margins δ (hgd.evaluation.claims.claims' ``margins``), from ``ev``
-    (the defaults without one): ``{"collision_rate", "departure_rate", "bhattacharyya"}`` for the
-    methods' comparisons and ``"safety.<quantity>"`` for outside vs inside P̂."""
+    """The claims' relative equivalence margins (hgd.evaluation.claims.claims' ``margins``; δ is this share
+    of the higher group's mean, hgd.evaluation.margins), from ``ev`` (the defaults without one):
+    ``{"collision_rate", "departure_rate", "bhattacharyya"}`` for the methods' comparisons and
+    ``"safety.<quantity>"`` for outside vs inside P̂."""
     ev = ev or EvalConfig()
     prefix = "equivalence_"
     return {f.name[len(prefix):].replace("safety_", "safety.", 1): float(getattr(ev, f.name))

@@ -41,6 +41,7 @@ from hgd.evaluation.episodes import (  # noqa: F401  (re-exported: the drives' e
     road,
     start_episodes,
 )
+from hgd.evaluation.bhattacharyya import steering_counts
 from hgd.evaluation.metrics import EventSummary, event_summary, mean_and_se
 from hgd.world.config import WorldConfig
 from hgd.world.sim import WeaveSim
@@ -220,3 +221,16 @@ def driving_performance(policy: Any, world: WorldConfig, episodes: Sequence[Epis
 def steering_samples(records: Records) -> np.ndarray:
     """The executed steering angles (rad) of every step, in order."""
     return records.executed_action[:, 0].astype(np.float64)
+
+
+def per_start_steering(records: Records, config: EvalConfig, starts: int) -> list[list[int]]:
+    """Per test start j in 0..starts-1: the histogram of its drive's executed steering on eval.steering_bins
+    equal bins over ±eval.steering_range (saturated angles clipped into the edge bins), zeros for a start
+    with no drive; pooled over starts they give the Bhattacharyya distance's histogram, and resampled the
+    bootstrap over starts (hgd.evaluation.stats.nested_bootstrap's statistic)."""
+    span = (-config.steering_range, config.steering_range)
+    out = [[0] * config.steering_bins for _ in range(starts)]
+    for drive in split_drives(records):
+        out[int(drive.rollout[0])] = steering_counts(steering_samples(drive), bins=config.steering_bins,
+                                                     range=span).tolist()
+    return out

@@ -30,7 +30,7 @@ import numpy as np
 from scipy import stats as sps
 
 from hgd.errors import DataError
-from hgd.evaluation.stats import CI_LEVEL, VERDICTS, floats, verdict_word
+from hgd.evaluation.stats import CI_LEVEL, CLAIM_VERDICTS, floats, verdict_word
 
 __all__ = ["EFFECT_RULE", "best_other_difference", "claim_counts", "main_effect", "main_effects"]
 
@@ -92,7 +92,7 @@ def main_effects(levels: Sequence[Mapping[str, str]], values: Sequence[Any],
 
 def claim_counts(levels: Sequence[Mapping[str, str]], verdicts: Sequence[Mapping[str, Any]],
                  factors: Mapping[str, Sequence[str]], claims: Sequence[str]) -> dict[str, dict[str, dict[str, dict[str, int]]]]:
-    """``{factor: {level: {claim: {"holds": n, "fails": n, "equivalent": n, "undecided": n}}}}`` over the conditions.
+    """``{factor: {level: {claim: {"holds": n, "fails": n, "undecided": n}}}}`` over the conditions.
 
     ``verdicts[c]`` maps claim -> anything stats.verdict_word reads (the claim's dict, its word, or
     True / False / None); a claim missing from it counts as undecided.
@@ -102,12 +102,13 @@ def claim_counts(levels: Sequence[Mapping[str, str]], verdicts: Sequence[Mapping
     out: dict[str, dict[str, dict[str, dict[str, int]]]] = {}
     for f, pair in factors.items():
         low, high = _levels(f, pair)
-        out[f] = {lv: {k: dict.fromkeys(VERDICTS, 0) for k in claims} for lv in (low, high)}
+        out[f] = {lv: {k: dict.fromkeys(CLAIM_VERDICTS, 0) for k in claims} for lv in (low, high)}
         for c, (lv, v) in enumerate(zip(levels, verdicts)):
             if lv.get(f) not in out[f]:
                 raise DataError(f"condition {c}: level {lv.get(f)!r} of {f!r} is neither {low!r} nor {high!r}")
             for k in claims:
-                out[f][lv[f]][k][verdict_word(v.get(k))] += 1
+                cell = out[f][lv[f]][k]  # an older file's "equivalent" claim is counted under its own word
+                cell[verdict_word(v.get(k))] = cell.get(verdict_word(v.get(k)), 0) + 1
     return out
 
 

@@ -3,7 +3,7 @@
 Pure numpy/scipy functions on plain arrays:
 
 * Bhattacharyya coefficient/distance between two samples (e.g. steering
-  angles of novice and expert), by histogram.
+  angles of novice and expert), by histogram (hgd.evaluation.bhattacharyya, re-exported here).
 * Binary classification scores from confusion counts, where the positive
   class is *occupied* (unsafe) and the negative class is *free*, a fast
   sweep of those scores over doubt thresholds for the risk map, and the
@@ -27,6 +27,9 @@ from typing import Any
 import numpy as np
 
 from hgd.errors import DataError
+from hgd.evaluation.arrays import bool_array as _bool_array
+from hgd.evaluation.arrays import float_array as _float_array
+from hgd.evaluation.bhattacharyya import bhattacharyya_coefficient, bhattacharyya_distance
 
 __all__ = [
     "SCORE_NAMES", "EventSummary", "bhattacharyya_coefficient", "bhattacharyya_distance", "classification_scores",
@@ -35,107 +38,6 @@ __all__ = [
 
 #: Keys of the scores returned by :func:`classification_scores` and :func:`threshold_sweep`.
 SCORE_NAMES: tuple[str, ...] = ("micro_f1", "macro_f1", "balanced_accuracy", "free_f1", "occupied_f1")
-
-
-# -- input validation helpers ----------------------------------------------
-
-
-def _float_array(name: str, x: Any, *, ndim: int | None = None, allow_empty: bool = False) -> np.ndarray:
-    """``x`` as a finite float64 array, or DataError naming ``name``."""
-    try:
-        arr = np.asarray(x, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise DataError(f"{name}: cannot be read as a float array ({exc})") from None
-    if ndim is not None and arr.ndim != ndim:
-        raise DataError(f"{name}: expected a {ndim}-D array, got shape {arr.shape}")
-    if not allow_empty and arr.size == 0:
-        raise DataError(f"{name}: empty array")
-    if not np.all(np.isfinite(arr)):
-        raise DataError(f"{name}: contains NaN or infinite values")
-    return arr
-
-
-def _bool_array(name: str, x: Any, *, ndim: int | None = None) -> np.ndarray:
-    """``x`` as a bool array; accepts bool dtype or numbers that are all 0 or 1."""
-    arr = np.asarray(x)
-    if ndim is not None and arr.ndim != ndim:
-        raise DataError(f"{name}: expected a {ndim}-D array, got shape {arr.shape}")
-    if arr.size == 0:
-        raise DataError(f"{name}: empty array")
-    if arr.dtype == np.bool_:
-        return arr
-    if not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)):
-        raise DataError(f"{name}: expected a boolean array, got dtype {arr.dtype}")
-    # Silently thresholding e.g. 0.7 or NaN would hide an upstream bug.
-    if not np.all((arr == 0) | (arr == 1)):
-        raise DataError(f"{name}: expected booleans (or 0/1 values only)")
-    return arr.astype(bool)
-
-
-# -- Bhattacharyya distance ------------------------------------------------
-
-
-def _hist_edges(a: np.ndarray, b: np.ndarray, bins: Any, range: tuple[float, float] | None) -> np.ndarray:
-    """Common bin edges: `bins` equal bins over `range`, or over the pooled span of a and b."""
-    if isinstance(bins, (bool, np.bool_)) or not isinstance(bins, (int, np.integer)) or bins < 1:
-        raise DataError(f"bins: need a positive number of bins, got {bins!r}")
-    if range is None:
-        lo, hi = float(min(a.min(), b.min())), float(max(a.max(), b.max()))
-        if lo == hi:  # np.histogram's convention: widen a degenerate span
-            lo, hi = lo - 0.5, hi + 0.5
-    else:
-        try:
-            lo, hi = (float(v) for v in range)
-        except (TypeError, ValueError):
-            raise DataError(f"range: expected a pair (low, high), got {range!r}") from None
-        if not (math.isfinite(lo) and math.isfinite(hi)) or not lo < hi:
-            raise DataError(f"range: need finite low < high, got ({lo}, {hi})")
-    return np.linspace(lo, hi, int(bins) + 1)
-
-
-def bhattacharyya_coefficient(
-    a: Any, b: Any, *, bins: int = 41, range: tuple[float, float] | None = None, clip: bool = False
-) -> float:
-    """Bhattacharyya coefficient ``BC`` in [0, 1] between the distributions of samples ``a`` and ``b``.
-
-    ``a`` and ``b`` are 1-D finite samples (e.g. steering angles in rad),
-    possibly of different sizes. Both are binned on the same ``bins``
-    equal-width bins over ``range``, or over ``[min(a ∪ b), max(a ∪ b)]`` when
-    ``range`` is None (widened by ±0.5 if that span is a single point). Bins
-    are half-open ``[e_i, e_{i+1})`` except the last, which is closed
-    (``np.histogram``). Samples outside the edges are dropped and each
-    histogram is normalised over the samples inside, giving probabilities
-    p, q; ``BC = Σ_i sqrt(p_i q_i)``, clipped to [0, 1] against rounding. With
-    ``clip=True`` samples are first clipped into [first edge, last edge], so
-    values beyond the range (e.g. steering saturated at the world's limit)
-    count in the edge bins instead of being dropped.
-    """
-    a_arr = _float_array("a", a, ndim=1)
-    b_arr = _float_array("b", b, ndim=1)
-    edges = _hist_edges(a_arr, b_arr, bins, range)
-    if clip:
-        a_arr, b_arr = np.clip(a_arr, edges[0], edges[-1]), np.clip(b_arr, edges[0], edges[-1])
-    p, _ = np.histogram(a_arr, bins=edges)
-    q, _ = np.histogram(b_arr, bins=edges)
-    if p.sum() == 0:
-        raise DataError("a: no sample falls inside the bin edges / range")
-    if q.sum() == 0:
-        raise DataError("b: no sample falls inside the bin edges / range")
-    p, q = p / p.sum(), q / q.sum()
-    return min(max(float(np.sum(np.sqrt(p * q))), 0.0), 1.0)
-
-
-def bhattacharyya_distance(
-    a: Any, b: Any, *, bins: int = 41, range: tuple[float, float] | None = None, clip: bool = False
-) -> float:
-    """Bhattacharyya distance ``D_B = -ln(BC)`` between samples ``a`` and ``b``.
-
-    ``BC`` is :func:`bhattacharyya_coefficient` with the same arguments. ``D_B``
-    is 0 for identical histograms, symmetric in (a, b), and ``inf`` when
-    BC == 0 (no shared bin).
-    """
-    bc = bhattacharyya_coefficient(a, b, bins=bins, range=range, clip=clip)
-    return math.inf if bc <= 0.0 else max(0.0, -math.log(bc))
 
 
 # -- binary classification: positive = occupied (unsafe), negative = free ---

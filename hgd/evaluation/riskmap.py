@@ -210,16 +210,15 @@ def random_ego_pose(world: WorldConfig, layout: Layout, config: EvalConfig, rng:
     raise DataError("no obstacle-free ego pose found in 1000 draws")
 
 
-def threshold_grid(tau: float, n: int, low: float = 0.01, high: float = 1000.0) -> np.ndarray:
-    """n thresholds log-spaced from low * tau to high * tau, both included ([low * tau] when
-    n = 1); the defaults span tau / 100 ... 1000 tau (eval.threshold_min, eval.threshold_max)."""
-    if not isinstance(tau, (int, float, np.floating)) or not math.isfinite(tau) or tau <= 0:
-        raise ConfigError(f"tau must be a positive finite number, got {tau!r}")
-    if isinstance(n, bool) or int(n) != n or n < 1:
-        raise ConfigError(f"number of thresholds must be a positive integer, got {n!r}")
+def threshold_grid(low: float, high: float, per_decade: int) -> np.ndarray:
+    """Thresholds log-spaced in absolute doubt from ``low`` to ``high``, both included, ``per_decade`` to a
+    factor 10 (eval.threshold_min, eval.threshold_max, eval.thresholds_per_decade): fixed for every seed, not
+    placed relative to its tau, so tau / optimum is not quantised to the grid's steps around tau."""
+    if isinstance(per_decade, bool) or int(per_decade) != per_decade or per_decade < 1:
+        raise ConfigError(f"thresholds per decade must be a positive integer, got {per_decade!r}")
     if not 0 < low < high or not math.isfinite(high):
         raise ConfigError(f"threshold grid needs 0 < low < high, got low={low!r}, high={high!r}")
-    return np.geomspace(tau * low, tau * high, int(n))
+    return np.geomspace(low, high, int(round(per_decade * (math.log10(high) - math.log10(low)))) + 1)
 
 
 def map_poses(world: WorldConfig, n_layouts: int, seed: int, config: EvalConfig) -> list[tuple[Layout, Pose]]:

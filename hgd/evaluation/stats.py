@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -36,12 +36,15 @@ from scipy import stats as sps
 
 from hgd.errors import DataError
 
-__all__ = ["CI_LEVEL", "VERDICTS", "floats", "nested_bootstrap", "paired_verdict", "ratio_summary", "seed_summary", "verdict_word"]
+__all__ = ["CI_LEVEL", "CLAIM_VERDICTS", "VERDICTS", "floats", "nested_bootstrap", "paired_verdict", "two_level_bootstrap", "ratio_summary", "seed_summary", "verdict_word"]
 
 #: Confidence level of every interval over seeds.
 CI_LEVEL = 0.95
-#: The words of a verdict (hgd.evaluation.verdicts), in the order tables list them.
+#: The words of a comparison's measured verdict (hgd.evaluation.verdicts), in the order tables list them.
 VERDICTS = ("holds", "fails", "equivalent", "undecided")
+#: The words of a claim's verdict: its parts combined by the claim's logic (verdicts.CLAIM_RULE) are never
+#: "equivalent" (an equivalent part satisfies a non-strict claim and fails a strict one).
+CLAIM_VERDICTS = ("holds", "fails", "undecided")
 
 
 def floats(name: str, values: Any) -> np.ndarray:
@@ -109,17 +112,35 @@ def nested_bootstrap(num: Any, den: Any = None, *, floor: float = 0.0, resamples
     ``num[s]`` (and ``den[s]``) are seed s's per-start values; the statistic of a seed's starts
     is ``sum(num)`` (a count, metres) or, with ``den``, ``sum(num) / max(sum(den), floor)`` (a rate:
     events per metre, covered over nominal metres; undefined at a zero denominator, and such a
-    seed is left out of that resample's mean, as seed_summary leaves out a NaN). Each of the
-    ``resamples`` draws the seeds with replacement, then, for every seed drawn (each draw afresh),
-    its starts with replacement; the interval is the 2.5 and 97.5 percentiles of the draws'
-    means. One generator, ``np.random.default_rng(seed)``, draws everything in a fixed order.
+    seed is left out of that resample's mean, as seed_summary leaves out a NaN). The resampling is
+    two_level_bootstrap's.
     """
     nums = [np.asarray(floats(f"num[{s}]", v) if len(v) else [], dtype=np.float64) for s, v in enumerate(num)]
     dens = None if den is None else [np.asarray(floats(f"den[{s}]", v) if len(v) else [], dtype=np.float64)
                                      for s, v in enumerate(den)]
     if dens is not None and [d.size for d in dens] != [n.size for n in nums]:
         raise DataError("den: per-start values must match num's, seed by seed")
-    seeds = [s for s, n in enumerate(nums) if n.size]
+
+    def statistic(s: int, starts: np.ndarray) -> np.ndarray:
+        top = nums[s][starts].sum(axis=1)
+        if dens is None:
+            return top
+        bottom = np.maximum(dens[s][starts].sum(axis=1), floor)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(bottom > 0, top / np.where(bottom > 0, bottom, 1.0), math.nan)
+
+    return two_level_bootstrap([n.size for n in nums], statistic, resamples=resamples, seed=seed)
+
+
+def two_level_bootstrap(sizes: Sequence[int], statistic: Callable[[int, np.ndarray], np.ndarray], *,
+                        resamples: int = BOOTSTRAP_RESAMPLES, seed: int = BOOTSTRAP_SEED) -> list[float] | None:
+    """The 95 % two-level percentile bootstrap ``[lo, hi]`` of the mean over seeds of ``statistic(s, starts)``
+    (the (m,) values of seed s at m resamples of its starts, ``starts`` an (m, sizes[s]) array of start
+    indices), or None when no seed has a start. Each of the ``resamples`` draws the seeds (those with a
+    start) with replacement, then, for every seed drawn (each draw afresh), its starts with replacement; a
+    NaN statistic is left out of its draw's mean; the interval is the 2.5 and 97.5 percentiles of the draws'
+    means. One generator, ``np.random.default_rng(seed)``, draws everything in a fixed order."""
+    seeds = [s for s, n in enumerate(sizes) if n]
     if not seeds:
         return None
     rng = np.random.default_rng(seed)
@@ -127,14 +148,7 @@ def nested_bootstrap(num: Any, den: Any = None, *, floor: float = 0.0, resamples
     stat = np.full(pick.shape, math.nan)
     for k, s in enumerate(seeds):
         slots = np.flatnonzero(pick.ravel() == k)
-        starts = rng.integers(nums[s].size, size=(slots.size, nums[s].size))
-        top = nums[s][starts].sum(axis=1)
-        if dens is None:
-            stat.ravel()[slots] = top
-        else:
-            bottom = np.maximum(dens[s][starts].sum(axis=1), floor)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                stat.ravel()[slots] = np.where(bottom > 0, top / np.where(bottom > 0, bottom, 1.0), math.nan)
+        stat.ravel()[slots] = statistic(s, rng.integers(sizes[s], size=(slots.size, sizes[s])))
     with np.errstate(invalid="ignore"):
         ok = np.isfinite(stat)
         means = np.where(ok.any(axis=1), np.where(ok, stat, 0.0).sum(axis=1) / np.maximum(ok.sum(axis=1), 1), math.nan)

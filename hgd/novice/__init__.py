@@ -4,6 +4,7 @@
   ensemble    Ensemble: construction, numpy inference (act, doubt), fit, to/from bytes
   training    the torch training behind Ensemble.fit (imported only to train)
   checkpoint  the safetensors checkpoint format behind Ensemble.to_bytes / from_bytes
+  selection   the rule that picked the optimiser's settings from a grid of converged fits (choose_setting)
 """
 
 from hgd.novice.checkpoint import CHECKPOINT_FORMAT

@@ -55,9 +55,17 @@ class EnsembleConfig:
     hidden: tuple[int, ...] = (32, 32)  # at most MAX_LAYERS = 32 layers, each of [1, 4096] units
     activation: str = "tanh"
     bootstrap: bool = True
-    max_epochs: int = number(60, 1, 10_000)  # [1, 10,000] passes over the data per member
+    # The fitting rule (issue 33; README "The novice's fitting rule"): every fit runs to early stopping
+    # (patience below); max_epochs is only a guard, over 3x the most epochs a converged fit took at this
+    # setting in the grid (152). Learning rate and batch size were picked by hgd.novice.selection's rule on
+    # seeds 0 and 11 (outside protocol.seeds; benchmarks/bench_fit_grid.py, benchmarks/results/fit_grid.json):
+    # the cheapest setting of the grid (lr 3e-3, 1e-2, 3e-2 x batch 512, 2048) whose converged validation loss
+    # is within 2 % of the grid's best on D_BC and each method's final D, else the smallest worst ratio to
+    # those bests -- the branch that applied: none was within 2 % everywhere; lr 1e-2, batch 512 is at most
+    # 8.1 % above the best.
+    max_epochs: int = number(500, 1, 10_000)  # [1, 10,000] passes over the data per member
     batch_size: int = number(512, 1, 100_000)  # [1, 100,000] rows per minibatch (held with their activations)
-    learning_rate: float = number(3e-3, 0, 1, low_open=True)  # (0, 1]
+    learning_rate: float = number(1e-2, 0, 1, low_open=True)  # (0, 1]
     weight_decay: float = number(0.0, 0, 1)  # [0, 1]
     validation_fraction: float = number(0.1, 0, 1, low_open=True, high_open=True)  # (0, 1)
     patience: int = number(8, 1, 10_000)  # [1, 10,000] epochs

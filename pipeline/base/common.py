@@ -36,8 +36,8 @@ from hgd.world.observation import implausible
 from pipeline.base.atomic import commit, staged, write_json
 from pipeline.base.config import DVC_FILE, ROOT, load_params, world
 from pipeline.base.layout import Layout
-from pipeline.base.readers import read_critic, read_novice, read_permitted, read_records, read_tau
-from pipeline.stages import made_by, plan
+from pipeline.base.readers import read_critic, read_json, read_novice, read_permitted, read_records, read_tau
+from pipeline.stages import DAGS, dvc_file, made_by, plan
 from pipeline.base.workers import run_all
 
 StageFn = Callable[..., dict]
@@ -77,6 +77,14 @@ class StageContext:
     def novice(self, method: str | None, epoch: int) -> Ensemble:
         """N_{epoch+1} of `method` (epoch 0: N_1)."""
         return read_novice(self.layout.novice(method, epoch), made_by("novices", method, epoch))
+
+    def fits(self, owners: list[tuple[str | None, int]]) -> dict[str, float]:
+        """Of the fits of the novices of `owners` ((method, epoch) pairs; stage train's fit.json beside each):
+        fits_stopped_early, the share that stopped before the epoch cap, and epochs_run, their mean epochs."""
+        reports = [read_json(self.layout.fit_report(m, i), made_by("novices", m, i),
+                             types={"epochs_run": int, "stopped_early": bool}) for m, i in owners]
+        return {"fits_stopped_early": sum(r["stopped_early"] for r in reports) / len(reports),
+                "epochs_run": sum(r["epochs_run"] for r in reports) / len(reports)}
 
     def gate(self) -> GateConfig:
         """The human gate's settings with P fitted to this seed's expert (stage permitted)."""
@@ -267,21 +275,33 @@ def check_stage_args(cfg: DictConfig, stage_args: dict[str, Any]) -> None:
 
 
 def check_dag(cfg: DictConfig, path: Path = DVC_FILE) -> None:
-    """dvc.yaml must hold the stage table's stages for the config's methods and epochs: a params.yaml
-    edited by hand (or an override) to another structure is refused, naming the regeneration."""
+    """The DVC files (the root dvc.yaml at `path`, each method's under pipeline/dags/ beside it) must hold the
+    stage table's stages for the config's methods and epochs, each in its file: a params.yaml edited by hand
+    (or an override) to another structure is refused, naming the regeneration."""
     if not path.exists():
         return
+    root = path.parent
+    wanted: dict[Path, set[str]] = {root / "dvc.yaml": set()}
+    for stage, item in plan(tuple(cfg.protocol.methods), cfg.protocol.epochs):
+        wanted.setdefault(root / dvc_file(item), set()).add(stage.stage_id(item))
+    found = {dag: _stage_names(dag) for dag in [*wanted, *sorted((root / DAGS).glob("*/dvc.yaml"))]}
+    stale = sorted(relative(dag) for dag, names in found.items() if names != wanted.get(dag, set()))
+    if stale:
+        raise ConfigError(f"stale DVC files ({', '.join(stale)}): their stages are not those of protocol.epochs="
+                          f"{cfg.protocol.epochs} and protocol.methods={list(cfg.protocol.methods)}; regenerate them with "
+                          "`python -m pipeline.params [overrides]`")
+
+
+def _stage_names(path: Path) -> set[str] | None:
+    """The stage names of a DVC file (None where it is missing)."""
+    if not path.exists():
+        return None
     try:
-        names = set((yaml.load(path.read_bytes(), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader)) or {})
-                    .get("stages") or {})
+        return set((yaml.load(path.read_bytes(), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader)) or {})
+                   .get("stages") or {})
     except (OSError, yaml.YAMLError, AttributeError) as exc:
         raise ConfigError(f"{path} is not a readable DAG ({' '.join(str(exc).split())}): regenerate it with "
                           "`python -m pipeline.params [overrides]`") from None
-    wanted = {stage.stage_id(item) for stage, item in plan(tuple(cfg.protocol.methods), cfg.protocol.epochs)}
-    if names != wanted:
-        raise ConfigError(f"{path} is stale: its stages are not those of protocol.epochs={cfg.protocol.epochs} and "
-                          f"protocol.methods={list(cfg.protocol.methods)}; regenerate it with "
-                          "`python -m pipeline.params [overrides]`")
 
 
 def run_guarded(stages: list[Stage], cfg: DictConfig, layout: Layout, *, show_progress: bool = True) -> dict[str, dict]:

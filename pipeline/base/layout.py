@@ -81,6 +81,10 @@ class Layout:
     def novice(self, method: str | None, epoch: int) -> Path:
         return self._own(self.novices_dir(method, epoch), ".safetensors")
 
+    def fit_report(self, method: str | None, epoch: int) -> Path:
+        """How N_{epoch+1}'s fit went (fit.json beside it: epochs run, whether it stopped before the cap)."""
+        return self._own(self.novices_dir(method, epoch), ".fit.json")
+
     def permitted(self) -> Path:
         return self._own(self.permitted_dir, ".json")
 
@@ -113,6 +117,11 @@ class Layout:
     @property
     def compare(self) -> Path:
         return self._own(self.compare_root) / "compare.json"
+
+    @property
+    def reference_steering(self) -> Path:
+        """The references' per-start steering histograms on the test starts (steering.json)."""
+        return self._own(self.compare_root) / "steering.json"
 
     @property
     def expert_drives(self) -> Path:

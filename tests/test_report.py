@@ -1,0 +1,85 @@
+"""The report's number-bearing sentences state what results.json and study.json hold (hand-made dicts)."""
+
+from __future__ import annotations
+
+import json
+
+from omegaconf import OmegaConf
+
+from hgd.evaluation.config import paper_results
+from pipeline.report_render import _driving, _training
+from pipeline.report_study import provenance, study_section
+from pipeline.report_summary import best_sentence, first_screen
+
+CFG = OmegaConf.create({"eval": {"drive_s": 30.0, "final_samples": 5000, "final_layouts": 5}})
+
+
+def _summary(mean: float, starts: int) -> dict:
+    return {"mean": mean, "ci": [mean / 2, mean * 2], "per_seed": [mean] * 3, "n": 3, "starts": starts}
+
+
+def _results(starts: int = 100, paper_layouts: int = 5) -> dict:
+    methods = {}
+    for m, rate in (("bc", 4e-3), ("dagger", 2e-3), ("hgdagger", 1e-3)):
+        final = {k: _summary(rate, starts) for k in ("collision_rate", "departure_rate", "bhattacharyya")}
+        paper = {k: _summary(rate, paper_layouts) for k in ("collision_rate", "bhattacharyya")}
+        methods[m] = {"final": final, "paper_drive": paper,
+                      "training": {"labels": _summary(10.0, starts), "collisions": _summary(1.0, starts)}}
+    return {"seeds": [1, 2, 3], "methods": methods, "git_commit": "abcdef1234567"}
+
+
+def test_the_driving_section_and_the_best_sentence_state_the_test_starts_not_the_paper_drive():
+    results = _results(starts=100, paper_layouts=5)
+    text = "\n".join(_driving(results, paper_results(), CFG))
+    assert "Each seed's final novice from 100 test starts (eval.final_starts)" in text
+    assert "from 5 test starts" not in text and "5 fixed test layouts per seed" in text
+    sentence = best_sentence(results)
+    assert "(100 test starts per seed, mean over 3 seeds)" in sentence
+    assert "Bhattacharyya distance to the human: HG-DAgger" in sentence  # on the same 100 starts
+    # figures on different numbers of starts are not put under one count
+    results["methods"]["bc"]["final"]["bhattacharyya"]["starts"] = 5
+    assert "test starts per seed" not in best_sentence(results)
+
+
+def test_the_study_section_states_its_own_commit_methods_factors_and_where_they_differ(tmp_path):
+    conds = [{"name": f"c{i}", "git_commit": "1ac70be0286", "levels": {"eval_starts": e, "heading": h},
+              "methods": {"bc": {}, "dagger": {}, "hgdagger": {}}, "claims": {"R1": {"verdict": "holds"}}}
+             for i, (e, h) in enumerate((("nominal", "old"), ("random", "new")))]
+    study = {"seeds": [1, 2, 3], "conditions": conds}
+    path = tmp_path / "study.json"
+    path.write_text(json.dumps(study))
+    main = _results()
+    main["methods"]["thriftydagger"] = main["methods"]["bc"]
+    text = provenance(study, conds, path, main)
+    assert "2 factorial conditions over training seeds 1, 2, 3, computed at commit 1ac70be" in text
+    assert "for bc, dagger, hgdagger, over the factors eval_starts, heading" in text
+    assert "It is not this report's science" in text and "this report's main job at abcdef1" in text
+    assert "it did not run thriftydagger" in text
+    # the same commit and methods: no warning
+    same = {**main, "git_commit": "1ac70be0286"}
+    del same["methods"]["thriftydagger"]
+    assert "not this report's science" not in provenance(study, conds, path, same)
+    assert "| R1 | 2 | 0 | 0 |" in "\n".join(study_section(path, main))
+
+
+def test_the_first_screen_states_the_assumption_and_the_ideal_experts_verdicts_when_the_study_has_them():
+    claims = {k: {"statement": k, "sentence": k, "verdict": "holds", "holds": True, "numbers": {}}
+              for k in ("R1", "R2", "R3", "R4", "final")}
+    results = {**_results(), "claims": claims}
+    without = "\n".join(first_screen(results, paper_results(), None))
+    assert "over-correction applies only where that person labels without driving" in without
+    assert "the committed study does not carry it yet" in without and "`ideal` expert |" not in without
+    ideal = {"name": "main-ideal", "git_commit": "0123456789", "claims": {**claims, "R4": {"verdict": "fails"}}}
+    screen = "\n".join(first_screen(results, paper_results(), None, ideal))
+    assert screen.splitlines()[0].endswith("| verdict | verdict, `ideal` expert |")
+    r4 = next(line for line in screen.splitlines() if line.startswith("| **R4**"))
+    assert r4.endswith("| **holds** | fails |") and "at commit 0123456" in screen
+
+
+def test_the_training_table_counts_a_critics_own_drives_in_a_row_of_their_own():
+    results = _results()
+    results["methods"]["thriftydagger"] = {"training": {"labels": _summary(10.0, 1), "collisions": _summary(1.0, 1),
+                                                        "critic_drives": {"collisions": _summary(300.0, 1)}}}
+    text = "\n".join(_training(results))
+    row = next(line for line in text.splitlines() if "critic's novice-only drives" in line)
+    assert row.startswith("| ThriftyDAgger: its critic's novice-only drives |") and "300" in row
