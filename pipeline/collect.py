@@ -37,6 +37,7 @@ from pipeline.base.layout import Layout
 from pipeline.stages import epoch_stages
 
 ARGS = ("method", "epoch", "novice", "root", "train")
+PERSON_METHODS = ("bc", "dagger", "hgdagger")  # the gates a person's session has (hgd.person.expert.make_person_gate)
 
 
 def seed(ctx: StageContext) -> dict:
@@ -58,10 +59,16 @@ def main(argv: list[str] | None = None, *, show_progress: bool = True) -> dict[s
     try:
         if "epoch" not in args:
             raise HgdError("pipeline.collect needs epoch=I (0: the seed data D_BC) and, for I >= 1, method=M")
+        if not args["epoch"].isdigit():
+            raise HgdError(f"epoch must be a whole number >= 0 (0: the seed data D_BC), got {args['epoch']!r}")
         epoch = int(args["epoch"])
         method = args.get("method")
         if epoch >= 1 and method is None:
-            raise HgdError(f"pipeline.collect epoch={epoch} needs method=bc|dagger|hgdagger")
+            raise HgdError(f"pipeline.collect epoch={epoch} needs method={'|'.join(PERSON_METHODS)}")
+        if epoch >= 1 and method not in PERSON_METHODS:
+            raise HgdError(f"method={method}: a person's session runs {', '.join(PERSON_METHODS)} "
+                           "(hgd.person.expert.make_person_gate); the robot-gated methods' gates read the novice's "
+                           "doubt, a critic or the expert's action at every step, which a session does not build")
         cfg = C.compose([*overrides, *([f"method={method}"] if method else [])])
         if len(cfg.protocol.seeds) != 1:  # a person's session is one run: the first training seed names it
             cfg = C.compose([*overrides, *([f"method={method}"] if method else []), f"protocol.seeds=[{cfg.protocol.seeds[0]}]"])

@@ -86,6 +86,7 @@ def write_params(overrides: list[str], path: Path = PARAMS_FILE) -> dict:
     the composition of conf/ with `overrides` (a bad override is refused before any is written); each
     dvc.lock pruned to its dvc.yaml's stages, and the files of methods no longer configured removed."""
     root = path.parent
+    refuse_repeats(overrides)
     cfg = compose(overrides)
     doc = params_document(cfg)
     docs = dvc_files(tuple(cfg.protocol.methods), cfg.protocol.epochs)
@@ -98,6 +99,16 @@ def write_params(overrides: list[str], path: Path = PARAMS_FILE) -> dict:
     for gone in remove_stale_files(root, set(texts)):
         print(f"removed {gone}: protocol.methods no longer has its method", file=sys.stderr)
     return doc
+
+
+def refuse_repeats(overrides: list[str]) -> None:
+    """ConfigError naming a key (or group) that `overrides` set more than once (`env.lane_width=3
+    env.lane_width=4`, `protocol=smoke protocol=paper`): Hydra would keep the last silently, where a stage
+    refuses the same (pipeline.base.common.parse_stage_args)."""
+    keys = [o.partition("=")[0].lstrip("+~") for o in overrides]
+    twice = sorted({k for k in keys if keys.count(k) > 1})
+    if twice:
+        raise ConfigError(f"{', '.join(twice)} is given more than once: give each setting once")
 
 
 def remove_stale_files(root: Path, live: set[Path]) -> list[Path]:

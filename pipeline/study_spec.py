@@ -57,6 +57,14 @@ def spec_methods(spec: dict) -> list[str]:
     return methods
 
 
+def _overrides(key: str, value: object) -> None:
+    """ConfigError naming the spec's `key` unless `value` is a list of override strings (a bare string would
+    be read letter by letter, and Hydra's parser would complain of a letter, not of the key)."""
+    if not isinstance(value, list) or not all(isinstance(o, str) for o in value):
+        raise ConfigError(f"study spec `{key}`: expected a list of overrides such as [eval.starts=nominal], "
+                          f"got {value!r}")
+
+
 def conditions(spec: dict) -> list[dict]:
     """[{name, overrides, methods, levels}] of the spec's design and extras (names unique)."""
     if not isinstance(spec, dict) or not isinstance(spec.get("factors", {}), dict):
@@ -65,6 +73,9 @@ def conditions(spec: dict) -> list[dict]:
     for f, levels in factors.items():
         if not isinstance(levels, dict) or len(levels) != 2:
             raise ConfigError(f"study factor {f!r}: needs exactly two levels (name: [overrides])")
+        for lv, overrides in levels.items():
+            _overrides(f"factors.{f}.{lv}", overrides)
+    _overrides("base", spec.get("base") or [])
     design = spec.get("design", "full")
     if design not in ("full", "half"):
         raise ConfigError(f"study design must be full or half, got {design!r}")
@@ -81,6 +92,7 @@ def conditions(spec: dict) -> list[dict]:
     for extra in spec.get("extra") or []:
         if not isinstance(extra, dict) or "name" not in extra:
             raise ConfigError(f"study extra condition {extra!r}: needs a name")
+        _overrides(f"extra.{extra['name']}.overrides", extra.get("overrides") or [])
         out.append({"name": str(extra["name"]), "overrides": base + list(extra.get("overrides") or []),
                     "methods": list(extra.get("methods") or methods), "levels": {}})
     if not out:

@@ -77,13 +77,16 @@ def render_effects(fx: dict) -> list[str]:
              "| quantity | " + " | ".join(f"{f}: {hi} − {lo}" for f, (lo, hi) in factors.items()) + " |",
              "|---|" + "---|" * len(factors)]
     lines += [f"| {q} | " + " | ".join(effect_cell(per[f]) for f in factors) + " |" for q, per in fx["quantities"].items()]
-    lines += ["", "## Claims by factor level", "", "Conditions where the claim holds / fails / is "
-              "undecided.", "",
-              "| factor = level | " + " | ".join(CLAIMS) + " |", "|---|" + "---|" * len(CLAIMS)]
+    # a claim's verdict is holds / fails / undecided; an older study's "equivalent" claims are counted after them
+    seen = {w for per_level in fx["claims"].values() for counts in per_level.values() for c in counts.values() for w in c}
+    words = (*CLAIM_VERDICTS, *sorted(seen - set(CLAIM_VERDICTS)))
+    lines += ["", "## Claims by factor level", "", "Conditions where the claim " + " / ".join(
+                  "is undecided" if w == "undecided" else (w if w in ("holds", "fails") else f"is {w}") for w in words)
+              + ".", "", "| factor = level | " + " | ".join(CLAIMS) + " |", "|---|" + "---|" * len(CLAIMS)]
     for f, per_level in fx["claims"].items():
         for lv, counts in per_level.items():
             lines.append(f"| {f} = {lv} | " + " | ".join(
-                "/".join(str(counts[k].get(w, 0)) for w in CLAIM_VERDICTS) for k in CLAIMS) + " |")
+                "/".join(str(counts[k].get(w, 0)) for w in words) for k in CLAIMS) + " |")
     return lines + [""]
 
 

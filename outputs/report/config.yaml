@@ -65,9 +65,9 @@ novice:
   - 32
   activation: tanh
   bootstrap: true
-  max_epochs: 60
+  max_epochs: 500
   batch_size: 512
-  learning_rate: 0.003
+  learning_rate: 0.01
   weight_decay: 0.0
   validation_fraction: 0.1
   patience: 8
@@ -165,9 +165,9 @@ eval:
   map_curvatures: 41
   map_points_per_trajectory: 80
   classification_layouts: 40
-  thresholds: 60
-  threshold_min: 0.01
-  threshold_max: 1000.0
+  thresholds_per_decade: 100
+  threshold_min: 1.0e-06
+  threshold_max: 10.0
   map_unreached: mask
   map_headings: gate
   steering_bins: 41
@@ -182,12 +182,12 @@ eval:
   - 3.0
   - 5.0
   - 10.0
-  equivalence_collision_rate: 0.0004865
-  equivalence_departure_rate: 0.00051
-  equivalence_bhattacharyya: 0.0058
-  equivalence_safety_collision_rate: 0.003463
-  equivalence_safety_departure_rate: 0.0057425
-  equivalence_safety_departure_duration_s: 1.055
+  equivalence_collision_rate: 0.5
+  equivalence_departure_rate: 0.5
+  equivalence_bhattacharyya: 0.04944586530264279
+  equivalence_safety_collision_rate: 0.4597106066640117
+  equivalence_safety_departure_rate: 0.474900760833609
+  equivalence_safety_departure_duration_s: 0.2820855614973262
 tracking:
   enabled: true
   uri: sqlite:///outputs/mlflow.db
