@@ -42,6 +42,10 @@ def robot_section(results: dict, cfg: Any = None) -> list[str]:
         return []
     rows = [[display_name(m), *(interval(methods[m]["final"].get(k)) for k, _ in RATES),
              *(interval(methods[m]["training"].get(k)) for k, _ in BURDEN)] for m in methods]
+    # a critic's own novice-only drives gather no label and need no expert: their own row, its burden 0
+    rows += [[f"{display_name(m)}: its critic's drives", *("–" for _ in RATES),
+              *(interval(d["training"]["critic_drives"].get(k)) for k, _ in BURDEN)]
+             for m, d in methods.items() if "critic_drives" in d["training"]]
     lines = ["## Beyond the paper: robot-gated methods", "",
              "EnsembleDAgger (the novice drives while its doubt ≤ τ_d and its disagreement with the expert ≤ τ_c, "
              "each N_1's (1 − α) order statistic on held-out demonstrations unless set) and ThriftyDAgger as in its "

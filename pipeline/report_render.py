@@ -65,8 +65,8 @@ def _opening(results: dict, paper: dict, figures: dict[str, str], cfg: Any, main
         "fixed per layout, keeping only starts from which the scripted expert drives "
         f"{cfg.eval.get('start_check_s', 0)} s without a collision, departure or stall (S also holds states a car "
         "length behind a stationary car at 4–5 m/s, from which no driver avoids a crash; a drive from there measures "
-        "the start, not the policy); the experts' own drives from these starts are the reference rows of the driving "
-        "table. Rates are per metre driven and always shown beside the metres "
+        "the start, not the policy); the experts' own drives from these starts are the references of the Bhattacharyya "
+        "distances, and their drives of the paper's layouts the reference rows of its table. Rates are per metre driven and always shown beside the metres "
         "and the fraction of the road completed, so a policy that stops or leaves the road early cannot score a "
         "perfect rate; a stall (speed below eval.stall_speed for eval.stall_time_s) counts like a collision.",
         "",
@@ -125,12 +125,26 @@ def _why_this_condition(cfg: Any, results: dict) -> list[str]:
               "`outputs/study/study.md` (what the committed study ran, below, is read from its own file). This "
               "report's condition is chosen "
               "by a rule, not by which condition favours HG-DAgger: the paper's stated parameters (obstacles every "
-              "30 ± 5 m, β₁ = 0.85 decaying by 0.85, |D_BC| = 10,000, 5 epochs of 2,000 labels); where the paper is "
+              f"{_g(cfg.env.obstacle_spacing)} ± {_g(cfg.env.obstacle_jitter)} m, {_beta(cfg)}, |D_BC| = "
+              f"{cfg.protocol.seed_labels:,}, {cfg.protocol.epochs} epochs of {cfg.protocol.labels_per_epoch:,} labels); "
+              "where the paper is "
               "silent, the assumption closest to its description — a human expert (the `human` preset: reaction "
               "delay, steering noise, wheel lag, over-correction under shared control), test initialisations drawn "
               "at random from its set S, training rollouts from the env's default lane-centre start (its procedure "
               "names no other), and a permitted set fitted to the expert's own driving (above: its rule, and its limits "
               "in this condition).", "", *study_section(main=results)]
+
+
+def _g(x: Any) -> str:
+    return f"{float(x):g}"
+
+
+def _beta(cfg: Any) -> str:
+    """DAgger's beta schedule as configured (methods.dagger.schedule), in words."""
+    s = ((cfg.get("methods") or {}).get("dagger") or {}).get("schedule") or {}
+    if s.get("kind") == "exponential":
+        return f"β₁ = {_g(s['initial'])} decaying by {_g(s['decay'])}"
+    return f"DAgger's β schedule {dict(s)}" if s else "DAgger's β schedule"
 
 
 def _driving(results: dict, paper: dict, cfg: Any) -> list[str]:

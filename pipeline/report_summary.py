@@ -48,7 +48,8 @@ def measured_line(claim: str, numbers: Mapping, entry: Mapping | None = None) ->
     signed log2 and direction)."""
     if claim == "R1":
         return (f"collisions /m HG-DAgger − DAgger {_diff(numbers, 'collision_rate', 'hgdagger-dagger')}, "
-                f"− BC {_diff(numbers, 'collision_rate', 'hgdagger-bc')}")
+                f"− BC {_diff(numbers, 'collision_rate', 'hgdagger-bc')}; departures /m − DAgger "
+                f"{_diff(numbers, 'departure_rate', 'hgdagger-dagger')}, − BC {_diff(numbers, 'departure_rate', 'hgdagger-bc')}")
     if claim == "R2":
         return (f"P̂′ − P̂: collisions /m {_diff(numbers, 'collision_rate', 'outside-inside')}, departures /m "
                 f"{_diff(numbers, 'departure_rate', 'outside-inside')}")
@@ -98,17 +99,21 @@ ASSUMPTION = (
     "and final by assumption.")
 
 
-def ideal_column(ideal: Mapping | None) -> tuple[str | None, str]:
+def ideal_column(ideal: Mapping | None, main_commit: str | None = None) -> tuple[str | None, str]:
     """(the column's header or None, the sentence) for the verdicts under the `ideal` expert: the study's
-    `main-ideal` condition, which differs from the main job only in the expert."""
+    `main-ideal` condition, which differs from the main job only in the expert where it ran at the main
+    job's commit (`main_commit`); at another commit the sentence says so."""
     if not ideal or not isinstance(ideal.get("claims"), Mapping):
         return None, ("The same verdicts under the `ideal` expert (no over-correction) would come from the condition "
                       "study's `main-ideal` condition; the committed study does not carry it yet, so they are not "
                       "shown here.")
     commit = str(ideal.get("git_commit") or "unknown")[:7]
+    same = main_commit is not None and commit == str(main_commit)[:7]
+    tail = ("which differs from the main job only in the expert" if same else
+            f"while the main job ran at {str(main_commit or 'unknown')[:7]}: it may differ in more than the expert")
     return "verdict, `ideal` expert", (f"The last column gives each verdict under the `ideal` expert (no "
                                        f"over-correction): the condition study's `main-ideal` condition, at commit "
-                                       f"{commit}, which differs from the main job only in the expert.")
+                                       f"{commit}, {tail}.")
 
 
 def first_screen(results: Mapping, paper: Mapping, curves_figure: str | None, ideal: Mapping | None = None) -> list[str]:
@@ -117,7 +122,7 @@ def first_screen(results: Mapping, paper: Mapping, curves_figure: str | None, id
     `main-ideal` condition, whose verdicts stand beside the main job's."""
     claims = results.get("claims", {})
     if claims and all("statement" in c for c in claims.values()):
-        header, sentence = ideal_column(ideal)
+        header, sentence = ideal_column(ideal, results.get("git_commit"))
         rows = [[f"**{k}**", paper_line(k, paper), measured_line(k, c.get("numbers") or {}, c), f"**{verdict_word(c)}**",
                  *([verdict_word((ideal or {})["claims"].get(k, {}))] if header else [])]
                 for k, c in claims.items()]

@@ -89,7 +89,8 @@ from pipeline.stages import made_by
 
 SAFETY_KEYS = ("collision_rate", "departure_rate", "departure_duration_s")
 SIGNED = ("bhattacharyya_diff",)  # quantities that may be negative (none of the final metrics today)
-FRACTIONS = ("progress", "expert_share", "fallback_share", "lane_line_share", "expert_outside_p")  # intervals clipped at 1 as well as 0
+FRACTIONS = ("progress", "expert_share", "fallback_share", "lane_line_share", "expert_outside_p",
+             "fits_stopped_early")  # shares: intervals clipped at 1 as well as 0
 # a final metric's per-seed value from its per-start values (driving.per_start): (numerator,
 # denominator or None for a sum, the denominator's floor: summarise's stall_rate floors metres at 1 m)
 FROM_STARTS = {"collisions": ("collisions", None, 0.0), "departures": ("departures", None, 0.0),

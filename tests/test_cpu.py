@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from pipeline.base.cpu import PINS, _has_avx2, pin
+from pipeline.base.cpu import PINS, _has_avx2, _numpy_avx512, pin
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 AVX2 = pytest.mark.skipif(not _has_avx2(), reason="the pins apply on x86-64 CPUs with AVX2 and FMA only")
@@ -19,8 +19,9 @@ def test_pin_sets_what_is_unset_and_keeps_what_the_user_set():
     env = {"ATEN_CPU_CAPABILITY": "default"}
     added = pin(env, capable=True)
     assert env["ATEN_CPU_CAPABILITY"] == "default" and "ATEN_CPU_CAPABILITY" not in added
-    assert {k: env[k] for k in PINS if k != "ATEN_CPU_CAPABILITY"} == {k: v for k, v in PINS.items()
-                                                                     if k != "ATEN_CPU_CAPABILITY"} == added
+    expected = {k: v or _numpy_avx512() for k, v in PINS.items() if k != "ATEN_CPU_CAPABILITY"}
+    assert {k: env[k] for k in expected} == expected == added
+    assert env["NPY_DISABLE_CPU_FEATURES"].split()[0] in ("X86_V4", "AVX512F")  # the installed numpy's own names
     assert pin({"HGD_PIN_CPU": "0"}, capable=True) == {}  # turned off
     assert pin({}, capable=False) == {}  # a CPU without AVX2: those kernels would not run
 
@@ -52,6 +53,8 @@ if __name__ == "__main__":
 @AVX2
 @pytest.mark.parametrize("user, expected", [(None, "AVX2"), ("default", "DEFAULT")])
 def test_a_stage_process_and_a_worker_it_spawns_run_the_pinned_code_path(tmp_path, user, expected):
+    # on a CPU without AVX-512 torch picks AVX2 anyway: there OPENBLAS_CORETYPE, which nothing else sets, is what
+    # shows that the pins ran, in the process and in the spawned worker; a user's value is kept (DEFAULT)
     script = tmp_path / "probe.py"
     script.write_text(PROBE)
     env = {k: v for k, v in os.environ.items() if k not in PINS}

@@ -618,6 +618,32 @@ def test_stage_command_line_reports_bad_input_clearly():
         assert run.returncode == 2 and named in run.stderr and "Traceback" not in run.stderr, run.stderr
 
 
+@pytest.mark.parametrize(("args", "named"), [
+    (["env.lane_width=3", "env.lane_width=4"], "env.lane_width is given more than once"),
+    (["protocol=smoke", "protocol=paper"], "protocol is given more than once"),
+])
+def test_params_refuses_a_setting_given_twice_as_a_stage_does(tmp_path, args, named):
+    from pipeline.params import write_params
+
+    with pytest.raises(ConfigError, match=named):
+        write_params(args, tmp_path / "params.yaml")
+    assert not list(tmp_path.iterdir())  # refused before anything is written
+
+
+@pytest.mark.parametrize(("args", "named"), [
+    (["epoch=abc"], "epoch must be a whole number >= 0"),
+    (["epoch=-1"], "epoch must be a whole number >= 0"),
+    (["epoch=1", "method=thriftydagger"], "method=thriftydagger: a person's session runs bc, dagger, hgdagger"),
+    (["epoch=2"], "needs method=bc|dagger|hgdagger"),
+])
+def test_a_persons_epoch_with_bad_arguments_is_refused_by_name(capsys, args, named):
+    from pipeline.collect import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["expert=keyboard", *args], show_progress=False)
+    assert exit_.value.code == 2 and named in capsys.readouterr().err
+
+
 def _repo_copy(dest: Path) -> Path:
     files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=ROOT, capture_output=True, text=True,
                            check=True).stdout.split()
@@ -641,6 +667,25 @@ def _dvc(repo: Path, *args: str) -> subprocess.CompletedProcess:
 def _ran(run: subprocess.CompletedProcess) -> set[str]:
     """The ids of the stages a `dvc repro` ran (DVC names a method file's stage by its address: FILE:ID)."""
     return {line.split("'")[1].rpartition(":")[2] for line in run.stdout.splitlines() if line.startswith("Running stage")}
+
+
+@pytest.mark.slow(seconds=100)
+def test_the_smoke_protocol_reproduces_the_shipped_reference(tmp_path):
+    """tests/data/smoke_md5.json: every output of `python -m pipeline.params protocol=smoke eval=smoke && dvc repro`
+    (but the report's and tracking's, which carry the commit; results.json without git_commit), made by the code of
+    the commit that ships it, here and on every machine the tests run on (pipeline.base.cpu's pins). After a code
+    change that changes results, regenerate it: `python -m pipeline.verify --write-reference tests/data/smoke_md5.json`
+    after that smoke run."""
+    repo = _repo_copy(tmp_path)
+    subprocess.run([sys.executable, "-m", "pipeline.params", "protocol=smoke", "eval=smoke"], cwd=repo, env=ENV,
+                   check=True, capture_output=True)
+    run = _dvc(repo, "repro")
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    check = subprocess.run([sys.executable, "-m", "pipeline.verify", "--reference", str(ROOT / "tests" / "data" / "smoke_md5.json")],
+                           cwd=repo, env=ENV, capture_output=True, text=True)
+    lines = check.stdout.splitlines()
+    first = next((line.strip() for line in lines[lines.index("differing:") + 1:]), "") if "differing:" in lines else ""
+    assert check.returncode == 0, f"first output that differs (stage: output): {first}\n{check.stdout[-2000:]}{check.stderr}"
 
 
 @pytest.mark.slow(seconds=150)  # the suite's longest test: it starts first (tests/conftest.py)
@@ -840,7 +885,8 @@ def test_the_reports_first_screen_says_who_wins_on_what(smoke_job):
 
     diff = {"diff": {"mean": -0.002, "ci": [-0.003, -0.001], "n": 5}}
     claims = {k: {"statement": f"claim {k}", "sentence": f"measured {k}", "verdict": v, "holds": v == "holds",
-                  "numbers": {"collision_rate": {"hgdagger-dagger": diff, "hgdagger-bc": diff}}}
+                  "numbers": {rate: {"hgdagger-dagger": diff, "hgdagger-bc": diff}
+                              for rate in ("collision_rate", "departure_rate")}}
               for k, v in zip(("R1", "R2", "R3", "R4", "final"), ("holds", "fails", "equivalent", "undecided", "holds"))}
     methods = {m: {"final": {"collision_rate": {"mean": rate, "starts": 100}}}
                for m, rate in (("bc", 0.004), ("dagger", 0.002), ("hgdagger", 0.001))}
@@ -848,7 +894,8 @@ def test_the_reports_first_screen_says_who_wins_on_what(smoke_job):
                                      "learning_curves.png"))
     assert screen.splitlines()[0] == "| claim | what the paper reported | what we measured (mean [95 % interval over seeds]) | verdict |"
     assert "| **R1** | HG-DAgger's learning curves at or below DAgger's and BC's (Figs. 3–4) | collisions /m HG-DAgger " \
-           "− DAgger -2.0e-03 [-3.0e-03, -1.0e-03], − BC -2.0e-03 [-3.0e-03, -1.0e-03] | **holds** |" in screen
+           "− DAgger -2.0e-03 [-3.0e-03, -1.0e-03], − BC -2.0e-03 [-3.0e-03, -1.0e-03]; departures /m − DAgger " \
+           "-2.0e-03 [-3.0e-03, -1.0e-03], − BC -2.0e-03 [-3.0e-03, -1.0e-03] | **holds** |" in screen
     assert "| **R3** |" in screen and "**equivalent** |" in screen and "**undecided** |" in screen
     assert "collisions /m: HG-DAgger (1.0e-03) (next DAgger, 2.0e-03)" in screen and "learning_curves.png" in screen
     cfg, root, _ = smoke_job

@@ -9,7 +9,8 @@ from omegaconf import OmegaConf
 from hgd.evaluation.config import paper_results
 from pipeline.report_render import _driving, _training
 from pipeline.report_study import provenance, study_section
-from pipeline.report_summary import best_sentence, first_screen
+from pipeline.report_beyond import robot_section
+from pipeline.report_summary import best_sentence, first_screen, measured_line
 
 CFG = OmegaConf.create({"eval": {"drive_s": 30.0, "final_samples": 5000, "final_layouts": 5}})
 
@@ -74,6 +75,17 @@ def test_the_first_screen_states_the_assumption_and_the_ideal_experts_verdicts_w
     assert screen.splitlines()[0].endswith("| verdict | verdict, `ideal` expert |")
     r4 = next(line for line in screen.splitlines() if line.startswith("| **R4**"))
     assert r4.endswith("| **holds** | fails |") and "at commit 0123456" in screen
+    # the study's condition at another commit than the main job's (abcdef1): said, not called a twin
+    assert "while the main job ran at abcdef1: it may differ in more than the expert" in screen
+    same = "\n".join(first_screen({**results, "git_commit": "0123456789"}, paper_results(), None, ideal))
+    assert "which differs from the main job only in the expert" in same
+
+
+def test_the_first_screen_shows_every_part_r1_rests_on():
+    diff = {"diff": {"mean": -2e-3, "ci": [-3e-3, -1e-3], "n": 3}}
+    numbers = {rate: {"hgdagger-dagger": diff, "hgdagger-bc": diff} for rate in ("collision_rate", "departure_rate")}
+    line = measured_line("R1", numbers)
+    assert line.count("-2.0e-03 [-3.0e-03, -1.0e-03]") == 4 and "departures /m − DAgger" in line
 
 
 def test_the_training_table_counts_a_critics_own_drives_in_a_row_of_their_own():
@@ -83,3 +95,15 @@ def test_the_training_table_counts_a_critics_own_drives_in_a_row_of_their_own():
     text = "\n".join(_training(results))
     row = next(line for line in text.splitlines() if "critic's novice-only drives" in line)
     assert row.startswith("| ThriftyDAgger: its critic's novice-only drives |") and "300" in row
+
+
+def test_the_burden_table_gives_a_critics_drives_a_row_with_no_burden():
+    results = _results()
+    zero = _summary(0.0, 100)
+    results["methods"]["thriftydagger"] = {
+        "final": {"collision_rate": _summary(1e-2, 100)},
+        "training": {"labels": _summary(10000.0, 100), "expert_share": _summary(0.3, 100),
+                     "critic_drives": {"labels": zero, "expert_share": zero, "context_switches_per_km": zero}}}
+    text = "\n".join(robot_section(results))
+    row = next(line for line in text.splitlines() if "critic's drives" in line)
+    assert row.startswith("| ThriftyDAgger: its critic's drives | – |") and row.count("0 [0, 0]") == 3

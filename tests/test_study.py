@@ -38,6 +38,11 @@ def test_a_half_design_keeps_the_conditions_of_even_parity():
     ({"design": "third"}, "design"),
     ({"extra": [{"overrides": []}]}, "needs a name"),
     ({"seeds": []}, "seeds"),
+    # levels' overrides as a bare string: named by the spec's key, not by Hydra's parser on one of its letters
+    ({"factors": {"x": {"lo": "eval.starts=nominal", "hi": ["eval.starts=random"]}}},
+     "study spec `factors.x.lo`: expected a list of overrides"),
+    ({"base": ["protocol=smoke", 3]}, "study spec `base`: expected a list of overrides"),
+    ({"extra": [{"name": "e", "overrides": "eval.starts=random"}]}, "study spec `extra.e.overrides`"),
 ])
 def test_a_bad_spec_is_refused_before_any_work(tmp_path, capsys, changes, message):
     with pytest.raises(SystemExit) as exit_:

@@ -53,7 +53,9 @@ def test_equivalent_by_hand_and_undecided_with_a_narrower_margin():
     w = compare(*_diffs([0.1, -0.1, 0.0]), "less", margin=1.0, strict=False)
     assert w["verdict"] == "equivalent" and w["outcome"] == "holds" and w["holds"] is True
     u = compare(*_diffs([0.1, -0.1, 0.0]), "less", margin=0.1)
-    assert u["verdict"] == "undecided" and u["outcome"] == "undecided" and u["seeds_needed"] > 3
+    # at mean 0, s = 0.1 and δ = 0.1 only equivalence can decide: TOST reaches 80 % power at 11 seeds (the plug-in
+    # rule, the 90 % interval at the observed spread just inside ±δ, said 5); a strict "<" then fails
+    assert u["verdict"] == "undecided" and u["seeds_needed"] == 11 and u["decision_likely"] == "fails"
     assert compare(*_diffs([0.1, -0.1, 0.0]), "less")["verdict"] == "undecided"  # no margin: never equivalent
 
 
@@ -140,6 +142,9 @@ def test_combine_rule():
                                          "seeds_needed": None}
     assert combine([h, u(7, decision_likely="holds"), u(12, decision_likely="fails")]) == {
         "verdict": "undecided", "holds": None, "measurable": True, "seeds_needed": 12, "decision_likely": "fails"}
+    # parts pointing different ways: the claim fails at the first part to fail, whatever the others need
+    assert combine([u(7, decision_likely="fails"), u(12, decision_likely="holds"), u(9, decision_likely="fails")]) == {
+        "verdict": "undecided", "holds": None, "measurable": True, "seeds_needed": 7, "decision_likely": "fails"}
     assert combine([u(7), u(None)])["seeds_needed"] is None
     assert combine([u(7), u(None, seeds_needed_more_than=SEEDS_CAP)])["seeds_needed_more_than"] == SEEDS_CAP
 

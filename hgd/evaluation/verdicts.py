@@ -16,7 +16,9 @@ What the verdict means for the claim (``outcome``, CLAIM_RULE): holds and fails 
 in more than NOT_MEASURABLE_SHARE of the seeds neither group had an event, or the quantity is
 undefined, e.g. a departure duration with no departure) is left out of the claim. A claim fails if
 any measurable part fails, holds if every measurable part holds, else is undecided; a claim with
-no measurable part is undecided, "not measurable here".
+no measurable part is undecided, "not measurable here". An undecided claim's ``seeds_needed`` is the
+fewest of its undecided parts likely to fail (it fails at the first), else the most of those likely to
+hold (it holds once the last does).
 
 ``seeds_needed`` (an undecided part or claim): the smallest N (≤ SEEDS_CAP) at which a test at the
 observed mean difference m and sample SD s would decide with POWER (80 %) — the 95 % interval
@@ -130,8 +132,8 @@ def needed_fields(values: Any, *, margin: float | None = None, side: str = "less
 
 
 def needed_text(entry: Mapping[str, Any]) -> str:
-    """"N seeds (80 % power, most likely <word>)", "more than 10,000 seeds" or "no spread to extrapolate
-    from (fewer than 2 seeds)" for an undecided entry."""
+    """"N seeds (80 % power; most likely <word>)", "more than 10,000 seeds" or, with fewer than 2 seeds
+    counted (no spread to extrapolate from), "more seeds than the two needed for a spread"."""
     if entry.get("seeds_needed") is not None:
         likely = entry.get("decision_likely")
         return f"{entry['seeds_needed']:,} seeds" + (f" (80 % power; most likely {likely})" if likely else "")
@@ -228,6 +230,9 @@ def combine(tests: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
         elif any(t.get("seeds_needed") is None for t in open_):
             out["seeds_needed"] = None
         else:
-            slowest = max(open_, key=lambda t: t["seeds_needed"])
-            out.update(seeds_needed=slowest["seeds_needed"], decision_likely=slowest.get("decision_likely"))
+            # the claim is decided by its first part to fail, else once its last part holds: the fewest
+            # seeds of the parts likely to fail, else the most of those likely to hold
+            failing = [t for t in open_ if t.get("decision_likely") == "fails"]
+            pick = min(failing, key=lambda t: t["seeds_needed"]) if failing else max(open_, key=lambda t: t["seeds_needed"])
+            out.update(seeds_needed=pick["seeds_needed"], decision_likely=pick.get("decision_likely"))
     return out

@@ -26,9 +26,24 @@ PINS = {
     "MKL_ENABLE_INSTRUCTIONS": "AVX2",
     "ONEDNN_MAX_CPU_ISA": "AVX2",  # oneDNN's JIT kernels (torch's mkldnn ops)
     "OPENBLAS_CORETYPE": "Haswell",  # OpenBLAS under numpy and scipy: its AVX2 kernels (DYNAMIC_ARCH builds)
-    # numpy's dispatched SIMD loops: none beyond AVX2 (numpy >= 2.4's names, and older numpy's)
-    "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR AVX512F AVX512CD AVX512_SKX AVX512_CLX AVX512_CNL",
+    # numpy's dispatched SIMD loops: none beyond AVX2 (the names numpy dispatches: _numpy_avx512, by its version)
+    "NPY_DISABLE_CPU_FEATURES": "",
 }
+
+
+def _numpy_avx512() -> str:
+    """numpy's names of its dispatched AVX-512 targets, from the installed version's metadata (numpy is not
+    imported): X86_V4 AVX512_ICL AVX512_SPR from numpy 2.4 on, the AVX512 feature names before (a name a
+    numpy does not dispatch makes it warn at import)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        major, minor = (int(p) for p in version("numpy").split(".")[:2])
+    except (PackageNotFoundError, ValueError):
+        return "X86_V4 AVX512_ICL AVX512_SPR"
+    if (major, minor) >= (2, 4):
+        return "X86_V4 AVX512_ICL AVX512_SPR"
+    return "AVX512F AVX512CD AVX512_KNL AVX512_KNM AVX512_SKX AVX512_CLX AVX512_CNL AVX512_ICL AVX512_SPR"
 
 
 def _has_avx2(cpuinfo: str = "/proc/cpuinfo") -> bool:
@@ -48,6 +63,6 @@ def pin(environ: MutableMapping[str, str] = os.environ, *, capable: bool | None 
     ``capable`` -- by default: this CPU has AVX2 and FMA -- is False)."""
     if environ.get("HGD_PIN_CPU", "1").strip() == "0" or not (_has_avx2() if capable is None else capable):
         return {}
-    added = {k: v for k, v in PINS.items() if k not in environ}
+    added = {k: v or _numpy_avx512() for k, v in PINS.items() if k not in environ}
     environ.update(added)
     return added
