@@ -44,11 +44,10 @@ from pipeline.base import config as C
 from pipeline.base.atomic import write_bytes, write_json
 from pipeline.base.common import StageContext, run_stage
 from pipeline.base.readers import MissingArtifact
-from pipeline.json_readers import read_final
+from pipeline.json_readers import REFERENCES, read_final
 from pipeline.results import compared_methods
 from pipeline.stages import made_by
 
-REFERENCES = {"bhattacharyya": "expert", "bhattacharyya_ideal": "ideal"}  # compare.json's key: the reference's
 
 
 def run(ctx: StageContext) -> dict:

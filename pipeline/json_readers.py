@@ -87,6 +87,9 @@ def read_final(path: Path, made_by: str) -> dict:
 
 
 BY_CAUSE = "takeovers_by_cause"  # training.json's and results.json's mapping {cause: figure or summary}
+#: compare.json's distance keys, on the test starts (with paper_<key> on the paper drive), each against its
+#: reference in steering.json: the config's simulated person ("expert") and the ideal one
+REFERENCES = {"bhattacharyya": "expert", "bhattacharyya_ideal": "ideal"}
 CRITIC_DRIVES = "critic_drives"  # training.json's figures of a critic's own novice-only drives (ThriftyDAgger)
 
 

@@ -77,6 +77,7 @@ from pipeline.base.layout import Layout
 from pipeline.json_readers import (
     BY_CAUSE,
     CRITIC_DRIVES,
+    REFERENCES,
     read_compare,
     read_curve,
     read_fallback,
@@ -98,8 +99,7 @@ FROM_STARTS = {"collisions": ("collisions", None, 0.0), "departures": ("departur
                "collision_rate": ("collisions", "metres", 0.0), "departure_rate": ("departures", "metres", 0.0),
                "stall_rate": ("stalls", "metres", 1.0), "progress": ("covered", "nominal", 0.0),
                "lane_line_share": ("lane_line", "samples", 0.0)}
-BHATTACHARYYA = ("bhattacharyya", "bhattacharyya_ideal")  # compare.json's, on the test starts (paper_*: the paper drive)
-REFERENCE_OF = {"bhattacharyya": "expert", "bhattacharyya_ideal": "ideal"}  # steering.json's reference of each
+BHATTACHARYYA = tuple(REFERENCES)  # compare.json's distances, on the test starts (paper_*: the paper drive)
 INTERVALS = {
     "ci": "95 % Student-t interval of the mean over training seeds, each seed's value on its fixed test "
           "starts (the starts held fixed: it leaves out the error of drawing them)",
@@ -161,7 +161,7 @@ def final_summaries(finals: list[dict], references: list[dict] | None = None) ->
             entry["ci_starts"] = nested_bootstrap([p[num] for p in per], None if den is None else [p[den] for p in per],
                                                   floor=floor)
         elif key in BHATTACHARYYA and references is not None and all(h is not None for h in hists):
-            entry["ci_starts"] = bhattacharyya_bootstrap(hists, [r[REFERENCE_OF[key]] for r in references])
+            entry["ci_starts"] = bhattacharyya_bootstrap(hists, [r[REFERENCES[key]] for r in references])
     return out
 
 
