@@ -19,13 +19,17 @@ import statistics
 import time
 
 from hgd.algorithms.critic_training import train_critic
+from hgd.algorithms.methods import Need
 from hgd.algorithms.robot import RobotGateConfig
 from hgd.novice import EnsembleConfig
 from hgd.protocol import (
     ExpertSetup,
     MethodSetup,
+    ProtocolConfig,
+    RunConfig,
     aggregate,
     collect_seed_data,
+    make_gate,
     rollout_epoch,
     train_novice,
     training_seed,
@@ -58,8 +62,10 @@ def main() -> None:
         data = critic_data([seed_data, *history, *episodes, made.episodes], robot.success_horizon)
         next_actions = novice.act(data.next_obs).astype("float32")
         gate_critic, critic_times, novice_times = made.critic, [made.wall_time_s], []
-        rollout = rollout_epoch(world, setup, MethodSetup(METHOD), novice, epoch, labels=labels, max_steps=steps,
-                                seed=seed, history=history, first_novice=first, seed_data=seed_data, critic=gate_critic)
+        inputs = {Need.HISTORY: tuple(history), Need.FIRST_NOVICE: first, Need.SEED_DATA: seed_data,
+                  Need.CRITIC: gate_critic}
+        run = RunConfig(world, setup, ProtocolConfig(labels_per_epoch=labels, max_steps_per_epoch=steps), seed)
+        rollout = rollout_epoch(run, make_gate(world, setup, MethodSetup(METHOD), epoch, inputs), novice, epoch)
         after = aggregate([dataset, rollout])
         config = dataclasses.replace(EnsembleConfig(), seed=training_seed(seed, METHOD, epoch))
         trained = None

@@ -34,6 +34,7 @@ from hgd.protocol import (  # noqa: E402
     MethodRun,
     MethodSetup,
     ProtocolConfig,
+    RunConfig,
     collect_seed_data,
     interventions_per_metre,
     run_method,
@@ -104,8 +105,8 @@ def main() -> None:
             train_s[0] += epoch.report.wall_time_s
 
         t0 = time.perf_counter()
-        runs[name] = run_method(world, setup, MethodSetup(name), protocol, ensemble, seed_data, first_novice, seed,
-                                on_epoch=on_epoch)
+        runs[name] = run_method(RunConfig(world, setup, protocol, seed, ensemble), MethodSetup(name), seed_data,
+                                first_novice, on_epoch=on_epoch)
         epoch_s = runs[name].timings["epoch_s"]
         timings.append((f"{name}: rollouts", epoch_s - train_s[0]))
         timings.append((f"{name}: training", train_s[0]))

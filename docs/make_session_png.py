@@ -24,7 +24,7 @@ import pygame
 from hgd.algorithms.rollout import SessionEnded
 from hgd.novice.ensemble import Ensemble
 from hgd.person.config import SessionConfig
-from hgd.person.session import collect_with_person
+from hgd.protocol.person import collect_with_person
 from hgd.person.window import Session
 from hgd.protocol import ExpertSetup, MethodSetup
 from hgd.world.config import WorldConfig

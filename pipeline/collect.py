@@ -26,6 +26,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from hgd.algorithms.methods import ALL_METHODS, Need
+from hgd.algorithms.methods import method as get_method
 from hgd.errors import HgdError
 from hgd.protocol import MethodSetup
 from pipeline.base import config as C
@@ -37,7 +39,6 @@ from pipeline.base.layout import Layout
 from pipeline.stages import epoch_stages
 
 ARGS = ("method", "epoch", "novice", "root", "train")
-PERSON_METHODS = ("bc", "dagger", "hgdagger")  # the gates a person's session has (hgd.person.expert.make_person_gate)
 
 
 def seed(ctx: StageContext) -> dict:
@@ -64,11 +65,12 @@ def main(argv: list[str] | None = None, *, show_progress: bool = True) -> dict[s
         epoch = int(args["epoch"])
         method = args.get("method")
         if epoch >= 1 and method is None:
-            raise HgdError(f"pipeline.collect epoch={epoch} needs method={'|'.join(PERSON_METHODS)}")
-        if epoch >= 1 and method not in PERSON_METHODS:
-            raise HgdError(f"method={method}: a person's session runs {', '.join(PERSON_METHODS)} "
-                           "(hgd.person.expert.make_person_gate); the robot-gated methods' gates read the novice's "
-                           "doubt, a critic or the expert's action at every step, which a session does not build")
+            raise HgdError(f"pipeline.collect epoch={epoch} needs method={'|'.join(ALL_METHODS)}")
+        if method is not None:
+            get_method(method)  # an unknown name is refused, listing the known ones
+            if "novice" in args and Need.CRITIC in get_method(method).needs:
+                raise HgdError(f"novice= with method={method}: its critic stage trains on the layout's N_i, which "
+                               "novice= would not replace; copy that novice into root instead")
         cfg = C.compose([*overrides, *([f"method={method}"] if method else [])])
         if len(cfg.protocol.seeds) != 1:  # a person's session is one run: the first training seed names it
             cfg = C.compose([*overrides, *([f"method={method}"] if method else []), f"protocol.seeds=[{cfg.protocol.seeds[0]}]"])
@@ -84,10 +86,10 @@ def main(argv: list[str] | None = None, *, show_progress: bool = True) -> dict[s
     if epoch == 0:
         stages = [("seed", seed, {}), ("train-0", train.run, {"epoch": 0})]
     else:
-        stages = epoch_stages(method, epoch, cfg.protocol.epochs)
-        stages[0] = (stages[0][0], stages[0][1], {**stages[0][2], "novice_path": novice})
-    if not train_after:
-        stages = stages[:1]
+        stages = [(sid, fn, {**args, "novice_path": novice} if sid.startswith("rollout-") else args)
+                  for sid, fn, args in epoch_stages(method, epoch, cfg.protocol.epochs)]
+    if not train_after:  # up to the person's own data: the seed, or the epoch's rollout (after its critic)
+        stages = stages[:next(k for k, (sid, _, _) in enumerate(stages) if sid.split("-")[0] in ("seed", "rollout")) + 1]
     results = run_guarded(stages, cfg, layout, show_progress=show_progress)
     print(f"person's data and novice under {relative(layout.root)}")
     return results

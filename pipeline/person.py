@@ -1,6 +1,6 @@
 """A real person as the expert in the rollout and seed stages (expert.kind keyboard or joystick).
 
-The stage opens the session window (hgd.person.session) and waits for them, and writes the
+The stage opens the session window (hgd.protocol.person) and waits for them, and writes the
 rollouts completed so far after each one, so quitting or a crash keeps every completed rollout;
 the doubt bar marks the threshold stage's tau when expert.session.threshold does not set one
 (person_session).
@@ -10,8 +10,11 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
+from hgd.algorithms.methods import Need
 from hgd.algorithms.records import Records
 from hgd.algorithms.rollout import Novice
 from hgd.errors import DataError
@@ -27,11 +30,12 @@ from pipeline.base.readers import read_tau
 
 def person_collection(
     ctx: StageContext, setup: ExpertSetup, method: MethodSetup, novice: Novice | None, epoch: int, *,
-    labels: int, max_steps: int, path: Path,
+    labels: int, max_steps: int, path: Path, inputs: Mapping[Need, Any] | None = None,
 ) -> tuple[Records, dict]:
-    """A person's session: after each completed rollout, every rollout completed so far is
-    written to `path` (atomically). Returns the records and the session's metrics."""
-    from hgd.person.session import collect_with_person
+    """A person's session (its gate reads `inputs`, as the method's needs name): after each completed
+    rollout, every rollout completed so far is written to `path` (atomically). Returns the records and
+    the session's metrics."""
+    from hgd.protocol.person import collect_with_person
 
     completed: list[Records] = []
     counts = "{desc}: labels {n_fmt}/{total_fmt} · rollout "  # the console: labels and rollouts, no ETA
@@ -47,7 +51,7 @@ def person_collection(
 
         outcome = collect_with_person(C.world(ctx.cfg), setup, method, novice, epoch, labels=labels, max_steps=max_steps,
                                       seed=ctx.cfg.seed, session=session, on_rollout_end=persist,
-                                      progress=label_progress(bar))
+                                      progress=label_progress(bar), inputs=inputs)
     if outcome.rollouts == 0:
         raise DataError(f"the session ended ({outcome.reason}) before a rollout was complete: nothing written to "
                         f"{relative(path)}")

@@ -27,6 +27,7 @@ from hgd.evaluation.riskmap import (
     threshold_grid,
 )
 from hgd.evaluation.safety import safety_evaluation, sample_initialisations
+from hgd.algorithms.methods import tau_method
 from pipeline.base import config as C
 from pipeline.base.atomic import write_bytes, write_json
 from pipeline.base.common import StageContext, run_stage
@@ -35,8 +36,8 @@ from pipeline.riskmaps import risk_map_to_bytes
 
 def run(ctx: StageContext) -> dict:
     cfg, layout = ctx.cfg, ctx.layout
-    world, ev, epochs = C.world(cfg), C.evaluation(cfg), C.protocol(cfg).epochs
-    novice = ctx.novice("hgdagger", epochs)
+    world, ev, protocol = C.world(cfg), C.evaluation(cfg), C.protocol(cfg)
+    novice = ctx.novice(tau_method(protocol.methods), protocol.epochs)  # the final novice of the method that learns tau
     learned = ctx.tau()
     if learned is None:  # HG-DAgger's gate never fired for this seed: there is no tau to evaluate
         note = f"seed {layout.seed} has no tau (empty intervention log): no risk evaluation"

@@ -1,6 +1,7 @@
 """Stage `rollout`: D_i and I_i for one method and epoch (python -m pipeline.rollout method=M epoch=I).
 
-pi_i = gate ? expert : N_i; the gate is the method's (hgd.algorithms.methods), built once here.
+pi_i = gate ? expert : N_i; the gate is the method's (hgd.algorithms.methods), built once here from
+the inputs its needs name, loaded as the stage table's ARTIFACTS say (pipeline.stages.gate_inputs).
 With expert.kind keyboard or joystick the expert is a real person: the stage runs their session
 (pipeline.person), which writes the rollouts completed so far after each one.
 """
@@ -11,9 +12,7 @@ import dataclasses
 from pathlib import Path
 
 from hgd.algorithms.burden import burden, takeovers_by_cause
-from hgd.algorithms.methods import Need
 from hgd.algorithms.methods import method as get_method
-from hgd.algorithms.records import Records
 from hgd.errors import ConfigError
 from hgd.protocol import (
     interventions_per_metre,
@@ -25,6 +24,7 @@ from pipeline.base.atomic import write_bytes
 from pipeline.base.common import StageContext, label_progress, run_stage, warn_short
 from pipeline.person import person_collection
 from pipeline.base.readers import read_novice
+from pipeline.stages import gate_inputs
 
 
 def run(ctx: StageContext, method: str, epoch: int, novice_path: Path | None = None) -> dict:
@@ -32,39 +32,28 @@ def run(ctx: StageContext, method: str, epoch: int, novice_path: Path | None = N
     if epoch < 1:
         raise ConfigError(f"pipeline.rollout: epochs start at 1 (epoch 0 is the seed stage), got epoch={epoch}")
     cfg = ctx.cfg
-    protocol, world, setup, setup_method = C.protocol(cfg), C.world(cfg), C.expert_setup(cfg), C.method_setup(cfg, method)
+    run_config, setup_method = C.run_config(cfg), C.method_setup(cfg, method)
     entry = get_method(method)
-    needs = entry.needs  # what the method's gate reads beyond the state
-    novice = dataset = first_novice = seed_data = critic = None
-    history: list[Records] = []
-    previous = method if epoch > 1 else None
-    if entry.novice_drives or Need.NOVICE in needs:
-        novice = read_novice(novice_path, "train") if novice_path else ctx.novice(previous, epoch - 1)
-    if Need.DATASET in needs:  # D that N_i was trained on
-        dataset = ctx.dataset(previous, epoch - 1)
-    if Need.HISTORY in needs:  # this method's rollouts of the earlier epochs
-        history = [ctx.rollout(method, i) for i in range(1, epoch)]
-    if Need.SEED in needs:  # N_1 and D_BC: the rules on held-out demonstrations
-        first_novice, seed_data = ctx.novice(None, 0), ctx.dataset(None, 0)
-    if Need.CRITIC in needs:  # the epoch's risk critic (stage critic)
-        critic = ctx.critic(method, epoch)
+    novice = None
+    if entry.novice_drives:  # N_i
+        novice = read_novice(novice_path, "train") if novice_path else ctx.novice(method if epoch > 1 else None, epoch - 1)
+    inputs = gate_inputs(ctx, method, epoch)  # what the method's gate reads (its needs)
+    protocol, setup = run_config.protocol, run_config.expert
     path = ctx.layout.rollout(method, epoch)
     session: dict = {}
     if not setup.is_person:
         setup = dataclasses.replace(setup, gate=ctx.gate())  # P fitted to this seed's expert (stage permitted)
-        gate = make_gate(world, setup_method, epoch, setup, novice=novice, dataset=dataset, history=history,
-                         first_novice=first_novice, seed_data=seed_data, critic=critic)
+        run_config = dataclasses.replace(run_config, expert=setup)
+        gate = make_gate(run_config.world, setup, setup_method, epoch, inputs)
         with ctx.progress(protocol.labels_per_epoch, f"rollout {method} epoch {epoch}") as bar:
-            records = rollout_epoch(world, setup, setup_method, novice, epoch, labels=protocol.labels_per_epoch,
-                                    max_steps=protocol.max_steps_per_epoch, seed=cfg.seed, progress=label_progress(bar),
-                                    starts=protocol.starts, start_set=C.evaluation(cfg), gate=gate)
+            records = rollout_epoch(run_config, gate, novice, epoch, progress=label_progress(bar))
         warn_short(f"rollout {method} epoch {epoch}", cfg.seed, records.n_labels, protocol.labels_per_epoch,
                    "protocol.max_steps_per_epoch", protocol.max_steps_per_epoch)
     else:
         records, session = person_collection(ctx, setup, setup_method, novice, epoch, labels=protocol.labels_per_epoch,
-                                             max_steps=protocol.max_steps_per_epoch, path=path)
+                                             max_steps=protocol.max_steps_per_epoch, path=path, inputs=inputs)
     write_bytes(path, records.to_bytes())
-    metrics = {**records.summary(), **burden(records, world.dt),
+    metrics = {**records.summary(), **burden(records, run_config.world.dt),
                **{f"takeovers_{c}": n for c, n in takeovers_by_cause(records, entry.causes).items()}}
     metrics["interventions_per_m"] = interventions_per_metre(records)
     if entry.reads_schedule:

@@ -26,8 +26,11 @@ from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
 
-from hgd.algorithms.methods import Need
+from typing import Any
+
+from hgd.algorithms.methods import Artifact, Need, tau_method
 from hgd.algorithms.methods import method as get_method
+from hgd.protocol.steps import EPOCH_STEPS
 from pipeline.base.layout import Layout
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -122,20 +125,32 @@ def _epochs(item: Item) -> range:
     return range(1, item.epochs + 1)
 
 
-def _history(layout: Layout, item: Item) -> list[Path]:
-    """The method's rollouts of epochs 1..i-1, for a gate that reads them (hgd.algorithms.methods: needs)."""
-    if Need.HISTORY not in get_method(item.method).needs:
-        return []
-    return [layout.rollouts_dir(item.method, j) for j in range(1, item.epoch)]
+# -- what a gate reads: each Need's artifacts (hgd.algorithms.methods), as DVC deps and as loads ------
+# an artifact's Layout folder (its DVC dep: the folder of every seed's file) and the StageContext
+# method that loads one seed's, by (method, epoch)
+ARTIFACTS: dict[Artifact, tuple[Callable[[Layout, str | None, int], Path], str]] = {
+    Artifact.NOVICE: (Layout.novices_dir, "novice"),
+    Artifact.DATASET: (Layout.datasets_dir, "dataset"),
+    Artifact.ROLLOUT: (Layout.rollouts_dir, "rollout"),
+    Artifact.CRITIC: (Layout.critics_dir, "critic"),
+}
+
+
+def _needs(method: str) -> list[Need]:
+    return sorted(get_method(method).needs, key=lambda n: n.key)
 
 
 def _gate_inputs(layout: Layout, item: Item) -> list[Path]:
-    """What a robot-gated gate reads beyond N_i and D (hgd.algorithms.methods: needs): the method's earlier
-    rollouts, N_1 with D_BC, the epoch's critic."""
-    needs = get_method(item.method).needs
-    seed = [layout.novices_dir(None, 0), layout.datasets_dir(None, 0)] if Need.SEED in needs else []
-    critic = [layout.critics_dir(item.method, item.epoch)] if Need.CRITIC in needs else []
-    return [*_history(layout, item), *seed, *critic]
+    """The folders of what the method's gate reads in the item's epoch (its needs)."""
+    return [ARTIFACTS[n.artifact][0](layout, m, e) for n in _needs(item.method) for m, e in n.owners(item.method, item.epoch)]
+
+
+def gate_inputs(ctx: Any, method: str, epoch: int) -> dict[Need, Any]:
+    """What the method's gate reads in `epoch`, loaded for ctx's seed (a pipeline.base.common.StageContext)."""
+    def load(artifact: Artifact, owner: str | None, e: int) -> Any:
+        return getattr(ctx, ARTIFACTS[artifact][1])(owner, e)
+
+    return {n: n.gather(method, epoch, load) for n in _needs(method)}
 
 
 def _critic_inputs(layout: Layout, item: Item) -> list[Path]:
@@ -143,6 +158,12 @@ def _critic_inputs(layout: Layout, item: Item) -> list[Path]:
     earlier = range(1, item.epoch)
     return [layout.novices_dir(*item.previous), layout.datasets_dir(None, 0),
             *(layout.rollouts_dir(item.method, j) for j in earlier), *(layout.critics_dir(item.method, j) for j in earlier)]
+
+
+def _tau(item: Item) -> list[str]:
+    """The method of the run whose intervention log gives tau (hgd.algorithms.methods.tau_method), if any."""
+    method = tau_method(item.methods)
+    return [method] if method else []
 
 
 def _unique(paths: list[Path]) -> list[Path]:
@@ -183,10 +204,11 @@ TABLE: tuple[Stage, ...] = (
                   "eval.start_check_s", "eval.stall_speed", "eval.stall_time_s", "methods.{method}"),
           shows="N_i alone; Q_R by TD backups -> critic"),
     Stage("rollout", "D_i, I_i: one epoch of the method's gated rollouts with N_i", over=Over.EPOCH,
-          # P fitted to the expert (the human gate's), N_i and the D it was trained on, and what a
-          # robot-gated gate reads beyond them (_gate_inputs)
-          reads=lambda lay, it: _unique([lay.permitted_dir, lay.novices_dir(*it.previous),
-                                         lay.datasets_dir(*it.previous), *_gate_inputs(lay, it)]),
+          # P fitted to the expert (the human gate's), N_i where it drives, and what the method's gate
+          # reads beyond them (its needs: _gate_inputs)
+          reads=lambda lay, it: _unique([lay.permitted_dir,
+                                         *([lay.novices_dir(*it.previous)] if get_method(it.method).novice_drives else []),
+                                         *_gate_inputs(lay, it)]),
           writes=lambda lay, it: [lay.rollouts_dir(it.method, it.epoch)],
           params=ROLLOUT_PARAMS, shows="pi_i = gate ? expert : N_i -> D_i, I_i"),
     Stage("aggregate", "D <- D u D_i", over=Over.EPOCH,
@@ -198,7 +220,7 @@ TABLE: tuple[Stage, ...] = (
           writes=lambda lay, it: [lay.novices_dir(it.method, it.epoch)],
           params=("protocol.seeds", "novice"), shows="N_{i+1} <- fit on D"),
     Stage("threshold", "tau <- mean of the final 25 % of HG-DAgger's intervention log", fits_tau=True,
-          reads=lambda lay, it: [lay.rollouts_dir("hgdagger", i) for i in _epochs(it)],
+          reads=lambda lay, it: [lay.rollouts_dir(m, i) for m in _tau(it) for i in _epochs(it)],
           writes=lambda lay, it: [lay.threshold_dir],
           params=("protocol.seeds", "protocol.epochs"), shows="tau <- mean of the last 25 % of I"),
     Stage("evaluate", "learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden",
@@ -210,8 +232,8 @@ TABLE: tuple[Stage, ...] = (
           params=("protocol.seeds", "env", "protocol.epochs", "eval"),
           shows="learning curve, test drives, burden"),
     Stage("risk", "tau's meaning: safety inside/outside P-hat, risk maps, classification against threshold",
-          fits_tau=True, reads=lambda lay, it: [lay.novices_dir("hgdagger", it.epochs), lay.threshold_dir,
-                                                lay.permitted_dir],
+          fits_tau=True, reads=lambda lay, it: [*(lay.novices_dir(m, it.epochs) for m in _tau(it)),
+                                                lay.threshold_dir, lay.permitted_dir],
           writes=lambda lay, it: [lay.risk_root],
           params=("protocol.seeds", "env", "expert.gate", "protocol.epochs", "eval"),
           shows="Table I, risk maps, Fig. 8"),
@@ -266,7 +288,8 @@ def plan(methods: Sequence[str], epochs: int) -> list[tuple[Stage, Item]]:
             k += 1
             group.append(table[k])
         for item in items(group[0], methods, epochs):
-            out += [(s, item) for s in group if s.runs_for(item.method)]
+            steps = _in_epoch_order(group) if group[0].over is Over.EPOCH else group
+            out += [(s, item) for s in steps if s.runs_for(item.method)]
         k += 1
     return out
 
@@ -279,8 +302,14 @@ def job_stages(methods: Sequence[str], epochs: int, *, skip: tuple[str, ...] = (
 def epoch_stages(method: str, epoch: int, epochs: int) -> list[tuple[str, Callable, dict]]:
     """Epoch `epoch` of `method` in process: its rollout, aggregate and train stages."""
     item = Item(method, epoch, epochs, (method,))
-    return [(s.stage_id(item), _function(s), s.arguments(item)) for s in TABLE
-            if s.over is Over.EPOCH and s.runs_for(method)]
+    return [(s.stage_id(item), _function(s), s.arguments(item)) for s in _in_epoch_order(TABLE)
+            if s.runs_for(method)]
+
+
+def _in_epoch_order(stages: Sequence[Stage]) -> list[Stage]:
+    """The per-epoch stages among `stages`, in the order of an epoch's steps (hgd.protocol.EPOCH_STEPS,
+    the in-process loop's order too)."""
+    return sorted((s for s in stages if s.over is Over.EPOCH), key=lambda s: EPOCH_STEPS.index(s.name))
 
 
 def _function(stage: Stage) -> Callable:
@@ -297,7 +326,7 @@ def made_by(kind: str, method: str | None = None, epoch: int | None = None) -> s
               "critics": lambda: probe.critics_dir(method, epoch),
               "evaluation": lambda: probe.evaluation_dir(method), "compare": lambda: probe.compare_root,
               "risk": lambda: probe.risk_root, "fallback": lambda: probe.fallback_dir(method)}[kind]()
-    methods = tuple(dict.fromkeys([m for m in (method, "hgdagger") if m]))  # hgdagger: the stages that read tau
+    methods = tuple(dict.fromkeys([m for m in (method, tau_method()) if m]))  # the stages that read tau need one
     for stage, item in plan(methods, max(epoch or 1, 1)):
         if wanted in stage.writes(probe, item):
             return f"{stage.stage_id(item)} ({stage.command(item)}; under DVC: dvc repro {stage.target(item)})"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from hgd.algorithms.methods import display_name, tau_method
 from hgd.protocol import MethodSetup, threshold_of
 from pipeline.base import config as C
 from pipeline.base.atomic import write_json
@@ -9,12 +10,13 @@ from pipeline.base.common import StageContext, run_stage
 
 
 def run(ctx: StageContext) -> dict:
-    epochs = C.protocol(ctx.cfg).epochs
-    rollouts = [ctx.rollout("hgdagger", i) for i in range(1, epochs + 1)]
-    fit = threshold_of(MethodSetup("hgdagger"), rollouts)
+    protocol = C.protocol(ctx.cfg)
+    method, epochs = tau_method(protocol.methods), protocol.epochs  # the method that learns tau (HG-DAgger)
+    rollouts = [ctx.rollout(method, i) for i in range(1, epochs + 1)]
+    fit = threshold_of(MethodSetup(method), rollouts)
     if fit is None:  # the gate never fired: no tau for this seed; the risk evaluation says so
-        result = {"tau": None, "interventions": 0, "used": 0, "note": f"HG-DAgger's gate never fired in {epochs} epochs: "
-                  "the intervention log is empty, so this seed has no tau", "log": []}
+        result = {"tau": None, "interventions": 0, "used": 0, "note": f"{display_name(method)}'s gate never fired in "
+                  f"{epochs} epochs: the intervention log is empty, so this seed has no tau", "log": []}
     else:
         result = {"tau": fit.tau, "interventions": fit.interventions, "used": fit.used, "note": fit.note,
                   "log": [float(v) for v in fit.log]}

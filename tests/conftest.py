@@ -19,6 +19,9 @@ Shared objects are read-only (the Ensemble is immutable; the seed data's arrays 
 non-writeable here), so no test can change what another one sees.
 
 synthetic_records(n, **columns) builds n labelled rows of zeros with some columns given.
+epoch_rollout(world, setup, method, novice, epoch, labels=, max_steps=, seed=, inputs=) is one epoch's
+rollouts as the pipeline's rollout stage makes them: the method's gate (make_gate, `inputs` as its
+needs name), then rollout_epoch on a RunConfig of those budgets.
 store_runs(db) reads every run of a SQLite MLflow store (status, times, tags, params, metrics);
 mlflow_db is a test's temporary store's path.
 
@@ -44,7 +47,17 @@ import pytest
 from hgd.algorithms.records import COLUMNS, Records
 from hgd.experts.human import HumanConfig
 from hgd.novice.ensemble import Ensemble, EnsembleConfig
-from hgd.protocol import ExpertSetup, collect_seed_data, train_novice, training_seed
+from hgd.protocol import (
+    ExpertSetup,
+    MethodSetup,
+    ProtocolConfig,
+    RunConfig,
+    collect_seed_data,
+    make_gate,
+    rollout_epoch,
+    train_novice,
+    training_seed,
+)
 from hgd.world.config import WorldConfig
 from hgd.world.sim import WeaveSim
 
@@ -95,6 +108,15 @@ def stub_seed_data(n: int = 50) -> tuple[Records, TableNovice]:
     actions = labels.astype(np.float64)
     actions[:, 0] = np.where(np.arange(n) % 2 == 0, 0.1, 0.3)
     return synthetic_records(n, obs=obs, expert_action=labels), TableNovice(actions)
+
+
+def epoch_rollout(world: WorldConfig, setup: ExpertSetup, method: MethodSetup, novice: object, epoch: int, *,
+                  labels: int, max_steps: int, seed: int, inputs: dict | None = None) -> Records:
+    """One epoch's rollouts: the method's gate from make_gate (with `inputs`), then rollout_epoch, on a
+    protocol of `labels` labels in at most `max_steps` steps (a plain function: `from conftest import
+    epoch_rollout`)."""
+    run = RunConfig(world, setup, ProtocolConfig(labels_per_epoch=labels, max_steps_per_epoch=max_steps), seed)
+    return rollout_epoch(run, make_gate(world, setup, method, epoch, inputs), novice, epoch)  # type: ignore[arg-type]
 
 
 def store_runs(db: Path) -> dict[str, dict]:

@@ -6,11 +6,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from conftest import epoch_rollout
 from hgd.algorithms.gates import CoinFlipGate, ExpertOnlyGate, HumanGatedGate
 from hgd.algorithms.robot import EnsembleDAggerGate, RobotGateConfig
 from hgd.algorithms.rollout import derive_seed, expert_step
 from hgd.algorithms.thrifty import ThriftyDAggerGate, Thresholds
-from hgd.protocol import MethodSetup, make_expert, rollout_epoch
+from hgd.protocol import MethodSetup, make_expert
 from hgd.world.sim import WeaveSim
 
 
@@ -21,7 +22,7 @@ class ConstantCritic:
 
 def test_the_same_person_labels_the_same_states_alike_under_every_gate(tiny_world, tiny_setup, tiny_novice, tiny_seed):
     # the states: the first road of an HG-DAgger epoch (the novice drives, the person takes over where unsafe)
-    run = rollout_epoch(tiny_world, tiny_setup, MethodSetup("hgdagger"), tiny_novice, 1, labels=10_000, max_steps=3_000,
+    run = epoch_rollout(tiny_world, tiny_setup, MethodSetup("hgdagger"), tiny_novice, 1, labels=10_000, max_steps=3_000,
                         seed=tiny_seed)
     rows = run.select(run.rollout == 0)
     sim = WeaveSim(world=tiny_world)

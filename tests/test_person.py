@@ -22,12 +22,14 @@ import pygame
 import pytest
 
 from hgd.algorithms import CoinFlipGate, ConstantSchedule, Records, derive_seed
+from conftest import stub_seed_data
 from hgd.algorithms.gates import PersonGate
+from hgd.algorithms.methods import Need
+from hgd.algorithms.robot import RobotGateConfig
 from hgd.errors import ConfigError
 from hgd.person.config import JoystickConfig, KeyboardConfig, SessionConfig
 from hgd.person.devices import JoystickInput, KeyboardInput
 from hgd.person.expert import PersonExpert
-from hgd.person.session import collect_with_person
 from hgd.person.window import (
     BANNER_MARGIN,
     NOVICE,
@@ -38,6 +40,7 @@ from hgd.person.window import (
     wrap_text,
 )
 from hgd.protocol import ExpertSetup, MethodSetup, make_expert
+from hgd.protocol.person import collect_with_person
 from hgd.world.config import WorldConfig
 
 WORLD = WorldConfig(road_length=300, time_limit=6.0)  # every rollout ends after 60 steps
@@ -228,6 +231,26 @@ def test_dagger_mode_labels_every_step_and_the_coin_decides_what_is_executed(scr
     assert np.allclose(r.executed_action[~mask], r.novice_action[~mask])
 
 
+def test_a_robot_gated_method_hands_the_person_the_car_where_its_gate_says(script):
+    """EnsembleDAgger with a person: its registry gate, built from the inputs its needs name (N_1 and D_BC:
+    here stubs, the thresholds given), gives the person the car from the step the novice's doubt
+    (0.01 a call) exceeds tau_d = 0.155, and the window says who drives."""
+    frames = script({})
+    seed_data, first = stub_seed_data()
+    robot = RobotGateConfig(tau_doubt=0.155, tau_discrepancy=10.0)
+    outcome = collect_with_person(WORLD, KEYBOARD, MethodSetup("ensembledagger", robot=robot), DoubtfulNovice(), 1,
+                                  labels=10**6, max_steps=30, seed=3, session=FAST,
+                                  inputs={Need.FIRST_NOVICE: first, Need.SEED_DATA: seed_data})
+    r = outcome.records
+    assert len(r) == 30 and list(np.flatnonzero(r.takeover)) == [15]  # the doubt at step k is 0.01 (k + 1)
+    assert list(np.flatnonzero(r.expert_in_control)) == list(range(15, 30))
+    assert r.labelled[r.expert_in_control].all()  # the person's steps are labelled
+    assert frames[10]["border"] == NOVICE and frames[20]["border"] == PERSON
+    with pytest.raises(ConfigError, match="robot-gated: its gate needs N_1"):
+        collect_with_person(WORLD, KEYBOARD, MethodSetup("ensembledagger", robot=robot), DoubtfulNovice(), 1,
+                            labels=10, max_steps=10, seed=3, session=FAST)
+
+
 # -- ending a session: unplugged joystick, Esc -------------------------------------------
 def test_an_unplugged_joystick_slows_the_car_to_a_stop_and_keeps_every_completed_rollout(script, tmp_path, caplog):
     stick = FakeJoystick()
@@ -284,7 +307,7 @@ def test_esc_in_the_rollout_stage_keeps_the_completed_rollouts_on_disk(script, t
 
 
 def test_a_crash_mid_session_keeps_the_completed_rollouts_on_disk(script, tmp_path, monkeypatch):
-    import hgd.person.session
+    import hgd.protocol.person
     from pipeline import rollout
 
     class Crashing(KeyboardInput):
@@ -296,7 +319,7 @@ def test_a_crash_mid_session_keeps_the_completed_rollouts_on_disk(script, tmp_pa
                 raise RuntimeError("the person's code broke")
             return super().read(dt)
 
-    monkeypatch.setattr(hgd.person.session, "make_input", lambda config: Crashing(config))
+    monkeypatch.setattr(hgd.protocol.person, "make_input", lambda config: Crashing(config))
     script({})
     ctx = stage_context(["expert=keyboard", "method=bc", "protocol=smoke", "env.time_limit=2",
                          "expert.session.realtime=false", "expert.session.wait_for_start=false"], tmp_path)

@@ -185,9 +185,12 @@ def test_dvc_plots_draw_one_colour_per_method_from_the_local_template():
 
 def test_the_dag_wires_each_epoch_to_the_one_before_and_names_stages_by_id():
     stages = dag_stages(("bc", "dagger", "hgdagger", "thriftydagger"), 2)
-    # epoch 2 reads epoch 1's D and N_2, epoch 1 the shared D_BC and N_1 (the DVC end-to-end test runs one epoch)
-    assert stages["rollout-dagger-2"]["deps"][-2:] == ["outputs/dagger/epoch_1/novices", "outputs/dagger/epoch_1/datasets"]
-    assert stages["rollout-dagger-1"]["deps"][-2:] == ["outputs/seed/novices", "outputs/seed/datasets"]
+    # epoch 2's rollout reads N_2, epoch 1's the shared N_1 (the DVC end-to-end test runs one epoch); epoch 2's
+    # aggregate extends epoch 1's D; BC's rollouts read no novice (the expert drives)
+    assert stages["rollout-dagger-2"]["deps"][-1] == "outputs/dagger/epoch_1/novices"
+    assert stages["rollout-dagger-1"]["deps"][-1] == "outputs/seed/novices"
+    assert not any("novices" in d or "datasets" in d for d in stages["rollout-bc-2"]["deps"])
+    assert stages["aggregate-dagger-2"]["deps"][-2:] == ["outputs/dagger/epoch_1/datasets", "outputs/dagger/epoch_2/rollouts"]
     # the human gate's P is fitted to the expert on D_BC (stage permitted), which every rollout and the risk maps read
     assert stages["permitted"]["deps"][-1] == "outputs/seed/datasets"
     assert stages["permitted"]["outs"][0] == "outputs/seed/permitted"
@@ -633,7 +636,8 @@ def test_params_refuses_a_setting_given_twice_as_a_stage_does(tmp_path, args, na
 @pytest.mark.parametrize(("args", "named"), [
     (["epoch=abc"], "epoch must be a whole number >= 0"),
     (["epoch=-1"], "epoch must be a whole number >= 0"),
-    (["epoch=1", "method=thriftydagger"], "method=thriftydagger: a person's session runs bc, dagger, hgdagger"),
+    (["epoch=1", "method=thriftydagger", "novice=n.safetensors"], "novice= with method=thriftydagger: its critic stage"),
+    (["epoch=1", "method=bcc"], "unknown method 'bcc'"),
     (["epoch=2"], "needs method=bc|dagger|hgdagger"),
 ])
 def test_a_persons_epoch_with_bad_arguments_is_refused_by_name(capsys, args, named):

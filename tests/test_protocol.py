@@ -28,9 +28,11 @@ from hgd.protocol import (
     MethodRun,
     MethodSetup,
     ProtocolConfig,
+    RunConfig,
     aggregate,
     interventions_per_metre,
     make_expert,
+    make_gate,
     rollout_epoch,
     run_epoch,
     run_method,
@@ -54,7 +56,8 @@ def assert_same_rows(a: Records, b: Records) -> None:
 @pytest.fixture(scope="module")
 def tiny(tiny_world, tiny_setup, tiny_ensemble, tiny_seed):
     """The arguments every protocol call of this module shares."""
-    return dict(world=tiny_world, setup=tiny_setup, protocol=PROTOCOL, ensemble=tiny_ensemble, seed=tiny_seed)
+    return dict(world=tiny_world, setup=tiny_setup, protocol=PROTOCOL, ensemble=tiny_ensemble, seed=tiny_seed,
+                run=RunConfig(tiny_world, tiny_setup, PROTOCOL, tiny_seed, tiny_ensemble))
 
 
 @pytest.fixture(scope="module")
@@ -65,8 +68,8 @@ def epochs_seen() -> dict[str, list[tuple[int, Epoch]]]:
 
 @pytest.fixture(scope="module")
 def runs(tiny, tiny_seed_data: Records, tiny_novice: Ensemble, epochs_seen) -> dict[str, MethodRun]:
-    return {name: run_method(tiny["world"], tiny["setup"], m, PROTOCOL, tiny["ensemble"], tiny_seed_data, tiny_novice,
-                             tiny["seed"], on_epoch=lambda i, e, name=name: epochs_seen[name].append((i, e)))
+    return {name: run_method(tiny["run"], m, tiny_seed_data, tiny_novice,
+                             on_epoch=lambda i, e, name=name: epochs_seen[name].append((i, e)))
             for name, m in METHODS.items()}
 
 
@@ -99,11 +102,10 @@ def test_first_novice_is_trained_on_d_bc_with_its_own_seed(tiny_novice: Ensemble
 def test_run_epoch_aggregates_the_labelled_rollout_and_trains_with_the_epochs_seed(
         name, tiny, tiny_seed_data: Records, tiny_novice: Ensemble):
     method, epoch = METHODS[name], 1  # N_1 on D_BC -> N_2
-    result = run_epoch(tiny["world"], tiny["setup"], method, PROTOCOL, tiny["ensemble"], tiny_novice, tiny_seed_data,
-                       epoch, tiny["seed"])
+    gate = make_gate(tiny["world"], tiny["setup"], method, epoch)
+    result = run_epoch(tiny["run"], method, gate, tiny_novice, tiny_seed_data, epoch)
     # the rollout is rollout_epoch's for this epoch: the epoch's roads, N_i driving
-    expected = rollout_epoch(tiny["world"], tiny["setup"], method, tiny_novice, epoch, labels=PROTOCOL.labels_per_epoch,
-                             max_steps=PROTOCOL.max_steps_per_epoch, seed=tiny["seed"])
+    expected = rollout_epoch(tiny["run"], make_gate(tiny["world"], tiny["setup"], method, epoch), tiny_novice, epoch)
     assert_same_rows(result.rollout, expected)
     assert (result.rollout.epoch == epoch).all() and result.rollout.seed[0] == derive_seed(tiny["seed"], epoch, 0)
     # D = D_prev u labelled(D_i), D_prev first
@@ -128,8 +130,7 @@ def test_run_epoch_takes_a_given_rollout_instead_of_rolling_out(tiny, tiny_seed_
     given = synthetic_records(6, labelled=np.array([True, False, False, True, True, False]),
                               obs=np.arange(42, dtype=np.float32).reshape(6, 7),
                               expert_action=np.tile(np.float32([0.1, 4.5]), (6, 1)), epoch=np.full(6, 1, np.int32))
-    result = run_epoch(tiny["world"], tiny["setup"], MethodSetup("hgdagger"), PROTOCOL, tiny["ensemble"], tiny_novice,
-                       tiny_seed_data, 1, tiny["seed"], rollout=given)
+    result = run_epoch(tiny["run"], MethodSetup("hgdagger"), None, tiny_novice, tiny_seed_data, 1, rollout=given)
     assert result.rollout is given
     assert len(result.dataset) == tiny_seed_data.n_labels + 3
     assert_same_rows(result.dataset.select(slice(300, None)), given.labelled_only())
@@ -174,8 +175,8 @@ def test_run_method_is_the_loop_over_run_epoch(runs: dict[str, MethodRun], epoch
             previous = epoch.dataset
     # epoch 2 of hgdagger, rerun from what epoch 1 left, gives the same rollout and N_3
     run, (_, first) = runs["hgdagger"], epochs_seen["hgdagger"][0]
-    again = run_epoch(tiny["world"], tiny["setup"], METHODS["hgdagger"], PROTOCOL, tiny["ensemble"], run.novices[1],
-                      first.dataset, 2, tiny["seed"])
+    gate = make_gate(tiny["world"], tiny["setup"], METHODS["hgdagger"], 2)
+    again = run_epoch(tiny["run"], METHODS["hgdagger"], gate, run.novices[1], first.dataset, 2)
     assert_same_rows(again.rollout, run.rollouts[1])
     assert again.novice.to_bytes() == run.novices[2].to_bytes()
 
@@ -241,9 +242,11 @@ def test_methods_share_n1_and_the_roads(runs: dict[str, MethodRun], tiny_seed: i
 
 
 def test_rollout_epoch_starts_at_one(tiny_world, tiny_setup, tiny_novice: Ensemble):
+    run = RunConfig(tiny_world, tiny_setup, ProtocolConfig(labels_per_epoch=10, max_steps_per_epoch=100), 0)
+    gate = make_gate(tiny_world, tiny_setup, MethodSetup("bc"), 1)
     with pytest.raises(ConfigError, match="epochs start at 1"):
-        rollout_epoch(tiny_world, tiny_setup, MethodSetup("bc"), tiny_novice, 0, labels=10, max_steps=100, seed=0)
-    bc = rollout_epoch(tiny_world, tiny_setup, MethodSetup("bc"), tiny_novice, 1, labels=10, max_steps=100, seed=0)
+        rollout_epoch(run, gate, tiny_novice, 0)
+    bc = rollout_epoch(run, gate, tiny_novice, 1)
     assert np.isnan(bc.novice_action).all()  # bc never consults the novice
 
 

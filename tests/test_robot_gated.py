@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import TableNovice, stub_seed_data, synthetic_records
+from conftest import TableNovice, epoch_rollout, stub_seed_data, synthetic_records
 
 from hgd.algorithms.burden import burden, label_error, takeovers_by_cause, training_summary
 from hgd.algorithms.gates import CAUSES, Decision, cause_bit
@@ -37,9 +37,9 @@ from hgd.experts.scripted import ScriptedExpert
 from hgd.protocol import (
     MethodSetup,
     ProtocolConfig,
+    RunConfig,
     aggregate,
     make_gate,
-    rollout_epoch,
     run_method,
 )
 from hgd.world.config import WorldConfig
@@ -106,8 +106,8 @@ def test_registry_keeps_the_paper_methods_and_adds_the_robot_gated_ones():
     assert ALL_METHODS == ("bc", "dagger", "hgdagger", "ensembledagger", "thriftydagger")
     assert [REGISTRY[m].stream for m in ALL_METHODS] == [1, 2, 3, 4, 5]
     assert not method("ensembledagger").fits_tau and not method("thriftydagger").fits_tau
-    assert method("ensembledagger").needs == {Need.NOVICE, Need.SEED}
-    assert method("thriftydagger").needs == {Need.NOVICE, Need.HISTORY, Need.SEED, Need.CRITIC}
+    assert method("ensembledagger").needs == {Need.FIRST_NOVICE, Need.SEED_DATA}
+    assert method("thriftydagger").needs == {Need.HISTORY, Need.FIRST_NOVICE, Need.SEED_DATA, Need.CRITIC}
     for name in PAPER_METHODS:
         assert method(name).needs == frozenset() and method(name).robot_keys == ()
     # each robot-gated method reads its own robot: keys (params.yaml files them under its name)
@@ -133,16 +133,15 @@ def test_protocol_methods_lists_known_methods_once():
 
 
 def test_robot_gated_gate_without_what_it_reads_is_refused(tiny_world, tiny_setup, tiny_seed_data, tiny_novice):
-    with pytest.raises(ConfigError, match=r"'ensembledagger' is robot-gated.*novice"):
-        make_gate(tiny_world, MethodSetup("ensembledagger"), 1, tiny_setup)
-    with pytest.raises(ConfigError, match=r"'thriftydagger' is robot-gated.*novice"):
-        rollout_epoch(tiny_world, tiny_setup, MethodSetup("thriftydagger"), None, 1, labels=10, max_steps=10, seed=0,
-                      dataset=tiny_seed_data)
-    with pytest.raises(ConfigError, match=r"'ensembledagger' is robot-gated.*N_1 and D_BC"):
-        make_gate(tiny_world, MethodSetup("ensembledagger"), 1, tiny_setup, novice=tiny_novice, seed_data=tiny_seed_data)
+    with pytest.raises(ConfigError, match=r"'ensembledagger' is robot-gated.*N_1 \(first_novice"):
+        make_gate(tiny_world, tiny_setup, MethodSetup("ensembledagger"), 1)
+    with pytest.raises(ConfigError, match=r"'ensembledagger' is robot-gated.*N_1 \(first_novice"):
+        make_gate(tiny_world, tiny_setup, MethodSetup("ensembledagger"), 1, {Need.SEED_DATA: tiny_seed_data})
+    with pytest.raises(ConfigError, match=r"'ensembledagger' is robot-gated.*D_BC \(seed_data"):
+        make_gate(tiny_world, tiny_setup, MethodSetup("ensembledagger"), 1, {Need.FIRST_NOVICE: tiny_novice})
     with pytest.raises(ConfigError, match=r"'thriftydagger' is robot-gated.*risk critic"):
-        make_gate(tiny_world, MethodSetup("thriftydagger"), 1, tiny_setup, novice=tiny_novice,
-                  first_novice=tiny_novice, seed_data=tiny_seed_data)
+        make_gate(tiny_world, tiny_setup, MethodSetup("thriftydagger"), 1,
+                  {Need.HISTORY: (), Need.FIRST_NOVICE: tiny_novice, Need.SEED_DATA: tiny_seed_data})
 
 
 # --------------------------------------------------------------------------
@@ -401,8 +400,9 @@ SMALL_CRITIC = RobotGateConfig(critic_steps=40, critic_batch=64, novice_episodes
 
 @pytest.fixture(scope="module")
 def robot_runs(tiny_world, tiny_setup, tiny_ensemble, tiny_seed_data, tiny_novice, tiny_seed):
-    return {name: run_method(tiny_world, tiny_setup, MethodSetup(name, robot=SMALL_CRITIC), PROTOCOL, tiny_ensemble,
-                             tiny_seed_data, tiny_novice, tiny_seed) for name in ("ensembledagger", "thriftydagger")}
+    run = RunConfig(tiny_world, tiny_setup, PROTOCOL, tiny_seed, tiny_ensemble)
+    return {name: run_method(run, MethodSetup(name, robot=SMALL_CRITIC), tiny_seed_data, tiny_novice)
+            for name in ("ensembledagger", "thriftydagger")}
 
 
 @pytest.mark.parametrize("name", ["ensembledagger", "thriftydagger"])
@@ -434,9 +434,9 @@ def test_run_method_end_to_end(name, robot_runs, tiny_world, tiny_setup, tiny_se
     assert run.label_counts == [tiny_seed_data.n_labels + sum(r.n_labels for r in run.rollouts[:k])
                                 for k in range(PROTOCOL.epochs + 1)]
     if name == "ensembledagger":  # the same epoch again (its roads, N_i and N_1 with D_BC) gives the same rows
-        again = rollout_epoch(tiny_world, tiny_setup, MethodSetup(name, robot=SMALL_CRITIC), run.novices[1], 2,
+        again = epoch_rollout(tiny_world, tiny_setup, MethodSetup(name, robot=SMALL_CRITIC), run.novices[1], 2,
                               labels=PROTOCOL.labels_per_epoch, max_steps=PROTOCOL.max_steps_per_epoch, seed=tiny_seed,
-                              first_novice=tiny_novice, seed_data=tiny_seed_data)
+                              inputs={Need.FIRST_NOVICE: tiny_novice, Need.SEED_DATA: tiny_seed_data})
         assert again.to_bytes() == run.rollouts[1].to_bytes()
 
 

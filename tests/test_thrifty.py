@@ -279,7 +279,8 @@ def test_first_thresholds_from_n1_on_held_out_demonstrations():
 
 def test_critic_epoch_and_the_epochs_gate_replay_what_the_rollout_did(tiny_world, tiny_setup, tiny_seed_data,
                                                                        tiny_novice, tiny_seed):
-    from hgd.protocol import MethodSetup, make_gate, rollout_epoch
+    from hgd.algorithms.methods import Need
+    from hgd.protocol import MethodSetup, ProtocolConfig, RunConfig, make_gate, rollout_epoch
     from hgd.protocol.critic import critic_epoch
 
     robot = RobotGateConfig(critic_steps=30, critic_batch=64, novice_episodes=2, refit_after=5)
@@ -289,15 +290,14 @@ def test_critic_epoch_and_the_epochs_gate_replay_what_the_rollout_did(tiny_world
     again = critic_epoch(tiny_world, "thriftydagger", robot, tiny_novice, 1, tiny_seed, seed_data=tiny_seed_data)
     assert again.critic.to_bytes() == made.critic.to_bytes() and again.episodes.to_bytes() == made.episodes.to_bytes()
     setup = MethodSetup("thriftydagger", robot=robot)
-    gate = make_gate(tiny_world, setup, 1, tiny_setup, novice=tiny_novice, first_novice=tiny_novice,
-                     seed_data=tiny_seed_data, critic=made.critic)
+    seed_inputs = {Need.FIRST_NOVICE: tiny_novice, Need.SEED_DATA: tiny_seed_data, Need.CRITIC: made.critic}
+    gate = make_gate(tiny_world, tiny_setup, setup, 1, {**seed_inputs, Need.HISTORY: ()})
     start = gate.thresholds
-    records = rollout_epoch(tiny_world, tiny_setup, setup, tiny_novice, 1, labels=60, max_steps=1500, seed=tiny_seed,
-                            gate=gate)
+    run = RunConfig(tiny_world, tiny_setup, ProtocolConfig(labels_per_epoch=60, max_steps_per_epoch=1500), tiny_seed)
+    records = rollout_epoch(run, gate, tiny_novice, 1)
     gate.reset(0)  # the refit after the epoch's last episode
     assert replay(start, [records], robot) == gate.thresholds
-    second = make_gate(tiny_world, setup, 2, tiny_setup, novice=tiny_novice, history=[records],
-                       first_novice=tiny_novice, seed_data=tiny_seed_data, critic=made.critic)
+    second = make_gate(tiny_world, tiny_setup, setup, 2, {**seed_inputs, Need.HISTORY: (records,)})
     assert second.thresholds == gate.thresholds
     # the labelled steps are exactly the expert's, the hand-back step included
     assert (records.labelled == records.expert_in_control).all()

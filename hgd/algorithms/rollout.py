@@ -4,7 +4,7 @@ Each step: the novice acts and reports its doubt, the expert acts, the gate pick
 who is in control (a gate with observe() is shown the observation, doubt and both actions
 first), the chosen action is executed, and the step is recorded.
 
-Two optional hooks let a real-time session (hgd.person.session) drive the same loop: on_step
+Two optional hooks let a real-time session (hgd.protocol.person) drive the same loop: on_step
 sees each step just before its action is executed (to draw it, pace it, read the person's
 input) and may raise SessionEnded to stop; on_rollout_end receives each completed rollout
 (to persist it). A collection stopped by SessionEnded returns its completed rollouts only.

@@ -1,21 +1,14 @@
 """The person as the Expert of the rollout loop, and the gates of a person's session.
 
 PersonExpert reads the person's device once per step (hgd.person.devices); HG-DAgger's
-gate for a person is hgd.algorithms.gates.PersonGate; make_person_gate picks the method's
-gate and wraps it in FailSafeGate, which gives the car to the person's "slow to a stop"
-command once their device is lost.
+gate for a person is hgd.algorithms.gates.PersonGate (the person's own takeovers, handed to the
+method's gate factory as GateContext.human by hgd.protocol.person); FailSafeGate wraps any method's
+gate and gives the car to the person's "slow to a stop" command once their device is lost.
 """
 
 from __future__ import annotations
 
-from hgd.algorithms.gates import (
-    CoinFlipGate,
-    Decision,
-    ExpertOnlyGate,
-    Gate,
-    PersonGate,
-)
-from hgd.errors import ConfigError
+from hgd.algorithms.gates import Decision, Gate
 from hgd.person.devices import Command, InputDevice
 from hgd.world.layout import Layout
 
@@ -59,6 +52,8 @@ class FailSafeGate:
         self.inner = inner
         self.expert = expert
         self.needs_novice = inner.needs_novice
+        if hasattr(inner, "observe"):  # a robot-gated gate is shown each step's doubt and actions first
+            self.observe = inner.observe
 
     def reset(self, seed: int) -> None:
         self.inner.reset(seed)
@@ -68,19 +63,3 @@ class FailSafeGate:
         if self.expert.stopping:
             return Decision(expert_in_control=True, labelled=False, takeover=False, attending=True)
         return decision
-
-
-def make_person_gate(method: str, expert: PersonExpert, beta: float | None = None) -> FailSafeGate:
-    """bc: the person drives throughout; dagger: a coin with P(person) = beta picks the executed
-    action, every step labelled; hgdagger: PersonGate."""
-    if method == "bc":
-        inner: Gate = ExpertOnlyGate()
-    elif method == "dagger":
-        if beta is None:
-            raise ConfigError("dagger needs beta for a person's session")
-        inner = CoinFlipGate(beta)
-    elif method == "hgdagger":
-        inner = PersonGate(expert)
-    else:
-        raise ConfigError(f"unknown method {method!r} (known: bc, dagger, hgdagger)")
-    return FailSafeGate(inner, expert)

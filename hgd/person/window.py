@@ -28,6 +28,7 @@ os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 import pygame
 
 from hgd.algorithms.methods import display_name
+from hgd.algorithms.methods import method as get_method
 from hgd.algorithms.records import Records
 from hgd.algorithms.rollout import SessionEnded, Step
 from hgd.person.config import SessionConfig
@@ -270,9 +271,10 @@ class Session:
         person = step.decision.expert_in_control
         if self.expert.stopping:
             return "STOPPING (input lost)", WARN
-        if self.method == "bc":
+        entry = get_method(self.method)
+        if not entry.novice_drives:  # BC: the person drives throughout
             return "YOU ARE DRIVING", PERSON
-        if self.method == "dagger":
+        if entry.reads_schedule:  # DAgger: a coin picks whose command is executed
             return ("YOUR command executed" if person else "NOVICE's command executed"), (PERSON if person else NOVICE)
         return ("YOU ARE DRIVING" if person else "NOVICE DRIVING"), (PERSON if person else NOVICE)
 

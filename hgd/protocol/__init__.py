@@ -21,9 +21,11 @@ from hgd.protocol.config import (
     ExpertSetup,
     MethodSetup,
     ProtocolConfig,
+    RunConfig,
 )
 from hgd.protocol.loop import Epoch, MethodRun, run_epoch, run_method
 from hgd.protocol.steps import (
+    EPOCH_STEPS,
     Progress,
     aggregate,
     collect_seed_data,
@@ -37,4 +39,4 @@ from hgd.protocol.steps import (
     training_seed,
 )
 
-__all__ = ["Epoch", "ExpertSetup", "MAX_SEEDS", "MAX_STEPS", "MethodRun", "MethodSetup", "Progress", "ProtocolConfig", "aggregate", "collect_seed_data", "fit_gate", "interventions_per_metre", "make_expert", "make_gate", "rollout_epoch", "run_epoch", "run_method", "threshold_of", "train_novice", "training_seed"]
+__all__ = ["EPOCH_STEPS", "Epoch", "RunConfig", "ExpertSetup", "MAX_SEEDS", "MAX_STEPS", "MethodRun", "MethodSetup", "Progress", "ProtocolConfig", "aggregate", "collect_seed_data", "fit_gate", "interventions_per_metre", "make_expert", "make_gate", "rollout_epoch", "run_epoch", "run_method", "threshold_of", "train_novice", "training_seed"]

@@ -1,5 +1,5 @@
-"""The protocol's settings: who labels (ExpertSetup), which method (MethodSetup), and the
-protocol's sizes and seeds (ProtocolConfig)."""
+"""The protocol's settings: who labels (ExpertSetup), which method (MethodSetup), the
+protocol's sizes and seeds (ProtocolConfig), and what one training seed's run reads (RunConfig)."""
 
 
 from __future__ import annotations
@@ -11,9 +11,11 @@ from hgd.algorithms.methods import method as get_method
 from hgd.algorithms.robot import RobotGateConfig
 from hgd.algorithms.schedules import MAX_EPOCHS, BetaSchedule, ExponentialSchedule
 from hgd.errors import ConfigError
+from hgd.evaluation.config import EvalConfig
 from hgd.experts.gate import GateConfig
 from hgd.experts.human import HumanConfig
 from hgd.experts.scripted import ExpertConfig
+from hgd.novice.config import EnsembleConfig
 from hgd.person.config import (
     PERSON_KINDS,
     JoystickConfig,
@@ -22,6 +24,7 @@ from hgd.person.config import (
     input_type,
 )
 from hgd.validate import SEED_MAX, Range, check_number, check_ranges, number
+from hgd.world.config import WorldConfig
 
 MAX_STEPS = 10_000_000  # steps (or labels) of one collection: a step is a 114-byte row of Records, 10 million ~1.1 GB
 MAX_SEEDS = 1_000  # training seeds of one protocol: each reruns every method's epochs
@@ -106,3 +109,16 @@ class ProtocolConfig:
         if twice:
             raise ConfigError(f"protocol.methods lists {', '.join(twice)} more than once: {methods}")
         object.__setattr__(self, "methods", tuple(methods))
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """What every step of one training seed's run reads: the world, who labels, the protocol's sizes,
+    the novice's fit, S's settings (for protocol.starts = random: the evaluation config's) and the seed."""
+
+    world: WorldConfig
+    expert: ExpertSetup
+    protocol: ProtocolConfig
+    seed: int
+    novice: EnsembleConfig = field(default_factory=EnsembleConfig)
+    start_set: EvalConfig = field(default_factory=EvalConfig)

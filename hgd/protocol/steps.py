@@ -7,29 +7,31 @@ D <- D u D_i (aggregate), N_{i+1} (train_novice, training_seed), tau (threshold_
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
-from hgd.algorithms.critic import RiskCritic
 from hgd.algorithms.gates import ExpertOnlyGate, Gate
-from hgd.algorithms.methods import GateContext
+from hgd.algorithms.methods import GateContext, Need
 from hgd.algorithms.methods import method as get_method
 from hgd.algorithms.records import Records
 from hgd.algorithms.rollout import Novice, collect, derive_seed
 from hgd.algorithms.threshold import ThresholdFit, fit_threshold
 from hgd.errors import ConfigError, DataError
-from hgd.evaluation.config import EvalConfig
 from hgd.evaluation.episodes import road
 from hgd.evaluation.starts import RandomStarts
 from hgd.experts.human import SimulatedHuman
 from hgd.experts.permitted import PermittedFit, check_outside, fit_permitted
 from hgd.experts.scripted import ScriptedExpert
 from hgd.novice.ensemble import Ensemble, EnsembleConfig, TrainingReport
-from hgd.protocol.config import ExpertSetup, MethodSetup
+from hgd.protocol.config import ExpertSetup, MethodSetup, RunConfig
 from hgd.world.config import WorldConfig
 from hgd.world.observation import feature_ranges
 from hgd.world.sim import WeaveSim
 
 Progress = Callable[[int, int], None]
+# epoch i's steps in order (Algorithm 1: the critic before the rollout it gates); the stage table's
+# per-epoch stages (pipeline.stages) and the in-process loop (hgd.protocol.loop) both follow it
+EPOCH_STEPS = ("critic", "rollout", "aggregate", "train")
 
 
 def make_expert(world: WorldConfig, setup: ExpertSetup) -> SimulatedHuman:
@@ -39,15 +41,12 @@ def make_expert(world: WorldConfig, setup: ExpertSetup) -> SimulatedHuman:
     return SimulatedHuman(ScriptedExpert(world, setup.driver), setup.human, world.dt)
 
 
-def make_gate(world: WorldConfig, method: MethodSetup, epoch: int, setup: ExpertSetup, *,
-              novice: Novice | None = None, dataset: Records | None = None, history: Sequence[Records] = (),
-              first_novice: Ensemble | None = None, seed_data: Records | None = None,
-              critic: RiskCritic | None = None) -> Gate:
-    """The gate of `method` in `epoch` (see hgd.algorithms.methods). A robot-gated method's gate also
-    reads N_i (`novice`), the dataset D it was trained on, this method's rollouts of epochs 1..i-1,
-    N_1 with D_BC (`first_novice`, `seed_data`) and the epoch's risk critic, as its needs say."""
-    context = GateContext(world, setup.gate, method.schedule, epoch, method.robot, novice, dataset, tuple(history),
-                          first_novice, seed_data, critic)
+def make_gate(world: WorldConfig, setup: ExpertSetup, method: MethodSetup, epoch: int,
+              inputs: Mapping[Need, Any] | None = None, *, human: Callable[[], Gate] | None = None) -> Gate:
+    """The gate of `method` in `epoch` (see hgd.algorithms.methods): `inputs` holds what its needs name
+    (Need -> value, e.g. Need.HISTORY: this method's rollouts of epochs 1..i-1); `human`, the gate of a
+    real person's own takeovers, replaces the simulated human's (HG-DAgger's gate reads it)."""
+    context = GateContext(world, setup.gate, method.schedule, epoch, method.robot, dict(inputs or {}), human)
     return get_method(method.name).make_gate(context)
 
 
@@ -71,36 +70,24 @@ def fit_gate(world: WorldConfig, setup: ExpertSetup, seed_data: Records, where: 
     return fit
 
 
-def rollout_epoch(
-    world: WorldConfig, setup: ExpertSetup, method: MethodSetup, novice: Novice | None, epoch: int, *,
-    labels: int, max_steps: int, seed: int, progress: Progress | None = None,
-    starts: str = "nominal", start_set: EvalConfig | None = None,
-    dataset: Records | None = None, history: Sequence[Records] = (), gate: Gate | None = None,
-    first_novice: Ensemble | None = None, seed_data: Records | None = None, critic: RiskCritic | None = None,
-) -> Records:
-    """One epoch of data gathering with pi_i = gate ? expert : N_i. Returns every step taken
-    (labelled rows are D_i, the doubts at takeover rows are I_i).
+def rollout_epoch(run: RunConfig, gate: Gate, novice: Novice | None, epoch: int, *,
+                  progress: Progress | None = None) -> Records:
+    """One epoch of data gathering with pi_i = gate ? expert : N_i, the epoch's gate built by make_gate.
+    Returns every step taken (labelled rows are D_i, the doubts at takeover rows are I_i).
 
-    starts "nominal": each road starts at a lane centre (the env's default); "random": a method
-    whose novice drives (DAgger, HG-DAgger) starts road j, derive_seed(seed, epoch, j), from a
-    random state in S that the expert recovers from (hgd.evaluation.starts.RandomStarts, S's
-    settings from start_set); BC's expert-only epochs keep the nominal starts.
-
-    dataset (D, what N_i was trained on), history (this method's rollouts of epochs 1..i-1),
-    first_novice and seed_data (N_1, D_BC) and critic are read by the robot-gated methods' gates only
-    (hgd.algorithms.methods: needs); `gate`, the epoch's gate already built by make_gate (a caller
-    that reads it too), replaces building it here."""
+    protocol.starts "nominal": each road starts at a lane centre (the env's default); "random": a gate
+    whose novice drives (DAgger, HG-DAgger, the robot-gated) starts road j, derive_seed(seed, epoch, j),
+    from a random state in S that the expert recovers from (hgd.evaluation.starts.RandomStarts, S's
+    settings from run.start_set); BC's expert-only epochs keep the nominal starts."""
     if epoch < 1:
         raise ConfigError(f"rollout epochs start at 1, got {epoch}")
-    env = WeaveSim(world=world)
-    if gate is None:
-        gate = make_gate(world, method, epoch, setup, novice=novice, dataset=dataset, history=history,
-                         first_novice=first_novice, seed_data=seed_data, critic=critic)
+    world, protocol = run.world, run.protocol
     episodes = None
-    if starts == "random" and gate.needs_novice:
-        episodes = RandomStarts(world, start_set or EvalConfig(), seed, epoch)
-    return collect(env, make_expert(world, setup), gate, novice if gate.needs_novice else None,
-                   labels=labels, max_steps=max_steps, seed=seed, epoch=epoch, progress=progress, episodes=episodes)
+    if protocol.starts == "random" and gate.needs_novice:
+        episodes = RandomStarts(world, run.start_set, run.seed, epoch)
+    return collect(WeaveSim(world=world), make_expert(world, run.expert), gate, novice if gate.needs_novice else None,
+                   labels=protocol.labels_per_epoch, max_steps=protocol.max_steps_per_epoch, seed=run.seed, epoch=epoch,
+                   progress=progress, episodes=episodes)
 
 
 def aggregate(parts: Sequence[Records]) -> Records:

@@ -31,7 +31,7 @@ from hgd.experts.human import HumanConfig
 from hgd.experts.scripted import ExpertConfig
 from hgd.novice.ensemble import EnsembleConfig
 from hgd.person.config import PERSON_KINDS, SessionConfig, input_type
-from hgd.protocol import ExpertSetup, MethodSetup, ProtocolConfig
+from hgd.protocol import ExpertSetup, MethodSetup, ProtocolConfig, RunConfig
 from hgd.validate import from_mapping, full_paths
 from hgd.world.config import WorldConfig
 from pipeline.base.schema import _FROM_PROTOCOL, EXPERT_SCHEMAS, SCHEDULE_FIELDS, SCHEDULE_KEY, RootSchema, store_schemas
@@ -335,6 +335,11 @@ def protocol(cfg: DictConfig) -> ProtocolConfig:
 
 def evaluation(cfg: DictConfig) -> EvalConfig:
     return from_mapping(EvalConfig, _section(cfg, "eval"), "eval")
+
+
+def run_config(cfg: DictConfig) -> RunConfig:
+    """What every step of the seed `cfg.seed`'s run reads (hgd.protocol.RunConfig)."""
+    return RunConfig(world(cfg), expert_setup(cfg), protocol(cfg), cfg.seed, ensemble(cfg), evaluation(cfg))
 
 
 def flatten(cfg: DictConfig) -> dict[str, Any]:

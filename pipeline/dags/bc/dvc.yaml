@@ -8,8 +8,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=bc epoch=1
     wdir: ../../..
-    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/seed/novices, outputs/seed/datasets]
+    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
@@ -38,8 +37,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=bc epoch=2
     wdir: ../../..
-    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/bc/epoch_1/novices, outputs/bc/epoch_1/datasets]
+    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
@@ -69,8 +67,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=bc epoch=3
     wdir: ../../..
-    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/bc/epoch_2/novices, outputs/bc/epoch_2/datasets]
+    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
@@ -100,8 +97,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=bc epoch=4
     wdir: ../../..
-    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/bc/epoch_3/novices, outputs/bc/epoch_3/datasets]
+    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
@@ -131,8 +127,7 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=bc epoch=5
     wdir: ../../..
-    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/bc/epoch_4/novices, outputs/bc/epoch_4/datasets]
+    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]

@@ -39,7 +39,7 @@ stages:
     cmd: python -m pipeline.rollout method=ensembledagger epoch=2
     wdir: ../../..
     deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/ensembledagger/epoch_1/novices, outputs/ensembledagger/epoch_1/datasets, outputs/seed/novices, outputs/seed/datasets]
+      outputs/ensembledagger/epoch_1/novices, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -70,7 +70,7 @@ stages:
     cmd: python -m pipeline.rollout method=ensembledagger epoch=3
     wdir: ../../..
     deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/ensembledagger/epoch_2/novices, outputs/ensembledagger/epoch_2/datasets, outputs/seed/novices, outputs/seed/datasets]
+      outputs/ensembledagger/epoch_2/novices, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -101,7 +101,7 @@ stages:
     cmd: python -m pipeline.rollout method=ensembledagger epoch=4
     wdir: ../../..
     deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/ensembledagger/epoch_3/novices, outputs/ensembledagger/epoch_3/datasets, outputs/seed/novices, outputs/seed/datasets]
+      outputs/ensembledagger/epoch_3/novices, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -132,7 +132,7 @@ stages:
     cmd: python -m pipeline.rollout method=ensembledagger epoch=5
     wdir: ../../..
     deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/ensembledagger/epoch_4/novices, outputs/ensembledagger/epoch_4/datasets, outputs/seed/novices, outputs/seed/datasets]
+      outputs/ensembledagger/epoch_4/novices, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]

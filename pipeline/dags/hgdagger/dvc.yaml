@@ -9,7 +9,7 @@ stages:
     cmd: python -m pipeline.rollout method=hgdagger epoch=1
     wdir: ../../..
     deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/seed/novices, outputs/seed/datasets]
+      outputs/seed/novices]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.hgdagger]
@@ -39,7 +39,7 @@ stages:
     cmd: python -m pipeline.rollout method=hgdagger epoch=2
     wdir: ../../..
     deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/hgdagger/epoch_1/novices, outputs/hgdagger/epoch_1/datasets]
+      outputs/hgdagger/epoch_1/novices]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.hgdagger]
@@ -70,7 +70,7 @@ stages:
     cmd: python -m pipeline.rollout method=hgdagger epoch=3
     wdir: ../../..
     deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/hgdagger/epoch_2/novices, outputs/hgdagger/epoch_2/datasets]
+      outputs/hgdagger/epoch_2/novices]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.hgdagger]
@@ -101,7 +101,7 @@ stages:
     cmd: python -m pipeline.rollout method=hgdagger epoch=4
     wdir: ../../..
     deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/hgdagger/epoch_3/novices, outputs/hgdagger/epoch_3/datasets]
+      outputs/hgdagger/epoch_3/novices]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.hgdagger]
@@ -132,7 +132,7 @@ stages:
     cmd: python -m pipeline.rollout method=hgdagger epoch=5
     wdir: ../../..
     deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/hgdagger/epoch_4/novices, outputs/hgdagger/epoch_4/datasets]
+      outputs/hgdagger/epoch_4/novices]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.hgdagger]

@@ -20,7 +20,7 @@ stages:
     cmd: python -m pipeline.rollout method=thriftydagger epoch=1
     wdir: ../../..
     deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_1/critic]
+      outputs/seed/novices, outputs/thriftydagger/epoch_1/critic, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -62,8 +62,8 @@ stages:
     cmd: python -m pipeline.rollout method=thriftydagger epoch=2
     wdir: ../../..
     deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/thriftydagger/epoch_1/novices, outputs/thriftydagger/epoch_1/datasets, outputs/thriftydagger/epoch_1/rollouts,
-      outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_2/critic]
+      outputs/thriftydagger/epoch_1/novices, outputs/thriftydagger/epoch_2/critic, outputs/seed/novices, outputs/thriftydagger/epoch_1/rollouts,
+      outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -107,8 +107,8 @@ stages:
     cmd: python -m pipeline.rollout method=thriftydagger epoch=3
     wdir: ../../..
     deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/thriftydagger/epoch_2/novices, outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_1/rollouts,
-      outputs/thriftydagger/epoch_2/rollouts, outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_3/critic]
+      outputs/thriftydagger/epoch_2/novices, outputs/thriftydagger/epoch_3/critic, outputs/seed/novices, outputs/thriftydagger/epoch_1/rollouts,
+      outputs/thriftydagger/epoch_2/rollouts, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -152,9 +152,8 @@ stages:
     cmd: python -m pipeline.rollout method=thriftydagger epoch=4
     wdir: ../../..
     deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/thriftydagger/epoch_3/novices, outputs/thriftydagger/epoch_3/datasets, outputs/thriftydagger/epoch_1/rollouts,
-      outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts, outputs/seed/novices, outputs/seed/datasets,
-      outputs/thriftydagger/epoch_4/critic]
+      outputs/thriftydagger/epoch_3/novices, outputs/thriftydagger/epoch_4/critic, outputs/seed/novices, outputs/thriftydagger/epoch_1/rollouts,
+      outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -199,9 +198,9 @@ stages:
     cmd: python -m pipeline.rollout method=thriftydagger epoch=5
     wdir: ../../..
     deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/thriftydagger/epoch_4/novices, outputs/thriftydagger/epoch_4/datasets, outputs/thriftydagger/epoch_1/rollouts,
+      outputs/thriftydagger/epoch_4/novices, outputs/thriftydagger/epoch_5/critic, outputs/seed/novices, outputs/thriftydagger/epoch_1/rollouts,
       outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts, outputs/thriftydagger/epoch_4/rollouts,
-      outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_5/critic]
+      outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]

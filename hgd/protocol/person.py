@@ -1,4 +1,4 @@
-"""A real-time session with a person as the expert, around the one rollout loop.
+"""A protocol step with a real person as the expert: their real-time session around the one rollout loop.
 
 collect_with_person() opens the session window (hgd.person.window.Session), reads the
 person's device (hgd.person.devices) every step, and runs hgd.algorithms.rollout.collect
@@ -14,23 +14,30 @@ When the collection is over, the window shows how the session ended and waits fo
 (Session.finish). progress(labels, steps) is called before every step.
 
 The records are exactly those of a simulated expert's collection (hgd.algorithms.records):
-the person's command is expert_action, labelled/takeover come from the method's gate.
+the person's command is expert_action, labelled/takeover come from the method's gate: the
+registry's (make_gate, with the inputs its needs name), the person's own takeovers (PersonGate) as
+the human gate HG-DAgger's reads, wrapped in FailSafeGate.
 """
 
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
+from hgd.algorithms.gates import PersonGate
+from hgd.algorithms.methods import Need
+from hgd.algorithms.methods import method as get_method
 from hgd.algorithms.records import Records
 from hgd.algorithms.rollout import Novice, collect
 from hgd.errors import ConfigError
 from hgd.person.config import SessionConfig
 from hgd.person.devices import InputDevice, make_input
-from hgd.person.expert import PersonExpert, make_person_gate
+from hgd.person.expert import FailSafeGate, PersonExpert
 from hgd.person.window import Session
-from hgd.protocol import ExpertSetup, MethodSetup
+from hgd.protocol.config import ExpertSetup, MethodSetup
+from hgd.protocol.steps import make_gate
 from hgd.world.config import WorldConfig
 from hgd.world.env import WeaveEnv
 
@@ -64,11 +71,13 @@ def collect_with_person(
     on_rollout_end: Callable[[Records], None] | None = None,
     progress: Callable[[int, int], None] | None = None,
     device: InputDevice | None = None,
+    inputs: Mapping[Need, Any] | None = None,
 ) -> SessionOutcome:
-    """A person's collection for `method` (bc: they drive throughout; dagger: a coin with
-    P(person) = beta_epoch picks the executed action; hgdagger: they take over and hand
-    back). Same roads, records and budgets as hgd.protocol.rollout_epoch; epoch 0 with bc
-    is the seed data D_BC. `device` replaces the one setup.input names (tests)."""
+    """A person's collection for `method`, its gate the registry's (BC: they drive throughout;
+    DAgger: a coin with P(person) = beta_epoch picks the executed action; HG-DAgger: they take over
+    and hand back; a robot-gated method: its gate, reading `inputs` as its needs name, hands them
+    control). Same roads, records and budgets as hgd.protocol.rollout_epoch; epoch 0 with BC is the
+    seed data D_BC. `device` replaces the one setup.input names (tests)."""
     if not setup.is_person and device is None:
         raise ConfigError("collect_with_person needs a person's device: an ExpertSetup of kind keyboard or "
                           "joystick, or an InputDevice as `device`")
@@ -76,8 +85,8 @@ def collect_with_person(
     if device is None:
         device = make_input(setup.input)  # type: ignore[arg-type]
     expert = PersonExpert(device, world.dt)
-    beta = method.schedule(epoch) if method.name == "dagger" else None
-    gate = make_person_gate(method.name, expert, beta)
+    beta = method.schedule(epoch) if get_method(method.name).reads_schedule else None
+    gate = FailSafeGate(make_gate(world, setup, method, epoch, inputs, human=lambda: PersonGate(expert)), expert)
     env = WeaveEnv(world=world, render_mode="rgb_array")
     view = Session(expert, config, method=method.name, beta=beta, labels=labels, epoch=epoch, progress=progress)
     completed = 0
