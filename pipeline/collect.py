@@ -26,7 +26,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from hgd.algorithms.methods import ALL_METHODS, Need
+from hgd.algorithms.methods import ALL_METHODS, BC, Need
 from hgd.algorithms.methods import method as get_method
 from hgd.errors import HgdError
 from hgd.protocol import MethodSetup
@@ -46,7 +46,7 @@ def seed(ctx: StageContext) -> dict:
     protocol = C.protocol(ctx.cfg)
     path = ctx.layout.dataset(None, 0)
     records, session = person.person_collection(
-        ctx, C.expert_setup(ctx.cfg), MethodSetup("bc"), None, 0, labels=protocol.seed_labels,
+        ctx, C.expert_setup(ctx.cfg), MethodSetup(BC), None, 0, labels=protocol.seed_labels,
         max_steps=protocol.max_seed_steps, path=path)
     write_bytes(path, records.to_bytes())
     return {**records.summary(), **session}

@@ -29,6 +29,7 @@ import dataclasses
 
 import numpy as np
 
+from hgd.algorithms.methods import DAGGER, HGDAGGER
 from hgd.evaluation.bhattacharyya import distance_from_counts
 from hgd.evaluation.driving import (
     driving_performance,
@@ -86,10 +87,10 @@ def run(ctx: StageContext) -> dict:
                                                       range=span, clip=True) for key, ref in REFERENCES.items()},
         }
     result: dict = {**methods, "expert": summaries["expert"], "ideal": summaries["ideal"]}
-    if "dagger" in methods and "hgdagger" in methods and methods["dagger"]["bhattacharyya"] > 0:
+    if DAGGER in methods and HGDAGGER in methods and methods[DAGGER]["bhattacharyya"] > 0:
         # the paper: HG-DAgger's steering was 21.1 % closer to the human's than DAgger's
         result["hgdagger_closer_than_dagger_pct"] = 100.0 * (
-            1.0 - methods["hgdagger"]["bhattacharyya"] / methods["dagger"]["bhattacharyya"])
+            1.0 - methods[HGDAGGER]["bhattacharyya"] / methods[DAGGER]["bhattacharyya"])
     write_bytes(layout.expert_drives, paper_drives["expert"].to_bytes())
     write_json(layout.reference_steering, counts)
     write_json(layout.compare, result)

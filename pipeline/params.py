@@ -21,7 +21,7 @@ from pathlib import Path
 import yaml
 from omegaconf import DictConfig, OmegaConf
 
-from hgd.algorithms.methods import PAPER_METHODS
+from hgd.algorithms.methods import DAGGER, PAPER_METHODS
 from hgd.errors import ConfigError, HgdError
 from pipeline.base.atomic import write_text
 from pipeline.base.config import PARAMS_FILE, SCHEDULE_FIELDS, compose
@@ -44,9 +44,9 @@ def params_document(cfg: DictConfig) -> dict:
         raise ConfigError(f"protocol.methods {list(methods)} lacks {', '.join(missing)}: the DAG's threshold, risk and "
                           "claims stages compare the paper's three (run other sets as a sweep: python -m pipeline.sweep)")
     doc["methods"] = {m: doc["methods"].get(m, {"name": m}) for m in methods}
-    schedule = doc["methods"].get("dagger", {}).get("schedule")
+    schedule = doc["methods"].get(DAGGER, {}).get("schedule")
     if schedule is not None:
-        doc["methods"]["dagger"]["schedule"] = {k: schedule[k] for k in ("kind", *SCHEDULE_FIELDS[schedule["kind"]])}
+        doc["methods"][DAGGER]["schedule"] = {k: schedule[k] for k in ("kind", *SCHEDULE_FIELDS[schedule["kind"]])}
     return doc
 
 

@@ -8,13 +8,14 @@ from __future__ import annotations
 
 from typing import Any
 
-from hgd.algorithms.methods import PAPER_METHODS, display_name, method
+from hgd.algorithms.methods import HGDAGGER, PAPER_METHODS, REGISTRY, display_name, method
 from hgd.evaluation.stats import paired_verdict
 from pipeline.markdown import fmt, interval, table
 
 RATES = (("collision_rate", "collisions /m"), ("departure_rate", "departures /m"), ("stall_rate", "stalls /m"),
          ("progress", "progress"))
 BURDEN = (("labels", "labels"), ("expert_share", "expert share"), ("context_switches_per_km", "switches /km"))
+THRESHOLDS = ("alpha", "tau_doubt", "tau_discrepancy")  # the RobotGateConfig keys that set a gate's thresholds
 WORDS = {"less": {True: "lower", False: "higher"}, "greater": {True: "higher", False: "lower"}}
 
 
@@ -58,7 +59,7 @@ def robot_section(results: dict, cfg: Any = None) -> list[str]:
              "expert's burden while gathering labels (epochs 1..K); the training section counts their takeovers by "
              "cause. Their training rollouts, like DAgger's, start at the lane centre.", "",
              table(["method", *(label for _, label in RATES), *(label for _, label in BURDEN)], rows), ""]
-    hg = methods.get("hgdagger")
+    hg = methods.get(HGDAGGER)
     if hg is None:
         return lines
     for m in robots:
@@ -73,9 +74,8 @@ def robot_section(results: dict, cfg: Any = None) -> list[str]:
 def _thresholds(cfg: Any) -> str:
     """'(EnsembleDAgger's tau_d = ..., ...)' from the robot-gated methods' settings, or '' without them."""
     methods = {} if cfg is None else (cfg.get("methods") or {})
-    keys = [(m, k) for m, k in (("ensembledagger", "alpha"), ("ensembledagger", "tau_doubt"),
-                                ("ensembledagger", "tau_discrepancy"), ("thriftydagger", "alpha"))
-            if k in ((methods.get(m) or {}).get("robot") or {})]
+    keys = [(m, k) for m in methods if m in REGISTRY for k in method(m).robot_keys
+            if k in THRESHOLDS and k in ((methods.get(m) or {}).get("robot") or {})]
 
     def value(v: Any) -> str:
         return "the rule" if v is None else fmt(float(v))

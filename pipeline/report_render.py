@@ -8,7 +8,7 @@ import math
 from typing import Any
 
 from hgd.algorithms.gates import CAUSES
-from hgd.algorithms.methods import display_name
+from hgd.algorithms.methods import DAGGER, display_name
 from hgd.evaluation.claims import DECISION_RULE, margins_text
 from hgd.evaluation.stats import verdict_word
 from pipeline.markdown import interval, intervals, table
@@ -109,7 +109,7 @@ def _claims(results: dict) -> list[str]:
     lines = ["## The claims", ""]
     for k, c in results["claims"].items():
         lines += [f"- **{k}** — {c.get('statement', '')} **{_verdict(c)}.** {c.get('sentence', '')}"]
-    dagger_progress = ((results["methods"].get("dagger") or {}).get("final", {}).get("progress") or {}).get("mean")
+    dagger_progress = ((results["methods"].get(DAGGER) or {}).get("final", {}).get("progress") or {}).get("mean")
     if isinstance(dagger_progress, (int, float)) and dagger_progress < 0.5:
         lines += ["", f"*Caveat:* DAgger's final novices complete {dagger_progress:.0%} of the road here on average, "
                   "so R1's and R4's comparisons with DAgger set HG-DAgger against a novice that rarely finishes; "
@@ -141,7 +141,7 @@ def _g(x: Any) -> str:
 
 def _beta(cfg: Any) -> str:
     """DAgger's beta schedule as configured (methods.dagger.schedule), in words."""
-    s = ((cfg.get("methods") or {}).get("dagger") or {}).get("schedule") or {}
+    s = ((cfg.get("methods") or {}).get(DAGGER) or {}).get("schedule") or {}
     if s.get("kind") == "exponential":
         return f"β₁ = {_g(s['initial'])} decaying by {_g(s['decay'])}"
     return f"DAgger's β schedule {dict(s)}" if s else "DAgger's β schedule"

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from hgd.algorithms.methods import BC, DAGGER
 from hgd.evaluation.claims import CLAIMS
 from hgd.evaluation.stats import CLAIM_VERDICTS, verdict_word
 from hgd.novice.config import STD_FLOOR
@@ -96,7 +97,7 @@ def _r5(study: dict) -> str:
     """DAgger's progress with random evaluation starts and lane-centre training starts against the
     other conditions, and what is known of why it was lower there."""
     def progress(c: dict) -> float | None:
-        return ((c["methods"].get("dagger") or {}).get("final", {}).get("progress") or {}).get("mean")
+        return ((c["methods"].get(DAGGER) or {}).get("final", {}).get("progress") or {}).get("mean")
 
     split: dict[bool, list[float]] = {True: [], False: []}
     for c in study["conditions"]:

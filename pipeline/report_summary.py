@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from hgd.algorithms.methods import display_name
+from hgd.algorithms.methods import BC, DAGGER, HGDAGGER, display_name
 from hgd.evaluation.stats import verdict_word
 from pipeline.markdown import fmt, interval, table
 
@@ -38,8 +38,8 @@ def paper_line(claim: str, paper: Mapping) -> str:
         return f"τ ≈ {fmt(paper.get('tau'))} near-optimal for classifying free vs occupied space (Fig. 8)"
     if claim == "R4":
         return "Bhattacharyya " + " < ".join(f"{display_name(m)} {fmt(_get(d, m, 'bhattacharyya'))}"
-                                             for m in ("hgdagger", "dagger", "bc"))
-    return (f"HG-DAgger {_get(d, 'hgdagger', 'collisions')} collisions, {_get(d, 'hgdagger', 'departures')} "
+                                             for m in (HGDAGGER, DAGGER, BC))
+    return (f"HG-DAgger {_get(d, HGDAGGER, 'collisions')} collisions, {_get(d, HGDAGGER, 'departures')} "
             "departures in its 5,000 test samples (Table II)")
 
 
@@ -60,9 +60,9 @@ def measured_line(claim: str, numbers: Mapping, entry: Mapping | None = None) ->
                 + (f"log2(τ/optimum) {interval(signed)}{where}, " if signed else "")
                 + f"abs log2(τ/optimum) {interval(numbers.get('abs_log2_ratio'))}")
     if claim == "R4":
-        return ", ".join(f"{display_name(m)} {interval(numbers.get(m))}" for m in ("hgdagger", "dagger", "bc"))
+        return ", ".join(f"{display_name(m)} {interval(numbers.get(m))}" for m in (HGDAGGER, DAGGER, BC))
     return "collisions + departures per seed: " + ", ".join(
-        f"{display_name(m)} {interval(_get(numbers, m, 'events'))}" for m in ("hgdagger", "dagger", "bc")
+        f"{display_name(m)} {interval(_get(numbers, m, 'events'))}" for m in (HGDAGGER, DAGGER, BC)
         if _get(numbers, m, "events") is not None) if numbers else ""
 
 

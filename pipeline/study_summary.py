@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import io
 
-from hgd.algorithms.methods import ALL_METHODS, PAPER_METHODS, display_name
+from hgd.algorithms.methods import ALL_METHODS, BC, HGDAGGER, PAPER_METHODS, display_name
 from hgd.evaluation.claims import CLAIMS
 from hgd.evaluation.effects import (
     EFFECT_RULE,
@@ -50,11 +50,11 @@ def effects(study: dict, factors: dict[str, list[str]]) -> dict:
     for m in present(design):
         for key in ("collision_rate", "departure_rate", "progress"):
             series[f"{m}.{key}"] = [_per_seed(c["methods"].get(m, {}).get("final", {}).get(key), n) for c in design]
-    series["hgdagger.labels"] = [_per_seed((c["methods"].get("hgdagger", {}).get("training") or {}).get("labels"), n)
+    series[f"{HGDAGGER}.labels"] = [_per_seed((c["methods"].get(HGDAGGER, {}).get("training") or {}).get("labels"), n)
                                  for c in design]
     best = []
     if all(m in c["methods"] for c in design for m in PAPER):
-        best = [best_other_difference(_per_seed(c["methods"]["hgdagger"]["final"]["collision_rate"], n),
+        best = [best_other_difference(_per_seed(c["methods"][HGDAGGER]["final"]["collision_rate"], n),
                                       {m: _per_seed(c["methods"][m]["final"]["collision_rate"], n) for m in PAPER[1:]})
                 for c in design]
         series[BEST_OTHER] = [d for _, d in best]
@@ -110,7 +110,7 @@ def render(study: dict) -> str:
         rates = [_mean(c, m, "collision_rate") for m in methods]
         outside = ((c.get("world") or {}).get("expert_outside_p") or {}).get("mean")
         lines.append(f"| {c['name']} | " + " | ".join(cells) + " | " + " | ".join(rates) + f" | "
-                     f"{_mean(c, 'hgdagger', 'progress')} | {_mean(c, 'bc', 'lane_line_share')} | "
+                     f"{_mean(c, HGDAGGER, 'progress')} | {_mean(c, BC, 'lane_line_share')} | "
                      f"{'–' if outside is None else f'{outside:.2%}'} |")
     lines += ["", *render_effects(study.get("effects") or {}), "Overrides per condition:", ""]
     lines += [f"- **{c['name']}**: `{' '.join(c['overrides']) or '(main job)'}`" for c in study["conditions"]]
@@ -126,15 +126,16 @@ def _mean(cond: dict, m: str, key: str) -> str:
 def figure(study: dict) -> bytes:
     from matplotlib.figure import Figure
 
-    from hgd.evaluation.plots import METHOD_STYLE
+    from hgd.evaluation.plots import method_style
 
     conds = study["conditions"]
+    methods = [m for m in ALL_METHODS if any(m in c["methods"] for c in conds)]  # the registry's order
     fig = Figure(figsize=(12, 1.2 + 0.32 * len(conds)), layout="constrained")
     axes = fig.subplots(1, 3, sharey=True)
     for ax, key in zip(axes, ("collision_rate", "departure_rate", "progress")):
-        for k, m in enumerate(METHOD_STYLE):
-            name, colour, marker = METHOD_STYLE[m]
-            ys = [i + (k - (len(METHOD_STYLE) - 1) / 2) * 0.16 for i in range(len(conds))]
+        for k, m in enumerate(methods):
+            name, colour, marker = method_style(m)
+            ys = [i + (k - (len(methods) - 1) / 2) * 0.16 for i in range(len(conds))]
             xs, lo, hi = [], [], []
             for c in conds:
                 e = c["methods"].get(m, {}).get("final", {}).get(key) or {}

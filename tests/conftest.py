@@ -36,7 +36,9 @@ from __future__ import annotations
 import pipeline  # noqa: F401, I001 -- first: pins the CPU code paths before numpy and torch load (pipeline.base.cpu)
 
 import dataclasses
+import shutil
 import sqlite3
+import subprocess
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -60,6 +62,8 @@ from hgd.protocol import (
 )
 from hgd.world.config import WorldConfig
 from hgd.world.sim import WeaveSim
+
+REPO = Path(__file__).resolve().parent.parent  # the repository's root
 
 if TYPE_CHECKING:  # highway-env is imported by the env's first gym.make, not by every test session
     from hgd.world.env import WeaveEnv
@@ -117,6 +121,25 @@ def epoch_rollout(world: WorldConfig, setup: ExpertSetup, method: MethodSetup, n
     epoch_rollout`)."""
     run = RunConfig(world, setup, ProtocolConfig(labels_per_epoch=labels, max_steps_per_epoch=max_steps), seed)
     return rollout_epoch(run, make_gate(world, setup, method, epoch, inputs), novice, epoch)  # type: ignore[arg-type]
+
+
+def repo_copy(dest: Path) -> Path:
+    """A scratch copy of the repository's tracked and untracked, not ignored files in `dest`, without the
+    outputs but the study's summary and without any dvc.lock, as a fresh git repository (a plain function:
+    `from conftest import repo_copy`)."""
+    files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=REPO, capture_output=True, text=True,
+                           check=True).stdout.split()
+    for name in files:
+        if name.startswith("outputs/") and not name.endswith(".gitignore") and name != "outputs/study/study.json":
+            continue  # the study's summary is a committed input of the report (its "Where the claims hold")
+        src = REPO / name
+        if src.is_file():
+            (dest / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, dest / name)
+    for lock in dest.rglob("dvc.lock"):  # the root one and each method's
+        lock.unlink()
+    subprocess.run(["git", "init", "-q"], cwd=dest, check=True)
+    return dest
 
 
 def store_runs(db: Path) -> dict[str, dict]:

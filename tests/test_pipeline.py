@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from conftest import repo_copy
 from hgd.algorithms.methods import ALL_METHODS
 from hgd.errors import ConfigError, DataError
 from hgd.experts.human import HumanConfig
@@ -648,22 +649,6 @@ def test_a_persons_epoch_with_bad_arguments_is_refused_by_name(capsys, args, nam
     assert exit_.value.code == 2 and named in capsys.readouterr().err
 
 
-def _repo_copy(dest: Path) -> Path:
-    files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=ROOT, capture_output=True, text=True,
-                           check=True).stdout.split()
-    for name in files:
-        if name.startswith("outputs/") and not name.endswith(".gitignore") and name != "outputs/study/study.json":
-            continue  # the study's summary is a committed input of the report (its "Where the claims hold")
-        src = ROOT / name
-        if src.is_file():
-            (dest / name).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(src, dest / name)
-    for lock in dest.rglob("dvc.lock"):  # the root one and each method's
-        lock.unlink()
-    subprocess.run(["git", "init", "-q"], cwd=dest, check=True)
-    return dest
-
-
 def _dvc(repo: Path, *args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "dvc", *args], cwd=repo, env=ENV, capture_output=True, text=True)
 
@@ -680,7 +665,7 @@ def test_the_smoke_protocol_reproduces_the_shipped_reference(tmp_path):
     the commit that ships it, here and on every machine the tests run on (pipeline.base.cpu's pins). After a code
     change that changes results, regenerate it: `python -m pipeline.verify --write-reference tests/data/smoke_md5.json`
     after that smoke run."""
-    repo = _repo_copy(tmp_path)
+    repo = repo_copy(tmp_path)
     subprocess.run([sys.executable, "-m", "pipeline.params", "protocol=smoke", "eval=smoke"], cwd=repo, env=ENV,
                    check=True, capture_output=True)
     run = _dvc(repo, "repro")
@@ -694,7 +679,7 @@ def test_the_smoke_protocol_reproduces_the_shipped_reference(tmp_path):
 
 @pytest.mark.slow(seconds=150)  # the suite's longest test: it starts first (tests/conftest.py)
 def test_dvc_repro_runs_the_smoke_protocol_and_reruns_only_what_changed(tmp_path):
-    repo = _repo_copy(tmp_path)
+    repo = repo_copy(tmp_path)
     # four of the five methods (EnsembleDAgger's stages are the same functions; its run through the
     # stages is test_a_robot_gated_method_runs_through_the_pipeline_with_its_burden): a shorter DAG
     # and one epoch: 27 stages (the per-epoch stages of the smoke protocol's two epochs are the same commands)
@@ -770,7 +755,7 @@ def test_the_main_command_fills_mlflow_in_a_fresh_clone_and_a_rerun_leaves_it(tm
     """The store is git-ignored, so a fresh clone lacks it while its dvc.lock matches the code: the
     track stage's own out (outputs/tracking/run.json, git-ignored as well) is then missing and dvc
     repro runs track alone; a second repro runs nothing and leaves the store as it was."""
-    repo = _repo_copy(tmp_path)
+    repo = repo_copy(tmp_path)
     subprocess.run([sys.executable, "-m", "pipeline.params", "protocol=smoke", "eval=smoke", "protocol.epochs=1",
                     "protocol.methods=[bc,dagger,hgdagger]"], cwd=repo, env=ENV, check=True, capture_output=True)
     first = _dvc(repo, "repro")
@@ -857,7 +842,7 @@ def test_a_method_added_to_the_registry_runs_through_a_smoke_job(tmp_path):
     """Adding a method is its registry entry plus its conf/method file: in a scratch copy of the
     repository, a new method (a fair coin picks who drives) gets its DVC stages from the stage table
     and runs through every stage of a smoke job, report included."""
-    repo = _repo_copy(tmp_path)
+    repo = repo_copy(tmp_path)
     methods = repo / "hgd" / "algorithms" / "methods.py"
     text = methods.read_text()
     entry = ('REGISTRY["faircoin"] = Method("faircoin", "Fair coin", lambda world, gate, schedule, epoch: '

@@ -20,6 +20,7 @@ import pytest
 import yaml
 from omegaconf import OmegaConf
 
+from hgd.algorithms.methods import ALL_METHODS
 from pipeline import study
 from pipeline.engines import EngineConfig, started
 from pipeline.study_tracking import StudyRun, log_unit, open_study_run
@@ -200,7 +201,7 @@ def test_local_and_ray_engines_agree_on_the_smoke_spec(tmp_path, local_smoke):
     run_study(tmp_path, "engine=ray")  # a Ray of its own on this machine
     local, ray = (json.loads((d / "study" / "study.json").read_text()) for d in (local_smoke, tmp_path))
     assert [c["name"] for c in ray["conditions"]] == [c["name"] for c in local["conditions"]] == ["nominal", "random"]
-    assert per_seed(ray) == per_seed(local) and len(ray["conditions"][0]["methods"]) == 5
+    assert per_seed(ray) == per_seed(local) and len(ray["conditions"][0]["methods"]) == len(ALL_METHODS)
     assert (tmp_path / "study" / "study.json").read_bytes() == (local_smoke / "study" / "study.json").read_bytes()
     for out in (local_smoke, tmp_path):
         assert_tracked_once(f"sqlite:///{out / 'mlflow.db'}", ["nominal", "random"], methods=5, seeds=2)

@@ -72,7 +72,7 @@ from typing import Any
 
 import numpy as np
 
-from hgd.algorithms.methods import PAPER_METHODS, display_name
+from hgd.algorithms.methods import BC, DAGGER, HGDAGGER, PAPER_METHODS, display_name
 from hgd.errors import DataError
 from hgd.evaluation.config import equivalence_margins
 from hgd.evaluation.curves import curve_window_means
@@ -199,10 +199,10 @@ def _r1(methods: Mapping, from_labels: float | None, margins: Mapping[str, float
         means, windows = curve_window_means({m: methods[m]["curve"] for m in METHODS}, rate, from_labels)
         numbers[rate] = {m: seed_summary(means[m], nonnegative=True, name=f"{m} {rate}") for m in METHODS}
         numbers[rate]["windows"] = windows
-        for base in ("dagger", "bc"):
-            t = _compare(means["hgdagger"], means[base], "less", margins[rate], strict=False, events=True, reference=base)
-            numbers[rate][f"hgdagger-{base}"] = tests[f"{word} vs {_NAME[base]}"] = t
-    d = [numbers[r][f"hgdagger-{b}"] for b in ("dagger", "bc") for r in _RATES]
+        for base in (DAGGER, BC):
+            t = _compare(means[HGDAGGER], means[base], "less", margins[rate], strict=False, events=True, reference=base)
+            numbers[rate][f"{HGDAGGER}-{base}"] = tests[f"{word} vs {_NAME[base]}"] = t
+    d = [numbers[r][f"{HGDAGGER}-{b}"] for b in (DAGGER, BC) for r in _RATES]
     floor = "" if from_labels is None else f" from {from_labels:,.0f} labels on"
     if all(x["diff"]["n"] == 0 for x in d):
         return {"verdict": "undecided", "holds": None, "seeds_needed": None, "numbers": numbers,
@@ -289,16 +289,16 @@ def _r4(methods: Mapping, margins: Mapping[str, float]) -> dict[str, Any]:
     numbers: dict[str, Any] = {m: seed_summary(b[m], nonnegative=True, name=f"{m} bhattacharyya") for m in METHODS}
     rel = margins["bhattacharyya"]
     tests = {
-        "HG-DAgger < DAgger": _compare(b["hgdagger"], b["dagger"], "less", rel, strict=True, events=False,
-                                       reference="dagger"),
-        "DAgger < BC": _compare(b["dagger"], b["bc"], "less", rel, strict=True, events=False, reference="bc"),
+        "HG-DAgger < DAgger": _compare(b[HGDAGGER], b[DAGGER], "less", rel, strict=True, events=False,
+                                       reference=DAGGER),
+        "DAgger < BC": _compare(b[DAGGER], b[BC], "less", rel, strict=True, events=False, reference=BC),
     }
     numbers["hgdagger-dagger"], numbers["dagger-bc"] = tests.values()
-    hg, dg = floats("hgdagger bhattacharyya", b["hgdagger"]), floats("dagger bhattacharyya", b["dagger"])
+    hg, dg = floats(f"{HGDAGGER} bhattacharyya", b[HGDAGGER]), floats(f"{DAGGER} bhattacharyya", b[DAGGER])
     with np.errstate(divide="ignore", invalid="ignore"):
         numbers["closer_than_dagger"] = seed_summary(np.where(dg > 0, 1.0 - hg / dg, math.nan), nonnegative=False)
-    head = (f"The Bhattacharyya distance of steering to the simulated human was {interval_text(numbers['hgdagger'])} for "
-            f"HG-DAgger, {interval_text(numbers['dagger'])} for DAgger and {interval_text(numbers['bc'])} for BC over {_n(tests)} seeds "
+    head = (f"The Bhattacharyya distance of steering to the simulated human was {interval_text(numbers[HGDAGGER])} for "
+            f"HG-DAgger, {interval_text(numbers[DAGGER])} for DAgger and {interval_text(numbers[BC])} for BC over {_n(tests)} seeds "
             f"(paired HG-DAgger − DAgger {paired_text(tests['HG-DAgger < DAgger'])}, DAgger − BC "
             f"{paired_text(tests['DAgger < BC'])})")
     return _joint(tests, numbers, head, "so the order HG-DAgger < DAgger < BC holds")
@@ -314,7 +314,7 @@ def _final(methods: Mapping, n: int) -> dict[str, Any]:
             numbers[m][k] = seed_summary([r.get(k) for r in rows], nonnegative=True, name=f"{m} {k}")
         events = floats(f"{m} collisions", col["collisions"]) + floats(f"{m} departures", col["departures"])
         numbers[m]["events"] = seed_summary(events, nonnegative=True, name=f"{m} events")
-    ev = numbers["hgdagger"]["events"]
+    ev = numbers[HGDAGGER]["events"]
     zero = sum(1 for v in ev["per_seed"] if v == 0)
     ci = ev["ci"]
     verdict = _single(None if ci is None else (True if zero == ev["n"] else (False if ci[0] > 0 else None)),
@@ -323,7 +323,7 @@ def _final(methods: Mapping, n: int) -> dict[str, Any]:
     tail = {True: "so the claim holds in every seed",
             False: "so HG-DAgger's final novice does collide or leave the road",
             None: f"so the claim is undecided ({needed_text(verdict)} would decide it)"}[verdict["holds"]]
-    dg, bc = numbers["dagger"], numbers["bc"]
+    dg, bc = numbers[DAGGER], numbers[BC]
     sentence = (
         f"HG-DAgger's final novice had no collision and no departure in {zero} of {ev['n']} seeds "
         f"(collisions + departures per seed {interval_text(ev)}), against collisions and departures of "

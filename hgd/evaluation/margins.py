@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from hgd.algorithms.methods import BC, DAGGER, HGDAGGER
 from hgd.evaluation.stats import floats
 
 __all__ = ["MARGIN_RULE", "PAPER_PAIRS", "margin", "paper_relative_margins"]
@@ -33,9 +34,9 @@ MARGIN_RULE = (
 
 #: Per quantity (eval.equivalence_<key>): the paper's pairs (section, lower group, higher group) in paper_results.json.
 PAPER_PAIRS: dict[str, tuple[tuple[str, str, str], ...]] = {
-    "collision_rate": (("driving", "hgdagger", "dagger"), ("driving", "hgdagger", "bc")),
-    "departure_rate": (("driving", "hgdagger", "dagger"), ("driving", "hgdagger", "bc")),
-    "bhattacharyya": (("driving", "hgdagger", "dagger"), ("driving", "dagger", "bc")),
+    "collision_rate": (("driving", HGDAGGER, DAGGER), ("driving", HGDAGGER, BC)),
+    "departure_rate": (("driving", HGDAGGER, DAGGER), ("driving", HGDAGGER, BC)),
+    "bhattacharyya": (("driving", HGDAGGER, DAGGER), ("driving", DAGGER, BC)),
     "safety.collision_rate": (("safety", "inside", "outside"),),
     "safety.departure_rate": (("safety", "inside", "outside"),),
     "safety.departure_duration_s": (("safety", "inside", "outside"),),

@@ -15,7 +15,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
 
-from hgd.algorithms.methods import display_name
+from hgd.algorithms.methods import method as get_method
 from hgd.algorithms.records import Records
 from hgd.errors import DataError
 from hgd.evaluation.driving import road, split_drives
@@ -23,13 +23,6 @@ from hgd.evaluation.metrics import SCORE_NAMES
 from hgd.evaluation.riskmap import OPTIMISED, RiskMap
 from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout
-
-#: The paper's styling of each method: (legend name, colour, marker).
-METHOD_STYLE: dict[str, tuple[str, str, str]] = {  # legend name (the method registry's), colour, marker
-    m: (display_name(m), colour, marker)
-    for m, colour, marker in (("bc", "teal", "^"), ("dagger", "olive", "o"), ("hgdagger", "blue", "s"),
-                              ("ensembledagger", "darkorange", "v"), ("thriftydagger", "crimson", "P"))
-}
 
 #: Legend names of the classification scores (paper Fig. 8).
 SCORE_LABELS: dict[str, str] = {
@@ -45,8 +38,11 @@ EXPERT_COLOUR = "0.6"  # the expert's reference path in the test-drive figure
 CURVE_OFFSET = 0.015  # learning curves: each method's points shifted by this fraction of the label axis's span
 
 
-def _style(method: str, index: int) -> tuple[str, str, str]:
-    return METHOD_STYLE.get(method, (method, f"C{index}", "D"))
+def method_style(method: str) -> tuple[str, str, str]:
+    """A method's legend name, colour and marker: its registry entry's (hgd.algorithms.methods)."""
+    entry = get_method(method)
+    return entry.display, entry.style.colour, entry.style.marker
+
 
 
 def _column(points: Sequence[Mapping[str, float]], key: str) -> np.ndarray:
@@ -74,12 +70,12 @@ def learning_curves_figure(
               ("collision_rate", "Mean collision rate (1/m)", "Collisions"))
     for ax, (key, ylabel, title) in zip(axes, panels):
         for i, (method, points) in enumerate(curves.items()):
-            name, colour, marker = _style(method, i)
+            name, colour, marker = method_style(method)
             shift = (i - (len(curves) - 1) / 2) * step
             ax.errorbar(_column(points, "labels") + shift, _column(points, key), yerr=_column(points, f"{key}_{error}"),
                         color=colour, marker=marker, capsize=3, label=name)
-        for i, (method, points) in enumerate((paper or {}).items()):
-            name, colour, _ = _style(method, i)
+        for method, points in (paper or {}).items():
+            name, colour, _ = method_style(method)
             se = _column(points, f"{key}_{error}")
             ax.errorbar(_column(points, "labels"), _column(points, key), yerr=None if np.all(np.isnan(se)) else se,
                         color=colour, linestyle="--", alpha=0.6, capsize=2, label=f"{name} (paper)")
@@ -144,7 +140,7 @@ def trajectories_figure(drives_by_method: Mapping[str, Records], world: WorldCon
         on_layout = {m: d for _, m, d in drives}
         for j, (method, _) in enumerate(methods):
             ax = axes[k * len(methods) + j]
-            name, colour, _ = _style(method, j)
+            name, colour, _ = method_style(method)
             _draw_road(ax, layout, (lo, hi), "0.35")
             if ref is not None:
                 ax.plot(ref.state[:, 0], ref.state[:, 1], color=EXPERT_COLOUR, linewidth=2.4, alpha=0.8, zorder=1.5)
@@ -163,7 +159,7 @@ def trajectories_figure(drives_by_method: Mapping[str, Records], world: WorldCon
                 ax.set_title(f"test layout {k + 1}", fontsize="medium", loc="left")
             if j < len(methods) - 1:
                 ax.tick_params(labelbottom=False)
-    handles = [Line2D([], [], color=_style(m, i)[1], linewidth=1.2, label=_style(m, i)[0]) for i, (m, _) in enumerate(methods)]
+    handles = [Line2D([], [], color=method_style(m)[1], linewidth=1.2, label=method_style(m)[0]) for m, _ in methods]
     if reference:
         handles.append(Line2D([], [], color=EXPERT_COLOUR, linewidth=2.4, alpha=0.8, label=f"{expert_name}, same start"))
     handles += [Line2D([], [], linestyle="none", marker="x", color="red", label="collision"),
@@ -304,7 +300,7 @@ def fallback_figure(curves: Mapping[str, Mapping[str, Sequence[Mapping[str, floa
 
     n = len(curves)
     for index, (method, by_fallback) in enumerate(curves.items()):
-        name, colour, marker = _style(method, index)
+        name, colour, marker = method_style(method)
         nudge = 1.06 ** (index - (n - 1) / 2)  # a log axis: a constant factor per method
         for row, fallback in enumerate(fallbacks):
             points = by_fallback.get(fallback, ())

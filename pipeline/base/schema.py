@@ -84,7 +84,9 @@ def _expert_schema(kind: str) -> type:
 EXPERT_SCHEMAS = {kind: _expert_schema(kind) for kind in ("simulated", *PERSON_KINDS)}
 # the method section names the method; its schedule and robot settings are sections of their own
 MethodSchema = _schema("MethodSchema", _fields(MethodSetup, schedule=None, robot=None))
-SCHEDULE_KEY = "methods.dagger.schedule"  # where the `schedule` group's files put DAgger's beta schedule
+# where the `schedule` group's files put the beta schedule: under the method that reads one (DAgger;
+# conf/schedule/*.yaml's @package names it too)
+SCHEDULE_KEY = f"methods.{next(m for m, e in REGISTRY.items() if e.reads_schedule)}.schedule"
 # schedule fields the protocol sets rather than the schedule section: LinearSchedule's epochs
 _FROM_PROTOCOL = ("epochs",)
 # the schedule keys each kind reads: its schedule dataclass's fields (hgd.algorithms.schedules)
