@@ -52,14 +52,15 @@ def main() -> None:
     tau = float(np.median(probe.inside.doubts))
     print(f"tau (median doubt over S) = {tau:.4g}")
 
-    thresholds = threshold_grid(config.threshold_min, config.threshold_max, config.thresholds_per_decade)
+    grid = config.classification
+    thresholds = threshold_grid(grid.threshold_min, grid.threshold_max, grid.thresholds_per_decade)
     times = []
     for _ in range(args.repeats):
-        sweep, t = timed(lambda: classification_sweep(novice, world, config.classification_layouts,
+        sweep, t = timed(lambda: classification_sweep(novice, world, config.classification.layouts,
                                                       config.layout_seed, thresholds, config))
         times.append(t)
     pixels = sweep["pixels"]
-    print(f"risk maps + classification sweep, {config.classification_layouts} layouts, {pixels:,} pixels, "
+    print(f"risk maps + classification sweep, {config.classification.layouts} layouts, {pixels:,} pixels, "
           f"{len(thresholds)} thresholds: median {statistics.median(times):.2f} s of {args.repeats} "
           f"(target <= 60 s); best threshold {sweep['best_threshold']:.4g} "
           f"(micro F1 {max(sweep['micro_f1']):.3f})")
@@ -69,18 +70,18 @@ def main() -> None:
     print(f"learning_curve_point, {len(layouts)} layouts x {world.road_length:.0f} m: {t:.2f} s "
           f"({point['metres']:.0f} m, {point['collisions']} collisions, {point['departures']} departures)")
 
-    finals = fixed_layouts(world, config.final_layouts, config.layout_seed)
-    (table, _), t = timed(lambda: driving_performance(novice, world, finals, config.final_samples))
-    print(f"driving_performance, {config.final_samples} samples on {len(finals)} layouts: {t:.2f} s "
+    finals = fixed_layouts(world, config.final.layouts, config.layout_seed)
+    (table, _), t = timed(lambda: driving_performance(novice, world, finals, config.final.samples))
+    print(f"driving_performance, {config.final.samples} samples on {len(finals)} layouts: {t:.2f} s "
           f"({table['collisions']} collisions, {table['departures']} departures)")
 
-    n = config.safety_samples
+    n = config.safety.samples
     sample, t_sample = timed(lambda: sample_initialisations(novice, world, tau, n, seed=config.layout_seed,
                                                             config=config))
-    result, t_eval = timed(lambda: safety_evaluation(novice, world, sample, config.safety_horizon_s))
+    result, t_eval = timed(lambda: safety_evaluation(novice, world, sample, config.safety.horizon_s))
     print(f"safety: sampling {len(sample.inside)}+{len(sample.outside)} initialisations {t_sample:.2f} s "
           f"({sample.batches} batches, shortfall {sample.shortfall}); "
-          f"{config.safety_horizon_s:.0f} s rollouts {t_eval:.2f} s")
+          f"{config.safety.horizon_s:.0f} s rollouts {t_eval:.2f} s")
     for name in ("inside", "outside"):
         g = result[name]
         print(f"  {name:7s} collision rate {g['collision_rate']:.3e}/m, departure rate {g['departure_rate']:.3e}/m, "

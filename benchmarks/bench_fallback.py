@@ -1,6 +1,6 @@
 """The test-time fallback's drives stepped together (hgd.algorithms.together.drive_groups) against
 the per-drive loop they replaced (collect on a WeaveSim, one policy after another), on the fallback
-stage's own workload: every tau multiple of eval.fallback_multiples (and eval.fallback_tau_multiple)
+stage's own workload: every tau multiple of eval.fallback.multiples (and eval.fallback.tau_multiple)
 for both fallbacks, brake and expert, over the paper drive's episodes (final_episodes).
 
     python benchmarks/bench_fallback.py [--repeats N]
@@ -41,8 +41,8 @@ def main() -> None:
     episodes = final_episodes(world, ev)
     ideal = HumanConfig(reaction_delay=0, steering_noise=0, wheel_time_constant=0, overcorrection=0,
                         lane_change_spread=0)
-    multiples = sorted({*ev.fallback_multiples, ev.fallback_tau_multiple})
-    policies = [FallbackPolicy(novice, f, tau, m, person=ideal, hold_s=ev.fallback_hold_s)
+    multiples = sorted({*ev.fallback.multiples, ev.fallback.tau_multiple})
+    policies = [FallbackPolicy(novice, f, tau, m, person=ideal, hold_s=ev.fallback.hold_s)
                 for f in FALLBACKS for m in multiples]
 
     def alone():

@@ -4,7 +4,9 @@ A number field is declared `number(default, low, high)`: its range travels in th
 metadata, and `check_ranges(config, section)` checks every such field, naming the key
 `section.field`. A field annotated `int` must hold an integer (a bool is neither an integer
 nor a number here), one annotated `X | None` may also be None. `check_number` checks one
-value (an entry of a tuple field, say) the same way.
+value (an entry of a tuple field, say) the same way. A field typed as a config dataclass is a
+section of its own (EvalConfig's eval.safety, say): `from_mapping` builds it from its own mapping,
+and it checks its own fields, naming them by their full key (eval.safety.samples).
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import re
 import types
 import typing
 from collections.abc import Mapping
-from dataclasses import field, fields
+from dataclasses import field, fields, is_dataclass
 from functools import cache
 from typing import Any, NamedTuple, TypeVar
 
@@ -109,11 +111,15 @@ def from_mapping(cls: type[T], values: Mapping[str, Any] | T | None, section: st
     for k, v in values.items():
         if k in numeric and isinstance(v, bool):  # bool is an int to Python, not a number to a setting
             raise ConfigError(f"{section}.{k} must be a number, got {v!r}")
-    converted = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+    sections = section_fields(cls)
+    # a section (a field typed as one config dataclass) is built from its own mapping, its errors naming
+    # their keys `section.field.key`
+    converted = {k: from_mapping(sections[k], v, f"{section}.{k}") if k in sections
+                 else tuple(v) if isinstance(v, list) else v for k, v in values.items()}
     try:
         return cls(**converted)
     except ConfigError as exc:  # the dataclass names its field; the caller knows the section it sits in
-        raise ConfigError(full_paths(str(exc), section, known)) from None
+        raise ConfigError(full_paths(str(exc), section, known - set(sections))) from None
 
 
 def full_paths(message: str, section: str, names: set[str]) -> str:
@@ -121,6 +127,17 @@ def full_paths(message: str, section: str, names: set[str]) -> str:
     written as its full key path `section.field`."""
     pattern = r"(?<![\w.])(?:[a-z_]+\.)*(" + "|".join(sorted(map(re.escape, names), key=len, reverse=True)) + r")\b"
     return re.sub(pattern, lambda m: f"{section}.{m.group(1)}", message)
+
+
+@cache
+def section_fields(cls: type) -> dict[str, type]:
+    """The fields of a config dataclass typed as one config dataclass (its sections): name -> that class."""
+    out = {}
+    for name, kinds in annotated_kinds(cls).items():
+        (kind,) = kinds if len(kinds) == 1 else (None,)
+        if isinstance(kind, type) and is_dataclass(kind):
+            out[name] = kind
+    return out
 
 
 def numeric_fields(cls: type) -> frozenset[str]:

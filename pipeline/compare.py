@@ -5,15 +5,15 @@ Two references drive the same episodes as the final novices: the simulated perso
 (expert.human; for a person-collected run, the simulated person its config holds) and the person of
 the `ideal` preset (conf/expert/ideal.yaml: no delay, noise or overcorrection), both with the
 config's pi_H (expert.driver). Each distribution is a histogram of executed steering angles with
-eval.steering_bins equal bins on [-eval.steering_range, eval.steering_range] (saturated angles
+eval.steering.bins equal bins on [-eval.steering.range, eval.steering.range] (saturated angles
 clipped into the edge bins); D_B = -ln sum sqrt(p q).
 
-The headline distance is on the eval.final_starts test starts, the drives every other final figure
+The headline distance is on the eval.final.starts test starts, the drives every other final figure
 rests on (hgd.evaluation.episodes.start_episodes): each novice's per-start histograms (stage evaluate's
 final.json steering_counts) pooled against the reference's on the same starts; the per-start
 histograms of the references go to steering.json, so the report's two-level bootstrap can resample
-the starts. The paper's own drive (final_episodes: eval.final_layouts layouts, its first
-eval.final_samples samples; the paper's Bhattacharyya metric is on its 5,000-sample drive) keeps its
+the starts. The paper's own drive (final_episodes: eval.final.layouts layouts, its first
+eval.final.samples samples; the paper's Bhattacharyya metric is on its 5,000-sample drive) keeps its
 own distances, paper_bhattacharyya*.
 
 compare.json: {m: {"bhattacharyya", "bhattacharyya_ideal": D_B vs the config's expert and the ideal one on
@@ -71,7 +71,7 @@ def run(ctx: StageContext) -> dict:
             counts[name] = per_start_steering(drives, ev, len(starts))
     if "ideal" not in experts:  # the config's own person is the ideal one: the same drives
         summaries["ideal"], paper_drives["ideal"], counts["ideal"] = summaries["expert"], paper_drives["expert"], counts["expert"]
-    span = (-ev.steering_range, ev.steering_range)
+    span = (-ev.steering.range, ev.steering.range)
     methods = {}
     for method in present:
         final = read_final(layout.evaluation(method) / "final.json", made_by("evaluation", method))
@@ -82,7 +82,7 @@ def run(ctx: StageContext) -> dict:
         steering = steering_samples(ctx.test_drives(method))
         methods[method] = {
             **{key: float(distance_from_counts(pooled, np.sum(counts[ref], axis=0))) for key, ref in REFERENCES.items()},
-            **{f"paper_{key}": bhattacharyya_distance(steering, steering_samples(paper_drives[ref]), bins=ev.steering_bins,
+            **{f"paper_{key}": bhattacharyya_distance(steering, steering_samples(paper_drives[ref]), bins=ev.steering.bins,
                                                       range=span, clip=True) for key, ref in REFERENCES.items()},
         }
     result: dict = {**methods, "expert": summaries["expert"], "ideal": summaries["ideal"]}

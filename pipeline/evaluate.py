@@ -3,9 +3,9 @@
 Learning curve (paper Figs. 3-4): every novice N_1 .. N_{K+1} of the method drives the
 same eval.curve_starts test starts (hgd.evaluation.episodes.curve_episodes, each drive capped at
 eval.drive_s) without intervention; rates per metre against the labels it was trained on.
-Driving performance: the final novice from eval.final_starts test starts (start_episodes; the
+Driving performance: the final novice from eval.final.starts test starts (start_episodes; the
 curves' are their first), the table and the verdicts; and the paper's own drive (final_episodes:
-eval.final_layouts layouts, totals over the first eval.final_samples samples), a paper-comparable
+eval.final.layouts layouts, totals over the first eval.final.samples samples), a paper-comparable
 row whose drives (Records) are kept for the trajectory plots and the steering comparison (the
 paper's Bhattacharyya is on that drive). The episodes start where eval.starts says (random: in
 the set S, nominal: the lane centre) and are the same for every method, training seed and the

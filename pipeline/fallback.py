@@ -1,13 +1,13 @@
 """Stage `fallback`: the paper's future work at test time (python -m pipeline.fallback method=M).
 
 The method's final novice drives the paper drive's test episodes (hgd.evaluation.episodes
-.final_episodes: eval.final_layouts layouts, eval.final_samples samples in all, the same for every
+.final_episodes: eval.final.layouts layouts, eval.final.samples samples in all, the same for every
 method and seed; every policy's drives stepped together) under a doubt-gated hierarchical controller (hgd.evaluation.fallback): above
-multiple x tau a fallback takes over, below min(1, multiple) x tau (after eval.fallback_hold_s)
+multiple x tau a fallback takes over, below min(1, multiple) x tau (after eval.fallback.hold_s)
 it hands back. tau is this training seed's learned HG-DAgger threshold (the only learned risk
 threshold, applied to every method's novice). Both fallbacks -- "brake" (a stop in lane) and
 "expert" (the ideal scripted expert as a safety driver) -- over the multiples of
-eval.fallback_multiples and at eval.fallback_tau_multiple. The novice alone is stage evaluate's
+eval.fallback.multiples and at eval.fallback.tau_multiple. The novice alone is stage evaluate's
 final.json paper_drive (the same drives: a fallback that never engages changes nothing).
 
 Writes, in the seed's fallback folder of the method: fallback.json {tau, hold_s, tau_multiple,
@@ -40,14 +40,14 @@ def run(ctx: StageContext, method: str) -> dict:
         return {"tau": None}
     novice = ctx.novice(method, epochs)
     episodes = final_episodes(world, ev)
-    multiples = sorted({*ev.fallback_multiples, ev.fallback_tau_multiple})
+    multiples = sorted({*ev.fallback.multiples, ev.fallback.tau_multiple})
     ideal = C.preset_human("ideal")  # the expert fallback's safety driver: the `ideal` preset's person
     with ctx.progress(len(FALLBACKS) * len(multiples) * len(episodes), f"fallback {method}", unit="drive") as bar:
         curves = fallback_curves(novice, world, episodes, ev, tau, multiples, FALLBACKS,
-                                 driver=C.expert_setup(cfg).driver, person=ideal, hold_s=ev.fallback_hold_s,
+                                 driver=C.expert_setup(cfg).driver, person=ideal, hold_s=ev.fallback.hold_s,
                                  progress=lambda k: bar.update(k - bar.n))
-    at = {f: next(p for p in curve if p["multiple"] == ev.fallback_tau_multiple) for f, curve in curves.items()}
-    write_json(out, {"tau": tau, "hold_s": ev.fallback_hold_s, "tau_multiple": ev.fallback_tau_multiple,
+    at = {f: next(p for p in curve if p["multiple"] == ev.fallback.tau_multiple) for f, curve in curves.items()}
+    write_json(out, {"tau": tau, "hold_s": ev.fallback.hold_s, "tau_multiple": ev.fallback.tau_multiple,
                      "curves": curves, "at_multiple": at})
     return {f"{f}.{k}": p[k] for f, p in at.items()
             for k in ("collision_rate", "departure_rate", "stall_rate", "progress", "fallback_share")}

@@ -99,11 +99,11 @@ def fallback_section(results: dict, figure: str | None, hold_note: str = "") -> 
              f"The final novice drives the paper drive's test episodes (its own paper-comparable row of the driving "
              f"table, a small set: the fallback's expert drives are not batched); whenever its doubt exceeds {fmt(k)} × τ a fallback "
              f"takes over, and it hands back once the doubt is below min(1, multiple) × τ and it has driven at least "
-             f"{fmt(first['hold_s'])} s (eval.fallback_hold_s{hold_note}). τ is the training "
+             f"{fmt(first['hold_s'])} s (eval.fallback.hold_s{hold_note}). τ is the training "
              "seed's learned HG-DAgger threshold, the only learned risk threshold, applied to every method's novice. "
              "Fallbacks: *brake* (steer to the lane centre and stop: a minimal-risk manoeuvre, which never hands back "
              "where a standstill itself looks unfamiliar to the novice) and *expert* (the ideal scripted expert as a "
-             f"safety driver). The headline multiple is {fmt(k)} (eval.fallback_tau_multiple; 1 is the learned τ "
+             f"safety driver). The headline multiple is {fmt(k)} (eval.fallback.tau_multiple; 1 is the learned τ "
              "itself, the edge of the paper's P̂); Figure 6 shows the other multiples.", ""]
     rows = []
     alone = {m: d.get("paper_drive", d["final"]) for m, d in methods.items()}  # the same episodes' drive

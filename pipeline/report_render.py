@@ -32,7 +32,7 @@ def render(results: dict, paper: dict, figures: dict[str, str], cfg, *, main_job
     """report.md: its first screen (the claims' table, the best method on what, the learning curves),
     then each section; `main_job`: the DVC main job's report, which also says why its condition is
     the one chosen and draws the condition study's tables (a sweep job's or a study condition's does not)."""
-    hold = ", the human gate's own minimum hold" if cfg.eval.fallback_hold_s == cfg.expert.gate.min_hold else ""
+    hold = ", the human gate's own minimum hold" if cfg.eval.fallback.hold_s == cfg.expert.gate.min_hold else ""
     sections = [_opening(results, paper, figures, cfg, main_job), _claims(results), _why_this_condition(cfg, results) if main_job else [],
                 _driving(results, paper, cfg), _curves(results), _drives(results, figures), _training(results),
                 _safety(results, paper, figures) if "safety" in results else [],
@@ -63,12 +63,13 @@ def _opening(results: dict, paper: dict, figures: dict[str, str], cfg: Any, main
         f"`eval.starts: {cfg.eval.get('starts', 'nominal')}` the learning-curve and test drives start from states drawn "
         f"from its conservative set S ({_start_set(results)}), "
         "fixed per layout, keeping only starts from which the scripted expert drives "
-        f"{cfg.eval.get('start_check_s', 0)} s without a collision, departure or stall (S also holds states a car "
+        f"{cfg.eval.get('start_set', {}).get('check_s', 0)} s without a collision, departure or stall (S also holds states a car "
         "length behind a stationary car at 4–5 m/s, from which no driver avoids a crash; a drive from there measures "
         "the start, not the policy); the experts' own drives from these starts are the references of the Bhattacharyya "
         "distances, and their drives of the paper's layouts the reference rows of its table. Rates are per metre driven and always shown beside the metres "
         "and the fraction of the road completed, so a policy that stops or leaves the road early cannot score a "
-        "perfect rate; a stall (speed below eval.stall_speed for eval.stall_time_s) counts like a collision.",
+        "perfect rate; a stall (speed below eval.start_set.stall_speed for eval.start_set.stall_time_s) counts like a "
+        "collision.",
         "",
         *_permitted(results),
     ]
@@ -153,7 +154,7 @@ def _driving(results: dict, paper: dict, cfg: Any) -> list[str]:
     starts = next((d["final"]["collision_rate"].get("starts") for d in results["methods"].values()
                    if (d["final"].get("collision_rate") or {}).get("starts") is not None), None)
     lines = ["## Driving performance of the final novices (paper Table II)", "",
-              f"Each seed's final novice from {starts} test starts (eval.final_starts), each on its own fixed layout "
+              f"Each seed's final novice from {starts} test starts (eval.final.starts), each on its own fixed layout "
               f"and drawn from S, each drive capped at eval.drive_s = {ev.drive_s:g} s; totals and rates over all of "
               "its drives. The verdicts rest on these drives. [brackets]: 95 % Student-t over training seeds, the "
               "starts held fixed; {braces}: 95 % two-level bootstrap over the seeds and, within each, over its starts. "
@@ -164,11 +165,11 @@ def _driving(results: dict, paper: dict, cfg: Any) -> list[str]:
     lines += [table(["method", *(label for _, label in FINAL_COLUMNS)],
                     [[display_name(m), *(intervals(results["methods"][m]["final"].get(k)) for k, _ in FINAL_COLUMNS)]
                      for m in methods]), ""]
-    lines += [f"The paper's drive, as its own row: totals over the first {ev.final_samples:,} samples of "
-              f"{ev.final_layouts} fixed test layouts per seed (eval.final_samples, eval.final_layouts), the drive the "
+    lines += [f"The paper's drive, as its own row: totals over the first {ev.final.samples:,} samples of "
+              f"{ev.final.layouts} fixed test layouts per seed (eval.final.samples, eval.final.layouts), the drive the "
               "paper's Table II reports, and the drive its Bhattacharyya metric is on; here the distance of the executed "
               "steering angles to the simulated human's own steering on the same layouts (and to the ideal "
-              f"expert's). [brackets]: 95 % Student-t over training seeds, the {ev.final_layouts} layouts held fixed. "
+              f"expert's). [brackets]: 95 % Student-t over training seeds, the {ev.final.layouts} layouts held fixed. "
               "The verdicts rest on the test starts above, not on this drive.", ""]
     paper_rows = [[display_name(m), *(interval((results["methods"][m].get("paper_drive") or {}).get(k))
                                       for k, _ in FINAL_COLUMNS)] for m in methods]

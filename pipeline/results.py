@@ -3,13 +3,13 @@
 results.json (the contract outside checks rely on):
   seeds                               the training seeds, in order
   methods.<m>.final.<metric>          {"mean", "ci": [lo, hi] | null, "per_seed": [...], "n", "starts",
-                                      "ci_starts"}: the final novice from eval.final_starts test starts per
+                                      "ci_starts"}: the final novice from eval.final.starts test starts per
                                       seed (hgd.evaluation.episodes.start_episodes; the Bhattacharyya
                                       distances too, against the references' drives from the same starts);
                                       starts: test starts per seed; ci_starts (counts, metres, rates,
                                       progress, the distances): the two-level bootstrap
-  methods.<m>.paper_drive.<metric>    the same keys for the paper's drive (final_episodes: eval.final_layouts
-                                      layouts, totals over the first eval.final_samples samples), the
+  methods.<m>.paper_drive.<metric>    the same keys for the paper's drive (final_episodes: eval.final.layouts
+                                      layouts, totals over the first eval.final.samples samples), the
                                       row to set beside the paper's Table II
   methods.<m>.learning_curves         per seed, the learning curve N_1..N_{K+1}
   methods.<m>.learning_curve          mean over seeds, epoch by epoch, with 95 % half-widths
@@ -37,7 +37,7 @@ results.json (the contract outside checks rely on):
                                       over seeds), the expert's heading envelope, the limits fitted and the rule
   world.start_set                     the numbers of S the starts were drawn from: y_range (m, and where it
                                       came from), heading_deg, speed [min, max], obstacle_distance (m)
-  equivalence                         {rule, relative, parts}: the margin rule, the relative margins (eval.equivalence_*)
+  equivalence                         {rule, relative, parts}: the margin rule, the relative margins (eval.margins)
                                       and per claim and comparison the δ it used (relative, reference group, its mean)
   intervals                           {ci, ci_starts, bootstrap}: what each interval covers, in words
 Intervals: hgd.evaluation.stats -- ci: 95 % Student-t over training seeds with the test starts held
@@ -167,7 +167,7 @@ def final_summaries(finals: list[dict], references: list[dict] | None = None) ->
 
 def paper_summaries(finals: list[dict], paper_starts: int) -> dict[str, dict]:
     """over_seeds of the paper drive's per-seed summaries (final.json's paper_drive, with the Bhattacharyya
-    distances on it, compare.json's paper_*), each with ``starts``: eval.final_layouts."""
+    distances on it, compare.json's paper_*), each with ``starts``: eval.final.layouts."""
     rows = [{**f["paper_drive"], **{k: f.get(f"paper_{k}") for k in BHATTACHARYYA if f"paper_{k}" in f}} for f in finals]
     return {k: {**v, "starts": paper_starts} for k, v in over_seeds(rows).items()}
 
@@ -216,7 +216,7 @@ def gather(cfg: DictConfig, layout: Layout) -> dict[str, Any]:
     steering = [read_steering(v.reference_steering, made_by("compare")) if v.reference_steering.exists() else None
                 for v in views]
     out: dict[str, Any] = {"seeds": seeds, "methods": {}, "intervals": INTERVALS}
-    paper_starts = int(C.evaluation(cfg).final_layouts)
+    paper_starts = int(C.evaluation(cfg).final.layouts)
     claim_input: dict[str, Any] = {"seeds": seeds, "methods": {}}
     for m in methods:
         finals, curves, training = [], [], []
@@ -271,9 +271,10 @@ def world_summary(cfg: DictConfig, views: list[Layout]) -> dict[str, Any]:
         "expert_outside_p": over_seeds(fits, ["expert_outside_p"])["expert_outside_p"],
         "permitted": {**permitted, "fitted": fits[0]["fitted"], "rule": PERMITTED_RULE},
         "start_set": {"y_range": y_range(world, ev),
-                      "y_range_from": "the road's width (the car's body on it)" if ev.safety_y_range is None else "eval.safety_y_range",
-                      "heading_deg": ev.safety_heading_deg, "speed": [ev.safety_speed_min, ev.safety_speed_max],
-                      "obstacle_distance": ev.safety_obstacle_distance},
+                      "y_range_from": "the road's width (the car's body on it)" if ev.start_set.y_range is None
+                      else "eval.start_set.y_range",
+                      "heading_deg": ev.start_set.heading_deg, "speed": [ev.start_set.speed_min, ev.start_set.speed_max],
+                      "obstacle_distance": ev.start_set.obstacle_distance},
     }
 
 

@@ -4,11 +4,11 @@ With the final HG-DAgger novice and tau' = eval.tau_multiple * tau:
 - safety (paper Table I): rollouts from initialisations in P-hat n S and P-hat' n S;
 - risk maps (Fig. 7) at 3 tau', tau', tau'/3 around one ego pose;
 - classification against threshold (Fig. 8): pixelwise free vs occupied over
-  eval.classification_layouts random layouts, on thresholds log-spaced in absolute doubt over
-  [eval.threshold_min, eval.threshold_max], eval.thresholds_per_decade to a factor 10 (the same for every
+  eval.classification.layouts random layouts, on thresholds log-spaced in absolute doubt over
+  [eval.classification.threshold_min, eval.classification.threshold_max], eval.classification.thresholds_per_decade to a factor 10 (the same for every
   seed: not placed around its tau).
 Maps sample headings the car can have (within the gate's max_heading, fitted by stage permitted) and
-leave the pixels no arc reaches unclassified (eval.map_headings, eval.map_unreached).
+leave the pixels no arc reaches unclassified (eval.map.headings, eval.map.unreached).
 
 Writes, in the seed's risk folder: safety.json (inside/outside: driving.summarise of each
 group with n; ratios; tau, horizon_s, shortfall, tau_multiple), classification.json
@@ -45,9 +45,9 @@ def run(ctx: StageContext) -> dict:
         return {"tau": None, "note": note}
     tau = learned * ev.tau_multiple
 
-    with ctx.progress(2 * ev.safety_samples, "risk: safety rollouts", unit="rollout") as bar:
-        sample = sample_initialisations(novice, world, tau, ev.safety_samples, ev.layout_seed + 2, ev)
-        safety = safety_evaluation(novice, world, sample, ev.safety_horizon_s, ev,
+    with ctx.progress(2 * ev.safety.samples, "risk: safety rollouts", unit="rollout") as bar:
+        sample = sample_initialisations(novice, world, tau, ev.safety.samples, ev.layout_seed + 2, ev)
+        safety = safety_evaluation(novice, world, sample, ev.safety.horizon_s, ev,
                                    progress=lambda k: bar.update(k - bar.n))
     safety["shortfall"] = sample.shortfall
     safety["tau_multiple"] = ev.tau_multiple
@@ -56,9 +56,10 @@ def run(ctx: StageContext) -> dict:
     (map_layout, pose), = map_poses(world, 1, ev.layout_seed + 3, ev)
     example = risk_map(novice, world, map_layout, pose, ev, max_heading=max_heading)
 
-    thresholds = threshold_grid(ev.threshold_min, ev.threshold_max, ev.thresholds_per_decade)
-    with ctx.progress(ev.classification_layouts, "risk: classification maps", unit="map") as bar:
-        sweep = classification_sweep(novice, world, ev.classification_layouts, ev.layout_seed + 4, thresholds, ev,
+    grid = ev.classification
+    thresholds = threshold_grid(grid.threshold_min, grid.threshold_max, grid.thresholds_per_decade)
+    with ctx.progress(ev.classification.layouts, "risk: classification maps", unit="map") as bar:
+        sweep = classification_sweep(novice, world, ev.classification.layouts, ev.layout_seed + 4, thresholds, ev,
                                      progress=lambda k: bar.update(k - bar.n), tau=tau, max_heading=max_heading)
     for warning in sweep["warnings"]:
         print(f"warning: risk (seed {layout.seed}): {warning}", file=sys.stderr)

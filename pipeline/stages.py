@@ -155,13 +155,12 @@ def _trained(layout: Layout, item: Item) -> list[Path]:
     return [p for m, i in owners for p in (layout.novices_dir(m, i), layout.datasets_dir(m, i))]
 
 
+# what draws a rollout's or the critic's random starts (protocol.starts = random): S and its recovery check
+START_SET_PARAMS = ("protocol.starts", "eval.start_set")
 ROLLOUT_PARAMS = ("protocol.seeds", "env", "expert",
                   "protocol.epochs",  # the linear beta schedule spans the epochs
                   "protocol.labels_per_epoch", "protocol.max_steps_per_epoch",
-                  "protocol.starts",  # random: S's settings below draw the starts
-                  "eval.safety_y_range", "eval.safety_heading_deg", "eval.safety_speed_min", "eval.safety_speed_max",
-                  "eval.safety_obstacle_distance", "eval.start_check_s", "eval.stall_speed", "eval.stall_time_s",
-                  "methods.{method}")
+                  *START_SET_PARAMS, "methods.{method}")
 
 TABLE: tuple[Stage, ...] = (
     Stage("seed", "D_BC: the expert drives alone",
@@ -178,9 +177,7 @@ TABLE: tuple[Stage, ...] = (
           "the earlier rollouts and every novice-only episode so far", over=Over.EPOCH, needs=Need.CRITIC,
           reads=lambda lay, it: _unique(_critic_inputs(lay, it)),
           writes=lambda lay, it: [lay.critics_dir(it.method, it.epoch)],
-          params=("protocol.seeds", "env", "protocol.starts", "eval.safety_y_range", "eval.safety_heading_deg",
-                  "eval.safety_speed_min", "eval.safety_speed_max", "eval.safety_obstacle_distance",
-                  "eval.start_check_s", "eval.stall_speed", "eval.stall_time_s", "methods.{method}"),
+          params=("protocol.seeds", "env", *START_SET_PARAMS, "methods.{method}"),
           shows="N_i alone; Q_R by TD backups -> critic"),
     Stage("rollout", "D_i, I_i: one epoch of the method's gated rollouts with N_i", over=Over.EPOCH,
           # P fitted to the expert (the human gate's), N_i and the D it was trained on, and what a

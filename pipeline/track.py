@@ -9,7 +9,7 @@ their metric files and the report and logs, under one parent run for this reprod
   curve/departure_rate_by_labels, curve/stall_rate_by_labels, curve/progress_by_labels), so selecting
   the runs overlays the methods; its final test-drive figures (final/...); the
   expert's burden while gathering labels (training/labels, training/context_switches_per_km,
-  ...); the final novice under the test-time fallback at eval.fallback_tau_multiple
+  ...); the final novice under the test-time fallback at eval.fallback.tau_multiple
   (fallback/expert/collision_rate, fallback/brake/progress, ...); its per-epoch training
   figures (train/val_mse, step = epoch);
 - on the parent: the headline means, the resolved config, report.md and results.json.

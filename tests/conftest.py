@@ -19,6 +19,8 @@ Shared objects are read-only (the Ensemble is immutable; the seed data's arrays 
 non-writeable here), so no test can change what another one sees.
 
 synthetic_records(n, **columns) builds n labelled rows of zeros with some columns given.
+eval_config(base=None, **settings) is EvalConfig (or `base`) with `settings` replaced, a section's
+keys written section__key (final__starts=7, drive_s=9.0).
 store_runs(db) reads every run of a SQLite MLflow store (status, times, tags, params, metrics);
 mlflow_db is a test's temporary store's path.
 
@@ -42,6 +44,7 @@ import numpy as np
 import pytest
 
 from hgd.algorithms.records import COLUMNS, Records
+from hgd.evaluation.config import EvalConfig
 from hgd.experts.human import HumanConfig
 from hgd.novice.ensemble import Ensemble, EnsembleConfig
 from hgd.protocol import ExpertSetup, collect_seed_data, train_novice, training_seed
@@ -95,6 +98,24 @@ def stub_seed_data(n: int = 50) -> tuple[Records, TableNovice]:
     actions = labels.astype(np.float64)
     actions[:, 0] = np.where(np.arange(n) % 2 == 0, 0.1, 0.3)
     return synthetic_records(n, obs=obs, expert_action=labels), TableNovice(actions)
+
+
+def eval_config(base: EvalConfig | None = None, **settings: object) -> EvalConfig:
+    """`base` (default EvalConfig()) with `settings` replaced: a top-level key by its name, a section's
+    key as section__key (final__starts=7 sets eval.final.starts); a plain function: `from conftest import
+    eval_config`."""
+    base = base or EvalConfig()
+    top: dict[str, object] = {}
+    sections: dict[str, dict[str, object]] = {}
+    for key, value in settings.items():
+        section, _, name = key.rpartition("__")
+        if section:
+            sections.setdefault(section, {})[name] = value
+        else:
+            top[name] = value
+    for section, values in sections.items():
+        top[section] = dataclasses.replace(getattr(base, section), **values)
+    return dataclasses.replace(base, **top)
 
 
 def store_runs(db: Path) -> dict[str, dict]:

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from conftest import synthetic_records
+from conftest import eval_config, synthetic_records
 from scipy.spatial import ConvexHull
 
 from hgd.algorithms.records import Records
@@ -54,7 +54,7 @@ from hgd.world import Layout, Obstacle, WeaveSim, WorldConfig, observe
 from hgd.world.geometry import ego_box_overlaps
 
 WORLD = WorldConfig(road_length=200)
-SMALL_MAP = EvalConfig(map_curvatures=11, map_points_per_trajectory=20, map_resolution=0.5, map_length=20.0)
+SMALL_MAP = eval_config(map__curvatures=11, map__points_per_trajectory=20, map__resolution=0.5, map__length=20.0)
 CONFIG = EvalConfig()
 NOMINAL = EvalConfig(starts="nominal")
 
@@ -220,7 +220,8 @@ def test_random_starts_lie_in_s_and_are_the_same_for_every_policy():
     assert np.all(starts[:, 0] <= WORLD.first_obstacle_x + WORLD.obstacle_spacing)  # near the start of the road
     # a pure function of the layouts and S: the same for another call, other settings outside S,
     # a prefix of more layouts, and the capped Table II episodes
-    assert key(fixed_episodes(WORLD, dataclasses.replace(CONFIG, curve_starts=3, final_starts=7, drive_s=9.0, stall_speed=1.0), 8, 5)) == key(episodes)
+    other = eval_config(CONFIG, curve_starts=3, final__starts=7, drive_s=9.0, start_set__stall_speed=1.0)
+    assert key(fixed_episodes(WORLD, other, 8, 5)) == key(episodes)
     assert [e.start for e in fixed_episodes(WORLD, CONFIG, 3, 5)] == [e.start for e in episodes[:3]]
     assert [e.start for e in fixed_episodes(WORLD, CONFIG, 8, 5, total_samples=800)] == [e.start for e in episodes]
     # every policy, novice or expert, starts every drive exactly there
@@ -233,8 +234,7 @@ def test_random_starts_lie_in_s_and_are_the_same_for_every_policy():
 
 
 def test_curve_and_final_episodes_follow_the_config():
-    config = dataclasses.replace(CONFIG, curve_starts=3, final_starts=5, drive_s=12.34, final_layouts=2,
-                                 final_samples=301)
+    config = eval_config(CONFIG, curve_starts=3, final__starts=5, drive_s=12.34, final__layouts=2, final__samples=301)
     curve, starts = curve_episodes(WORLD, config), start_episodes(WORLD, config)
     assert drive_steps(WORLD, config) == 123  # eval.drive_s of 0.1 s steps
     assert key(curve) == key(fixed_episodes(WORLD, config, 3, config.layout_seed, max_steps=123))
@@ -251,8 +251,8 @@ def test_curve_and_final_episodes_follow_the_config():
 def test_test_starts_are_a_prefix_stable_method_independent_set():
     """N test starts: the first N of more (in S, one road each), the same whatever else the config
     says outside S and the starts, and the same drives' starts for a novice and an expert."""
-    small = dataclasses.replace(CONFIG, final_starts=4, drive_s=5.0)
-    large = dataclasses.replace(CONFIG, final_starts=9, drive_s=5.0, stall_speed=2.0, final_layouts=3, curve_starts=1)
+    small = eval_config(CONFIG, final__starts=4, drive_s=5.0)
+    large = eval_config(CONFIG, final__starts=9, drive_s=5.0, start_set__stall_speed=2.0, final__layouts=3, curve_starts=1)
     a, b = start_episodes(WORLD, small), start_episodes(WORLD, large)
     assert key(a) == key(b[:4]) and len(b) == 9 and len({e.seed for e in b}) == 9
     assert all(in_s(np.array([e.start]), e.layout, CONFIG)[0] for e in b)
@@ -296,7 +296,7 @@ def test_lane_line_share_counts_the_steps_on_the_line_with_no_car_beside():
 
 
 def test_per_start_summaries_add_up_to_the_pooled_summary():
-    config = dataclasses.replace(NOMINAL, final_starts=3, drive_s=40.0)
+    config = eval_config(NOMINAL, final__starts=3, drive_s=40.0)
     episodes = start_episodes(WORLD, config)
     records = drive_episodes(FakeNovice(), WORLD, episodes)  # straight ahead: collides in its lane
     pooled, each = summarise(records, WORLD, config, episodes), per_start(records, WORLD, config, episodes)
@@ -381,11 +381,11 @@ def test_a_policy_that_stops_stalls_and_gets_no_perfect_score():
 def test_s_follows_the_roads_geometry_unless_set():
     """S's |y| bound by default keeps the car's body on the road: lane_width (the half width of two lanes)
     minus half the car's width; a value set in the config is used as given."""
-    assert CONFIG.safety_y_range is None
+    assert CONFIG.start_set.y_range is None
     assert y_range(WorldConfig(), CONFIG) == 3.0 - 0.75
     assert y_range(WorldConfig(lane_width=3.5), CONFIG) == 3.5 - 0.75
     assert y_range(WorldConfig(lane_width=3.5, ego_width=2.0), CONFIG) == 3.5 - 1.0
-    assert y_range(WorldConfig(lane_width=3.5), dataclasses.replace(CONFIG, safety_y_range=1.0)) == 1.0
+    assert y_range(WorldConfig(lane_width=3.5), eval_config(CONFIG, start_set__y_range=1.0)) == 1.0
     wide = WorldConfig(lane_width=4.0, road_length=200)
     starts = [random_start(wide, road(wide, s), s, CONFIG) for s in range(30)]
     assert max(abs(s[1]) for s in starts) > 3.0 - 0.75  # beyond the 3 m road's bound: the wider road's S
@@ -393,10 +393,10 @@ def test_s_follows_the_roads_geometry_unless_set():
 
 
 @pytest.mark.parametrize(("world", "ev", "named"), [
-    (WorldConfig(), dataclasses.replace(CONFIG, safety_y_range=2.5), "eval.safety_y_range 2.5 puts the car off the road"),
+    (WorldConfig(), eval_config(CONFIG, start_set__y_range=2.5), "eval.start_set.y_range 2.5 puts the car off the road"),
     (WorldConfig(road_length=60.0), CONFIG, "S is empty.*env.first_obstacle_x 40.0 lies beyond env.road_length 60.0"),
     (WorldConfig(ego_start_x=80.0), CONFIG, "S's start region is empty: env.ego_start_x 80.0"),
-    (WorldConfig(), dataclasses.replace(CONFIG, safety_speed_max=12.0, safety_speed_min=4.0), "eval.safety_speed_max 12.0 exceeds"),
+    (WorldConfig(), eval_config(CONFIG, start_set__speed_max=12.0, start_set__speed_min=4.0), "eval.start_set.speed_max 12.0 exceeds"),
 ])
 def test_a_world_whose_s_is_empty_is_refused_naming_the_keys(world, ev, named):
     with pytest.raises(ConfigError, match=named):
@@ -406,12 +406,12 @@ def test_a_world_whose_s_is_empty_is_refused_naming_the_keys(world, ev, named):
 
 def assert_in_s(states: np.ndarray, seeds: np.ndarray) -> None:
     assert np.all(np.abs(states[:, 1]) <= y_range(WORLD, CONFIG))
-    assert np.all(np.abs(states[:, 2]) <= math.radians(CONFIG.safety_heading_deg))
-    assert np.all((states[:, 3] >= CONFIG.safety_speed_min) & (states[:, 3] <= CONFIG.safety_speed_max))
+    assert np.all(np.abs(states[:, 2]) <= math.radians(CONFIG.start_set.heading_deg))
+    assert np.all((states[:, 3] >= CONFIG.start_set.speed_min) & (states[:, 3] <= CONFIG.start_set.speed_max))
     for state, seed in zip(states, seeds):
         layout = road(WORLD, int(seed))
         obs = observe(state[None], layout)[0]
-        assert 0.0 <= min(obs[5], obs[6]) < CONFIG.safety_obstacle_distance
+        assert 0.0 <= min(obs[5], obs[6]) < CONFIG.start_set.obstacle_distance
         assert not any(ego_box_overlaps(*state[:3], ox, oy, WORLD) for ox, oy in zip(layout.xs, layout.ys))
 
 
@@ -433,14 +433,14 @@ def test_safety_sample_lies_in_s_on_the_right_side_of_tau():
 
 
 def test_each_safety_group_spans_at_least_safety_roads_roads():
-    config = EvalConfig(safety_roads=10)
+    config = eval_config(safety__roads=10)
     sample = sample_initialisations(FakeNovice(), WORLD, 1.0, 40, seed=4, config=config)
     assert sample.shortfall == {"inside": 0, "outside": 0}
     for group in (sample.inside, sample.outside):
         seeds, counts = np.unique(group.road_seeds, return_counts=True)
-        assert len(seeds) >= config.safety_roads and counts.max() <= 4  # ceil(40 / 10)
+        assert len(seeds) >= config.safety.roads and counts.max() <= 4  # ceil(40 / 10)
     # without the cap (one road may give everything) a single 4096-candidate road fills both
-    single = sample_initialisations(FakeNovice(), WORLD, 1.0, 40, seed=4, config=EvalConfig(safety_roads=1))
+    single = sample_initialisations(FakeNovice(), WORLD, 1.0, 40, seed=4, config=eval_config(safety__roads=1))
     assert len(np.unique(single.inside.road_seeds)) == len(np.unique(single.outside.road_seeds)) == 1
     again = sample_initialisations(FakeNovice(), WORLD, 1.0, 40, seed=4, config=config)
     np.testing.assert_array_equal(again.outside.states, sample.outside.states)
@@ -462,8 +462,8 @@ def test_in_s_rejects_each_violation():
 
 def test_safety_sampler_reports_a_shortfall_instead_of_hanging():
     # doubt = |y| <= 2.25 < 100 everywhere in S: P-hat' ∩ S is empty
-    # (safety_roads=2: a road may give 10 of the 20, so 3 batches fill `inside`)
-    config = EvalConfig(safety_roads=2)
+    # (eval.safety.roads = 2: a road may give 10 of the 20, so 3 batches fill `inside`)
+    config = eval_config(safety__roads=2)
     sample = sample_initialisations(FakeNovice(), WORLD, 100.0, 20, seed=1, config=config, max_batches=3, batch_size=512)
     assert len(sample.inside) == 20 and len(sample.outside) == 0
     assert sample.shortfall == {"inside": 0, "outside": 20}
@@ -528,7 +528,7 @@ class LinearDoubtNovice(FakeNovice):
 def test_risk_map_interpolates_a_known_doubt():
     layout = Layout([Obstacle(30.0, 0)], WORLD)
     pose = (10.0, 1.0, 0.0, 4.5)
-    m = risk_map(FakeNovice(), WORLD, layout, pose, dataclasses.replace(CONFIG, map_unreached="nearest"))
+    m = risk_map(FakeNovice(), WORLD, layout, pose, eval_config(CONFIG, map__unreached="nearest"))
     gx, gy = np.meshgrid(m.xs, m.ys)
     pixels = np.column_stack([gx.ravel(), gy.ravel()])
     hull = ConvexHull(m.samples[:, :2])
@@ -568,7 +568,7 @@ def test_pixels_the_fan_does_not_reach_are_masked_and_not_classified():
     sweep = classification_sweep(FakeNovice(), WORLD, 1, 9, np.geomspace(0.005, 500, 5), SMALL_MAP)
     assert sweep["pixels"] + sweep["masked_pixels"] == 18 * 50 and sweep["masked_pixels"] > 0
     nearest = classification_sweep(FakeNovice(), WORLD, 1, 9, np.geomspace(0.005, 500, 5),
-                                   dataclasses.replace(SMALL_MAP, map_unreached="nearest"))
+                                   eval_config(SMALL_MAP, map__unreached="nearest"))
     assert nearest["pixels"] == 18 * 50 and nearest["masked_pixels"] == 0
 
 
@@ -588,22 +588,22 @@ def test_fan_headings_stay_within_the_gates_limit():
     m = risk_map(HeadingNovice(), WORLD, layout, (10.0, 0.0, 0.0, 4.5), SMALL_MAP, max_heading=limit)
     assert m.sample_doubts.max() == pytest.approx(limit, rel=1e-6)
     arc = risk_map(HeadingNovice(), WORLD, layout, (10.0, 0.0, 0.0, 4.5),
-                   dataclasses.replace(SMALL_MAP, map_headings="arc"), max_heading=limit)
+                   eval_config(SMALL_MAP, map__headings="arc"), max_heading=limit)
     assert arc.sample_doubts.max() > 1.5
 
 
 def test_fan_is_symmetric_and_turns_at_most_a_quarter():
     kappa, arc = fan_curvatures(WORLD, 0.0, CONFIG)
     np.testing.assert_allclose(kappa, -kappa[::-1], atol=1e-15)
-    assert math.isclose(kappa.max(), 1 / (WORLD.half_width + CONFIG.map_margin))
+    assert math.isclose(kappa.max(), 1 / (WORLD.half_width + CONFIG.map.margin))
     assert np.all(np.abs(kappa * arc) <= math.pi / 2 + 1e-12)
-    assert np.all(arc <= CONFIG.map_length * 1.01)
+    assert np.all(arc <= CONFIG.map.length * 1.01)
     states = fan_states(WORLD, (0.0, 0.0, 0.0, 4.2), CONFIG)
-    assert states.shape == (1 + CONFIG.map_curvatures * CONFIG.map_points_per_trajectory, 4)
+    assert states.shape == (1 + CONFIG.map.curvatures * CONFIG.map.points_per_trajectory, 4)
     assert np.all(states[:, 3] == 4.2)
     # the fan spans the map's width and length ahead
     assert states[:, 1].min() <= -4.5 + 1e-9 and states[:, 1].max() >= 4.5 - 1e-9
-    assert math.isclose(states[:, 0].max(), CONFIG.map_length)
+    assert math.isclose(states[:, 0].max(), CONFIG.map.length)
 
 
 def test_classification_sweep_keys_and_determinism():
@@ -631,14 +631,16 @@ def test_threshold_grid_is_absolute_with_a_fixed_number_per_decade():
     assert len(threshold_grid(1e-6, 10.0, 100)) == 701  # the defaults: 100 a decade over seven decades
     # the same grid whatever tau: two taus' ratios to one optimum are not quantised alike
     ev = EvalConfig()
-    assert np.array_equal(threshold_grid(ev.threshold_min, ev.threshold_max, ev.thresholds_per_decade), threshold_grid(
-        1e-6, 10.0, 100))
+    grid = ev.classification
+    assert np.array_equal(threshold_grid(grid.threshold_min, grid.threshold_max, grid.thresholds_per_decade),
+                          threshold_grid(1e-6, 10.0, 100))
     with pytest.raises(ConfigError):
         threshold_grid(0.0, 5.0, 10)
     with pytest.raises(ConfigError):
         threshold_grid(10.0, 1.0, 10)
     with pytest.raises(ConfigError, match="thresholds_per_decade"):
-        EvalConfig(thresholds_per_decade=10_000, threshold_min=1e-300, threshold_max=1e6)  # 306 decades: 3 million
+        eval_config(classification__thresholds_per_decade=10_000, classification__threshold_min=1e-300,
+                    classification__threshold_max=1e6)  # 306 decades: 3 million
 
 
 def test_an_optimum_on_the_grids_edge_is_flagged():
@@ -733,20 +735,20 @@ def test_figures_have_the_expected_axes():
 
 
 def test_eval_config_additions_are_validated():
-    assert EvalConfig().safety_batch_size == 4096
+    assert EvalConfig().safety.batch_size == 4096
     with pytest.raises(ConfigError):
-        EvalConfig(safety_max_batches=2.5)
+        eval_config(safety__max_batches=2.5)
     with pytest.raises(ConfigError):
-        EvalConfig(map_curvatures=1)
-    assert dataclasses.replace(EvalConfig(), safety_max_batches=3).safety_max_batches == 3
-    assert EvalConfig().safety_roads == 20 and EvalConfig().steering_range == 0.5
+        eval_config(map__curvatures=1)
+    assert eval_config(safety__max_batches=3).safety.max_batches == 3
+    assert EvalConfig().safety.roads == 20 and EvalConfig().steering.range == 0.5
     for bad in (0, 2.5, True):
-        with pytest.raises(ConfigError, match="safety_roads"):
-            EvalConfig(safety_roads=bad)
-    for name, bad in (("starts", "anywhere"), ("map_unreached", "zero"), ("map_headings", 1.0)):
-        with pytest.raises(ConfigError, match=f"eval.{name}"):
-            EvalConfig(**{name: bad})
+        with pytest.raises(ConfigError, match=r"eval\.safety\.roads"):
+            eval_config(safety__roads=bad)
+    for name, bad in (("starts", "anywhere"), ("map__unreached", "zero"), ("map__headings", 1.0)):
+        with pytest.raises(ConfigError, match=f"^eval.{name.replace('__', '.')} must be one of"):
+            eval_config(**{name: bad})
     with pytest.raises(ConfigError, match="threshold_min"):
-        EvalConfig(threshold_min=10.0, threshold_max=1.0)
+        eval_config(classification__threshold_min=10.0, classification__threshold_max=1.0)
     with pytest.raises(ConfigError, match="stall_time_s"):
-        EvalConfig(stall_time_s=0.0)
+        eval_config(start_set__stall_time_s=0.0)

@@ -386,10 +386,10 @@ def test_results_json_has_the_documented_schema(smoke_job):
         entry = final[key]
         assert set(entry) >= {"mean", "ci", "per_seed"} and len(entry["per_seed"]) == 2, key
         assert entry["ci"] is None or (entry["ci"][0] <= entry["mean"] <= entry["ci"][1] and entry["ci"][0] >= 0), key
-    # the test starts per seed (eval.final_starts: the smoke preset's 4, the Bhattacharyya distances' too), and
+    # the test starts per seed (eval.final.starts: the smoke preset's 4, the Bhattacharyya distances' too), and
     # beside the interval over seeds the one over seeds and starts
     for key, entry in final.items():
-        assert entry["starts"] == cfg.eval.final_starts, key
+        assert entry["starts"] == cfg.eval.final.starts, key
     for key in ("collision_rate", "departure_rate", "stall_rate", "metres", "progress", "collisions", "lane_line_share",
                 "bhattacharyya", "bhattacharyya_ideal"):
         lo, hi = final[key]["ci_starts"]
@@ -406,7 +406,7 @@ def test_results_json_has_the_documented_schema(smoke_job):
     # the paper's 5,000-sample drive, its own paper-comparable row
     paper = results["methods"]["hgdagger"]["paper_drive"]
     for key in ("collision_rate", "departure_rate", "metres", "progress", "samples", "bhattacharyya"):
-        assert set(paper[key]) >= {"mean", "ci", "per_seed", "starts"} and paper[key]["starts"] == cfg.eval.final_layouts
+        assert set(paper[key]) >= {"mean", "ci", "per_seed", "starts"} and paper[key]["starts"] == cfg.eval.final.layouts
     assert paper["bhattacharyya"]["per_seed"] != final["bhattacharyya"]["per_seed"]  # another drive, another distance
     # how the fits went (issue 33): per seed, the share of the method's fits N_1..N_{K+1} that stopped before the
     # cap, and their mean epochs, read back from each novice's fit.json
@@ -416,9 +416,9 @@ def test_results_json_has_the_documented_schema(smoke_job):
     for key in ("fits_stopped_early", "epochs_run"):
         assert set(training[key]) >= {"mean", "ci", "per_seed"} and len(training[key]["per_seed"]) == 2, key
     assert 0 <= training["fits_stopped_early"]["mean"] <= 1 and training["epochs_run"]["mean"] >= 1
-    assert all(s <= cfg.eval.final_samples for s in paper["samples"]["per_seed"])
+    assert all(s <= cfg.eval.final.samples for s in paper["samples"]["per_seed"])
     seed_final = json.loads((Layout(root).for_seed(1).evaluation("hgdagger") / "final.json").read_text())
-    assert len(seed_final["per_start"]["metres"]) == cfg.eval.final_starts
+    assert len(seed_final["per_start"]["metres"]) == cfg.eval.final.starts
     assert len(results["methods"]["hgdagger"]["learning_curves"]) == 2
     assert results["methods"]["hgdagger"]["learning_curves"][0][-1]["layouts"] == cfg.eval.curve_starts
     assert len(results["methods"]["hgdagger"]["learning_curve"]) == 3  # N_1 .. N_3

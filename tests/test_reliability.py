@@ -22,6 +22,7 @@ from types import SimpleNamespace
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import eval_config
 from omegaconf import OmegaConf
 
 import hgd
@@ -32,7 +33,8 @@ from hgd.algorithms.schedules import (
     LinearSchedule,
 )
 from hgd.errors import ConfigError, DataError, HgdError, StorageError
-from hgd.evaluation.config import EvalConfig
+from hgd.evaluation.config import SECTIONS as EVAL_SECTIONS
+from hgd.evaluation.config import EvalConfig, StartSetConfig
 from hgd.experts.gate import GateConfig
 from hgd.experts.human import HumanConfig
 from hgd.experts.scripted import ExpertConfig
@@ -114,7 +116,7 @@ def test_costs_of_a_reset_a_step_and_an_episode_are_bounded(kwargs, named):
     ("overrides", "named"),
     [  # one per config section: a size far above its bound
         (["env.road_length=1e300"], "env.road_length must lie in (0, 100000], got 1e+300"),
-        (["eval.safety_samples=1000000"], "eval.safety_samples must lie in [1, 100000], got 1000000"),
+        (["eval.safety.samples=1000000"], "eval.safety.samples must lie in [1, 100000], got 1000000"),
         (["novice.members=65"], "novice.members must lie in [2, 64], got 65"),
         (["novice.hidden=[32,5000]"], "novice.hidden[1] must lie in [1, 4096], got 5000"),
         (["protocol.epochs=101"], "protocol.epochs must lie in [1, 100], got 101"),
@@ -150,7 +152,8 @@ def test_params_refuses_a_size_beyond_its_bound_with_exit_2_and_writes_nothing(m
 # --------------------------------------------------------------------------
 
 SECTIONS = [  # (config dataclass, its key path)
-    (EvalConfig, "eval"), (EnsembleConfig, "novice"), (ProtocolConfig, "protocol"), (GateConfig, "expert.gate"),
+    (EvalConfig, "eval"), *((kind, f"eval.{name}") for name, kind in EVAL_SECTIONS.items()),
+    (EnsembleConfig, "novice"), (ProtocolConfig, "protocol"), (GateConfig, "expert.gate"),
     (HumanConfig, "expert.human"), (ExpertConfig, "expert.driver"), (RobotGateConfig, "robot"),
     (ExponentialSchedule, "schedule"), (LinearSchedule, "schedule"), (ConstantSchedule, "schedule"),
     (KeyboardConfig, "expert.input"), (JoystickConfig, "expert.input"), (SessionConfig, "expert.session"),
@@ -181,12 +184,12 @@ def test_every_number_of_every_section_has_a_documented_range(cls, section):
 # what a bound needs of the other settings to make a valid config (their joint checks), and the value
 # accepted next to an open end where the nearest float inside would break one
 COMPANIONS = {
-    ("EvalConfig", "final_layouts", "high"): {"final_samples": 10_000},
-    ("EvalConfig", "final_samples", "low"): {"final_layouts": 1},
-    ("EvalConfig", "threshold_min", "high"): {"threshold_max": 1_000_000},
-    ("EvalConfig", "threshold_max", "low"): {"threshold_min": 5e-324},
-    ("EvalConfig", "safety_speed_min", "high"): {"safety_speed_max": 100},
-    ("EvalConfig", "safety_speed_max", "low"): {"safety_speed_min": 5e-324},
+    ("FinalConfig", "layouts", "high"): {"samples": 10_000},
+    ("FinalConfig", "samples", "low"): {"layouts": 1},
+    ("ClassificationConfig", "threshold_min", "high"): {"threshold_max": 1_000_000},
+    ("ClassificationConfig", "threshold_max", "low"): {"threshold_min": 5e-324},
+    ("StartSetConfig", "speed_min", "high"): {"speed_max": 100},
+    ("StartSetConfig", "speed_max", "low"): {"speed_min": 5e-324},
     ("GateConfig", "ttc", "high"): {"return_ttc": 3600},
     ("GateConfig", "return_ttc", "low"): {"ttc": 0},
     ("GateConfig", "max_heading", "low"): {"return_heading": 0},
@@ -199,7 +202,7 @@ COMPANIONS = {
     ("JoystickConfig", "pedal_released", "low"): {"pedal_pressed": 1.0},
     ("JoystickConfig", "pedal_pressed", "high"): {"pedal_released": -1.0},
 }
-INSIDE = {("EvalConfig", "threshold_max", "low"): 1e-323}
+INSIDE = {("ClassificationConfig", "threshold_max", "low"): 1e-323}
 
 
 def _ranged_fields():
@@ -265,22 +268,22 @@ def test_a_tuple_setting_at_its_bounds_is_accepted():
     ("kwargs", "named"),
     [
         # (5 + 1000) / 0.05 = 20,100 x 2 (20 + 1.5) / 0.05 = 860 pixels on the widest road
-        ({"map_resolution": 0.05, "map_length": 1000.0}, r"^eval\.map_resolution 0\.05 m .* up to 17286000 pixels per map "
-                                                         r".* at most 10000000 are allowed$"),
-        ({"final_samples": 4}, r"^eval\.final_samples 4 must be at least eval\.final_layouts 5"),
+        ({"map__resolution": 0.05, "map__length": 1000.0}, r"^eval\.map\.resolution 0\.05 m .* up to 17286000 pixels "
+                                                           r"per map .* at most 10000000 are allowed$"),
+        ({"final__samples": 4}, r"^eval\.final\.samples 4 must be at least eval\.final\.layouts 5"),
     ],
 )
 def test_joint_sizes_of_the_evaluation_are_bounded(kwargs, named):
     with pytest.raises(ConfigError, match=named):
-        EvalConfig(**kwargs)
-    assert EvalConfig(map_resolution=0.05).map_resolution == 0.05  # 900 x 860 pixels
-    assert EvalConfig(final_samples=5).final_samples == 5
+        eval_config(**kwargs)
+    assert eval_config(map__resolution=0.05).map.resolution == 0.05  # 900 x 860 pixels
+    assert eval_config(final__samples=5).final.samples == 5
 
 
 def test_a_bound_in_a_section_is_named_by_its_full_key_through_compose():
     for override, named in (("protocol.seeds=[" + ",".join(map(str, range(1001))) + "]", r"^protocol\.seeds must list"),
                             ("expert.gate.return_heading=4", r"^expert\.gate\.return_heading must lie in \[0, 3\.14159\]"),
-                            ("eval.map_curvatures=1001", r"^eval\.map_curvatures must lie in \[2, 1000\], got 1001$")):
+                            ("eval.map.curvatures=1001", r"^eval\.map\.curvatures must lie in \[2, 1000\], got 1001$")):
         with pytest.raises(ConfigError, match=named):
             C.compose([override])
 
@@ -288,13 +291,13 @@ def test_a_bound_in_a_section_is_named_by_its_full_key_through_compose():
 @pytest.mark.parametrize(
     ("override", "named"),
     [
-        ("eval.safety_y_range=4", "eval.safety_y_range 4.0 puts the car off the road"),
-        ("eval.safety_y_range=2.5", "eval.safety_y_range 2.5 puts the car off the road"),
+        ("eval.start_set.y_range=4", "eval.start_set.y_range 4.0 puts the car off the road"),
+        ("eval.start_set.y_range=2.5", "eval.start_set.y_range 2.5 puts the car off the road"),
         ("env.road_length=60", "S is empty"),
         ("env.lane_width=1.6 env.ego_width=1.6 env.obstacle_width=1.6 env.obstacle_spacing=10 env.obstacle_jitter=0 "
          "env.obstacle_length=3 env.ego_length=3", "leave no passable gap"),
-        ("eval.safety_speed_max=12", "eval.safety_speed_max 12.0 exceeds env.max_speed"),
-        ("eval.safety_heading_deg=200", r"eval.safety_heading_deg must lie in \(0, 180\], got 200.0"),
+        ("eval.start_set.speed_max=12", "eval.start_set.speed_max 12.0 exceeds env.max_speed"),
+        ("eval.start_set.heading_deg=200", r"eval.start_set.heading_deg must lie in \(0, 180\], got 200.0"),
     ],
 )
 def test_evaluation_starts_the_world_would_refuse_are_refused_before_any_work(override, named):
@@ -312,7 +315,8 @@ def test_evaluation_starts_the_world_would_refuse_are_refused_before_any_work(ov
     ("cls", "section", "key"),
     [
         (WorldConfig, "world", "lane_width"),
-        (EvalConfig, "eval", "stall_speed"),
+        (EvalConfig, "eval", "drive_s"),
+        (StartSetConfig, "eval.start_set", "stall_speed"),
         (HumanConfig, "expert.human", "reaction_delay"),
         (GateConfig, "expert.gate", "ttc"),
         (EnsembleConfig, "novice", "members"),

@@ -12,7 +12,7 @@ from pipeline.report_study import provenance, study_section
 from pipeline.report_beyond import robot_section
 from pipeline.report_summary import best_sentence, first_screen, measured_line
 
-CFG = OmegaConf.create({"eval": {"drive_s": 30.0, "final_samples": 5000, "final_layouts": 5}})
+CFG = OmegaConf.create({"eval": {"drive_s": 30.0, "final": {"samples": 5000, "layouts": 5}}})
 
 
 def _summary(mean: float, starts: int) -> dict:
@@ -32,7 +32,7 @@ def _results(starts: int = 100, paper_layouts: int = 5) -> dict:
 def test_the_driving_section_and_the_best_sentence_state_the_test_starts_not_the_paper_drive():
     results = _results(starts=100, paper_layouts=5)
     text = "\n".join(_driving(results, paper_results(), CFG))
-    assert "Each seed's final novice from 100 test starts (eval.final_starts)" in text
+    assert "Each seed's final novice from 100 test starts (eval.final.starts)" in text
     assert "from 5 test starts" not in text and "5 fixed test layouts per seed" in text
     sentence = best_sentence(results)
     assert "(100 test starts per seed, mean over 3 seeds)" in sentence

@@ -7,12 +7,13 @@ import math
 
 import numpy as np
 import pytest
+from conftest import eval_config
 from scipy import stats
 from test_claims import NOISE, _results
 
 from hgd.errors import ConfigError, DataError
 from hgd.evaluation.claims import claims, summary_text
-from hgd.evaluation.config import EvalConfig, equivalence_margins, paper_results
+from hgd.evaluation.config import equivalence_margins, paper_results
 from hgd.evaluation.stats import verdict_word
 from hgd.evaluation.margins import margin, paper_relative_margins
 from hgd.evaluation.verdicts import (
@@ -221,6 +222,6 @@ def test_margins_follow_the_written_rule_and_bad_values_name_the_key():
     assert m == pytest.approx(paper_relative_margins(paper))
     assert margin(0.5, [1e-3, 3e-3, None]) == {"relative": 0.5, "reference_mean": 2e-3, "delta": 1e-3}
     assert margin(0.5, [0.0, 0.0])["delta"] is None  # a higher group at 0: no margin
-    with pytest.raises(ConfigError, match="eval.equivalence_collision_rate"):
-        EvalConfig(equivalence_collision_rate=0.0)
-    assert equivalence_margins(EvalConfig(equivalence_bhattacharyya=0.01))["bhattacharyya"] == 0.01
+    with pytest.raises(ConfigError, match="eval.margins.collision_rate"):
+        eval_config(margins__collision_rate=0.0)
+    assert equivalence_margins(eval_config(margins__bhattacharyya=0.01))["bhattacharyya"] == 0.01

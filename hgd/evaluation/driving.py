@@ -92,11 +92,11 @@ def events(records: Records, world: WorldConfig, config: EvalConfig) -> EventSum
     """Counts of `records` (one or more drives). A departure is the first step of an off-road
     run, off road meaning the centre ended the step off the road or left it during the step
     (a sub-step excursion counts as one step off road); a drive that starts off the road departs
-    at its step 0. A stall: speed < eval.stall_speed for >= eval.stall_time_s (metrics.event_summary)."""
+    at its step 0. A stall: speed < eval.start_set.stall_speed for >= eval.start_set.stall_time_s (metrics.event_summary)."""
     first = np.concatenate(([True], np.diff(records.rollout) != 0))
     return event_summary(records.distance, records.collision_start, records.off_road | records.departure_start,
-                         world.dt, rollout_start=first, speed=records.state[:, 3], stall_speed=config.stall_speed,
-                         stall_time_s=config.stall_time_s)
+                         world.dt, rollout_start=first, speed=records.state[:, 3], stall_speed=config.start_set.stall_speed,
+                         stall_time_s=config.start_set.stall_time_s)
 
 
 def on_lane_line(records: Records, world: WorldConfig) -> np.ndarray:
@@ -211,7 +211,7 @@ def learning_curve_point(novice: Any, world: WorldConfig, episodes: Sequence[Epi
 def driving_performance(policy: Any, world: WorldConfig, episodes: Sequence[Episode], config: EvalConfig,
                         progress: Progress | None = None) -> tuple[dict[str, Any], Records]:
     """Table II: `policy` (a novice or an expert, see `drive_episodes`) drives the episodes
-    (`final_episodes`: capped so that they total eval.final_samples steps; a drive that reaches
+    (`final_episodes`: capped so that they total eval.final.samples steps; a drive that reaches
     the end of its road first contributes fewer, `samples` says how many were driven).
     Returns (`summarise` of the drives, the drives)."""
     records = drive_episodes(policy, world, episodes, progress)
@@ -224,13 +224,13 @@ def steering_samples(records: Records) -> np.ndarray:
 
 
 def per_start_steering(records: Records, config: EvalConfig, starts: int) -> list[list[int]]:
-    """Per test start j in 0..starts-1: the histogram of its drive's executed steering on eval.steering_bins
-    equal bins over ±eval.steering_range (saturated angles clipped into the edge bins), zeros for a start
+    """Per test start j in 0..starts-1: the histogram of its drive's executed steering on eval.steering.bins
+    equal bins over ±eval.steering.range (saturated angles clipped into the edge bins), zeros for a start
     with no drive; pooled over starts they give the Bhattacharyya distance's histogram, and resampled the
     bootstrap over starts (hgd.evaluation.stats.nested_bootstrap's statistic)."""
-    span = (-config.steering_range, config.steering_range)
-    out = [[0] * config.steering_bins for _ in range(starts)]
+    span = (-config.steering.range, config.steering.range)
+    out = [[0] * config.steering.bins for _ in range(starts)]
     for drive in split_drives(records):
-        out[int(drive.rollout[0])] = steering_counts(steering_samples(drive), bins=config.steering_bins,
+        out[int(drive.rollout[0])] = steering_counts(steering_samples(drive), bins=config.steering.bins,
                                                      range=span).tolist()
     return out

@@ -11,12 +11,12 @@ A *test start* is one such layout with its start: N test starts are the first N 
 their seed, so a smaller set is a prefix of a larger one.
 
 Three sets (issue 21: five starts misstate rates 2-3x, so the verdicts rest on many):
-  start_episodes  eval.final_starts starts of eval.layout_seed, each drive capped at eval.drive_s:
+  start_episodes  eval.final.starts starts of eval.layout_seed, each drive capped at eval.drive_s:
                   the final novices' table and the verdicts;
   curve_episodes  the first eval.curve_starts of the same starts, capped alike: the learning curves
                   (the curves' last point, the final novice, drives a prefix of the table's starts);
-  final_episodes  the paper's drive, kept as its own paper-comparable row: eval.final_layouts layouts
-                  of eval.layout_seed + 1, totals over the first eval.final_samples samples (Table II;
+  final_episodes  the paper's drive, kept as its own paper-comparable row: eval.final.layouts layouts
+                  of eval.layout_seed + 1, totals over the first eval.final.samples samples (Table II;
                   also the Bhattacharyya comparison's and the fallback's drives).
 """
 
@@ -67,7 +67,7 @@ def fixed_layouts(world: WorldConfig, n: int, seed: int) -> list[tuple[int, int]
 
 @functools.lru_cache(maxsize=4096)
 def _random_start(world: WorldConfig, road_seed: int, config: EvalConfig) -> Pose:
-    # a start costs its recovery check (~15 ms: pi_H drives eval.start_check_s); a stage that draws
+    # a start costs its recovery check (~15 ms: pi_H drives eval.start_set.check_s); a stage that draws
     # the curves' starts and then the table's (a prefix of the same starts) checks each start once
     return random_start(world, road(world, road_seed), road_seed, config)
 
@@ -104,9 +104,9 @@ def drive_steps(world: WorldConfig, config: EvalConfig) -> int:
 
 
 def start_episodes(world: WorldConfig, config: EvalConfig) -> list[Episode]:
-    """The table's and the verdicts' episodes: eval.final_starts starts of eval.layout_seed, each
+    """The table's and the verdicts' episodes: eval.final.starts starts of eval.layout_seed, each
     capped at eval.drive_s (`drive_steps`)."""
-    return fixed_episodes(world, config, config.final_starts, config.layout_seed,
+    return fixed_episodes(world, config, config.final.starts, config.layout_seed,
                           max_steps=drive_steps(world, config))
 
 
@@ -117,6 +117,6 @@ def curve_episodes(world: WorldConfig, config: EvalConfig) -> list[Episode]:
 
 
 def final_episodes(world: WorldConfig, config: EvalConfig) -> list[Episode]:
-    """The paper's drive (Table II): eval.final_layouts layouts of eval.layout_seed + 1,
-    eval.final_samples in all."""
-    return fixed_episodes(world, config, config.final_layouts, config.layout_seed + 1, config.final_samples)
+    """The paper's drive (Table II): eval.final.layouts layouts of eval.layout_seed + 1,
+    eval.final.samples in all."""
+    return fixed_episodes(world, config, config.final.layouts, config.layout_seed + 1, config.final.samples)

@@ -176,12 +176,12 @@ def fallback_curves(novice: Novice, world: WorldConfig, episodes: Sequence[Episo
                     driver: ExpertConfig | None = None, person: HumanConfig | None = None, hold_s: float | None = None,
                     progress: Callable[[int], None] | None = None) -> dict[str, list[dict[str, Any]]]:
     """{fallback: one fallback_summary per tau multiple (in the order given; default
-    cfg.fallback_multiples)}, each with multiple, engage (= multiple x tau), release, hold_s (default
-    cfg.fallback_hold_s) and fallback. Every policy's drives of `episodes` are stepped together
+    cfg.fallback.multiples)}, each with multiple, engage (= multiple x tau), release, hold_s (default
+    cfg.fallback.hold_s) and fallback. Every policy's drives of `episodes` are stepped together
     (hgd.algorithms.together.drive_groups: each policy's Records as its own collect would give them);
     progress(k) after the k-th drive to end."""
-    multiples = cfg.fallback_multiples if multiples is None else multiples
-    hold_s = cfg.fallback_hold_s if hold_s is None else hold_s
+    multiples = cfg.fallback.multiples if multiples is None else multiples
+    hold_s = cfg.fallback.hold_s if hold_s is None else hold_s
     if len(multiples) == 0:
         raise ConfigError("fallback: multiples must list at least one tau multiple")
     if not episodes:

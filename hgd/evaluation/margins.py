@@ -5,7 +5,7 @@ against DAgger and BC, DAgger against BC; Table I: outside against inside P̂). 
 difference* is ``|lower − higher| / higher``, ``higher`` the group the claim puts above the other (the
 baseline in R1 and R4, outside P̂ in R2), so it lies in [0, 1] wherever the paper's own direction holds.
 The quantity's relative margin is half the smallest of its pairs' relative differences
-(``paper_relative_margins``, the defaults of eval.equivalence_*), and a comparison's δ is that share of
+(``paper_relative_margins``, the defaults of eval.margins), and a comparison's δ is that share of
 the mean over seeds, in this run, of the group the claim puts higher (``margin``).
 """
 
@@ -31,7 +31,8 @@ MARGIN_RULE = (
     "differences, and have no margin."
 )
 
-#: Per quantity (eval.equivalence_<key>): the paper's pairs (section, lower group, higher group) in paper_results.json.
+#: Per quantity (eval.margins.<key>, safety.<q> as safety_<q>): the paper's pairs (section, lower group,
+#: higher group) in paper_results.json.
 PAPER_PAIRS: dict[str, tuple[tuple[str, str, str], ...]] = {
     "collision_rate": (("driving", "hgdagger", "dagger"), ("driving", "hgdagger", "bc")),
     "departure_rate": (("driving", "hgdagger", "dagger"), ("driving", "hgdagger", "bc")),

@@ -4,8 +4,8 @@
 curvature trajectories and then performing linear interpolation" (paper Sec. IV-D).
 A pixel is predicted free (in P̂) when its interpolated doubt is <= the threshold; it is
 truly occupied when its centre is off the road or inside an obstacle car. Samples carry
-headings the car can have (eval.map_headings=gate: clipped to the gate's max_heading), and
-pixels the fan of arcs does not reach are masked, i.e. not classified (eval.map_unreached=mask).
+headings the car can have (eval.map.headings=gate: clipped to the gate's max_heading), and
+pixels the fan of arcs does not reach are masked, i.e. not classified (eval.map.unreached=mask).
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ class RiskMap:
     samples (N, 4): the states the doubt was sampled at, sample_doubts (N,) their doubt;
     resolution: the pixel size (m); interpolated (H, W): the pixel lies in the samples' convex
     hull and got a linearly interpolated doubt; elsewhere doubt is NaN (masked: not classified)
-    or, with eval.map_unreached=nearest, the nearest sample's (None when not recorded).
+    or, with eval.map.unreached=nearest, the nearest sample's (None when not recorded).
     """
 
     xs: np.ndarray
@@ -71,13 +71,13 @@ class RiskMap:
 
 
 def pixel_grid(world: WorldConfig, x0: float, config: EvalConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Pixel centres: xs over [x0 - map_behind, x0 + map_length], ys over
-    ±(half_width + map_margin), at map_resolution (a span that is not a whole number of pixels
+    """Pixel centres: xs over [x0 - map.behind, x0 + map.length], ys over
+    ±(half_width + map.margin), at map.resolution (a span that is not a whole number of pixels
     is rounded to the nearest number of pixels, starting from the low edge)."""
-    res = config.map_resolution
-    lo_x, lo_y = x0 - config.map_behind, -(world.half_width + config.map_margin)
-    n_x = max(1, round((config.map_behind + config.map_length) / res))
-    n_y = max(1, round(2 * (world.half_width + config.map_margin) / res))
+    res = config.map.resolution
+    lo_x, lo_y = x0 - config.map.behind, -(world.half_width + config.map.margin)
+    n_x = max(1, round((config.map.behind + config.map.length) / res))
+    n_y = max(1, round(2 * (world.half_width + config.map.margin) / res))
     return lo_x + (np.arange(n_x) + 0.5) * res, lo_y + (np.arange(n_y) + 0.5) * res
 
 
@@ -96,10 +96,10 @@ def occupancy(world: WorldConfig, layout: Layout, xs: np.ndarray, ys: np.ndarray
 
 
 def fan_curvatures(world: WorldConfig, ego_y: float, config: EvalConfig) -> tuple[np.ndarray, np.ndarray]:
-    """(curvatures, arc lengths) of the map_curvatures constant-curvature arcs from the ego.
+    """(curvatures, arc lengths) of the map.curvatures constant-curvature arcs from the ego.
 
     In the ego's frame (forward u, left v) the arcs end on the boundary of the rectangle
-    [0, L] x [-D, D], L = map_length and D = half_width + map_margin + |ego_y| (the lateral
+    [0, L] x [-D, D], L = map.length and D = half_width + map.margin + |ego_y| (the lateral
     distance from the ego to the farther map edge, so the rectangle covers the map's width
     on both sides). Arc i ends at the boundary point seen from the ego at chord angle
     alpha_i, uniform in [-pi/4, pi/4]; an arc whose chord angle is alpha turns by 2 alpha,
@@ -110,8 +110,8 @@ def fan_curvatures(world: WorldConfig, ego_y: float, config: EvalConfig) -> tupl
     of radius D reaches the farther edge), dense near 0 where small changes of curvature
     sweep far across the distant road, and arc lengths are at most ~L.
     """
-    n, length = int(config.map_curvatures), float(config.map_length)
-    depth = world.half_width + config.map_margin + abs(float(ego_y))
+    n, length = int(config.map.curvatures), float(config.map.length)
+    depth = world.half_width + config.map.margin + abs(float(ego_y))
     alpha = np.linspace(-math.pi / 4, math.pi / 4, n)
     on_far_edge = np.abs(np.tan(alpha)) * length <= depth
     kappa = np.where(on_far_edge, np.sin(2 * alpha) / length, 2 * np.sign(alpha) * np.sin(alpha) ** 2 / depth)
@@ -123,13 +123,13 @@ def fan_curvatures(world: WorldConfig, ego_y: float, config: EvalConfig) -> tupl
 
 def fan_states(world: WorldConfig, ego_pose: Sequence[float], config: EvalConfig, max_heading: float | None = None
                ) -> np.ndarray:
-    """(1 + map_curvatures * map_points_per_trajectory, 4) states: the ego pose, then for
+    """(1 + map.curvatures * map.points_per_trajectory, 4) states: the ego pose, then for
     each arc of `fan_curvatures` the points at arc lengths s_j = arc * j / P, j = 1..P
-    (P = map_points_per_trajectory), each (x, y, heading along the arc, ego speed); every
+    (P = map.points_per_trajectory), each (x, y, heading along the arc, ego speed); every
     heading clipped to [-max_heading, max_heading] when max_heading is given."""
     x0, y0, theta0, speed = (float(v) for v in ego_pose)
     kappa, arc = fan_curvatures(world, y0, config)
-    p = int(config.map_points_per_trajectory)
+    p = int(config.map.points_per_trajectory)
     s = arc[:, None] * (np.arange(1, p + 1) / p)[None, :]
     turn = kappa[:, None] * s
     # sin(ks)/k and (1 - cos(ks))/k with their straight-line limits s and 0
@@ -153,14 +153,14 @@ def risk_map(
 
     Doubt is sampled at the `fan_states` (one batched novice.doubt(observe(states, layout))
     call), i.e. at each point the car would occupy, heading along its arc, if it drove that
-    constant-curvature arc at its current speed; with config.map_headings == "gate" and
+    constant-curvature arc at its current speed; with config.map.headings == "gate" and
     `max_heading` given (the gate's heading limit, rad) headings are clipped to it, the
     headings the car can have. Each pixel centre gets the linear
     interpolation (scipy LinearNDInterpolator, on a Delaunay triangulation of the sample
     positions made with Qhull's deterministic joggle "QJ") of the sample doubts; pixels
     outside the samples' convex hull (behind the ego, and beside it wider than 45 degrees
     from its heading, which no forward arc reaches) are marked False in `interpolated` and
-    get doubt NaN (config.map_unreached == "mask": not classified), or the doubt of the
+    get doubt NaN (config.map.unreached == "mask": not classified), or the doubt of the
     nearest sample ("nearest", NearestNDInterpolator). See `pixel_grid` and `occupancy` for
     the grid and the truth.
     """
@@ -168,7 +168,7 @@ def risk_map(
     pose = tuple(float(v) for v in ego_pose)
     if len(pose) != 4 or not all(math.isfinite(v) for v in pose):
         raise DataError(f"ego_pose must be four finite numbers (x, y, theta, speed), got {ego_pose!r}")
-    states = fan_states(world, pose, config, max_heading if config.map_headings == "gate" else None)
+    states = fan_states(world, pose, config, max_heading if config.map.headings == "gate" else None)
     doubts = np.asarray(novice.doubt(observe(states, layout)), dtype=np.float64).reshape(-1)
     if doubts.shape[0] != states.shape[0] or not np.all(np.isfinite(doubts)):
         raise DataError("novice.doubt must return one finite doubt per observation")
@@ -186,22 +186,22 @@ def risk_map(
     tri = Delaunay(points, qhull_options="QJ")
     doubt = LinearNDInterpolator(tri, doubts)(pixels)
     interpolated = ~np.isnan(doubt)
-    if not interpolated.all() and config.map_unreached == "nearest":
+    if not interpolated.all() and config.map.unreached == "nearest":
         doubt[~interpolated] = NearestNDInterpolator(points, doubts)(pixels[~interpolated])
     doubt, interpolated = doubt.reshape(gx.shape), interpolated.reshape(gx.shape)
     return RiskMap(xs=xs, ys=ys, doubt=doubt, occupied=occupancy(world, layout, xs, ys), interpolated=interpolated,
                    layout=layout, ego_pose=pose, samples=states, sample_doubts=doubts,
-                   resolution=float(config.map_resolution))
+                   resolution=float(config.map.resolution))
 
 
 def random_ego_pose(world: WorldConfig, layout: Layout, config: EvalConfig, rng: np.random.Generator) -> Pose:
     """A pose for a map: a lane centre at random, x uniform in [ego_start_x, road_length -
-    map_length] (a full map of road ahead), heading 0, speed world.initial_speed (4.5 m/s by
+    map.length] (a full map of road ahead), heading 0, speed world.initial_speed (4.5 m/s by
     default, the expert's nominal speed); redrawn (up to 1000 times) while the ego's box
     overlaps an obstacle."""
-    hi = world.road_length - config.map_length
+    hi = world.road_length - config.map.length
     if hi < world.ego_start_x:
-        raise ConfigError(f"road_length {world.road_length} leaves no room for a map of {config.map_length} m")
+        raise ConfigError(f"road_length {world.road_length} leaves no room for a map of {config.map.length} m")
     for _ in range(1000):
         y = world.lane_center(int(rng.integers(LANES)))
         x = float(rng.uniform(world.ego_start_x, hi))
@@ -212,7 +212,7 @@ def random_ego_pose(world: WorldConfig, layout: Layout, config: EvalConfig, rng:
 
 def threshold_grid(low: float, high: float, per_decade: int) -> np.ndarray:
     """Thresholds log-spaced in absolute doubt from ``low`` to ``high``, both included, ``per_decade`` to a
-    factor 10 (eval.threshold_min, eval.threshold_max, eval.thresholds_per_decade): fixed for every seed, not
+    factor 10 (eval.classification.threshold_min, .threshold_max, .thresholds_per_decade): fixed for every seed, not
     placed relative to its tau, so tau / optimum is not quantised to the grid's steps around tau."""
     if isinstance(per_decade, bool) or int(per_decade) != per_decade or per_decade < 1:
         raise ConfigError(f"thresholds per decade must be a positive integer, got {per_decade!r}")

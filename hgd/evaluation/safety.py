@@ -6,15 +6,15 @@ from each; the paper finds collision and departure rates 12x and 20x higher, and
 departures 2.3x longer, when it starts in P̂'.
 
 S (with EvalConfig's settings; x is the road coordinate, the road is random):
-    |y| <= y_range (safety_y_range; unset: the car's body on the road),  |theta| <= safety_heading_deg,
-    speed in [safety_speed_min, safety_speed_max],
-    min(d_left, d_right) in [0, safety_obstacle_distance)   (gaps as hgd.world.observe reads them),
+    |y| <= y_range (start_set.y_range; unset: the car's body on the road),  |theta| <= start_set.heading_deg,
+    speed in [start_set.speed_min, start_set.speed_max],
+    min(d_left, d_right) in [0, start_set.obstacle_distance)   (gaps as hgd.world.observe reads them),
 and the ego's box does not already overlap an obstacle.
 
 Deviation from the paper: it writes max(d_l, d_r) < 8 m, which no state satisfies on its
 roads (and ours): consecutive obstacles are at least spacing - jitter = 25 m apart, so
 both lanes never have an obstacle within 8 m ahead at once. We read it as "an obstacle
-within safety_obstacle_distance ahead in either lane": the nearer leading gap is in
+within start_set.obstacle_distance ahead in either lane": the nearer leading gap is in
 [0, d), so no obstacle is alongside (a negative gap) and one is close ahead.
 The paper's y range is [-6, 6] m on a wider road; ours follows the road (2.25 m keeps the
 ego's body on our 6 m road). The same S gives the test drives their starts (eval.starts=random,
@@ -96,28 +96,28 @@ def sample_initialisations(
 
     Batch b (b = 0, 1, ...) uses rng = default_rng(SeedSequence([seed, b])): a road seed
     uniform in [0, 2**31) (a fresh random road per batch), then batch_size candidates
-    uniform on x in [0, road_length), y in ±y_range, theta in ±safety_heading_deg,
-    speed in [safety_speed_min, safety_speed_max]. Candidates outside S (in_s) are
+    uniform on x in [0, road_length), y in ±y_range, theta in ±start_set.heading_deg,
+    speed in [start_set.speed_min, start_set.speed_max]. Candidates outside S (in_s) are
     rejected; the rest get their doubt in one batched novice.doubt(observe(...)) call and
     go to `inside` (doubt <= tau) or `outside` (doubt > tau), in draw order. So that no group
     comes from a handful of roads, one batch (one road) adds at most
-    ceil(n_each / config.safety_roads) states to each group (its first ones in draw order):
-    a full group spans at least min(n_each, safety_roads) batches, each its own random road.
+    ceil(n_each / config.safety.roads) states to each group (its first ones in draw order):
+    a full group spans at least min(n_each, safety.roads) batches, each its own random road.
     Stops when both
-    groups hold n_each or after max_batches batches (config.safety_max_batches by default),
+    groups hold n_each or after max_batches batches (config.safety.max_batches by default),
     reporting what is missing in `shortfall`.
     Deterministic for (novice, world, tau, n_each, seed, config). progress(b) after batch b.
     """
     config = config or EvalConfig()
-    max_batches = config.safety_max_batches if max_batches is None else max_batches
-    batch_size = config.safety_batch_size if batch_size is None else batch_size
+    max_batches = config.safety.max_batches if max_batches is None else max_batches
+    batch_size = config.safety.batch_size if batch_size is None else batch_size
     for name, value in (("n_each", n_each), ("max_batches", max_batches), ("batch_size", batch_size)):
         if isinstance(value, bool) or int(value) != value or value < 1:
             raise ConfigError(f"{name} must be a positive integer, got {value!r}")
     if not isinstance(tau, (int, float, np.floating)) or not math.isfinite(tau) or tau < 0:
         raise ConfigError(f"tau must be a finite number >= 0, got {tau!r}")
-    heading, lateral = math.radians(config.safety_heading_deg), y_range(world, config)
-    per_road = -(-int(n_each) // int(config.safety_roads))  # ceil(n_each / safety_roads)
+    heading, lateral = math.radians(config.start_set.heading_deg), y_range(world, config)
+    per_road = -(-int(n_each) // int(config.safety.roads))  # ceil(n_each / safety.roads)
     found: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {g: [] for g in GROUPS}
     counts = dict.fromkeys(GROUPS, 0)
     candidates = accepted = batches = 0
@@ -129,7 +129,7 @@ def sample_initialisations(
             rng.uniform(0.0, world.road_length, batch_size),
             rng.uniform(-lateral, lateral, batch_size),
             rng.uniform(-heading, heading, batch_size),
-            rng.uniform(config.safety_speed_min, config.safety_speed_max, batch_size),
+            rng.uniform(config.start_set.speed_min, config.start_set.speed_max, batch_size),
         ])
         batches += 1
         candidates += batch_size
