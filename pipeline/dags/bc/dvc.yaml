@@ -11,8 +11,7 @@ stages:
     deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
       outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
-      eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
-      eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
+      eval.start_set, methods.bc]
     outs:
     - outputs/bc/epoch_1/rollouts
     - outputs/metrics/rollout-bc-1.json: {cache: false}
@@ -41,8 +40,7 @@ stages:
     deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
       outputs/bc/epoch_1/novices, outputs/bc/epoch_1/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
-      eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
-      eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
+      eval.start_set, methods.bc]
     outs:
     - outputs/bc/epoch_2/rollouts
     - outputs/metrics/rollout-bc-2.json: {cache: false}
@@ -72,8 +70,7 @@ stages:
     deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
       outputs/bc/epoch_2/novices, outputs/bc/epoch_2/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
-      eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
-      eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
+      eval.start_set, methods.bc]
     outs:
     - outputs/bc/epoch_3/rollouts
     - outputs/metrics/rollout-bc-3.json: {cache: false}
@@ -103,8 +100,7 @@ stages:
     deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
       outputs/bc/epoch_3/novices, outputs/bc/epoch_3/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
-      eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
-      eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
+      eval.start_set, methods.bc]
     outs:
     - outputs/bc/epoch_4/rollouts
     - outputs/metrics/rollout-bc-4.json: {cache: false}
@@ -134,8 +130,7 @@ stages:
     deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
       outputs/bc/epoch_4/novices, outputs/bc/epoch_4/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
-      eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
-      eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
+      eval.start_set, methods.bc]
     outs:
     - outputs/bc/epoch_5/rollouts
     - outputs/metrics/rollout-bc-5.json: {cache: false}

@@ -10,8 +10,7 @@ stages:
     cmd: python -m pipeline.critic method=thriftydagger epoch=1
     wdir: ../../..
     deps: [pipeline/critic.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets]
-    params: [protocol.seeds, env, protocol.starts, eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max,
-      eval.safety_obstacle_distance, eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
+    params: [protocol.seeds, env, protocol.starts, eval.start_set, methods.thriftydagger]
     outs:
     - outputs/thriftydagger/epoch_1/critic
     - outputs/metrics/critic-thriftydagger-1.json: {cache: false}
@@ -22,8 +21,7 @@ stages:
     deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
       outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_1/critic]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
-      eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
-      eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
+      eval.start_set, methods.thriftydagger]
     outs:
     - outputs/thriftydagger/epoch_1/rollouts
     - outputs/metrics/rollout-thriftydagger-1.json: {cache: false}
@@ -52,8 +50,7 @@ stages:
     wdir: ../../..
     deps: [pipeline/critic.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_1/novices,
       outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_1/critic]
-    params: [protocol.seeds, env, protocol.starts, eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max,
-      eval.safety_obstacle_distance, eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
+    params: [protocol.seeds, env, protocol.starts, eval.start_set, methods.thriftydagger]
     outs:
     - outputs/thriftydagger/epoch_2/critic
     - outputs/metrics/critic-thriftydagger-2.json: {cache: false}
@@ -65,8 +62,7 @@ stages:
       outputs/thriftydagger/epoch_1/novices, outputs/thriftydagger/epoch_1/datasets, outputs/thriftydagger/epoch_1/rollouts,
       outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_2/critic]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
-      eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
-      eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
+      eval.start_set, methods.thriftydagger]
     outs:
     - outputs/thriftydagger/epoch_2/rollouts
     - outputs/metrics/rollout-thriftydagger-2.json: {cache: false}
@@ -97,8 +93,7 @@ stages:
     deps: [pipeline/critic.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_2/novices,
       outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_1/critic,
       outputs/thriftydagger/epoch_2/critic]
-    params: [protocol.seeds, env, protocol.starts, eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max,
-      eval.safety_obstacle_distance, eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
+    params: [protocol.seeds, env, protocol.starts, eval.start_set, methods.thriftydagger]
     outs:
     - outputs/thriftydagger/epoch_3/critic
     - outputs/metrics/critic-thriftydagger-3.json: {cache: false}
@@ -110,8 +105,7 @@ stages:
       outputs/thriftydagger/epoch_2/novices, outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_1/rollouts,
       outputs/thriftydagger/epoch_2/rollouts, outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_3/critic]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
-      eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
-      eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
+      eval.start_set, methods.thriftydagger]
     outs:
     - outputs/thriftydagger/epoch_3/rollouts
     - outputs/metrics/rollout-thriftydagger-3.json: {cache: false}
@@ -142,8 +136,7 @@ stages:
     deps: [pipeline/critic.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_3/novices,
       outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts,
       outputs/thriftydagger/epoch_1/critic, outputs/thriftydagger/epoch_2/critic, outputs/thriftydagger/epoch_3/critic]
-    params: [protocol.seeds, env, protocol.starts, eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max,
-      eval.safety_obstacle_distance, eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
+    params: [protocol.seeds, env, protocol.starts, eval.start_set, methods.thriftydagger]
     outs:
     - outputs/thriftydagger/epoch_4/critic
     - outputs/metrics/critic-thriftydagger-4.json: {cache: false}
@@ -156,8 +149,7 @@ stages:
       outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts, outputs/seed/novices, outputs/seed/datasets,
       outputs/thriftydagger/epoch_4/critic]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
-      eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
-      eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
+      eval.start_set, methods.thriftydagger]
     outs:
     - outputs/thriftydagger/epoch_4/rollouts
     - outputs/metrics/rollout-thriftydagger-4.json: {cache: false}
@@ -189,8 +181,7 @@ stages:
       outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts,
       outputs/thriftydagger/epoch_4/rollouts, outputs/thriftydagger/epoch_1/critic, outputs/thriftydagger/epoch_2/critic,
       outputs/thriftydagger/epoch_3/critic, outputs/thriftydagger/epoch_4/critic]
-    params: [protocol.seeds, env, protocol.starts, eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max,
-      eval.safety_obstacle_distance, eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
+    params: [protocol.seeds, env, protocol.starts, eval.start_set, methods.thriftydagger]
     outs:
     - outputs/thriftydagger/epoch_5/critic
     - outputs/metrics/critic-thriftydagger-5.json: {cache: false}
@@ -203,8 +194,7 @@ stages:
       outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts, outputs/thriftydagger/epoch_4/rollouts,
       outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_5/critic]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
-      eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
-      eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
+      eval.start_set, methods.thriftydagger]
     outs:
     - outputs/thriftydagger/epoch_5/rollouts
     - outputs/metrics/rollout-thriftydagger-5.json: {cache: false}
