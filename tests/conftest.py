@@ -22,6 +22,8 @@ synthetic_records(n, **columns) builds n labelled rows of zeros with some column
 epoch_rollout(world, setup, method, novice, epoch, labels=, max_steps=, seed=, inputs=) is one epoch's
 rollouts as the pipeline's rollout stage makes them: the method's gate (make_gate, `inputs` as its
 needs name), then rollout_epoch on a RunConfig of those budgets.
+eval_config(base=None, **settings) is EvalConfig (or `base`) with `settings` replaced, a section's
+keys written section__key (final__starts=7, drive_s=9.0).
 store_runs(db) reads every run of a SQLite MLflow store (status, times, tags, params, metrics);
 mlflow_db is a test's temporary store's path.
 
@@ -47,6 +49,7 @@ import numpy as np
 import pytest
 
 from hgd.algorithms.records import COLUMNS, Records
+from hgd.evaluation.config import EvalConfig
 from hgd.experts.human import HumanConfig
 from hgd.novice.ensemble import Ensemble, EnsembleConfig
 from hgd.protocol import (
@@ -140,6 +143,22 @@ def repo_copy(dest: Path) -> Path:
         lock.unlink()
     subprocess.run(["git", "init", "-q"], cwd=dest, check=True)
     return dest
+def eval_config(base: EvalConfig | None = None, **settings: object) -> EvalConfig:
+    """`base` (default EvalConfig()) with `settings` replaced: a top-level key by its name, a section's
+    key as section__key (final__starts=7 sets eval.final.starts); a plain function: `from conftest import
+    eval_config`."""
+    base = base or EvalConfig()
+    top: dict[str, object] = {}
+    sections: dict[str, dict[str, object]] = {}
+    for key, value in settings.items():
+        section, _, name = key.rpartition("__")
+        if section:
+            sections.setdefault(section, {})[name] = value
+        else:
+            top[name] = value
+    for section, values in sections.items():
+        top[section] = dataclasses.replace(getattr(base, section), **values)
+    return dataclasses.replace(base, **top)
 
 
 def store_runs(db: Path) -> dict[str, dict]:

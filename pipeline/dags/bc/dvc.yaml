@@ -10,8 +10,7 @@ stages:
     wdir: ../../..
     deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
-      eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
-      eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
+      eval.start_set, methods.bc]
     outs:
     - outputs/bc/epoch_1/rollouts
     - outputs/metrics/rollout-bc-1.json: {cache: false}
@@ -39,8 +38,7 @@ stages:
     wdir: ../../..
     deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
-      eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
-      eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
+      eval.start_set, methods.bc]
     outs:
     - outputs/bc/epoch_2/rollouts
     - outputs/metrics/rollout-bc-2.json: {cache: false}
@@ -69,8 +67,7 @@ stages:
     wdir: ../../..
     deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
-      eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
-      eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
+      eval.start_set, methods.bc]
     outs:
     - outputs/bc/epoch_3/rollouts
     - outputs/metrics/rollout-bc-3.json: {cache: false}
@@ -99,8 +96,7 @@ stages:
     wdir: ../../..
     deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
-      eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
-      eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
+      eval.start_set, methods.bc]
     outs:
     - outputs/bc/epoch_4/rollouts
     - outputs/metrics/rollout-bc-4.json: {cache: false}
@@ -129,8 +125,7 @@ stages:
     wdir: ../../..
     deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
-      eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
-      eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.bc]
+      eval.start_set, methods.bc]
     outs:
     - outputs/bc/epoch_5/rollouts
     - outputs/metrics/rollout-bc-5.json: {cache: false}
