@@ -6,6 +6,7 @@ study and the report, drawn in its own colour, with no other file touched."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -64,9 +65,9 @@ METHODS = ["bc", "dagger", "hgdagger", "doubtgate"]
 
 
 def _run(repo: Path, *args: str) -> subprocess.CompletedProcess:
-    run = subprocess.run([sys.executable, *args], cwd=repo, capture_output=True, text=True,
-                         env={"PYTHONPATH": str(repo), "PATH": "/usr/bin:/bin", "HGD_JOBS": "1",
-                              "DVC_NO_ANALYTICS": "1", "DVC_SITE_CACHE_DIR": str(repo / ".dvc-site")})
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}", "HGD_JOBS": "1",
+           "PYTHONPATH": str(repo)}  # the copy's hgd and pipeline, in every stage DVC runs
+    run = subprocess.run([sys.executable, *args], cwd=repo, capture_output=True, text=True, env=env)
     assert run.returncode == 0, (args, run.stdout[-2000:], run.stderr[-4000:])
     return run
 
