@@ -6,7 +6,7 @@ stages:
   seed:
     desc: 'D_BC: the expert drives alone'
     cmd: python -m pipeline.seed
-    deps: [pipeline/seed.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd]
+    deps: [pipeline/seed.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd]
     params: [protocol.seeds, env, expert, protocol.seed_labels, protocol.max_seed_steps]
     outs:
     - outputs/seed/datasets
@@ -14,7 +14,7 @@ stages:
   permitted:
     desc: 'P: the permitted set''s limits fitted to the expert''s own driving on D_BC (hgd.experts.permitted)'
     cmd: python -m pipeline.permitted
-    deps: [pipeline/permitted.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/seed/datasets]
+    deps: [pipeline/permitted.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/seed/datasets]
     params: [protocol.seeds, env, expert.gate]
     outs:
     - outputs/seed/permitted
@@ -22,7 +22,7 @@ stages:
   train-0:
     desc: N_1 <- ensemble fit on D_BC (shared by every method)
     cmd: python -m pipeline.train epoch=0
-    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/seed/datasets]
+    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/seed/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/seed/novices
@@ -30,7 +30,7 @@ stages:
   threshold:
     desc: tau <- mean of the final 25 % of HG-DAgger's intervention log
     cmd: python -m pipeline.threshold
-    deps: [pipeline/threshold.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/hgdagger/epoch_1/rollouts,
+    deps: [pipeline/threshold.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/hgdagger/epoch_1/rollouts,
       outputs/hgdagger/epoch_2/rollouts, outputs/hgdagger/epoch_3/rollouts, outputs/hgdagger/epoch_4/rollouts, outputs/hgdagger/epoch_5/rollouts]
     params: [protocol.seeds, protocol.epochs]
     outs:
@@ -39,7 +39,7 @@ stages:
   risk:
     desc: 'tau''s meaning: safety inside/outside P-hat, risk maps, classification against threshold'
     cmd: python -m pipeline.risk
-    deps: [pipeline/risk.py, pipeline/__init__.py, pipeline/base, pipeline/riskmaps.py, pipeline/stages.py, hgd, outputs/hgdagger/epoch_5/novices,
+    deps: [pipeline/risk.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/hgdagger/epoch_5/novices,
       outputs/threshold, outputs/seed/permitted]
     params: [protocol.seeds, env, expert.gate, protocol.epochs, eval]
     outs:
@@ -48,7 +48,7 @@ stages:
   compare:
     desc: Bhattacharyya distance of each method's steering to the expert's, on matched drives
     cmd: python -m pipeline.compare
-    deps: [pipeline/compare.py, pipeline/__init__.py, pipeline/base, pipeline/json_readers.py, pipeline/results.py, pipeline/stages.py,
+    deps: [pipeline/compare.py, pipeline/__init__.py, pipeline/base, pipeline/reporting, pipeline/runner.py, pipeline/stages.py,
       hgd, conf/expert/human.yaml, conf/expert/ideal.yaml, outputs/eval/bc, outputs/eval/dagger, outputs/eval/hgdagger, outputs/eval/ensembledagger,
       outputs/eval/thriftydagger]
     params: [protocol.seeds, env, expert, eval]
@@ -58,12 +58,11 @@ stages:
   report:
     desc: report.md, results.json and figures over seeds, beside the paper's numbers, with a verdict per claim
     cmd: python -m pipeline.report
-    deps: [pipeline/report.py, pipeline/__init__.py, pipeline/base, pipeline/json_readers.py, pipeline/markdown.py, pipeline/provenance.py,
-      pipeline/report_beyond.py, pipeline/report_render.py, pipeline/report_study.py, pipeline/report_summary.py, pipeline/results.py,
-      pipeline/riskmaps.py, pipeline/stages.py, hgd, params.yaml, outputs/eval/bc, outputs/eval/dagger, outputs/eval/hgdagger,
-      outputs/eval/ensembledagger, outputs/eval/thriftydagger, outputs/threshold, outputs/risk, outputs/compare, outputs/fallback/bc,
-      outputs/fallback/dagger, outputs/fallback/hgdagger, outputs/fallback/ensembledagger, outputs/fallback/thriftydagger,
-      outputs/seed/permitted, outputs/study/study.json]
+    deps: [pipeline/report.py, pipeline/__init__.py, pipeline/base, pipeline/reporting, pipeline/runner.py, pipeline/stages.py,
+      pipeline/tracking, hgd, params.yaml, outputs/eval/bc, outputs/eval/dagger, outputs/eval/hgdagger, outputs/eval/ensembledagger,
+      outputs/eval/thriftydagger, outputs/threshold, outputs/risk, outputs/compare, outputs/fallback/bc, outputs/fallback/dagger,
+      outputs/fallback/hgdagger, outputs/fallback/ensembledagger, outputs/fallback/thriftydagger, outputs/seed/permitted,
+      outputs/study/study.json]
     outs:
     - outputs/report: {cache: false}
     metrics:
@@ -71,8 +70,8 @@ stages:
   track:
     desc: 'MLflow: one parent run for this reproduction, a run per method and seed with its curves'
     cmd: python -m pipeline.track
-    deps: [pipeline/track.py, pipeline/__init__.py, pipeline/base, pipeline/json_readers.py, pipeline/stages.py, pipeline/tracking.py,
-      hgd, params.yaml, outputs/report, outputs/metrics]
+    deps: [pipeline/track.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, pipeline/tracking, hgd, params.yaml,
+      outputs/report, outputs/metrics]
     outs:
     - outputs/tracking/run.json: {cache: false}
 plots:

@@ -36,7 +36,7 @@ from pathlib import Path
 from hgd.novice.selection import TOLERANCE, choose_setting, loss_ratios
 from hgd.protocol import train_novice, training_seed
 from pipeline.base import config as C
-from pipeline.base.common import StageContext, run_stages, seed_config
+from pipeline.runner import StageContext, run_stages, seed_config
 from pipeline.base.layout import Layout
 from pipeline.stages import TABLE, job_stages
 

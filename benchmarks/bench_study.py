@@ -43,7 +43,7 @@ def study(folder: Path, spec: str, engine: str, extra: list[str]) -> float:
 
 def dispatch(engine: str, items: int) -> dict:
     """The engine alone: start, a first (cold) map of `json.dumps` over `items`, the per-item cost of a warm map."""
-    from pipeline.engines import EngineConfig, started
+    from pipeline.studies.engines import EngineConfig, started
 
     start = time.perf_counter()
     with started(EngineConfig(engine), Path(tempfile.mkdtemp())) as run_all:

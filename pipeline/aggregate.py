@@ -5,7 +5,7 @@ from __future__ import annotations
 from hgd.errors import ConfigError
 from hgd.protocol import aggregate
 from pipeline.base.atomic import write_bytes
-from pipeline.base.common import StageContext, run_stage
+from pipeline.runner import StageContext, run_stage
 
 
 def run(ctx: StageContext, method: str, epoch: int) -> dict:

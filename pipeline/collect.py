@@ -31,7 +31,7 @@ from hgd.protocol import MethodSetup
 from pipeline.base import config as C
 from pipeline import person, train
 from pipeline.base.atomic import write_bytes
-from pipeline.base.common import StageContext, relative, run_guarded
+from pipeline.runner import StageContext, relative, run_guarded
 from pipeline.base.config import ROOT
 from pipeline.base.layout import Layout
 from pipeline.stages import epoch_stages

@@ -42,10 +42,10 @@ from hgd.evaluation.metrics import bhattacharyya_distance
 from hgd.protocol import make_expert
 from pipeline.base import config as C
 from pipeline.base.atomic import write_bytes, write_json
-from pipeline.base.common import StageContext, run_stage
+from pipeline.runner import StageContext, run_stage
 from pipeline.base.readers import MissingArtifact
-from pipeline.json_readers import REFERENCES, read_final
-from pipeline.results import compared_methods
+from pipeline.base.json_readers import REFERENCES, read_final
+from pipeline.reporting.results import compared_methods
 from pipeline.stages import made_by
 
 

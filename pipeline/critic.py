@@ -14,7 +14,7 @@ from hgd.errors import ConfigError
 from hgd.protocol.critic import critic_epoch
 from pipeline.base import config as C
 from pipeline.base.atomic import write_bytes
-from pipeline.base.common import StageContext, run_stage
+from pipeline.runner import StageContext, run_stage
 
 
 def run(ctx: StageContext, method: str, epoch: int) -> dict:

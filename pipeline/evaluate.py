@@ -40,8 +40,8 @@ from hgd.evaluation.driving import (
 )
 from pipeline.base import config as C
 from pipeline.base.atomic import write_bytes, write_json
-from pipeline.base.common import StageContext, run_stage
-from pipeline.json_readers import BY_CAUSE, CRITIC_DRIVES
+from pipeline.runner import StageContext, run_stage
+from pipeline.base.json_readers import BY_CAUSE, CRITIC_DRIVES
 
 SERIES = ("collision_rate", "departure_rate", "stall_rate", "progress")  # logged per point, step = labels
 

@@ -24,7 +24,7 @@ from hgd.evaluation.driving import final_episodes
 from hgd.evaluation.fallback import FALLBACKS, fallback_curves
 from pipeline.base import config as C
 from pipeline.base.atomic import write_json
-from pipeline.base.common import StageContext, run_stage
+from pipeline.runner import StageContext, run_stage
 
 
 def run(ctx: StageContext, method: str) -> dict:

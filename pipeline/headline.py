@@ -7,10 +7,10 @@ import sys
 from hgd.algorithms.methods import display_name
 from hgd.errors import HgdError
 from hgd.evaluation.stats import verdict_word
-from pipeline.base.common import fail
+from pipeline.runner import fail
 from pipeline.base.config import ROOT
-from pipeline.json_readers import read_results
-from pipeline.markdown import interval
+from pipeline.base.json_readers import read_results
+from pipeline.reporting.markdown import interval
 
 COLUMNS = (("collision_rate", "collisions /m"), ("departure_rate", "departures /m"), ("stall_rate", "stalls /m"),
            ("progress", "progress"), ("bhattacharyya", "Bhattacharyya"))

@@ -13,7 +13,7 @@ from __future__ import annotations
 from hgd.protocol import fit_gate
 from pipeline.base import config as C
 from pipeline.base.atomic import write_json
-from pipeline.base.common import StageContext, run_stage
+from pipeline.runner import StageContext, run_stage
 
 
 def run(ctx: StageContext) -> dict:

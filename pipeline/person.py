@@ -19,7 +19,7 @@ from hgd.person.config import SessionConfig
 from hgd.protocol import ExpertSetup, MethodSetup
 from pipeline.base import config as C
 from pipeline.base.atomic import write_bytes
-from pipeline.base.common import StageContext, label_progress, relative
+from pipeline.runner import StageContext, label_progress, relative
 from pipeline.base.config import ROOT
 from pipeline.base.layout import Layout
 from pipeline.base.readers import read_tau

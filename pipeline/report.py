@@ -25,13 +25,13 @@ from hgd.evaluation.plots import (
 )
 from pipeline.base import config as C
 from pipeline.base.atomic import write_bytes, write_json, write_text
-from pipeline.base.common import StageContext, run_stage
+from pipeline.runner import StageContext, run_stage
 from pipeline.base.config import ROOT
-from pipeline.provenance import config_sha256, git_commit
+from pipeline.tracking.provenance import config_sha256, git_commit
 from pipeline.base.readers import read_json, read_records
-from pipeline.report_render import REFERENCE, TRAJECTORY_LAYOUTS, render
-from pipeline.results import gather
-from pipeline.riskmaps import read_risk_map
+from pipeline.reporting.render import REFERENCE, TRAJECTORY_LAYOUTS, render
+from pipeline.reporting.results import gather
+from pipeline.base.riskmaps import read_risk_map
 from pipeline.stages import made_by
 
 HEADLINE = ("collision_rate", "departure_rate", "stall_rate", "progress", "bhattacharyya")

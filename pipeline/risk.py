@@ -29,8 +29,8 @@ from hgd.evaluation.riskmap import (
 from hgd.evaluation.safety import safety_evaluation, sample_initialisations
 from pipeline.base import config as C
 from pipeline.base.atomic import write_bytes, write_json
-from pipeline.base.common import StageContext, run_stage
-from pipeline.riskmaps import risk_map_to_bytes
+from pipeline.runner import StageContext, run_stage
+from pipeline.base.riskmaps import risk_map_to_bytes
 
 
 def run(ctx: StageContext) -> dict:

@@ -22,7 +22,7 @@ from hgd.protocol import (
 )
 from pipeline.base import config as C
 from pipeline.base.atomic import write_bytes
-from pipeline.base.common import StageContext, label_progress, run_stage, warn_short
+from pipeline.runner import StageContext, label_progress, run_stage, warn_short
 from pipeline.person import person_collection
 from pipeline.base.readers import read_novice
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from hgd.protocol import collect_seed_data
 from pipeline.base import config as C
 from pipeline.base.atomic import write_bytes
-from pipeline.base.common import StageContext, label_progress, run_stage, warn_short
+from pipeline.runner import StageContext, label_progress, run_stage, warn_short
 
 
 def run(ctx: StageContext) -> dict:

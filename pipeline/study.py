@@ -32,13 +32,13 @@ from omegaconf import DictConfig
 from hgd.errors import ConfigError, HgdError
 from pipeline.base import config as C
 from pipeline.base.atomic import write_bytes, write_json, write_text
-from pipeline.base.common import fail
-from pipeline.engines import EngineConfig, engine_config, started
-from pipeline.provenance import git_commit
-from pipeline.study_spec import SPEC, compose_condition, conditions, designs, read_spec, spec_name
-from pipeline.study_summary import effects, figure, render, summary_entry
-from pipeline.study_tracking import close_study_run, connect, open_study_run
-from pipeline.study_units import Unit, finished, finished_results, fingerprint, record, run_unit
+from pipeline.runner import fail
+from pipeline.studies.engines import EngineConfig, engine_config, started
+from pipeline.tracking.provenance import git_commit
+from pipeline.studies.spec import SPEC, compose_condition, conditions, designs, read_spec, spec_name
+from pipeline.studies.summary import effects, figure, render, summary_entry
+from pipeline.studies.tracking import close_study_run, connect, open_study_run
+from pipeline.studies.units import Unit, finished, finished_results, fingerprint, record, run_unit
 from pipeline.track import ending
 
 OUT = C.ROOT / "outputs" / "study"

@@ -34,13 +34,13 @@ from hgd.errors import HgdError
 from hgd.evaluation.plots import learning_curves_figure
 from pipeline.base.atomic import write_bytes, write_json, write_text
 from pipeline.base.config import check_overrides, flatten, store_schemas, validate
-from pipeline.engines import local_ray_only
-from pipeline.job import run_job
+from pipeline.studies.engines import local_ray_only
+from pipeline.sweeps.job import run_job
 from pipeline.base.layout import Layout
-from pipeline.provenance import config_sha256, git_commit
-from pipeline.sweep_guard import Launch, begin, check_jobs, guarded, job_label, record_start, stopping
+from pipeline.tracking.provenance import config_sha256, git_commit
+from pipeline.sweeps.guard import Launch, begin, check_jobs, guarded, job_label, record_start, stopping
 from pipeline.track import ending, track
-from pipeline.tracking import Tracker
+from pipeline.tracking.tracker import Tracker
 
 PARENT_ENV = "HGD_MLFLOW_PARENT_RUN"
 HEADLINE = ("collision_rate", "departure_rate", "stall_rate", "progress", "bhattacharyya")

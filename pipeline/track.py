@@ -30,9 +30,9 @@ from hgd.evaluation.stats import verdict_word
 from pipeline.base.atomic import write_json
 from pipeline.base.config import ROOT, flatten, load_params
 from pipeline.base.layout import Layout
-from pipeline.json_readers import read_results, read_stage_metrics
+from pipeline.base.json_readers import read_results, read_stage_metrics
 from pipeline.stages import made_by
-from pipeline.tracking import Tracker
+from pipeline.tracking.tracker import Tracker
 
 NUMBER = (int, float)
 

@@ -13,7 +13,7 @@ from hgd.errors import ConfigError
 from hgd.protocol import train_novice, training_seed
 from pipeline.base import config as C
 from pipeline.base.atomic import write_bytes, write_json
-from pipeline.base.common import StageContext, run_stage
+from pipeline.runner import StageContext, run_stage
 
 
 def run(ctx: StageContext, epoch: int, method: str | None = None) -> dict:

@@ -140,7 +140,7 @@ def person_rows(records: Records) -> np.ndarray:
 def stage_context(overrides: list[str], root):
     """A pipeline stage's context for the first training seed of the composed config, under root."""
     from pipeline.base import config as C
-    from pipeline.base.common import StageContext, seed_config
+    from pipeline.runner import StageContext, seed_config
     from pipeline.base.layout import Layout
 
     cfg = C.compose(overrides)

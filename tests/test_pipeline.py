@@ -20,15 +20,15 @@ from hgd.errors import ConfigError, DataError
 from hgd.experts.human import HumanConfig
 from pipeline.base import config as C
 from pipeline.base.atomic import write_bytes
-from pipeline.base.common import StageContext, check_dag, seed_config
-from pipeline.job import run_job
+from pipeline.runner import StageContext, check_dag, seed_config
+from pipeline.sweeps.job import run_job
 from pipeline.base.layout import Layout
 from pipeline.params import dvc_text, params_document, write_params
 from pipeline.base.readers import MissingArtifact
 from pipeline.dag import dag_stages, dvc_files
 from pipeline.stages import job_stages, readme_table
 from pipeline.track import track
-from pipeline.tracking import Tracker
+from pipeline.tracking.tracker import Tracker
 
 ROOT = Path(__file__).resolve().parent.parent
 SMOKE = ["protocol=smoke", "eval=smoke", "tracking.enabled=false"]
@@ -290,14 +290,14 @@ def test_each_method_has_its_own_dvc_file_and_a_stage_added_to_the_table_lands_i
     # stages added to the table (named by existing modules: a stage's name is its module's)
     extra = S.Stage("headline", "a per-method stage added to the table", over=S.Over.METHOD,
                     reads=lambda lay, it: [lay.evaluation_dir(it.method)], writes=lambda lay, it: [lay.root / "audit" / it.method])
-    once = S.Stage("provenance", "a shared stage added to the table", reads=lambda lay, it: [lay.report_dir],
+    once = S.Stage("verify", "a shared stage added to the table", reads=lambda lay, it: [lay.report_dir],
                    writes=lambda lay, it: [lay.root / "summary"])
     monkeypatch.setattr(S, "TABLE", (*S.TABLE, extra, once))
     files = dvc_files(methods, 2)
     for m in methods:
         assert files[Path(f"pipeline/dags/{m}/dvc.yaml")]["stages"][f"headline-{m}"]["outs"][0] == f"outputs/audit/{m}"
     root = files[Path("dvc.yaml")]["stages"]
-    assert "provenance" in root and not any(s.startswith("headline") for s in root)
+    assert "verify" in root and not any(s.startswith("headline") for s in root)
     assert S.made_by("evaluation", "dagger").endswith("under DVC: dvc repro pipeline/dags/dagger/dvc.yaml:evaluate-dagger)")
 
 
@@ -326,12 +326,13 @@ def _dvc_files(root: Path) -> list[Path]:
 def test_a_stage_depends_on_its_module_the_modules_it_imports_pipeline_base_as_one_folder_and_hgd():
     from pipeline.dag import code_deps
 
-    # rollout imports pipeline.person and, through pipeline/base/common.py, the stage table; the package's
-    # __init__ runs before any stage where it holds code
+    # rollout imports pipeline.person and the stage runner, and through pipeline/runner.py the stage table; the
+    # package's __init__ runs before any stage where it holds code
     init = ["pipeline/__init__.py"] if (ROOT / "pipeline" / "__init__.py").stat().st_size else []
     assert code_deps("pipeline.rollout") == ["pipeline/rollout.py", *init, "pipeline/base", "pipeline/person.py",
-                                             "pipeline/stages.py", "hgd"]
-    assert code_deps("pipeline.aggregate") == ["pipeline/aggregate.py", *init, "pipeline/base", "pipeline/stages.py", "hgd"]
+                                             "pipeline/runner.py", "pipeline/stages.py", "hgd"]
+    assert code_deps("pipeline.aggregate") == ["pipeline/aggregate.py", *init, "pipeline/base", "pipeline/runner.py",
+                                               "pipeline/stages.py", "hgd"]
 
 
 def test_load_params_reads_overrides_and_refuses_typos(tmp_path):
@@ -865,7 +866,7 @@ def test_a_method_added_to_the_registry_runs_through_a_smoke_job(tmp_path):
     assert run.returncode == 0, run.stderr
     stages = yaml.safe_load((repo / "pipeline" / "dags" / "faircoin" / "dvc.yaml").read_text())["stages"]
     assert {"rollout-faircoin-1", "aggregate-faircoin-1", "train-faircoin-1", "evaluate-faircoin", "fallback-faircoin"} <= set(stages)
-    job = ("from pipeline.base import config as C; from pipeline.job import run_job; from pathlib import Path; "
+    job = ("from pipeline.base import config as C; from pipeline.sweeps.job import run_job; from pathlib import Path; "
            "cfg = C.compose(['protocol=smoke', 'eval=smoke', 'tracking.enabled=false', 'protocol.epochs=1', "
            "'method=faircoin']); run_job(cfg, Path('job'), show_progress=False)")
     run = subprocess.run([sys.executable, "-c", job], cwd=repo, env=ENV, capture_output=True, text=True)
@@ -881,7 +882,7 @@ def test_the_reports_first_screen_says_who_wins_on_what(smoke_job):
     and the learning curves; each claim's long wording comes once, below; the decision rule once. A
     job of one method has no verdicts: its first screen says why, once."""
     from hgd.evaluation.config import paper_results
-    from pipeline.report_summary import first_screen
+    from pipeline.reporting.summary import first_screen
 
     diff = {"diff": {"mean": -0.002, "ci": [-0.003, -0.001], "n": 5}}
     claims = {k: {"statement": f"claim {k}", "sentence": f"measured {k}", "verdict": v, "holds": v == "holds",
@@ -907,7 +908,7 @@ def test_the_reports_first_screen_says_who_wins_on_what(smoke_job):
 
 
 def test_the_best_method_sentence_names_the_lowest_mean_and_the_runner_up():
-    from pipeline.report_summary import best_sentence
+    from pipeline.reporting.summary import best_sentence
 
     results = {"seeds": [1, 2], "methods": {
         "bc": {"final": {"collision_rate": {"mean": 0.004, "starts": 100}, "departure_rate": {"mean": 0.0}}},

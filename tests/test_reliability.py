@@ -45,7 +45,7 @@ from hgd.world.sim import WeaveSim
 from pipeline.base import atomic
 from pipeline.base import config as C
 from pipeline.base.atomic import write_bytes, write_json
-from pipeline.base.common import StageContext, run_seeds
+from pipeline.runner import StageContext, run_seeds
 from pipeline.base.layout import Layout as Artifacts
 from pipeline.base.readers import MissingArtifact, read_json, read_tau
 
@@ -514,14 +514,14 @@ def test_load_params_refuses_a_folder_for_a_file(tmp_path):
 
 
 def test_a_stage_ends_with_exit_2_on_a_malformed_params_file(tmp_path, monkeypatch, capsys):
-    from pipeline.base import common
+    from pipeline import runner
 
     path = tmp_path / "params.yaml"
     path.write_text("methods: [\n")
-    monkeypatch.setattr(common, "load_params", lambda overrides=(): C.load_params(path, overrides))
+    monkeypatch.setattr(runner, "load_params", lambda overrides=(): C.load_params(path, overrides))
     ran = []
     with pytest.raises(SystemExit) as exit_:
-        common.run_stage("seed", lambda ctx: ran.append(ctx), argv=[])
+        runner.run_stage("seed", lambda ctx: ran.append(ctx), argv=[])
     assert exit_.value.code == 2 and not ran
     err = capsys.readouterr().err
     assert err.startswith("error: ") and str(path) in err and "not readable YAML" in err
@@ -673,7 +673,7 @@ def test_an_interrupted_write_keeps_the_earlier_artifact_and_is_not_wrapped(earl
 
 
 def test_a_stage_that_cannot_write_ends_with_exit_2(tmp_path, monkeypatch, capsys):
-    from pipeline.base.common import run_guarded
+    from pipeline.runner import run_guarded
 
     (tmp_path / "metrics").write_text("in the way")
     monkeypatch.setenv("HGD_JOBS", "1")
@@ -707,7 +707,7 @@ def test_the_groups_are_the_folders_of_conf():
 
 
 def test_a_stage_given_a_group_choice_ends_with_exit_2(capsys):
-    from pipeline.base.common import run_stage
+    from pipeline.runner import run_stage
 
     ran = []
     with pytest.raises(SystemExit) as exit_:
@@ -728,7 +728,7 @@ def test_a_stage_given_a_group_choice_ends_with_exit_2(capsys):
 def test_a_stage_argument_that_cannot_apply_is_refused_before_any_work(capsys, argv, named):
     """Each of these was once ignored or misapplied (a repeated key took its last value; seed= was
     ignored; method.name= lost to method=; protocol.seeds= wrote one seed into the DVC outputs)."""
-    from pipeline.base.common import run_stage
+    from pipeline.runner import run_stage
 
     ran = []
     with pytest.raises(SystemExit) as exit_:
@@ -803,7 +803,7 @@ def test_compose_keeps_hydras_list_of_options():
 
 
 def test_a_collection_cut_short_by_its_step_budget_says_so(capsys):
-    from pipeline.base.common import warn_short
+    from pipeline.runner import warn_short
 
     warn_short("seed", 3, 50, 300, "protocol.max_seed_steps", 50)
     assert capsys.readouterr().err == ("warning: seed (seed 3): 50 of the 300 labels asked: protocol.max_seed_steps=50 "

@@ -22,12 +22,12 @@ from omegaconf import OmegaConf
 from conftest import store_runs, synthetic_records
 from hgd.errors import ConfigError, DataError
 from pipeline.base import config as C
-from pipeline.base.common import StageContext, run_guarded
-from pipeline.json_readers import (read_compare, read_curve, read_fallback, read_final, read_results,
+from pipeline.runner import StageContext, run_guarded
+from pipeline.base.json_readers import (read_compare, read_curve, read_fallback, read_final, read_results,
                                    read_stage_metrics, read_training)
 from pipeline.base.layout import Layout
 from pipeline.base.readers import read_json
-from pipeline.tracking import Tracker
+from pipeline.tracking.tracker import Tracker
 from pipeline.base.yaml_bounds import yaml_loader
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -83,7 +83,7 @@ KILL_SCRIPT = """
 import os, sys, time
 from omegaconf import OmegaConf
 from pipeline.base.atomic import write_bytes
-from pipeline.base.common import run_guarded
+from pipeline.runner import run_guarded
 from pipeline.base.layout import Layout
 
 root = sys.argv[1]
@@ -161,7 +161,7 @@ def test_a_dataset_with_an_impossible_observation_is_refused_naming_the_file(tmp
 
 def test_a_failed_or_interrupted_track_ends_every_run(tmp_path, monkeypatch):
     from pipeline import track as T
-    from pipeline.tracking import Tracker
+    from pipeline.tracking.tracker import Tracker
 
     layout = Layout(tmp_path / "outputs")
     summary = {"mean": 0.1, "ci": None, "per_seed": [0.1], "n": 1}
@@ -275,7 +275,7 @@ def test_every_reader_refuses_a_truncated_list_wrong_typed_nested_or_non_finite_
 
 def _sweep_launch(tmp_path: Path, db: Path, hydra_overrides: list[str] | None = None):
     """A launching process's view of a sweep in tmp_path/sweep: its tracker and parent run in the store db."""
-    from pipeline.sweep_guard import Launch
+    from pipeline.sweeps.guard import Launch
 
     tracker = Tracker(f"sqlite:///{db}", "hgd-sweep")
     config = OmegaConf.create({"hydra": {"overrides": {"hydra": hydra_overrides or []}}})
@@ -284,7 +284,7 @@ def _sweep_launch(tmp_path: Path, db: Path, hydra_overrides: list[str] | None = 
 
 def _started(launch, num: int, overrides: list[str], worker: str, run: str | None, *, finished: bool = False,
              at: float = 0.0) -> None:
-    from pipeline.sweep_guard import STARTED
+    from pipeline.sweeps.guard import STARTED
 
     job_dir = launch.sweep_dir / str(num)
     job_dir.mkdir(parents=True)
@@ -299,7 +299,7 @@ def test_a_killed_workers_job_is_named_from_lokys_record_and_no_run_it_left_stay
 
     from joblib.externals.loky.process_executor import TerminatedWorkerError
 
-    from pipeline.sweep_guard import describe
+    from pipeline.sweeps.guard import describe
 
     launch = _sweep_launch(tmp_path, mlflow_db)
     tracker = launch.tracker
@@ -322,7 +322,7 @@ def test_a_killed_workers_job_is_named_from_lokys_record_and_no_run_it_left_stay
 def test_outside_libraries_errors_in_a_sweep_become_one_line_naming_the_setting(tmp_path):
     from joblib import Parallel, delayed
 
-    from pipeline.sweep_guard import Launch, describe
+    from pipeline.sweeps.guard import Launch, describe
 
     launch = Launch(OmegaConf.create({"hydra": {"overrides": {"hydra": ["hydra.launcher.n_jobs=0", "hydra.verbose=1"]}}}),
                     Path("/proc/forbidden"))

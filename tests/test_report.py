@@ -7,10 +7,10 @@ import json
 from omegaconf import OmegaConf
 
 from hgd.evaluation.config import paper_results
-from pipeline.report_render import _driving, _training
-from pipeline.report_study import provenance, study_section
-from pipeline.report_beyond import robot_section
-from pipeline.report_summary import best_sentence, first_screen, measured_line
+from pipeline.reporting.render import _driving, _training
+from pipeline.reporting.study import provenance, study_section
+from pipeline.reporting.beyond import robot_section
+from pipeline.reporting.summary import best_sentence, first_screen, measured_line
 
 CFG = OmegaConf.create({"eval": {"drive_s": 30.0, "final_samples": 5000, "final_layouts": 5}})
 

@@ -470,7 +470,7 @@ def _s(*per_seed):
 
 
 def test_report_sets_each_robot_method_against_hg_dagger_with_paired_verdicts():
-    from pipeline.report_beyond import fallback_section, robot_section
+    from pipeline.reporting.beyond import fallback_section, robot_section
 
     final = lambda c, p: {"collision_rate": _s(*c), "departure_rate": _s(0, 0, 0), "stall_rate": _s(0, 0, 0),  # noqa: E731
                           "progress": _s(*p)}

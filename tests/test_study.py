@@ -9,8 +9,9 @@ import pytest
 import yaml
 
 from hgd.errors import ConfigError
-from pipeline import study, study_units
-from pipeline.report_study import BEST_OTHER
+from pipeline import study
+from pipeline.studies import units as study_units
+from pipeline.reporting.study import BEST_OTHER
 
 
 def spec(tmp_path, **changes):
@@ -200,7 +201,7 @@ def test_summarise_refuses_an_unfinished_condition_naming_it(tmp_path, capsys):
 
 
 def test_the_report_section_renders_the_study_and_says_how_to_produce_it_when_missing(tmp_path):
-    from pipeline.report_study import study_section
+    from pipeline.reporting.study import study_section
 
     missing = "\n".join(study_section(tmp_path / "study.json"))
     assert "is missing" in missing and "python -m pipeline.study" in missing
@@ -228,8 +229,8 @@ def test_the_report_section_renders_the_study_and_says_how_to_produce_it_when_mi
 
 
 def test_the_committed_and_the_full_design_are_what_the_report_says_and_every_condition_composes():
-    from pipeline.report_study import designs_text
-    from pipeline.study_spec import FULL, SPEC, compose_condition, designs, read_spec
+    from pipeline.reporting.study import designs_text
+    from pipeline.studies.spec import FULL, SPEC, compose_condition, designs, read_spec
 
     spec = read_spec(SPEC)
     d = designs(spec, SPEC)
@@ -258,7 +259,7 @@ def test_the_committed_and_the_full_design_are_what_the_report_says_and_every_co
     ("seeds: [1", r"not valid YAML"),
 ])
 def test_a_malformed_study_spec_is_refused_naming_the_file_and_key(tmp_path, text, named):
-    from pipeline.study_spec import read_spec
+    from pipeline.studies.spec import read_spec
 
     path = tmp_path / "spec.yaml"
     path.write_text(text)

@@ -21,9 +21,9 @@ import yaml
 from omegaconf import OmegaConf
 
 from pipeline import study
-from pipeline.engines import EngineConfig, started
-from pipeline.study_tracking import StudyRun, log_unit, open_study_run
-from pipeline.tracking import Tracker
+from pipeline.studies.engines import EngineConfig, started
+from pipeline.studies.tracking import StudyRun, log_unit, open_study_run
+from pipeline.tracking.tracker import Tracker
 
 ROOT = Path(__file__).resolve().parent.parent
 SMOKE = ROOT / "conf" / "study" / "smoke.yaml"
@@ -97,7 +97,7 @@ def test_an_engine_returns_every_result_in_the_items_order(tmp_path, cfg):
 LISTENERS = """
 import ipaddress, os, sys
 import psutil
-from pipeline.engines import EngineConfig, started
+from pipeline.studies.engines import EngineConfig, started
 def negate(x):
     return -x
 with started(EngineConfig("ray", jobs=1), __import__("pathlib").Path(sys.argv[1])) as run_all:

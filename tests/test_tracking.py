@@ -17,9 +17,9 @@ from hgd.errors import DataError
 from pipeline.base import config as C
 from pipeline import sweep
 from pipeline.base.layout import Layout
-from pipeline.provenance import config_sha256, git_commit
+from pipeline.tracking.provenance import config_sha256, git_commit
 from pipeline.track import track
-from pipeline.tracking import Tracker
+from pipeline.tracking.tracker import Tracker
 
 
 def _summary(*per_seed: float) -> dict:

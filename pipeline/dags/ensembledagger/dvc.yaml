@@ -8,8 +8,8 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=ensembledagger epoch=1
     wdir: ../../..
-    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/seed/novices, outputs/seed/datasets]
+    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/runner.py, pipeline/stages.py,
+      hgd, outputs/seed/permitted, outputs/seed/novices, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -20,7 +20,8 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=ensembledagger epoch=1
     wdir: ../../..
-    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/seed/datasets, outputs/ensembledagger/epoch_1/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/seed/datasets,
+      outputs/ensembledagger/epoch_1/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/ensembledagger/epoch_1/datasets
@@ -29,7 +30,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=ensembledagger epoch=1
     wdir: ../../..
-    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_1/datasets]
+    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_1/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/ensembledagger/epoch_1/novices
@@ -38,8 +39,9 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=ensembledagger epoch=2
     wdir: ../../..
-    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/ensembledagger/epoch_1/novices, outputs/ensembledagger/epoch_1/datasets, outputs/seed/novices, outputs/seed/datasets]
+    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/runner.py, pipeline/stages.py,
+      hgd, outputs/seed/permitted, outputs/ensembledagger/epoch_1/novices, outputs/ensembledagger/epoch_1/datasets, outputs/seed/novices,
+      outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -50,7 +52,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=ensembledagger epoch=2
     wdir: ../../..
-    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_1/datasets,
+    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_1/datasets,
       outputs/ensembledagger/epoch_2/rollouts]
     params: [protocol.seeds]
     outs:
@@ -60,7 +62,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=ensembledagger epoch=2
     wdir: ../../..
-    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_2/datasets]
+    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_2/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/ensembledagger/epoch_2/novices
@@ -69,8 +71,9 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=ensembledagger epoch=3
     wdir: ../../..
-    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/ensembledagger/epoch_2/novices, outputs/ensembledagger/epoch_2/datasets, outputs/seed/novices, outputs/seed/datasets]
+    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/runner.py, pipeline/stages.py,
+      hgd, outputs/seed/permitted, outputs/ensembledagger/epoch_2/novices, outputs/ensembledagger/epoch_2/datasets, outputs/seed/novices,
+      outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -81,7 +84,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=ensembledagger epoch=3
     wdir: ../../..
-    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_2/datasets,
+    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_2/datasets,
       outputs/ensembledagger/epoch_3/rollouts]
     params: [protocol.seeds]
     outs:
@@ -91,7 +94,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=ensembledagger epoch=3
     wdir: ../../..
-    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_3/datasets]
+    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_3/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/ensembledagger/epoch_3/novices
@@ -100,8 +103,9 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=ensembledagger epoch=4
     wdir: ../../..
-    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/ensembledagger/epoch_3/novices, outputs/ensembledagger/epoch_3/datasets, outputs/seed/novices, outputs/seed/datasets]
+    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/runner.py, pipeline/stages.py,
+      hgd, outputs/seed/permitted, outputs/ensembledagger/epoch_3/novices, outputs/ensembledagger/epoch_3/datasets, outputs/seed/novices,
+      outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -112,7 +116,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=ensembledagger epoch=4
     wdir: ../../..
-    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_3/datasets,
+    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_3/datasets,
       outputs/ensembledagger/epoch_4/rollouts]
     params: [protocol.seeds]
     outs:
@@ -122,7 +126,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=ensembledagger epoch=4
     wdir: ../../..
-    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_4/datasets]
+    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_4/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/ensembledagger/epoch_4/novices
@@ -131,8 +135,9 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=ensembledagger epoch=5
     wdir: ../../..
-    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/ensembledagger/epoch_4/novices, outputs/ensembledagger/epoch_4/datasets, outputs/seed/novices, outputs/seed/datasets]
+    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/runner.py, pipeline/stages.py,
+      hgd, outputs/seed/permitted, outputs/ensembledagger/epoch_4/novices, outputs/ensembledagger/epoch_4/datasets, outputs/seed/novices,
+      outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.ensembledagger]
@@ -143,7 +148,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=ensembledagger epoch=5
     wdir: ../../..
-    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_4/datasets,
+    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_4/datasets,
       outputs/ensembledagger/epoch_5/rollouts]
     params: [protocol.seeds]
     outs:
@@ -153,7 +158,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=ensembledagger epoch=5
     wdir: ../../..
-    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_5/datasets]
+    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/ensembledagger/epoch_5/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/ensembledagger/epoch_5/novices
@@ -162,7 +167,7 @@ stages:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
     cmd: python -m pipeline.evaluate method=ensembledagger
     wdir: ../../..
-    deps: [pipeline/evaluate.py, pipeline/__init__.py, pipeline/base, pipeline/json_readers.py, pipeline/stages.py, hgd, outputs/seed/novices,
+    deps: [pipeline/evaluate.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/seed/novices,
       outputs/seed/datasets, outputs/ensembledagger/epoch_1/novices, outputs/ensembledagger/epoch_1/datasets, outputs/ensembledagger/epoch_2/novices,
       outputs/ensembledagger/epoch_2/datasets, outputs/ensembledagger/epoch_3/novices, outputs/ensembledagger/epoch_3/datasets,
       outputs/ensembledagger/epoch_4/novices, outputs/ensembledagger/epoch_4/datasets, outputs/ensembledagger/epoch_5/novices,
@@ -176,8 +181,8 @@ stages:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
     cmd: python -m pipeline.fallback method=ensembledagger
     wdir: ../../..
-    deps: [pipeline/fallback.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
-      outputs/threshold, outputs/ensembledagger/epoch_5/novices]
+    deps: [pipeline/fallback.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, conf/expert/human.yaml,
+      conf/expert/ideal.yaml, outputs/threshold, outputs/ensembledagger/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
     outs:
     - outputs/fallback/ensembledagger

@@ -9,7 +9,8 @@ stages:
       and every novice-only episode so far'
     cmd: python -m pipeline.critic method=thriftydagger epoch=1
     wdir: ../../..
-    deps: [pipeline/critic.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets]
+    deps: [pipeline/critic.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/seed/novices,
+      outputs/seed/datasets]
     params: [protocol.seeds, env, protocol.starts, eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max,
       eval.safety_obstacle_distance, eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
     outs:
@@ -19,8 +20,8 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=1
     wdir: ../../..
-    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_1/critic]
+    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/runner.py, pipeline/stages.py,
+      hgd, outputs/seed/permitted, outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_1/critic]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
       eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -31,7 +32,8 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=1
     wdir: ../../..
-    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/seed/datasets,
+      outputs/thriftydagger/epoch_1/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/thriftydagger/epoch_1/datasets
@@ -40,7 +42,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=1
     wdir: ../../..
-    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_1/datasets]
+    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_1/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/thriftydagger/epoch_1/novices
@@ -50,7 +52,7 @@ stages:
       and every novice-only episode so far'
     cmd: python -m pipeline.critic method=thriftydagger epoch=2
     wdir: ../../..
-    deps: [pipeline/critic.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_1/novices,
+    deps: [pipeline/critic.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_1/novices,
       outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_1/critic]
     params: [protocol.seeds, env, protocol.starts, eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max,
       eval.safety_obstacle_distance, eval.start_check_s, eval.stall_speed, eval.stall_time_s, methods.thriftydagger]
@@ -61,8 +63,8 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=2
     wdir: ../../..
-    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/thriftydagger/epoch_1/novices, outputs/thriftydagger/epoch_1/datasets, outputs/thriftydagger/epoch_1/rollouts,
+    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/runner.py, pipeline/stages.py,
+      hgd, outputs/seed/permitted, outputs/thriftydagger/epoch_1/novices, outputs/thriftydagger/epoch_1/datasets, outputs/thriftydagger/epoch_1/rollouts,
       outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_2/critic]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
@@ -74,7 +76,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=2
     wdir: ../../..
-    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_1/datasets,
+    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_1/datasets,
       outputs/thriftydagger/epoch_2/rollouts]
     params: [protocol.seeds]
     outs:
@@ -84,7 +86,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=2
     wdir: ../../..
-    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_2/datasets]
+    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_2/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/thriftydagger/epoch_2/novices
@@ -94,7 +96,7 @@ stages:
       and every novice-only episode so far'
     cmd: python -m pipeline.critic method=thriftydagger epoch=3
     wdir: ../../..
-    deps: [pipeline/critic.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_2/novices,
+    deps: [pipeline/critic.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_2/novices,
       outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_1/critic,
       outputs/thriftydagger/epoch_2/critic]
     params: [protocol.seeds, env, protocol.starts, eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max,
@@ -106,8 +108,8 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=3
     wdir: ../../..
-    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/thriftydagger/epoch_2/novices, outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_1/rollouts,
+    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/runner.py, pipeline/stages.py,
+      hgd, outputs/seed/permitted, outputs/thriftydagger/epoch_2/novices, outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_1/rollouts,
       outputs/thriftydagger/epoch_2/rollouts, outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_3/critic]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max, eval.safety_obstacle_distance,
@@ -119,7 +121,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=3
     wdir: ../../..
-    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_2/datasets,
+    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_2/datasets,
       outputs/thriftydagger/epoch_3/rollouts]
     params: [protocol.seeds]
     outs:
@@ -129,7 +131,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=3
     wdir: ../../..
-    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_3/datasets]
+    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_3/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/thriftydagger/epoch_3/novices
@@ -139,7 +141,7 @@ stages:
       and every novice-only episode so far'
     cmd: python -m pipeline.critic method=thriftydagger epoch=4
     wdir: ../../..
-    deps: [pipeline/critic.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_3/novices,
+    deps: [pipeline/critic.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_3/novices,
       outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts,
       outputs/thriftydagger/epoch_1/critic, outputs/thriftydagger/epoch_2/critic, outputs/thriftydagger/epoch_3/critic]
     params: [protocol.seeds, env, protocol.starts, eval.safety_y_range, eval.safety_heading_deg, eval.safety_speed_min, eval.safety_speed_max,
@@ -151,8 +153,8 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=4
     wdir: ../../..
-    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/thriftydagger/epoch_3/novices, outputs/thriftydagger/epoch_3/datasets, outputs/thriftydagger/epoch_1/rollouts,
+    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/runner.py, pipeline/stages.py,
+      hgd, outputs/seed/permitted, outputs/thriftydagger/epoch_3/novices, outputs/thriftydagger/epoch_3/datasets, outputs/thriftydagger/epoch_1/rollouts,
       outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts, outputs/seed/novices, outputs/seed/datasets,
       outputs/thriftydagger/epoch_4/critic]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
@@ -165,7 +167,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=4
     wdir: ../../..
-    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_3/datasets,
+    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_3/datasets,
       outputs/thriftydagger/epoch_4/rollouts]
     params: [protocol.seeds]
     outs:
@@ -175,7 +177,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=4
     wdir: ../../..
-    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_4/datasets]
+    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_4/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/thriftydagger/epoch_4/novices
@@ -185,7 +187,7 @@ stages:
       and every novice-only episode so far'
     cmd: python -m pipeline.critic method=thriftydagger epoch=5
     wdir: ../../..
-    deps: [pipeline/critic.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_4/novices,
+    deps: [pipeline/critic.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_4/novices,
       outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts,
       outputs/thriftydagger/epoch_4/rollouts, outputs/thriftydagger/epoch_1/critic, outputs/thriftydagger/epoch_2/critic,
       outputs/thriftydagger/epoch_3/critic, outputs/thriftydagger/epoch_4/critic]
@@ -198,8 +200,8 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=5
     wdir: ../../..
-    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/thriftydagger/epoch_4/novices, outputs/thriftydagger/epoch_4/datasets, outputs/thriftydagger/epoch_1/rollouts,
+    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/runner.py, pipeline/stages.py,
+      hgd, outputs/seed/permitted, outputs/thriftydagger/epoch_4/novices, outputs/thriftydagger/epoch_4/datasets, outputs/thriftydagger/epoch_1/rollouts,
       outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts, outputs/thriftydagger/epoch_4/rollouts,
       outputs/seed/novices, outputs/seed/datasets, outputs/thriftydagger/epoch_5/critic]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
@@ -212,7 +214,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=5
     wdir: ../../..
-    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_4/datasets,
+    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_4/datasets,
       outputs/thriftydagger/epoch_5/rollouts]
     params: [protocol.seeds]
     outs:
@@ -222,7 +224,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=5
     wdir: ../../..
-    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_5/datasets]
+    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_5/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/thriftydagger/epoch_5/novices
@@ -231,7 +233,7 @@ stages:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
     cmd: python -m pipeline.evaluate method=thriftydagger
     wdir: ../../..
-    deps: [pipeline/evaluate.py, pipeline/__init__.py, pipeline/base, pipeline/json_readers.py, pipeline/stages.py, hgd, outputs/seed/novices,
+    deps: [pipeline/evaluate.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/seed/novices,
       outputs/seed/datasets, outputs/thriftydagger/epoch_1/novices, outputs/thriftydagger/epoch_1/datasets, outputs/thriftydagger/epoch_2/novices,
       outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_3/novices, outputs/thriftydagger/epoch_3/datasets,
       outputs/thriftydagger/epoch_4/novices, outputs/thriftydagger/epoch_4/datasets, outputs/thriftydagger/epoch_5/novices,
@@ -247,8 +249,8 @@ stages:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
     cmd: python -m pipeline.fallback method=thriftydagger
     wdir: ../../..
-    deps: [pipeline/fallback.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
-      outputs/threshold, outputs/thriftydagger/epoch_5/novices]
+    deps: [pipeline/fallback.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, conf/expert/human.yaml,
+      conf/expert/ideal.yaml, outputs/threshold, outputs/thriftydagger/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
     outs:
     - outputs/fallback/thriftydagger

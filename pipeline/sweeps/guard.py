@@ -29,7 +29,7 @@ from omegaconf import DictConfig, open_dict
 from hgd.errors import ConfigError, HgdError
 from pipeline.base.atomic import write_json
 from pipeline.base.config import check_overrides, hydra_message, unparsable, validate
-from pipeline.tracking import Tracker
+from pipeline.tracking.tracker import Tracker
 
 STARTED = "job_started.json"
 BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"

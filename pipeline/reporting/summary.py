@@ -12,7 +12,7 @@ from typing import Any
 
 from hgd.algorithms.methods import display_name
 from hgd.evaluation.stats import verdict_word
-from pipeline.markdown import fmt, interval, table
+from pipeline.reporting.markdown import fmt, interval, table
 
 
 def _get(data: Any, *keys: str) -> Any:

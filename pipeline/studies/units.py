@@ -25,10 +25,10 @@ from omegaconf import DictConfig, OmegaConf
 from hgd.errors import ConfigError, HgdError
 from pipeline.base import config as C
 from pipeline.base.atomic import write_json
-from pipeline.base.common import run_stages
-from pipeline.job import job_stages
+from pipeline.runner import run_stages
+from pipeline.sweeps.job import job_stages
 from pipeline.base.layout import Layout
-from pipeline.study_tracking import StudyRun, log_unit
+from pipeline.studies.tracking import StudyRun, log_unit
 
 
 @dataclasses.dataclass(frozen=True)

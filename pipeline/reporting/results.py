@@ -74,7 +74,7 @@ from hgd.experts.gate import UNFITTED
 from hgd.experts.permitted import RULE as PERMITTED_RULE
 from pipeline.base import config as C
 from pipeline.base.layout import Layout
-from pipeline.json_readers import (
+from pipeline.base.json_readers import (
     BY_CAUSE,
     CRITIC_DRIVES,
     REFERENCES,

@@ -26,7 +26,7 @@ from omegaconf import DictConfig
 from pipeline.base.atomic import write_json
 from pipeline.base.layout import Layout
 from pipeline.track import seed_run
-from pipeline.tracking import Tracker
+from pipeline.tracking.tracker import Tracker
 
 RECORD = "mlflow_run.json"  # beside study.json: the parent run a rerun resumes
 

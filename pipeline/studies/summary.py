@@ -14,7 +14,7 @@ from hgd.evaluation.effects import (
     main_effects,
 )
 from hgd.evaluation.stats import CLAIM_VERDICTS, verdict_word
-from pipeline.report_study import BEST_OTHER, designs_text, effect_cell
+from pipeline.reporting.study import BEST_OTHER, designs_text, effect_cell
 
 PAPER = tuple(reversed(PAPER_METHODS))  # HG-DAgger first: it is compared with the best of the others
 

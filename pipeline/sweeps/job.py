@@ -10,7 +10,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from pipeline.base.common import Stage, run_stages
+from pipeline.runner import Stage, run_stages
 from pipeline.base.layout import Layout
 from pipeline.stages import job_stages as planned
 

@@ -10,7 +10,7 @@ from typing import Any
 
 from hgd.algorithms.methods import PAPER_METHODS, display_name, method
 from hgd.evaluation.stats import paired_verdict
-from pipeline.markdown import fmt, interval, table
+from pipeline.reporting.markdown import fmt, interval, table
 
 RATES = (("collision_rate", "collisions /m"), ("departure_rate", "departures /m"), ("stall_rate", "stalls /m"),
          ("progress", "progress"))

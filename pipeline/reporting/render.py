@@ -11,10 +11,10 @@ from hgd.algorithms.gates import CAUSES
 from hgd.algorithms.methods import display_name
 from hgd.evaluation.claims import DECISION_RULE, margins_text
 from hgd.evaluation.stats import verdict_word
-from pipeline.markdown import interval, intervals, table
-from pipeline.report_beyond import fallback_section, robot_section
-from pipeline.report_study import condition, study_section
-from pipeline.report_summary import first_screen
+from pipeline.reporting.markdown import interval, intervals, table
+from pipeline.reporting.beyond import fallback_section, robot_section
+from pipeline.reporting.study import condition, study_section
+from pipeline.reporting.summary import first_screen
 
 FINAL_COLUMNS = (("collisions", "# collisions"), ("collision_rate", "collisions /m"), ("departures", "# departures"),
                  ("departure_rate", "departures /m"), ("stalls", "# stalls"), ("metres", "metres"),
