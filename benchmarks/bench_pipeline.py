@@ -2,7 +2,7 @@
 
 Runs `dvc repro --force` in a fresh copy of the repository (git's tracked files, no outputs)
 with the given params overrides (default: the smoke protocol) and reads each stage's own
-wall time from outputs/timings/*.json (written by pipeline.base.common around the stage's work,
+wall time from outputs/timings/*.json (written by pipeline.runner around the stage's work,
 after imports and config loading).
 
     python benchmarks/bench_pipeline.py                      # smoke protocol, 2 seeds

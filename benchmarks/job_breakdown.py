@@ -1,5 +1,5 @@
 """Where the main job's time went: each stage kind's own wall time, read from outputs/timings/*.json
-(written by pipeline.base.common around a stage's work, after its imports and config loading).
+(written by pipeline.runner around a stage's work, after its imports and config loading).
 
     python benchmarks/job_breakdown.py [--total SECONDS]
 

@@ -33,6 +33,7 @@ from pipeline import person, train
 from pipeline.base.atomic import write_bytes
 from pipeline.runner import StageContext, relative, run_guarded
 from pipeline.base.config import ROOT
+from pipeline.base.errors import fail
 from pipeline.base.layout import Layout
 from pipeline.stages import epoch_stages
 
@@ -77,8 +78,7 @@ def main(argv: list[str] | None = None, *, show_progress: bool = True) -> dict[s
                            "(the simulated expert's data comes from `dvc repro`)")
         train_after = args.get("train", "true").lower() in ("1", "true", "yes")
     except (HgdError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
+        fail(exc)
     layout = Layout(Path(args.get("root", ROOT / "outputs" / "person")))
     novice = Path(args["novice"]) if "novice" in args else None
     if epoch == 0:

@@ -26,6 +26,7 @@ method m, "expert" and "ideal": driving.summarise of each reference's paper driv
 from __future__ import annotations
 
 import dataclasses
+from functools import partial
 
 import numpy as np
 
@@ -74,7 +75,7 @@ def run(ctx: StageContext) -> dict:
     span = (-ev.steering_range, ev.steering_range)
     methods = {}
     for method in present:
-        final = read_final(layout.evaluation(method) / "final.json", made_by("evaluation", method))
+        final = read_final(layout.evaluation(method) / "final.json", partial(made_by, "evaluation", method))
         if "steering_counts" not in final:
             raise MissingArtifact(f"{layout.evaluation(method) / 'final.json'} has no steering_counts: rerun the "
                                   f"{made_by('evaluation', method)} stage")

@@ -32,9 +32,9 @@ METHOD_NOTE = ("# The stages of one method, run in the repository root (wdir), w
 
 def code_deps(module: str) -> list[str]:
     """The pipeline code `module` imports when it loads, itself first, transitively (read from the
-    import statements): a module of pipeline/ as its file, one of a subpackage (pipeline/base) as
-    the subpackage's folder, a package's `__init__.py` where it is not empty (pipeline/__init__.py runs
-    before any stage module); and `hgd`: every stage imports the library through pipeline.base.config."""
+    import statements): a module of pipeline/ as its file, one of a subpackage (pipeline/base, reporting, tracking)
+    as the subpackage's folder, a package's `__init__.py` where it is not empty (pipeline/__init__.py runs before
+    any stage module); and `hgd`: every stage imports the library through pipeline.base.config."""
     seen: list[str] = []
     deps: list[str] = []
     todo = [module]

@@ -7,7 +7,7 @@ import sys
 from hgd.algorithms.methods import display_name
 from hgd.errors import HgdError
 from hgd.evaluation.stats import verdict_word
-from pipeline.runner import fail
+from pipeline.base.errors import fail
 from pipeline.base.config import ROOT
 from pipeline.base.json_readers import read_results
 from pipeline.reporting.markdown import interval

@@ -25,6 +25,7 @@ from hgd.algorithms.methods import PAPER_METHODS
 from hgd.errors import ConfigError, HgdError
 from pipeline.base.atomic import write_text
 from pipeline.base.config import PARAMS_FILE, SCHEDULE_FIELDS, compose
+from pipeline.base.errors import fail
 from pipeline.dag import dvc_files, dvc_texts
 from pipeline.stages import DAGS
 
@@ -104,7 +105,7 @@ def write_params(overrides: list[str], path: Path = PARAMS_FILE) -> dict:
 def refuse_repeats(overrides: list[str]) -> None:
     """ConfigError naming a key (or group) that `overrides` set more than once (`env.lane_width=3
     env.lane_width=4`, `protocol=smoke protocol=paper`): Hydra would keep the last silently, where a stage
-    refuses the same (pipeline.base.common.parse_stage_args)."""
+    refuses the same (pipeline.runner.parse_stage_args)."""
     keys = [o.partition("=")[0].lstrip("+~") for o in overrides]
     twice = sorted({k for k in keys if keys.count(k) > 1})
     if twice:
@@ -134,6 +135,5 @@ if __name__ == "__main__":
     try:
         write_params(sys.argv[1:])
     except HgdError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
+        fail(exc)
     print(f"wrote {PARAMS_FILE.name}, dvc.yaml and {DAGS}/<method>/dvc.yaml")

@@ -2,7 +2,7 @@
 with a verdict per claim (python -m pipeline.report).
 
 Writes outputs/report/report.md (opening with a written summary of the verdicts), its PNG
-figures, results.json (pipeline.results) and config.yaml; outputs/metrics/report.json is the
+figures, results.json (pipeline.reporting.results) and config.yaml; outputs/metrics/report.json is the
 headline (final figures per method, mean over seeds) for `dvc metrics show`.
 """
 
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 import math
+from functools import partial
 
 from omegaconf import OmegaConf
 
@@ -57,17 +58,17 @@ def run(ctx: StageContext) -> dict:
     first = layout.for_seed(results["seeds"][0])  # per-seed figures show the first training seed
     world = C.world(cfg)
     figures["trajectories"] = save(trajectories_figure(
-        {m: read_records(first.evaluation(m) / "drives.npz", made_by("evaluation", m))
-         for m in results["methods"]}, world, expert=read_records(first.expert_drives, made_by("compare")),
+        {m: read_records(first.evaluation(m) / "drives.npz", partial(made_by, "evaluation", m))
+         for m in results["methods"]}, world, expert=read_records(first.expert_drives, partial(made_by, "compare")),
         expert_name=REFERENCE["human"], layouts=TRAJECTORY_LAYOUTS), "trajectories.png")
     if "safety" in results:
         means = {g: {k: math.nan if v["mean"] is None else v["mean"] for k, v in results["safety"][g].items()}
                  for g in ("inside", "outside")}
         figures["safety"] = save(safety_figure(means, paper_results()["safety"]), "safety.png")
     if (first.risk_dir / "riskmap.npz").exists():
-        sweep = read_json(first.risk_dir / "classification.json", made_by("risk"), types={"tau": float})
+        sweep = read_json(first.risk_dir / "classification.json", partial(made_by, "risk"), types={"tau": float})
         tau = sweep["tau"]
-        example = read_risk_map(first.risk_dir / "riskmap.npz", world, made_by("risk"))
+        example = read_risk_map(first.risk_dir / "riskmap.npz", world, partial(made_by, "risk"))
         figures["risk"] = save(risk_maps_figure([("3τ", example, 3 * tau), ("τ", example, tau), ("τ/3", example, tau / 3)]),
                                "risk_maps.png")
         figures["classification"] = save(classification_figure(sweep, tau), "classification.png")

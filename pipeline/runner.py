@@ -1,4 +1,5 @@
-"""What every stage shares: its context, its command line, progress, the loop over seeds, metrics files.
+"""The stage runner, what every stage shares: its context, its command line, progress, the loop over seeds,
+metrics files.
 
 A stage is a function `run(ctx, **args) -> metrics` for one training seed: ctx.cfg has that
 seed in `seed`, ctx.layout names that seed's files (a function marked `across_seeds = True`,
@@ -35,13 +36,14 @@ from hgd.novice.ensemble import Ensemble
 from hgd.world.observation import implausible
 from pipeline.base.atomic import commit, staged, write_json
 from pipeline.base.config import DVC_FILE, ROOT, load_params, world
+from pipeline.base.errors import fail
 from pipeline.base.layout import Layout
 from pipeline.base.readers import read_critic, read_json, read_novice, read_permitted, read_records, read_tau
-from pipeline.stages import DAGS, dvc_file, made_by, plan
+from pipeline.stages import DAGS, dvc_file, made_by, plan, stage_id
 from pipeline.base.workers import run_all
 
 StageFn = Callable[..., dict]
-Stage = tuple[str, StageFn, dict]  # (stage id, function, its arguments)
+StageRun = tuple[str, StageFn, dict]  # one run of a stage: its id (pipeline.stages.stage_id), function and arguments
 JOBS_ENV = "HGD_JOBS"  # processes per stage (default: the machine's cores)
 
 
@@ -64,11 +66,12 @@ class StageContext:
         finally:
             bar.close()
 
-    # -- this seed's upstream artifacts: a missing one names the stage that makes it (pipeline.stages)
+    # -- this seed's upstream artifacts: a missing one names the stage that makes it (pipeline.stages.made_by,
+    # worded only where the message is written)
     def dataset(self, method: str | None, epoch: int) -> Records:
         """D after `epoch` epochs of `method` (epoch 0: D_BC), its observations possible in this world."""
         path = self.layout.dataset(method, epoch)
-        records = read_records(path, made_by("datasets", method, epoch))
+        records = read_records(path, partial(made_by, "datasets", method, epoch))
         wrong = implausible(records.obs, world(self.cfg))
         if wrong:
             raise DataError(f"{path}: {wrong}")
@@ -76,39 +79,39 @@ class StageContext:
 
     def novice(self, method: str | None, epoch: int) -> Ensemble:
         """N_{epoch+1} of `method` (epoch 0: N_1)."""
-        return read_novice(self.layout.novice(method, epoch), made_by("novices", method, epoch))
+        return read_novice(self.layout.novice(method, epoch), partial(made_by, "novices", method, epoch))
 
     def fits(self, owners: list[tuple[str | None, int]]) -> dict[str, float]:
         """Of the fits of the novices of `owners` ((method, epoch) pairs; stage train's fit.json beside each):
         fits_stopped_early, the share that stopped before the epoch cap, and epochs_run, their mean epochs."""
-        reports = [read_json(self.layout.fit_report(m, i), made_by("novices", m, i),
+        reports = [read_json(self.layout.fit_report(m, i), partial(made_by, "novices", m, i),
                              types={"epochs_run": int, "stopped_early": bool}) for m, i in owners]
         return {"fits_stopped_early": sum(r["stopped_early"] for r in reports) / len(reports),
                 "epochs_run": sum(r["epochs_run"] for r in reports) / len(reports)}
 
     def gate(self) -> GateConfig:
         """The human gate's settings with P fitted to this seed's expert (stage permitted)."""
-        return read_permitted(self.layout.permitted(), made_by("permitted"))[0]
+        return read_permitted(self.layout.permitted(), partial(made_by, "permitted"))[0]
 
     def rollout(self, method: str, epoch: int) -> Records:
         """D_i and I_i: every step of `method`'s rollouts in `epoch`."""
-        return read_records(self.layout.rollout(method, epoch), made_by("rollouts", method, epoch))
+        return read_records(self.layout.rollout(method, epoch), partial(made_by, "rollouts", method, epoch))
 
     def critic(self, method: str, epoch: int) -> RiskCritic:
         """ThriftyDAgger's risk critic for `epoch` of `method` (stage critic)."""
-        return read_critic(self.layout.critic(method, epoch), made_by("critics", method, epoch))
+        return read_critic(self.layout.critic(method, epoch), partial(made_by, "critics", method, epoch))
 
     def critic_episodes(self, method: str, epoch: int) -> Records:
         """The novice-only episodes the critic of `epoch` was trained on (stage critic)."""
-        return read_records(self.layout.critic_episodes(method, epoch), made_by("critics", method, epoch))
+        return read_records(self.layout.critic_episodes(method, epoch), partial(made_by, "critics", method, epoch))
 
     def tau(self) -> float | None:
         """This seed's learned threshold (None where HG-DAgger's gate never fired)."""
-        return read_tau(self.layout.threshold(), made_by("threshold"))
+        return read_tau(self.layout.threshold(), partial(made_by, "threshold"))
 
     def test_drives(self, method: str) -> Records:
         """The final novice's test drives of `method` (stage evaluate)."""
-        return read_records(self.layout.evaluation(method) / "drives.npz", made_by("evaluation", method))
+        return read_records(self.layout.evaluation(method) / "drives.npz", partial(made_by, "evaluation", method))
 
     def log_series(self, key: str, value: float, step: int) -> None:
         """A point of a curve (e.g. a learning curve with step = expert labels), tracked with the stage."""
@@ -121,10 +124,6 @@ def label_progress(bar: Any) -> Callable[[int, int], None]:
         bar.update(labels - bar.n)
         bar.set_postfix(steps=steps, refresh=False)
     return update
-
-
-def stage_id(name: str, method: str | None, epoch: int | None) -> str:
-    return "-".join(str(p) for p in (name, method, epoch) if p is not None)
 
 
 def warn_short(stage: str, seed: int, labels: int, asked: int, budget: str, steps: int) -> None:
@@ -179,7 +178,7 @@ def run_seeds(fn: StageFn, cfg: DictConfig, layout: Layout, kwargs: dict, *, sho
 
 
 def run_stages(
-    stages: list[Stage], cfg: DictConfig, layout: Layout, *, show_progress: bool = True, jobs: int | None = None,
+    stages: list[StageRun], cfg: DictConfig, layout: Layout, *, show_progress: bool = True, jobs: int | None = None,
     on_done: Callable[[str, dict], None] | None = None,
 ) -> dict[str, dict]:
     """Run stages one after another, each over every seed; each stage's metrics go to
@@ -304,18 +303,14 @@ def _stage_names(path: Path) -> set[str] | None:
                           "`python -m pipeline.params [overrides]`") from None
 
 
-def run_guarded(stages: list[Stage], cfg: DictConfig, layout: Layout, *, show_progress: bool = True) -> dict[str, dict]:
+def run_guarded(stages: list[StageRun], cfg: DictConfig, layout: Layout, *,
+                show_progress: bool = True) -> dict[str, dict]:
     """run_stages, each stage ending with its summary line; an HgdError ends the command with exit 2."""
     try:
         return run_stages(stages, cfg, layout, show_progress=show_progress,
                           on_done=lambda sid, metrics: print(summary_line(sid, metrics), flush=True))
     except HgdError as exc:
         fail(exc)
-
-
-def fail(exc: BaseException) -> None:
-    print(f"error: {exc}", file=sys.stderr)
-    raise SystemExit(2) from None
 
 
 def summary_line(sid: str, metrics: dict) -> str:

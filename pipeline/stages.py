@@ -93,9 +93,8 @@ class Stage:
         return f"pipeline.{self.name}"
 
     def stage_id(self, item: Item) -> str:
-        """The stage's id: its DVC stage name, its metrics file's name and its key in a job's results."""
-        epoch = item.epoch if item.epoch is not None else self.args.get("epoch")
-        return "-".join(str(p) for p in (self.name, item.method, epoch) if p is not None)
+        """The id of this stage's run for `item` (stage_id)."""
+        return stage_id(self.name, item.method, item.epoch if item.epoch is not None else self.args.get("epoch"))
 
     def arguments(self, item: Item) -> dict:
         extra = {"method": item.method} if item.method is not None else {}
@@ -108,6 +107,12 @@ class Stage:
         """What `dvc repro` takes from the repository root to run this stage (and what it reads, where stale)."""
         sid = self.stage_id(item)
         return sid if item.method is None else f"{dvc_file(item).as_posix()}:{sid}"
+
+
+def stage_id(name: str, method: str | None, epoch: int | None) -> str:
+    """A stage run's id (`rollout-dagger-2`, `train-0`, `report`): its DVC stage name, its metrics file's name
+    and its key in a job's results."""
+    return "-".join(str(p) for p in (name, method, epoch) if p is not None)
 
 
 def dvc_file(item: Item) -> Path:
@@ -289,7 +294,8 @@ def _function(stage: Stage) -> Callable:
 
 def made_by(kind: str, method: str | None = None, epoch: int | None = None) -> str:
     """The stage that writes an artifact of `kind` (a Layout folder: "datasets", "novices", "permitted", "rollouts", "critics",
-    "threshold", "evaluation", "compare", "risk", "fallback") for `method` and `epoch`, with its command."""
+    "threshold", "evaluation", "compare", "risk", "fallback") for `method` and `epoch`, with its command. It plans the
+    DAG to find it: a reader takes `partial(made_by, ...)` and words it only for a missing or broken file's message."""
     probe = Layout(Path("outputs"))
     wanted = {"datasets": lambda: probe.datasets_dir(method, epoch), "novices": lambda: probe.novices_dir(method, epoch),
               "permitted": lambda: probe.permitted_dir,

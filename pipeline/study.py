@@ -3,17 +3,17 @@
     python -m pipeline.study [spec=FILE] [engine=local|ray|submitit] [engine.<key>=...] [jobs=N]
                              [tracking=local|server] [tracking.<key>=...] [only=a,b] [out=DIR] [summarise=true]
 
-The spec (conf/study/default.yaml; pipeline.study_spec) lists two-level factors, a design (full or
+The spec (conf/study/default.yaml; pipeline.studies.spec) lists two-level factors, a design (full or
 half factorial), methods, seeds and extra conditions. Each condition is the main job's configuration
 with its overrides, run for its methods over the spec's seeds into <out>/<condition>/ with the same
-stages, report and claims as the main job: one unit of work (pipeline.study_units), submitted
-through the engine `engine=` names (pipeline.engines: joblib on this machine by default, Ray tasks,
+stages, report and claims as the main job: one unit of work (pipeline.studies.units), submitted
+through the engine `engine=` names (pipeline.studies.engines: joblib on this machine by default, Ray tasks,
 or submitit jobs for SLURM; `jobs=N` is engine.jobs, the units at once on this machine).
 
 Resumable: a finished condition is not recomputed, an interrupted one resumes after its last
 finished stage, wherever the rerun runs it. Every condition composes, the engine connects and the
 MLflow store answers before any work, so a bad key, an unknown engine or an unreachable cluster or
-server stops the study naming the key (exit 2). MLflow (pipeline.study_tracking): one parent run
+server stops the study naming the key (exit 2). MLflow (pipeline.studies.tracking): one parent run
 per study, a child run per condition x method x seed. At the end <out>/study.json (per condition:
 overrides, per-method final figures with intervals and per-seed values, learning curves, claims;
 the designs; the main effects), study.md and study.png are written. `summarise=true` rebuilds them
@@ -32,7 +32,7 @@ from omegaconf import DictConfig
 from hgd.errors import ConfigError, HgdError
 from pipeline.base import config as C
 from pipeline.base.atomic import write_bytes, write_json, write_text
-from pipeline.runner import fail
+from pipeline.base.errors import fail
 from pipeline.studies.engines import EngineConfig, engine_config, started
 from pipeline.tracking.provenance import git_commit
 from pipeline.studies.spec import SPEC, compose_condition, conditions, designs, read_spec, spec_name
@@ -127,9 +127,8 @@ def main(argv: list[str] | None = None) -> dict:
         if isinstance(exc, HgdError):
             fail(exc)
         if isinstance(exc, Exception):  # a unit failed or its worker died: what finished stays finished
-            print(f"error: study stopped: {type(exc).__name__}: {str(exc).strip().splitlines()[-1] if str(exc).strip() else ''}\n"
-                  "rerun the same command to resume (finished conditions and stages are not recomputed)", file=sys.stderr)
-            raise SystemExit(1) from None
+            fail(f"study stopped: {type(exc).__name__}: {str(exc).strip().splitlines()[-1] if str(exc).strip() else ''}\n"
+                 "rerun the same command to resume (finished conditions and stages are not recomputed)", 1)
         raise
     out = finish(study, spec, root, conds, results)
     close_study_run(run, root, out, render(out))

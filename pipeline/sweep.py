@@ -11,7 +11,7 @@ Launchers: joblib on the local cores by default (conf/hydra/launcher/local.yaml)
 `hydra/launcher=slurm` (submitit) or `hydra/launcher=ray_cluster` to go past one machine.
 Every job's config is checked before any job starts, and a failure (a refused value, a killed
 job, a launcher's error) ends as one line with exit status 2 and leaves no MLflow run RUNNING
-(pipeline.sweep_guard). A job's MLflow run starts when the job starts and ends when it ends.
+(pipeline.sweeps.guard). A job's MLflow run starts when the job starts and ends when it ends.
 """
 
 from __future__ import annotations
@@ -19,7 +19,6 @@ from __future__ import annotations
 import io
 import json
 import os
-import sys
 import traceback
 from pathlib import Path
 from typing import Any
@@ -34,6 +33,7 @@ from hgd.errors import HgdError
 from hgd.evaluation.plots import learning_curves_figure
 from pipeline.base.atomic import write_bytes, write_json, write_text
 from pipeline.base.config import check_overrides, flatten, store_schemas, validate
+from pipeline.base.errors import fail
 from pipeline.studies.engines import local_ray_only
 from pipeline.sweeps.job import run_job
 from pipeline.base.layout import Layout
@@ -60,7 +60,7 @@ class SweepTracking(Callback):
     @stopping
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         launch = Launch(config, Path(config.hydra.sweep.dir))
-        begin(launch)  # from here on a failure ends the sweep's runs (pipeline.sweep_guard.guarded)
+        begin(launch)  # from here on a failure ends the sweep's runs (pipeline.sweeps.guard.guarded)
         launch.tracker = _tracker(config)
         launch.parent = launch.tracker.start_run(f"sweep {launch.sweep_dir.name}", tags={"pipeline": "sweep"})
         if launch.parent:
@@ -68,7 +68,7 @@ class SweepTracking(Callback):
         check_jobs(config)
         ray = OmegaConf.select(config, "hydra.launcher.ray.init", default=None)
         if ray is not None and not ray.get("address") and not os.environ.get("RAY_ADDRESS"):
-            local_ray_only()  # the launcher's Ray of its own listens on 127.0.0.1 only (pipeline.engines)
+            local_ray_only()  # the launcher's Ray of its own listens on 127.0.0.1 only (pipeline.studies.engines)
 
     @stopping
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
@@ -174,8 +174,8 @@ def run_sweep_job(cfg: DictConfig, job_dir: Path, num: int, overrides: list[str]
             raise
         if not isinstance(exc, HgdError):
             traceback.print_exc()
-        print(f"error: {label}: {exc if isinstance(exc, HgdError) else f'{type(exc).__name__}: {exc}'}", file=sys.stderr)
-        raise SystemExit(2 if isinstance(exc, HgdError) else 1) from None
+        fail(f"{label}: {exc if isinstance(exc, HgdError) else f'{type(exc).__name__}: {exc}'}",
+             2 if isinstance(exc, HgdError) else 1)
     rates = [m["final"]["collision_rate"] for k, m in results[f"evaluate-{method}"].items() if k.startswith("seed_")]
     rates = [r for r in rates if isinstance(r, (int, float))]
     return sum(rates) / len(rates) if rates else None

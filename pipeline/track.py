@@ -13,7 +13,7 @@ their metric files and the report and logs, under one parent run for this reprod
   (fallback/expert/collision_rate, fallback/brake/progress, ...); its per-epoch training
   figures (train/val_mse, step = epoch);
 - on the parent: the headline means, the resolved config, report.md and results.json.
-An unreachable store warns once and the stage completes (pipeline.tracking.Tracker).
+An unreachable store warns once and the stage completes (pipeline.tracking.tracker.Tracker).
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+from functools import partial
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
@@ -29,6 +30,7 @@ from hgd.errors import HgdError
 from hgd.evaluation.stats import verdict_word
 from pipeline.base.atomic import write_json
 from pipeline.base.config import ROOT, flatten, load_params
+from pipeline.base.errors import fail
 from pipeline.base.layout import Layout
 from pipeline.base.json_readers import read_results, read_stage_metrics
 from pipeline.stages import made_by
@@ -136,7 +138,7 @@ def _seed_points(layout: Layout, method: str, seed: int, index: int, data: dict,
     for i in range(0, cfg.protocol.epochs + 1):
         path = layout.metrics(f"train-{method}-{i}" if i else "train-0")
         if path.exists():
-            m = read_stage_metrics(path, made_by("novices", method if i else None, i)).get(f"seed_{seed}", {})
+            m = read_stage_metrics(path, partial(made_by, "novices", method if i else None, i)).get(f"seed_{seed}", {})
             points += [(f"train/{k}", m[k], i) for k in ("val_mse", "epochs_run", "labels") if _number(m.get(k))]
     return points
 
@@ -157,8 +159,7 @@ def main(argv: list[str] | None = None) -> None:
         write_json(layout.tracking_record, {"run_id": run, "uri": cfg.tracking.uri, "experiment": cfg.tracking.experiment,
                                             "enabled": bool(cfg.tracking.enabled)})
     except HgdError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
+        fail(exc)
     print(f"track: MLflow run {run or '(tracking off)'} in experiment {cfg.tracking.experiment!r} at {cfg.tracking.uri}")
 
 

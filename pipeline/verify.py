@@ -31,6 +31,7 @@ import yaml
 
 from hgd.errors import DataError
 from pipeline.base.config import ROOT
+from pipeline.base.errors import fail
 
 RESULTS = "outputs/report/results.json"
 UNSTABLE = ("outputs/tracking", "outputs/mlflow.db")  # outputs carrying MLflow's run ids: new on every run
@@ -182,8 +183,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         locks, figures = verify(rev)
     except DataError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        fail(exc)
     print(report(locks, figures, rev))
     return 0 if not locks["differing"] else 1
 
@@ -198,8 +198,7 @@ def _reference(flag: str, path: Path) -> int:
     try:
         expected = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
-        print(f"error: {path}: not a readable reference ({exc})", file=sys.stderr)
-        return 2
+        fail(f"{path}: not a readable reference ({exc})")
     stages = {p: stage for p_lock in lock_paths() if (ROOT / p_lock).exists()
               for p, (stage, _) in outputs(yaml.safe_load((ROOT / p_lock).read_text())).items()}
     lines = compare_reference(expected, here, stages)

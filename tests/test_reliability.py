@@ -818,7 +818,7 @@ def _square(seed: int) -> int:
 
 @pytest.mark.parametrize("jobs", [1, 2])
 def test_every_seed_that_ends_is_counted_once_for_the_progress_bar(jobs):
-    """Parallel seeds show one bar of seeds done (pipeline.base.common.run_seeds): run_all tells it each end."""
+    """Parallel seeds show one bar of seeds done (pipeline.runner.run_seeds): run_all tells it each end."""
     from pipeline.base.workers import run_all
 
     ended = []

@@ -1,5 +1,5 @@
-"""The condition study past one machine: its engines (pipeline.engines), its MLflow runs
-(pipeline.study_tracking), bad settings refused before any work, and resuming after a worker is
+"""The condition study past one machine: its engines (pipeline.studies.engines), its MLflow runs
+(pipeline.studies.tracking), bad settings refused before any work, and resuming after a worker is
 killed mid-unit. The slow tests run the smoke spec (conf/study/smoke.yaml) under engine=local and on
 a Ray of its own on this machine, and a one-unit study against a local `mlflow server`."""
 

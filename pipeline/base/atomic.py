@@ -2,7 +2,7 @@
 so a killed stage leaves either the previous artifact or the new one, never half of one; rerunning
 the stage completes it.
 
-Inside `staged()` (every stage's seeds run there, pipeline.base.common) a write stops short of the
+Inside `staged()` (every stage's seeds run there, pipeline.runner) a write stops short of the
 rename: its temporary file is kept back, and `commit` renames every seed's files into place once
 all of them succeeded (`discard` removes them where one failed), so a failed stage changes no
 artifact. `remove_stale` removes the temporary files a killed run left beside an artifact."""

@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from pipeline.base.readers import _json_is, read_json
+from pipeline.base.readers import MadeBy, _json_is, read_json
 
 COUNTS = ("collisions", "departures", "stalls", "samples", "labels", "rows", "takeovers", "interventions", "n")
 
@@ -64,14 +64,14 @@ def _histograms(data: Any, where: str) -> str | None:
     return None
 
 
-def read_steering(path: Path, made_by: str) -> dict:
+def read_steering(path: Path, made_by: MadeBy) -> dict:
     """The references' per-start steering histograms (steering.json: {reference: [per start: counts]})."""
     def check(data: dict) -> str | None:
         return next((p for k, v in data.items() if (p := _histograms(v, k))), None)
     return read_json(path, made_by, check=check)
 
 
-def read_final(path: Path, made_by: str) -> dict:
+def read_final(path: Path, made_by: MadeBy) -> dict:
     """A method's final test-drive figures (final.json: the test starts' summary, its per_start lists
     and the paper drive's summary): every figure null is refused, not dropped."""
     def check(data: dict) -> str | None:
@@ -93,7 +93,7 @@ REFERENCES = {"bhattacharyya": "expert", "bhattacharyya_ideal": "ideal"}
 CRITIC_DRIVES = "critic_drives"  # training.json's figures of a critic's own novice-only drives (ThriftyDAgger)
 
 
-def read_training(path: Path, made_by: str) -> dict:
+def read_training(path: Path, made_by: MadeBy) -> dict:
     """A method's training rollouts' figures (training.json), with takeovers_by_cause {cause: count}."""
     def check(data: dict) -> str | None:
         if not isinstance(data, dict):
@@ -104,12 +104,12 @@ def read_training(path: Path, made_by: str) -> dict:
     return read_json(path, made_by, check=check)
 
 
-def read_curve(path: Path, made_by: str) -> list:
+def read_curve(path: Path, made_by: MadeBy) -> list:
     """A learning curve (curve.json): a list of points, each with its labels."""
     return read_json(path, made_by, check=lambda data: _figures_list(data, "the curve", needs="labels"))
 
 
-def read_compare(path: Path, made_by: str) -> dict:
+def read_compare(path: Path, made_by: MadeBy) -> dict:
     """compare.json: per method a distance (or {bhattacharyya, bhattacharyya_ideal}); expert and ideal summaries."""
     def check(data: dict) -> str | None:
         for key, value in data.items():
@@ -121,7 +121,7 @@ def read_compare(path: Path, made_by: str) -> dict:
     return read_json(path, made_by, types={"expert": dict}, check=check)
 
 
-def read_fallback(path: Path, made_by: str) -> dict:
+def read_fallback(path: Path, made_by: MadeBy) -> dict:
     """A fallback evaluation (fallback.json): tau null with a note, or its curves and figures at the multiple."""
     def check(data: dict) -> str | None:
         if data["tau"] is None:
@@ -143,7 +143,7 @@ def read_fallback(path: Path, made_by: str) -> dict:
     return read_json(path, made_by, types={"tau": (float, type(None))}, check=check)
 
 
-def read_stage_metrics(path: Path, made_by: str) -> dict:
+def read_stage_metrics(path: Path, made_by: MadeBy) -> dict:
     """A stage's metrics file (outputs/metrics/<stage>.json): {"seed_<s>": {figure...}, ...}."""
     def check(data: dict) -> str | None:
         for key, value in data.items():

@@ -1,5 +1,8 @@
 """Reading the pipeline's artifacts: each reader refuses a missing, truncated, foreign or hand-edited
-file by name, saying which stage makes it (a MissingArtifact or DataError, exit 2 from a command)."""
+file by name, saying which stage makes it (a MissingArtifact or DataError, exit 2 from a command).
+
+That stage is `made_by`: its name, or a function that words it (pipeline.stages.made_by, which plans the
+whole DAG to find it), called only when a message needs it."""
 
 from __future__ import annotations
 
@@ -25,19 +28,25 @@ class MissingArtifact(HgdError):
     """An upstream artifact is absent: the message says which stage makes it."""
 
 
+MadeBy = str | Callable[[], str]  # the stage that makes a file, or a function that words it (for a message)
 
-def read_records(path: Path, made_by: str) -> Records:
+
+def _stage(made_by: MadeBy) -> str:
+    return made_by() if callable(made_by) else made_by
+
+
+def read_records(path: Path, made_by: MadeBy) -> Records:
     _require(path, made_by)
     return Records.from_bytes(path.read_bytes(), source=str(path))
 
 
-def read_critic(path: Path, made_by: str) -> RiskCritic:
+def read_critic(path: Path, made_by: MadeBy) -> RiskCritic:
     """A risk critic checkpoint (an .npz read without pickle: no code runs on load)."""
     _require(path, made_by)
     return RiskCritic.from_bytes(path.read_bytes(), source=str(path))
 
 
-def read_novice(path: Path, made_by: str) -> Ensemble:
+def read_novice(path: Path, made_by: MadeBy) -> Ensemble:
     _require(path, made_by)
     try:
         return Ensemble.from_bytes(path.read_bytes(), expected_obs_dim=OBS_DIM)
@@ -45,9 +54,9 @@ def read_novice(path: Path, made_by: str) -> Ensemble:
         raise type(exc)(f"{path}: {exc}") from None
 
 
-def _require(path: Path, made_by: str) -> None:
+def _require(path: Path, made_by: MadeBy) -> None:
     if not path.exists():
-        raise MissingArtifact(f"{path} is missing: run the {made_by} stage first")
+        raise MissingArtifact(f"{path} is missing: run the {_stage(made_by)} stage first")
 
 
 JsonType = type | tuple[type, ...]
@@ -64,7 +73,7 @@ def _json_is(value: Any, kind: type) -> bool:
     return isinstance(value, kind)
 
 
-def read_json(path: Path, made_by: str, keys: tuple[str, ...] = (), types: dict[str, JsonType] | None = None,
+def read_json(path: Path, made_by: MadeBy, keys: tuple[str, ...] = (), types: dict[str, JsonType] | None = None,
               check: Callable[[dict], str | None] | None = None) -> Any:
     """A JSON artifact, refused by name (a DataError saying to rerun `made_by`) where it is truncated,
     foreign or hand-edited: it must be an object holding `keys` and the keys of `types`, each of
@@ -72,30 +81,33 @@ def read_json(path: Path, made_by: str, keys: tuple[str, ...] = (), types: dict[
     number; type(None): null; a bool is neither number), and `check(data)`, where given, returns
     what else is wrong with it (None: nothing)."""
     _require(path, made_by)
-    rerun = f"rerun the {made_by} stage"
+
+    def rerun() -> str:
+        return f"rerun the {_stage(made_by)} stage"
+
     try:
         data = json.loads(path.read_text())
     except (ValueError, UnicodeDecodeError) as exc:  # JSONDecodeError is a ValueError, as is a 5000-digit number
-        raise DataError(f"{path}: not valid JSON ({exc}); {rerun}") from None
+        raise DataError(f"{path}: not valid JSON ({exc}); {rerun()}") from None
     except RecursionError:
-        raise DataError(f"{path}: nested too deeply to be an artifact; {rerun}") from None
+        raise DataError(f"{path}: nested too deeply to be an artifact; {rerun()}") from None
     except OSError as exc:
-        raise DataError(f"{path}: unreadable ({exc.strerror or exc}); {rerun}") from None
+        raise DataError(f"{path}: unreadable ({exc.strerror or exc}); {rerun()}") from None
     types = types or {}
     required = (*keys, *(k for k in types if k not in keys))
     if required and not isinstance(data, dict):
-        raise DataError(f"{path}: holds {_JSON_NAMES.get(type(data), type(data).__name__)}, not an object; {rerun}")
+        raise DataError(f"{path}: holds {_JSON_NAMES.get(type(data), type(data).__name__)}, not an object; {rerun()}")
     missing = [k for k in required if k not in data]
     if missing:
-        raise DataError(f"{path}: lacks {', '.join(missing)}; {rerun}")
+        raise DataError(f"{path}: lacks {', '.join(missing)}; {rerun()}")
     for key, kinds in types.items():
         kinds = kinds if isinstance(kinds, tuple) else (kinds,)
         if not any(_json_is(data[key], kind) for kind in kinds):
             wanted = " or ".join(_JSON_NAMES.get(kind, kind.__name__) for kind in kinds)
-            raise DataError(f"{path}: {key} must be {wanted}, got {data[key]!r}; {rerun}")
+            raise DataError(f"{path}: {key} must be {wanted}, got {data[key]!r}; {rerun()}")
     problem = None if check is None else check(data)
     if problem:
-        raise DataError(f"{path}: {problem}; {rerun}")
+        raise DataError(f"{path}: {problem}; {rerun()}")
     return data
 
 
@@ -105,7 +117,7 @@ def read_json(path: Path, made_by: str, keys: tuple[str, ...] = (), types: dict[
 TAU_MAX = 1e3
 
 
-def read_tau(path: Path, made_by: str = "threshold") -> float | None:
+def read_tau(path: Path, made_by: MadeBy = "threshold") -> float | None:
     """The learned threshold tau of a threshold file (pipeline/threshold.py writes it): a finite
     number >= 0, or None where the file says this seed has none -- `"tau": null` with
     `"interventions": 0` and a note (HG-DAgger's gate never fired, so there is no log to average).
@@ -130,7 +142,7 @@ def read_tau(path: Path, made_by: str = "threshold") -> float | None:
     return None if data["tau"] is None else float(data["tau"])
 
 
-def read_permitted(path: Path, made_by: str = "permitted") -> tuple[GateConfig, dict]:
+def read_permitted(path: Path, made_by: MadeBy = "permitted") -> tuple[GateConfig, dict]:
     """The permitted stage's file: (the fitted gate settings, every limit a number; the file's content)."""
     def check(data: dict) -> str | None:
         if not 0 <= data["expert_outside_p"] <= 1:
@@ -146,14 +158,14 @@ def read_permitted(path: Path, made_by: str = "permitted") -> tuple[GateConfig, 
     return from_mapping(GateConfig, data["gate"], "gate"), data
 
 
-def read_npz(path: Path, made_by: str, build: Callable[[Any], Any]) -> Any:
+def read_npz(path: Path, made_by: MadeBy, build: Callable[[Any], Any]) -> Any:
     """Parse an .npz artifact with `build(npz)`, naming the file if it is truncated or foreign."""
     _require(path, made_by)
     try:
         with np.load(path, allow_pickle=False) as npz:
             return build(npz)
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
-        raise DataError(f"{path}: unreadable ({type(exc).__name__}: {exc}); rerun the {made_by} stage") from None
+        raise DataError(f"{path}: unreadable ({type(exc).__name__}: {exc}); rerun the {_stage(made_by)} stage") from None
 
 
 # -- evaluation arrays: risk maps (test drives are Records: read_records) -------------

@@ -9,7 +9,7 @@ import numpy as np
 
 from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout as WorldLayout
-from pipeline.base.readers import read_npz
+from pipeline.base.readers import MadeBy, read_npz
 
 
 def risk_map_to_bytes(risk) -> bytes:
@@ -21,7 +21,7 @@ def risk_map_to_bytes(risk) -> bytes:
     return buffer.getvalue()
 
 
-def read_risk_map(path: Path, world: WorldConfig, made_by: str):
+def read_risk_map(path: Path, world: WorldConfig, made_by: MadeBy):
     from hgd.evaluation.riskmap import RiskMap
 
     def build(npz):

@@ -1,6 +1,6 @@
 """The report's sections beyond the paper: the robot-gated methods beside HG-DAgger, and the
 doubt-gated fallback at test time (the paper's future work). Plain functions of results.json's
-content (pipeline.results) returning markdown lines; verdicts are paired over seeds
+content (pipeline.reporting.results) returning markdown lines; verdicts are paired over seeds
 (hgd.evaluation.stats.paired_verdict: a difference holds when its 95 % interval excludes 0).
 """
 

@@ -1,6 +1,6 @@
-"""report.md, section by section: the first screen (pipeline.report_summary), the claims, why
+"""report.md, section by section: the first screen (pipeline.reporting.summary), the claims, why
 this condition, Table II, the learning curves, the test drives, the expert's burden, Table I with the
-risk maps, and the sections beyond the paper (pipeline.report_beyond)."""
+risk maps, and the sections beyond the paper (pipeline.reporting.beyond)."""
 
 from __future__ import annotations
 

@@ -49,6 +49,7 @@ fixed (clipped at 0 for non-negative quantities, null with fewer than two seeds)
 from __future__ import annotations
 
 import math
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -212,19 +213,19 @@ def gather(cfg: DictConfig, layout: Layout) -> dict[str, Any]:
     methods = [m for m in compared_methods(cfg) if (views[0].evaluation(m) / "final.json").exists()]
     if not methods:
         raise MissingArtifact(f"no evaluation under {layout.root / 'eval'}: run the evaluate stages first")
-    compares = [read_compare(v.compare, made_by("compare")) for v in views]
-    steering = [read_steering(v.reference_steering, made_by("compare")) if v.reference_steering.exists() else None
-                for v in views]
+    compares = [read_compare(v.compare, partial(made_by, "compare")) for v in views]
+    steering = [read_steering(v.reference_steering, partial(made_by, "compare"))
+                if v.reference_steering.exists() else None for v in views]
     out: dict[str, Any] = {"seeds": seeds, "methods": {}, "intervals": INTERVALS}
     paper_starts = int(C.evaluation(cfg).final_layouts)
     claim_input: dict[str, Any] = {"seeds": seeds, "methods": {}}
     for m in methods:
         finals, curves, training = [], [], []
         for v, compare in zip(views, compares):
-            final = read_final(v.evaluation(m) / "final.json", made_by("evaluation", m))
+            final = read_final(v.evaluation(m) / "final.json", partial(made_by, "evaluation", m))
             finals.append({**final, **_bhattacharyya(compare, m)})
-            curves.append(read_curve(v.evaluation(m) / "curve.json", made_by("evaluation", m)))
-            training.append(read_training(v.evaluation(m) / "training.json", made_by("evaluation", m)))
+            curves.append(read_curve(v.evaluation(m) / "curve.json", partial(made_by, "evaluation", m)))
+            training.append(read_training(v.evaluation(m) / "training.json", partial(made_by, "evaluation", m)))
         out["methods"][m] = {
             "final": final_summaries(finals, None if None in steering else steering),
             **({"paper_drive": paper_summaries(finals, paper_starts)} if all("paper_drive" in f for f in finals) else {}),
@@ -263,7 +264,7 @@ def gather(cfg: DictConfig, layout: Layout) -> dict[str, Any]:
 def world_summary(cfg: DictConfig, views: list[Layout]) -> dict[str, Any]:
     """results.json's world section (module doc): P fitted to the expert, per seed (the permitted stage's
     files), and the set S the starts came from."""
-    fits = [read_permitted(v.permitted(), made_by("permitted"))[1] for v in views]
+    fits = [read_permitted(v.permitted(), partial(made_by, "permitted"))[1] for v in views]
     world, ev = C.world(cfg), C.evaluation(cfg)
     permitted = over_seeds([{**{k: f["gate"][k] for k in UNFITTED}, "max_abs_heading": f["max_abs_heading"]}
                             for f in fits])
@@ -287,7 +288,7 @@ def _fallback(views: list[Layout], method: str) -> dict[str, Any]:
     paths = [v.fallback(method) for v in views]
     if not all(p.exists() for p in paths):
         return {}
-    runs = [read_fallback(p, made_by("fallback", method)) for p in paths]
+    runs = [read_fallback(p, partial(made_by, "fallback", method)) for p in paths]
     if any(r.get("tau") is None for r in runs):
         return {}
     out: dict[str, Any] = {"tau_multiple": runs[0]["tau_multiple"], "hold_s": runs[0]["hold_s"]}
@@ -303,8 +304,8 @@ def _risk(view: Layout) -> dict | None:
     """One seed's risk results in the claims module's shape, or None where the seed has none (no tau)."""
     if not (view.risk_dir / "safety.json").exists():
         return None
-    safety = read_json(view.risk_dir / "safety.json", made_by("risk"), types={"inside": dict, "outside": dict})
-    sweep = read_json(view.risk_dir / "classification.json", made_by("risk"), types={"tau": float})
+    safety = read_json(view.risk_dir / "safety.json", partial(made_by, "risk"), types={"inside": dict, "outside": dict})
+    sweep = read_json(view.risk_dir / "classification.json", partial(made_by, "risk"), types={"tau": float})
     best = sweep.get("best_threshold_balanced_accuracy", sweep.get("best_threshold"))
     return {
         "tau": sweep["tau"],

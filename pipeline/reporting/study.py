@@ -132,7 +132,7 @@ FULL_COMMAND = ("python -m pipeline.study spec=conf/study/full.yaml engine=ray e
 
 def designs_text(designs: dict) -> str:
     """One paragraph: this study's design and, where it is not that one, the full design of conf/study/full.yaml
-    (study.json's `designs`, pipeline.study_spec.designs)."""
+    (study.json's `designs`, pipeline.studies.spec.designs)."""
     if not designs.get("this"):
         return ""
     text = f"**Designs.** This study: {_design(designs['this'])}."

@@ -1,7 +1,7 @@
 """The report's first screen: what the paper reported, what we measured and the verdict, per claim,
 one sentence on which method does best on what, and the learning curves.
 
-Everything here is read from results.json's own figures (pipeline.results); nothing is decided
+Everything here is read from results.json's own figures (pipeline.reporting.results); nothing is decided
 here that the claims (hgd.evaluation.claims) did not decide.
 """
 

@@ -5,7 +5,7 @@
 - ray: one Ray task per unit (`engine.cpus` CPUs each), on the cluster at `engine.address`
   (HEAD:6379, or `auto` for the one `ray start` runs on this machine); without an address a Ray of
   its own on this machine with engine.jobs x engine.cpus CPUs. A task whose worker dies is
-  resubmitted up to `engine.retries` times (Ray's max_retries): the unit resumes (pipeline.study_units).
+  resubmitted up to `engine.retries` times (Ray's max_retries): the unit resumes (pipeline.studies.units).
 - submitit: one job per unit through submitit's AutoExecutor (the library behind the sweeps'
   Hydra submitit launcher): `engine.cluster=slurm` submits a SLURM job array from a login node
   (`engine.partition`, `engine.timeout_min`, `engine.mem_gb`, `engine.cpus` per job), `local` runs

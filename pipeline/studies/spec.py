@@ -127,7 +127,7 @@ def spec_name(path: Path) -> str:
 
 
 def describe(spec: dict, path: Path) -> dict:
-    """The design in numbers, for the report's sentence on it (pipeline.report_study.designs_text)."""
+    """The design in numbers, for the report's sentence on it (pipeline.reporting.study.designs_text)."""
     conds = conditions(spec)
     return {"spec": spec_name(path), "design": spec.get("design", "full"), "factors": list(spec.get("factors") or {}),
             "factorial": sum(1 for c in conds if c["levels"]), "extra": sum(1 for c in conds if not c["levels"]),

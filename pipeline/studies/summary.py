@@ -27,7 +27,7 @@ def summary_entry(cond: dict, results: dict) -> dict:
         "methods": {m: {"final": d["final"], "learning_curve": d["learning_curve"], "training": d.get("training")}
                     for m, d in results["methods"].items()},
         "claims": results.get("claims", {}),
-        "world": results.get("world"),  # expert_outside_p, P's fitted limits, S's numbers (pipeline.results)
+        "world": results.get("world"),  # expert_outside_p, P's fitted limits, S's numbers (pipeline.reporting.results)
         "safety": results.get("safety"),
         "tau": results.get("tau"),
         "git_commit": results.get("git_commit"),  # the code that computed it (its report stage's HEAD)

@@ -1,5 +1,5 @@
 """One unit of the condition study: a condition, every stage of its methods over every training seed,
-in whichever process the engine runs it (pipeline.engines), then its MLflow runs (pipeline.study_tracking).
+in whichever process the engine runs it (pipeline.studies.engines), then its MLflow runs (pipeline.studies.tracking).
 
 Resumable, in any worker that sees the same outputs folder: a finished condition leaves
 <out>/<condition>/done.json (its overrides and the hash of its config, its methods and the hgd

@@ -21,7 +21,6 @@ import multiprocessing.util
 import os
 import re
 import signal
-import sys
 from pathlib import Path
 
 from omegaconf import DictConfig, open_dict
@@ -29,6 +28,7 @@ from omegaconf import DictConfig, open_dict
 from hgd.errors import ConfigError, HgdError
 from pipeline.base.atomic import write_json
 from pipeline.base.config import check_overrides, hydra_message, unparsable, validate
+from pipeline.base.errors import fail
 from pipeline.tracking.tracker import Tracker
 
 STARTED = "job_started.json"
@@ -251,8 +251,7 @@ def guarded(main) -> None:
     except KeyboardInterrupt:
         if _launch is not None:
             _launch.close("KILLED", "interrupted")
-        print("error: interrupted; the sweep's MLflow runs end KILLED", file=sys.stderr)
-        raise SystemExit(130) from None
+        fail("interrupted; the sweep's MLflow runs end KILLED", 130)
     except (Exception, Stop) as caught:  # noqa: BLE001 - every failure ends the runs; only ours keep their traceback
         exc = caught.error if isinstance(caught, Stop) else caught
         line = None if keep_traceback else describe(exc, _launch)
@@ -260,5 +259,4 @@ def guarded(main) -> None:
             _launch.close("FAILED", line or f"{type(exc).__name__}: {exc}")
         if line is None:
             raise exc from None
-        print(f"error: {line}", file=sys.stderr)
-        raise SystemExit(2) from None
+        fail(line)

@@ -10,12 +10,12 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from pipeline.runner import Stage, run_stages
+from pipeline.runner import StageRun, run_stages
 from pipeline.base.layout import Layout
 from pipeline.stages import job_stages as planned
 
 
-def job_stages(cfg: DictConfig, methods: tuple[str, ...] | None = None) -> list[Stage]:
+def job_stages(cfg: DictConfig, methods: tuple[str, ...] | None = None) -> list[StageRun]:
     """(stage id, stage function, its arguments) in the table's order for `methods` (default: cfg.method)."""
     return planned(methods or (cfg.method.name,), cfg.protocol.epochs)
 
