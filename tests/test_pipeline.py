@@ -3,6 +3,7 @@ DVC end to end, Hydra multirun with MLflow, an unreachable tracking store."""
 
 from __future__ import annotations
 
+import ast
 import json
 import os
 import shutil
@@ -24,7 +25,7 @@ from pipeline.runner import StageContext, check_dag, seed_config
 from pipeline.sweeps.job import run_job
 from pipeline.base.layout import Layout
 from pipeline.params import dvc_text, params_document, write_params
-from pipeline.base.readers import MissingArtifact
+from pipeline.base.readers import MissingArtifact, read_json
 from pipeline.dag import dag_stages, dvc_files
 from pipeline.stages import job_stages, readme_table
 from pipeline.track import track
@@ -493,6 +494,61 @@ def test_a_stage_without_its_upstream_artifact_says_which_stage_to_run(tmp_path)
     # where it runs under DVC: a method's stage by its file's address
     with pytest.raises(MissingArtifact, match=r"dvc repro pipeline/dags/dagger/dvc.yaml:train-dagger-1\)"):
         rollout.run(_ctx(tmp_path), method="dagger", epoch=2)
+
+
+def test_the_stage_that_makes_a_file_is_worded_only_for_a_message(tmp_path, monkeypatch):
+    """A reader takes the maker's name as a function (pipeline.stages.made_by plans the DAG): a file that is
+    there and sound never calls it; a missing one and a broken one call it for their message."""
+    asked = []
+
+    def maker() -> str:
+        asked.append(1)
+        return "evaluate-dagger"
+
+    sound, broken = tmp_path / "sound.json", tmp_path / "broken.json"
+    sound.write_text('{"n": 3}')
+    broken.write_text('{"n": ')
+    assert read_json(sound, maker, types={"n": int}) == {"n": 3} and asked == []
+    with pytest.raises(MissingArtifact, match=r"gone.json is missing: run the evaluate-dagger stage first"):
+        read_json(tmp_path / "gone.json", maker)
+    with pytest.raises(DataError, match=r"broken.json: not valid JSON .*; rerun the evaluate-dagger stage"):
+        read_json(broken, maker)
+    assert asked == [1, 1]
+    # a stage's own reads (StageContext) plan nothing where the file is there
+    from pipeline import runner
+    from pipeline.base.atomic import write_json
+
+    monkeypatch.setattr(runner, "made_by", lambda *kind: asked.append(kind) or "threshold")
+    ctx = _ctx(tmp_path)
+    write_json(ctx.layout.threshold(), {"tau": 0.5})
+    assert ctx.tau() == 0.5 and asked == [1, 1]
+    with pytest.raises(MissingArtifact, match="run the threshold stage first"):
+        ctx.rollout("hgdagger", 1)
+    assert asked == [1, 1, ("rollouts", "hgdagger", 1)]
+
+
+def test_every_error_exit_is_its_line_and_its_status(capsys):
+    from pipeline.base.errors import fail
+
+    for error, status in ((ConfigError("protocol.epochs must be >= 1"), 2), ("study stopped: OSError: full", 1)):
+        with pytest.raises(SystemExit) as exit_:
+            fail(error, status)
+        assert exit_.value.code == status and exit_.value.__suppress_context__
+    assert capsys.readouterr().err == "error: protocol.epochs must be >= 1\nerror: study stopped: OSError: full\n"
+    with pytest.raises(SystemExit) as exit_:
+        fail(DataError("x.json: lacks tau"))  # bad input by default
+    assert exit_.value.code == 2
+
+
+def test_pipeline_base_imports_nothing_above_it():
+    """pipeline/base is the floor every stage stands on: its modules import hgd and each other, no other
+    pipeline module (the stage table, the runner, the packages by job)."""
+    for path in sorted((ROOT / "pipeline" / "base").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([node.module or ""] if isinstance(node, ast.ImportFrom)
+                     else [a.name for a in node.names] if isinstance(node, ast.Import) else [])
+            above = [n for n in names if n.split(".")[0] == "pipeline" and not n.startswith("pipeline.base")]
+            assert not above, f"{path.relative_to(ROOT)} imports {above}"
 
 
 def test_truncated_or_foreign_json_and_npz_artifacts_are_refused_by_name(smoke_job, tmp_path):
