@@ -26,6 +26,7 @@ method m, "expert" and "ideal": driving.summarise of each reference's paper driv
 from __future__ import annotations
 
 import dataclasses
+from functools import partial
 
 import numpy as np
 
@@ -43,10 +44,10 @@ from hgd.evaluation.metrics import bhattacharyya_distance
 from hgd.protocol import make_expert
 from pipeline.base import config as C
 from pipeline.base.atomic import write_bytes, write_json
-from pipeline.base.common import StageContext, run_stage
+from pipeline.runner import StageContext, run_stage
 from pipeline.base.readers import MissingArtifact
-from pipeline.json_readers import REFERENCES, read_final
-from pipeline.results import compared_methods
+from pipeline.base.json_readers import REFERENCES, read_final
+from pipeline.reporting.results import compared_methods
 from pipeline.stages import made_by
 
 
@@ -75,7 +76,7 @@ def run(ctx: StageContext) -> dict:
     span = (-ev.steering.range, ev.steering.range)
     methods = {}
     for method in present:
-        final = read_final(layout.evaluation(method) / "final.json", made_by("evaluation", method))
+        final = read_final(layout.evaluation(method) / "final.json", partial(made_by, "evaluation", method))
         if "steering_counts" not in final:
             raise MissingArtifact(f"{layout.evaluation(method) / 'final.json'} has no steering_counts: rerun the "
                                   f"{made_by('evaluation', method)} stage")

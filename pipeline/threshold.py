@@ -6,7 +6,7 @@ from hgd.algorithms.methods import display_name, tau_method
 from hgd.protocol import MethodSetup, threshold_of
 from pipeline.base import config as C
 from pipeline.base.atomic import write_json
-from pipeline.base.common import StageContext, run_stage
+from pipeline.runner import StageContext, run_stage
 
 
 def run(ctx: StageContext) -> dict:

@@ -3,6 +3,7 @@ DVC end to end, Hydra multirun with MLflow, an unreachable tracking store."""
 
 from __future__ import annotations
 
+import ast
 import json
 import os
 import shutil
@@ -21,15 +22,15 @@ from hgd.errors import ConfigError, DataError
 from hgd.experts.human import HumanConfig
 from pipeline.base import config as C
 from pipeline.base.atomic import write_bytes
-from pipeline.base.common import StageContext, check_dag, seed_config
-from pipeline.job import run_job
+from pipeline.runner import StageContext, check_dag, seed_config
+from pipeline.sweeps.job import run_job
 from pipeline.base.layout import Layout
 from pipeline.params import dvc_text, params_document, write_params
-from pipeline.base.readers import MissingArtifact
+from pipeline.base.readers import MissingArtifact, read_json
 from pipeline.dag import dag_stages, dvc_files
 from pipeline.stages import job_stages, readme_table
 from pipeline.track import track
-from pipeline.tracking import Tracker
+from pipeline.tracking.tracker import Tracker
 
 ROOT = Path(__file__).resolve().parent.parent
 SMOKE = ["protocol=smoke", "eval=smoke", "tracking.enabled=false"]
@@ -294,14 +295,14 @@ def test_each_method_has_its_own_dvc_file_and_a_stage_added_to_the_table_lands_i
     # stages added to the table (named by existing modules: a stage's name is its module's)
     extra = S.Stage("headline", "a per-method stage added to the table", over=S.Over.METHOD,
                     reads=lambda lay, it: [lay.evaluation_dir(it.method)], writes=lambda lay, it: [lay.root / "audit" / it.method])
-    once = S.Stage("provenance", "a shared stage added to the table", reads=lambda lay, it: [lay.report_dir],
+    once = S.Stage("verify", "a shared stage added to the table", reads=lambda lay, it: [lay.report_dir],
                    writes=lambda lay, it: [lay.root / "summary"])
     monkeypatch.setattr(S, "TABLE", (*S.TABLE, extra, once))
     files = dvc_files(methods, 2)
     for m in methods:
         assert files[Path(f"pipeline/dags/{m}/dvc.yaml")]["stages"][f"headline-{m}"]["outs"][0] == f"outputs/audit/{m}"
     root = files[Path("dvc.yaml")]["stages"]
-    assert "provenance" in root and not any(s.startswith("headline") for s in root)
+    assert "verify" in root and not any(s.startswith("headline") for s in root)
     assert S.made_by("evaluation", "dagger").endswith("under DVC: dvc repro pipeline/dags/dagger/dvc.yaml:evaluate-dagger)")
 
 
@@ -330,12 +331,13 @@ def _dvc_files(root: Path) -> list[Path]:
 def test_a_stage_depends_on_its_module_the_modules_it_imports_pipeline_base_as_one_folder_and_hgd():
     from pipeline.dag import code_deps
 
-    # rollout imports pipeline.person and, through pipeline/base/common.py, the stage table; the package's
-    # __init__ runs before any stage where it holds code
+    # rollout imports pipeline.person and the stage runner, and through pipeline/runner.py the stage table; the
+    # package's __init__ runs before any stage where it holds code
     init = ["pipeline/__init__.py"] if (ROOT / "pipeline" / "__init__.py").stat().st_size else []
     assert code_deps("pipeline.rollout") == ["pipeline/rollout.py", *init, "pipeline/base", "pipeline/person.py",
-                                             "pipeline/stages.py", "hgd"]
-    assert code_deps("pipeline.aggregate") == ["pipeline/aggregate.py", *init, "pipeline/base", "pipeline/stages.py", "hgd"]
+                                             "pipeline/runner.py", "pipeline/stages.py", "hgd"]
+    assert code_deps("pipeline.aggregate") == ["pipeline/aggregate.py", *init, "pipeline/base", "pipeline/runner.py",
+                                               "pipeline/stages.py", "hgd"]
 
 
 def test_load_params_reads_overrides_and_refuses_typos(tmp_path):
@@ -496,6 +498,61 @@ def test_a_stage_without_its_upstream_artifact_says_which_stage_to_run(tmp_path)
     # where it runs under DVC: a method's stage by its file's address
     with pytest.raises(MissingArtifact, match=r"dvc repro pipeline/dags/dagger/dvc.yaml:train-dagger-1\)"):
         rollout.run(_ctx(tmp_path), method="dagger", epoch=2)
+
+
+def test_the_stage_that_makes_a_file_is_worded_only_for_a_message(tmp_path, monkeypatch):
+    """A reader takes the maker's name as a function (pipeline.stages.made_by plans the DAG): a file that is
+    there and sound never calls it; a missing one and a broken one call it for their message."""
+    asked = []
+
+    def maker() -> str:
+        asked.append(1)
+        return "evaluate-dagger"
+
+    sound, broken = tmp_path / "sound.json", tmp_path / "broken.json"
+    sound.write_text('{"n": 3}')
+    broken.write_text('{"n": ')
+    assert read_json(sound, maker, types={"n": int}) == {"n": 3} and asked == []
+    with pytest.raises(MissingArtifact, match=r"gone.json is missing: run the evaluate-dagger stage first"):
+        read_json(tmp_path / "gone.json", maker)
+    with pytest.raises(DataError, match=r"broken.json: not valid JSON .*; rerun the evaluate-dagger stage"):
+        read_json(broken, maker)
+    assert asked == [1, 1]
+    # a stage's own reads (StageContext) plan nothing where the file is there
+    from pipeline import runner
+    from pipeline.base.atomic import write_json
+
+    monkeypatch.setattr(runner, "made_by", lambda *kind: asked.append(kind) or "threshold")
+    ctx = _ctx(tmp_path)
+    write_json(ctx.layout.threshold(), {"tau": 0.5})
+    assert ctx.tau() == 0.5 and asked == [1, 1]
+    with pytest.raises(MissingArtifact, match="run the threshold stage first"):
+        ctx.rollout("hgdagger", 1)
+    assert asked == [1, 1, ("rollouts", "hgdagger", 1)]
+
+
+def test_every_error_exit_is_its_line_and_its_status(capsys):
+    from pipeline.base.errors import fail
+
+    for error, status in ((ConfigError("protocol.epochs must be >= 1"), 2), ("study stopped: OSError: full", 1)):
+        with pytest.raises(SystemExit) as exit_:
+            fail(error, status)
+        assert exit_.value.code == status and exit_.value.__suppress_context__
+    assert capsys.readouterr().err == "error: protocol.epochs must be >= 1\nerror: study stopped: OSError: full\n"
+    with pytest.raises(SystemExit) as exit_:
+        fail(DataError("x.json: lacks tau"))  # bad input by default
+    assert exit_.value.code == 2
+
+
+def test_pipeline_base_imports_nothing_above_it():
+    """pipeline/base is the floor every stage stands on: its modules import hgd and each other, no other
+    pipeline module (the stage table, the runner, the packages by job)."""
+    for path in sorted((ROOT / "pipeline" / "base").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([node.module or ""] if isinstance(node, ast.ImportFrom)
+                     else [a.name for a in node.names] if isinstance(node, ast.Import) else [])
+            above = [n for n in names if n.split(".")[0] == "pipeline" and not n.startswith("pipeline.base")]
+            assert not above, f"{path.relative_to(ROOT)} imports {above}"
 
 
 def test_truncated_or_foreign_json_and_npz_artifacts_are_refused_by_name(smoke_job, tmp_path):
@@ -854,7 +911,7 @@ def test_a_method_added_to_the_registry_runs_through_a_smoke_job(tmp_path):
     assert run.returncode == 0, run.stderr
     stages = yaml.safe_load((repo / "pipeline" / "dags" / "faircoin" / "dvc.yaml").read_text())["stages"]
     assert {"rollout-faircoin-1", "aggregate-faircoin-1", "train-faircoin-1", "evaluate-faircoin", "fallback-faircoin"} <= set(stages)
-    job = ("from pipeline.base import config as C; from pipeline.job import run_job; from pathlib import Path; "
+    job = ("from pipeline.base import config as C; from pipeline.sweeps.job import run_job; from pathlib import Path; "
            "cfg = C.compose(['protocol=smoke', 'eval=smoke', 'tracking.enabled=false', 'protocol.epochs=1', "
            "'method=faircoin']); run_job(cfg, Path('job'), show_progress=False)")
     run = subprocess.run([sys.executable, "-c", job], cwd=repo, env=ENV, capture_output=True, text=True)
@@ -870,7 +927,7 @@ def test_the_reports_first_screen_says_who_wins_on_what(smoke_job):
     and the learning curves; each claim's long wording comes once, below; the decision rule once. A
     job of one method has no verdicts: its first screen says why, once."""
     from hgd.evaluation.config import paper_results
-    from pipeline.report_summary import first_screen
+    from pipeline.reporting.summary import first_screen
 
     diff = {"diff": {"mean": -0.002, "ci": [-0.003, -0.001], "n": 5}}
     claims = {k: {"statement": f"claim {k}", "sentence": f"measured {k}", "verdict": v, "holds": v == "holds",
@@ -896,7 +953,7 @@ def test_the_reports_first_screen_says_who_wins_on_what(smoke_job):
 
 
 def test_the_best_method_sentence_names_the_lowest_mean_and_the_runner_up():
-    from pipeline.report_summary import best_sentence
+    from pipeline.reporting.summary import best_sentence
 
     results = {"seeds": [1, 2], "methods": {
         "bc": {"final": {"collision_rate": {"mean": 0.004, "starts": 100}, "departure_rate": {"mean": 0.0}}},

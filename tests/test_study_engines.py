@@ -1,5 +1,5 @@
-"""The condition study past one machine: its engines (pipeline.engines), its MLflow runs
-(pipeline.study_tracking), bad settings refused before any work, and resuming after a worker is
+"""The condition study past one machine: its engines (pipeline.studies.engines), its MLflow runs
+(pipeline.studies.tracking), bad settings refused before any work, and resuming after a worker is
 killed mid-unit. The slow tests run the smoke spec (conf/study/smoke.yaml) under engine=local and on
 a Ray of its own on this machine, and a one-unit study against a local `mlflow server`."""
 
@@ -22,9 +22,9 @@ from omegaconf import OmegaConf
 
 from hgd.algorithms.methods import ALL_METHODS
 from pipeline import study
-from pipeline.engines import EngineConfig, started
-from pipeline.study_tracking import StudyRun, log_unit, open_study_run
-from pipeline.tracking import Tracker
+from pipeline.studies.engines import EngineConfig, started
+from pipeline.studies.tracking import StudyRun, log_unit, open_study_run
+from pipeline.tracking.tracker import Tracker
 
 ROOT = Path(__file__).resolve().parent.parent
 SMOKE = ROOT / "conf" / "study" / "smoke.yaml"
@@ -98,7 +98,7 @@ def test_an_engine_returns_every_result_in_the_items_order(tmp_path, cfg):
 LISTENERS = """
 import ipaddress, os, sys
 import psutil
-from pipeline.engines import EngineConfig, started
+from pipeline.studies.engines import EngineConfig, started
 def negate(x):
     return -x
 with started(EngineConfig("ray", jobs=1), __import__("pathlib").Path(sys.argv[1])) as run_all:

@@ -9,7 +9,8 @@ stages:
       and every novice-only episode so far'
     cmd: python -m pipeline.critic method=thriftydagger epoch=1
     wdir: ../../..
-    deps: [pipeline/critic.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/seed/novices, outputs/seed/datasets]
+    deps: [pipeline/critic.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/seed/novices,
+      outputs/seed/datasets]
     params: [protocol.seeds, env, protocol.starts, eval.start_set, methods.thriftydagger]
     outs:
     - outputs/thriftydagger/epoch_1/critic
@@ -18,8 +19,8 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=1
     wdir: ../../..
-    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/seed/novices, outputs/thriftydagger/epoch_1/critic, outputs/seed/datasets]
+    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/runner.py, pipeline/stages.py,
+      hgd, outputs/seed/permitted, outputs/seed/novices, outputs/thriftydagger/epoch_1/critic, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.start_set, methods.thriftydagger]
     outs:
@@ -29,7 +30,8 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=1
     wdir: ../../..
-    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts]
+    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/seed/datasets,
+      outputs/thriftydagger/epoch_1/rollouts]
     params: [protocol.seeds]
     outs:
     - outputs/thriftydagger/epoch_1/datasets
@@ -38,7 +40,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=1
     wdir: ../../..
-    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_1/datasets]
+    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_1/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/thriftydagger/epoch_1/novices
@@ -48,7 +50,7 @@ stages:
       and every novice-only episode so far'
     cmd: python -m pipeline.critic method=thriftydagger epoch=2
     wdir: ../../..
-    deps: [pipeline/critic.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_1/novices,
+    deps: [pipeline/critic.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_1/novices,
       outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_1/critic]
     params: [protocol.seeds, env, protocol.starts, eval.start_set, methods.thriftydagger]
     outs:
@@ -58,9 +60,9 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=2
     wdir: ../../..
-    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/thriftydagger/epoch_1/novices, outputs/thriftydagger/epoch_2/critic, outputs/seed/novices, outputs/thriftydagger/epoch_1/rollouts,
-      outputs/seed/datasets]
+    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/runner.py, pipeline/stages.py,
+      hgd, outputs/seed/permitted, outputs/thriftydagger/epoch_1/novices, outputs/thriftydagger/epoch_2/critic, outputs/seed/novices,
+      outputs/thriftydagger/epoch_1/rollouts, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.start_set, methods.thriftydagger]
     outs:
@@ -70,7 +72,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=2
     wdir: ../../..
-    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_1/datasets,
+    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_1/datasets,
       outputs/thriftydagger/epoch_2/rollouts]
     params: [protocol.seeds]
     outs:
@@ -80,7 +82,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=2
     wdir: ../../..
-    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_2/datasets]
+    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_2/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/thriftydagger/epoch_2/novices
@@ -90,7 +92,7 @@ stages:
       and every novice-only episode so far'
     cmd: python -m pipeline.critic method=thriftydagger epoch=3
     wdir: ../../..
-    deps: [pipeline/critic.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_2/novices,
+    deps: [pipeline/critic.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_2/novices,
       outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_1/critic,
       outputs/thriftydagger/epoch_2/critic]
     params: [protocol.seeds, env, protocol.starts, eval.start_set, methods.thriftydagger]
@@ -101,9 +103,9 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=3
     wdir: ../../..
-    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/thriftydagger/epoch_2/novices, outputs/thriftydagger/epoch_3/critic, outputs/seed/novices, outputs/thriftydagger/epoch_1/rollouts,
-      outputs/thriftydagger/epoch_2/rollouts, outputs/seed/datasets]
+    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/runner.py, pipeline/stages.py,
+      hgd, outputs/seed/permitted, outputs/thriftydagger/epoch_2/novices, outputs/thriftydagger/epoch_3/critic, outputs/seed/novices,
+      outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.start_set, methods.thriftydagger]
     outs:
@@ -113,7 +115,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=3
     wdir: ../../..
-    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_2/datasets,
+    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_2/datasets,
       outputs/thriftydagger/epoch_3/rollouts]
     params: [protocol.seeds]
     outs:
@@ -123,7 +125,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=3
     wdir: ../../..
-    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_3/datasets]
+    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_3/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/thriftydagger/epoch_3/novices
@@ -133,7 +135,7 @@ stages:
       and every novice-only episode so far'
     cmd: python -m pipeline.critic method=thriftydagger epoch=4
     wdir: ../../..
-    deps: [pipeline/critic.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_3/novices,
+    deps: [pipeline/critic.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_3/novices,
       outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts,
       outputs/thriftydagger/epoch_1/critic, outputs/thriftydagger/epoch_2/critic, outputs/thriftydagger/epoch_3/critic]
     params: [protocol.seeds, env, protocol.starts, eval.start_set, methods.thriftydagger]
@@ -144,9 +146,10 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=4
     wdir: ../../..
-    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/thriftydagger/epoch_3/novices, outputs/thriftydagger/epoch_4/critic, outputs/seed/novices, outputs/thriftydagger/epoch_1/rollouts,
-      outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts, outputs/seed/datasets]
+    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/runner.py, pipeline/stages.py,
+      hgd, outputs/seed/permitted, outputs/thriftydagger/epoch_3/novices, outputs/thriftydagger/epoch_4/critic, outputs/seed/novices,
+      outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts,
+      outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.start_set, methods.thriftydagger]
     outs:
@@ -156,7 +159,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=4
     wdir: ../../..
-    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_3/datasets,
+    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_3/datasets,
       outputs/thriftydagger/epoch_4/rollouts]
     params: [protocol.seeds]
     outs:
@@ -166,7 +169,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=4
     wdir: ../../..
-    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_4/datasets]
+    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_4/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/thriftydagger/epoch_4/novices
@@ -176,7 +179,7 @@ stages:
       and every novice-only episode so far'
     cmd: python -m pipeline.critic method=thriftydagger epoch=5
     wdir: ../../..
-    deps: [pipeline/critic.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_4/novices,
+    deps: [pipeline/critic.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_4/novices,
       outputs/seed/datasets, outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts,
       outputs/thriftydagger/epoch_4/rollouts, outputs/thriftydagger/epoch_1/critic, outputs/thriftydagger/epoch_2/critic,
       outputs/thriftydagger/epoch_3/critic, outputs/thriftydagger/epoch_4/critic]
@@ -188,10 +191,10 @@ stages:
     desc: 'D_i, I_i: one epoch of the method''s gated rollouts with N_i'
     cmd: python -m pipeline.rollout method=thriftydagger epoch=5
     wdir: ../../..
-    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/stages.py, hgd, outputs/seed/permitted,
-      outputs/thriftydagger/epoch_4/novices, outputs/thriftydagger/epoch_5/critic, outputs/seed/novices, outputs/thriftydagger/epoch_1/rollouts,
-      outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts, outputs/thriftydagger/epoch_4/rollouts,
-      outputs/seed/datasets]
+    deps: [pipeline/rollout.py, pipeline/__init__.py, pipeline/base, pipeline/person.py, pipeline/runner.py, pipeline/stages.py,
+      hgd, outputs/seed/permitted, outputs/thriftydagger/epoch_4/novices, outputs/thriftydagger/epoch_5/critic, outputs/seed/novices,
+      outputs/thriftydagger/epoch_1/rollouts, outputs/thriftydagger/epoch_2/rollouts, outputs/thriftydagger/epoch_3/rollouts,
+      outputs/thriftydagger/epoch_4/rollouts, outputs/seed/datasets]
     params: [protocol.seeds, env, expert, protocol.epochs, protocol.labels_per_epoch, protocol.max_steps_per_epoch, protocol.starts,
       eval.start_set, methods.thriftydagger]
     outs:
@@ -201,7 +204,7 @@ stages:
     desc: D <- D u D_i
     cmd: python -m pipeline.aggregate method=thriftydagger epoch=5
     wdir: ../../..
-    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_4/datasets,
+    deps: [pipeline/aggregate.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_4/datasets,
       outputs/thriftydagger/epoch_5/rollouts]
     params: [protocol.seeds]
     outs:
@@ -211,7 +214,7 @@ stages:
     desc: N_{i+1} <- ensemble fit on D
     cmd: python -m pipeline.train method=thriftydagger epoch=5
     wdir: ../../..
-    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_5/datasets]
+    deps: [pipeline/train.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/thriftydagger/epoch_5/datasets]
     params: [protocol.seeds, novice]
     outs:
     - outputs/thriftydagger/epoch_5/novices
@@ -220,7 +223,7 @@ stages:
     desc: learning curve over N_1..N_{K+1}, the final novice's test drives, the training rollouts' burden
     cmd: python -m pipeline.evaluate method=thriftydagger
     wdir: ../../..
-    deps: [pipeline/evaluate.py, pipeline/__init__.py, pipeline/base, pipeline/json_readers.py, pipeline/stages.py, hgd, outputs/seed/novices,
+    deps: [pipeline/evaluate.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, outputs/seed/novices,
       outputs/seed/datasets, outputs/thriftydagger/epoch_1/novices, outputs/thriftydagger/epoch_1/datasets, outputs/thriftydagger/epoch_2/novices,
       outputs/thriftydagger/epoch_2/datasets, outputs/thriftydagger/epoch_3/novices, outputs/thriftydagger/epoch_3/datasets,
       outputs/thriftydagger/epoch_4/novices, outputs/thriftydagger/epoch_4/datasets, outputs/thriftydagger/epoch_5/novices,
@@ -236,8 +239,8 @@ stages:
     desc: 'the future work at test time: the final novice under a doubt-gated fallback (brake, expert)'
     cmd: python -m pipeline.fallback method=thriftydagger
     wdir: ../../..
-    deps: [pipeline/fallback.py, pipeline/__init__.py, pipeline/base, pipeline/stages.py, hgd, conf/expert/human.yaml, conf/expert/ideal.yaml,
-      outputs/threshold, outputs/thriftydagger/epoch_5/novices]
+    deps: [pipeline/fallback.py, pipeline/__init__.py, pipeline/base, pipeline/runner.py, pipeline/stages.py, hgd, conf/expert/human.yaml,
+      conf/expert/ideal.yaml, outputs/threshold, outputs/thriftydagger/epoch_5/novices]
     params: [protocol.seeds, env, expert.driver, protocol.epochs, eval]
     outs:
     - outputs/fallback/thriftydagger

@@ -1,5 +1,5 @@
 """One unit of the condition study: a condition, every stage of its methods over every training seed,
-in whichever process the engine runs it (pipeline.engines), then its MLflow runs (pipeline.study_tracking).
+in whichever process the engine runs it (pipeline.studies.engines), then its MLflow runs (pipeline.studies.tracking).
 
 Resumable, in any worker that sees the same outputs folder: a finished condition leaves
 <out>/<condition>/done.json (its overrides and the hash of its config, its methods and the hgd
@@ -25,10 +25,10 @@ from omegaconf import DictConfig, OmegaConf
 from hgd.errors import ConfigError, HgdError
 from pipeline.base import config as C
 from pipeline.base.atomic import write_json
-from pipeline.base.common import run_stages
-from pipeline.job import job_stages
+from pipeline.runner import run_stages
+from pipeline.sweeps.job import job_stages
 from pipeline.base.layout import Layout
-from pipeline.study_tracking import StudyRun, log_unit
+from pipeline.studies.tracking import StudyRun, log_unit
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,6 +1,6 @@
-"""report.md, section by section: the first screen (pipeline.report_summary), the claims, why
+"""report.md, section by section: the first screen (pipeline.reporting.summary), the claims, why
 this condition, Table II, the learning curves, the test drives, the expert's burden, Table I with the
-risk maps, and the sections beyond the paper (pipeline.report_beyond)."""
+risk maps, and the sections beyond the paper (pipeline.reporting.beyond)."""
 
 from __future__ import annotations
 
@@ -11,10 +11,10 @@ from hgd.algorithms.gates import CAUSES
 from hgd.algorithms.methods import DAGGER, display_name
 from hgd.evaluation.claims import DECISION_RULE, margins_text
 from hgd.evaluation.stats import verdict_word
-from pipeline.markdown import interval, intervals, table
-from pipeline.report_beyond import fallback_section, robot_section
-from pipeline.report_study import condition, study_section
-from pipeline.report_summary import first_screen
+from pipeline.reporting.markdown import interval, intervals, table
+from pipeline.reporting.beyond import fallback_section, robot_section
+from pipeline.reporting.study import condition, study_section
+from pipeline.reporting.summary import first_screen
 
 FINAL_COLUMNS = (("collisions", "# collisions"), ("collision_rate", "collisions /m"), ("departures", "# departures"),
                  ("departure_rate", "departures /m"), ("stalls", "# stalls"), ("metres", "metres"),
