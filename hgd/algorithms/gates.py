@@ -19,8 +19,9 @@ doubt, expert_action); collect calls it before decide. Gates without it never se
 One person model under every gate: the simulated person watches every step (collect asks for their
 command at each), and is told whether their command was executed exactly where it is recorded as
 their label (Decision.attending). Only there does their authority, and with it the over-correction
-of hgd.experts.human, move: under DAgger's coin (labelled, executed or not) and nowhere else, since
-every other gate labels only the steps the person drives.
+of hgd.experts.human, move: under DAgger's coin and EnsembleDAgger's gate (both label every visited
+state, executed or not) and nowhere else, since every other gate labels only the steps the person
+drives.
 """
 
 from __future__ import annotations

@@ -130,13 +130,13 @@ REGISTRY: dict[str, Method] = {
                "the novice drives until the expert takes over; only the expert's recovery labels are kept",
                causes=("person",)),
         Method("ensembledagger", "EnsembleDAgger", None, False, 4,
-               "robot-gated: the expert drives (labelled) while the novice's doubt or its disagreement "
-               "with the expert exceeds tau_d / tau_c (each N_1's (1 - alpha) order statistic on held-out D_BC)",
+               "robot-gated: the expert labels every visited state and drives while the novice's doubt or its "
+               "disagreement with the expert exceeds tau_d / tau_c (each N_1's order statistic on held-out D_BC)",
                frozenset({Need.NOVICE, Need.SEED}), _ensemble,
-               robot_keys=("alpha", "tau_doubt", "tau_discrepancy"), causes=("doubt", "discrepancy")),
+               robot_keys=("alpha", "tau_doubt", "tau_discrepancy", "tail_rows"), causes=("doubt", "discrepancy")),
         Method("thriftydagger", "ThriftyDAgger", None, False, 5,
                "robot-gated: the novice asks for help on novelty (doubt above a quantile refit after every "
-               "episode) or risk (a TD-learned Q_R); the expert drives (labelled) until their actions agree "
+               "175-step segment) or risk (a TD-learned Q_R); the expert drives (labelled) until their actions agree "
                "and Q_R is high",
                frozenset({Need.NOVICE, Need.HISTORY, Need.SEED, Need.CRITIC}), _thrifty, robot_keys=THRIFTY_KEYS,
                causes=("novelty", "risk")),

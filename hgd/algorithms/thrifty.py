@@ -10,14 +10,21 @@ thrifty/algos/thriftydagger.py, the collection loop of `thrifty`), line by line:
 - after every episode, once the epoch has more than refit_after estimates, with i = int((1 - alpha) n):
   novelty = sorted(doubts)[i], risk_takeover = sorted(Q_R, descending)[i], risk_handback =
   sorted(Q_R)[int(n / 2)] (the reference's switch2human_thresh, switch2human_thresh2 and
-  switch2robot_thresh2); estimates restart each epoch, the thresholds carry over.
+  switch2robot_thresh2, thriftydagger.py:444-450); estimates restart each epoch, the thresholds carry
+  over. The reference's episode is at most 175 steps (MAX_EP_LEN, run_thriftydagger.py:167) and it
+  refits after each, also after the last one an iteration's step budget cuts (the refit follows the
+  inner loop whatever ended it); a road here is 2,000+ steps, so its episode is a segment of
+  success_horizon = 175 steps of a road, counted from the road's start (the segments the critic's
+  successes are judged over, hgd.algorithms.critic): the gate refits after every 175th step of a
+  road and at the road's end (its last, shorter segment), estimates and refits counted across the
+  epoch's roads.
 - first values: novelty is the (1 - alpha) order statistic of N_1's doubt on held-out D_BC,
   agreement the mean ||pi_N - label||^2 of N_1 over D_BC's training rows (fixed for the run, as in
   the reference), the risk thresholds the reference's a priori 0.48 and 0.495.
 
 Epoch i's gate starts from the thresholds its earlier epochs ended with: `replay` recomputes them
 from those epochs' records (their doubt and safety columns at the novice-mode steps), refitting
-after each rollout exactly as the gate did (the estimates are kept in float32, as recorded).
+after each segment exactly as the gate did (the estimates are kept in float32, as recorded).
 """
 
 from __future__ import annotations
@@ -69,6 +76,17 @@ def refit(thresholds: Thresholds, doubts: np.ndarray, safeties: np.ndarray, conf
                    risk_takeover=float(ranked[::-1][i]), risk_handback=float(ranked[int(0.5 * n)]))
 
 
+def segment_ends(records: Records, horizon: int) -> np.ndarray:
+    """The row counts after which the gate refits: the end of every `horizon`-step segment of each
+    rollout, counted from its start, and each rollout's end (exclusive row indices, in order)."""
+    starts = records.rollout_starts()
+    ends: list[int] = []
+    for start, stop in zip(starts[:-1].tolist(), starts[1:].tolist()):
+        ends.extend(range(start + horizon, stop, horizon))
+        ends.append(stop)
+    return np.array(ends, dtype=np.int64)
+
+
 def novice_mode(records: Records) -> np.ndarray:
     """The steps the gate met in novice mode (each of which it added to its estimates): those the
     novice drove and the takeover steps."""
@@ -76,15 +94,21 @@ def novice_mode(records: Records) -> np.ndarray:
 
 
 def replay(start: Thresholds, history: Sequence[Records], config: RobotGateConfig) -> Thresholds:
-    """The thresholds after the epochs `history` (in order), each refit after every rollout as the gate does."""
+    """The thresholds after the epochs `history` (in order), each refit after every segment as the gate does."""
     thresholds = start
     for records in history:
         mode = novice_mode(records)
-        bounds = records.rollout_starts()
-        for end in bounds[1:]:
+        for end in segment_ends(records, config.success_horizon):
             rows = mode[:end]
             thresholds = refit(thresholds, records.doubt[:end][rows], records.safety[:end][rows], config)
     return thresholds
+
+
+def threshold_refits(records: Records, config: RobotGateConfig) -> int:
+    """How many times the gate refit its thresholds over one epoch's `records` (the segment ends at
+    which the epoch had more than refit_after estimates), the last segment's end included."""
+    seen = np.cumsum(novice_mode(records))
+    return int(sum(int(seen[end - 1]) > config.refit_after for end in segment_ends(records, config.success_horizon)))
 
 
 class ThriftyDAggerGate:
@@ -98,6 +122,8 @@ class ThriftyDAggerGate:
         self._safeties: list[np.float32] = []
         self.in_control = False
         self._step: tuple | None = None
+        self._t = 0  # steps of the road so far
+        self.refits = 0  # refits made in this epoch (threshold_refits counts them from the records)
 
     @classmethod
     def from_data(cls, first_novice: Ensemble, seed_data: Records, history: Sequence[Records], critic: RiskCritic,
@@ -107,17 +133,31 @@ class ThriftyDAggerGate:
         return cls(replay(first_thresholds(first_novice, seed_data, config), history, config), critic, config)
 
     def reset(self, seed: int) -> None:
-        """A new episode: the thresholds are refit on the epoch's estimates so far (after every episode)."""
-        if self._doubts:
-            self.thresholds = refit(self.thresholds, np.array(self._doubts), np.array(self._safeties), self.config)
+        """A new road: the thresholds are refit on the epoch's estimates so far where the last road's
+        final segment was shorter than success_horizon (a full one was refit at its last step)."""
+        if self._t % self.config.success_horizon:
+            self._refit()
         self.in_control = False
         self._step = None
+        self._t = 0
+
+    def _refit(self) -> None:
+        if len(self._doubts) > self.config.refit_after:
+            self.refits += 1
+        self.thresholds = refit(self.thresholds, np.array(self._doubts), np.array(self._safeties), self.config)
+
+    def decide(self, state: tuple[float, float, float, float], layout: Layout) -> Decision:
+        decision = self._decide()
+        self._t += 1
+        if self._t % self.config.success_horizon == 0:  # a segment's last step: refit for the next
+            self._refit()
+        return decision
 
     def observe(self, obs: np.ndarray, novice_action: Sequence[float], doubt: float,
                 expert_action: Sequence[float]) -> None:
         self._step = (obs, novice_action, doubt, expert_action)
 
-    def decide(self, state: tuple[float, float, float, float], layout: Layout) -> Decision:
+    def _decide(self) -> Decision:
         if self._step is None:
             raise RuntimeError("ThriftyDAggerGate.decide needs observe(...) first at every step")
         obs, novice_action, doubt, expert_action = self._step

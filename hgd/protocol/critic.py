@@ -1,6 +1,8 @@
 """ThriftyDAgger's risk critic before epoch i's rollouts (the pipeline's critic stage), as the
-reference orders it: after N_i is trained, N_i drives robot.novice_episodes roads alone (the
-reference's test_agent, whose rollouts it adds to the critic's buffer), then Q_R is trained on
+reference orders it: after N_i is trained, N_i drives robot.novice_episodes episodes alone, each the
+first robot.success_horizon = 175 steps of a road (the reference's test_agent: num_test_episodes = 10
+episodes of at most MAX_EP_LEN = 175 steps, whose rollouts it adds to the critic's buffer,
+thriftydagger.py:287-310, 469-474), then Q_R is trained on
 D_BC, every step of this method's rollouts of epochs 1..i-1 and every novice-only episode so far
 (the reference's QReplayBuffer: its offline demonstrations, every robot and expert transition,
 and the test episodes of each iteration). Epoch i's gate reads that critic."""
@@ -35,20 +37,20 @@ class CriticEpoch:
 
 
 def novice_episodes(world: WorldConfig, novice: Ensemble, count: int, seed: int, epoch: int, *,
-                    starts: str = "nominal", start_set: EvalConfig | None = None) -> Records:
-    """`count` whole roads driven by the novice alone, from the starts the method's training rollouts use
-    (protocol.starts): road j is derive_seed(derive_seed(seed, CRITIC_STREAM), epoch, j), apart from
-    every training road."""
+                    starts: str = "nominal", start_set: EvalConfig | None = None, steps: int | None = None) -> Records:
+    """`count` drives by the novice alone, each at most `steps` steps (None: the whole road), from the
+    starts the method's training rollouts use (protocol.starts): road j is
+    derive_seed(derive_seed(seed, CRITIC_STREAM), epoch, j), apart from every training road."""
     base = derive_seed(seed, CRITIC_STREAM)
     if starts == "random":
         drawn = RandomStarts(world, start_set or EvalConfig(), base, epoch)
-        episodes = [drawn[j] for j in range(count)]
+        episodes = [drawn[j]._replace(max_steps=steps) for j in range(count)]
     else:
         sim, episodes = WeaveSim(world=world), []
         for j in range(count):
             road = derive_seed(base, epoch, j)
             sim.reset(seed=road)  # the road and the lane-centre start collect's random-road mode would drive
-            episodes.append(Episode(sim.layout, tuple(sim.state), road))
+            episodes.append(Episode(sim.layout, tuple(sim.state), road, steps))
     return collect(WeaveSim(world=world), None, NoviceOnlyGate(), novice, seed=seed, epoch=epoch, episodes=episodes)
 
 
@@ -67,7 +69,8 @@ def critic_epoch(world: WorldConfig, method: str, robot: RobotGateConfig, novice
     episodes of epochs 1..i-1) and this epoch's, its targets from `previous` (epoch i-1's critic)."""
     from hgd.algorithms.critic_training import train_critic  # torch only to train
 
-    episodes = novice_episodes(world, novice, robot.novice_episodes, seed, epoch, starts=starts, start_set=start_set)
+    episodes = novice_episodes(world, novice, robot.novice_episodes, seed, epoch, starts=starts, start_set=start_set,
+                               steps=robot.success_horizon)
     data = critic_data([seed_data, *history, *earlier_episodes, episodes], robot.success_horizon)
     next_actions = np.asarray(novice.act(data.next_obs), np.float32)
     critic_seed = derive_seed(seed, get_method(method).stream, epoch, CRITIC_STREAM) % (2**31)
