@@ -84,8 +84,9 @@ def test_robot_config_defaults_follow_their_written_rules():
     assert (c.alpha, c.tau_doubt, c.tau_discrepancy, c.agreement_tolerance) == (0.01, None, None, None)  # the rules
     assert (c.risk_takeover, c.risk_handback, c.refit_after, c.gamma, c.success_horizon) == (0.48, 0.495, 25, 0.9999, 175)
     assert (c.critic_hidden, c.critic_learning_rate, c.critic_positive_fraction, c.novice_episodes) == ((32, 32), 1e-3, 0.1, 10)
-    assert c.critic_batch * c.critic_steps == 50 * 12_500  # the reference's sampled transitions per iteration
-    assert c.critic_polyak == pytest.approx(0.995 ** 20, abs=0.01)
+    # the reference's schedule: 12,500 steps of batch_size // 2 = 50 rows, Polyak 0.995 every second step
+    assert (c.critic_steps, c.critic_batch, c.critic_polyak) == (12_500, 50, 0.995)
+    assert c.tail_rows == 50
     assert RobotGateConfig(agreement_tolerance=0.02, critic_hidden=[8]).critic_hidden == (8,)
 
 
@@ -111,10 +112,10 @@ def test_registry_keeps_the_paper_methods_and_adds_the_robot_gated_ones():
     for name in PAPER_METHODS:
         assert method(name).needs == frozenset() and method(name).robot_keys == ()
     # each robot-gated method reads its own robot: keys (params.yaml files them under its name)
-    assert method("ensembledagger").robot_keys == ("alpha", "tau_doubt", "tau_discrepancy")
+    assert method("ensembledagger").robot_keys == ("alpha", "tau_doubt", "tau_discrepancy", "tail_rows")
     assert {"alpha", "agreement_tolerance", "risk_takeover", "gamma", "critic_steps", "novice_episodes"} <= set(
         method("thriftydagger").robot_keys)
-    assert not {"tau_doubt", "tau_discrepancy"} & set(method("thriftydagger").robot_keys)
+    assert not {"tau_doubt", "tau_discrepancy", "tail_rows"} & set(method("thriftydagger").robot_keys)
     assert [m for m in ALL_METHODS if method(m).reads_schedule] == ["dagger"]
     # what can make each method's expert take control
     assert {m: method(m).causes for m in ALL_METHODS} == {
@@ -173,10 +174,9 @@ def test_ensembledagger_novice_acts_only_when_doubt_and_discrepancy_are_both_low
     decisions = [step(gate, d, a) for d, a, _ in cases]
     control = [c for _, _, c in cases]
     assert [x.expert_in_control for x in decisions] == control
-    assert [x.labelled for x in decisions] == control  # only the expert's steps are labelled
-    # the person's command is read at every step, but only the steps they drive are their labels:
-    # they learn whether a command was executed only there (one person model under every gate)
-    assert [x.attending for x in decisions] == control
+    # the expert labels every visited state while control goes back and forth (Menda et al.'s DAgger
+    # aggregation), and so learns at every step whether their command was executed (as under DAgger)
+    assert all(x.labelled for x in decisions) and all(x.attending for x in decisions)
     assert [x.takeover for x in decisions] == [False, False, True, False, False, False, False, True, False]
     doubt, apart = cause_bit("doubt"), cause_bit("discrepancy")
     assert [x.cause for x in decisions] == [0, 0, doubt, 0, 0, 0, 0, doubt, 0]
@@ -200,6 +200,11 @@ def test_upper_quantile_is_the_references_order_statistic():
     assert upper_quantile(values, 0.1) == values[int(0.9 * 100)] == 0.91  # sorted(v)[int((1 - a) n)]
     assert upper_quantile(values, 0.01) == values[int((1 - 0.01) * 100)] == 1.0  # the reference's own arithmetic
     assert upper_quantile([3.0, math.nan, 1.0, 2.0], 0.5) == 2.0  # NaNs left out: sorted [1, 2, 3][int(1.5)]
+    # EnsembleDAgger's tail: at least 50 of 1,000 rows above (the 51st largest), not alpha's 9
+    thousand = np.arange(1, 1001) / 1000.0
+    assert upper_quantile(thousand, 0.01, tail=50) == thousand[949] == 0.95
+    assert upper_quantile(thousand, 0.2, tail=50) == thousand[800]  # alpha's tail already holds more
+    assert upper_quantile(values, 0.01, tail=50) == values[100 - 1 - 10]  # 100 rows: a tenth of them above
     with pytest.raises(DataError):
         upper_quantile([math.nan], 0.1)
 
@@ -393,7 +398,7 @@ def test_collect_shows_robot_gates_the_steps_doubt_and_actions():
     d = np.linalg.norm(r.novice_action.astype(np.float64) - r.expert_action, axis=1)
     safe = (r.doubt <= 0.5) & (d <= 0.2 + 1e-6)
     assert (r.expert_in_control == ~safe).all()
-    assert (r.labelled == r.expert_in_control).all()
+    assert r.labelled.all() and len(r) == 200  # every visited state is a label: the budget counts them all
 
 
 SMALL_CRITIC = RobotGateConfig(critic_steps=40, critic_batch=64, novice_episodes=2)  # seconds, not minutes
@@ -412,7 +417,10 @@ def test_run_method_end_to_end(name, robot_runs, tiny_world, tiny_setup, tiny_se
     causes = method(name).causes
     for i, rollout in enumerate(run.rollouts, start=1):
         assert (rollout.epoch == i).all()
-        assert (rollout.labelled == rollout.expert_in_control).all()
+        if name == "ensembledagger":  # every visited state labelled, whoever drove
+            assert rollout.labelled.all() and 0 < rollout.expert_in_control.sum() < len(rollout)
+        else:
+            assert (rollout.labelled == rollout.expert_in_control).all()
         assert rollout.n_labels == PROTOCOL.labels_per_epoch or len(rollout) == PROTOCOL.max_steps_per_epoch
         # every run of expert control starts with a takeover, with its cause (EnsembleDAgger: only there;
         # ThriftyDAgger also where the novice, handed back the step before, asks again at once)

@@ -8,6 +8,7 @@ and hand-back case, the hand-back step labelled with the expert acting; the crit
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import math
 
@@ -16,10 +17,19 @@ import pytest
 from conftest import stub_seed_data, synthetic_records
 
 from hgd.algorithms.critic import RiskCritic, Transitions, td_target, transitions
-from hgd.algorithms.critic_training import train_critic
+from hgd.algorithms.critic_training import Adam, batches, init_params, loss_and_gradient, train_critic
 from hgd.algorithms.gates import cause_bit
 from hgd.algorithms.robot import RobotGateConfig
-from hgd.algorithms.thrifty import ThriftyDAggerGate, Thresholds, first_thresholds, novice_mode, refit, replay
+from hgd.algorithms.thrifty import (
+    ThriftyDAggerGate,
+    Thresholds,
+    first_thresholds,
+    novice_mode,
+    refit,
+    replay,
+    segment_ends,
+    threshold_refits,
+)
 from hgd.errors import CheckpointError
 from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout
@@ -285,7 +295,10 @@ def test_critic_epoch_and_the_epochs_gate_replay_what_the_rollout_did(tiny_world
     robot = RobotGateConfig(critic_steps=30, critic_batch=64, novice_episodes=2, refit_after=5)
     made = critic_epoch(tiny_world, "thriftydagger", robot, tiny_novice, 1, tiny_seed, seed_data=tiny_seed_data)
     assert set(made.episodes.rollout.tolist()) == {0, 1} and not made.episodes.labelled.any()
-    assert (made.episodes.doubt >= 0).all() and made.episodes.terminated[-1] | made.episodes.truncated[-1]
+    assert (made.episodes.doubt >= 0).all()
+    for k in (0, 1):  # each an episode of at most success_horizon steps (the reference's test episodes)
+        rows = made.episodes.select(made.episodes.rollout == k)
+        assert len(rows) == robot.success_horizon or rows.terminated[-1] | rows.truncated[-1]
     again = critic_epoch(tiny_world, "thriftydagger", robot, tiny_novice, 1, tiny_seed, seed_data=tiny_seed_data)
     assert again.critic.to_bytes() == made.critic.to_bytes() and again.episodes.to_bytes() == made.episodes.to_bytes()
     setup = MethodSetup("thriftydagger", robot=robot)
@@ -301,3 +314,97 @@ def test_critic_epoch_and_the_epochs_gate_replay_what_the_rollout_did(tiny_world
     assert second.thresholds == gate.thresholds
     # the labelled steps are exactly the expert's, the hand-back step included
     assert (records.labelled == records.expert_in_control).all()
+
+
+# --------------------------------------------------------------------------
+# issue 34: the reference's cadence (refits per 175-step segment) and critic schedule
+# --------------------------------------------------------------------------
+
+
+def test_thresholds_are_refit_after_every_175_step_segment_counted_across_roads():
+    # a hand-built stream: one road of 600 steps, then one of 200; the doubt constant (never novel once
+    # refit: novelty = the largest doubt), Q_R rising by 0.0005 a step (never risky: risk_takeover = the
+    # smallest), so the novice drives throughout and only risk_handback, the median of Q_R, moves
+    config = RobotGateConfig(alpha=0.001, refit_after=25)
+    assert config.success_horizon == 175  # the reference's MAX_EP_LEN
+    start = Thresholds(novelty=1.0, risk_takeover=0.0, risk_handback=0.0, agreement=0.01)
+    gate = ThriftyDAggerGate(start, StubCritic(), config)
+    roads = [[(0.1, 0.5 + 0.0005 * t, AGREE, EXPERT) for t in range(600)],
+             [(0.1, 0.5 + 0.0005 * t, AGREE, EXPERT) for t in range(600, 800)]]
+    used, decisions, refits = [], [], []
+    for road in roads:
+        gate.reset(0)
+        for doubt, q, novice, expert in road:
+            used.append(gate.thresholds)
+            gate.observe(np.array([0, q, 0, 0, 0, 0, 0], float), novice, doubt, expert)
+            decisions.append(gate.decide(STATE, EMPTY))
+            refits.append(gate.refits)
+    gate.reset(0)
+    assert not any(d.expert_in_control for d in decisions)
+    changed = [t for t in range(1, 800) if used[t] != used[t - 1]]
+    # within road 1 at 175, 350, 525; its end (600, a shorter last segment) is refit at the next road's
+    # start; road 2's segments count from its own start: 600 + 175 = 775; its end, 800, after the stream
+    assert changed == [175, 350, 525, 600, 775]
+    assert refits[174] == 1 and refits[349] == 2 and refits[524] == 3 and refits[599] == 3 and gate.refits == 6
+    q = np.float32(0.5 + 0.0005 * np.arange(800))
+    for t, n in ((175, 175), (350, 350), (525, 525), (600, 600), (775, 775)):  # the median of the n estimates
+        assert used[t].risk_handback == float(np.sort(q[:n])[n // 2])
+        assert used[t].novelty == pytest.approx(0.1) and used[t].risk_takeover == float(q[0])
+    assert used[175].risk_handback == pytest.approx(0.5 + 0.0005 * 87)  # by hand: sorted(Q)[int(175 / 2)]
+    records = records_of(roads, decisions)
+    assert segment_ends(records, 175).tolist() == [175, 350, 525, 600, 775, 800]
+    assert threshold_refits(records, config) == 6 == gate.refits
+    assert replay(start, [records], config) == gate.thresholds  # the next epoch starts where this one ended
+    # a segment with at most refit_after estimates so far is no refit (the reference's len(estimates) > 25)
+    assert threshold_refits(records.select(np.arange(len(records)) < 20), config) == 0
+
+
+def test_the_critic_trains_on_the_references_schedule():
+    data = chain()
+    tiny = RobotGateConfig(critic_hidden=(4,), critic_steps=3, critic_batch=10, critic_polyak=0.9)
+    fresh, _ = train_critic(data, data.act, dataclasses.replace(tiny, critic_steps=0), seed=2)
+    one, _ = train_critic(data, data.act, dataclasses.replace(tiny, critic_steps=1), seed=2)
+    three, _ = train_critic(data, data.act, tiny, seed=2)
+    # Polyak after steps 0 and 2 (every second step, from the first): 2 updates in 3 steps, 1 in 1
+    assert (three.report["steps"], three.report["polyak_updates"]) == (3, 2)
+    assert (one.report["steps"], one.report["polyak_updates"]) == (1, 1)
+    assert RobotGateConfig().critic_steps // 2 == 6_250  # the reference's: 5 x 1,250 per iteration
+    # after one step: target = 0.9 * the fresh critic (the first epoch's target copies it) + 0.1 * the stepped one
+    for w0, w1 in zip(fresh.weights, one.weights):
+        assert (w0[2:] == w0[:2]).all()
+        assert w1[2:] == pytest.approx(0.9 * w0[:2] + 0.1 * w1[:2], abs=1e-7)
+        assert not (w1[:2] == w0[:2]).all()  # the step moved the critics
+    # each batch: min(#successes, int(10 * 0.1)) = 1 success, 9 other transitions, each part without repeats
+    rng = np.random.default_rng(0)
+    positives, negatives = np.flatnonzero(data.reward > 0), np.flatnonzero(data.reward == 0)
+    rows = batches(rng, positives, negatives, 500, 50, 0.1)
+    assert rows.shape == (500, 50) and (data.reward[rows[:, :5]] == 1).all() and (data.reward[rows[:, 5:]] == 0).all()
+    assert all(len(set(r[5:])) == 45 and len(set(r[:5])) == 5 for r in rows.tolist())
+    few = batches(rng, positives[:3], negatives, 4, 50, 0.1)  # 3 successes only: 3 of them, 47 others
+    assert (data.reward[few] == 1).sum(axis=1).tolist() == [3, 3, 3, 3]
+
+
+def test_the_numpy_critic_step_is_torchs():
+    torch = pytest.importorskip("torch")
+    rng = np.random.default_rng(0)
+    params = init_params((9, 8, 8, 1), 2, rng)
+    grad, adam = params.like(), Adam(params.flat.size, 1e-3)
+    x, y = rng.normal(size=(50, 9)).astype(np.float32), rng.random(50).astype(np.float32)
+    theirs = [torch.tensor(v.copy(), requires_grad=True) for v in params.views]
+    optimiser = torch.optim.Adam(theirs, lr=1e-3)
+    for _ in range(3):
+        loss = loss_and_gradient(params, grad, x, y)
+        h = torch.from_numpy(x).expand(2, -1, -1)
+        for i in range(3):
+            h = torch.baddbmm(theirs[2 * i + 1], h, theirs[2 * i])
+            h = torch.tanh(h) if i < 2 else h
+        their_loss = (torch.sigmoid(h[..., 0]) - torch.from_numpy(y)).square().mean(dim=1).sum()
+        optimiser.zero_grad()
+        their_loss.backward()
+        assert loss == pytest.approx(float(their_loss.detach()), rel=1e-6)
+        for mine, t in zip(grad.views, theirs):
+            assert mine == pytest.approx(t.grad.numpy(), abs=1e-7)
+        optimiser.step()
+        adam.step(params.flat, grad.flat)
+        for mine, t in zip(params.views, theirs):
+            assert mine == pytest.approx(t.detach().numpy(), abs=1e-6)
