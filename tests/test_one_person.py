@@ -75,8 +75,8 @@ class ScriptedCoin(CoinFlipGate):
     """DAgger's coin, made to come up `expert` as told, step by step."""
 
     def __init__(self, expert: np.ndarray) -> None:
+        self.expert = expert  # before CoinFlipGate's __init__, which resets
         super().__init__(0.5)
-        self.expert = expert
 
     def reset(self, seed: int) -> None:
         super().reset(seed)
