@@ -91,6 +91,7 @@ methods:
       alpha: 0.01
       tau_doubt: null
       tau_discrepancy: null
+      tail_rows: 50
   thriftydagger:
     name: thriftydagger
     robot:
@@ -105,9 +106,9 @@ methods:
       - 32
       - 32
       critic_learning_rate: 0.001
-      critic_batch: 1000
-      critic_steps: 625
-      critic_polyak: 0.9
+      critic_batch: 50
+      critic_steps: 12500
+      critic_polyak: 0.995
       critic_positive_fraction: 0.1
       novice_episodes: 10
 protocol:

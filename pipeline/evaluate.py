@@ -18,7 +18,8 @@ start's executed steering (driving.per_start_steering, for the Bhattacharyya dis
 and "paper_drive": summarise of the paper's drive), drives.npz (the paper drive as Records), training.json (the method's
 data-gathering rollouts of epochs 1..K: hgd.algorithms.burden.training_summary, for the report's
 training table, with the takeovers by cause and the labels' error against the ideal expert; for a method
-whose gate reads a critic, "critic_drives": the same summary of the critic's own novice-only drives; and of
+whose gate reads a critic, "critic_drives": the same summary of the critic's own novice-only drives; for one
+that refits its thresholds, "threshold_refits": its refits per epoch (mean over epochs 1..K); and of
 the fits of N_1..N_{K+1}, fits_stopped_early, the share that stopped before the epoch cap, and epochs_run,
 their mean epochs).
 """
@@ -29,6 +30,7 @@ from hgd.algorithms.burden import training_summary
 from hgd.algorithms.methods import Need
 from hgd.algorithms.methods import method as get_method
 from hgd.algorithms.records import Records
+from hgd.algorithms.thrifty import threshold_refits
 from hgd.evaluation.driving import (
     curve_episodes,
     driving_performance,
@@ -72,6 +74,10 @@ def run(ctx: StageContext, method: str) -> dict:
     rollouts = Records.concatenate([ctx.rollout(method, i) for i in range(1, epochs + 1)])
     out = layout.evaluation(method)
     training = {**training_summary(rollouts, world.dt, get_method(method).causes), **ctx.fits(owners)}
+    if get_method(method).refits:  # the gate's threshold refits per epoch, the mean over epochs 1..K
+        robot = C.method_setup(cfg, method).robot
+        training["threshold_refits"] = sum(threshold_refits(ctx.rollout(method, i), robot)
+                                           for i in range(1, epochs + 1)) / epochs
     if Need.CRITIC in get_method(method).needs:  # the critic's own novice-only drives, epochs 1..K (stage critic)
         critic = Records.concatenate([ctx.critic_episodes(method, i) for i in range(1, epochs + 1)])
         training[CRITIC_DRIVES] = {k: v for k, v in training_summary(critic, world.dt).items() if k != BY_CAUSE}

@@ -18,6 +18,7 @@ results.json (the contract outside checks rely on):
                                       labelled steps; takeovers_by_cause.<cause>: takeovers each cause made
                                       (hgd.algorithms.gates.CAUSES, those of the method's gate), each a summary;
                                       critic_drives.<metric>: a critic's own novice-only drives (ThriftyDAgger)
+                                      threshold_refits: the gate's threshold refits per epoch (ThriftyDAgger)
   methods.<m>.fallback                the final novice under the test-time fallback (stage fallback):
                                       tau_multiple, hold_s, <brake|expert>.at_multiple.<metric> and
                                       .curve (per tau multiple), over seeds

@@ -14,6 +14,7 @@ from hgd.algorithms.burden import burden, takeovers_by_cause
 from hgd.algorithms.methods import Need
 from hgd.algorithms.methods import method as get_method
 from hgd.algorithms.records import Records
+from hgd.algorithms.thrifty import threshold_refits
 from hgd.errors import ConfigError
 from hgd.protocol import (
     interventions_per_metre,
@@ -69,6 +70,8 @@ def run(ctx: StageContext, method: str, epoch: int, novice_path: Path | None = N
     metrics["interventions_per_m"] = interventions_per_metre(records)
     if entry.reads_schedule:
         metrics["beta"] = setup_method.schedule(epoch)
+    if entry.refits:  # the threshold refits of this epoch (ThriftyDAgger: after every 175-step segment)
+        metrics["threshold_refits"] = threshold_refits(records, setup_method.robot)
     return {**metrics, **session}
 
 

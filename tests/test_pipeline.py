@@ -159,7 +159,8 @@ def test_committed_params_yaml_and_dvc_yaml_are_the_composition_of_conf_and_the_
     assert "chain" not in committed, "params.yaml holds parameters, not the DAG's plumbing"
     # each robot-gated method's settings live under its name, only the keys its gate reads
     assert "robot" not in committed
-    assert committed["methods"]["ensembledagger"]["robot"] == {"alpha": 0.01, "tau_doubt": None, "tau_discrepancy": None}
+    assert committed["methods"]["ensembledagger"]["robot"] == {"alpha": 0.01, "tau_doubt": None, "tau_discrepancy": None,
+                                                           "tail_rows": 50}
     assert {"alpha", "agreement_tolerance", "critic_steps", "novice_episodes"} <= set(committed["methods"]["thriftydagger"]["robot"])
     assert "tau_doubt" not in committed["methods"]["thriftydagger"]["robot"]
 

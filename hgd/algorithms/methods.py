@@ -15,6 +15,8 @@ facts the protocol and the report need. Adding a method is adding an entry here:
   robot_keys    the RobotGateConfig fields its gate reads (the robot-gated methods)
   reads_schedule  its gate reads DAgger's beta schedule
   causes        what can make its expert take control (hgd.algorithms.gates.CAUSES), counted per cause
+  refits        its gate refits its thresholds as it drives (ThriftyDAgger): the rollout stage and the
+                training figures count the refits per epoch (hgd.algorithms.thrifty.threshold_refits)
 
 PAPER_METHODS are the paper's three (the claims compare them); ALL_METHODS adds the robot-gated
 ones beyond the paper (ensembledagger, thriftydagger). Which methods a run compares is a setting
@@ -88,6 +90,7 @@ class Method:
     robot_keys: tuple[str, ...] = ()
     reads_schedule: bool = False
     causes: tuple[str, ...] = ()
+    refits: bool = False
 
     def make_gate(self, context: GateContext) -> Gate:
         """The epoch's gate from `context`; refuses a context that lacks what the method needs."""
@@ -139,7 +142,7 @@ REGISTRY: dict[str, Method] = {
                "175-step segment) or risk (a TD-learned Q_R); the expert drives (labelled) until their actions agree "
                "and Q_R is high",
                frozenset({Need.NOVICE, Need.HISTORY, Need.SEED, Need.CRITIC}), _thrifty, robot_keys=THRIFTY_KEYS,
-               causes=("novelty", "risk")),
+               causes=("novelty", "risk"), refits=True),
     )
 }
 
