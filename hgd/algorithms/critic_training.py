@@ -45,15 +45,12 @@ class Params:
             offset += size
         if offset != flat.size:
             raise ValueError(f"a parameter vector of {flat.size} values for shapes of {offset}")
+        self.layers: list[tuple[np.ndarray, np.ndarray]] = list(zip(self.views[0::2], self.views[1::2]))
 
     @classmethod
     def zeros(cls, sizes: tuple[int, ...], members: int) -> Params:
         shapes = [s for a, b in zip(sizes[:-1], sizes[1:]) for s in ((members, a, b), (members, 1, b))]
         return cls(shapes, np.zeros(sum(math.prod(s) for s in shapes), np.float32))
-
-    @property
-    def layers(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        return list(zip(self.views[0::2], self.views[1::2]))
 
     def like(self) -> Params:
         """Zeros of the same layout."""
