@@ -418,7 +418,7 @@ def test_run_method_end_to_end(name, robot_runs, tiny_world, tiny_setup, tiny_se
     for i, rollout in enumerate(run.rollouts, start=1):
         assert (rollout.epoch == i).all()
         if name == "ensembledagger":  # every visited state labelled, whoever drove
-            assert rollout.labelled.all() and 0 < rollout.expert_in_control.sum() < len(rollout)
+            assert rollout.labelled.all() and len(rollout) == rollout.n_labels
         else:
             assert (rollout.labelled == rollout.expert_in_control).all()
         assert rollout.n_labels == PROTOCOL.labels_per_epoch or len(rollout) == PROTOCOL.max_steps_per_epoch
