@@ -17,6 +17,8 @@ facts the protocol and the report need. Adding a method is adding an entry here:
   robot_keys    the RobotGateConfig fields its gate reads (the robot-gated methods)
   reads_schedule  its gate reads DAgger's beta schedule
   causes        what can make its expert take control (hgd.algorithms.gates.CAUSES), counted per cause
+  refits        its gate refits its thresholds as it drives (ThriftyDAgger): the rollout stage and the
+                training figures count the refits per epoch (hgd.algorithms.thrifty.threshold_refits)
 
 A gate that follows the expert's own judgement of when to take over (HG-DAgger's) reads
 GateContext.human: the simulated human's gate, or a real person's takeovers (hgd.protocol.person).
@@ -146,6 +148,7 @@ class Method:
     robot_keys: tuple[str, ...] = ()
     reads_schedule: bool = False
     causes: tuple[str, ...] = ()
+    refits: bool = False
 
     def make_gate(self, context: GateContext) -> Gate:
         """The epoch's gate from `context`; refuses a context that lacks what the method needs."""
@@ -186,16 +189,16 @@ REGISTRY: dict[str, Method] = {
                "the novice drives until the expert takes over; only the expert's recovery labels are kept",
                Style("blue", "s"), causes=("person",)),
         Method("ensembledagger", "EnsembleDAgger", _ensemble, False, 4,
-               "robot-gated: the expert drives (labelled) while the novice's doubt or its disagreement "
-               "with the expert exceeds tau_d / tau_c (each N_1's (1 - alpha) order statistic on held-out D_BC)",
+               "robot-gated: the expert labels every visited state and drives while the novice's doubt or its "
+               "disagreement with the expert exceeds tau_d / tau_c (each N_1's order statistic on held-out D_BC)",
                Style("darkorange", "v"), frozenset({Need.FIRST_NOVICE, Need.SEED_DATA}),
-               robot_keys=("alpha", "tau_doubt", "tau_discrepancy"), causes=("doubt", "discrepancy")),
+               robot_keys=("alpha", "tau_doubt", "tau_discrepancy", "tail_rows"), causes=("doubt", "discrepancy")),
         Method("thriftydagger", "ThriftyDAgger", _thrifty, False, 5,
                "robot-gated: the novice asks for help on novelty (doubt above a quantile refit after every "
-               "episode) or risk (a TD-learned Q_R); the expert drives (labelled) until their actions agree "
+               "175-step segment) or risk (a TD-learned Q_R); the expert drives (labelled) until their actions agree "
                "and Q_R is high",
-               Style("crimson", "P"), frozenset({Need.HISTORY, Need.FIRST_NOVICE, Need.SEED_DATA, Need.CRITIC}), robot_keys=THRIFTY_KEYS,
-               causes=("novelty", "risk")),
+               Style("crimson", "P"), frozenset({Need.HISTORY, Need.FIRST_NOVICE, Need.SEED_DATA, Need.CRITIC}),
+               robot_keys=THRIFTY_KEYS, causes=("novelty", "risk"), refits=True),
     )
 }
 
