@@ -38,6 +38,7 @@ from hgd.experts.gate import GateConfig
 from hgd.experts.human import HumanConfig, SimulatedHuman
 from hgd.experts.scripted import ScriptedExpert
 from hgd.novice.ensemble import Ensemble
+from hgd.npz import pack
 from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout
 
@@ -427,6 +428,25 @@ def test_a_forged_records_file_with_a_non_finite_label_is_refused_naming_the_fil
     with pytest.raises(DataError, match=rf"^seed_2\.npz: dataset column '{column}' has non-finite values "
                                         r"\(first at labelled row 7\)$"):
         Records.from_bytes(forged, source="seed_2.npz")
+
+
+def _forged(records: Records, **columns: np.ndarray) -> bytes:
+    """records' file with `columns` replaced, its checksums rewritten to match (a forger's file)."""
+    arrays = {name: np.ascontiguousarray(columns.get(name, getattr(records, name))) for name in COLUMNS}
+    return pack({"schema_version": SCHEMA_VERSION, "rows": len(records)}, arrays)
+
+
+def test_a_records_column_of_another_type_is_refused_not_cast(bc_records: Records):
+    data = _forged(bc_records, labelled=bc_records.labelled.astype(np.int8))
+    with pytest.raises(DataError, match=r"^seed_2\.npz: records column type\(s\): labelled is int8, not bool$"):
+        Records.from_bytes(data, source="seed_2.npz")
+
+
+def test_a_records_column_of_another_shape_or_length_is_refused_naming_the_file(bc_records: Records):
+    with pytest.raises(DataError, match=r"^seed_2\.npz: records column 'obs' must have shape \(T, 7\)"):
+        Records.from_bytes(_forged(bc_records, obs=bc_records.obs[:, :6]), source="seed_2.npz")
+    with pytest.raises(DataError, match=r"^seed_2\.npz: records column 'doubt' has \d+ rows, expected \d+ like 'obs'$"):
+        Records.from_bytes(_forged(bc_records, doubt=bc_records.doubt[:-1]), source="seed_2.npz")
 
 
 def test_records_wrong_schema_version_is_refused(bc_records: Records):

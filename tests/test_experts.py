@@ -474,7 +474,7 @@ def test_the_expert_lies_inside_p_on_every_study_conditions_d_bc():
         (lambda: ExpertConfig(nominal_speed=-1.0), "nominal_speed"),
         (lambda: ExpertConfig(lookahead_min=0.0), "lookahead_min"),
         (lambda: ExpertConfig(standoff=math.nan), "standoff"),
-        (lambda: ScriptedExpert(W, ExpertConfig(nominal_speed=12.0)), "nominal_speed"),
+        (lambda: ScriptedExpert(W, ExpertConfig(nominal_speed=12.0)), "expert.driver.nominal_speed 12.0 exceeds env.max_speed"),
         (lambda: GateConfig(return_ttc=1.0), "return_ttc"),
         (lambda: GateConfig(return_heading=0.5), "return_heading"),
         (lambda: GateConfig(min_hold=-1.0), "min_hold"),

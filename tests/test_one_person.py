@@ -87,7 +87,7 @@ class ScriptedCoin(CoinFlipGate):
 
 def test_ensembledagger_and_dagger_label_alike_where_the_same_one_drives(tiny_world, tiny_setup, tiny_novice,
                                                                          tiny_seed):
-    run = rollout_epoch(tiny_world, tiny_setup, MethodSetup("hgdagger"), tiny_novice, 1, labels=10_000, max_steps=3_000,
+    run = epoch_rollout(tiny_world, tiny_setup, MethodSetup("hgdagger"), tiny_novice, 1, labels=10_000, max_steps=3_000,
                         seed=tiny_seed)
     rows = run.select(run.rollout == 0)
     sim = WeaveSim(world=tiny_world)

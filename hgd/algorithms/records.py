@@ -162,7 +162,14 @@ class Records:
         missing = sorted(set(COLUMNS) - set(arrays))
         if missing:
             raise DataError(f"{source}: records lack column(s) {', '.join(missing)}")
-        records = cls(**{name: arrays[name] for name in COLUMNS})
+        wrong = [f"{name} is {arrays[name].dtype}, not {np.dtype(dtype)}" for name, (dtype, _) in COLUMNS.items()
+                 if arrays[name].dtype != np.dtype(dtype)]
+        if wrong:  # a file to_bytes wrote has each column's own dtype: another one is not cast silently
+            raise DataError(f"{source}: records column type(s): {'; '.join(wrong)}")
+        try:
+            records = cls(**{name: arrays[name] for name in COLUMNS})
+        except DataError as exc:  # a column's shape or row count: named with the file
+            raise DataError(f"{source}: {exc}") from None
         if len(records) != header.get("rows"):
             raise DataError(f"{source}: header says {header.get('rows')} rows, found {len(records)}")
         unfit = records._unfit_labels()

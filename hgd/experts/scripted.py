@@ -46,7 +46,7 @@ class ScriptedExpert:
         self.world = world
         self.config = config or ExpertConfig()
         if self.config.nominal_speed > world.max_speed:
-            raise ConfigError(f"expert.nominal_speed {self.config.nominal_speed} exceeds env.max_speed {world.max_speed}")
+            raise ConfigError(f"expert.driver.nominal_speed {self.config.nominal_speed} exceeds env.max_speed {world.max_speed}")
 
     def reference_obstacle(self, x: float, layout: Layout) -> int:
         """Index of the first obstacle not yet passed by clear_margin (len(layout) if none)."""
