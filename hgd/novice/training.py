@@ -38,7 +38,7 @@ def _torch_threads(n: int) -> Iterator[None]:
     """Temporarily set torch's intra-op thread count, restoring it afterwards."""
     previous = torch.get_num_threads()
     # always set, even when the count reads as n already: torch keeps its own count apart from
-    # OpenMP's, so after threadpoolctl lowered OpenMP's (pipeline.base.common) get_num_threads read 1
+    # OpenMP's, so after threadpoolctl lowered OpenMP's (pipeline.runner) get_num_threads read 1
     # while torch still ran 2 threads -- two such forked workers on two cores fit 20x slower
     torch.set_num_threads(n)
     try:
