@@ -881,7 +881,10 @@ def test_a_robot_gated_method_runs_through_the_pipeline_with_its_burden(tmp_path
     results = run_job(cfg, tmp_path, show_progress=False)
     rollout = results[f"rollout-{method}-1"]["seed_1"]
     assert {"expert_share", "context_switches_per_km", "mean_intervention_s", "interventions"} <= set(rollout)
-    assert rollout["labels"] == rollout["expert_steps"]  # robot-gated: only the expert's steps are labelled
+    if method == "ensembledagger":  # Menda et al.: the expert labels every visited state, the gate decides who acts
+        assert rollout["labels"] == rollout["steps"] > rollout["expert_steps"]
+    else:  # ThriftyDAgger: only the expert's steps are labelled
+        assert rollout["labels"] == rollout["expert_steps"]
     report = json.loads((tmp_path / "report" / "results.json").read_text())
     assert set(report["methods"]) == {method}
     training = report["methods"][method]["training"]
@@ -906,8 +909,8 @@ def test_a_method_added_to_the_registry_runs_through_a_smoke_job(tmp_path):
     repo = repo_copy(tmp_path)
     methods = repo / "hgd" / "algorithms" / "methods.py"
     text = methods.read_text()
-    entry = ('REGISTRY["faircoin"] = Method("faircoin", "Fair coin", lambda world, gate, schedule, epoch: '
-             'CoinFlipGate(0.5), False, 99, "a fair coin picks who drives; every step is labelled")\n\n')
+    entry = ('REGISTRY["faircoin"] = Method("faircoin", "Fair coin", lambda c: CoinFlipGate(0.5), False, 99, '
+             '"a fair coin picks who drives; every step is labelled", Style("grey", "D"))\n\n')
     methods.write_text(text.replace("PAPER_METHODS: tuple[str, ...] =", entry + "PAPER_METHODS: tuple[str, ...] =", 1))
     (repo / "conf" / "method" / "faircoin.yaml").write_text("# a fair coin picks who drives\nname: faircoin\n")
     run = subprocess.run([sys.executable, "-m", "pipeline.params", *SMOKE, "protocol.epochs=1",
