@@ -2,6 +2,7 @@
 
     python -m pipeline.study [spec=FILE] [engine=local|ray|submitit] [engine.<key>=...] [jobs=N]
                              [tracking=local|server] [tracking.<key>=...] [only=a,b] [out=DIR] [summarise=true]
+    python -m pipeline.study --status [spec=FILE] [only=a,b] [out=DIR]
 
 The spec (conf/study/default.yaml; pipeline.studies.spec) lists two-level factors, a design (full or
 half factorial), methods, seeds and extra conditions. Each condition is the main job's configuration
@@ -11,7 +12,10 @@ through the engine `engine=` names (pipeline.studies.engines: joblib on this mac
 or submitit jobs for SLURM; `jobs=N` is engine.jobs, the units at once on this machine).
 
 Resumable: a finished condition is not recomputed, an interrupted one resumes after its last
-finished stage, wherever the rerun runs it. Every condition composes, the engine connects and the
+finished stage, wherever the rerun runs it. A condition finished at another fingerprint (its
+config, methods or the hgd sources changed) is stale: a run names and recomputes it, a summary
+refuses it, never mixing it with today's. `--status` lists the conditions done, stale and to do,
+and the time left (the finished conditions' mean wall time per condition to run). Every condition composes, the engine connects and the
 MLflow store answers before any work, so a bad key, an unknown engine or an unreachable cluster or
 server stops the study naming the key (exit 2). MLflow (pipeline.studies.tracking): one parent run
 per study, a child run per condition x method x seed. At the end <out>/study.json (per condition:
@@ -38,7 +42,16 @@ from pipeline.tracking.provenance import git_commit
 from pipeline.studies.spec import SPEC, compose_condition, conditions, designs, read_spec, spec_name
 from pipeline.studies.summary import effects, figure, render, summary_entry
 from pipeline.studies.tracking import close_study_run, connect, open_study_run
-from pipeline.studies.units import Unit, finished, finished_results, fingerprint, record, run_unit
+from pipeline.studies.units import (
+    Unit,
+    done_record,
+    finished,
+    finished_results,
+    fingerprint,
+    record,
+    run_unit,
+    state,
+)
 from pipeline.track import ending
 
 OUT = C.ROOT / "outputs" / "study"
@@ -82,6 +95,8 @@ def study_key(name: str, seeds: list, conds: list[dict], cfgs: list[DictConfig])
 
 def main(argv: list[str] | None = None) -> dict:
     argv = list(sys.argv[1:] if argv is None else argv)
+    show_status = "--status" in argv
+    argv = [a for a in argv if a != "--status"]
     try:
         args = parse_args(argv)
         path = Path(args.get("spec", SPEC))
@@ -95,10 +110,13 @@ def main(argv: list[str] | None = None) -> dict:
                 raise ConfigError(f"unknown study condition(s) {', '.join(missing)} (known: {', '.join(c['name'] for c in conds)})")
             conds = [c for c in conds if c["name"] in wanted]
         cfgs = [compose_condition(c, seeds) for c in conds]  # every condition composes before any work
+        if show_status:
+            return status(conds, cfgs, Path(args.get("out", OUT)).resolve())
         engine, summarise = engine_of(args), args.get("summarise") == "true"
         tracker = None if summarise else connect(tracking_of(args))  # an unreachable store stops it here
         name = spec_name(path)
-        study = {"seeds": seeds, "spec": name, "designs": designs(spec, path)}
+        study = {"seeds": seeds, "spec": name, "designs": designs(spec, path), "git_commit": git_commit(),
+                 "fingerprint": study_key(name, seeds, conds, cfgs)}
     except (HgdError, ValueError) as exc:
         fail(exc)
     root = Path(args.get("out", OUT)).resolve()  # absolute: a worker's working folder is not this one's
@@ -115,6 +133,10 @@ def main(argv: list[str] | None = None) -> dict:
             run = open_study_run(tracker, root, Path(name).stem, study_key(name, seeds, conds, cfgs),
                                  {"spec": name, "engine": engine.kind, "git_commit": git_commit(),
                                   "seeds": ",".join(map(str, seeds)), "conditions": str(len(conds))})
+            for c, cfg in zip(conds, cfgs):
+                if state(c, cfg, root) == "stale":
+                    print(f"study: condition {c['name']} is stale (finished at {done_record(c, root).get('git_commit')} "
+                          "under another config, methods or hgd sources): recomputing it", flush=True)
             units = [Unit(c, cfg, root, engine.cpus, run) for c, cfg in zip(conds, cfgs)]
             results = [finished(u) for u in units]  # a finished unit goes to no worker: its runs are logged here
             results = [r if r is None else record(u, r) for u, r in zip(units, results)]
@@ -135,9 +157,29 @@ def main(argv: list[str] | None = None) -> dict:
     return out
 
 
+def status(conds: list[dict], cfgs: list[DictConfig], root: Path) -> dict:
+    """Each condition's state (done, stale, to do), and the time left: the mean wall time of the conditions
+    done, times the number to run (printed and returned)."""
+    rows = [(c, state(c, cfg, root), done_record(c, root)) for c, cfg in zip(conds, cfgs)]
+    times = [r["wall_s"] for _, st, r in rows if st == "done" and isinstance(r.get("wall_s"), (int, float))]
+    left = sum(1 for _, st, _ in rows if st != "done")
+    estimate = sum(times) / len(times) * left if times else None
+    for c, st, r in rows:
+        made = f" at {str(r.get('git_commit'))[:10]}, {r['wall_s']:.0f} s" if st != "to do" and "wall_s" in r else ""
+        print(f"{st:<6} {c['name']}{made}")
+    counts = {st: sum(1 for _, s_, _ in rows if s_ == st) for st in ("done", "stale", "to do")}
+    when = "unknown (no condition done at today's fingerprint to time)" if estimate is None else \
+        f"about {estimate / 3600:.1f} h ({left} conditions x {estimate / max(left, 1) / 60:.0f} min)"
+    print(f"study: {counts['done']} done, {counts['stale']} stale, {counts['to do']} to do; time left {when}")
+    return {"conditions": {c["name"]: st for c, st, _ in rows}, **counts, "seconds_left": estimate}
+
+
 def finish(study: dict, spec: dict, root: Path, conds: list[dict], results: list[dict]) -> dict:
     """study.json, study.md and study.png from the conditions' results."""
     study = {**study, "conditions": [summary_entry(c, r) for c, r in zip(conds, results)]}
+    for entry, c in zip(study["conditions"], conds):  # the fingerprint and commit each condition ran at
+        done = done_record(c, root)
+        entry["fingerprint"], entry["git_commit"] = done.get("fingerprint"), done.get("git_commit") or entry["git_commit"]
     study["effects"] = effects(study, {f: list(levels) for f, levels in (spec.get("factors") or {}).items()})
     write_json(root / "study.json", study)
     write_text(root / "study.md", render(study))

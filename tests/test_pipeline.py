@@ -716,7 +716,7 @@ def _ran(run: subprocess.CompletedProcess) -> set[str]:
     return {line.split("'")[1].rpartition(":")[2] for line in run.stdout.splitlines() if line.startswith("Running stage")}
 
 
-@pytest.mark.slow(seconds=100)
+@pytest.mark.slow(seconds=160)
 def test_the_smoke_protocol_reproduces_the_shipped_reference(tmp_path):
     """tests/data/smoke_md5.json: every output of `python -m pipeline.params protocol=smoke eval=smoke && dvc repro`
     (but the report's and tracking's, which carry the commit; results.json without git_commit), made by the code of
@@ -733,6 +733,19 @@ def test_the_smoke_protocol_reproduces_the_shipped_reference(tmp_path):
     lines = check.stdout.splitlines()
     first = next((line.strip() for line in lines[lines.index("differing:") + 1:]), "") if "differing:" in lines else ""
     assert check.returncode == 0, f"first output that differs (stage: output): {first}\n{check.stdout[-2000:]}{check.stderr}"
+    # the study's condition `main` (the main job's own configuration) gives the main job's per-seed figures
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(yaml.safe_dump({"seeds": [2], "methods": ["bc", "dagger", "hgdagger"], "factors": {}, "design": "full",
+                                    "base": ["protocol=smoke", "eval=smoke"], "extra": [{"name": "main", "overrides": []}]}))
+    run = subprocess.run([sys.executable, "-m", "pipeline.study", f"spec={spec}", f"out={tmp_path / 'study'}", "jobs=1",
+                          f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}"], cwd=repo, env=ENV, capture_output=True,
+                         text=True)
+    assert run.returncode == 0, run.stderr[-3000:]
+    from pipeline.reporting.study import overlap
+
+    main = json.loads((repo / "outputs" / "report" / "results.json").read_text())
+    lines = overlap(json.loads((tmp_path / "study" / "study.json").read_text()), main)
+    assert "identical in every figure" in lines[0] and not any("differs" in line for line in lines), "\n".join(lines)
 
 
 @pytest.mark.slow(seconds=150)  # the suite's longest test: it starts first (tests/conftest.py)

@@ -12,6 +12,7 @@ from hgd.errors import ConfigError
 from pipeline import study
 from pipeline.studies import units as study_units
 from pipeline.reporting.study import BEST_OTHER
+from pipeline.studies.spec import compose_condition, read_spec
 
 
 def spec(tmp_path, **changes):
@@ -74,7 +75,7 @@ def test_a_condition_whose_p_clips_the_experts_driving_is_refused_naming_it(tmp_
 
 
 @pytest.mark.slow
-def test_a_two_condition_study_writes_its_files_and_resumes_without_recomputing(tmp_path, monkeypatch):
+def test_a_two_condition_study_writes_its_files_and_resumes_without_recomputing(tmp_path, monkeypatch, capsys):
     out = tmp_path / "out"
     track = f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}"
     result = study.main([f"spec={spec(tmp_path)}", f"out={out}", "jobs=1", track])
@@ -97,6 +98,50 @@ def test_a_two_condition_study_writes_its_files_and_resumes_without_recomputing(
     monkeypatch.setattr(study_units, "run_stages", must_not_run)
     again = study.main([f"spec={spec(tmp_path)}", f"out={out}", "jobs=1", track])
     assert again["conditions"] == result["conditions"]
+    # the study and each condition say what they ran at
+    assert set(saved) >= {"git_commit", "fingerprint"} and all(c["fingerprint"] and c["git_commit"] for c in saved["conditions"])
+    assert study.main(["--status", f"spec={spec(tmp_path)}", f"out={out}"])["conditions"] == {"nominal": "done", "random": "done"}
+    # a condition finished at another fingerprint is stale: named by --status, refused by a summary, recomputed by a run
+    done = out / "random" / "done.json"
+    done.write_text(json.dumps({**json.loads(done.read_text()), "fingerprint": "another"}))
+    status = study.main(["--status", f"spec={spec(tmp_path)}", f"out={out}"])
+    assert status["conditions"] == {"nominal": "done", "random": "stale"} and status["seconds_left"] > 0
+    with pytest.raises(SystemExit):
+        study.main([f"spec={spec(tmp_path)}", f"out={out}", "summarise=true"])
+    assert "study condition 'random' is stale" in capsys.readouterr().err
+    ran = []
+    monkeypatch.setattr(study_units, "run_stages", lambda stages, cfg, layout, **kw: ran.append(layout.root.name))
+    study.main([f"spec={spec(tmp_path)}", f"out={out}", "jobs=1", track])  # the stub recomputes nothing itself
+    assert ran == ["random"]  # the stale one recomputed, the finished one skipped
+    assert study.main(["--status", f"spec={spec(tmp_path)}", f"out={out}"])["stale"] == 0
+
+
+def test_a_study_stopped_after_its_first_condition_resumes_with_it_skipped(tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    track = f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}"
+    study.main([f"spec={spec(tmp_path)}", f"out={out}", "jobs=1", track, "only=nominal"])  # as if stopped after it
+    assert study.main(["--status", f"spec={spec(tmp_path)}", f"out={out}"])["conditions"] == {"nominal": "done",
+                                                                                               "random": "to do"}
+    computed = []
+    real = study_units.compute
+    monkeypatch.setattr(study_units, "compute", lambda unit: computed.append(unit.cond["name"]) or real(unit))
+    result = study.main([f"spec={spec(tmp_path)}", f"out={out}", "jobs=1", track])
+    assert computed == ["random"] and [c["name"] for c in result["conditions"]] == ["nominal", "random"]
+
+
+def test_the_report_sets_the_studys_main_condition_beside_the_main_job_seed_by_seed():
+    from pipeline.reporting.study import overlap
+
+    final = lambda per_seed: {k: {"per_seed": per_seed} for k in ("collision_rate", "departure_rate", "progress")}  # noqa: E731
+    study_doc = {"seeds": [2, 3], "conditions": [{"name": "main", "methods": {"bc": {"final": final([0.5, 0.25])}}}]}
+    main = {"seeds": [1, 2, 3], "methods": {"bc": {"final": final([9.0, 0.5, 0.25])}}}
+    lines = overlap(study_doc, main)
+    assert "at the seeds both ran (2, 3)" in lines[0] and "identical in every figure" in lines[0]
+    assert "| bc | collisions /m | 0.5, 0.25 | 0.5, 0.25 | identical |" in lines
+    main["methods"]["bc"]["final"]["progress"]["per_seed"] = [9.0, 0.5, 0.26]
+    lines = overlap(study_doc, main)
+    assert "**not identical**" in lines[0] and "| bc | progress | 0.5, 0.25 | 0.5, 0.26 | **differs** |" in lines
+    assert overlap({"seeds": [1], "conditions": []}, main) == []  # no `main` condition: nothing to set beside
 
 
 # -- main effects (hgd.evaluation.effects) on a hand-computed 2^(3-1) half fraction -----------------
@@ -171,11 +216,14 @@ def test_summarise_rebuilds_the_summary_with_effects_from_finished_conditions(tm
     out = tmp_path / "out"
     values = {"nominal": ({"hgdagger": [1.0, 3.0], "dagger": [4.0, 6.0], "bc": [2.0, 2.0]}, True),
               "random": ({"hgdagger": [5.0, 7.0], "dagger": [4.0, 4.0], "bc": [9.0, 9.0]}, None)}
+    path = spec(tmp_path, seeds=[1, 2])
+    doc = read_spec(path)
+    marks = {c["name"]: study_units.fingerprint(compose_condition(c, doc["seeds"]), c) for c in study.conditions(doc)}
     for name, (coll, holds) in values.items():
         (out / name).mkdir(parents=True)
         (out / name / "results.json").write_text(json.dumps(_results(coll, holds)))
-        (out / name / "done.json").write_text(json.dumps({"name": name, "fingerprint": "old"}))
-    result = study.main([f"spec={spec(tmp_path, seeds=[1, 2])}", f"out={out}", "summarise=true"])
+        (out / name / "done.json").write_text(json.dumps({"name": name, "fingerprint": marks[name]}))  # today's
+    result = study.main([f"spec={path}", f"out={out}", "summarise=true"])
     fx = result["effects"]
     # hgdagger: random mean 6 - nominal mean 2; pooled s^2 = (2 + 2) / 2 = 2, SE^2 = 2 * (1/2 + 1/2) = 2, t_{0.975,2} = 4.302653
     e, half = fx["quantities"]["hgdagger.collision_rate"]["eval_starts"], 4.302653 * 2 ** 0.5
@@ -188,7 +236,6 @@ def test_summarise_rebuilds_the_summary_with_effects_from_finished_conditions(tm
     text = (out / "study.md").read_text()
     assert "## Main effects" in text and "| hgdagger.collision_rate | +4 [-2.1, +10] |" in text
     assert "| eval_starts = random | 0/0/1 |" in text
-    assert "run under another config" in capsys.readouterr().out
     assert json.loads((out / "study.json").read_text())["effects"] == fx
 
 

@@ -30,6 +30,11 @@ factors:
 design: half
 # R5 (DAgger's late-epoch instability): DAgger alone under other beta schedules, both experts
 extra:
+  # the main job's own condition (its defaults: random test starts, the human expert, nominal training
+  # starts, the paper's spacing and lanes) and its ideal-expert twin, all five methods: where the study
+  # and the main job overlap, their per-seed figures must be identical (the report shows both)
+  - {name: main, overrides: []}
+  - {name: main-ideal, overrides: [expert=ideal]}
   - {name: r5-dagger-human-linear, methods: [dagger], overrides: [expert=human, schedule=linear]}
   - {name: r5-dagger-human-constant, methods: [dagger], overrides: [expert=human, schedule=constant]}
   - {name: r5-dagger-ideal-linear, methods: [dagger], overrides: [expert=ideal, schedule=linear]}

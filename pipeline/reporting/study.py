@@ -40,7 +40,7 @@ def study_section(path: Path = STUDY_JSON, main: dict | None = None) -> list[str
         return [f"*The condition study could not be read* (`{_name(path)}`: {exc}); produce it again with {HOW}.", ""]
     if not conds:
         return [f"*The condition study in `{_name(path)}` has no factorial condition*; produce it with {HOW}.", ""]
-    lines = [provenance(study, conds, path, main), ""]
+    lines = [provenance(study, conds, path, main), "", *overlap(study, main)]
     if study.get("designs"):
         lines += [designs_text(study["designs"]), ""]
     words = {k: [verdict_word((c.get("claims") or {}).get(k, {})) for c in conds] for k in CLAIMS}
@@ -91,6 +91,36 @@ def provenance(study: dict, conds: list[dict], path: Path, main: dict | None) ->
         differs.append(f"it did not run {', '.join(missing)}")
     return text + (" **It is not this report's science:** " + "; ".join(differs) + ". Read its tables as that "
                    "commit's findings, not as this report's." if differs else "")
+
+
+OVERLAP = (("collision_rate", "collisions /m"), ("departure_rate", "departures /m"), ("progress", "progress"))
+
+
+def overlap(study: dict, main: dict | None) -> list[str]:
+    """Where the study and the main job overlap: the study's condition `main` (the main job's own
+    configuration) beside the main job's per-seed final figures at the study's seeds, each method and
+    figure identical or not (the same code and seeds give the same numbers, so any difference is a defect
+    or another commit's science)."""
+    cond = next((c for c in study.get("conditions", []) if c.get("name") == "main"), None)
+    if cond is None or main is None:
+        return []
+    index = {seed: k for k, seed in enumerate(main.get("seeds") or [])}
+    seeds = [s for s in study.get("seeds", []) if s in index]
+    rows, same = [], True
+    for m, entry in (cond.get("methods") or {}).items():
+        ours = ((main.get("methods") or {}).get(m) or {}).get("final") or {}
+        for key, label in OVERLAP:
+            theirs = (entry.get("final") or {}).get(key) or {}
+            a = [(theirs.get("per_seed") or [None] * len(study["seeds"]))[study["seeds"].index(s)] for s in seeds]
+            b = [((ours.get(key) or {}).get("per_seed") or [None] * len(index))[index[s]] for s in seeds]
+            same &= a == b
+            rows.append(f"| {m} | {label} | {', '.join(map(_cell, a))} | {', '.join(map(_cell, b))} | "
+                        f"{'identical' if a == b else '**differs**'} |")
+    word = ("identical in every figure" if same else "**not identical**: the study ran other code or another "
+            "config than this main job")
+    return [f"The study's condition `main` is this main job's configuration; at the seeds both ran "
+            f"({', '.join(map(str, seeds))}) their final figures per seed are {word}.", "",
+            "| method | figure | study (per seed) | main job (per seed) | |", "|---|---|---|---|---|", *rows, ""]
 
 
 def _r5(study: dict) -> str:
@@ -165,6 +195,10 @@ def effect_cell(e: dict) -> str:
     ci = e.get("ci")
     text = _num(e["effect"]) + (f" [{_num(ci[0])}, {_num(ci[1])}]" if ci else "")
     return f"**{text}**" if ci and (ci[0] > 0 or ci[1] < 0) else text
+
+
+def _cell(x: float | None) -> str:
+    return "–" if x is None else f"{x:.6g}"
 
 
 def _num(x: float) -> str:

@@ -2,8 +2,9 @@
 in whichever process the engine runs it (pipeline.studies.engines), then its MLflow runs (pipeline.studies.tracking).
 
 Resumable, in any worker that sees the same outputs folder: a finished condition leaves
-<out>/<condition>/done.json (its overrides and the hash of its config, its methods and the hgd
-sources) and is not recomputed; an interrupted one (the same hash in fingerprint.json) resumes
+<out>/<condition>/done.json (its overrides, methods, the hash of its config, its methods and the hgd
+sources, the commit and its wall time) and is not recomputed; one finished at another fingerprint is
+stale (state()): named, recomputed by a run, refused by a summary; an interrupted one (the same hash in fingerprint.json) resumes
 after its last finished stage. A stage writes its artifacts atomically and its metrics file last,
 so a worker killed mid-stage (kill -9) leaves that stage unfinished and nothing half-written, and
 the rerun of the unit (Ray's retry, or the next run of the study) redoes only that stage onwards.
@@ -17,6 +18,7 @@ import hashlib
 import json
 import os
 import socket
+import time
 from functools import cache
 from pathlib import Path
 
@@ -29,6 +31,7 @@ from pipeline.runner import run_stages
 from pipeline.sweeps.job import job_stages
 from pipeline.base.layout import Layout
 from pipeline.studies.tracking import StudyRun, log_unit
+from pipeline.tracking.provenance import git_commit
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,6 +97,7 @@ def compute(unit: Unit) -> dict:
     done, started = folder / "done.json", folder / "fingerprint.json"
     mark = fingerprint(cfg, cond)
     write_json(folder / "worker.json", {"host": socket.gethostname(), "pid": os.getpid()})
+    t0 = time.perf_counter()
     layout, stages = Layout(folder), job_stages(cfg, tuple(cond["methods"]))
     if _marker(started) == mark:
         # an interrupted condition of the same config: a stage whose metrics file exists finished
@@ -105,18 +109,41 @@ def compute(unit: Unit) -> dict:
         run_stages(stages, cfg, layout, show_progress=False, jobs=unit.cpus)
     except HgdError as exc:  # e.g. a P that leaves the expert's own driving outside: name the condition
         raise ConfigError(f"study condition {cond['name']!r}: {exc}") from None
-    write_json(done, {"name": cond["name"], "overrides": cond["overrides"], "fingerprint": mark})
+    write_json(done, {"name": cond["name"], "overrides": cond["overrides"], "methods": list(cond["methods"]),
+                      "fingerprint": mark, "git_commit": git_commit(), "wall_s": round(time.perf_counter() - t0, 1)})
     print(f"study: condition {cond['name']} done", flush=True)
     return json.loads((folder / "report" / "results.json").read_text())
 
 
-def finished_results(cond: dict, cfg: DictConfig, root: Path) -> dict:
-    """A finished condition's results.json (its report/ folder, or the committed copy beside done.json)."""
+def state(cond: dict, cfg: DictConfig, root: Path) -> str:
+    """"done" (finished at today's fingerprint: its config, methods and hgd sources), "stale" (finished at
+    another: never mixed with today's), or "to do"."""
     folder = root / cond["name"]
+    mark = _marker(folder / "done.json")
+    if mark is None or not any(p.exists() for p in (folder / "report" / "results.json", folder / "results.json")):
+        return "to do"
+    return "done" if mark == fingerprint(cfg, cond) else "stale"
+
+
+def done_record(cond: dict, root: Path) -> dict:
+    """The condition's done.json ({} where it has none)."""
+    try:
+        return json.loads((root / cond["name"] / "done.json").read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def finished_results(cond: dict, cfg: DictConfig, root: Path) -> dict:
+    """A condition's results.json finished at today's fingerprint (its report/ folder, or the committed copy
+    beside done.json); one finished at another fingerprint is refused as stale, by name."""
+    folder = root / cond["name"]
+    found = state(cond, cfg, root)
+    if found == "stale":
+        commit = done_record(cond, root).get("git_commit") or "an unknown commit"
+        raise ConfigError(f"study condition {cond['name']!r} is stale: it finished at {commit} under another config, "
+                          "methods or hgd sources than today's; rerun the study (without summarise=true) to recompute it")
     for path in (folder / "report" / "results.json", folder / "results.json"):
-        if path.exists() and (folder / "done.json").exists():
-            if _marker(folder / "done.json") != fingerprint(cfg, cond):
-                print(f"study: condition {cond['name']} was run under another config or library version than today's", flush=True)
+        if found == "done" and path.exists():
             return json.loads(path.read_text())
     raise ConfigError(f"study condition {cond['name']!r} has not finished (no {folder / 'done.json'} and results.json): "
                       "run the study without summarise=true")
