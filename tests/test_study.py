@@ -10,6 +10,7 @@ import yaml
 
 from hgd.errors import ConfigError
 from pipeline import study
+from pipeline.base import config as C
 from pipeline.studies import units as study_units
 from pipeline.reporting.study import BEST_OTHER
 from pipeline.studies.spec import compose_condition, read_spec
@@ -116,6 +117,7 @@ def test_a_two_condition_study_writes_its_files_and_resumes_without_recomputing(
     assert study.main(["--status", f"spec={spec(tmp_path)}", f"out={out}"])["stale"] == 0
 
 
+@pytest.mark.slow(seconds=120)
 def test_a_study_stopped_after_its_first_condition_resumes_with_it_skipped(tmp_path, monkeypatch):
     out = tmp_path / "out"
     track = f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}"
@@ -142,6 +144,7 @@ def test_the_report_sets_the_studys_main_condition_beside_the_main_job_seed_by_s
     lines = overlap(study_doc, main)
     assert "**not identical**" in lines[0] and "| bc | progress | 0.5, 0.25 | 0.5, 0.26 | **differs** |" in lines
     assert overlap({"seeds": [1], "conditions": []}, main) == []  # no `main` condition: nothing to set beside
+    assert "share no training seed" in overlap({**study_doc, "seeds": [7, 8]}, main)[0]
 
 
 # -- main effects (hgd.evaluation.effects) on a hand-computed 2^(3-1) half fraction -----------------
@@ -282,7 +285,14 @@ def test_the_committed_and_the_full_design_are_what_the_report_says_and_every_co
     spec = read_spec(SPEC)
     d = designs(spec, SPEC)
     five = ["bc", "dagger", "hgdagger", "ensembledagger", "thriftydagger"]
-    assert (d["this"]["design"], d["this"]["factorial"], d["this"]["extra"], d["this"]["methods"]) == ("half", 16, 4, five)
+    assert (d["this"]["design"], d["this"]["factorial"], d["this"]["extra"], d["this"]["methods"]) == ("half", 16, 6, five)
+    # the main job's own condition and its ideal-expert twin: the main job's config at the study's seeds
+    extra = {c["name"]: c for c in study.conditions(spec) if not c.get("levels")}
+    main, ideal = (compose_condition(extra[n], spec["seeds"]) for n in ("main", "main-ideal"))
+    job = C.compose([f"protocol.seeds=[{','.join(map(str, spec['seeds']))}]"])
+    science = lambda cfg: {k: v for k, v in C.flatten(cfg).items() if not k.startswith("tracking.")}  # noqa: E731
+    assert science(main) == science(job)  # the study logs to MLflow itself: its conditions' own tracking is off
+    assert list(main.protocol.methods) == five and ideal.expert.human != main.expert.human
     full = d["full"]
     assert (full["design"], full["factorial"], full["extra"], full["seeds"], full["methods"]) == \
         ("full", 32, 4, list(range(1, 11)), five)
@@ -312,3 +322,18 @@ def test_a_malformed_study_spec_is_refused_naming_the_file_and_key(tmp_path, tex
     path.write_text(text)
     with pytest.raises(ConfigError, match=rf"^study spec {re.escape(str(path))}: {named}"):
         read_spec(path)
+
+
+def test_a_committed_condition_beside_its_done_file_counts_as_finished(tmp_path):
+    """A condition committed as it finished keeps results.json beside done.json (no report/ folder): at
+    today's fingerprint --status calls it done and a run takes it as finished, not recomputed."""
+    path = spec(tmp_path)
+    doc = read_spec(path)
+    cond = study.conditions(doc)[0]
+    cfg = compose_condition(cond, doc["seeds"])
+    folder = tmp_path / "out" / cond["name"]
+    folder.mkdir(parents=True)
+    (folder / "results.json").write_text(json.dumps({"methods": {}, "seeds": [1]}))
+    (folder / "done.json").write_text(json.dumps({"name": cond["name"], "fingerprint": study_units.fingerprint(cfg, cond)}))
+    assert study_units.state(cond, cfg, tmp_path / "out") == "done"
+    assert study_units.finished(study_units.Unit(cond, cfg, tmp_path / "out")) == {"methods": {}, "seeds": [1]}

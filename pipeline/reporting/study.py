@@ -10,17 +10,17 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from hgd.algorithms.methods import BC, DAGGER
+from hgd.algorithms.methods import BC, DAGGER, HGDAGGER
 from hgd.evaluation.claims import CLAIMS
 from hgd.evaluation.stats import CLAIM_VERDICTS, verdict_word
 from hgd.novice.config import STD_FLOOR
 from pipeline.base.config import ROOT
 
 STUDY_JSON = ROOT / "outputs" / "study" / "study.json"
-BEST_OTHER = "hgdagger - best other collision_rate"
-KEY = (("hgdagger.collision_rate", "HG-DAgger collisions /m"), ("hgdagger.progress", "HG-DAgger progress"),
-       ("hgdagger.labels", "HG-DAgger labels gathered"), (BEST_OTHER, "HG-DAgger − best other, collisions /m"),
-       ("dagger.progress", "DAgger progress"), ("bc.progress", "BC progress"))
+BEST_OTHER = f"{HGDAGGER} - best other collision_rate"
+KEY = ((f"{HGDAGGER}.collision_rate", "HG-DAgger collisions /m"), (f"{HGDAGGER}.progress", "HG-DAgger progress"),
+       (f"{HGDAGGER}.labels", "HG-DAgger labels gathered"), (BEST_OTHER, "HG-DAgger − best other, collisions /m"),
+       (f"{DAGGER}.progress", "DAgger progress"), (f"{BC}.progress", "BC progress"))
 # DAgger's final progress in the committed study at this commit, before input_scale (when a feature
 # constant in D was divided by STD_FLOOR): outputs/study/study.json there, read by _r5 below
 BEFORE_FIX = {"commit": "bd11c5d", "split": (0.35, 0.89), "r5": (0.02, 0.19)}
@@ -106,6 +106,10 @@ def overlap(study: dict, main: dict | None) -> list[str]:
         return []
     index = {seed: k for k, seed in enumerate(main.get("seeds") or [])}
     seeds = [s for s in study.get("seeds", []) if s in index]
+    if not seeds:
+        return [f"The study's condition `main` is this main job's configuration, but they share no training seed "
+                f"(study {', '.join(map(str, study.get('seeds', [])))}; main job "
+                f"{', '.join(map(str, main.get('seeds') or []))}): nothing to set beside each other.", ""]
     rows, same = [], True
     for m, entry in (cond.get("methods") or {}).items():
         ours = ((main.get("methods") or {}).get(m) or {}).get("final") or {}

@@ -77,10 +77,15 @@ def run_unit(unit: Unit) -> dict:
 def finished(unit: Unit) -> dict | None:
     """The condition's results.json where it finished under today's config, methods and hgd sources, else None
     (the launcher asks first: a finished unit is not sent to a worker at all)."""
-    folder = unit.root / unit.cond["name"]
-    if _marker(folder / "done.json") == fingerprint(unit.cfg, unit.cond):
-        return json.loads((folder / "report" / "results.json").read_text())
+    if state(unit.cond, unit.cfg, unit.root) == "done":
+        return json.loads(_results_path(unit.root / unit.cond["name"]).read_text())
     return None
+
+
+def _results_path(folder: Path) -> Path:
+    """A finished condition's results.json: its report/ folder's, or the committed copy beside done.json."""
+    return next((p for p in (folder / "report" / "results.json", folder / "results.json") if p.exists()),
+                folder / "report" / "results.json")
 
 
 def record(unit: Unit, results: dict) -> dict:
@@ -120,7 +125,7 @@ def state(cond: dict, cfg: DictConfig, root: Path) -> str:
     another: never mixed with today's), or "to do"."""
     folder = root / cond["name"]
     mark = _marker(folder / "done.json")
-    if mark is None or not any(p.exists() for p in (folder / "report" / "results.json", folder / "results.json")):
+    if mark is None or not _results_path(folder).exists():
         return "to do"
     return "done" if mark == fingerprint(cfg, cond) else "stale"
 
@@ -142,8 +147,7 @@ def finished_results(cond: dict, cfg: DictConfig, root: Path) -> dict:
         commit = done_record(cond, root).get("git_commit") or "an unknown commit"
         raise ConfigError(f"study condition {cond['name']!r} is stale: it finished at {commit} under another config, "
                           "methods or hgd sources than today's; rerun the study (without summarise=true) to recompute it")
-    for path in (folder / "report" / "results.json", folder / "results.json"):
-        if found == "done" and path.exists():
-            return json.loads(path.read_text())
+    if found == "done":
+        return json.loads(_results_path(folder).read_text())
     raise ConfigError(f"study condition {cond['name']!r} has not finished (no {folder / 'done.json'} and results.json): "
                       "run the study without summarise=true")
