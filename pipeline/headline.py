@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import sys
-
 from hgd.algorithms.methods import display_name
 from hgd.errors import HgdError
 from hgd.evaluation.stats import verdict_word
@@ -19,8 +17,7 @@ COLUMNS = (("collision_rate", "collisions /m"), ("departure_rate", "departures /
 def main() -> None:
     path = ROOT / "outputs" / "report" / "results.json"
     if not path.exists():
-        print(f"{path} not found: run `dvc repro` first", file=sys.stderr)
-        raise SystemExit(2)
+        fail(f"{path} not found: run `dvc repro` first")
     try:
         results = read_results(path)
     except HgdError as exc:
