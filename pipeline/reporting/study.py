@@ -10,17 +10,17 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from hgd.algorithms.methods import BC, DAGGER
+from hgd.algorithms.methods import BC, DAGGER, HGDAGGER
 from hgd.evaluation.claims import CLAIMS
 from hgd.evaluation.stats import CLAIM_VERDICTS, verdict_word
 from hgd.novice.config import STD_FLOOR
 from pipeline.base.config import ROOT
 
 STUDY_JSON = ROOT / "outputs" / "study" / "study.json"
-BEST_OTHER = "hgdagger - best other collision_rate"
-KEY = (("hgdagger.collision_rate", "HG-DAgger collisions /m"), ("hgdagger.progress", "HG-DAgger progress"),
-       ("hgdagger.labels", "HG-DAgger labels gathered"), (BEST_OTHER, "HG-DAgger − best other, collisions /m"),
-       ("dagger.progress", "DAgger progress"), ("bc.progress", "BC progress"))
+BEST_OTHER = f"{HGDAGGER} - best other collision_rate"
+KEY = ((f"{HGDAGGER}.collision_rate", "HG-DAgger collisions /m"), (f"{HGDAGGER}.progress", "HG-DAgger progress"),
+       (f"{HGDAGGER}.labels", "HG-DAgger labels gathered"), (BEST_OTHER, "HG-DAgger − best other, collisions /m"),
+       (f"{DAGGER}.progress", "DAgger progress"), (f"{BC}.progress", "BC progress"))
 # DAgger's final progress in the committed study at this commit, before input_scale (when a feature
 # constant in D was divided by STD_FLOOR): outputs/study/study.json there, read by _r5 below
 BEFORE_FIX = {"commit": "bd11c5d", "split": (0.35, 0.89), "r5": (0.02, 0.19)}
@@ -40,7 +40,7 @@ def study_section(path: Path = STUDY_JSON, main: dict | None = None) -> list[str
         return [f"*The condition study could not be read* (`{_name(path)}`: {exc}); produce it again with {HOW}.", ""]
     if not conds:
         return [f"*The condition study in `{_name(path)}` has no factorial condition*; produce it with {HOW}.", ""]
-    lines = [provenance(study, conds, path, main), ""]
+    lines = [provenance(study, conds, path, main), "", *overlap(study, main)]
     if study.get("designs"):
         lines += [designs_text(study["designs"]), ""]
     words = {k: [verdict_word((c.get("claims") or {}).get(k, {})) for c in conds] for k in CLAIMS}
@@ -91,6 +91,40 @@ def provenance(study: dict, conds: list[dict], path: Path, main: dict | None) ->
         differs.append(f"it did not run {', '.join(missing)}")
     return text + (" **It is not this report's science:** " + "; ".join(differs) + ". Read its tables as that "
                    "commit's findings, not as this report's." if differs else "")
+
+
+OVERLAP = (("collision_rate", "collisions /m"), ("departure_rate", "departures /m"), ("progress", "progress"))
+
+
+def overlap(study: dict, main: dict | None) -> list[str]:
+    """Where the study and the main job overlap: the study's condition `main` (the main job's own
+    configuration) beside the main job's per-seed final figures at the study's seeds, each method and
+    figure identical or not (the same code and seeds give the same numbers, so any difference is a defect
+    or another commit's science)."""
+    cond = next((c for c in study.get("conditions", []) if c.get("name") == "main"), None)
+    if cond is None or main is None:
+        return []
+    index = {seed: k for k, seed in enumerate(main.get("seeds") or [])}
+    seeds = [s for s in study.get("seeds", []) if s in index]
+    if not seeds:
+        return [f"The study's condition `main` is this main job's configuration, but they share no training seed "
+                f"(study {', '.join(map(str, study.get('seeds', [])))}; main job "
+                f"{', '.join(map(str, main.get('seeds') or []))}): nothing to set beside each other.", ""]
+    rows, same = [], True
+    for m, entry in (cond.get("methods") or {}).items():
+        ours = ((main.get("methods") or {}).get(m) or {}).get("final") or {}
+        for key, label in OVERLAP:
+            theirs = (entry.get("final") or {}).get(key) or {}
+            a = [(theirs.get("per_seed") or [None] * len(study["seeds"]))[study["seeds"].index(s)] for s in seeds]
+            b = [((ours.get(key) or {}).get("per_seed") or [None] * len(index))[index[s]] for s in seeds]
+            same &= a == b
+            rows.append(f"| {m} | {label} | {', '.join(map(_cell, a))} | {', '.join(map(_cell, b))} | "
+                        f"{'identical' if a == b else '**differs**'} |")
+    word = ("identical in every figure" if same else "**not identical**: the study ran other code or another "
+            "config than this main job")
+    return [f"The study's condition `main` is this main job's configuration; at the seeds both ran "
+            f"({', '.join(map(str, seeds))}) their final figures per seed are {word}.", "",
+            "| method | figure | study (per seed) | main job (per seed) | |", "|---|---|---|---|---|", *rows, ""]
 
 
 def _r5(study: dict) -> str:
@@ -165,6 +199,10 @@ def effect_cell(e: dict) -> str:
     ci = e.get("ci")
     text = _num(e["effect"]) + (f" [{_num(ci[0])}, {_num(ci[1])}]" if ci else "")
     return f"**{text}**" if ci and (ci[0] > 0 or ci[1] < 0) else text
+
+
+def _cell(x: float | None) -> str:
+    return "–" if x is None else f"{x:.6g}"
 
 
 def _num(x: float) -> str:
