@@ -67,14 +67,30 @@ def imitation_bc(d_bc: Records, world: WorldConfig, epochs: int, seed: int) -> P
     trainer = bc.BC(observation_space=env.observation_space, action_space=env.action_space,
                     demonstrations=to_transitions(d_bc), rng=np.random.default_rng(seed))
     trainer.train(n_epochs=epochs)
-    return lambda obs: trainer.policy.predict(np.asarray(obs, dtype=np.float32), deterministic=True)[0]
+    return deterministic(trainer.policy)
+
+
+def deterministic(policy: object, transform: Callable[[np.ndarray], np.ndarray] | None = None) -> Policy:
+    """obs -> action of a stable-baselines3 policy (imitation's BC's), its mean action (no sampling);
+    `transform` maps hgd's observation to the one the policy was trained on first."""
+    def act(obs: np.ndarray) -> np.ndarray:
+        x = np.asarray(obs, dtype=np.float32)
+        return policy.predict(x if transform is None else transform(x), deterministic=True)[0]
+
+    return act
+
+
+def as_driver(policy: Policy | object) -> object:
+    """What hgd's evaluation drives: an obs -> action callable as hgd.wrappers.AsNovice (doubt 0); an hgd
+    novice (act_and_doubt) or expert (act) as it is."""
+    known = hasattr(policy, "act") or hasattr(policy, "act_and_doubt")
+    return AsNovice(policy) if callable(policy) and not known else policy
 
 
 def evaluate(policy: Policy | object, world: WorldConfig, config: EvalConfig) -> dict:
     """summarise of `policy` (an obs -> action callable, or an hgd novice / expert) on the curve episodes."""
     episodes = curve_episodes(world, config)
-    driver = AsNovice(policy) if callable(policy) and not hasattr(policy, "act") else policy
-    return summarise(drive_episodes(driver, world, episodes), world, config, episodes)
+    return summarise(drive_episodes(as_driver(policy), world, episodes), world, config, episodes)
 
 
 def main(argv: list[str] | None = None) -> int:
