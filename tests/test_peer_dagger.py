@@ -13,7 +13,9 @@ from hgd.algorithms.schedules import ConstantSchedule, ExponentialSchedule, Line
 from hgd.errors import ConfigError
 from hgd.protocol import MethodSetup, rollout_epoch
 
-pytest.importorskip("imitation.algorithms.dagger", reason="scripts/setup.sh installs imitation's DAgger requirements")
+# found, not imported: importing imitation here would put it in sys.modules for every test of this worker
+pytestmark = pytest.mark.skipif(any(importlib.util.find_spec(m) is None for m in ("imitation", "datasets", "jsonpickle")),
+                                reason="scripts/setup.sh installs imitation's DAgger and its requirements")
 
 ROOT = Path(__file__).resolve().parents[1]
 

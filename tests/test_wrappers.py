@@ -351,7 +351,9 @@ def test_transition_arrays_refuse_non_finite_labels(seed_data):
 
 
 def test_to_transitions_without_imitation_names_what_to_install(seed_data, monkeypatch):
-    monkeypatch.setitem(sys.modules, "imitation", None)
+    # imitation and every submodule an earlier test in this worker imported (docs/peer_*.py's tests)
+    for name in ["imitation", *(m for m in sys.modules if m.startswith("imitation."))]:
+        monkeypatch.setitem(sys.modules, name, None)
     with pytest.raises(MissingExtraError, match="imitation") as caught:
         to_transitions(seed_data)
     assert isinstance(caught.value, HgdError) and isinstance(caught.value, ImportError)
