@@ -17,7 +17,7 @@ For each training seed S, in one process (both wall times from the same run on t
    0.85**i (= the paper's 0.85 x 0.85**(i - 1)), then extend_and_update (BC on every demo so far).
    Wall time: rounds 0..K.
 4. Both final policies drive the pipeline evaluate stage's test drives (hgd.evaluation.driving.driving_performance
-   on start_episodes: eval.final_starts starts, eval.drive_s each); ours is also checked against the committed
+   on start_episodes: eval.final.starts starts, eval.drive_s each); ours is also checked against the committed
    outputs/report/results.json (methods.dagger.final.<key>.per_seed) where the seed is there.
 
 What differs from our DAgger (README "DAgger cross-checked against imitation" tables each):
@@ -59,7 +59,7 @@ from hgd.algorithms.schedules import ExponentialSchedule  # noqa: E402
 from hgd.errors import ConfigError  # noqa: E402
 from hgd.evaluation.driving import driving_performance, start_episodes  # noqa: E402
 from hgd.export import minari_episodes  # noqa: E402
-from hgd.protocol import collect_seed_data, run_method, train_novice, training_seed  # noqa: E402
+from hgd.protocol import RunConfig, collect_seed_data, run_method, train_novice, training_seed  # noqa: E402
 from hgd.world.config import WorldConfig  # noqa: E402
 from hgd.world.observation import feature_ranges  # noqa: E402
 
@@ -220,7 +220,7 @@ def run_seed(cfg: Any, seed: int, bc_epochs: int, paper: bool) -> dict[str, Any]
 
     t0 = time.perf_counter()
     first, _ = train_novice(d_bc, dataclasses.replace(ensemble, seed=training_seed(seed, None, 0)), world=world)
-    ours = run_method(world, setup, method, protocol, ensemble, d_bc, first, seed, start_set=ev)
+    ours = run_method(RunConfig(world, setup, protocol, seed, ensemble, ev), method, d_bc, first)
     ours_s = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -257,13 +257,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed-labels", type=int, help="|D_BC| (default: protocol.seed_labels)")
     parser.add_argument("--labels", type=int, help="labels per epoch (default: protocol.labels_per_epoch)")
     parser.add_argument("--epochs", type=int, help="K (default: protocol.epochs)")
-    parser.add_argument("--starts", type=int, help="test starts (default: eval.final_starts)")
+    parser.add_argument("--starts", type=int, help="test starts (default: eval.final.starts)")
     parser.add_argument("--out", type=Path, help="write the comparison here as JSON")
     args = parser.parse_args(argv)
 
     overrides = [f"protocol.{k}={v}" for k, v in (("seed_labels", args.seed_labels), ("labels_per_epoch", args.labels),
                                                   ("epochs", args.epochs)) if v is not None]
-    overrides += [f"eval.final_starts={args.starts}", f"eval.curve_starts={min(args.starts, 40)}"] if args.starts else []
+    overrides += [f"eval.final.starts={args.starts}", f"eval.curve_starts={min(args.starts, 40)}"] if args.starts else []
     cfg = C.load_params(overrides=overrides)
     seeds = args.seeds or list(C.protocol(cfg).seeds)
     import torch

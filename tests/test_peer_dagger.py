@@ -9,9 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import epoch_rollout
 from hgd.algorithms.schedules import ConstantSchedule, ExponentialSchedule, LinearSchedule
 from hgd.errors import ConfigError
-from hgd.protocol import MethodSetup, rollout_epoch
+from hgd.protocol import MethodSetup
 
 # found, not imported: importing imitation here would put it in sys.modules for every test of this worker
 pytestmark = pytest.mark.skipif(any(importlib.util.find_spec(m) is None for m in ("imitation", "datasets", "jsonpickle")),
@@ -63,7 +64,7 @@ def test_with_beta_one_a_round_is_our_collect_step_for_step(tiny_world, tiny_set
     assert run.labels == [300, 420]
     assert sum(len(t.acts) for t in run.demos[0]) == 300
     (trajectory,) = run.demos[1]  # one road: 120 steps end before the road's 660 or so
-    ours = rollout_epoch(tiny_world, tiny_setup, MethodSetup("dagger", ConstantSchedule(1.0)), tiny_novice, 1,
+    ours = epoch_rollout(tiny_world, tiny_setup, MethodSetup("dagger", ConstantSchedule(1.0)), tiny_novice, 1,
                          labels=120, max_steps=10_000, seed=tiny_seed)
     assert len(ours) == len(trajectory.acts) == 120 and ours.expert_in_control.all()
     np.testing.assert_array_equal(trajectory.obs[:-1], peer.scaler(tiny_world)[0](ours.obs))
