@@ -11,7 +11,7 @@ targets move toward the critics by Polyak averaging with 0.995.
 
 The critics are small (two MLPs of (32, 32) units) and the batches 50 rows, so a step is a few dozen
 tiny array operations: written out in numpy (forward, backward, Adam on one flat parameter vector),
-a step costs about a quarter of what torch's autograd and optimiser overheads cost at this size, which
+a step costs about a tenth of what torch's autograd and optimiser overheads cost at this size, which
 is what lets the reference's 12,500 steps fit in the novice's training time (benchmarks/bench_critic.py).
 tests/test_thrifty.py checks the gradients and the Adam step against torch's.
 """

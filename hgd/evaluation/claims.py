@@ -293,7 +293,7 @@ def _r4(methods: Mapping, margins: Mapping[str, float]) -> dict[str, Any]:
                                        reference=DAGGER),
         "DAgger < BC": _compare(b[DAGGER], b[BC], "less", rel, strict=True, events=False, reference=BC),
     }
-    numbers[f"{HGDAGGER}-{DAGGER}"], numbers[f"{DAGGER}-{BC}"] = tests.values()
+    numbers["hgdagger-dagger"], numbers["dagger-bc"] = tests.values()
     hg, dg = floats(f"{HGDAGGER} bhattacharyya", b[HGDAGGER]), floats(f"{DAGGER} bhattacharyya", b[DAGGER])
     with np.errstate(divide="ignore", invalid="ignore"):
         numbers["closer_than_dagger"] = seed_summary(np.where(dg > 0, 1.0 - hg / dg, math.nan), nonnegative=False)

@@ -8,13 +8,11 @@ aggregate   D <- D_BC u D_1 u ... u D_i                        aggregate
 threshold   tau <- mean of the final 25 % of I                 fit_threshold
 
 Every function takes plain dataclasses and arrays and returns records, models or
-numbers: no paths, no Hydra, no tracking. Five modules, one job each:
-  config  the settings: ExpertSetup (who labels), MethodSetup, ProtocolConfig (sizes, seeds), RunConfig
-  steps   one function per pipeline stage (above), the factories of the expert and the gate, EPOCH_STEPS
-  loop    run_method: one method's epochs in process, each its EPOCH_STEPS (library users, the benchmark
-          and the tests use it; the pipeline's stages run the same steps)
-  critic  ThriftyDAgger's risk critic before an epoch's rollouts (the critic stage)
-  person  a real person's session as the expert (collect_with_person; imported from its module: pygame)
+numbers: no paths, no Hydra, no tracking. Three modules, one job each:
+  config  the settings: ExpertSetup (who labels), MethodSetup, ProtocolConfig (sizes, seeds)
+  steps   one function per pipeline stage (above) and the factories of the expert and the gate
+  loop    run_method: one method's epochs in process as a loop over run_epoch (library users,
+          the benchmark and the tests use it; the pipeline's stages run the same steps)
 """
 
 from hgd.protocol.config import (

@@ -67,7 +67,7 @@ def critic_epoch(world: WorldConfig, method: str, robot: RobotGateConfig, novice
     """Q_R for epoch `epoch` of `method`: N_i (`novice`) drives its novice-only episodes, then the critic
     trains on D_BC, `history` (the method's rollouts of epochs 1..i-1), `earlier_episodes` (the novice-only
     episodes of epochs 1..i-1) and this epoch's, its targets from `previous` (epoch i-1's critic)."""
-    from hgd.algorithms.critic_training import train_critic
+    from hgd.algorithms.critic_training import train_critic  # torch only to train
 
     episodes = novice_episodes(world, novice, robot.novice_episodes, seed, epoch, starts=starts, start_set=start_set,
                                steps=robot.success_horizon)
