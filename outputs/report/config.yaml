@@ -93,6 +93,7 @@ methods:
       alpha: 0.01
       tau_doubt: null
       tau_discrepancy: null
+      tail_rows: 50
   thriftydagger:
     name: thriftydagger
     robot:
@@ -107,9 +108,9 @@ methods:
       - 32
       - 32
       critic_learning_rate: 0.001
-      critic_batch: 1000
-      critic_steps: 625
-      critic_polyak: 0.9
+      critic_batch: 50
+      critic_steps: 12500
+      critic_polyak: 0.995
       critic_positive_fraction: 0.1
       novice_episodes: 10
 protocol:
@@ -137,57 +138,65 @@ protocol:
   - ensembledagger
   - thriftydagger
 eval:
-  curve_starts: 40
-  final_starts: 100
-  drive_s: 30.0
   layout_seed: 20190520
-  final_layouts: 5
-  final_samples: 5000
   starts: random
-  start_check_s: 10.0
-  stall_speed: 0.5
-  stall_time_s: 5.0
-  safety_samples: 100
-  safety_horizon_s: 20.0
-  safety_y_range: null
-  safety_heading_deg: 15.0
-  safety_speed_min: 4.0
-  safety_speed_max: 5.0
-  safety_obstacle_distance: 8.0
+  curve_starts: 40
+  drive_s: 30.0
   tau_multiple: 1.0
-  safety_batch_size: 4096
-  safety_max_batches: 500
-  safety_roads: 20
-  map_length: 40.0
-  map_behind: 5.0
-  map_resolution: 0.25
-  map_margin: 1.5
-  map_curvatures: 41
-  map_points_per_trajectory: 80
-  classification_layouts: 40
-  thresholds_per_decade: 100
-  threshold_min: 1.0e-06
-  threshold_max: 10.0
-  map_unreached: mask
-  map_headings: gate
-  steering_bins: 41
-  steering_range: 0.5
-  fallback_tau_multiple: 1.0
-  fallback_hold_s: 1.0
-  fallback_multiples:
-  - 0.33
-  - 0.5
-  - 1.0
-  - 2.0
-  - 3.0
-  - 5.0
-  - 10.0
-  equivalence_collision_rate: 0.5
-  equivalence_departure_rate: 0.5
-  equivalence_bhattacharyya: 0.04944586530264279
-  equivalence_safety_collision_rate: 0.4597106066640117
-  equivalence_safety_departure_rate: 0.474900760833609
-  equivalence_safety_departure_duration_s: 0.2820855614973262
+  final:
+    starts: 100
+    layouts: 5
+    samples: 5000
+  start_set:
+    y_range: null
+    heading_deg: 15.0
+    speed_min: 4.0
+    speed_max: 5.0
+    obstacle_distance: 8.0
+    check_s: 10.0
+    stall_speed: 0.5
+    stall_time_s: 5.0
+  safety:
+    samples: 100
+    horizon_s: 20.0
+    batch_size: 4096
+    max_batches: 500
+    roads: 20
+  map:
+    length: 40.0
+    behind: 5.0
+    resolution: 0.25
+    margin: 1.5
+    curvatures: 41
+    points_per_trajectory: 80
+    unreached: mask
+    headings: gate
+  classification:
+    layouts: 40
+    thresholds_per_decade: 100
+    threshold_min: 1.0e-06
+    threshold_max: 10.0
+  steering:
+    bins: 41
+    range: 0.5
+  fallback:
+    tau_multiple: 1.0
+    hold_s: 1.0
+    multiples:
+    - 0.33
+    - 0.5
+    - 1.0
+    - 2.0
+    - 3.0
+    - 5.0
+    - 10.0
+  margins:
+    collision_rate: 0.5
+    departure_rate: 0.5
+    bhattacharyya: 0.04944586530264279
+    safety_collision_rate: 0.4597106066640117
+    safety_departure_rate: 0.474900760833609
+    safety_departure_duration_s: 0.2820855614973262
 tracking:
   enabled: true
   uri: sqlite:///outputs/mlflow.db
