@@ -337,3 +337,15 @@ def test_a_committed_condition_beside_its_done_file_counts_as_finished(tmp_path)
     (folder / "done.json").write_text(json.dumps({"name": cond["name"], "fingerprint": study_units.fingerprint(cfg, cond)}))
     assert study_units.state(cond, cfg, tmp_path / "out") == "done"
     assert study_units.finished(study_units.Unit(cond, cfg, tmp_path / "out")) == {"methods": {}, "seeds": [1]}
+
+
+def test_a_study_of_only_its_main_conditions_shows_them_beside_the_main_job(tmp_path):
+    from pipeline.reporting.study import study_section
+
+    final = {k: {"per_seed": [0.5]} for k in ("collision_rate", "departure_rate", "progress")}
+    path = tmp_path / "study.json"
+    path.write_text(json.dumps({"seeds": [1], "conditions": [{"name": "main", "methods": {"bc": {"final": final}}},
+                                                             {"name": "main-ideal", "methods": {}}]}))
+    lines = study_section(path, {"seeds": [1, 2], "methods": {"bc": {"final": final}}})
+    assert "no factorial condition yet* (it holds main, main-ideal)" in lines[0]
+    assert any("identical in every figure" in line for line in lines)

@@ -38,8 +38,10 @@ def study_section(path: Path = STUDY_JSON, main: dict | None = None) -> list[str
         return [f"*No condition study:* `{_name(path)}` is missing; produce it with {HOW}.", ""]
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
         return [f"*The condition study could not be read* (`{_name(path)}`: {exc}); produce it again with {HOW}.", ""]
-    if not conds:
-        return [f"*The condition study in `{_name(path)}` has no factorial condition*; produce it with {HOW}.", ""]
+    if not conds:  # e.g. only its main conditions have run at today's science: those, beside the main job
+        return [f"*The condition study in `{_name(path)}` has no factorial condition yet* (it holds "
+                f"{', '.join(c.get('name', '?') for c in study.get('conditions', [])) or 'none'}); produce the rest "
+                f"with {HOW}.", "", *overlap(study, main)]
     lines = [provenance(study, conds, path, main), "", *overlap(study, main)]
     if study.get("designs"):
         lines += [designs_text(study["designs"]), ""]
