@@ -135,7 +135,8 @@ def main(argv: list[str] | None = None) -> dict:
                                   "seeds": ",".join(map(str, seeds)), "conditions": str(len(conds))})
             for c, cfg in zip(conds, cfgs):
                 if state(c, cfg, root) == "stale":
-                    print(f"study: condition {c['name']} is stale (finished at {done_record(c, root).get('git_commit')} "
+                    commit = done_record(c, root).get("git_commit") or "an unknown commit"
+                    print(f"study: condition {c['name']} is stale (finished at {commit} "
                           "under another config, methods or hgd sources): recomputing it", flush=True)
             units = [Unit(c, cfg, root, engine.cpus, run) for c, cfg in zip(conds, cfgs)]
             results = [finished(u) for u in units]  # a finished unit goes to no worker: its runs are logged here
