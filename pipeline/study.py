@@ -111,7 +111,7 @@ def main(argv: list[str] | None = None) -> dict:
             conds = [c for c in conds if c["name"] in wanted]
         cfgs = [compose_condition(c, seeds) for c in conds]  # every condition composes before any work
         if show_status:
-            return status(conds, cfgs, Path(args.get("out", OUT)).resolve())
+            return status(conds, cfgs, Path(args.get("out", OUT)).resolve(), engine_of(args).jobs)
         engine, summarise = engine_of(args), args.get("summarise") == "true"
         tracker = None if summarise else connect(tracking_of(args))  # an unreachable store stops it here
         name = spec_name(path)
@@ -158,19 +158,21 @@ def main(argv: list[str] | None = None) -> dict:
     return out
 
 
-def status(conds: list[dict], cfgs: list[DictConfig], root: Path) -> dict:
+def status(conds: list[dict], cfgs: list[DictConfig], root: Path, jobs: int = 1) -> dict:
     """Each condition's state (done, stale, to do), and the time left: the mean wall time of the conditions
-    done, times the number to run (printed and returned)."""
+    done (each ran beside others, as the engine's `jobs` units at once), times the conditions to run,
+    over `jobs` (printed and returned)."""
     rows = [(c, state(c, cfg, root), done_record(c, root)) for c, cfg in zip(conds, cfgs)]
     times = [r["wall_s"] for _, st, r in rows if st == "done" and isinstance(r.get("wall_s"), (int, float))]
     left = sum(1 for _, st, _ in rows if st != "done")
-    estimate = sum(times) / len(times) * left if times else None
+    per = sum(times) / len(times) if times else None
+    estimate = None if per is None else per * -(-left // max(jobs, 1))  # rounds of `jobs` units at once
     for c, st, r in rows:
         made = f" at {str(r.get('git_commit'))[:10]}, {r['wall_s']:.0f} s" if st != "to do" and "wall_s" in r else ""
         print(f"{st:<6} {c['name']}{made}")
     counts = {st: sum(1 for _, s_, _ in rows if s_ == st) for st in ("done", "stale", "to do")}
     when = "unknown (no condition done at today's fingerprint to time)" if estimate is None else \
-        f"about {estimate / 3600:.1f} h ({left} conditions x {estimate / max(left, 1) / 60:.0f} min)"
+        f"about {estimate / 3600:.1f} h ({left} conditions, {jobs} at once, {per / 60:.0f} min each)"
     print(f"study: {counts['done']} done, {counts['stale']} stale, {counts['to do']} to do; time left {when}")
     return {"conditions": {c["name"]: st for c, st, _ in rows}, **counts, "seconds_left": estimate}
 
