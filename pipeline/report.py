@@ -28,7 +28,7 @@ from pipeline.base import config as C
 from pipeline.base.atomic import write_bytes, write_json, write_text
 from pipeline.runner import StageContext, run_stage
 from pipeline.base.config import ROOT
-from pipeline.tracking.provenance import config_sha256, git_commit
+from pipeline.tracking.provenance import config_sha256, git_commit, science_sha256
 from pipeline.base.readers import read_json, read_records
 from pipeline.reporting.render import REFERENCE, TRAJECTORY_LAYOUTS, render
 from pipeline.reporting.results import gather
@@ -44,6 +44,7 @@ def run(ctx: StageContext) -> dict:
     results = gather(cfg, layout)
     resolved = OmegaConf.to_yaml(cfg, resolve=True)
     results["git_commit"] = git_commit()
+    results["hgd_sha256"] = science_sha256()  # the science: its upstream stages all depend on hgd/
     results["config_sha256"] = config_sha256(cfg)
     results["layout_seed"] = cfg.eval.layout_seed
 

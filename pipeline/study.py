@@ -38,7 +38,7 @@ from pipeline.base import config as C
 from pipeline.base.atomic import write_bytes, write_json, write_text
 from pipeline.base.errors import fail
 from pipeline.studies.engines import EngineConfig, engine_config, started
-from pipeline.tracking.provenance import git_commit
+from pipeline.tracking.provenance import git_commit, science_sha256
 from pipeline.studies.spec import SPEC, compose_condition, conditions, designs, read_spec, spec_name
 from pipeline.studies.summary import effects, figure, render, summary_entry
 from pipeline.studies.tracking import close_study_run, connect, open_study_run
@@ -116,7 +116,8 @@ def main(argv: list[str] | None = None) -> dict:
         tracker = None if summarise else connect(tracking_of(args))  # an unreachable store stops it here
         name = spec_name(path)
         study = {"seeds": seeds, "spec": name, "designs": designs(spec, path), "git_commit": git_commit(),
-                 "fingerprint": study_key(name, seeds, conds, cfgs)}
+                 "fingerprint": study_key(name, seeds, conds, cfgs),
+                 "hgd_sha256": science_sha256()}  # every condition summarised is finished at these sources
     except (HgdError, ValueError) as exc:
         fail(exc)
     root = Path(args.get("out", OUT)).resolve()  # absolute: a worker's working folder is not this one's

@@ -2,7 +2,7 @@
 
 Stages never talk to MLflow (it costs seconds of start-up per process); this stage reads
 their metric files and the report and logs, under one parent run for this reproduction
-(tags git_commit, config_sha256 and, under `dvc exp run`, dvc_exp):
+(tags git_commit, config_sha256, hgd_sha256 and, under `dvc exp run`, dvc_exp):
 - a nested run per method and training seed (tags method, seed, git_commit, config_sha256; params:
   the resolved config that bears on that method, run_params): its learning curve under
   method-independent keys that say their step is the expert labels (curve/collision_rate_by_labels,
@@ -49,7 +49,8 @@ def track(cfg: DictConfig, layout: Layout, tracker: Tracker, *, name: str, tags:
     or into `run_id` where the caller opened it (a sweep job's, started with the job); returns that run's id."""
     results = read_results(layout.report_dir / "results.json")
     provenance = {"git_commit": str(results.get("git_commit", "unknown")),
-                  "config_sha256": str(results.get("config_sha256", ""))}
+                  "config_sha256": str(results.get("config_sha256", "")),
+                  **({"hgd_sha256": str(results["hgd_sha256"])} if results.get("hgd_sha256") else {})}
     tags = {**tags, **provenance, "seeds": ",".join(map(str, results["seeds"]))}
     if os.environ.get("DVC_EXP_NAME"):
         tags["dvc_exp"] = os.environ["DVC_EXP_NAME"]

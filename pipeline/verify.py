@@ -34,6 +34,7 @@ from pipeline.base.config import ROOT
 from pipeline.base.errors import fail
 
 RESULTS = "outputs/report/results.json"
+PROVENANCE = ("git_commit", "hgd_sha256")  # results.json keys naming the code, not the results
 UNSTABLE = ("outputs/tracking", "outputs/mlflow.db")  # outputs carrying MLflow's run ids: new on every run
 COMMITTED = ("outputs/report",)  # outputs carrying the git commit: left out of a shipped reference
 
@@ -132,14 +133,14 @@ def verify(rev: str = "HEAD", root: Path = ROOT) -> tuple[dict[str, Any], list[d
 def reference(root: Path = ROOT) -> dict[str, str]:
     """{output: md5} of the run recorded in the working tree's locks, for a shipped reference
     (tests/data/smoke_md5.json): every stage output but the report's and the tracking's, which carry the
-    git commit and MLflow's run ids; results.json enters with its git_commit left out."""
+    git commit and MLflow's run ids; results.json enters without its provenance (git_commit, hgd_sha256)."""
     here = {p: yaml.safe_load((root / p).read_text()) if (root / p).exists() else None for p in lock_paths(root)}
     found = {path: md5 for lock in here.values() for path, (_, md5) in outputs(lock).items()
              if not path.startswith(UNSTABLE + COMMITTED) and md5 is not None}
     results = root / RESULTS
     if results.exists():
-        data = {k: v for k, v in json.loads(results.read_text()).items() if k != "git_commit"}
-        found[f"{RESULTS} without git_commit"] = hashlib.md5(json.dumps(data, sort_keys=True).encode()).hexdigest()
+        data = {k: v for k, v in json.loads(results.read_text()).items() if k not in PROVENANCE}
+        found[f"{RESULTS} without provenance"] = hashlib.md5(json.dumps(data, sort_keys=True).encode()).hexdigest()
     return dict(sorted(found.items()))
 
 

@@ -720,7 +720,7 @@ def _ran(run: subprocess.CompletedProcess) -> set[str]:
 @pytest.mark.slow(seconds=160)
 def test_the_smoke_protocol_reproduces_the_shipped_reference(tmp_path):
     """tests/data/smoke_md5.json: every output of `python -m pipeline.params protocol=smoke eval=smoke && dvc repro`
-    (but the report's and tracking's, which carry the commit; results.json without git_commit), made by the code of
+    (but the report's and tracking's, which carry the commit; results.json without its provenance), made by the code of
     the commit that ships it, here and on every machine the tests run on (pipeline.base.cpu's pins). After a code
     change that changes results, regenerate it: `python -m pipeline.verify --write-reference tests/data/smoke_md5.json`
     after that smoke run."""

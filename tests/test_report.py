@@ -63,6 +63,22 @@ def test_the_study_section_states_its_own_commit_methods_factors_and_where_they_
     assert "| R1 | 2 | 0 | 0 |" in "\n".join(study_section(path, main))
 
 
+def test_the_study_section_says_whether_the_study_ran_the_main_jobs_science_by_its_hgd_sources(tmp_path):
+    conds = [{"name": "c0", "git_commit": "1ac70be0286", "levels": {"eval_starts": "nominal"},
+              "methods": {"bc": {}, "dagger": {}, "hgdagger": {}}, "claims": {}}]
+    study = {"seeds": [1], "conditions": conds, "hgd_sha256": "ab" * 32}
+    path = tmp_path / "study.json"
+    main = {**_results(), "git_commit": "abcdef1234", "hgd_sha256": "ab" * 32}
+    text = provenance(study, conds, path, main)
+    # another commit (only the glue changed), the same hgd sources: the same science, both commits named
+    assert "computed at commit 1ac70be (hgd sources sha256 abababababab)" in text
+    assert "Its science is this main job's: the same hgd sources computed both (this report ran at commit abcdef1)" in text
+    assert "not this report's science" not in text
+    other = provenance(study, conds, path, {**main, "hgd_sha256": "cd" * 32})
+    assert "**It is not this report's science:** its hgd sources (sha256 abababababab) are not this main job's " \
+           "(cdcdcdcdcdcd): it ran at commit 1ac70be, this report's main job at abcdef1" in other
+
+
 def test_the_first_screen_states_the_assumption_and_the_ideal_experts_verdicts_when_the_study_has_them():
     claims = {k: {"statement": k, "sentence": k, "verdict": "holds", "holds": True, "numbers": {}}
               for k in ("R1", "R2", "R3", "R4", "final")}
@@ -79,6 +95,14 @@ def test_the_first_screen_states_the_assumption_and_the_ideal_experts_verdicts_w
     assert "while the main job ran at abcdef1: it may differ in more than the expert" in screen
     same = "\n".join(first_screen({**results, "git_commit": "0123456789"}, paper_results(), None, ideal))
     assert "which differs from the main job only in the expert" in same
+    # with the hgd sources' hash on both sides the science decides, not the commit
+    hashed = {**results, "hgd_sha256": "ab" * 32}
+    twin = "\n".join(first_screen(hashed, paper_results(), None, {**ideal, "hgd_sha256": "ab" * 32}))
+    assert "at commit 0123456, computed by the main job's hgd sources, which differs from the main job only in " \
+           "the expert" in twin
+    apart = "\n".join(first_screen(hashed, paper_results(), None, {**ideal, "hgd_sha256": "cd" * 32}))
+    assert "computed by other hgd sources than the main job's (at abcdef1): it may differ in more than the expert" \
+           in apart
 
 
 def test_the_first_screen_shows_every_part_r1_rests_on():

@@ -13,6 +13,7 @@ from pipeline import study
 from pipeline.base import config as C
 from pipeline.studies import units as study_units
 from pipeline.reporting.study import BEST_OTHER
+from pipeline.tracking.provenance import science_sha256
 from pipeline.studies.spec import compose_condition, read_spec
 
 
@@ -101,6 +102,7 @@ def test_a_two_condition_study_writes_its_files_and_resumes_without_recomputing(
     assert again["conditions"] == result["conditions"]
     # the study and each condition say what they ran at
     assert set(saved) >= {"git_commit", "fingerprint"} and all(c["fingerprint"] and c["git_commit"] for c in saved["conditions"])
+    assert saved["hgd_sha256"] == science_sha256()  # the science every summarised condition finished at
     assert study.main(["--status", f"spec={spec(tmp_path)}", f"out={out}"])["conditions"] == {"nominal": "done", "random": "done"}
     # a condition finished at another fingerprint is stale: named by --status, refused by a summary, recomputed by a run
     done = out / "random" / "done.json"

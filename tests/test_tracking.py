@@ -70,6 +70,24 @@ def test_the_config_hash_leaves_out_where_the_results_are_logged():
     assert config_sha256(OmegaConf.create({"protocol": {"epochs": 4}})) != config_sha256(one)
 
 
+def test_the_science_hash_is_the_hgd_sources_and_nothing_else(tmp_path, monkeypatch):
+    from pipeline.tracking import provenance
+
+    (tmp_path / "hgd" / "sub").mkdir(parents=True)
+    (tmp_path / "hgd" / "a.py").write_bytes(b"x = 1\n")
+    (tmp_path / "hgd" / "sub" / "b.py").write_bytes(b"y = 2\n")
+    (tmp_path / "pipeline").mkdir()
+    monkeypatch.setattr(provenance, "ROOT", tmp_path)
+    digest = provenance.science_sha256.__wrapped__  # uncached: each call reads the tree
+    expected = hashlib.sha256(b"hgd/a.py\0x = 1\n" + b"hgd/sub/b.py\0y = 2\n").hexdigest()
+    assert digest() == expected
+    (tmp_path / "pipeline" / "glue.py").write_text("z = 3\n")  # the glue, a note: not the science
+    (tmp_path / "hgd" / "README.md").write_text("notes")
+    assert digest() == expected
+    (tmp_path / "hgd" / "a.py").write_bytes(b"x = 2\n")
+    assert digest() != expected
+
+
 @pytest.fixture
 def job_cfg(mlflow_db):
     return C.compose(["protocol=smoke", "eval=smoke", "method=bc", "protocol.seeds=[1]", f"tracking.uri=sqlite:///{mlflow_db}"])

@@ -74,10 +74,15 @@ def test_a_reference_names_the_first_output_that_differs_and_its_stage(tmp_path)
     (tmp_path / "outputs" / "report").mkdir(parents=True)
     (tmp_path / "outputs" / "report" / "results.json").write_text(json.dumps({"git_commit": "abc", "x": 1}))
     ref = reference(tmp_path)
-    # the report's folder carries the commit: only results.json enters, without its git_commit
-    assert set(ref) == {"outputs/seed/datasets", "outputs/eval/bc", "outputs/report/results.json without git_commit"}
+    # the report's folder carries the commit: only results.json enters, without its git_commit and hgd_sha256
+    assert set(ref) == {"outputs/seed/datasets", "outputs/eval/bc", "outputs/report/results.json without provenance"}
     (tmp_path / "outputs" / "report" / "results.json").write_text(json.dumps({"git_commit": "def", "x": 1}))
     assert reference(tmp_path) == ref  # another commit, the same results
+    results = {"git_commit": "def", "hgd_sha256": "0f", "x": 1}
+    (tmp_path / "outputs" / "report" / "results.json").write_text(json.dumps(results))
+    assert reference(tmp_path) == ref  # and its hgd sources' hash is provenance too
+    (tmp_path / "outputs" / "report" / "results.json").write_text(json.dumps({**results, "x": 2}))
+    assert reference(tmp_path) != ref
     stages = {"outputs/eval/bc": "make-outputs/eval/bc"}
     assert compare_reference(ref, ref, stages) == []
     assert compare_reference(ref, {**ref, "outputs/eval/bc": "3.dir"}, stages) == [

@@ -8,6 +8,7 @@ instability (R5) appears. A missing or unreadable study file gives a line saying
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from pathlib import Path
 
 from hgd.algorithms.methods import BC, DAGGER, HGDAGGER
@@ -64,28 +65,48 @@ def study_section(path: Path = STUDY_JSON, main: dict | None = None) -> list[str
 
 
 def condition(name: str, path: Path = STUDY_JSON) -> dict | None:
-    """The study's condition called ``name`` (e.g. "main-ideal"), or None where the study or it is missing."""
+    """The study's condition called ``name`` (e.g. "main-ideal"), with the study's hgd_sha256 (every
+    condition of a summary is finished at it), or None where the study or it is missing."""
     try:
-        conds = json.loads(Path(path).read_text())["conditions"]
+        study = json.loads(Path(path).read_text())
+        conds = study["conditions"]
     except (OSError, ValueError, KeyError, TypeError):
         return None
-    return next((c for c in conds if isinstance(c, dict) and c.get("name") == name), None)
+    found = next((c for c in conds if isinstance(c, dict) and c.get("name") == name), None)
+    return None if found is None else {**found, "hgd_sha256": study.get("hgd_sha256")}
+
+
+def same_science(ran: Mapping, main: Mapping | None) -> bool | None:
+    """Whether what the study ran (``ran``: study.json or one of its conditions) was computed by the main job's
+    hgd sources (their hgd_sha256); None where either file records no such hash (one made before it did)."""
+    a, b = ran.get("hgd_sha256"), (main or {}).get("hgd_sha256")
+    return None if not a or not b else a == b
 
 
 def provenance(study: dict, conds: list[dict], path: Path, main: dict | None) -> str:
-    """What the study ran, read from study.json: its conditions, seeds, commit(s), methods and factors, and
-    where these differ from the main job's (``main``: its results.json)."""
+    """What the study ran, read from study.json: its conditions, seeds, commit(s), science (the hgd sources'
+    hash), methods and factors, and whether its science is the main job's (``main``: its results.json)."""
     commits = sorted({str(c["git_commit"])[:7] for c in study["conditions"] if c.get("git_commit")})
     methods = sorted({m for c in study["conditions"] for m in (c.get("methods") or {})})
     factors = list(dict.fromkeys(f for c in conds for f in (c.get("levels") or {})))
+    science = f" (hgd sources sha256 {study['hgd_sha256'][:12]})" if study.get("hgd_sha256") else ""
     text = (f"From `{_name(path)}`: {len(conds)} factorial conditions over training seeds "
-            f"{', '.join(map(str, study.get('seeds', [])))}, computed at commit {', '.join(commits) or 'unknown'}, "
-            f"for {', '.join(methods)}, over the factors {', '.join(factors)}.")
+            f"{', '.join(map(str, study.get('seeds', [])))}, computed at commit {', '.join(commits) or 'unknown'}"
+            f"{science}, for {', '.join(methods)}, over the factors {', '.join(factors)}.")
     if main is None:
         return text
     differs = []
     main_commit = str(main.get("git_commit") or "")[:7]
-    if main_commit and commits != [main_commit]:
+    same = same_science(study, main)
+    if same:
+        text += (" Its science is this main job's: the same hgd sources computed both"
+                 + (f" (this report ran at commit {main_commit})." if main_commit and commits != [main_commit] else "."))
+    elif same is False:
+        differs.append(f"its hgd sources (sha256 {study['hgd_sha256'][:12]}) are not this main job's "
+                       f"({main['hgd_sha256'][:12]}): it ran at commit {', '.join(commits) or 'unknown'}, this "
+                       f"report's main job at {main_commit or 'unknown'}, so every science change between them is "
+                       "absent from it")
+    elif main_commit and commits != [main_commit]:  # a file without the hash: the commits decide
         differs.append(f"it ran at commit {', '.join(commits) or 'unknown'}, this report's main job at {main_commit}, so "
                        "every science change between them is absent from it")
     missing = [m for m in main.get("methods", {}) if m not in methods]

@@ -13,6 +13,7 @@ from typing import Any
 from hgd.algorithms.methods import BC, DAGGER, HGDAGGER, display_name
 from hgd.evaluation.stats import verdict_word
 from pipeline.reporting.markdown import fmt, interval, table
+from pipeline.reporting.study import same_science
 
 
 def _get(data: Any, *keys: str) -> Any:
@@ -99,21 +100,27 @@ ASSUMPTION = (
     "and final by assumption.")
 
 
-def ideal_column(ideal: Mapping | None, main_commit: str | None = None) -> tuple[str | None, str]:
+def ideal_column(ideal: Mapping | None, main: Mapping | None = None) -> tuple[str | None, str]:
     """(the column's header or None, the sentence) for the verdicts under the `ideal` expert: the study's
-    `main-ideal` condition, which differs from the main job only in the expert where it ran at the main
-    job's commit (`main_commit`); at another commit the sentence says so."""
+    `main-ideal` condition, which differs from the main job (``main``: its results.json) only in the expert
+    where both were computed by the same hgd sources (or, in a file without their hash, at the same commit);
+    otherwise the sentence says so."""
     if not ideal or not isinstance(ideal.get("claims"), Mapping):
         return None, ("The same verdicts under the `ideal` expert (no over-correction) would come from the condition "
                       "study's `main-ideal` condition; the committed study does not carry it yet, so they are not "
                       "shown here.")
-    commit = str(ideal.get("git_commit") or "unknown")[:7]
-    same = main_commit is not None and commit == str(main_commit)[:7]
-    tail = ("which differs from the main job only in the expert" if same else
-            f"while the main job ran at {str(main_commit or 'unknown')[:7]}: it may differ in more than the expert")
+    commit, main_commit = str(ideal.get("git_commit") or "unknown")[:7], str((main or {}).get("git_commit") or "unknown")[:7]
+    same = same_science(ideal, main)
+    if same is None:
+        same = commit == main_commit != "unknown"
+        where = f"at commit {commit}" + ("" if same else f", while the main job ran at {main_commit}")
+    else:
+        where = f"at commit {commit}, " + ("computed by the main job's hgd sources" if same else
+                                           f"computed by other hgd sources than the main job's (at {main_commit})")
+    tail = "which differs from the main job only in the expert" if same else "it may differ in more than the expert"
     return "verdict, `ideal` expert", (f"The last column gives each verdict under the `ideal` expert (no "
-                                       f"over-correction): the condition study's `main-ideal` condition, at commit "
-                                       f"{commit}, {tail}.")
+                                       f"over-correction): the condition study's `main-ideal` condition, {where}"
+                                       f"{', ' if same else ': '}{tail}.")
 
 
 def first_screen(results: Mapping, paper: Mapping, curves_figure: str | None, ideal: Mapping | None = None) -> list[str]:
@@ -122,7 +129,7 @@ def first_screen(results: Mapping, paper: Mapping, curves_figure: str | None, id
     `main-ideal` condition, whose verdicts stand beside the main job's."""
     claims = results.get("claims", {})
     if claims and all("statement" in c for c in claims.values()):
-        header, sentence = ideal_column(ideal, results.get("git_commit"))
+        header, sentence = ideal_column(ideal, results)
         rows = [[f"**{k}**", paper_line(k, paper), measured_line(k, c.get("numbers") or {}, c), f"**{verdict_word(c)}**",
                  *([verdict_word((ideal or {})["claims"].get(k, {}))] if header else [])]
                 for k, c in claims.items()]

@@ -19,7 +19,6 @@ import json
 import os
 import socket
 import time
-from functools import cache
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
@@ -31,7 +30,7 @@ from pipeline.runner import run_stages
 from pipeline.sweeps.job import job_stages
 from pipeline.base.layout import Layout
 from pipeline.studies.tracking import StudyRun, log_unit
-from pipeline.tracking.provenance import git_commit
+from pipeline.tracking.provenance import git_commit, science_sha256
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,19 +44,10 @@ class Unit:
     run: StudyRun | None = None  # the study's MLflow parent run, where the unit's runs go
 
 
-@cache
-def _library_digest() -> str:
-    """sha256 of the hgd library's sources: a condition computed by another version of the library
-    is not finished (the pipeline/ glue that writes its files is not part of it). Read once per
-    process: the sources do not change during a study."""
-    digest = hashlib.sha256()
-    for path in sorted((C.ROOT / "hgd").rglob("*.py")):
-        digest.update(path.relative_to(C.ROOT).as_posix().encode() + b"\0" + path.read_bytes())
-    return digest.hexdigest()
-
-
 def fingerprint(cfg: DictConfig, cond: dict) -> str:
-    text = OmegaConf.to_yaml(cfg, resolve=True) + json.dumps(cond["methods"]) + _library_digest()
+    """What a finished condition is finished under: its resolved config, its methods and the hgd library's
+    sources (science_sha256; the pipeline/ glue that writes its files is not part of it)."""
+    text = OmegaConf.to_yaml(cfg, resolve=True) + json.dumps(cond["methods"]) + science_sha256()
     return hashlib.sha256(text.encode()).hexdigest()
 
 

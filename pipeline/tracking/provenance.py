@@ -1,10 +1,11 @@
-"""Which code and settings produced a result: the repository's commit and the config's hash
-(results.json, the MLflow runs)."""
+"""Which code and settings produced a result: the repository's commit, the hgd library's sources and the
+config's hash (results.json, study.json, the MLflow runs)."""
 
 from __future__ import annotations
 
 import hashlib
 import subprocess
+from functools import cache
 
 from omegaconf import DictConfig, OmegaConf
 
@@ -20,6 +21,17 @@ def git_commit() -> str:
         return out.stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
+
+
+@cache
+def science_sha256() -> str:
+    """sha256 of the hgd library's sources (each file's path and bytes, in path order): the science a
+    result was computed by. Two commits that differ only in the pipeline's glue, the docs or the outputs
+    give the same hash. Read once per process: the sources do not change during a run."""
+    digest = hashlib.sha256()
+    for path in sorted((ROOT / "hgd").rglob("*.py")):
+        digest.update(path.relative_to(ROOT).as_posix().encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()
 
 
 def config_sha256(cfg: DictConfig) -> str:
