@@ -90,7 +90,7 @@ def run(ctx: StageContext) -> dict:
     result: dict = {**methods, "expert": summaries["expert"], "ideal": summaries["ideal"]}
     if DAGGER in methods and HGDAGGER in methods and methods[DAGGER]["bhattacharyya"] > 0:
         # the paper: HG-DAgger's steering was 21.1 % closer to the human's than DAgger's
-        result["hgdagger_closer_than_dagger_pct"] = 100.0 * (
+        result[f"{HGDAGGER}_closer_than_{DAGGER}_pct"] = 100.0 * (
             1.0 - methods[HGDAGGER]["bhattacharyya"] / methods[DAGGER]["bhattacharyya"])
     write_bytes(layout.expert_drives, paper_drives["expert"].to_bytes())
     write_json(layout.reference_steering, counts)

@@ -48,9 +48,10 @@ def measured_line(claim: str, numbers: Mapping, entry: Mapping | None = None) ->
     """The figures a claim's verdict rests on, mean [95 % interval over seeds] (``entry``: the claim, for R3's
     signed log2 and direction)."""
     if claim == "R1":
-        return (f"collisions /m HG-DAgger − DAgger {_diff(numbers, 'collision_rate', 'hgdagger-dagger')}, "
-                f"− BC {_diff(numbers, 'collision_rate', 'hgdagger-bc')}; departures /m − DAgger "
-                f"{_diff(numbers, 'departure_rate', 'hgdagger-dagger')}, − BC {_diff(numbers, 'departure_rate', 'hgdagger-bc')}")
+        hg_dg, hg_bc = f"{HGDAGGER}-{DAGGER}", f"{HGDAGGER}-{BC}"  # the claims' paired differences
+        return (f"collisions /m HG-DAgger − DAgger {_diff(numbers, 'collision_rate', hg_dg)}, "
+                f"− BC {_diff(numbers, 'collision_rate', hg_bc)}; departures /m − DAgger "
+                f"{_diff(numbers, 'departure_rate', hg_dg)}, − BC {_diff(numbers, 'departure_rate', hg_bc)}")
     if claim == "R2":
         return (f"P̂′ − P̂: collisions /m {_diff(numbers, 'collision_rate', 'outside-inside')}, departures /m "
                 f"{_diff(numbers, 'departure_rate', 'outside-inside')}")
