@@ -265,7 +265,10 @@ def test_the_report_section_renders_the_study_and_says_how_to_produce_it_when_mi
              for (e, t, p, h) in [("nominal", "nominal", 0.9, {"holds": True}), ("nominal", "random", 0.8, {"holds": False}),
                                   ("random", "nominal", 0.05, {"verdict": "equivalent", "holds": None}),
                                   ("random", "random", 0.7, {"verdict": "undecided", "holds": None})]]
-    conds.append({"name": "r5", "levels": {}, "methods": {"dagger": progress(0.1)}, "claims": {}})
+    conds.append({"name": "r5", "levels": {}, "overrides": ["schedule=linear"], "methods": {"dagger": progress(0.1)},
+                  "claims": {}})
+    # the main job's own condition keeps the paper's schedule: not an R5 condition
+    conds.append({"name": "main", "levels": {}, "overrides": [], "methods": {"dagger": progress(0.6)}, "claims": {}})
     effect = {"effect": -0.45, "ci": [-0.6, -0.3]}
     doc = {"seeds": [1, 2], "conditions": conds,
            "effects": {"rule": "RULE.", "factors": [["eval_starts", ["nominal", "random"]]],

@@ -161,7 +161,7 @@ def _r5(study: dict) -> str:
         lv, p = c.get("levels") or {}, progress(c)
         if p is not None and {"eval_starts", "train_starts"} <= set(lv):
             split[lv["eval_starts"] == "random" and lv["train_starts"] == "nominal"].append(p)
-    extra = [p for c in study["conditions"] if not c.get("levels") and (p := progress(c)) is not None]
+    extra = [p for c in study["conditions"] if _other_schedule(c) and (p := progress(c)) is not None]
     if not split[True] or not split[False]:
         return "**R5 (DAgger's instability):** the study has no condition that separates it."
     text = (f"**R5 (DAgger's instability):** DAgger's final progress averages {_mean(split[True])} in the "
@@ -182,6 +182,11 @@ def _r5(study: dict) -> str:
                    f"{before['r5'][0]:.2f}–{before['r5'][1]:.2f} in the R5 conditions; the main effects above give "
                    "DAgger's progress by factor at the study's own commit; what remains of the gap is not diagnosed. "
                    "Label degradation under shared control was ruled out separately (the same script's default mode).")
+
+
+def _other_schedule(cond: dict) -> bool:
+    """An R5 condition: one that sets another β schedule (not `main` or `main-ideal`, which keep the paper's)."""
+    return not cond.get("levels") and any(str(o).startswith("schedule=") for o in cond.get("overrides") or [])
 
 
 FULL_COMMAND = ("python -m pipeline.study spec=conf/study/full.yaml engine=ray engine.address=HEAD:6379 "
