@@ -44,7 +44,7 @@ def run(ctx: StageContext) -> dict:
     results = gather(cfg, layout)
     resolved = OmegaConf.to_yaml(cfg, resolve=True)
     results["git_commit"] = git_commit()
-    results["hgd_sha256"] = science_sha256()  # the science: its upstream stages all depend on hgd/
+    results["hgd_sha256"] = science_sha256()  # hgd now; under dvc repro every upstream stage ran at it (deps: hgd)
     results["config_sha256"] = config_sha256(cfg)
     results["layout_seed"] = cfg.eval.layout_seed
 

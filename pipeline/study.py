@@ -154,6 +154,11 @@ def main(argv: list[str] | None = None) -> dict:
             fail(f"study stopped: {type(exc).__name__}: {str(exc).strip().splitlines()[-1] if str(exc).strip() else ''}\n"
                  "rerun the same command to resume (finished conditions and stages are not recomputed)", 1)
         raise
+    mixed = [c["name"] for c, cfg in zip(conds, cfgs) if state(c, cfg, root) != "done"]
+    if mixed:  # e.g. a worker with another checkout of hgd, or hgd edited while the study ran
+        close_study_run(run, root, study, "", "FAILED")
+        fail(f"study: condition(s) {', '.join(mixed)} finished at another fingerprint than this launcher's (another "
+             "checkout's or an edited hgd, or another config): no summary mixes them; rerun to recompute them", 1)
     out = finish(study, spec, root, conds, results)
     close_study_run(run, root, out, render(out))
     return out

@@ -3,7 +3,7 @@
 Stages never talk to MLflow (it costs seconds of start-up per process); this stage reads
 their metric files and the report and logs, under one parent run for this reproduction
 (tags git_commit, config_sha256, hgd_sha256 and, under `dvc exp run`, dvc_exp):
-- a nested run per method and training seed (tags method, seed, git_commit, config_sha256; params:
+- a nested run per method and training seed (tags method, seed, git_commit, config_sha256, hgd_sha256; params:
   the resolved config that bears on that method, run_params): its learning curve under
   method-independent keys that say their step is the expert labels (curve/collision_rate_by_labels,
   curve/departure_rate_by_labels, curve/stall_rate_by_labels, curve/progress_by_labels), so selecting

@@ -8,7 +8,7 @@ from omegaconf import OmegaConf
 
 from hgd.evaluation.config import paper_results
 from pipeline.reporting.render import _driving, _training
-from pipeline.reporting.study import provenance, study_section
+from pipeline.reporting.study import condition, provenance, study_section
 from pipeline.reporting.beyond import robot_section
 from pipeline.reporting.summary import best_sentence, first_screen, measured_line
 
@@ -55,7 +55,7 @@ def test_the_study_section_states_its_own_commit_methods_factors_and_where_they_
     assert "2 factorial conditions over training seeds 1, 2, 3, computed at commit 1ac70be" in text
     assert "for bc, dagger, hgdagger, over the factors eval_starts, heading" in text
     assert "It is not this report's science" in text and "this report's main job at abcdef1" in text
-    assert "it did not run thriftydagger" in text
+    assert text.endswith("It did not run thriftydagger, which this main job ran.")
     # the same commit and methods: no warning
     same = {**main, "git_commit": "1ac70be0286"}
     del same["methods"]["thriftydagger"]
@@ -63,20 +63,45 @@ def test_the_study_section_states_its_own_commit_methods_factors_and_where_they_
     assert "| R1 | 2 | 0 | 0 |" in "\n".join(study_section(path, main))
 
 
-def test_the_study_section_says_whether_the_study_ran_the_main_jobs_science_by_its_hgd_sources(tmp_path):
-    conds = [{"name": "c0", "git_commit": "1ac70be0286", "levels": {"eval_starts": "nominal"},
-              "methods": {"bc": {}, "dagger": {}, "hgdagger": {}}, "claims": {}}]
-    study = {"seeds": [1], "conditions": conds, "hgd_sha256": "ab" * 32}
-    path = tmp_path / "study.json"
+def _study_with_main(main: dict, shift: float = 0.0) -> dict:
+    """A one-condition study with the condition `main`: the main job's final figures at its seeds, shifted."""
+    final = {m: {"final": {k: {"per_seed": [x + shift for x in v["per_seed"]]} for k, v in d["final"].items()}}
+             for m, d in main["methods"].items()}
+    return {"seeds": main["seeds"], "hgd_sha256": "ab" * 32,
+            "conditions": [{"name": "c0", "git_commit": "1ac70be0286", "levels": {"eval_starts": "nominal"},
+                            "methods": {"bc": {}, "dagger": {}, "hgdagger": {}}, "claims": {}},
+                           {"name": "main", "git_commit": "1ac70be0286", "levels": {}, "methods": final, "claims": {}}]}
+
+
+def test_the_study_section_says_whether_the_study_ran_the_main_jobs_science(tmp_path):
     main = {**_results(), "git_commit": "abcdef1234", "hgd_sha256": "ab" * 32}
+    study = _study_with_main(main)
+    conds, path = study["conditions"][:1], tmp_path / "study.json"
     text = provenance(study, conds, path, main)
-    # another commit (only the glue changed), the same hgd sources: the same science, both commits named
+    # another commit (only the glue changed), the same hgd sources and `main` reproduced: the same science
     assert "computed at commit 1ac70be (hgd sources sha256 abababababab)" in text
-    assert "Its science is this main job's: the same hgd sources computed both (this report ran at commit abcdef1)" in text
+    assert ("The same hgd sources computed it and this main job, and its condition `main` gives the main job's "
+            "per-seed figures (below); this report ran at commit abcdef1.") in text
     assert "not this report's science" not in text
+    # the same sources, but `main` does not give the main job's figures: stage code or config differ
+    shifted = provenance(_study_with_main(main, 1e-6), conds, path, main)
+    assert ("**It is not this report's science:** its condition `main` does not give the main job's per-seed "
+            "figures (below): other code or another config.") in shifted
+    # the same sources and nothing to pair with: said to be unchecked, not called the same science
+    alone = {**study, "conditions": conds}
+    assert "the stage code and config are not in that hash, and no condition `main`" in provenance(alone, conds, path, main)
     other = provenance(study, conds, path, {**main, "hgd_sha256": "cd" * 32})
     assert "**It is not this report's science:** its hgd sources (sha256 abababababab) are not this main job's " \
            "(cdcdcdcdcdcd): it ran at commit 1ac70be, this report's main job at abcdef1" in other
+    # a main job without the hash (a report made before it): the commits decide
+    assert "it ran at commit 1ac70be, this report's main job at abcdef1" in provenance(
+        study, conds, path, {k: v for k, v in main.items() if k != "hgd_sha256"})
+    # the ideal twin: a condition carries the study's hash and whether `main` reproduces the main job
+    path.write_text(json.dumps(study))
+    twin = condition("main", path, main)
+    assert twin["hgd_sha256"] == "ab" * 32 and twin["reproduces_main"] is True
+    assert condition("main", path, {**main, "seeds": [4]})["reproduces_main"] is None
+    assert condition("absent", path) is None and condition("main", tmp_path / "none.json") is None
 
 
 def test_the_first_screen_states_the_assumption_and_the_ideal_experts_verdicts_when_the_study_has_them():
@@ -94,12 +119,17 @@ def test_the_first_screen_states_the_assumption_and_the_ideal_experts_verdicts_w
     # the study's condition at another commit than the main job's (abcdef1): said, not called a twin
     assert "while the main job ran at abcdef1: it may differ in more than the expert" in screen
     same = "\n".join(first_screen({**results, "git_commit": "0123456789"}, paper_results(), None, ideal))
-    assert "which differs from the main job only in the expert" in same
-    # with the hgd sources' hash on both sides the science decides, not the commit
+    assert "at commit 0123456, so it differs from the main job only in the expert" in same
+    # with the hgd sources' hash on both sides: the sources and the study's `main` reproduced decide, not the commit
     hashed = {**results, "hgd_sha256": "ab" * 32}
-    twin = "\n".join(first_screen(hashed, paper_results(), None, {**ideal, "hgd_sha256": "ab" * 32}))
-    assert "at commit 0123456, computed by the main job's hgd sources, which differs from the main job only in " \
-           "the expert" in twin
+    ideal = {**ideal, "hgd_sha256": "ab" * 32}
+    twin = "\n".join(first_screen(hashed, paper_results(), None, {**ideal, "reproduces_main": True}))
+    assert ("at commit 0123456, computed by the main job's hgd sources, and the study's `main` condition gives the "
+            "main job's per-seed figures, so it differs from the main job only in the expert.") in twin
+    for reproduced, said in ((False, "does not give the main job's per-seed figures"),
+                             (None, "though no condition `main` of the study checks the stage code and config")):
+        text = "\n".join(first_screen(hashed, paper_results(), None, {**ideal, "reproduces_main": reproduced}))
+        assert said in text and "it may differ in more than the expert" in text
     apart = "\n".join(first_screen(hashed, paper_results(), None, {**ideal, "hgd_sha256": "cd" * 32}))
     assert "computed by other hgd sources than the main job's (at abcdef1): it may differ in more than the expert" \
            in apart

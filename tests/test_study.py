@@ -8,7 +8,7 @@ import re
 import pytest
 import yaml
 
-from hgd.errors import ConfigError
+from hgd.errors import ConfigError, DataError
 from pipeline import study
 from pipeline.base import config as C
 from pipeline.studies import units as study_units
@@ -102,7 +102,20 @@ def test_a_two_condition_study_writes_its_files_and_resumes_without_recomputing(
     assert again["conditions"] == result["conditions"]
     # the study and each condition say what they ran at
     assert set(saved) >= {"git_commit", "fingerprint"} and all(c["fingerprint"] and c["git_commit"] for c in saved["conditions"])
-    assert saved["hgd_sha256"] == science_sha256()  # the science every summarised condition finished at
+    # the hgd sources every summarised condition finished at: each condition's own report says the same
+    assert saved["hgd_sha256"] == science_sha256() and len(saved["hgd_sha256"]) == 64
+    assert all(json.loads((out / c["name"] / "report" / "results.json").read_text())["hgd_sha256"] == saved["hgd_sha256"]
+               == c["hgd_sha256"] for c in saved["conditions"])
+    # a condition that is not done at the launcher's fingerprint when the run ends (a worker with another
+    # checkout): no summary mixes it in, the run fails naming it and study.json stays as it was
+    before = (out / "study.json").read_bytes()
+    real_state = study.state
+    monkeypatch.setattr(study, "state", lambda c, cfg, root: "stale" if c["name"] == "random" else real_state(c, cfg, root))
+    with pytest.raises(SystemExit) as stopped:
+        study.main([f"spec={spec(tmp_path)}", f"out={out}", "jobs=1", track])
+    assert stopped.value.code == 1 and "condition(s) random finished at another fingerprint" in capsys.readouterr().err
+    assert (out / "study.json").read_bytes() == before
+    monkeypatch.setattr(study, "state", real_state)
     assert study.main(["--status", f"spec={spec(tmp_path)}", f"out={out}"])["conditions"] == {"nominal": "done", "random": "done"}
     # a condition finished at another fingerprint is stale: named by --status, refused by a summary, recomputed by a run
     done = out / "random" / "done.json"
@@ -131,6 +144,23 @@ def test_a_study_stopped_after_its_first_condition_resumes_with_it_skipped(tmp_p
     monkeypatch.setattr(study_units, "compute", lambda unit: computed.append(unit.cond["name"]) or real(unit))
     result = study.main([f"spec={spec(tmp_path)}", f"out={out}", "jobs=1", track])
     assert computed == ["random"] and [c["name"] for c in result["conditions"]] == ["nominal", "random"]
+
+
+def test_a_condition_whose_hgd_sources_change_while_it_runs_is_not_finished(tmp_path, monkeypatch):
+    class Sources:  # the hash the worker started with, and the sources on disk when its stages end
+        def __call__(self):
+            return "before"
+
+        def __wrapped__(self):
+            return "after"
+
+    monkeypatch.setattr(study_units, "science_sha256", Sources())
+    monkeypatch.setattr(study_units, "run_stages", lambda *args, **kwargs: None)
+    cond = {"name": "c", "overrides": [], "methods": ["bc"], "levels": {}}
+    unit = study_units.Unit(cond, C.compose(["protocol=smoke", "eval=smoke"]), tmp_path)
+    with pytest.raises(DataError, match="study condition 'c': the hgd sources changed while it ran"):
+        study_units.compute(unit)
+    assert not (tmp_path / "c" / "done.json").exists()
 
 
 def test_the_report_sets_the_studys_main_condition_beside_the_main_job_seed_by_seed():
@@ -267,8 +297,10 @@ def test_the_report_section_renders_the_study_and_says_how_to_produce_it_when_mi
                                   ("random", "random", 0.7, {"verdict": "undecided", "holds": None})]]
     conds.append({"name": "r5", "levels": {}, "overrides": ["schedule=linear"], "methods": {"dagger": progress(0.1)},
                   "claims": {}})
-    # the main job's own condition keeps the paper's schedule: not an R5 condition
+    # the main job's own condition and one that names the main job's own schedule: not R5 conditions
     conds.append({"name": "main", "levels": {}, "overrides": [], "methods": {"dagger": progress(0.6)}, "claims": {}})
+    conds.append({"name": "paper", "levels": {}, "overrides": ["+schedule=exponential"],
+                  "methods": {"dagger": progress(0.6)}, "claims": {}})
     effect = {"effect": -0.45, "ci": [-0.6, -0.3]}
     doc = {"seeds": [1, 2], "conditions": conds,
            "effects": {"rule": "RULE.", "factors": [["eval_starts", ["nominal", "random"]]],
@@ -281,6 +313,12 @@ def test_the_report_section_renders_the_study_and_says_how_to_produce_it_when_mi
     assert "| DAgger progress | **-0.45 [-0.6, -0.3]** |" in text
     # R5: random evaluation with nominal training starts (0.05) against the other three (0.8), the extra 0.10
     assert "averages 0.05 in the 1 conditions" in text and "against 0.80 in the other 3" in text and "0.10–0.10" in text
+
+
+def test_the_r5_paragraph_knows_the_main_jobs_schedule():
+    from pipeline.reporting.study import MAIN_SCHEDULE
+
+    assert C.compose([]).methods.dagger.schedule.kind == MAIN_SCHEDULE
 
 
 def test_the_committed_and_the_full_design_are_what_the_report_says_and_every_condition_composes():

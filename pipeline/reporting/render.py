@@ -45,7 +45,7 @@ def _opening(results: dict, paper: dict, figures: dict[str, str], cfg: Any, main
     return [
         "# HG-DAgger reproduction report",
         "",
-        *first_screen(results, paper, figures.get("curves"), condition("main-ideal") if main_job else None),
+        *first_screen(results, paper, figures.get("curves"), condition("main-ideal", main=results) if main_job else None),
         f"*Figure 1. Collisions and road departures per metre of each method's novices N_1..N_{{K+1}} against "
         f"the labels they were trained on; mean over {len(seeds)} training seeds, bars the 95 % interval; each "
         "method's points are shifted a little along the label axis so that none hides another.*",

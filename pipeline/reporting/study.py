@@ -16,6 +16,7 @@ from hgd.evaluation.claims import CLAIMS
 from hgd.evaluation.stats import CLAIM_VERDICTS, verdict_word
 from hgd.novice.config import STD_FLOOR
 from pipeline.base.config import ROOT
+from pipeline.reporting.overlap import overlap, reproduces_main, same_sources, sources
 
 STUDY_JSON = ROOT / "outputs" / "study" / "study.json"
 BEST_OTHER = f"{HGDAGGER} - best other collision_rate"
@@ -25,6 +26,7 @@ KEY = ((f"{HGDAGGER}.collision_rate", "HG-DAgger collisions /m"), (f"{HGDAGGER}.
 # DAgger's final progress in the committed study at this commit, before input_scale (when a feature
 # constant in D was divided by STD_FLOOR): outputs/study/study.json there, read by _r5 below
 BEFORE_FIX = {"commit": "bd11c5d", "split": (0.35, 0.89), "r5": (0.02, 0.19)}
+MAIN_SCHEDULE = "exponential"  # conf/config.yaml's `schedule:` default, the paper's (a test keeps them one)
 HOW = ("`python -m pipeline.study` (every condition of conf/study/default.yaml; resumable), or "
        "`python -m pipeline.study summarise=true` to rebuild the summary from finished conditions")
 
@@ -64,90 +66,61 @@ def study_section(path: Path = STUDY_JSON, main: dict | None = None) -> list[str
     return lines
 
 
-def condition(name: str, path: Path = STUDY_JSON) -> dict | None:
-    """The study's condition called ``name`` (e.g. "main-ideal"), with the study's hgd_sha256 (every
-    condition of a summary is finished at it), or None where the study or it is missing."""
+def condition(name: str, path: Path = STUDY_JSON, main: Mapping | None = None) -> dict | None:
+    """The study's condition called ``name`` (e.g. "main-ideal"), or None where the study or it is missing;
+    with its hgd_sha256 (its own results', else the study's: every condition of a summary finished at it)
+    and, given the main job's results.json (``main``), whether the study's `main` reproduces it
+    (`reproduces_main`: True, False or None)."""
     try:
         study = json.loads(Path(path).read_text())
         conds = study["conditions"]
+        found = next((c for c in conds if isinstance(c, dict) and c.get("name") == name), None)
     except (OSError, ValueError, KeyError, TypeError):
         return None
-    found = next((c for c in conds if isinstance(c, dict) and c.get("name") == name), None)
-    return None if found is None else {**found, "hgd_sha256": study.get("hgd_sha256")}
-
-
-def same_science(ran: Mapping, main: Mapping | None) -> bool | None:
-    """Whether what the study ran (``ran``: study.json or one of its conditions) was computed by the main job's
-    hgd sources (their hgd_sha256); None where either file records no such hash (one made before it did)."""
-    a, b = ran.get("hgd_sha256"), (main or {}).get("hgd_sha256")
-    return None if not a or not b else a == b
+    if found is None:
+        return None
+    return {**found, "hgd_sha256": sources(found) or sources(study), "reproduces_main": reproduces_main(study, main)}
 
 
 def provenance(study: dict, conds: list[dict], path: Path, main: dict | None) -> str:
-    """What the study ran, read from study.json: its conditions, seeds, commit(s), science (the hgd sources'
-    hash), methods and factors, and whether its science is the main job's (``main``: its results.json)."""
+    """What the study ran, read from study.json: its conditions, seeds, commit(s), hgd sources' hash, methods
+    and factors, and whether it is the main job's science (``main``: its results.json): the same hgd
+    sources and its condition `main` reproducing the main job's per-seed figures (pipeline.reporting.overlap)."""
     commits = sorted({str(c["git_commit"])[:7] for c in study["conditions"] if c.get("git_commit")})
     methods = sorted({m for c in study["conditions"] for m in (c.get("methods") or {})})
     factors = list(dict.fromkeys(f for c in conds for f in (c.get("levels") or {})))
-    science = f" (hgd sources sha256 {study['hgd_sha256'][:12]})" if study.get("hgd_sha256") else ""
+    hashed = sources(study)
     text = (f"From `{_name(path)}`: {len(conds)} factorial conditions over training seeds "
             f"{', '.join(map(str, study.get('seeds', [])))}, computed at commit {', '.join(commits) or 'unknown'}"
-            f"{science}, for {', '.join(methods)}, over the factors {', '.join(factors)}.")
+            f"{f' (hgd sources sha256 {hashed[:12]})' if hashed else ''}, for {', '.join(methods)}, over the factors "
+            f"{', '.join(factors)}.")
     if main is None:
         return text
+    main_commit, ran = str(main.get("git_commit") or "")[:7], ", ".join(commits) or "unknown"
+    other_commit = bool(main_commit) and commits != [main_commit]
+    same, reproduced = same_sources(study, main), reproduces_main(study, main)
     differs = []
-    main_commit = str(main.get("git_commit") or "")[:7]
-    same = same_science(study, main)
-    if same:
-        text += (" Its science is this main job's: the same hgd sources computed both"
-                 + (f" (this report ran at commit {main_commit})." if main_commit and commits != [main_commit] else "."))
-    elif same is False:
-        differs.append(f"its hgd sources (sha256 {study['hgd_sha256'][:12]}) are not this main job's "
-                       f"({main['hgd_sha256'][:12]}): it ran at commit {', '.join(commits) or 'unknown'}, this "
-                       f"report's main job at {main_commit or 'unknown'}, so every science change between them is "
-                       "absent from it")
-    elif main_commit and commits != [main_commit]:  # a file without the hash: the commits decide
-        differs.append(f"it ran at commit {', '.join(commits) or 'unknown'}, this report's main job at {main_commit}, so "
-                       "every science change between them is absent from it")
+    if same is False:
+        differs.append(f"its hgd sources (sha256 {hashed[:12]}) are not this main job's ({sources(main)[:12]}): it "
+                       f"ran at commit {ran}, this report's main job at {main_commit or 'unknown'}, so every science "
+                       "change between them is absent from it")
+    elif same is None and other_commit:  # a file without the hash: the commits decide
+        differs.append(f"it ran at commit {ran}, this report's main job at {main_commit}, so every science change "
+                       "between them is absent from it")
+    if reproduced is False:
+        differs.append("its condition `main` does not give the main job's per-seed figures (below): other code or "
+                       "another config")
+    elif same and not differs:
+        checked = (", and its condition `main` gives the main job's per-seed figures (below)" if reproduced else
+                   "; the stage code and config are not in that hash, and no condition `main` at a shared seed "
+                   "checks them")
+        text += (f" The same hgd sources computed it and this main job{checked}"
+                 f"{f'; this report ran at commit {main_commit}' if other_commit else ''}.")
+    if differs:
+        text += (" **It is not this report's science:** " + "; ".join(differs) + ". Read its tables as that "
+                 "commit's findings, not as this report's.")
     missing = [m for m in main.get("methods", {}) if m not in methods]
-    if missing:
-        differs.append(f"it did not run {', '.join(missing)}")
-    return text + (" **It is not this report's science:** " + "; ".join(differs) + ". Read its tables as that "
-                   "commit's findings, not as this report's." if differs else "")
-
-
-OVERLAP = (("collision_rate", "collisions /m"), ("departure_rate", "departures /m"), ("progress", "progress"))
-
-
-def overlap(study: dict, main: dict | None) -> list[str]:
-    """Where the study and the main job overlap: the study's condition `main` (the main job's own
-    configuration) beside the main job's per-seed final figures at the study's seeds, each method and
-    figure identical or not (the same code and seeds give the same numbers, so any difference is a defect
-    or another commit's science)."""
-    cond = next((c for c in study.get("conditions", []) if c.get("name") == "main"), None)
-    if cond is None or main is None:
-        return []
-    index = {seed: k for k, seed in enumerate(main.get("seeds") or [])}
-    seeds = [s for s in study.get("seeds", []) if s in index]
-    if not seeds:
-        return [f"The study's condition `main` is this main job's configuration, but they share no training seed "
-                f"(study {', '.join(map(str, study.get('seeds', [])))}; main job "
-                f"{', '.join(map(str, main.get('seeds') or []))}): nothing to set beside each other.", ""]
-    rows, same = [], True
-    for m, entry in (cond.get("methods") or {}).items():
-        ours = ((main.get("methods") or {}).get(m) or {}).get("final") or {}
-        for key, label in OVERLAP:
-            theirs = (entry.get("final") or {}).get(key) or {}
-            a = [(theirs.get("per_seed") or [None] * len(study["seeds"]))[study["seeds"].index(s)] for s in seeds]
-            b = [((ours.get(key) or {}).get("per_seed") or [None] * len(index))[index[s]] for s in seeds]
-            same &= a == b
-            rows.append(f"| {m} | {label} | {', '.join(map(_cell, a))} | {', '.join(map(_cell, b))} | "
-                        f"{'identical' if a == b else '**differs**'} |")
-    word = ("identical in every figure" if same else "**not identical**: the study ran other code or another "
-            "config than this main job")
-    return [f"The study's condition `main` is this main job's configuration; at the seeds both ran "
-            f"({', '.join(map(str, seeds))}) their final figures per seed are {word}.", "",
-            "| method | figure | study (per seed) | main job (per seed) | |", "|---|---|---|---|---|", *rows, ""]
+    return text + (f" It did not run {', '.join(missing)}, which this main job ran." if missing else "")
 
 
 def _r5(study: dict) -> str:
@@ -185,8 +158,15 @@ def _r5(study: dict) -> str:
 
 
 def _other_schedule(cond: dict) -> bool:
-    """An R5 condition: one that sets another β schedule (not `main` or `main-ideal`, which keep the paper's)."""
-    return not cond.get("levels") and any(str(o).startswith("schedule=") for o in cond.get("overrides") or [])
+    """An R5 condition: an extra one whose overrides set DAgger's β schedule (`schedule=…`, `+schedule=…`,
+    `methods.dagger.schedule.…=…`) to other than the main job's (`main` and `main-ideal` set none)."""
+    def key_value(override: str) -> tuple[str, str]:
+        key, _, value = str(override).lstrip("+").partition("=")
+        return key.split("@")[0], value
+
+    return not cond.get("levels") and any(
+        (k == "schedule" and v != MAIN_SCHEDULE) or k.startswith("methods.dagger.schedule.")
+        for k, v in map(key_value, cond.get("overrides") or []))
 
 
 FULL_COMMAND = ("python -m pipeline.study spec=conf/study/full.yaml engine=ray engine.address=HEAD:6379 "
@@ -227,10 +207,6 @@ def effect_cell(e: dict) -> str:
     ci = e.get("ci")
     text = _num(e["effect"]) + (f" [{_num(ci[0])}, {_num(ci[1])}]" if ci else "")
     return f"**{text}**" if ci and (ci[0] > 0 or ci[1] < 0) else text
-
-
-def _cell(x: float | None) -> str:
-    return "–" if x is None else f"{x:.6g}"
 
 
 def _num(x: float) -> str:

@@ -13,7 +13,7 @@ from typing import Any
 from hgd.algorithms.methods import BC, DAGGER, HGDAGGER, display_name
 from hgd.evaluation.stats import verdict_word
 from pipeline.reporting.markdown import fmt, interval, table
-from pipeline.reporting.study import same_science
+from pipeline.reporting.overlap import same_sources
 
 
 def _get(data: Any, *keys: str) -> Any:
@@ -103,25 +103,31 @@ ASSUMPTION = (
 
 def ideal_column(ideal: Mapping | None, main: Mapping | None = None) -> tuple[str | None, str]:
     """(the column's header or None, the sentence) for the verdicts under the `ideal` expert: the study's
-    `main-ideal` condition, which differs from the main job (``main``: its results.json) only in the expert
-    where both were computed by the same hgd sources (or, in a file without their hash, at the same commit);
-    otherwise the sentence says so."""
+    `main-ideal` condition (pipeline.reporting.study.condition), which differs from the main job (``main``:
+    its results.json) only in the expert where the same hgd sources computed both and the study's `main`
+    reproduces the main job's per-seed figures (in a file without the hash: where the commits match);
+    otherwise the sentence says what differs."""
     if not ideal or not isinstance(ideal.get("claims"), Mapping):
         return None, ("The same verdicts under the `ideal` expert (no over-correction) would come from the condition "
                       "study's `main-ideal` condition; the committed study does not carry it yet, so they are not "
                       "shown here.")
     commit, main_commit = str(ideal.get("git_commit") or "unknown")[:7], str((main or {}).get("git_commit") or "unknown")[:7]
-    same = same_science(ideal, main)
-    if same is None:
-        same = commit == main_commit != "unknown"
-        where = f"at commit {commit}" + ("" if same else f", while the main job ran at {main_commit}")
+    same, reproduced = same_sources(ideal, main), ideal.get("reproduces_main")
+    if same is None:  # a file without the hash: the commits decide
+        twin = commit == main_commit != "unknown" and reproduced is not False
+        where = "" if commit == main_commit else f", while the main job ran at {main_commit}"
+    elif same:
+        twin = reproduced is True
+        where = ", computed by the main job's hgd sources" + (
+            ", and the study's `main` condition gives the main job's per-seed figures" if twin else
+            ", but the study's `main` condition does not give the main job's per-seed figures" if reproduced is False
+            else ", though no condition `main` of the study checks the stage code and config")
     else:
-        where = f"at commit {commit}, " + ("computed by the main job's hgd sources" if same else
-                                           f"computed by other hgd sources than the main job's (at {main_commit})")
-    tail = "which differs from the main job only in the expert" if same else "it may differ in more than the expert"
+        twin, where = False, f", computed by other hgd sources than the main job's (at {main_commit})"
+    tail = ", so it differs from the main job only in the expert" if twin else ": it may differ in more than the expert"
     return "verdict, `ideal` expert", (f"The last column gives each verdict under the `ideal` expert (no "
-                                       f"over-correction): the condition study's `main-ideal` condition, {where}"
-                                       f"{', ' if same else ': '}{tail}.")
+                                       f"over-correction): the condition study's `main-ideal` condition, at commit "
+                                       f"{commit}{where}{tail}.")
 
 
 def first_screen(results: Mapping, paper: Mapping, curves_figure: str | None, ideal: Mapping | None = None) -> list[str]:

@@ -31,6 +31,7 @@ def summary_entry(cond: dict, results: dict) -> dict:
         "safety": results.get("safety"),
         "tau": results.get("tau"),
         "git_commit": results.get("git_commit"),  # the code that computed it (its report stage's HEAD)
+        "hgd_sha256": results.get("hgd_sha256"),  # its hgd sources (None in a condition's report made before it)
     }
 
 

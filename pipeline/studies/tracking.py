@@ -94,6 +94,7 @@ def log_unit(run: StudyRun, cond: dict, cfg: DictConfig, layout: Layout, results
             tracker.delete_run(found.info.run_id)
     tags = {"study": run.study, "condition": cond["name"], "overrides": " ".join(cond["overrides"]) or "(main job)",
             "git_commit": str(results.get("git_commit", "unknown")), "config_sha256": config_hash,
+            **({"hgd_sha256": str(results["hgd_sha256"])} if results.get("hgd_sha256") else {}),
             **{f"factor.{f}": level for f, level in (cond.get("levels") or {}).items()}}
     for method, data in results["methods"].items():
         for index, seed in enumerate(results["seeds"]):

@@ -23,8 +23,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from hgd.errors import ConfigError, HgdError
-from pipeline.base import config as C
+from hgd.errors import ConfigError, DataError, HgdError
 from pipeline.base.atomic import write_json
 from pipeline.runner import run_stages
 from pipeline.sweeps.job import job_stages
@@ -104,6 +103,9 @@ def compute(unit: Unit) -> dict:
         run_stages(stages, cfg, layout, show_progress=False, jobs=unit.cpus)
     except HgdError as exc:  # e.g. a P that leaves the expert's own driving outside: name the condition
         raise ConfigError(f"study condition {cond['name']!r}: {exc}") from None
+    if science_sha256.__wrapped__() != science_sha256():  # the stages' processes may have read either version
+        raise DataError(f"study condition {cond['name']!r}: the hgd sources changed while it ran; it is not "
+                        "finished (rerun the study to compute it at the new sources)")
     write_json(done, {"name": cond["name"], "overrides": cond["overrides"], "methods": list(cond["methods"]),
                       "fingerprint": mark, "git_commit": git_commit(), "wall_s": round(time.perf_counter() - t0, 1)})
     print(f"study: condition {cond['name']} done", flush=True)
