@@ -8,7 +8,7 @@ critic.npz (the checkpoint: read without pickle) and episodes.npz (this epoch's 
 
 from __future__ import annotations
 
-from hgd.algorithms.methods import Need
+from hgd.algorithms.methods import ALL_METHODS, Need
 from hgd.algorithms.methods import method as get_method
 from hgd.errors import ConfigError
 from hgd.protocol.critic import critic_epoch
@@ -19,7 +19,9 @@ from pipeline.runner import StageContext, run_stage
 
 def run(ctx: StageContext, method: str, epoch: int) -> dict:
     if Need.CRITIC not in get_method(method).needs:
-        raise ConfigError(f"pipeline.critic: method {method!r} learns no risk critic (only thriftydagger does)")
+        learners = [m for m in ALL_METHODS if Need.CRITIC in get_method(m).needs]
+        raise ConfigError(f"pipeline.critic: method {method!r} learns no risk critic (only {', '.join(learners)} "
+                          f"{'does' if len(learners) == 1 else 'do'})")
     if epoch < 1:
         raise ConfigError(f"pipeline.critic: epochs start at 1, got epoch={epoch}")
     cfg, layout = ctx.cfg, ctx.layout

@@ -151,7 +151,7 @@ def _gate_inputs(layout: Layout, item: Item) -> list[Path]:
 
 
 def gate_inputs(ctx: Any, method: str, epoch: int) -> dict[Need, Any]:
-    """What the method's gate reads in `epoch`, loaded for ctx's seed (a pipeline.base.common.StageContext)."""
+    """What the method's gate reads in `epoch`, loaded for ctx's seed (a pipeline.runner.StageContext)."""
     def load(artifact: Artifact, owner: str | None, e: int) -> Any:
         return getattr(ctx, ARTIFACTS[artifact][1])(owner, e)
 

@@ -30,6 +30,7 @@ from hgd.algorithms.thrifty import (
     segment_ends,
     threshold_refits,
 )
+from hgd.errors import ConfigError
 from hgd.errors import CheckpointError
 from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout
@@ -408,3 +409,10 @@ def test_the_numpy_critic_step_is_torchs():
         adam.step(params.flat, grad.flat)
         for mine, t in zip(params.views, theirs):
             assert mine == pytest.approx(t.detach().numpy(), abs=1e-6)
+
+
+def test_the_critic_stage_refuses_a_method_without_a_critic_naming_those_with_one():
+    from pipeline import critic
+
+    with pytest.raises(ConfigError, match=r"method 'dagger' learns no risk critic \(only thriftydagger does\)"):
+        critic.run(None, "dagger", 1)  # refused before the stage reads anything

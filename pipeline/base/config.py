@@ -60,7 +60,12 @@ def validate(cfg: DictConfig | dict) -> DictConfig:
             root.expert = OmegaConf.structured(EXPERT_SCHEMAS[kind])
         merged = OmegaConf.merge(root, plain)
     except OmegaConfBaseException as exc:
-        key = getattr(exc, "full_key", None)
+        key = getattr(exc, "full_key", None) or None
+        section = None if key else _section_given_a_value(OmegaConf.structured(RootSchema), plain)
+        if section is not None:  # OmegaConf names no key when a whole section is given one value
+            path, value, example = section
+            raise ConfigError(f"{path} is a section of settings (e.g. {path}.{example}=...), not a value: "
+                              f"got {path}={value!r}") from None
         raise ConfigError(f"config key {key!r}: {str(exc).splitlines()[0]}") from None
     unset = sorted(OmegaConf.missing_keys(merged))
     if unset:
@@ -74,6 +79,19 @@ def validate(cfg: DictConfig | dict) -> DictConfig:
         method_setup(merged, name)
     method_setup(merged)
     return merged
+
+
+def _section_given_a_value(schema: DictConfig, plain: dict, prefix: str = "") -> tuple[str, Any, str] | None:
+    """(dotted key, value, one of its keys) of the first section of `schema` that `plain` sets to a plain value."""
+    for key, given in plain.items():
+        node = schema._get_node(key) if isinstance(schema, DictConfig) and key in schema else None
+        if isinstance(node, DictConfig):
+            if not isinstance(given, dict):
+                return f"{prefix}{key}", given, next(iter(node.keys()), "key")
+            found = _section_given_a_value(node, given, f"{prefix}{key}.")
+            if found:
+                return found
+    return None
 
 
 def _check_bools(merged: DictConfig, plain: dict, prefix: str = "") -> None:
