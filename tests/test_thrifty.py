@@ -30,8 +30,7 @@ from hgd.algorithms.thrifty import (
     segment_ends,
     threshold_refits,
 )
-from hgd.errors import ConfigError
-from hgd.errors import CheckpointError
+from hgd.errors import CheckpointError, ConfigError
 from hgd.world.config import WorldConfig
 from hgd.world.layout import Layout
 
