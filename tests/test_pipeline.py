@@ -686,6 +686,8 @@ def test_stage_command_line_reports_bad_input_clearly():
     (["protocol=smoke", "protocol=paper"], "protocol is given more than once"),
     (["methods.dagger.schedule=3"], re.escape("methods.dagger.schedule is a section of settings (e.g. methods.dagger.schedule.kind")),
     (["eval.safety=3"], re.escape("eval.safety is a section of settings (e.g. eval.safety.samples=...), not a value: got eval.safety=3")),
+    (["methods=3"], re.escape("methods is a section of settings (e.g. methods.bc.name=...), not a value")),
+    (["expert=keyboard", "expert.session=3"], re.escape("expert.session is a section of settings (e.g. expert.session.")),
 ])
 def test_params_refuses_a_setting_given_twice_as_a_stage_does(tmp_path, args, named):
     from pipeline.params import write_params

@@ -410,8 +410,14 @@ def test_the_numpy_critic_step_is_torchs():
             assert mine == pytest.approx(t.detach().numpy(), abs=1e-6)
 
 
-def test_the_critic_stage_refuses_a_method_without_a_critic_naming_those_with_one():
+def test_the_critic_stage_refuses_a_method_without_a_critic_naming_those_with_one(monkeypatch):
     from pipeline import critic
 
     with pytest.raises(ConfigError, match=r"method 'dagger' learns no risk critic \(only thriftydagger does\)"):
         critic.run(None, "dagger", 1)  # refused before the stage reads anything
+    # the learners come from the registry: a second method with a critic is named too
+    real = critic.get_method
+    learner = lambda name: dataclasses.replace(real("ensembledagger"), needs=real("thriftydagger").needs)  # noqa: E731
+    monkeypatch.setattr(critic, "get_method", lambda name: learner(name) if name == "ensembledagger" else real(name))
+    with pytest.raises(ConfigError, match=r"\(only ensembledagger, thriftydagger do\)"):
+        critic.run(None, "bc", 1)

@@ -54,19 +54,20 @@ def validate(cfg: DictConfig | dict) -> DictConfig:
     plain = {k: v for k, v in plain.items() if k != "hydra"}
     expert = plain.get("expert")
     kind = expert.get("kind") if isinstance(expert, dict) else None
+    root = OmegaConf.structured(RootSchema)
+    if kind in PERSON_KINDS:  # a person's expert section has its own schema (its session, its input)
+        root.expert = OmegaConf.structured(EXPERT_SCHEMAS[kind])
     try:
-        root = OmegaConf.structured(RootSchema)
-        if kind in PERSON_KINDS:
-            root.expert = OmegaConf.structured(EXPERT_SCHEMAS[kind])
         merged = OmegaConf.merge(root, plain)
     except OmegaConfBaseException as exc:
         key = getattr(exc, "full_key", None) or None
-        section = None if key else _section_given_a_value(OmegaConf.structured(RootSchema), plain)
+        section = None if key else _section_given_a_value(root, plain)
         if section is not None:  # OmegaConf names no key when a whole section is given one value
             path, value, example = section
-            raise ConfigError(f"{path} is a section of settings (e.g. {path}.{example}=...), not a value: "
+            raise ConfigError(f"{path} is a section of settings (e.g. {example}=...), not a value: "
                               f"got {path}={value!r}") from None
-        raise ConfigError(f"config key {key!r}: {str(exc).splitlines()[0]}") from None
+        raise ConfigError(f"config key {key!r}: {str(exc).splitlines()[0]}" if key else
+                          f"config: {str(exc).splitlines()[0]}") from None
     unset = sorted(OmegaConf.missing_keys(merged))
     if unset:
         raise ConfigError(f"config key(s) {', '.join(unset)} must be set (conf/ sets them; hgd has no default)")
@@ -82,16 +83,25 @@ def validate(cfg: DictConfig | dict) -> DictConfig:
 
 
 def _section_given_a_value(schema: DictConfig, plain: dict, prefix: str = "") -> tuple[str, Any, str] | None:
-    """(dotted key, value, one of its keys) of the first section of `schema` that `plain` sets to a plain value."""
+    """(dotted key, value, the dotted key of one of its settings) of the first section of `schema` that
+    `plain` sets to a plain value."""
     for key, given in plain.items():
         node = schema._get_node(key) if isinstance(schema, DictConfig) and key in schema else None
         if isinstance(node, DictConfig):
             if not isinstance(given, dict):
-                return f"{prefix}{key}", given, next(iter(node.keys()), "key")
+                return f"{prefix}{key}", given, _a_setting(node, f"{prefix}{key}")
             found = _section_given_a_value(node, given, f"{prefix}{key}.")
             if found:
                 return found
     return None
+
+
+def _a_setting(section: DictConfig, path: str) -> str:
+    """The dotted key of a section's first setting that is a value, not a section (methods -> methods.bc.name)."""
+    for key in section.keys():
+        node = section._get_node(key)
+        return _a_setting(node, f"{path}.{key}") if isinstance(node, DictConfig) else f"{path}.{key}"
+    return f"{path}.<key>"
 
 
 def _check_bools(merged: DictConfig, plain: dict, prefix: str = "") -> None:
