@@ -239,6 +239,21 @@ def test_claim_counts_per_level_and_the_best_other_method():
     assert best == "bc" and diff == [1.0, -1.0, None]
 
 
+def test_a_condition_without_the_papers_methods_shows_no_verdict_in_study_md():
+    from hgd.algorithms.methods import PAPER_METHODS
+    from pipeline.studies.summary import render
+
+    undecidable = {k: {"verdict": "undecided", "sentence": "undecidable: a paper method was not evaluated"}
+                   for k in ("R1", "R2", "R3", "R4", "final")}
+    conds = [{"name": "all", "overrides": [], "methods": _results({m: [1.0] for m in PAPER_METHODS}, True)["methods"],
+              "claims": {k: {"verdict": "holds"} for k in undecidable}},
+             {"name": "r5", "overrides": ["schedule=linear"], "methods": _results({"dagger": [1.0]}, None)["methods"],
+              "claims": undecidable}]
+    rows = {line.split(" | ")[0]: line for line in render({"seeds": [1], "conditions": conds}).splitlines()}
+    assert rows["| all"].startswith("| all | holds | holds | holds | holds | holds | ")
+    assert rows["| r5"].startswith("| r5 | – | – | – | – | – | ")  # not "undecided": nothing to decide
+
+
 def _results(coll: dict[str, list[float]], holds: bool | None) -> dict:
     summary = lambda v: {"mean": sum(v) / len(v), "ci": None, "per_seed": v, "n": len(v)}  # noqa: E731
     methods = {m: {"final": {k: summary(v) for k in ("collision_rate", "departure_rate", "progress")},

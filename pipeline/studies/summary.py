@@ -101,13 +101,15 @@ def render(study: dict) -> str:
     lines = ["# Where the claims hold", "",
              f"Each condition: the main job's configuration with its overrides, its methods over training seeds "
              f"{', '.join(map(str, study['seeds']))}; verdicts by the report's rule (95 % intervals of paired per-seed "
-             "differences). Final rates are means over seeds; – where the condition did not run the method.", "",
+             "differences). Final rates are means over seeds; – where the condition did not run the method, and "
+             "a claim's – where it did not run the paper's three methods the claims compare.", "",
              designs_text(study.get("designs") or {}), "",
              "| condition | " + " | ".join(CLAIMS) + " | " + " | ".join(f"{display_name(m)} coll./m" for m in methods)
              + " | HG-DAgger progress | BC lane-line share | expert outside P |",
              "|---|" + "---|" * (len(CLAIMS) + len(methods) + 3)]
     for c in study["conditions"]:
-        cells = [verdict_word(c["claims"].get(k, {})) for k in CLAIMS]
+        paper = set(PAPER_METHODS) <= set(c["methods"])  # else every claim is undecidable, not undecided
+        cells = [verdict_word(c["claims"].get(k, {})) if paper else "–" for k in CLAIMS]
         rates = [_mean(c, m, "collision_rate") for m in methods]
         outside = ((c.get("world") or {}).get("expert_outside_p") or {}).get("mean")
         lines.append(f"| {c['name']} | " + " | ".join(cells) + " | " + " | ".join(rates) + f" | "
