@@ -80,8 +80,8 @@ def test_the_study_section_says_whether_the_study_ran_the_main_jobs_science(tmp_
     text = provenance(study, conds, path, main)
     # another commit (only the glue changed), the same hgd sources and `main` reproduced: the same science
     assert "computed at commit 1ac70be (hgd sources sha256 abababababab)" in text
-    assert ("The same hgd sources computed it and this main job, and its condition `main` gives the main job's "
-            "per-seed figures (below); this report ran at commit abcdef1.") in text
+    assert ("It and this main job were computed by the same hgd sources, and its condition `main` gives the main "
+            "job's per-seed figures (below); this report ran at commit abcdef1.") in text
     assert "not this report's science" not in text
     # the same sources, but `main` does not give the main job's figures: stage code or config differ
     shifted = provenance(_study_with_main(main, 1e-6), conds, path, main)
@@ -127,9 +127,20 @@ def test_the_first_screen_states_the_assumption_and_the_ideal_experts_verdicts_w
     assert ("at commit 0123456, computed by the main job's hgd sources, and the study's `main` condition gives the "
             "main job's per-seed figures, so it differs from the main job only in the expert.") in twin
     for reproduced, said in ((False, "does not give the main job's per-seed figures"),
-                             (None, "though no condition `main` of the study checks the stage code and config")):
+                             (None, "though no condition `main` of the study at its commit checks the stage code")):
         text = "\n".join(first_screen(hashed, paper_results(), None, {**ideal, "reproduces_main": reproduced}))
         assert said in text and "it may differ in more than the expert" in text
+    # the study's `main` at another commit than `main-ideal` vouches for its own stage code only
+    other = {**ideal, "reproduces_main": True, "human": {"git_commit": "fedcba9876", "claims": {}}}
+    assert "it may differ in more than the expert" in "\n".join(first_screen(hashed, paper_results(), None, other))
+    # other seeds than the main job's: said, and each cell carries the study's `main` (human) verdict at them
+    human = {"git_commit": "0123456789", "claims": {**claims, "R2": {"verdict": "undecided"}}}
+    seeded = {**ideal, "reproduces_main": True, "seeds": [1, 2], "human": human}
+    text = "\n".join(first_screen(hashed, paper_results(), None, seeded))
+    assert text.splitlines()[0].endswith("| verdict | verdict, `ideal` expert, seeds 1, 2 (the human at those seeds) |")
+    assert next(line for line in text.splitlines() if line.startswith("| **R2**")).endswith("| **holds** | holds (undecided) |")
+    assert ("so it differs from the main job in the expert and in its seeds: it ran seeds 1, 2, the main job 1–3, "
+            "and a verdict can change with the seeds alone") in text
     apart = "\n".join(first_screen(hashed, paper_results(), None, {**ideal, "hgd_sha256": "cd" * 32}))
     assert "computed by other hgd sources than the main job's (at abcdef1): it may differ in more than the expert" \
            in apart

@@ -328,6 +328,7 @@ def test_the_report_section_renders_the_study_and_says_how_to_produce_it_when_mi
     assert "| DAgger progress | **-0.45 [-0.6, -0.3]** |" in text
     # R5: random evaluation with nominal training starts (0.05) against the other three (0.8), the extra 0.10
     assert "averages 0.05 in the 1 conditions" in text and "against 0.80 in the other 3" in text and "0.10–0.10" in text
+    assert "Its lowest factorial conditions are random-nominal (0.05) and random-random (0.70)" in text
 
 
 def test_the_r5_paragraph_knows_the_main_jobs_schedule():

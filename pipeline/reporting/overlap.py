@@ -51,13 +51,19 @@ def pair_main(study: Mapping, main: Mapping | None) -> Pairing | None:
     study_seeds = list(study.get("seeds") or [])
     index = {seed: k for k, seed in enumerate(main.get("seeds") or [])}
     seeds = [s for s in study_seeds if s in index]
+    def at(values: list | None, k: int):
+        return values[k] if isinstance(values, list) and k < len(values) else None
+
     rows = []
+    ran = main.get("methods") or {}
     for m, entry in (cond.get("methods") or {}).items():
-        ours = ((main.get("methods") or {}).get(m) or {}).get("final") or {}
+        if m not in ran:  # a method only one side ran: nothing to pair (the study section names it)
+            continue
+        ours = (ran[m] or {}).get("final") or {}
         for key, label in FIGURES:
-            theirs = ((entry.get("final") or {}).get(key) or {}).get("per_seed") or [None] * len(study_seeds)
-            mine = (ours.get(key) or {}).get("per_seed") or [None] * len(index)
-            rows.append((m, label, [theirs[study_seeds.index(s)] for s in seeds], [mine[index[s]] for s in seeds]))
+            theirs = ((entry.get("final") or {}).get(key) or {}).get("per_seed")
+            mine = (ours.get(key) or {}).get("per_seed")
+            rows.append((m, label, [at(theirs, study_seeds.index(s)) for s in seeds], [at(mine, index[s]) for s in seeds]))
     return Pairing(seeds, rows)
 
 

@@ -16,6 +16,7 @@ from hgd.evaluation.claims import CLAIMS
 from hgd.evaluation.stats import CLAIM_VERDICTS, verdict_word
 from hgd.novice.config import STD_FLOOR
 from pipeline.base.config import ROOT
+from pipeline.reporting.markdown import seed_range
 from pipeline.reporting.overlap import overlap, reproduces_main, same_sources, sources
 
 STUDY_JSON = ROOT / "outputs" / "study" / "study.json"
@@ -70,7 +71,7 @@ def condition(name: str, path: Path = STUDY_JSON, main: Mapping | None = None) -
     """The study's condition called ``name`` (e.g. "main-ideal"), or None where the study or it is missing;
     with its hgd_sha256 (its own results', else the study's: every condition of a summary finished at it)
     and, given the main job's results.json (``main``), whether the study's `main` reproduces it
-    (`reproduces_main`: True, False or None)."""
+    (`reproduces_main`: True, False or None); the study's `seeds`, and its `main` condition (`human`)."""
     try:
         study = json.loads(Path(path).read_text())
         conds = study["conditions"]
@@ -79,7 +80,9 @@ def condition(name: str, path: Path = STUDY_JSON, main: Mapping | None = None) -
         return None
     if found is None:
         return None
-    return {**found, "hgd_sha256": sources(found) or sources(study), "reproduces_main": reproduces_main(study, main)}
+    human = next((c for c in conds if isinstance(c, dict) and c.get("name") == "main"), None)
+    return {**found, "hgd_sha256": sources(found) or sources(study), "reproduces_main": reproduces_main(study, main),
+            "seeds": study.get("seeds"), "human": human}
 
 
 def provenance(study: dict, conds: list[dict], path: Path, main: dict | None) -> str:
@@ -114,7 +117,9 @@ def provenance(study: dict, conds: list[dict], path: Path, main: dict | None) ->
         checked = (", and its condition `main` gives the main job's per-seed figures (below)" if reproduced else
                    "; the stage code and config are not in that hash, and no condition `main` at a shared seed "
                    "checks them")
-        text += (f" The same hgd sources computed it and this main job{checked}"
+        several = (f" (its conditions ran at {len(commits)} commits: `main` checks the stage code of its own only)"
+                   if reproduced and len(commits) > 1 else "")
+        text += (f" It and this main job were computed by the same hgd sources{checked}{several}"
                  f"{f'; this report ran at commit {main_commit}' if other_commit else ''}.")
     if differs:
         text += (" **It is not this report's science:** " + "; ".join(differs) + ". Read its tables as that "
@@ -125,7 +130,8 @@ def provenance(study: dict, conds: list[dict], path: Path, main: dict | None) ->
 
 def _r5(study: dict) -> str:
     """DAgger's progress with random evaluation starts and lane-centre training starts against the
-    other conditions, and what is known of why it was lower there."""
+    other conditions (the split an older study found), its lowest conditions, and what is known of why
+    it was lower there."""
     def progress(c: dict) -> float | None:
         return ((c["methods"].get(DAGGER) or {}).get("final", {}).get("progress") or {}).get("mean")
 
@@ -142,6 +148,9 @@ def _r5(study: dict) -> str:
             f"{_mean(split[False])} in the other {len(split[False])}")
     if extra:
         text += f"; under the other β schedules and experts (R5 conditions) it is {min(extra):.2f}–{max(extra):.2f}"
+    ranked = sorted((p, c["name"]) for c in study["conditions"] if c.get("levels") and (p := progress(c)) is not None)
+    text += (". Its lowest factorial conditions are " + " and ".join(f"{n} ({p:.2f})" for p, n in ranked[:2])
+             + ", and the main effects above, not this split, say which factors lower it")
     before = BEFORE_FIX
     return text + (f". Mechanism, found with `python benchmarks/diagnose_dagger.py starts DIR` on the study at "
                    f"commit {before['commit']}: lane-centre training rollouts all run at one speed, so the speed "
@@ -164,9 +173,12 @@ def _other_schedule(cond: dict) -> bool:
         key, _, value = str(override).lstrip("+").partition("=")
         return key.split("@")[0], value
 
-    return not cond.get("levels") and any(
-        (k == "schedule" and v != MAIN_SCHEDULE) or k.startswith("methods.dagger.schedule.")
-        for k, v in map(key_value, cond.get("overrides") or []))
+    def other(key: str, value: str) -> bool:
+        if key == "schedule" or key == "methods.dagger.schedule.kind":
+            return value != MAIN_SCHEDULE
+        return key.startswith("methods.dagger.schedule.")  # its β values
+
+    return not cond.get("levels") and any(other(*key_value(o)) for o in cond.get("overrides") or [])
 
 
 FULL_COMMAND = ("python -m pipeline.study spec=conf/study/full.yaml engine=ray engine.address=HEAD:6379 "
@@ -191,13 +203,7 @@ def _design(d: dict) -> str:
         f"the half fraction 2^({k}−1) = {d['factorial']} conditions"
     extra = f", plus {d['extra']} extra condition{'s' * (d['extra'] != 1)}" if d["extra"] else ""
     return (f"`{d['spec']}`, {shape} of {k} two-level factors ({', '.join(d['factors'])}){extra}, for "
-            f"{', '.join(d['methods'])} at training seeds {_seeds(d['seeds'])}")
-
-
-def _seeds(seeds: list[int]) -> str:
-    """1, 2, 3 as 1–3 where they run on without a gap."""
-    s = [int(x) for x in seeds]
-    return f"{s[0]}–{s[-1]}" if len(s) > 2 and s == list(range(s[0], s[-1] + 1)) else ", ".join(map(str, s))
+            f"{', '.join(d['methods'])} at training seeds {seed_range(d['seeds'])}")
 
 
 def effect_cell(e: dict) -> str:

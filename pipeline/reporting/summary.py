@@ -12,7 +12,7 @@ from typing import Any
 
 from hgd.algorithms.methods import BC, DAGGER, HGDAGGER, display_name
 from hgd.evaluation.stats import verdict_word
-from pipeline.reporting.markdown import fmt, interval, table
+from pipeline.reporting.markdown import fmt, interval, seed_range, table
 from pipeline.reporting.overlap import same_sources
 
 
@@ -103,16 +103,21 @@ ASSUMPTION = (
 
 def ideal_column(ideal: Mapping | None, main: Mapping | None = None) -> tuple[str | None, str]:
     """(the column's header or None, the sentence) for the verdicts under the `ideal` expert: the study's
-    `main-ideal` condition (pipeline.reporting.study.condition), which differs from the main job (``main``:
-    its results.json) only in the expert where the same hgd sources computed both and the study's `main`
-    reproduces the main job's per-seed figures (in a file without the hash: where the commits match);
-    otherwise the sentence says what differs."""
+    `main-ideal` condition (pipeline.reporting.study.condition). It differs from the main job (``main``: its
+    results.json) only in the expert where the same hgd sources computed both, the study's `main` reproduces
+    the main job's per-seed figures at the same commit as `main-ideal` (in a file without the hash: where the
+    commits match) and both ran the same seeds; otherwise the sentence says what else differs. At other
+    seeds each cell also gives the study's `main` verdict (the human expert at the study's seeds):
+    `ideal_cell`."""
     if not ideal or not isinstance(ideal.get("claims"), Mapping):
         return None, ("The same verdicts under the `ideal` expert (no over-correction) would come from the condition "
                       "study's `main-ideal` condition; the committed study does not carry it yet, so they are not "
                       "shown here.")
     commit, main_commit = str(ideal.get("git_commit") or "unknown")[:7], str((main or {}).get("git_commit") or "unknown")[:7]
     same, reproduced = same_sources(ideal, main), ideal.get("reproduces_main")
+    human = ideal.get("human") or {}  # the study's `main`: what vouches for the stage code, at its own commit
+    if reproduced and str(human.get("git_commit") or commit)[:7] != commit:
+        reproduced = None  # `main` ran other stage code than `main-ideal`: it vouches for its own commit only
     if same is None:  # a file without the hash: the commits decide
         twin = commit == main_commit != "unknown" and reproduced is not False
         where = "" if commit == main_commit else f", while the main job ran at {main_commit}"
@@ -121,13 +126,37 @@ def ideal_column(ideal: Mapping | None, main: Mapping | None = None) -> tuple[st
         where = ", computed by the main job's hgd sources" + (
             ", and the study's `main` condition gives the main job's per-seed figures" if twin else
             ", but the study's `main` condition does not give the main job's per-seed figures" if reproduced is False
-            else ", though no condition `main` of the study checks the stage code and config")
+            else ", though no condition `main` of the study at its commit checks the stage code and config")
     else:
         twin, where = False, f", computed by other hgd sources than the main job's (at {main_commit})"
     tail = ", so it differs from the main job only in the expert" if twin else ": it may differ in more than the expert"
-    return "verdict, `ideal` expert", (f"The last column gives each verdict under the `ideal` expert (no "
-                                       f"over-correction): the condition study's `main-ideal` condition, at commit "
-                                       f"{commit}{where}{tail}.")
+    sentence = (f"The last column gives each verdict under the `ideal` expert (no over-correction): the condition "
+                f"study's `main-ideal` condition, at commit {commit}{where}")
+    if _other_seeds(ideal, main):
+        seeds, theirs = seed_range(ideal["seeds"]), seed_range((main or {})["seeds"])
+        more = (" and in its seeds" if twin else "")
+        sentence += (f"{', so it differs from the main job in the expert' if twin else tail}{more}: it ran seeds "
+                     f"{seeds}, the main job {theirs}, and a verdict can change with the seeds alone. In brackets, "
+                     f"the study's `main` (the human expert, seeds {seeds}): where it and `ideal` agree and the main "
+                     "job differs, the seeds made the difference, not the expert.")
+        header = f"verdict, `ideal` expert, seeds {seeds} (the human at those seeds)"
+    else:
+        sentence += f"{tail}."
+        header = "verdict, `ideal` expert"
+    return header, sentence
+
+
+def ideal_cell(ideal: Mapping, main: Mapping | None, claim: str) -> str:
+    """The `ideal` column's cell: the `ideal` verdict and, where the study ran other seeds than the main job,
+    the study's `main` verdict at those seeds in brackets."""
+    word = verdict_word((ideal.get("claims") or {}).get(claim, {}))
+    human = (ideal.get("human") or {}).get("claims") or {}
+    return f"{word} ({verdict_word(human[claim])})" if _other_seeds(ideal, main) and claim in human else word
+
+
+def _other_seeds(ideal: Mapping, main: Mapping | None) -> bool:
+    seeds, theirs = ideal.get("seeds"), (main or {}).get("seeds")
+    return bool(seeds) and bool(theirs) and list(seeds) != list(theirs)
 
 
 def first_screen(results: Mapping, paper: Mapping, curves_figure: str | None, ideal: Mapping | None = None) -> list[str]:
@@ -138,7 +167,7 @@ def first_screen(results: Mapping, paper: Mapping, curves_figure: str | None, id
     if claims and all("statement" in c for c in claims.values()):
         header, sentence = ideal_column(ideal, results)
         rows = [[f"**{k}**", paper_line(k, paper), measured_line(k, c.get("numbers") or {}, c), f"**{verdict_word(c)}**",
-                 *([verdict_word((ideal or {})["claims"].get(k, {}))] if header else [])]
+                 *([ideal_cell(ideal, results, k)] if header and ideal else [])]
                 for k, c in claims.items()]
         lines = [table(["claim", "what the paper reported", "what we measured (mean [95 % interval over seeds])",
                         "verdict", *([header] if header else [])], rows), "", f"{ASSUMPTION} {sentence}", ""]

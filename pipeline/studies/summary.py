@@ -101,8 +101,8 @@ def render(study: dict) -> str:
     lines = ["# Where the claims hold", "",
              f"Each condition: the main job's configuration with its overrides, its methods over training seeds "
              f"{', '.join(map(str, study['seeds']))}; verdicts by the report's rule (95 % intervals of paired per-seed "
-             "differences). Final rates are means over seeds; – where the condition did not run the method, and "
-             "a claim's – where it did not run the paper's three methods the claims compare.", "",
+             "differences). Final rates are means over seeds; – where the condition did not run the method; a claim "
+             "shows – where the condition did not run all three methods the claims compare (BC, DAgger, HG-DAgger).", "",
              designs_text(study.get("designs") or {}), "",
              "| condition | " + " | ".join(CLAIMS) + " | " + " | ".join(f"{display_name(m)} coll./m" for m in methods)
              + " | HG-DAgger progress | BC lane-line share | expert outside P |",

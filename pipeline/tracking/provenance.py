@@ -25,9 +25,11 @@ def git_commit() -> str:
 
 @cache
 def science_sha256() -> str:
-    """sha256 of the hgd library's sources (each file's path and bytes, in path order): the science a
-    result was computed by. Two commits that differ only in the pipeline's glue, the docs or the outputs
-    give the same hash. Read once per process: the sources do not change during a run."""
+    """sha256 of the hgd library's Python sources (each hgd/**/*.py file's path and bytes, in path order):
+    the library a result was computed by. Two commits that differ only in the pipeline's code, the config,
+    the docs, the outputs or hgd's data files (its paper_results.json) give the same hash. Cached per
+    process; `science_sha256.__wrapped__()` reads the files again (a study unit checks that they did not
+    change while it ran)."""
     digest = hashlib.sha256()
     for path in sorted((ROOT / "hgd").rglob("*.py")):
         digest.update(path.relative_to(ROOT).as_posix().encode() + b"\0" + path.read_bytes())
