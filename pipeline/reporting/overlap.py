@@ -30,6 +30,11 @@ def same_sources(ran: Mapping, main: Mapping | None) -> bool | None:
     return None if a is None or b is None else a == b
 
 
+def named(study: Mapping, name: str) -> Mapping | None:
+    """The study's condition called ``name``, or None."""
+    return next((c for c in study.get("conditions") or [] if isinstance(c, Mapping) and c.get("name") == name), None)
+
+
 @dataclasses.dataclass(frozen=True)
 class Pairing:
     """The study's `main` beside the main job: the seeds both ran and, per method and figure, the two
@@ -45,7 +50,7 @@ class Pairing:
 
 def pair_main(study: Mapping, main: Mapping | None) -> Pairing | None:
     """The pairing, or None where the study has no condition `main` or there is no main job to pair with."""
-    cond = next((c for c in study.get("conditions", []) if isinstance(c, Mapping) and c.get("name") == "main"), None)
+    cond = named(study, "main")
     if cond is None or main is None:
         return None
     study_seeds = list(study.get("seeds") or [])

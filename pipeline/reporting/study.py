@@ -17,7 +17,7 @@ from hgd.evaluation.stats import CLAIM_VERDICTS, verdict_word
 from hgd.novice.config import STD_FLOOR
 from pipeline.base.config import ROOT
 from pipeline.reporting.markdown import seed_range
-from pipeline.reporting.overlap import overlap, reproduces_main, same_sources, sources
+from pipeline.reporting.overlap import named, overlap, reproduces_main, same_sources, sources
 
 STUDY_JSON = ROOT / "outputs" / "study" / "study.json"
 BEST_OTHER = f"{HGDAGGER} - best other collision_rate"
@@ -74,15 +74,13 @@ def condition(name: str, path: Path = STUDY_JSON, main: Mapping | None = None) -
     (`reproduces_main`: True, False or None); the study's `seeds`, and its `main` condition (`human`)."""
     try:
         study = json.loads(Path(path).read_text())
-        conds = study["conditions"]
-        found = next((c for c in conds if isinstance(c, dict) and c.get("name") == name), None)
-    except (OSError, ValueError, KeyError, TypeError):
+        found = named(study, name)
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return None
     if found is None:
         return None
-    human = next((c for c in conds if isinstance(c, dict) and c.get("name") == "main"), None)
     return {**found, "hgd_sha256": sources(found) or sources(study), "reproduces_main": reproduces_main(study, main),
-            "seeds": study.get("seeds"), "human": human}
+            "seeds": study.get("seeds"), "human": named(study, "main")}
 
 
 def provenance(study: dict, conds: list[dict], path: Path, main: dict | None) -> str:
